@@ -1,0 +1,28 @@
+"""uavspline: make fixed-wing UAV missions flyable.
+
+Curvature-bounded cubic B-spline smoothing of waypoint missions (the segment method),
+per plane: horizontal (bank limit) and vertical (pull-up / push-over limit).
+"""
+from uavspline.errors import (
+    InfeasibleError,
+    InputError,
+    LinkError,
+    MissionFormatError,
+    TransferError,
+    UavsplineError,
+)
+from uavspline.mission import Mission, MissionItem
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "InfeasibleError",
+    "InputError",
+    "LinkError",
+    "Mission",
+    "MissionFormatError",
+    "MissionItem",
+    "TransferError",
+    "UavsplineError",
+    "__version__",
+]

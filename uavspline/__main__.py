@@ -1,0 +1,3 @@
+from uavspline.cli import main
+
+raise SystemExit(main())

@@ -1,0 +1,122 @@
+"""The mission model: items, frames and commands.
+
+A :class:`Mission` is an immutable sequence of :class:`MissionItem` records that keep every
+field of a MAVLink ``MISSION_ITEM_INT`` (seq, current, frame, command, param1-7, autocontinue).
+Positions are kept in degrees (``lat_deg``, ``lon_deg``) and metres (``alt_m``) in the item's own
+frame; conversions to the integer 1e7 form happen at the edges (MAVLink, files).
+
+ArduPilot missions carry the home position as item 0 (``Mission.has_home``); PX4 missions
+do not. NAV items whose lat and lon are both 0 mean "the current position" (a takeoff from
+where the aircraft stands) and are never treated as a point on the map.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from typing import Any, Iterable, Mapping
+
+# MAV_CMD numbers used by the pipeline (common.xml).
+NAV_WAYPOINT = 16
+NAV_LOITER_UNLIM = 17
+NAV_LOITER_TURNS = 18
+NAV_LOITER_TIME = 19
+NAV_RETURN_TO_LAUNCH = 20
+NAV_LAND = 21
+NAV_TAKEOFF = 22
+NAV_CONTINUE_AND_CHANGE_ALT = 30
+NAV_LOITER_TO_ALT = 31
+NAV_SPLINE_WAYPOINT = 82
+NAV_VTOL_TAKEOFF = 84
+NAV_VTOL_LAND = 85
+NAV_DELAY = 93
+NAV_LAST = 95  # MAV_CMD_NAV_LAST: every command below it is a navigation command
+DO_JUMP = 177
+DO_CHANGE_SPEED = 178
+DO_LAND_START = 189
+
+# MAV_FRAME numbers seen in real missions.
+FRAME_GLOBAL = 0
+FRAME_MISSION = 2
+FRAME_GLOBAL_RELATIVE_ALT = 3
+FRAME_GLOBAL_INT = 5
+FRAME_GLOBAL_RELATIVE_ALT_INT = 6
+FRAME_GLOBAL_TERRAIN_ALT = 10
+FRAME_GLOBAL_TERRAIN_ALT_INT = 11
+
+#: The int and non-int variants of a frame mean the same altitude reference.
+FRAME_ALT_REFERENCE = {0: "amsl", 5: "amsl", 3: "relative", 6: "relative", 10: "terrain", 11: "terrain"}
+
+
+def is_nav_command(command: int) -> bool:
+    """True for MAV_CMD_NAV_* commands (those below MAV_CMD_NAV_LAST)."""
+    return int(command) < NAV_LAST
+
+
+@dataclass(frozen=True)
+class MissionItem:
+    """One mission item, every field of MISSION_ITEM_INT kept.
+
+    ``lat_deg``/``lon_deg``/``alt_m`` are param5/6/7 (x/y/z). For commands that are not
+    positions these hold whatever the item carries there, unchanged.
+    """
+
+    seq: int
+    command: int
+    frame: int = FRAME_GLOBAL_RELATIVE_ALT
+    current: int = 0
+    param1: float = 0.0
+    param2: float = 0.0
+    param3: float = 0.0
+    param4: float = 0.0
+    lat_deg: float = 0.0
+    lon_deg: float = 0.0
+    alt_m: float = 0.0
+    autocontinue: int = 1
+
+    @property
+    def is_nav(self) -> bool:
+        return is_nav_command(self.command)
+
+    @property
+    def has_position(self) -> bool:
+        """A NAV item with a real horizontal position (lat = lon = 0 means "here")."""
+        return self.is_nav and not (self.lat_deg == 0.0 and self.lon_deg == 0.0) and self.frame != FRAME_MISSION
+
+    def with_seq(self, seq: int) -> "MissionItem":
+        return replace(self, seq=seq)
+
+
+@dataclass(frozen=True)
+class Mission:
+    """An immutable mission.
+
+    Parameters
+    ----------
+    items : tuple of MissionItem
+        In sequence order; ``items[i].seq == i``.
+    has_home : bool
+        True when item 0 is the home position (ArduPilot convention).
+    meta : mapping
+        Format-specific content that has no place in the items but must survive a rewrite
+        (comment lines, the geofence and rally sections of a ``.plan``). Not compared.
+    """
+
+    items: tuple[MissionItem, ...]
+    has_home: bool = True
+    meta: Mapping[str, Any] = field(default_factory=dict, compare=False)
+
+    def __len__(self) -> int:
+        return len(self.items)
+
+    def __iter__(self):
+        return iter(self.items)
+
+    @property
+    def home(self) -> MissionItem | None:
+        return self.items[0] if self.has_home and self.items else None
+
+    @classmethod
+    def from_items(cls, items: Iterable[MissionItem], has_home: bool = True,
+                   meta: Mapping[str, Any] | None = None) -> "Mission":
+        """Build a mission, renumbering ``seq`` to 0..n-1 in the given order."""
+        items = tuple(it.with_seq(i) for i, it in enumerate(items))
+        return cls(items=items, has_home=has_home, meta=dict(meta or {}))
