@@ -1,0 +1,203 @@
+"""Densify a smoothed path back into waypoints under a tolerance.
+
+The autopilot flies straight legs between waypoints (altitude interpolated along each leg).
+A leg of length c across a part of the curve with curvature k departs from it by about
+k·c²/8 (the sagitta), so the fewest waypoints that keep every leg within ``tol`` number about
+
+    B = ∫ sqrt(k(s) / (8·tol)) ds          (the lower bound reported next to the count).
+
+Placement: the waypoint density ``rho(s) = max(sqrt(k_h/(8 tol_h)), sqrt(|alt''|/(8 tol_v)))``
+(horizontal sagitta and vertical sagitta of the linear altitude interpolation), clamped to
+``[1/max_spacing, 1/min_spacing]``, is integrated and the waypoints equidistributed in it; each
+leg is then measured against the samples and any leg that still exceeds the tolerance is split
+at its midpoint in the integrated density, until none does (or the leg would get shorter than
+twice the minimum spacing). The result is within a few percent of the bound on smooth curves.
+
+Pure numpy; works on :class:`uavspline.path.PathSamples`.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from uavspline.errors import InputError
+
+#: Leg deviations are measured on samples; between two samples the true deviation may exceed
+#: the sampled one by about tol/65 (see path.SAMPLE_FACTOR), so legs are accepted only below
+#: (1 - MEASURE_MARGIN)·tol.
+MEASURE_MARGIN = 0.02
+#: Density inflation before the first placement: a little more than one waypoint per unit of
+#: integrated density avoids most splits (each split costs a whole extra waypoint).
+DENSITY_MARGIN = 1.03
+_MAX_SPLIT_ROUNDS = 40
+#: Rounds of error equidistribution, and the fraction of the limit each leg is aimed at.
+EQUIDISTRIBUTION_ROUNDS = 3
+TARGET_FILL = 0.95
+
+
+@dataclass(frozen=True)
+class DensifyResult:
+    """Waypoints chosen along one run's path.
+
+    Attributes
+    ----------
+    indices : ndarray of int
+        Indices into the samples of the chosen points, both run ends included.
+    s_m : ndarray
+        Along-track distance of the interior (dense) waypoints.
+    count : int
+        Number of interior waypoints (``len(s_m)``).
+    lower_bound : float
+        ∫ sqrt(k_h/(8 tol_h)) ds: waypoints needed for the horizontal tolerance alone.
+    lower_bound_3d : float
+        ∫ max(sqrt(k_h/(8 tol_h)), sqrt(|alt''|/(8 tol_v))) ds: both planes.
+    deviation_h_max_m, deviation_v_max_m : float
+        Largest horizontal / vertical distance between a leg and the curve (on the samples).
+    spacing_min_m, spacing_max_m : float
+        Shortest and longest leg (along-track).
+    tolerance_met : bool
+        False when the minimum spacing forbade splitting a leg that exceeds the tolerance.
+    """
+
+    indices: np.ndarray
+    s_m: np.ndarray
+    count: int
+    lower_bound: float
+    lower_bound_3d: float
+    deviation_h_max_m: float
+    deviation_v_max_m: float
+    spacing_min_m: float
+    spacing_max_m: float
+    tolerance_h_m: float
+    tolerance_v_m: float
+    tolerance_met: bool
+
+
+def _cumtrapz(y: np.ndarray, x: np.ndarray) -> np.ndarray:
+    return np.concatenate([[0.0], np.cumsum(0.5 * (y[1:] + y[:-1]) * np.diff(x))])
+
+
+def leg_deviations(samples, indices: np.ndarray):
+    """Horizontal and vertical deviation of each leg between chosen samples.
+
+    Returns arrays (len(indices) - 1,) of the largest horizontal distance from the samples
+    between the leg's ends to the leg, and the largest altitude difference between those
+    samples and the leg's linearly interpolated altitude.
+    """
+    idx = np.asarray(indices)
+    m = samples.s_m.size
+    j = np.arange(idx[0], idx[-1] + 1)
+    leg = np.clip(np.searchsorted(idx, j, side="right") - 1, 0, idx.size - 2)
+    a, b = idx[leg], idx[leg + 1]
+    E, N, A = samples.east_m, samples.north_m, samples.alt_m
+    abx, aby = E[b] - E[a], N[b] - N[a]
+    apx, apy = E[j] - E[a], N[j] - N[a]
+    L2 = abx * abx + aby * aby
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where(L2 > 0, (apx * abx + apy * aby) / np.where(L2 > 0, L2, 1.0), 0.0)
+    t = np.clip(t, 0.0, 1.0)
+    dh = np.hypot(apx - t * abx, apy - t * aby)
+    dv = np.abs(A[j] - (A[a] + t * (A[b] - A[a])))
+    dev_h = np.zeros(idx.size - 1)
+    dev_v = np.zeros(idx.size - 1)
+    np.maximum.at(dev_h, leg, dh)
+    np.maximum.at(dev_v, leg, dv)
+    del m
+    return dev_h, dev_v
+
+
+def densify(samples, tolerance_h_m: float, tolerance_v_m: float | None = None, *,
+            min_spacing_m: float = 0.0, max_spacing_m: float = np.inf) -> DensifyResult:
+    """Choose waypoints along a sampled path so every straight leg stays within tolerance.
+
+    Parameters
+    ----------
+    samples : PathSamples
+        The path, sampled densely (see :func:`uavspline.path.build_run_path`).
+    tolerance_h_m : float
+        Largest horizontal distance between a leg and the curve (metres, > 0).
+    tolerance_v_m : float, optional
+        Largest vertical distance (metres, > 0); defaults to ``tolerance_h_m``.
+    min_spacing_m : float
+        No leg shorter than this (along-track), so the autopilot does not skip waypoints.
+    max_spacing_m : float
+        No leg longer than this.
+
+    Returns
+    -------
+    DensifyResult
+    """
+    tol_h = float(tolerance_h_m)
+    tol_v = tol_h if tolerance_v_m is None else float(tolerance_v_m)
+    for name, v in (("tolerance_h_m", tol_h), ("tolerance_v_m", tol_v)):
+        if not (np.isfinite(v) and v > 0):
+            raise InputError(f"{name} must be a positive finite number, got {v}")
+    if not (min_spacing_m >= 0 and max_spacing_m > 0 and max_spacing_m > min_spacing_m):
+        raise InputError(f"need 0 <= min_spacing_m < max_spacing_m, got {min_spacing_m}, {max_spacing_m}")
+    s = samples.s_m
+    m = s.size
+    if m < 2 or s[-1] <= 0:
+        return DensifyResult(np.array([0, m - 1]), np.empty(0), 0, 0.0, 0.0, 0.0, 0.0,
+                             float(s[-1] if m else 0.0), float(s[-1] if m else 0.0), tol_h, tol_v, True)
+    rho_h = np.sqrt(np.maximum(samples.k_h_1_m, 0.0) / (8.0 * tol_h))
+    rho_v = np.sqrt(np.abs(samples.alt_dd_1_m) / (8.0 * tol_v))
+    rho_hv = np.maximum(rho_h, rho_v)
+    bound_h = float(_cumtrapz(rho_h, s)[-1])
+    bound_3d = float(_cumtrapz(rho_hv, s)[-1])
+    rho = rho_hv * DENSITY_MARGIN
+    lim_h = tol_h * (1.0 - MEASURE_MARGIN)
+    lim_v = tol_v * (1.0 - MEASURE_MARGIN)
+    rho_lo = 1.0 / max_spacing_m if np.isfinite(max_spacing_m) else 0.0
+    rho_hi = 1.0 / min_spacing_m if min_spacing_m > 0 else np.inf
+
+    def place(rho):
+        phi = _cumtrapz(rho, s)
+        n_legs = max(1, int(np.ceil(phi[-1] - 1e-9)))
+        targets = phi[-1] * np.arange(1, n_legs) / n_legs
+        inner = np.searchsorted(phi, targets)
+        inner = np.clip(inner, 1, m - 2) if m > 2 else inner[:0]
+        return phi, np.unique(np.concatenate([[0], inner, [m - 1]]))
+
+    rho = np.clip(rho, rho_lo, rho_hi)
+    phi, idx = place(rho)
+    # Equidistribute the error: a leg's deviation grows as its length squared, so scaling the
+    # density on a leg by sqrt(dev/limit) makes its deviation about the limit. A few rounds
+    # absorb the variation of curvature inside each leg that the sagitta rule ignores.
+    for _ in range(EQUIDISTRIBUTION_ROUNDS):
+        dev_h, dev_v = leg_deviations(samples, idx)
+        ratio = np.maximum(dev_h / lim_h, dev_v / lim_v) / TARGET_FILL
+        if not np.any(ratio > 1.0):
+            break
+        # only raise the density (lowering it moves points away from where they are needed),
+        # and spread the raise to the neighbouring legs so the extra point can slide there
+        f = np.maximum(1.0, np.sqrt(ratio))
+        f = np.maximum.reduce([f, np.r_[1.0, f[:-1]], np.r_[f[1:], 1.0]])
+        leg = np.clip(np.searchsorted(idx, np.arange(m), side="right") - 1, 0, idx.size - 2)
+        rho = np.clip(rho * f[leg], rho_lo, rho_hi)
+        phi, idx = place(rho)
+    met = True
+    for _ in range(_MAX_SPLIT_ROUNDS):
+        dev_h, dev_v = leg_deviations(samples, idx)
+        length = s[idx[1:]] - s[idx[:-1]]
+        bad = (dev_h > lim_h) | (dev_v > lim_v) | (length > max_spacing_m * (1 + 1e-9))
+        if not bad.any():
+            break
+        splittable = bad & (idx[1:] - idx[:-1] >= 2) & (length >= 2.0 * min_spacing_m)
+        if not splittable.all() and (bad & ~splittable).any():
+            met = False
+        k = np.nonzero(splittable)[0]
+        if k.size == 0:
+            break
+        a, b = idx[k], idx[k + 1]
+        mid = np.searchsorted(phi, 0.5 * (phi[a] + phi[b]))
+        mid = np.clip(mid, a + 1, b - 1)
+        idx = np.unique(np.concatenate([idx, mid]))
+    dev_h, dev_v = leg_deviations(samples, idx)
+    met = met and bool(np.all(dev_h <= lim_h) and np.all(dev_v <= lim_v))
+    length = s[idx[1:]] - s[idx[:-1]]
+    return DensifyResult(indices=idx, s_m=s[idx[1:-1]].copy(), count=int(idx.size - 2),
+                         lower_bound=bound_h, lower_bound_3d=bound_3d,
+                         deviation_h_max_m=float(dev_h.max()), deviation_v_max_m=float(dev_v.max()),
+                         spacing_min_m=float(length.min()), spacing_max_m=float(length.max()),
+                         tolerance_h_m=tol_h, tolerance_v_m=tol_v, tolerance_met=met)

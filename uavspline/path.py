@@ -1,0 +1,368 @@
+"""The 3D path of one run: horizontal curve (E, N) and vertical curve (s, alt).
+
+The horizontal plane is smoothed first, with ``k_h``. Along-track distance ``s`` is arc length
+on that smoothed curve; each waypoint gets the ``s`` of the curve point nearest to it (looked
+for only near its own corner, so a hairpin cannot hand it the other branch). The polyline
+(s, alt) is then smoothed by the same method with ``k_v``. Its control points must be
+non-decreasing in ``s``: a B-spline is then monotone in ``s`` (variation diminishing), i.e. the
+altitude stays a function of the distance flown. The 3D path at ``s`` is
+(E(s), N(s), alt(s)).
+
+Everything here is pure numpy/scipy: arrays in, arrays out, no I/O.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Callable, Sequence
+
+import numpy as np
+
+from uavspline.errors import InfeasibleError, InputError
+
+#: Sample spacing is ``SAMPLE_FACTOR * sqrt(tol / k)``: the sagitta between two samples is then
+#: k·h²/8 = tol/65, so chord deviations measured on the samples miss at most ~1.5 % of tol.
+SAMPLE_FACTOR = 0.35
+#: Probes per knot span used to estimate its length and peak curvature.
+_PROBES = 9
+
+
+@dataclass(frozen=True)
+class PathSamples:
+    """The path sampled densely, ordered by along-track distance.
+
+    All arrays have shape (m,). ``k_h_1_m``: curvature of the horizontal curve; ``k_v_1_m``:
+    curvature of the vertical curve in the (s, alt) plane; ``slope``: d alt / d s;
+    ``alt_dd_1_m``: d² alt / d s².
+    """
+
+    s_m: np.ndarray
+    east_m: np.ndarray
+    north_m: np.ndarray
+    alt_m: np.ndarray
+    k_h_1_m: np.ndarray
+    k_v_1_m: np.ndarray
+    slope: np.ndarray
+    alt_dd_1_m: np.ndarray
+
+
+@dataclass(frozen=True)
+class LegGrade:
+    """Steepest climb and descent of the flown path over one leg (vertex i to i+1)."""
+
+    index: int
+    climb_rad: float
+    descent_rad: float
+
+
+@dataclass(frozen=True)
+class RunPath:
+    """The smoothed 3D path of one run.
+
+    Attributes
+    ----------
+    horizontal, vertical : smoothing results
+        As returned by ``smooth_polyline`` for (east, north) and (s, alt).
+    points : ndarray (n, 3)
+        The run's nodes in local east, north (metres) and altitude in the mission frame.
+    s_vertex_m : ndarray (n,)
+        Along-track distance of the curve point nearest each node (0 and length at the ends).
+    s_corner_m : ndarray (n,)
+        Along-track distance of each node's corner of the curve (``vertex_u`` of the
+        horizontal result).
+    length_m : float
+        Horizontal length of the smoothed curve.
+    corner_deviation_m : ndarray (n,)
+        For each node, the largest horizontal distance from its part of the curve to the
+        original legs next to it.
+    deviation_mean_m : float
+        Mean horizontal distance from the curve to the nearest adjacent leg (by arc length).
+    grades : tuple of LegGrade
+        Per original leg.
+    samples : PathSamples
+    """
+
+    horizontal: Any
+    vertical: Any
+    points: np.ndarray
+    s_vertex_m: np.ndarray
+    s_corner_m: np.ndarray
+    length_m: float
+    corner_deviation_m: np.ndarray
+    deviation_mean_m: float
+    grades: tuple
+    samples: PathSamples
+    _h_u: np.ndarray
+    _h_s: np.ndarray
+    _v_u: np.ndarray
+    _v_s: np.ndarray
+
+    def at(self, s_m) -> np.ndarray:
+        """Points (k, 3) of the path at along-track distances ``s_m`` (k,), exactly on both curves."""
+        s = np.clip(np.asarray(s_m, dtype=float), 0.0, self.length_m)
+        uh = np.interp(s, self._h_s, self._h_u)
+        en = self.horizontal.spline(uh)
+        uv = _invert_monotone(self.vertical.spline, s, self._v_s, self._v_u)
+        alt = self.vertical.spline(uv)[:, 1]
+        return np.column_stack([en, alt])
+
+
+def _default_smoother() -> Callable:
+    from uavspline import smooth_polyline  # lands from the smoothing module
+    return smooth_polyline
+
+
+def _derivs(spline, u):
+    return spline(u), spline(u, 1), spline(u, 2)
+
+
+def _curvature(d1: np.ndarray, d2: np.ndarray) -> np.ndarray:
+    cross = d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]
+    speed = np.hypot(d1[:, 0], d1[:, 1])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        k = np.abs(cross) / speed ** 3
+    return np.where(speed > 1e-12, k, 0.0)
+
+
+def sample_parameters(spline, tol_m: float, h_min_m: float, h_max_m: float) -> np.ndarray:
+    """Curve parameters u in [0, 1] spaced so neighbouring samples are close in arc length.
+
+    Spacing per knot span: ``clip(SAMPLE_FACTOR*sqrt(tol/k_span), h_min, h_max)`` metres, with
+    ``k_span`` the span's peak curvature estimated from a few probes.
+    """
+    t = np.asarray(spline.t)
+    breaks = np.unique(t[(t >= 0.0) & (t <= 1.0)])
+    if breaks.size < 2:
+        breaks = np.array([0.0, 1.0])
+    lo, hi = breaks[:-1], breaks[1:]
+    frac = (np.arange(_PROBES) + 0.5) / _PROBES
+    up = (lo[:, None] + (hi - lo)[:, None] * frac[None, :]).ravel()
+    d1 = spline(up, 1)
+    d2 = spline(up, 2)
+    speed = np.hypot(d1[:, 0], d1[:, 1]).reshape(-1, _PROBES)
+    k = _curvature(d1, d2).reshape(-1, _PROBES)
+    span_len = speed.mean(axis=1) * (hi - lo)
+    k_span = k.max(axis=1)
+    with np.errstate(divide="ignore"):
+        h = SAMPLE_FACTOR * np.sqrt(tol_m / np.maximum(k_span, 1e-300))
+    h = np.clip(h, h_min_m, h_max_m)
+    n_span = np.maximum(1, np.ceil(span_len / h).astype(np.int64))
+    n_span = np.minimum(n_span, 200_000)
+    total = int(n_span.sum())
+    span_id = np.repeat(np.arange(lo.size), n_span)
+    start = np.concatenate([[0], np.cumsum(n_span)[:-1]])
+    j = np.arange(total) - start[span_id]
+    u = lo[span_id] + (hi - lo)[span_id] * (j / n_span[span_id])
+    return np.concatenate([u, [1.0]])
+
+
+def arc_length(points: np.ndarray, k: np.ndarray) -> np.ndarray:
+    """Cumulative arc length through samples (m, 2), chords corrected by curvature.
+
+    A chord c of an arc with curvature k is shorter than the arc by about k²c³/24.
+    """
+    c = np.hypot(np.diff(points[:, 0]), np.diff(points[:, 1]))
+    km = 0.5 * (k[:-1] + k[1:])
+    ds = c * (1.0 + (km * c) ** 2 / 24.0)
+    return np.concatenate([[0.0], np.cumsum(ds)])
+
+
+def _invert_monotone(spline, s, s_samples, u_samples, iterations: int = 3):
+    """u with spline(u)[0] == s for a curve monotone in its first coordinate."""
+    u = np.interp(s, s_samples, u_samples)
+    for _ in range(iterations):
+        x = spline(u)[:, 0]
+        dx = spline(u, 1)[:, 0]
+        ok = dx > 1e-12
+        step = np.where(ok, (x - s) / np.where(ok, dx, 1.0), 0.0)
+        u = np.clip(u - step, 0.0, 1.0)
+    return u
+
+
+def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distance from points p (m, 2) to segments a->b (m, 2) row by row."""
+    ab = b - a
+    ap = p - a
+    L2 = np.einsum("ij,ij->i", ab, ab)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where(L2 > 0, np.einsum("ij,ij->i", ap, ab) / np.where(L2 > 0, L2, 1.0), 0.0)
+    t = np.clip(t, 0.0, 1.0)
+    d = ap - t[:, None] * ab
+    return np.hypot(d[:, 0], d[:, 1])
+
+
+def nearest_parameters(spline, points: np.ndarray, vertex_u: np.ndarray, grid: int = 17) -> np.ndarray:
+    """Parameter of the curve point nearest each vertex, searched only within its corner.
+
+    The window of vertex i is [mid(u[i-1], u[i]), mid(u[i], u[i+1])]; the ends get 0 and 1.
+    Returns non-decreasing parameters (n,).
+    """
+    vu = np.asarray(vertex_u, dtype=float)
+    n = vu.size
+    out = vu.copy()
+    if n <= 2:
+        out[0], out[-1] = 0.0, 1.0
+        return out
+    mid = 0.5 * (vu[:-1] + vu[1:])
+    lo = np.concatenate([[0.0], mid])[1:-1]
+    hi = np.concatenate([mid, [1.0]])[1:-1]
+    frac = np.linspace(0.0, 1.0, grid)
+    U = lo[:, None] + (hi - lo)[:, None] * frac[None, :]
+    P = points[1:-1, :2]
+    C = spline(U.ravel()).reshape(n - 2, grid, 2)
+    d2 = ((C - P[:, None, :]) ** 2).sum(axis=2)
+    j = np.argmin(d2, axis=1)
+    rows = np.arange(n - 2)
+    u = U[rows, j]
+    cell = (hi - lo) / (grid - 1)
+    ulo = np.maximum(lo, u - cell)
+    uhi = np.minimum(hi, u + cell)
+    # Newton on f(u) = (C(u) - P) . C'(u), kept inside the cell found on the grid
+    for _ in range(4):
+        c0, c1, c2 = spline(u), spline(u, 1), spline(u, 2)
+        r = c0 - P
+        f = (r * c1).sum(axis=1)
+        fp = (c1 * c1).sum(axis=1) + (r * c2).sum(axis=1)
+        ok = fp > 1e-12
+        u = np.clip(u - np.where(ok, f / np.where(ok, fp, 1.0), 0.0), ulo, uhi)
+    out[1:-1] = u
+    out[0], out[-1] = 0.0, 1.0
+    return np.maximum.accumulate(out)
+
+
+def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: float = 1.0,
+                   min_step_m: float = 0.05, max_step_m: float = 20.0,
+                   seqs: Sequence[int] | None = None, smoother: Callable | None = None,
+                   method: str = "auto") -> RunPath:
+    """Smooth one run in both planes and sample the 3D path.
+
+    Parameters
+    ----------
+    points : array_like (n, 3)
+        Nodes: east, north (local metres) and altitude (mission frame, metres); n >= 2.
+    k_h_1_m, k_v_1_m : float
+        Curvature bounds of the horizontal and vertical planes (1/m).
+    sample_tol_m : float
+        Smallest tolerance the samples will be used for (sets the sampling density).
+    min_step_m, max_step_m : float
+        Bounds on the sample spacing along the path.
+    seqs : sequence of int, optional
+        Mission seq of each node, for error messages.
+    smoother : callable, optional
+        ``smoother(points (n, 2), k_max, method=...)`` with the ``smooth_polyline`` result
+        contract; defaults to :func:`uavspline.smooth_polyline`.
+
+    Raises
+    ------
+    InputError
+        Bad shapes, non-finite values, non-positive bounds.
+    InfeasibleError
+        When the altitude cannot be made a function of the distance flown.
+    """
+    pts = np.asarray(points, dtype=float)
+    if pts.ndim != 2 or pts.shape[1] != 3 or pts.shape[0] < 2:
+        raise InputError(f"points must have shape (n >= 2, 3), got {pts.shape}")
+    if not np.all(np.isfinite(pts)):
+        raise InputError("points must be finite")
+    for name, v in (("k_h_1_m", k_h_1_m), ("k_v_1_m", k_v_1_m), ("sample_tol_m", sample_tol_m)):
+        if not (np.isfinite(v) and v > 0):
+            raise InputError(f"{name} must be a positive finite number, got {v}")
+    smooth = smoother or _default_smoother()
+    seqs = list(seqs) if seqs is not None else list(range(len(pts)))
+
+    # --- horizontal plane
+    H = smooth(pts[:, :2], k_h_1_m, method=method)
+    uh = sample_parameters(H.spline, sample_tol_m, min_step_m, max_step_m)
+    c0, c1, c2 = _derivs(H.spline, uh)
+    kh = _curvature(c1, c2)
+    sh = arc_length(c0, kh)
+    L = float(sh[-1])
+    vertex_u = np.asarray(H.vertex_u, dtype=float)
+    u_near = nearest_parameters(H.spline, pts, vertex_u)
+    s_vertex = np.interp(u_near, uh, sh)
+    s_vertex[0], s_vertex[-1] = 0.0, L
+    s_vertex = np.maximum.accumulate(s_vertex)
+    s_corner = np.interp(vertex_u, uh, sh)
+
+    # --- vertical plane, (s, alt)
+    V = None
+    last_err = None
+    methods = [method] + [m for m in ("double", "single") if m != method]
+    for m in methods:
+        V = smooth(np.column_stack([s_vertex, pts[:, 2]]), k_v_1_m, method=m)
+        if np.all(np.diff(np.asarray(V.control_points)[:, 0]) >= -1e-9 * max(L, 1.0)):
+            last_err = None
+            break
+        last_err = m
+    if last_err is not None:
+        ds = np.diff(s_vertex)
+        da = np.abs(np.diff(pts[:, 2]))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            steep = np.where(ds > 0, da / np.where(ds > 0, ds, 1.0), np.inf)
+        i = int(np.argmax(steep))
+        raise InfeasibleError(
+            f"seq {seqs[i + 1]}: altitude change of {da[i]:.1f} m over {ds[i]:.1f} m along the "
+            f"path cannot be smoothed as a function of distance (vertical bound "
+            f"{k_v_1_m:.4g} 1/m)", seq=seqs[i + 1])
+    uv = sample_parameters(V.spline, sample_tol_m, min_step_m, max_step_m)
+    v0, v1, v2 = _derivs(V.spline, uv)
+    sv = np.maximum.accumulate(v0[:, 0])
+    sv[0], sv[-1] = 0.0, L
+    with np.errstate(divide="ignore", invalid="ignore"):
+        S1 = np.where(v1[:, 0] > 1e-12, v1[:, 0], np.nan)
+        slope_v = v1[:, 1] / S1
+        add_v = (v2[:, 1] * v1[:, 0] - v1[:, 1] * v2[:, 0]) / S1 ** 3
+    slope_v = np.nan_to_num(slope_v, nan=0.0, posinf=0.0, neginf=0.0)
+    add_v = np.nan_to_num(add_v, nan=0.0, posinf=0.0, neginf=0.0)
+    kv = _curvature(v1, v2)
+
+    # --- one grid of along-track samples for both planes
+    s_all = np.union1d(sh, sv[(sv > 0) & (sv < L)])
+    u_all = np.interp(s_all, sh, uh)
+    e0, e1, e2 = _derivs(H.spline, u_all)
+    samples = PathSamples(
+        s_m=s_all, east_m=e0[:, 0].copy(), north_m=e0[:, 1].copy(),
+        alt_m=np.interp(s_all, sv, v0[:, 1]), k_h_1_m=_curvature(e1, e2),
+        k_v_1_m=np.interp(s_all, sv, kv), slope=np.interp(s_all, sv, slope_v),
+        alt_dd_1_m=np.interp(s_all, sv, add_v))
+
+    # --- deviation from the original legs, per corner
+    n = len(pts)
+    P = pts[:, :2]
+    if n >= 3:
+        mid = 0.5 * (vertex_u[:-1] + vertex_u[1:])
+        w = np.searchsorted(mid, uh, side="right")  # corner window of each sample, 0..n-1
+    else:
+        w = np.where(uh < 0.5, 0, 1)
+    big = np.full(uh.size, np.inf)
+    prev_ok = w >= 1
+    d_prev = big.copy()
+    d_prev[prev_ok] = _segment_distance(c0[prev_ok], P[w[prev_ok] - 1], P[w[prev_ok]])
+    next_ok = w <= n - 2
+    d_next = big.copy()
+    d_next[next_ok] = _segment_distance(c0[next_ok], P[w[next_ok]], P[w[next_ok] + 1])
+    dev = np.minimum(d_prev, d_next)
+    dev = np.where(np.isfinite(dev), dev, 0.0)
+    corner_dev = np.zeros(n)
+    np.maximum.at(corner_dev, w, dev)
+    wts = np.gradient(sh) if sh.size > 1 else np.ones(1)
+    dev_mean = float(np.sum(dev * wts) / np.sum(wts)) if np.sum(wts) > 0 else 0.0
+
+    # --- climb / descent per leg on the flown (smoothed) profile
+    leg = np.clip(np.searchsorted(s_vertex, sv, side="right") - 1, 0, n - 2)
+    climb = np.full(n - 1, -np.inf)
+    descent = np.full(n - 1, np.inf)
+    np.maximum.at(climb, leg, slope_v)
+    np.minimum.at(descent, leg, slope_v)
+    ds_leg = np.diff(s_vertex)
+    da_leg = np.diff(pts[:, 2])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        drawn = np.where(ds_leg > 0, da_leg / np.where(ds_leg > 0, ds_leg, 1.0), np.sign(da_leg) * np.inf)
+    climb = np.where(np.isfinite(climb), climb, drawn)
+    descent = np.where(np.isfinite(descent), descent, drawn)
+    grades = tuple(LegGrade(index=i, climb_rad=float(np.arctan(max(climb[i], 0.0))),
+                            descent_rad=float(np.arctan(max(-descent[i], 0.0))))
+                   for i in range(n - 1))
+
+    return RunPath(horizontal=H, vertical=V, points=pts, s_vertex_m=s_vertex, s_corner_m=s_corner,
+                   length_m=L, corner_deviation_m=corner_dev, deviation_mean_m=dev_mean,
+                   grades=grades, samples=samples, _h_u=uh, _h_s=sh, _v_u=uv, _v_s=sv)

@@ -1,0 +1,285 @@
+"""Splitting a mission into runs of plain waypoints, and putting it back together.
+
+A *run* is a maximal sequence of plain ``NAV_WAYPOINT`` items that share one frame, together
+with the fixed points at its two ends. Smoothing replaces the interior waypoints of a run by
+dense waypoints along a curve that starts at the run's first node and ends at its last one;
+every other item (anchors, DO_* and CONDITION_* commands, items without a position) is kept.
+
+Anchors (the path passes through them exactly, runs end there):
+
+- every positioned NAV item that is not a plain waypoint: takeoff, land, loiters, VTOL items,
+  spline waypoints, ...;
+- waypoints with a hold time (param1 > 0) or with autocontinue = 0;
+- DO_JUMP targets and the items the user pins (``pins``, by seq).
+
+Breaks (no curve crosses them; the nodes on both sides become run ends):
+
+- a NAV item without a position (lat = lon = 0, RTL, NAV_DELAY, local frames, ...);
+- a DO_JUMP item (the leg after it is only flown once the jump is exhausted, so the curve
+  before it must end at the waypoint the jump leaves from);
+- a DO_JUMP target that is not itself a waypoint (the jump arrives *between* two nodes);
+- a DO_LAND_START item (the autopilot jumps to it on RTL: it is a jump target too);
+- a frame change between two consecutive nodes.
+
+``ArduPilot``'s home (seq 0 when ``mission.has_home``) is never part of a run.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Iterable, Sequence
+
+import numpy as np
+
+from uavspline.errors import InputError
+from uavspline.mission import (DO_JUMP, DO_LAND_START, FRAME_ALT_REFERENCE, NAV_WAYPOINT, Mission,
+                               MissionItem)
+
+#: Anchor reasons, as they appear in reports and plots.
+ANCHOR_REASONS = ("nav-command", "hold-time", "no-autocontinue", "jump-target", "pinned", "run-end")
+
+
+@dataclass(frozen=True)
+class Run:
+    """One run: node item indices (into ``mission.items``), both end nodes included.
+
+    Attributes
+    ----------
+    nodes : tuple of int
+        Indices of the positioned items the curve passes near, in order; ``nodes[0]`` and
+        ``nodes[-1]`` are fixed ends (kept as they are), the others are replaced.
+    frame : int
+        The MAV_FRAME shared by all nodes.
+    """
+
+    nodes: tuple[int, ...]
+    frame: int
+
+    @property
+    def interior(self) -> tuple[int, ...]:
+        return self.nodes[1:-1]
+
+
+@dataclass(frozen=True)
+class RunSplit:
+    """Result of :func:`split_runs`.
+
+    Attributes
+    ----------
+    runs : tuple of Run
+        Runs with at least one interior waypoint, in mission order.
+    anchors : dict
+        Item index -> reason, for every node that is a fixed point (run ends included).
+    trailing : dict
+        Node item index -> tuple of the non-NAV item indices that follow it up to the next
+        node (only for interior nodes: those items are re-attached after a dense waypoint).
+    """
+
+    runs: tuple[Run, ...]
+    anchors: dict
+    trailing: dict
+
+
+def _is_positioned(item: MissionItem) -> bool:
+    return item.has_position and item.frame in FRAME_ALT_REFERENCE and \
+        math.isfinite(item.lat_deg) and math.isfinite(item.lon_deg) and math.isfinite(item.alt_m)
+
+
+def jump_targets(mission: Mission) -> set[int]:
+    """Item indices that some DO_JUMP points at (param1 = target seq)."""
+    n = len(mission.items)
+    out = set()
+    for it in mission.items:
+        if it.command == DO_JUMP and math.isfinite(it.param1):
+            t = int(round(it.param1))
+            if 0 <= t < n:
+                out.add(t)
+    return out
+
+
+def split_runs(mission: Mission, pins: Iterable[int] = ()) -> RunSplit:
+    """Split ``mission`` into runs of plain waypoints between anchors.
+
+    Parameters
+    ----------
+    mission : Mission
+        The input mission (``items[i].seq == i``).
+    pins : iterable of int
+        Sequence numbers the user wants kept exactly (``--pin SEQ``).
+
+    Returns
+    -------
+    RunSplit
+
+    Raises
+    ------
+    InputError
+        When a pin names no item, or an item without a position.
+    """
+    items = mission.items
+    n = len(items)
+    pins = {int(p) for p in pins}
+    for p in sorted(pins):
+        if not 0 <= p < n:
+            raise InputError(f"--pin {p}: the mission has no item with that seq (0..{n - 1})")
+        if not _is_positioned(items[p]) or (mission.has_home and p == 0):
+            raise InputError(f"--pin {p}: item {p} (command {items[p].command}) is not a positioned "
+                             f"navigation item")
+    targets = jump_targets(mission)
+    first = 1 if mission.has_home else 0
+
+    # Walk the items: nodes are positioned NAV items; "gap" marks that no curve may join the
+    # previous node to the next one.
+    nodes: list[int] = []
+    gap_before: list[bool] = []
+    gap = True
+    anchors: dict[int, str] = {}
+    for i in range(first, n):
+        it = items[i]
+        if i in targets and not _is_positioned(it):
+            gap = True  # a jump arrives between two nodes
+        if it.is_nav:
+            if not _is_positioned(it):
+                gap = True
+                continue
+            if nodes and items[nodes[-1]].frame != it.frame:
+                gap = True
+            nodes.append(i)
+            gap_before.append(gap)
+            gap = False
+            if it.command != NAV_WAYPOINT:
+                anchors[i] = "nav-command"
+            elif math.isfinite(it.param1) and it.param1 > 0:
+                anchors[i] = "hold-time"
+            elif not it.autocontinue:
+                anchors[i] = "no-autocontinue"
+            elif i in targets:
+                anchors[i] = "jump-target"
+            elif i in pins:
+                anchors[i] = "pinned"
+        elif it.command in (DO_JUMP, DO_LAND_START):
+            gap = True
+
+    # Segments: consecutive nodes without a gap; their ends are fixed.
+    runs: list[Run] = []
+    trailing: dict[int, tuple[int, ...]] = {}
+    seg_start = 0
+    for k in range(len(nodes) + 1):
+        if k == len(nodes) or (k > 0 and gap_before[k]):
+            seg = nodes[seg_start:k]
+            if seg:
+                anchors.setdefault(seg[0], "run-end")
+                anchors.setdefault(seg[-1], "run-end")
+                # split the segment at its anchors
+                cur = [seg[0]]
+                for idx in seg[1:]:
+                    cur.append(idx)
+                    if idx in anchors:
+                        if len(cur) >= 3:
+                            runs.append(Run(nodes=tuple(cur), frame=items[cur[0]].frame))
+                        cur = [idx]
+            seg_start = k
+    for run in runs:
+        for a, b in zip(run.nodes[:-1], run.nodes[1:]):
+            if a in run.interior:
+                trailing[a] = tuple(range(a + 1, b))
+    return RunSplit(runs=tuple(runs), anchors=anchors, trailing=trailing)
+
+
+@dataclass(frozen=True)
+class DenseRun:
+    """Replacement for one run's interior: the dense waypoints and where DO items go.
+
+    Attributes
+    ----------
+    items : sequence of MissionItem
+        The dense NAV_WAYPOINT items (seq ignored), in flight order.
+    attach : sequence of int
+        For each interior node of the run, in order, the index into ``items`` after which that
+        node's trailing DO/CONDITION items are emitted (-1: before the first dense waypoint).
+        Must be non-decreasing.
+    """
+
+    items: Sequence[MissionItem]
+    attach: Sequence[int]
+
+
+def reassemble(mission: Mission, split: RunSplit, dense: Sequence[DenseRun]) -> tuple[Mission, np.ndarray]:
+    """Build the output mission: runs' interiors replaced, DO_JUMP targets renumbered.
+
+    Parameters
+    ----------
+    mission : Mission
+        The input mission.
+    split : RunSplit
+        From :func:`split_runs` on the same mission.
+    dense : sequence of DenseRun
+        One per ``split.runs``, in order.
+
+    Returns
+    -------
+    mission : Mission
+        The new mission (seq renumbered 0..n-1, has_home and meta kept).
+    origin : ndarray of int, shape (n_out,)
+        For each output item, the index of the input item it is (-1 for dense waypoints).
+    """
+    if len(dense) != len(split.runs):
+        raise InputError(f"reassemble: {len(dense)} dense runs for {len(split.runs)} runs")
+    items = mission.items
+    block_at: dict[int, int] = {}
+    replaced: set[int] = set()
+    for r, run in enumerate(split.runs):
+        block_at[run.interior[0]] = r
+        for node in run.interior:
+            replaced.add(node)
+            replaced.update(split.trailing.get(node, ()))
+        if len(dense[r].attach) != len(run.interior):
+            raise InputError(f"reassemble: run {r} has {len(run.interior)} interior nodes but "
+                             f"{len(dense[r].attach)} attach positions")
+    out: list[MissionItem] = []
+    origin: list[int] = []
+    for i, it in enumerate(items):
+        if i in block_at:
+            r = block_at[i]
+            run, d = split.runs[r], dense[r]
+            attach = np.asarray(d.attach, dtype=int)
+            if np.any(np.diff(attach) < 0):
+                raise InputError(f"reassemble: run {r}: attach positions must be non-decreasing")
+            pending = [split.trailing.get(node, ()) for node in run.interior]
+            k = 0
+            # items attached before the first dense waypoint
+            while k < len(attach) and attach[k] < 0:
+                for j in pending[k]:
+                    out.append(items[j]); origin.append(j)
+                k += 1
+            for m, dit in enumerate(d.items):
+                out.append(dit); origin.append(-1)
+                while k < len(attach) and attach[k] <= m:
+                    for j in pending[k]:
+                        out.append(items[j]); origin.append(j)
+                    k += 1
+            while k < len(attach):  # attach beyond the last dense waypoint
+                for j in pending[k]:
+                    out.append(items[j]); origin.append(j)
+                k += 1
+            continue
+        if i in replaced:
+            continue
+        out.append(it); origin.append(i)
+    origin_arr = np.asarray(origin, dtype=int)
+    new_index = np.full(len(items), -1, dtype=int)
+    new_index[origin_arr[origin_arr >= 0]] = np.nonzero(origin_arr >= 0)[0]
+    fixed = []
+    for it in out:
+        if it.command == DO_JUMP and math.isfinite(it.param1):
+            t = int(round(it.param1))
+            if 0 <= t < len(items) and new_index[t] >= 0:
+                it = _replace_param1(it, float(new_index[t]))
+        fixed.append(it)
+    new = Mission.from_items(fixed, has_home=mission.has_home, meta=dict(mission.meta))
+    return new, origin_arr
+
+
+def _replace_param1(item: MissionItem, value: float) -> MissionItem:
+    from dataclasses import replace
+    return replace(item, param1=value)
