@@ -12,6 +12,8 @@ from uavspline.errors import (
     UavsplineError,
 )
 from uavspline.mission import Mission, MissionItem
+from uavspline.formats import read_mission, write_mission
+from uavspline.validate import validate_mission
 
 __version__ = "0.1.0"
 
@@ -24,5 +26,8 @@ __all__ = [
     "MissionItem",
     "TransferError",
     "UavsplineError",
+    "read_mission",
+    "validate_mission",
+    "write_mission",
     "__version__",
 ]

@@ -1,0 +1,55 @@
+"""validate_mission on missions built in code (no file, so no path or line)."""
+import math
+
+import pytest
+
+from uavspline import Mission, MissionFormatError, MissionItem, validate_mission
+
+
+def _m(*items, has_home=True):
+    return Mission.from_items(items, has_home=has_home)
+
+
+HOME = MissionItem(seq=0, command=16, frame=0, lat_deg=-35.36, lon_deg=149.16, alt_m=584)
+WP = MissionItem(seq=0, command=16, lat_deg=-35.37, lon_deg=149.17, alt_m=100)
+
+
+def test_valid_mission_returned_unchanged():
+    m = _m(HOME, WP, MissionItem(seq=0, command=177, param1=1, param2=-1))
+    assert validate_mission(m) is m
+
+
+def test_empty_mission():
+    with pytest.raises(MissionFormatError, match="no items"):
+        validate_mission(Mission(items=()))
+
+
+def test_jump_rules_depend_on_home():
+    jump0 = MissionItem(seq=0, command=177, param1=0, param2=1)
+    with pytest.raises(MissionFormatError, match="home"):
+        validate_mission(_m(HOME, WP, jump0))
+    validate_mission(_m(WP, WP, jump0, has_home=False))  # PX4: item 0 is a real item
+    with pytest.raises(MissionFormatError, match="targets itself"):
+        validate_mission(_m(HOME, WP, MissionItem(seq=0, command=177, param1=2, param2=1)))
+    with pytest.raises(MissionFormatError, match="repeat count"):
+        validate_mission(_m(HOME, WP, MissionItem(seq=0, command=177, param1=1, param2=-2)))
+
+
+def test_positions_only_checked_where_used():
+    # RTL and DO_CHANGE_SPEED carry no position; a takeoff at 0/0 means "here"
+    validate_mission(_m(HOME, MissionItem(seq=0, command=22, alt_m=30),
+                        MissionItem(seq=0, command=178, lat_deg=math.nan, lon_deg=500.0),
+                        MissionItem(seq=0, command=20, lat_deg=math.nan, lon_deg=math.nan)))
+    with pytest.raises(MissionFormatError, match=r"^item 1: altitude is nan"):
+        validate_mission(_m(HOME, MissionItem(seq=0, command=21, lat_deg=-35, lon_deg=149, alt_m=math.nan)))
+    with pytest.raises(MissionFormatError, match="latitude -91.0 out of range"):
+        validate_mission(_m(HOME, MissionItem(seq=0, command=189, lat_deg=-91.0, lon_deg=149)))
+    with pytest.raises(MissionFormatError, match="longitude 190.0"):
+        validate_mission(_m(HOME, MissionItem(seq=0, command=201, lat_deg=-35, lon_deg=190.0)))
+
+
+def test_lines_and_path_in_message():
+    m = Mission(items=(HOME, WP.with_seq(2)))
+    with pytest.raises(MissionFormatError) as ei:
+        validate_mission(m, path="x.waypoints", lines=[2, 7])
+    assert str(ei.value) == "x.waypoints:7: item 1: sequence gap: expected seq 1, got 2"

@@ -1,0 +1,117 @@
+"""Validation of a whole :class:`~uavspline.mission.Mission`, once, at the public edges.
+
+Every reader calls :func:`validate_mission` on what it parsed, and every writer calls it on what
+it is about to write, so a file uavspline writes is always one it can read back. Syntax errors
+(header, column count, non-numeric fields) are found by the readers themselves; this module
+checks what is wrong with the items whatever format they came from.
+"""
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+from uavspline.errors import MissionFormatError
+from uavspline.mission import DO_JUMP, DO_LAND_START, FRAME_MISSION, Mission, MissionItem, is_nav_command
+
+#: NAV commands whose x/y/z are not a position (their lat/lon fields are unused).
+NAV_WITHOUT_POSITION = frozenset({
+    20,  # NAV_RETURN_TO_LAUNCH
+    30,  # NAV_CONTINUE_AND_CHANGE_ALT (only z is used, as an altitude)
+    83,  # NAV_ALTITUDE_WAIT
+    92,  # NAV_GUIDED_ENABLE
+    93,  # NAV_DELAY
+})
+
+#: DO commands that carry a position in x/y/z which the autopilot uses.
+DO_WITH_POSITION = frozenset({DO_LAND_START})
+
+#: DO commands whose x/y, when finite, are latitude/longitude (range-checked only).
+DO_WITH_OPTIONAL_POSITION = frozenset({
+    179,  # DO_SET_HOME
+    192,  # DO_REPOSITION
+    195,  # DO_SET_ROI_LOCATION
+    201,  # DO_SET_ROI
+})
+
+
+def needs_position(item: MissionItem) -> bool:
+    """True when the autopilot reads a latitude/longitude/altitude from ``item``."""
+    if item.frame == FRAME_MISSION:
+        return False
+    if is_nav_command(item.command):
+        return item.command not in NAV_WITHOUT_POSITION
+    return item.command in DO_WITH_POSITION
+
+
+def _is_int(x: float) -> bool:
+    return math.isfinite(x) and float(x).is_integer()
+
+
+def validate_mission(mission: Mission, path: str | None = None,
+                     lines: Sequence[int] | None = None) -> Mission:
+    """Check a mission's items; return it unchanged when valid.
+
+    Checks: at least one item; ``items[i].seq == i`` (no gaps, no repeats); finite, in-range
+    latitude/longitude and a finite altitude on every item that needs a position (lat = lon = 0
+    means "current position" and is allowed); DO_JUMP (177) targets (param1 = target seq) that
+    exist, are not the home item and are not the jump itself, and repeat counts (param2) that
+    are integers >= -1.
+
+    Parameters
+    ----------
+    mission : Mission
+        The mission to check.
+    path : str, optional
+        File the mission was read from (or is written to); named in every error.
+    lines : sequence of int, optional
+        1-based line number of each item in that file, for the error message.
+
+    Returns
+    -------
+    Mission
+        ``mission`` itself.
+
+    Raises
+    ------
+    MissionFormatError
+        On the first problem found, naming the path, the line (when known) and the item's seq.
+    """
+    items = mission.items
+    if not items:
+        raise MissionFormatError("mission has no items", path=path, line=None if lines is None else 1)
+
+    def err(i: int, msg: str) -> MissionFormatError:
+        line = lines[i] if lines is not None and i < len(lines) else None
+        return MissionFormatError(f"item {i}: {msg}", path=path, line=line)
+
+    for i, it in enumerate(items):
+        if it.seq != i:
+            if it.seq > i:
+                raise err(i, f"sequence gap: expected seq {i}, got {it.seq}")
+            raise err(i, f"sequence out of order: expected seq {i}, got {it.seq}")
+    for i, it in enumerate(items):
+        lat, lon, alt = float(it.lat_deg), float(it.lon_deg), float(it.alt_m)
+        if needs_position(it):
+            for name, v in (("latitude", lat), ("longitude", lon), ("altitude", alt)):
+                if not math.isfinite(v):
+                    raise err(i, f"{name} is {v} but command {it.command} needs a position")
+        if needs_position(it) or (it.command in DO_WITH_OPTIONAL_POSITION
+                                  and math.isfinite(lat) and math.isfinite(lon)):
+            if not -90.0 <= lat <= 90.0:
+                raise err(i, f"latitude {lat!r} out of range [-90, 90]")
+            if not -180.0 <= lon <= 180.0:
+                raise err(i, f"longitude {lon!r} out of range [-180, 180]")
+        if it.command == DO_JUMP:
+            target, repeat = float(it.param1), float(it.param2)
+            if not _is_int(target):
+                raise err(i, f"DO_JUMP target (param1) {target!r} is not an item number")
+            t = int(target)
+            if not 0 <= t < len(items):
+                raise err(i, f"DO_JUMP to missing item {t} (mission has items 0..{len(items) - 1})")
+            if t == 0 and mission.has_home:
+                raise err(i, "DO_JUMP to item 0, which is the home position")
+            if t == i:
+                raise err(i, "DO_JUMP targets itself")
+            if not (_is_int(repeat) and repeat >= -1):
+                raise err(i, f"DO_JUMP repeat count (param2) {repeat!r} is not an integer >= -1")
+    return mission
