@@ -11,7 +11,7 @@ where the aircraft stands) and are never treated as a point on the map.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
 from typing import Any, Iterable, Mapping
 
 # MAV_CMD numbers used by the pipeline (common.xml).
@@ -71,6 +71,20 @@ class MissionItem:
     lon_deg: float = 0.0
     alt_m: float = 0.0
     autocontinue: int = 1
+
+    def _key(self) -> tuple:
+        # NaN marks an unused param in PX4/QGC missions; two items that both carry NaN there
+        # are the same item (plain float comparison would make every such round trip unequal).
+        return tuple("nan" if isinstance(v, float) and v != v else v
+                     for v in (getattr(self, f.name) for f in fields(self)))
+
+    def __eq__(self, other: object) -> bool:
+        if other.__class__ is not self.__class__:
+            return NotImplemented
+        return self._key() == other._key()
+
+    def __hash__(self) -> int:
+        return hash(self._key())
 
     @property
     def is_nav(self) -> bool:

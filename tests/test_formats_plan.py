@@ -1,0 +1,224 @@
+"""QGroundControl .plan reading/writing: golden files, what survives a rewrite, malformed input."""
+import json
+import math
+import os
+from dataclasses import replace
+from pathlib import Path
+
+import pytest
+
+from uavspline import Mission, MissionFormatError, MissionItem, read_mission, write_mission
+from uavspline.formats.plan import format_plan, parse_plan
+from uavspline.formats.wpl import parse_wpl
+
+GOLDEN = Path(__file__).parent / "golden" / "formats"
+REAL = Path(__file__).resolve().parents[1] / ".." / "shared" / "missions-real"
+REAL_FILES = sorted(REAL.glob("*.waypoints")) if REAL.is_dir() else []
+
+
+def test_golden_plan_items():
+    m = read_mission(GOLDEN / "hand.plan")
+    assert m.has_home and len(m) == 9
+    home = m.items[0]
+    assert (home.command, home.frame, home.lat_deg, home.lon_deg, home.alt_m) == (16, 0, -35.363262, 149.165237, 584.0)
+    assert [it.command for it in m] == [16, 22, 16, 178, 16, 206, 16, 177, 21]
+    assert math.isnan(m.items[1].param4) and m.items[1].alt_m == 40.0
+    assert (m.items[2].lat_deg, m.items[2].lon_deg) == (-35.3612345678, 149.1623456789)
+    assert (m.items[7].param1, m.items[7].param2) == (2.0, 3.0)  # doJumpId 2 is seq 2
+    assert all(it.current == 0 for it in m)
+
+
+def test_golden_plan_to_waypoints_matches_hand_written(tmp_path):
+    out = tmp_path / "h.waypoints"
+    write_mission(read_mission(GOLDEN / "hand.plan"), out)
+    assert out.read_bytes() == (GOLDEN / "hand.plan.expected.waypoints").read_bytes()
+    assert read_mission(out) == read_mission(GOLDEN / "hand.plan")
+
+
+def test_rewrite_keeps_everything_else_untouched(tmp_path):
+    src = GOLDEN / "hand.plan"
+    out = tmp_path / "same.plan"
+    write_mission(read_mission(src), out)
+    # geoFence, rallyPoints, unknown keys, cruiseSpeed/firmwareType/vehicleType, the survey's
+    # ComplexItem and the SimpleItems' Altitude keys all come back exactly
+    assert json.loads(out.read_text()) == json.loads(src.read_text())
+
+
+def test_changed_survey_items_are_written_as_simple_items(tmp_path):
+    m = read_mission(GOLDEN / "hand.plan")
+    items = list(m.items)
+    items[4] = replace(items[4], lat_deg=-35.3655)
+    changed = Mission(items=tuple(items), has_home=True, meta=m.meta)
+    out = tmp_path / "changed.plan"
+    write_mission(changed, out)
+    doc = json.loads(out.read_text())
+    types = [it["type"] for it in doc["mission"]["items"]]
+    assert types == ["SimpleItem"] * 8
+    assert doc["mission"]["items"][3]["params"][4] == -35.3655
+    assert [it["doJumpId"] for it in doc["mission"]["items"]] == list(range(1, 9))
+    assert doc["geoFence"] == json.loads((GOLDEN / "hand.plan").read_text())["geoFence"]
+    assert read_mission(out) == changed
+
+
+def _plan(items, home=(-35.363262, 149.165237, 584), **extra):
+    mission = {"cruiseSpeed": 22, "firmwareType": 3, "hoverSpeed": 5, "items": items,
+               "plannedHomePosition": list(home), "vehicleType": 1, "version": 2}
+    doc = {"fileType": "Plan", "groundStation": "QGroundControl", "mission": mission, "version": 1}
+    doc.update(extra)
+    return json.dumps(doc, indent=4)
+
+
+def _si(cmd=16, lat=-35.36, lon=149.16, alt=100, jid=None, p1=0, p2=0, frame=3):
+    d = {"autoContinue": True, "command": cmd, "frame": frame, "params": [p1, p2, 0, None, lat, lon, alt],
+         "type": "SimpleItem"}
+    if jid is not None:
+        d["doJumpId"] = jid
+    return d
+
+
+def test_do_jump_targets_are_do_jump_ids():
+    text = _plan([_si(jid=10), _si(jid=20, lat=-35.37), _si(cmd=177, p1=20, p2=-1, jid=30, frame=2)])
+    m = parse_plan(text)
+    assert m.items[3].param1 == 2.0  # doJumpId 20 is the second item, seq 2
+    back = json.loads(format_plan(m))["mission"]["items"]
+    assert [it["doJumpId"] for it in back] == [1, 2, 3] and back[2]["params"][0] == 2
+
+
+def test_version1_items_with_coordinate():
+    item = {"autoContinue": True, "command": 16, "coordinate": [-35.1, 149.2, 50], "doJumpId": 1,
+            "frame": 3, "params": [0, 0, 0, 0], "type": "SimpleItem"}
+    m = parse_plan(_plan([item]))
+    assert (m.items[1].lat_deg, m.items[1].lon_deg, m.items[1].alt_m) == (-35.1, 149.2, 50.0)
+
+
+@pytest.mark.skipif(not REAL_FILES, reason="../shared/missions-real absent")
+@pytest.mark.parametrize("path", REAL_FILES, ids=lambda p: p.name)
+def test_real_missions_through_plan(path, tmp_path):
+    m = read_mission(path)
+    write_mission(m, tmp_path / "m.plan")
+    back = read_mission(tmp_path / "m.plan")
+    # a .plan has no "current" flag; everything else is kept
+    assert back == Mission.from_items([replace(it, current=0) for it in m.items])
+
+
+def test_px4_style_mission_gets_a_home_and_shifted_jumps(tmp_path):
+    wpl = ("QGC WPL 110\n"
+           "0\t0\t3\t22\t0\t0\t0\t0\t-35.36\t149.16\t30\t1\n"
+           "1\t0\t3\t16\t0\t0\t0\t0\t-35.37\t149.17\t100\t1\n"
+           "2\t0\t2\t177\t1\t2\t0\t0\t0\t0\t0\t1\n")
+    m = parse_wpl(wpl)
+    assert not m.has_home
+    write_mission(m, tmp_path / "px4.plan")
+    back = read_mission(tmp_path / "px4.plan")
+    assert back.has_home and len(back) == 4
+    assert back.items[1:] == tuple(it.with_seq(it.seq + 1) if it.command != 177 else
+                                   replace(it, seq=3, param1=2.0) for it in m.items)
+    doc = json.loads((tmp_path / "px4.plan").read_text())
+    assert doc["mission"]["plannedHomePosition"][:2] == [-35.36, 149.16]
+
+
+# --- malformed input: each names the path and the line ----------------------------------------
+
+def _err(tmp_path, text):
+    p = tmp_path / "bad.plan"
+    p.write_text(text)
+    with pytest.raises(MissionFormatError) as ei:
+        read_mission(p)
+    assert ei.value.path == str(p)
+    return ei.value
+
+
+def _line_of(text, needle, nth=0):
+    lines = [i + 1 for i, ln in enumerate(text.splitlines()) if needle in ln]
+    return lines[nth]
+
+
+def test_plan_empty_file(tmp_path):
+    e = _err(tmp_path, "  \n")
+    assert e.line == 1 and "empty file" in str(e)
+
+
+def test_plan_invalid_json(tmp_path):
+    e = _err(tmp_path, '{\n "fileType": "Plan",\n "mission": {\n}}}\n')
+    assert e.line == 4 and "not valid JSON" in str(e)
+
+
+def test_plan_wrong_file_type(tmp_path):
+    e = _err(tmp_path, _plan([_si()]).replace('"Plan"', '"GeoFence"'))
+    assert e.line == 1 and "wrong fileType 'GeoFence'" in str(e)
+
+
+def test_plan_missing_home(tmp_path):
+    text = _plan([_si()]).replace('"plannedHomePosition"', '"plannedHome"')
+    e = _err(tmp_path, text)
+    assert e.line == _line_of(text, '"mission"') and "plannedHomePosition" in str(e)
+
+
+def test_plan_wrong_param_count(tmp_path):
+    bad = _si()
+    bad["params"] = [0, 0, 0, 0, 1]
+    text = _plan([_si(), bad])
+    e = _err(tmp_path, text)
+    assert e.line == _line_of(text, "{", 3) and "mission.items[1]: params has 5 values, expected 7" in str(e)
+
+
+def test_plan_non_numeric(tmp_path):
+    text = _plan([_si(), _si(lat="-35.x")])
+    e = _err(tmp_path, text)
+    assert e.line == _line_of(text, "{", 3) and "params[4] is not a number: '-35.x'" in str(e)
+    text = _plan([_si(cmd="16")])
+    assert "command is not a number" in str(_err(tmp_path, text))
+
+
+def test_plan_lat_lon_out_of_range(tmp_path):
+    text = _plan([_si(), _si(lon=200.5)])
+    e = _err(tmp_path, text)
+    assert e.line == _line_of(text, "{", 3) and "item 2: longitude 200.5 out of range" in str(e)
+    text = _plan([_si(lat=-90.5)])
+    e = _err(tmp_path, text)
+    assert e.line == _line_of(text, "{", 2) and "item 1: latitude -90.5 out of range" in str(e)
+
+
+def test_plan_null_position(tmp_path):
+    text = _plan([_si(), _si(lat=None)])
+    e = _err(tmp_path, text)
+    assert e.line == _line_of(text, "{", 3) and "item 2: latitude is nan but command 16 needs a position" in str(e)
+
+
+def test_plan_do_jump_to_missing_item(tmp_path):
+    text = _plan([_si(jid=1), _si(jid=2), _si(cmd=177, p1=9, p2=1, jid=3, frame=2)])
+    e = _err(tmp_path, text)
+    assert e.line == _line_of(text, "{", 4) and "item 3: DO_JUMP to missing item (doJumpId 9)" in str(e)
+    text = _plan([_si(), _si(cmd=177, p1=7, p2=1, frame=2)])  # no doJumpIds: param1 is the seq
+    e = _err(tmp_path, text)
+    assert e.line == _line_of(text, "{", 3) and "DO_JUMP to missing item 7" in str(e)
+
+
+def test_plan_duplicate_do_jump_id(tmp_path):
+    text = _plan([_si(jid=1), _si(jid=1)])
+    e = _err(tmp_path, text)
+    assert e.line == _line_of(text, "{", 3) and "duplicate doJumpId 1" in str(e)
+
+
+def test_plan_unknown_item_type(tmp_path):
+    text = _plan([_si(), {"type": "Fancy"}])
+    e = _err(tmp_path, text)
+    assert e.line == _line_of(text, '"Fancy"') - 1 and "unknown item type 'Fancy'" in str(e)
+
+
+def test_complex_item_without_generated_items_is_refused(tmp_path):
+    p = GOLDEN / "landing-pattern.plan"
+    with pytest.raises(MissionFormatError) as ei:
+        read_mission(p)
+    text = p.read_text()
+    assert str(ei.value).startswith(f"{p}:{_line_of(text, '{', 3)}: mission.items[1]: ComplexItem 'fwLandingPattern'")
+
+
+def test_failed_plan_write_keeps_old_file(tmp_path):
+    out = tmp_path / "keep.plan"
+    out.write_text("{}")
+    bad = Mission.from_items([MissionItem(seq=0, command=16, frame=0, lat_deg=-35, lon_deg=149),
+                              MissionItem(seq=0, command=177, param1=5, param2=1)])
+    with pytest.raises(MissionFormatError, match="DO_JUMP to missing item 5"):
+        write_mission(bad, out)
+    assert out.read_text() == "{}" and os.listdir(tmp_path) == ["keep.plan"]
