@@ -73,11 +73,15 @@ class RunSplit:
     trailing : dict
         Node item index -> tuple of the non-NAV item indices that follow it up to the next
         node (only for interior nodes: those items are re-attached after a dense waypoint).
+    legs : tuple of (int, int)
+        Every pair of consecutive nodes the aircraft flies between with no break in between
+        (item indices), inside runs or not.
     """
 
     runs: tuple[Run, ...]
     anchors: dict
     trailing: dict
+    legs: tuple = ()
 
 
 def _is_positioned(item: MissionItem) -> bool:
@@ -162,6 +166,7 @@ def split_runs(mission: Mission, pins: Iterable[int] = ()) -> RunSplit:
 
     # Segments: consecutive nodes without a gap; their ends are fixed.
     runs: list[Run] = []
+    legs = tuple((nodes[k - 1], nodes[k]) for k in range(1, len(nodes)) if not gap_before[k])
     trailing: dict[int, tuple[int, ...]] = {}
     seg_start = 0
     for k in range(len(nodes) + 1):
@@ -183,7 +188,7 @@ def split_runs(mission: Mission, pins: Iterable[int] = ()) -> RunSplit:
         for a, b in zip(run.nodes[:-1], run.nodes[1:]):
             if a in run.interior:
                 trailing[a] = tuple(range(a + 1, b))
-    return RunSplit(runs=tuple(runs), anchors=anchors, trailing=trailing)
+    return RunSplit(runs=tuple(runs), anchors=anchors, trailing=trailing, legs=legs)
 
 
 @dataclass(frozen=True)

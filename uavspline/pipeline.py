@@ -1,0 +1,421 @@
+"""``smooth_mission``: a mission in, a flyable dense mission out.
+
+Stages (see docs/DESIGN.md): validate → split into runs (:mod:`uavspline.runs`) → local frame
+(:mod:`uavspline.geo`) → per run: horizontal and vertical smoothing and the 3D path
+(:mod:`uavspline.path`) → densify under the tolerance and the item budget
+(:mod:`uavspline.densify`) → reassemble (DO items re-attached, DO_JUMP renumbered) → validate.
+
+Pure: no I/O, no printing. The CLI writes files and prints the summary.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Iterable, Sequence
+
+import numpy as np
+
+from uavspline.densify import DensifyResult, densify
+from uavspline.errors import InfeasibleError, InputError
+from uavspline.mission import NAV_WAYPOINT, Mission, MissionItem
+from uavspline.path import RunPath, build_run_path
+from uavspline.runs import DenseRun, Run, RunSplit, reassemble, split_runs
+
+#: ArduPlane runs its mission update at 10 Hz and completes at most one waypoint per update;
+#: legs shorter than a few updates' worth of flight make it fall behind the mission.
+NAV_UPDATE_PERIOD_S = 0.1
+MIN_LEG_UPDATES = 3
+MIN_SPACING_FLOOR_M = 2.0
+#: Longest leg written (metres): beyond this a leg is split even where the path is straight.
+DEFAULT_MAX_SPACING_M = 1000.0
+#: The coarsest tolerance tried to fit ``max_items``, in turn radii: at R/2 a 90° turn already
+#: gets a single waypoint, anything coarser is no longer a curve.
+COARSEST_TOLERANCE_TURN_RADII = 0.5
+#: ArduPlane stores the acceptance radius (param2) as a whole number of metres in one byte.
+ACCEPTANCE_MAX_M = 255
+
+
+@dataclass(frozen=True)
+class RunResult:
+    """One run of the result.
+
+    Attributes
+    ----------
+    run : Run
+        Node item indices in the *input* mission.
+    first_seq, last_seq : int
+        Input seq of the run's first and last node (its fixed ends).
+    node_seqs : tuple of int
+        Input seq of every node.
+    path : RunPath or None
+        The smoothed 3D path (None when the run was left as drawn: all nodes coincide).
+    dense : DensifyResult or None
+    dense_enu : ndarray (k, 3)
+        Dense waypoints in local east, north and altitude.
+    dense_seqs : tuple of int
+        Output seq of the dense waypoints.
+    """
+
+    run: Run
+    first_seq: int
+    last_seq: int
+    node_seqs: tuple
+    path: RunPath | None
+    dense: DensifyResult | None
+    dense_enu: np.ndarray
+    dense_seqs: tuple = ()
+
+
+@dataclass(frozen=True)
+class SmoothMissionResult:
+    """Result of :func:`smooth_mission`.
+
+    Attributes
+    ----------
+    mission : Mission
+        The new, dense mission (validated).
+    runs : tuple of RunResult
+        Per-run curves and dense waypoints.
+    split : RunSplit
+        How the input was split (anchors, legs).
+    frame : LocalFrame or None
+        The local frame (None when the mission has no run).
+    tolerance_m : float
+        The tolerance used (may exceed the one asked for, to fit ``max_items``).
+    warnings : tuple of str
+        Climb/descent angles beyond the limits (errors under ``strict``).
+    report : dict
+        JSON-ready report (schema in the README).
+    """
+
+    mission: Mission
+    runs: tuple
+    split: RunSplit
+    frame: Any
+    tolerance_m: float
+    warnings: tuple
+    report: dict = field(repr=False)
+
+
+def _limit_values(limits) -> dict:
+    """The numbers the pipeline needs from a :class:`uavspline.limits.Limits`."""
+    def get(*names, default=None):
+        for n in names:
+            v = getattr(limits, n, None)
+            if v is not None:
+                return float(v() if callable(v) else v)
+        if default is None:
+            raise InputError(f"limits has none of {names}")
+        return default
+
+    airspeed = get("airspeed_m_s")
+    wind = get("wind_m_s", default=0.0)
+    return {
+        "k_h_1_m": get("k_h_1_m"),
+        "k_v_1_m": get("k_v_1_m"),
+        "turn_radius_m": get("turn_radius_m"),
+        "airspeed_m_s": airspeed,
+        "ground_speed_m_s": airspeed + wind,
+        "climb_rad": get("climb_angle_max_rad", "climb_angle_rad", "max_climb_angle_rad"),
+        "sink_rad": get("sink_angle_max_rad", "sink_angle_rad", "max_sink_angle_rad"),
+    }
+
+
+def _spline_dict(res) -> dict:
+    sp = res.spline
+    return {"degree": int(sp.k), "knots": np.asarray(sp.t, dtype=float).tolist(),
+            "control_points": np.asarray(sp.c, dtype=float).tolist(),
+            "k_max_1_m": float(res.k_max), "max_curvature_1_m": float(res.max_curvature)}
+
+
+def acceptance_radii(points_en: np.ndarray) -> np.ndarray:
+    """param2 for dense waypoints: half the shorter adjacent leg, whole metres in [1, 255].
+
+    ``points_en`` (k + 2, 2) holds the run start, the k dense waypoints and the run end. Half
+    the spacing keeps the acceptance circles of neighbouring waypoints apart, so reaching one
+    never also completes the next; a smaller radius costs nothing because ArduPlane also
+    completes a waypoint when the aircraft crosses its finish line.
+    """
+    leg = np.hypot(*np.diff(points_en, axis=0).T)
+    shorter = np.minimum(leg[:-1], leg[1:])
+    return np.clip(np.floor(0.5 * shorter), 1, ACCEPTANCE_MAX_M)
+
+
+def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items: int = 700,
+                   pins: Iterable[int] = (), max_deviation_m: float | None = None,
+                   strict: bool = False, *, tolerance_v_m: float | None = None,
+                   min_spacing_m: float | None = None,
+                   max_spacing_m: float = DEFAULT_MAX_SPACING_M) -> SmoothMissionResult:
+    """Make a mission flyable: smooth every run of plain waypoints and densify it.
+
+    Parameters
+    ----------
+    mission : Mission
+        Input mission (validated here).
+    limits : Limits
+        Vehicle limits (:class:`uavspline.limits.Limits`).
+    tolerance_m : float
+        Largest horizontal distance between a written leg and the curve (m). The vertical
+        tolerance defaults to the same value.
+    max_items : int
+        Largest number of items in the output, all included (0 = unlimited). When the
+        tolerance asked for gives more, the smallest larger tolerance that fits is used.
+    pins : iterable of int
+        Seqs of waypoints to keep exactly (run ends).
+    max_deviation_m : float, optional
+        Fail when the curve must leave the original legs by more than this.
+    strict : bool
+        Make climb/descent angles beyond the limits an error.
+    tolerance_v_m, min_spacing_m, max_spacing_m : float, optional
+        Vertical tolerance; leg length bounds (defaults: 3 autopilot updates of flight at
+        ground speed, at least 2 m; 1000 m).
+
+    Returns
+    -------
+    SmoothMissionResult
+
+    Raises
+    ------
+    MissionFormatError
+        Invalid input mission.
+    InputError
+        Invalid arguments (tolerance, pins, limits).
+    InfeasibleError
+        ``max_deviation_m`` exceeded, ``strict`` and a grade beyond the limits, or
+        ``max_items`` unreachable even at the coarsest tolerance.
+    """
+    from uavspline.geo import frame_for_mission
+    from uavspline.validate import validate_mission
+
+    validate_mission(mission)
+    tol_h = float(tolerance_m)
+    tol_v = tol_h if tolerance_v_m is None else float(tolerance_v_m)
+    for name, v in (("tolerance_m", tol_h), ("tolerance_v_m", tol_v)):
+        if not (math.isfinite(v) and v > 0):
+            raise InputError(f"{name} must be a positive number of metres, got {v}")
+    if not (isinstance(max_items, (int, np.integer)) and max_items >= 0):
+        raise InputError(f"max_items must be a whole number >= 0 (0 = unlimited), got {max_items!r}")
+    if max_deviation_m is not None and not (math.isfinite(max_deviation_m) and max_deviation_m > 0):
+        raise InputError(f"max_deviation_m must be a positive number of metres, got {max_deviation_m}")
+    lim = _limit_values(limits)
+    if min_spacing_m is None:
+        min_spacing_m = max(MIN_SPACING_FLOOR_M, MIN_LEG_UPDATES * NAV_UPDATE_PERIOD_S * lim["ground_speed_m_s"])
+    if not (0 <= min_spacing_m < max_spacing_m):
+        raise InputError(f"need 0 <= min_spacing_m < max_spacing_m, got {min_spacing_m}, {max_spacing_m}")
+
+    items = mission.items
+    split = split_runs(mission, pins)
+    frame = frame_for_mission(mission) if split.runs or split.legs else None
+
+    # --- geometry per run
+    built = []
+    for run in split.runs:
+        nodes = [items[i] for i in run.nodes]
+        e, n, _ = frame.geodetic_to_enu([it.lat_deg for it in nodes], [it.lon_deg for it in nodes],
+                                        [0.0] * len(nodes))
+        pts = np.column_stack([e, n, [it.alt_m for it in nodes]])
+        seqs = tuple(it.seq for it in nodes)
+        extent = float(np.max(np.hypot(pts[:, 0] - pts[0, 0], pts[:, 1] - pts[0, 1])))
+        if extent < 1e-3:  # every node on one spot: nothing to smooth, keep as drawn
+            built.append((run, seqs, pts, None))
+            continue
+        path = build_run_path(pts, lim["k_h_1_m"], lim["k_v_1_m"], sample_tol_m=min(tol_h, tol_v),
+                              min_step_m=max(0.02, min_spacing_m / 10.0),
+                              max_step_m=min(20.0, max_spacing_m / 8.0), seqs=seqs)
+        built.append((run, seqs, pts, path))
+
+    # --- deviation limit
+    if max_deviation_m is not None:
+        worst = None
+        for run, seqs, pts, path in built:
+            if path is None:
+                continue
+            dev = path.corner_deviation_m
+            k = int(np.argmax(dev))
+            if worst is None or dev[k] > worst[0]:
+                worst = (float(dev[k]), seqs[k])
+        if worst is not None and worst[0] > max_deviation_m:
+            raise InfeasibleError(
+                f"seq {worst[1]}: the flyable path passes {worst[0]:.1f} m from the original legs "
+                f"(--max-deviation {max_deviation_m:g} m) with a turn radius of "
+                f"{lim['turn_radius_m']:.1f} m; the legs there are too short for that radius",
+                seq=worst[1])
+
+    # --- grades, per leg (smoothed profile inside runs, drawn legs elsewhere)
+    warnings, grade_rows = _grades(mission, split, built, lim)
+    if strict and warnings:
+        raise InfeasibleError(warnings[0] + (f" (and {len(warnings) - 1} more)" if len(warnings) > 1 else ""),
+                              seq=grade_rows[0]["from_seq"])
+
+    # --- densify under the item budget
+    kept = len(items) - sum(len(run.interior) for run, _, _, p in built if p is not None)
+
+    def run_all(factor: float):
+        out = []
+        for run, seqs, pts, path in built:
+            if path is None:
+                out.append(None)
+                continue
+            out.append(densify(path.samples, tol_h * factor, tol_v * factor,
+                               min_spacing_m=min_spacing_m, max_spacing_m=max_spacing_m))
+        return out, kept + sum(d.count for d in out if d is not None)
+
+    factor = 1.0
+    dens, total = run_all(factor)
+    if max_items and total > max_items:
+        f_max = max(1.0, COARSEST_TOLERANCE_TURN_RADII * lim["turn_radius_m"] / tol_h)
+        d_hi, t_hi = run_all(f_max)
+        if t_hi > max_items:
+            raise InfeasibleError(
+                f"the smoothed mission needs {t_hi} items even at the coarsest tolerance "
+                f"({tol_h * f_max:.1f} m, half the {lim['turn_radius_m']:.1f} m turn radius); "
+                f"--max-items is {max_items} ({kept} items are kept as they are)")
+        lo, hi, best = 1.0, f_max, (f_max, d_hi, t_hi)
+        # count ~ 1/sqrt(tolerance): start near the predicted factor, then bisect in log space
+        for _ in range(14):
+            mid = math.sqrt(lo * hi)
+            d_mid, t_mid = run_all(mid)
+            if t_mid <= max_items:
+                hi, best = mid, (mid, d_mid, t_mid)
+            else:
+                lo = mid
+            if hi / lo < 1.01:
+                break
+        factor, dens, total = best
+
+    # --- dense items and reassembly
+    dense_runs = []
+    run_results = []
+    for (run, seqs, pts, path), d in zip(built, dens):
+        if path is None:
+            dense_runs.append(DenseRun(items=[items[i] for i in run.interior],
+                                       attach=list(range(len(run.interior)))))
+            run_results.append(RunResult(run, seqs[0], seqs[-1], seqs, None, None, np.empty((0, 3))))
+            continue
+        enu = path.at(d.s_m) if d.count else np.empty((0, 3))
+        lat, lon, alt = frame.enu_to_geodetic(enu[:, 0], enu[:, 1], enu[:, 2]) if d.count else ([], [], [])
+        ends = np.vstack([pts[:1, :2], enu[:, :2], pts[-1:, :2]])
+        acc = acceptance_radii(ends) if d.count else np.empty(0)
+        dense_items = [MissionItem(seq=0, command=NAV_WAYPOINT, frame=run.frame, param2=float(a),
+                                   lat_deg=float(la), lon_deg=float(lo_), alt_m=float(al))
+                       for a, la, lo_, al in zip(acc, lat, lon, alt)]
+        # each interior node's DO items go after the dense waypoint nearest its corner
+        sc = path.s_corner_m[1:-1]
+        if d.count:
+            j = np.clip(np.searchsorted(d.s_m, sc), 1, max(d.count - 1, 1))
+            left = np.abs(sc - d.s_m[np.maximum(j - 1, 0)])
+            right = np.abs(d.s_m[np.minimum(j, d.count - 1)] - sc)
+            attach = np.where(left <= right, j - 1, np.minimum(j, d.count - 1))
+            attach = np.maximum.accumulate(attach)
+        else:
+            attach = np.full(len(sc), -1)
+        dense_runs.append(DenseRun(items=dense_items, attach=attach.tolist()))
+        run_results.append(RunResult(run, seqs[0], seqs[-1], seqs, path, d, enu))
+    new, origin = reassemble(mission, split, dense_runs)
+    # output seqs of each run's dense waypoints, in order
+    dense_out = np.nonzero(origin < 0)[0]
+    pos = 0
+    final_runs = []
+    for rr in run_results:
+        k = 0 if rr.dense is None else rr.dense.count
+        final_runs.append(RunResult(rr.run, rr.first_seq, rr.last_seq, rr.node_seqs, rr.path, rr.dense,
+                                    rr.dense_enu, tuple(int(x) for x in dense_out[pos:pos + k])))
+        pos += k
+    validate_mission(new)
+
+    report = _report(mission, new, split, final_runs, frame, lim, tol_h, tol_v, factor, max_items,
+                     min_spacing_m, max_spacing_m, grade_rows)
+    return SmoothMissionResult(mission=new, runs=tuple(final_runs), split=split, frame=frame,
+                               tolerance_m=tol_h * factor, warnings=tuple(warnings), report=report)
+
+
+def _grades(mission: Mission, split: RunSplit, built, lim) -> tuple[list, list]:
+    """Legs whose climb or descent exceeds the limits: messages and report rows."""
+    items = mission.items
+    in_run = {}
+    for run, seqs, pts, path in built:
+        if path is None:
+            continue
+        for g in path.grades:
+            in_run[(run.nodes[g.index], run.nodes[g.index + 1])] = (g.climb_rad, g.descent_rad)
+    frame = None
+    rows, msgs = [], []
+    for a, b in split.legs:
+        if (a, b) in in_run:
+            climb, descent = in_run[(a, b)]
+            how = "smoothed"
+        else:
+            if frame is None:
+                from uavspline.geo import frame_for_mission
+                frame = frame_for_mission(mission)
+            e, n, _ = frame.geodetic_to_enu([items[a].lat_deg, items[b].lat_deg],
+                                            [items[a].lon_deg, items[b].lon_deg], [0.0, 0.0])
+            dist = float(np.hypot(e[1] - e[0], n[1] - n[0]))
+            dalt = items[b].alt_m - items[a].alt_m
+            ang = math.atan2(abs(dalt), dist) if (dist > 0 or dalt != 0) else 0.0
+            climb, descent = (ang, 0.0) if dalt > 0 else (0.0, ang)
+            how = "as drawn"
+        for kind, ang, limit in (("climb", climb, lim["climb_rad"]), ("descent", descent, lim["sink_rad"])):
+            if ang > limit + 1e-9:
+                rows.append({"from_seq": items[a].seq, "to_seq": items[b].seq, "kind": kind,
+                             "angle_deg": math.degrees(ang), "limit_deg": math.degrees(limit),
+                             "path": how})
+                msgs.append(f"leg {items[a].seq}->{items[b].seq}: {kind} {math.degrees(ang):.1f}° "
+                            f"({how}) exceeds the {math.degrees(limit):.1f}° limit")
+    return msgs, rows
+
+
+def _report(mission, new, split, runs, frame, lim, tol_h, tol_v, factor, max_items, min_sp, max_sp,
+            grade_rows) -> dict:
+    run_rows = []
+    dev_max, dev_sum, dev_len = 0.0, 0.0, 0.0
+    len_in, len_out = 0.0, 0.0
+    bound, bound3, dense_total = 0.0, 0.0, 0
+    for rr in runs:
+        row = {"first_seq": rr.first_seq, "last_seq": rr.last_seq, "node_seqs": list(rr.node_seqs),
+               "frame": rr.run.frame, "dense_seqs": list(rr.dense_seqs)}
+        if rr.path is None:
+            row["smoothed"] = False
+            run_rows.append(row)
+            continue
+        p, d = rr.path, rr.dense
+        poly = float(np.sum(np.hypot(*np.diff(p.points[:, :2], axis=0).T)))
+        corner_dev = p.corner_deviation_m
+        row.update({
+            "smoothed": True,
+            "horizontal": _spline_dict(p.horizontal),
+            "vertical": _spline_dict(p.vertical),
+            "s_vertex_m": p.s_vertex_m.tolist(),
+            "length_m": p.length_m, "polyline_length_m": poly,
+            "deviation_max_m": float(corner_dev.max()), "deviation_mean_m": p.deviation_mean_m,
+            "corner_deviation_m": [{"seq": s, "deviation_m": float(v)} for s, v in zip(rr.node_seqs, corner_dev)],
+            "dense_count": d.count, "lower_bound": d.lower_bound, "lower_bound_3d": d.lower_bound_3d,
+            "dense_deviation_h_max_m": d.deviation_h_max_m, "dense_deviation_v_max_m": d.deviation_v_max_m,
+            "spacing_min_m": d.spacing_min_m, "spacing_max_m": d.spacing_max_m,
+            "tolerance_met": d.tolerance_met,
+        })
+        run_rows.append(row)
+        dev_max = max(dev_max, float(corner_dev.max()))
+        dev_sum += p.deviation_mean_m * p.length_m
+        dev_len += p.length_m
+        len_in += poly
+        len_out += p.length_m
+        bound += d.lower_bound
+        bound3 += d.lower_bound_3d
+        dense_total += d.count
+    return {
+        "schema": "uavspline.smooth/1",
+        "frame": frame.to_dict() if frame is not None else None,
+        "limits": {(k[:-4] + "_deg" if k.endswith("_rad") else k): (math.degrees(v) if k.endswith("_rad") else v)
+                   for k, v in lim.items()},
+        "tolerance_m": tol_h * factor, "tolerance_v_m": tol_v * factor,
+        "tolerance_requested_m": tol_h, "max_items": int(max_items),
+        "min_spacing_m": float(min_sp), "max_spacing_m": float(max_sp),
+        "items_in": len(mission), "items_out": len(new),
+        "dense_item_count": dense_total, "lower_bound": bound, "lower_bound_3d": bound3,
+        "deviation_max_m": dev_max, "deviation_mean_m": (dev_sum / dev_len) if dev_len else 0.0,
+        "length_in_m": len_in, "length_out_m": len_out,
+        "anchors": [{"seq": mission.items[i].seq, "reason": r} for i, r in sorted(split.anchors.items())],
+        "grades": grade_rows,
+        "runs": run_rows,
+    }
