@@ -14,12 +14,14 @@ from uavspline.errors import (
 from uavspline.mission import Mission, MissionItem
 from uavspline.formats import read_mission, write_mission
 from uavspline.validate import validate_mission
+from uavspline.geo import LocalFrame, frame_for_mission
 
 __version__ = "0.1.0"
 
 __all__ = [
     "InfeasibleError",
     "InputError",
+    "LocalFrame",
     "LinkError",
     "Mission",
     "MissionFormatError",
@@ -30,4 +32,5 @@ __all__ = [
     "validate_mission",
     "write_mission",
     "__version__",
+    "frame_for_mission",
 ]
