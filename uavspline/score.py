@@ -1,0 +1,418 @@
+"""Flight scoring: how far a flown track strayed from the path the vehicle was given.
+
+The definition (the one the ``sitl_logs/README.md`` table uses, reproduced by the tests):
+
+* **Frame.** Azimuthal equidistant projection (pyproj ``aeqd``, WGS84) centred on the first
+  *positioned* nav item of the mission, not counting the home item (seq 0 on ArduPilot).
+  Never centre on seq 0: ArduPilot rewrites it with its own home, which can still be 0/0 when
+  the mission is uploaded before the GPS fix.
+* **Path.** The polyline through the mission's positioned nav items (NAV_* commands with a
+  non-zero lat/lon, home excluded) in seq order: the mission as drawn.
+* **Window.** From the first MISSION_CURRENT beyond the first positioned nav item (that item
+  is done, the aircraft is on the path) to the first MISSION_CURRENT at or beyond the start of
+  the landing (DO_LAND_START, else the first NAV_LAND), or the end of the log. Without
+  mission progress in the log, the whole track.
+* **Distance.** For each track sample (GLOBAL_POSITION_INT) in the window, the horizontal
+  distance to the nearest point of the path; reported as p50 / p95 / max.
+* **Altitude error.** Flown altitude minus the planned altitude at that nearest point (linear
+  between the two items of the leg, in the mission's altitude frame: above home for relative
+  frames, AMSL for global ones; terrain frames are compared above home).
+* **Roll saturation.** Fraction of the ATTITUDE samples in the window with
+  |roll| >= 95 % of ROLL_LIMIT_DEG (the log's PARAM_VALUE when present, else the caller's value).
+* **Corners.** Every interior vertex of the path turning by more than 1 degree. Track samples
+  are assigned to their nearest vertex; a corner's ``overshoot_m`` is the largest distance to
+  the path among its samples on the outside of the turn, ``cut_m`` on the inside.
+
+Pure numerics: arrays in, a :class:`FlightScore` out; no I/O.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from uavspline.errors import InputError
+from uavspline.mission import (
+    DO_LAND_START,
+    FRAME_ALT_REFERENCE,
+    NAV_LAND,
+    Mission,
+)
+
+#: |roll| at or above this fraction of the roll limit counts as sitting on the limit.
+SATURATION_FRACTION = 0.95
+#: ArduPlane's default ROLL_LIMIT_DEG, used when neither the log nor the caller gives one.
+DEFAULT_ROLL_LIMIT_DEG = 45.0
+_CORNER_MIN_TURN_RAD = np.radians(1.0)
+
+
+# --------------------------------------------------------------------------------------------
+# projection
+# --------------------------------------------------------------------------------------------
+
+class LocalProjection:
+    """Azimuthal equidistant projection centred on (lat0, lon0): lat/lon <-> east/north metres."""
+
+    def __init__(self, lat0_deg: float, lon0_deg: float):
+        from pyproj import CRS, Transformer
+
+        self.lat0_deg = float(lat0_deg)
+        self.lon0_deg = float(lon0_deg)
+        crs = CRS.from_proj4(f"+proj=aeqd +lat_0={self.lat0_deg!r} +lon_0={self.lon0_deg!r} "
+                             "+datum=WGS84 +units=m +no_defs")
+        self._fwd = Transformer.from_crs("EPSG:4326", crs, always_xy=True)
+        self._inv = Transformer.from_crs(crs, "EPSG:4326", always_xy=True)
+
+    def to_en(self, lat_deg, lon_deg) -> np.ndarray:
+        """(n,) lat, lon in degrees -> (n, 2) east, north in metres."""
+        e, n = self._fwd.transform(np.asarray(lon_deg, float), np.asarray(lat_deg, float))
+        return np.column_stack([np.atleast_1d(e), np.atleast_1d(n)])
+
+    def to_latlon(self, en) -> tuple[np.ndarray, np.ndarray]:
+        """(n, 2) east, north in metres -> (lat_deg, lon_deg), each (n,)."""
+        en = np.asarray(en, float).reshape(-1, 2)
+        lon, lat = self._inv.transform(en[:, 0], en[:, 1])
+        return np.asarray(lat), np.asarray(lon)
+
+
+# --------------------------------------------------------------------------------------------
+# the planned path
+# --------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True, eq=False)
+class PlanPath:
+    """The path a mission gives the vehicle, as scored.
+
+    Attributes
+    ----------
+    seqs : (m,) seq of each vertex (positioned nav items, home excluded, seq order).
+    lat_deg, lon_deg, alt_m : (m,) the items' positions; altitude in the mission's frame.
+    alt_reference : ``"relative"``, ``"amsl"`` or ``"terrain"`` (of the first vertex).
+    en : (m, 2) east/north metres in ``projection``.
+    land_start_seq : seq where the landing starts (DO_LAND_START, else first NAV_LAND), or None.
+    """
+
+    seqs: np.ndarray
+    lat_deg: np.ndarray
+    lon_deg: np.ndarray
+    alt_m: np.ndarray
+    alt_reference: str
+    en: np.ndarray
+    projection: LocalProjection
+    land_start_seq: int | None
+
+
+def plan_path(mission: Mission, projection: LocalProjection | None = None) -> PlanPath:
+    """The scored path of a mission (see the module docstring).
+
+    Raises
+    ------
+    InputError
+        When the mission has fewer than two positioned nav items.
+    """
+    items = [it for it in mission.items
+             if it.has_position and not (mission.has_home and it.seq == 0)]
+    if len(items) < 2:
+        raise InputError(f"mission has {len(items)} positioned nav item(s) besides home; "
+                         "a path needs at least 2")
+    lat = np.array([it.lat_deg for it in items])
+    lon = np.array([it.lon_deg for it in items])
+    if projection is None:
+        projection = LocalProjection(lat[0], lon[0])
+    land = [it.seq for it in mission.items if it.command == DO_LAND_START]
+    if not land:
+        land = [it.seq for it in mission.items if it.command == NAV_LAND]
+    return PlanPath(
+        seqs=np.array([it.seq for it in items], dtype=np.int64), lat_deg=lat, lon_deg=lon,
+        alt_m=np.array([it.alt_m for it in items], dtype=float),
+        alt_reference=FRAME_ALT_REFERENCE.get(items[0].frame, "relative"),
+        en=projection.to_en(lat, lon), projection=projection,
+        land_start_seq=land[0] if land else None)
+
+
+# --------------------------------------------------------------------------------------------
+# geometry
+# --------------------------------------------------------------------------------------------
+
+def nearest_on_polyline(points: np.ndarray, vertices: np.ndarray, chunk: int = 4096):
+    """Nearest point of a polyline to each point.
+
+    Parameters
+    ----------
+    points : (n, 2) metres.
+    vertices : (m, 2) metres, m >= 2.
+
+    Returns
+    -------
+    dist : (n,) distance in metres.
+    seg : (n,) index of the segment (vertices[seg] -> vertices[seg + 1]).
+    t : (n,) position along that segment in [0, 1].
+    """
+    P = np.asarray(points, float).reshape(-1, 2)
+    V = np.asarray(vertices, float).reshape(-1, 2)
+    A, D = V[:-1], np.diff(V, axis=0)
+    L2 = np.einsum("ij,ij->i", D, D)
+    L2safe = np.where(L2 > 0, L2, 1.0)
+    dist = np.empty(len(P))
+    seg = np.empty(len(P), dtype=np.int64)
+    tt = np.empty(len(P))
+    step = max(1, chunk * 64 // max(len(A), 1))
+    for s in range(0, len(P), step):
+        p = P[s:s + step]
+        w = p[:, None, :] - A[None, :, :]
+        t = np.clip(np.einsum("nmk,mk->nm", w, D) / L2safe, 0.0, 1.0)
+        t = np.where(L2 > 0, t, 0.0)
+        q = w - t[..., None] * D[None]
+        d2 = np.einsum("nmk,nmk->nm", q, q)
+        k = np.argmin(d2, axis=1)
+        r = np.arange(len(p))
+        dist[s:s + step] = np.sqrt(d2[r, k])
+        seg[s:s + step] = k
+        tt[s:s + step] = t[r, k]
+    return dist, seg, tt
+
+
+# --------------------------------------------------------------------------------------------
+# results
+# --------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class CornerScore:
+    """How the aircraft flew one corner of the path."""
+
+    seq: int
+    turn_deg: float
+    overshoot_m: float
+    cut_m: float
+    samples: int
+    east_m: float
+    north_m: float
+
+    @property
+    def worst_m(self) -> float:
+        return max(self.overshoot_m, self.cut_m)
+
+
+@dataclass(frozen=True, eq=False)
+class FlightScore:
+    """Scores of one flight against its path (definition in the module docstring)."""
+
+    distance_p50_m: float
+    distance_p95_m: float
+    distance_max_m: float
+    alt_error_p50_m: float
+    alt_error_p95_m: float
+    alt_error_max_m: float
+    alt_error_mean_m: float
+    roll_saturation: float
+    roll_limit_deg: float
+    roll_limit_source: str
+    corners: tuple[CornerScore, ...]
+    t_start_s: float
+    t_end_s: float
+    samples: int
+    origin_lat_deg: float
+    origin_lon_deg: float
+    # arrays for plots and further analysis (not part of to_dict)
+    track_t_s: np.ndarray = field(repr=False)
+    track_en: np.ndarray = field(repr=False)
+    track_distance_m: np.ndarray = field(repr=False)
+    track_roll_deg: np.ndarray = field(repr=False)
+    plan: PlanPath = field(repr=False)
+
+    @property
+    def worst_corner(self) -> CornerScore | None:
+        return max(self.corners, key=lambda c: c.worst_m) if self.corners else None
+
+    def to_dict(self) -> dict[str, Any]:
+        """The scalar scores and the corners, JSON-ready."""
+        w = self.worst_corner
+        return {
+            "distance_m": {"p50": self.distance_p50_m, "p95": self.distance_p95_m,
+                           "max": self.distance_max_m},
+            "alt_error_m": {"p50": self.alt_error_p50_m, "p95": self.alt_error_p95_m,
+                            "max": self.alt_error_max_m, "mean": self.alt_error_mean_m},
+            "roll_saturation": self.roll_saturation,
+            "roll_limit_deg": self.roll_limit_deg,
+            "roll_limit_source": self.roll_limit_source,
+            "window_s": [self.t_start_s, self.t_end_s],
+            "samples": self.samples,
+            "origin": {"lat_deg": self.origin_lat_deg, "lon_deg": self.origin_lon_deg},
+            "worst_corner_seq": None if w is None else w.seq,
+            "corners": [{"seq": c.seq, "turn_deg": c.turn_deg, "overshoot_m": c.overshoot_m,
+                         "cut_m": c.cut_m, "samples": c.samples} for c in self.corners],
+        }
+
+
+# --------------------------------------------------------------------------------------------
+# scoring
+# --------------------------------------------------------------------------------------------
+
+def scoring_window(plan: PlanPath, current_t_s=None, current_seq=None,
+                   t_min: float = -np.inf, t_max: float = np.inf) -> tuple[float, float]:
+    """(t_start, t_end) in flight seconds: from past the first positioned item to the landing."""
+    if current_t_s is None or len(current_t_s) == 0:
+        return float(t_min), float(t_max)
+    ct = np.asarray(current_t_s, float)
+    cs = np.asarray(current_seq, np.int64)
+    past = np.flatnonzero(cs > plan.seqs[0])
+    if past.size == 0:
+        return float(t_min), float(t_max)
+    i0 = past[0]
+    t0 = float(ct[i0])
+    t1 = float(t_max)
+    if plan.land_start_seq is not None:
+        landing = np.flatnonzero((cs >= plan.land_start_seq) & (np.arange(len(cs)) >= i0))
+        if landing.size:
+            t1 = float(ct[landing[0]])
+    return t0, t1
+
+
+def _pct(x: np.ndarray, q: float) -> float:
+    return float(np.percentile(x, q)) if x.size else float("nan")
+
+
+def score_track(plan: PlanPath, t_s, lat_deg, lon_deg, alt_m, att_t_s, roll_rad,
+                roll_limit_deg: float, roll_limit_source: str = "argument",
+                window: tuple[float, float] | None = None) -> FlightScore:
+    """Score a track against a path.
+
+    Parameters
+    ----------
+    plan : the path (:func:`plan_path`).
+    t_s, lat_deg, lon_deg, alt_m : (n,) the track; ``alt_m`` in the plan's altitude reference.
+    att_t_s, roll_rad : (k,) the attitude samples.
+    roll_limit_deg : the bank limit the saturation is measured against (> 0).
+    window : (t_start, t_end) flight seconds; None for the whole track.
+
+    Raises
+    ------
+    InputError
+        On mismatched shapes, a non-positive roll limit, or no track samples in the window.
+    """
+    t = np.asarray(t_s, float)
+    lat, lon, alt = (np.asarray(a, float) for a in (lat_deg, lon_deg, alt_m))
+    if not (t.shape == lat.shape == lon.shape == alt.shape) or t.ndim != 1:
+        raise InputError("track arrays t_s, lat_deg, lon_deg, alt_m must have one shape (n,)")
+    at, roll = np.asarray(att_t_s, float), np.asarray(roll_rad, float)
+    if at.shape != roll.shape:
+        raise InputError("attitude arrays att_t_s and roll_rad must have one shape")
+    if not (np.isfinite(roll_limit_deg) and roll_limit_deg > 0):
+        raise InputError(f"roll_limit_deg must be > 0, got {roll_limit_deg}")
+    t0, t1 = window if window is not None else (-np.inf, np.inf)
+    sel = (t >= t0) & (t <= t1)
+    if not sel.any():
+        raise InputError(f"no track samples in the scoring window [{t0:.1f}, {t1:.1f}] s "
+                         f"(track has {t.size})")
+    t, lat, lon, alt = t[sel], lat[sel], lon[sel], alt[sel]
+    en = plan.projection.to_en(lat, lon)
+    dist, seg, u = nearest_on_polyline(en, plan.en)
+    alt_plan = plan.alt_m[seg] + u * (plan.alt_m[seg + 1] - plan.alt_m[seg])
+    alt_err = alt - alt_plan
+    asel = (at >= t[0]) & (at <= t[-1]) if window is not None else np.ones(at.shape, bool)
+    r_deg = np.degrees(np.abs(roll[asel]))
+    sat = float(np.mean(r_deg >= SATURATION_FRACTION * roll_limit_deg)) if r_deg.size else 0.0
+    roll_on_track = (np.degrees(np.interp(t, at, roll)) if at.size else np.zeros_like(t))
+
+    corners = _corners(plan, en, dist, seg, u)
+    return FlightScore(
+        distance_p50_m=_pct(dist, 50), distance_p95_m=_pct(dist, 95),
+        distance_max_m=float(dist.max()),
+        alt_error_p50_m=_pct(np.abs(alt_err), 50), alt_error_p95_m=_pct(np.abs(alt_err), 95),
+        alt_error_max_m=float(np.abs(alt_err).max()), alt_error_mean_m=float(alt_err.mean()),
+        roll_saturation=sat, roll_limit_deg=float(roll_limit_deg),
+        roll_limit_source=roll_limit_source, corners=corners,
+        t_start_s=float(t[0]), t_end_s=float(t[-1]), samples=int(t.size),
+        origin_lat_deg=plan.projection.lat0_deg, origin_lon_deg=plan.projection.lon0_deg,
+        track_t_s=t, track_en=en, track_distance_m=dist, track_roll_deg=roll_on_track, plan=plan)
+
+
+def _corners(plan: PlanPath, en: np.ndarray, dist: np.ndarray, seg: np.ndarray, u: np.ndarray) -> tuple[CornerScore, ...]:
+    V = plan.en
+    if len(V) < 3:
+        return ()
+    # nearest vertex of every sample
+    d2 = ((en[:, None, :] - V[None, :, :]) ** 2).sum(axis=2) if len(V) * len(en) < 4e7 else None
+    if d2 is None:
+        near = np.empty(len(en), dtype=np.int64)
+        for s in range(0, len(en), 2048):
+            near[s:s + 2048] = np.argmin(((en[s:s + 2048, None, :] - V[None]) ** 2).sum(2), 1)
+    else:
+        near = np.argmin(d2, axis=1)
+    out = []
+    for i in range(1, len(V) - 1):
+        a, c = V[i] - V[i - 1], V[i + 1] - V[i]
+        na, nc = np.hypot(*a), np.hypot(*c)
+        if na == 0 or nc == 0:
+            continue
+        a, c = a / na, c / nc
+        turn = float(np.arctan2(a[0] * c[1] - a[1] * c[0], a @ c))
+        if abs(turn) < _CORNER_MIN_TURN_RAD:
+            continue
+        m = near == i
+        if m.any():
+            # side of each sample: left/right of its nearest leg; samples whose nearest point
+            # is the vertex itself lie in the wedge beyond the corner, on the outside
+            k = seg[m]
+            q = V[k] + u[m][:, None] * (V[k + 1] - V[k])
+            dvec = V[k + 1] - V[k]
+            w = en[m] - q
+            left = dvec[:, 0] * w[:, 1] - dvec[:, 1] * w[:, 0] > 0
+            at_vertex = ((k == i - 1) & (u[m] >= 1.0)) | ((k == i) & (u[m] <= 0.0))
+            inside = (left == (turn > 0)) & ~at_vertex
+            dm = dist[m]
+            over = float(dm[~inside].max()) if (~inside).any() else 0.0
+            cut = float(dm[inside].max()) if inside.any() else 0.0
+        else:
+            over = cut = 0.0
+        out.append(CornerScore(seq=int(plan.seqs[i]), turn_deg=float(np.degrees(abs(turn))),
+                               overshoot_m=over, cut_m=cut, samples=int(m.sum()),
+                               east_m=float(V[i, 0]), north_m=float(V[i, 1])))
+    return tuple(out)
+
+
+def roll_limit_from_params(params) -> float | None:
+    """ROLL_LIMIT_DEG (or the pre-4.5 LIM_ROLL_CD / 100) from a parameter mapping, or None."""
+    if "ROLL_LIMIT_DEG" in params:
+        return float(params["ROLL_LIMIT_DEG"])
+    if "LIM_ROLL_CD" in params:
+        return float(params["LIM_ROLL_CD"]) / 100.0
+    return None
+
+
+def score_flight(log, plan: Mission | None = None, roll_limit_deg: float | None = None
+                 ) -> FlightScore:
+    """Score a flight log (:class:`uavspline.logs.FlightLog` or a simulated flight).
+
+    Parameters
+    ----------
+    log : anything with ``track``, ``attitude``, ``progress``, ``params`` and
+        ``accepted_mission()`` like :class:`uavspline.logs.FlightLog`.
+    plan : the mission to score against; default the log's accepted mission.
+    roll_limit_deg : used when the log carries no ROLL_LIMIT_DEG; default 45.
+
+    Raises
+    ------
+    InputError
+        When there is no mission to score against or no track.
+    """
+    mission = plan if plan is not None else log.accepted_mission()
+    if mission is None:
+        raise InputError(f"{getattr(log, 'path', 'log')}: the log carries no complete mission "
+                         "upload; give the plan")
+    if len(log.track) == 0:
+        raise InputError(f"{getattr(log, 'path', 'log')}: the log has no position fixes")
+    path = plan_path(mission)
+    from_log = roll_limit_from_params(log.params)
+    if from_log is not None:
+        limit, source = from_log, "log"
+    elif roll_limit_deg is not None:
+        limit, source = float(roll_limit_deg), "argument"
+    else:
+        limit, source = DEFAULT_ROLL_LIMIT_DEG, "default"
+    window = scoring_window(path, log.progress.current_t_s, log.progress.current_seq,
+                            float(log.track.t_s[0]), float(log.track.t_s[-1]))
+    alt = log.track.alt_m if path.alt_reference == "amsl" else log.track.rel_alt_m
+    return score_track(path, log.track.t_s, log.track.lat_deg, log.track.lon_deg, alt,
+                       log.attitude.t_s, log.attitude.roll_rad, limit, source, window)
