@@ -229,6 +229,77 @@ def nearest_parameters(spline, points: np.ndarray, vertex_u: np.ndarray, grid: i
     return np.maximum.accumulate(out)
 
 
+#: Room given to each corner, relative to the leg length at which its peak equals the bound.
+CORNER_ROOM_SLACK = 1.05
+
+
+def corner_room(points: np.ndarray, k_max: float, slack: float = CORNER_ROOM_SLACK) -> np.ndarray:
+    """For each vertex, the leg length L* at which its corner piece peaks at ``k_max``.
+
+    For the interior corner of the midpoint-inserted uniform cubic B-spline with equal legs
+    (r = 1), L·k_peak = 4·cos(α/2)/sin²(α/2), α the angle between the legs (π: straight on).
+    Ends and straight or degenerate vertices need no room (0).
+    """
+    P = np.asarray(points, dtype=float)
+    n = len(P)
+    room = np.zeros(n)
+    if n < 3:
+        return room
+    a = P[:-2] - P[1:-1]
+    b = P[2:] - P[1:-1]
+    la = np.hypot(a[:, 0], a[:, 1])
+    lb = np.hypot(b[:, 0], b[:, 1])
+    ok = (la > 0) & (lb > 0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cosang = np.where(ok, (a * b).sum(axis=1) / np.where(ok, la * lb, 1.0), -1.0)
+    alpha = np.arccos(np.clip(cosang, -1.0, 1.0))
+    half = 0.5 * alpha
+    with np.errstate(divide="ignore", invalid="ignore"):
+        g = np.where(np.sin(half) > 1e-9, 4.0 * np.cos(half) / np.sin(half) ** 2, np.inf)
+    room[1:-1] = np.where(ok, slack * g / k_max, 0.0)
+    return room
+
+
+def subdivide_for_corners(points, k_max: float) -> tuple[np.ndarray, np.ndarray]:
+    """Insert points on long legs so each corner turns at about the bound, near its vertex.
+
+    The midpoint construction rounds a corner over half of each adjacent leg: on long legs the
+    curve would be far gentler than the aircraft can fly and far from the legs. A point on the
+    leg at distance L* (:func:`corner_room`) from each vertex leaves the shape of the polygon
+    unchanged (it is collinear) but confines every corner to L* of its vertex, where its peak
+    is about ``k_max``. A leg too short to hold both its corners' L* is left alone; the
+    bounding loop of the smoother then widens those corners.
+
+    Returns
+    -------
+    points : ndarray (m, 2)
+        The subdivided polyline.
+    index : ndarray (n,)
+        Position of each input point in it.
+    """
+    P = np.asarray(points, dtype=float)
+    n = len(P)
+    if n < 3:
+        return P.copy(), np.arange(n)
+    room = corner_room(P, k_max)
+    d = P[1:] - P[:-1]
+    ell = np.hypot(d[:, 0], d[:, 1])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u = np.where(ell[:, None] > 0, d / np.where(ell > 0, ell, 1.0)[:, None], 0.0)
+    da, db = room[:-1], room[1:]
+    fits = np.isfinite(da) & np.isfinite(db) & (da + db < ell * (1.0 - 1e-6))
+    use_a = fits & (da > 0)
+    use_b = fits & (db > 0)
+    A = P[:-1] + np.where(np.isfinite(da), da, 0.0)[:, None] * u
+    B = P[1:] - np.where(np.isfinite(db), db, 0.0)[:, None] * u
+    stack = np.stack([P[:-1], A, B], axis=1)  # (n-1, 3, 2)
+    mask = np.stack([np.ones(n - 1, bool), use_a, use_b], axis=1)
+    out = np.concatenate([stack[mask], P[-1:]])
+    counts = mask.sum(axis=1)
+    index = np.concatenate([[0], np.cumsum(counts)])
+    return out, index
+
+
 def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: float = 1.0,
                    min_step_m: float = 0.05, max_step_m: float = 20.0,
                    seqs: Sequence[int] | None = None, smoother: Callable | None = None,
@@ -270,13 +341,14 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
     seqs = list(seqs) if seqs is not None else list(range(len(pts)))
 
     # --- horizontal plane
-    H = smooth(pts[:, :2], k_h_1_m, method=method)
+    h_poly, h_index = subdivide_for_corners(pts[:, :2], k_h_1_m)
+    H = smooth(h_poly, k_h_1_m, method=method)
     uh = sample_parameters(H.spline, sample_tol_m, min_step_m, max_step_m)
     c0, c1, c2 = _derivs(H.spline, uh)
     kh = _curvature(c1, c2)
     sh = arc_length(c0, kh)
     L = float(sh[-1])
-    vertex_u = np.asarray(H.vertex_u, dtype=float)
+    vertex_u = np.asarray(H.vertex_u, dtype=float)[h_index]
     u_near = nearest_parameters(H.spline, pts, vertex_u)
     s_vertex = np.interp(u_near, uh, sh)
     s_vertex[0], s_vertex[-1] = 0.0, L
@@ -288,7 +360,8 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
     last_err = None
     methods = [method] + [m for m in ("double", "single") if m != method]
     for m in methods:
-        V = smooth(np.column_stack([s_vertex, pts[:, 2]]), k_v_1_m, method=m)
+        v_poly, _ = subdivide_for_corners(np.column_stack([s_vertex, pts[:, 2]]), k_v_1_m)
+        V = smooth(v_poly, k_v_1_m, method=m)
         if np.all(np.diff(np.asarray(V.control_points)[:, 0]) >= -1e-9 * max(L, 1.0)):
             last_err = None
             break

@@ -17,7 +17,7 @@ import numpy as np
 
 from uavspline.densify import DensifyResult, densify
 from uavspline.errors import InfeasibleError, InputError
-from uavspline.mission import NAV_WAYPOINT, Mission, MissionItem
+from uavspline.mission import NAV_VTOL_LAND, NAV_VTOL_TAKEOFF, NAV_WAYPOINT, Mission, MissionItem
 from uavspline.path import RunPath, build_run_path
 from uavspline.runs import DenseRun, Run, RunSplit, reassemble, split_runs
 
@@ -26,8 +26,11 @@ from uavspline.runs import DenseRun, Run, RunSplit, reassemble, split_runs
 NAV_UPDATE_PERIOD_S = 0.1
 MIN_LEG_UPDATES = 3
 MIN_SPACING_FLOOR_M = 2.0
-#: Longest leg written (metres): beyond this a leg is split even where the path is straight.
-DEFAULT_MAX_SPACING_M = 1000.0
+#: Longest leg written (metres), even where the path is straight. The autopilot flies a leg as a
+#: straight line in its own flat-earth latitude/longitude approximation, which parts from the
+#: straight line of the local projection by about c²·tan(lat)/(8·R_earth): 0.1 m for a 2 km leg
+#: at 45°, growing with the square of the length.
+DEFAULT_MAX_SPACING_M = 2000.0
 #: The coarsest tolerance tried to fit ``max_items``, in turn radii: at R/2 a 90° turn already
 #: gets a single waypoint, anything coarser is no longer a curve.
 COARSEST_TOLERANCE_TURN_RADII = 0.5
@@ -74,6 +77,8 @@ class SmoothMissionResult:
     ----------
     mission : Mission
         The new, dense mission (validated).
+    original : Mission
+        The input mission.
     runs : tuple of RunResult
         Per-run curves and dense waypoints.
     split : RunSplit
@@ -89,6 +94,7 @@ class SmoothMissionResult:
     """
 
     mission: Mission
+    original: Mission
     runs: tuple
     split: RunSplit
     frame: Any
@@ -115,9 +121,9 @@ def _limit_values(limits) -> dict:
         "k_v_1_m": get("k_v_1_m"),
         "turn_radius_m": get("turn_radius_m"),
         "airspeed_m_s": airspeed,
-        "ground_speed_m_s": airspeed + wind,
-        "climb_rad": get("climb_angle_max_rad", "climb_angle_rad", "max_climb_angle_rad"),
-        "sink_rad": get("sink_angle_max_rad", "sink_angle_rad", "max_sink_angle_rad"),
+        "ground_speed_m_s": get("ground_speed_m_s", default=airspeed + wind),
+        "climb_rad": math.radians(get("climb_angle_max_deg")),
+        "sink_rad": math.radians(get("sink_angle_max_deg")),
     }
 
 
@@ -168,7 +174,7 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
         Make climb/descent angles beyond the limits an error.
     tolerance_v_m, min_spacing_m, max_spacing_m : float, optional
         Vertical tolerance; leg length bounds (defaults: 3 autopilot updates of flight at
-        ground speed, at least 2 m; 1000 m).
+        ground speed, at least 2 m; 2000 m).
 
     Returns
     -------
@@ -213,7 +219,12 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
         nodes = [items[i] for i in run.nodes]
         e, n, _ = frame.geodetic_to_enu([it.lat_deg for it in nodes], [it.lon_deg for it in nodes],
                                         [0.0] * len(nodes))
-        pts = np.column_stack([e, n, [it.alt_m for it in nodes]])
+        alt = [it.alt_m for it in nodes]
+        if nodes[-1].command == NAV_VTOL_LAND:
+            # a VTOL landing flies to its point at the altitude it has, then descends vertically:
+            # the fixed-wing profile ends level, not at the ground
+            alt[-1] = alt[-2]
+        pts = np.column_stack([e, n, alt])
         seqs = tuple(it.seq for it in nodes)
         extent = float(np.max(np.hypot(pts[:, 0] - pts[0, 0], pts[:, 1] - pts[0, 1])))
         if extent < 1e-3:  # every node on one spot: nothing to smooth, keep as drawn
@@ -325,7 +336,7 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
 
     report = _report(mission, new, split, final_runs, frame, lim, tol_h, tol_v, factor, max_items,
                      min_spacing_m, max_spacing_m, grade_rows)
-    return SmoothMissionResult(mission=new, runs=tuple(final_runs), split=split, frame=frame,
+    return SmoothMissionResult(mission=new, original=mission, runs=tuple(final_runs), split=split, frame=frame,
                                tolerance_m=tol_h * factor, warnings=tuple(warnings), report=report)
 
 
@@ -341,6 +352,8 @@ def _grades(mission: Mission, split: RunSplit, built, lim) -> tuple[list, list]:
     frame = None
     rows, msgs = [], []
     for a, b in split.legs:
+        if items[b].command in (NAV_VTOL_LAND, NAV_VTOL_TAKEOFF) or items[a].command == NAV_VTOL_LAND:
+            continue  # flown vertically as a multicopter: no fixed-wing grade
         if (a, b) in in_run:
             climb, descent = in_run[(a, b)]
             how = "smoothed"

@@ -1,0 +1,64 @@
+"""The vehicle-limit arguments shared by every command that needs :class:`~uavspline.limits.Limits`.
+
+``add_limits_arguments(parser)`` adds ``--params --airspeed --wind --bank-max --min-turn-radius
+--vert-accel --climb-rate --sink-rate``; ``limits_from_args(args)`` builds the Limits: each value
+from its argument if given, else from the parameter file, else ArduPlane's default
+(``Limits.sources`` records which).
+"""
+from __future__ import annotations
+
+import argparse
+
+#: argument dest -> Limits field
+_FIELDS = {
+    "airspeed": "airspeed_m_s",
+    "wind": "wind_m_s",
+    "bank_max": "bank_max_deg",
+    "min_turn_radius": "min_turn_radius_m",
+    "vert_accel": "vert_accel_m_s2",
+    "climb_rate": "climb_rate_m_s",
+    "sink_rate": "sink_rate_m_s",
+}
+
+
+def add_limits_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the limit arguments to ``parser`` (in their own help group)."""
+    g = parser.add_argument_group(
+        "vehicle limits", "each from its argument, else the --params file, else ArduPlane's default")
+    g.add_argument("--params", metavar="FILE",
+                   help="autopilot parameter file (.param/.parm: Mission Planner, MAVProxy or QGC format)")
+    g.add_argument("--airspeed", type=float, metavar="M/S",
+                   help="cruise airspeed (required unless AIRSPEED_CRUISE/TRIM_ARSPD_CM is in --params)")
+    g.add_argument("--wind", type=float, metavar="M/S", help="wind to allow for in turns (default 0)")
+    g.add_argument("--bank-max", type=float, metavar="DEG", help="bank limit (default 45, ROLL_LIMIT_DEG)")
+    g.add_argument("--min-turn-radius", type=float, metavar="M",
+                   help="tightest turn radius; overrides --bank-max and --wind")
+    g.add_argument("--vert-accel", type=float, metavar="M/S2",
+                   help="pull-up/push-over acceleration (default 7, TECS_VERT_ACC)")
+    g.add_argument("--climb-rate", type=float, metavar="M/S", help="maximum climb rate (default 5, TECS_CLMB_MAX)")
+    g.add_argument("--sink-rate", type=float, metavar="M/S", help="maximum sink rate (default 5, TECS_SINK_MAX)")
+
+
+def limits_from_args(args: argparse.Namespace):
+    """The :class:`~uavspline.limits.Limits` the arguments describe.
+
+    Raises
+    ------
+    InputError
+        A value out of range, or no airspeed anywhere.
+    ParamFormatError
+        A malformed parameter file.
+    """
+    from uavspline.limits import Limits, read_param_file
+
+    params = read_param_file(args.params) if getattr(args, "params", None) else {}
+    overrides = {field: getattr(args, dest, None) for dest, field in _FIELDS.items()}
+    return Limits.from_params(params, **overrides)
+
+
+def describe_limits(limits, args: argparse.Namespace | None = None) -> list[str]:
+    """Lines describing the limits, where they came from, and the bounds they imply."""
+    head = ["limits:"]
+    if args is not None and getattr(args, "params", None):
+        head = [f"limits (param values from {args.params}):"]
+    return head + ["  " + line for line in limits.describe()]
