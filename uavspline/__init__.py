@@ -8,6 +8,7 @@ from uavspline.errors import (
     InputError,
     LinkError,
     MissionFormatError,
+    ParamFormatError,
     TransferError,
     UavsplineError,
 )
@@ -15,17 +16,20 @@ from uavspline.mission import Mission, MissionItem
 from uavspline.formats import read_mission, write_mission
 from uavspline.validate import validate_mission
 from uavspline.geo import LocalFrame, frame_for_mission
+from uavspline.limits import Limits, read_param_file
 
 __version__ = "0.1.0"
 
 __all__ = [
     "InfeasibleError",
     "InputError",
+    "Limits",
     "LocalFrame",
     "LinkError",
     "Mission",
     "MissionFormatError",
     "MissionItem",
+    "ParamFormatError",
     "TransferError",
     "UavsplineError",
     "read_mission",
@@ -33,4 +37,5 @@ __all__ = [
     "write_mission",
     "__version__",
     "frame_for_mission",
+    "read_param_file",
 ]

@@ -48,6 +48,12 @@ class MissionFormatError(UavsplineError, ValueError):
         super().__init__(f"{where}: {message}" if where else message)
 
 
+class ParamFormatError(MissionFormatError):
+    """An autopilot parameter file (``.param``, ``.parm``) is malformed; path and line as above."""
+
+    exit_code = 8
+
+
 class InfeasibleError(UavsplineError):
     """The mission cannot be made flyable within the user's limits.
 

@@ -1,0 +1,121 @@
+"""Limits: the bounds against hand-computed physics, validation, parameters and .param files."""
+import math
+
+import pytest
+
+from uavspline import InputError, Limits, ParamFormatError, read_param_file
+from uavspline.limits import parse_params
+
+
+def test_bounds_match_hand_computed_values():
+    lim = Limits(22.0)
+    # R = V^2 / (g tan 45deg) = 484 / 9.80665 = 49.3543 m
+    assert lim.turn_radius_m == pytest.approx(49.35426, rel=1e-6)
+    assert lim.k_h_1_m == pytest.approx(1 / 49.35426, rel=1e-6)
+    assert lim.k_v_1_m == pytest.approx(7.0 / 484.0, rel=1e-12)
+    assert lim.climb_angle_max_deg == pytest.approx(13.1366, abs=1e-4)  # asin(5/22)
+    assert lim.sink_angle_max_deg == pytest.approx(13.1366, abs=1e-4)
+
+
+def test_wind_bank_and_min_radius():
+    # worst-case ground speed 25 m/s: R = 625 / 9.80665 = 63.73 m
+    assert Limits(22.0, wind_m_s=3.0).turn_radius_m == pytest.approx(63.7322, rel=1e-5)
+    # 30 deg bank: tan 30 = 0.57735, R = 484 / (9.80665 * 0.57735) = 85.48 m
+    assert Limits(22.0, bank_max_deg=30.0).turn_radius_m == pytest.approx(85.4841, rel=1e-5)
+    lim = Limits(22.0, bank_max_deg=30.0, wind_m_s=5.0, min_turn_radius_m=120.0)
+    assert lim.k_h_1_m == 1 / 120.0 and lim.turn_radius_m == 120.0
+    assert any("overrides the bank limit" in line for line in lim.describe())
+
+
+@pytest.mark.parametrize("kwargs, words", [
+    (dict(airspeed_m_s=0.0), "airspeed_m_s = 0.0 must be > 0"),
+    (dict(airspeed_m_s=float("nan")), "airspeed_m_s = nan must be a finite number"),
+    (dict(airspeed_m_s=22, wind_m_s=-1), "wind_m_s = -1.0 must be >= 0"),
+    (dict(airspeed_m_s=22, bank_max_deg=90), "bank_max_deg = 90.0 must be in (0, 89]"),
+    (dict(airspeed_m_s=22, min_turn_radius_m=0), "min_turn_radius_m = 0.0 must be > 0"),
+    (dict(airspeed_m_s=22, vert_accel_m_s2=-2), "vert_accel_m_s2 = -2.0 must be > 0"),
+    (dict(airspeed_m_s=22, climb_rate_m_s=25), "climb_rate_m_s = 25.0 must be > 0 and below the airspeed (22 m/s)"),
+    (dict(airspeed_m_s=22, sink_rate_m_s=0), "sink_rate_m_s = 0.0 must be > 0"),
+    (dict(airspeed_m_s="22"), "airspeed_m_s = '22' must be a finite number"),
+])
+def test_validation_names_value_and_limit(kwargs, words):
+    with pytest.raises(InputError) as ei:
+        Limits(**kwargs)
+    assert words in str(ei.value)
+
+
+def test_sources_of_plain_construction():
+    lim = Limits(22.0, bank_max_deg=30.0)
+    assert lim.sources["airspeed_m_s"] == "argument" and lim.sources["bank_max_deg"] == "argument"
+    assert lim.sources["climb_rate_m_s"] == "default"
+    assert Limits(22.0) == Limits(22.0, sources={"airspeed_m_s": "param X"})  # sources not compared
+
+
+def test_from_arduplane_params_new_names():
+    p = {"AIRSPEED_CRUISE": 20.0, "ROLL_LIMIT_DEG": 50.0, "TECS_CLMB_MAX": 4.0, "TECS_SINK_MAX": 6.0,
+         "TECS_VERT_ACC": 5.0, "TRIM_ARSPD_CM": 1500, "LIM_ROLL_CD": 3000}
+    lim = Limits.from_params(p)
+    assert (lim.airspeed_m_s, lim.bank_max_deg, lim.climb_rate_m_s, lim.sink_rate_m_s, lim.vert_accel_m_s2) == \
+        (20.0, 50.0, 4.0, 6.0, 5.0)  # new names win over the old ones
+    assert lim.sources == {"airspeed_m_s": "param AIRSPEED_CRUISE", "bank_max_deg": "param ROLL_LIMIT_DEG",
+                           "climb_rate_m_s": "param TECS_CLMB_MAX", "sink_rate_m_s": "param TECS_SINK_MAX",
+                           "vert_accel_m_s2": "param TECS_VERT_ACC", "wind_m_s": "default",
+                           "min_turn_radius_m": "default"}
+
+
+def test_from_arduplane_params_old_names_scaled():
+    lim = Limits.from_params({"trim_arspd_cm": 2200, "LIM_ROLL_CD": 4500})
+    assert lim.airspeed_m_s == 22.0 and lim.bank_max_deg == 45.0
+    assert lim.sources["airspeed_m_s"] == "param TRIM_ARSPD_CM/100"
+    assert lim.sources["bank_max_deg"] == "param LIM_ROLL_CD/100"
+
+
+def test_from_px4_params_and_overrides():
+    p = {"FW_AIRSPD_TRIM": 15.0, "FW_R_LIM": 50.0, "FW_T_CLMB_MAX": 5.0, "FW_T_SINK_MAX": 5.0}
+    lim = Limits.from_params(p, airspeed_m_s=18.0, wind_m_s=4.0, bank_max_deg=None)
+    assert (lim.airspeed_m_s, lim.wind_m_s, lim.bank_max_deg) == (18.0, 4.0, 50.0)
+    assert lim.sources["airspeed_m_s"] == "argument" and lim.sources["bank_max_deg"] == "param FW_R_LIM"
+    assert lim.sources["climb_rate_m_s"] == "param FW_T_CLMB_MAX"
+
+
+def test_from_params_errors():
+    with pytest.raises(InputError, match="airspeed unknown"):
+        Limits.from_params({"ROLL_LIMIT_DEG": 45})
+    with pytest.raises(InputError, match="unknown limit 'bank_deg'"):
+        Limits.from_params({}, airspeed_m_s=20, bank_deg=30)
+    with pytest.raises(InputError, match=r"airspeed_m_s = 0.0 \(from param AIRSPEED_CRUISE\) must be > 0"):
+        Limits.from_params({"AIRSPEED_CRUISE": 0})
+
+
+def test_param_file_formats(tmp_path):
+    mp = tmp_path / "mp.param"
+    mp.write_text("#NOTE: 13/12/2026 Mission Planner\r\nAIRSPEED_CRUISE,22\r\nROLL_LIMIT_DEG,40.5\r\n")
+    assert read_param_file(mp) == {"AIRSPEED_CRUISE": 22.0, "ROLL_LIMIT_DEG": 40.5}
+    mavproxy = tmp_path / "mavproxy.parm"
+    mavproxy.write_text("# saved by MAVProxy\nTECS_CLMB_MAX    4.000000\nTECS_SINK_MAX\t6  # faster\n\n")
+    assert read_param_file(mavproxy) == {"TECS_CLMB_MAX": 4.0, "TECS_SINK_MAX": 6.0}
+    qgc = tmp_path / "qgc.params"
+    qgc.write_text("# Onboard parameters for Vehicle 1\n#\n1\t1\tFW_AIRSPD_TRIM\t15.0\t9\n1\t1\tFW_R_LIM\t50\t9\n")
+    lim = Limits.from_params(read_param_file(qgc))
+    assert (lim.airspeed_m_s, lim.bank_max_deg) == (15.0, 50.0)
+
+
+@pytest.mark.parametrize("text, line, words", [
+    ("AIRSPEED_CRUISE,22\nROLL_LIMIT_DEG\n", 2, "got 1 fields"),
+    ("# c\nAIRSPEED_CRUISE,22,3\n", 2, "got 3 fields"),
+    ("AIRSPEED_CRUISE,fast\n", 1, "value of AIRSPEED_CRUISE is not a number: 'fast'"),
+    ("\n\n9LIVES,1\n", 3, "not a parameter name: '9LIVES'"),
+    ("# only a comment\n", 1, "no parameters"),
+])
+def test_param_file_errors_name_path_and_line(tmp_path, text, line, words):
+    p = tmp_path / "bad.param"
+    p.write_text(text)
+    with pytest.raises(ParamFormatError) as ei:
+        read_param_file(p)
+    assert str(ei.value).startswith(f"{p}:{line}: ") and words in str(ei.value)
+
+
+def test_missing_param_file(tmp_path):
+    with pytest.raises(ParamFormatError, match="cannot read file"):
+        read_param_file(tmp_path / "none.param")
+    assert parse_params("A 1\nA 2\n") == {"A": 2.0}  # last one wins, as on a vehicle
