@@ -30,17 +30,17 @@ def _as_array(name: str, v: Any) -> np.ndarray:
     a = np.asarray(v, dtype=float)
     if not np.all(np.isfinite(a)):
         bad = np.flatnonzero(~np.isfinite(a.ravel()))[0]
-        raise InputError(f"{name}[{bad}] is {a.ravel()[bad]!r}; every value must be finite")
+        raise InputError(f"{name}[{bad}] is {float(a.ravel()[bad])!r}; every value must be finite")
     return a
 
 
 def _check_lat_lon(lat: np.ndarray, lon: np.ndarray) -> None:
     if np.any(np.abs(lat) > 90.0):
         bad = np.flatnonzero(np.abs(lat.ravel()) > 90.0)[0]
-        raise InputError(f"lat_deg[{bad}] = {lat.ravel()[bad]!r} is outside [-90, 90]")
+        raise InputError(f"lat_deg[{bad}] = {float(lat.ravel()[bad])!r} is outside [-90, 90]")
     if np.any(np.abs(lon) > 540.0):
         bad = np.flatnonzero(np.abs(lon.ravel()) > 540.0)[0]
-        raise InputError(f"lon_deg[{bad}] = {lon.ravel()[bad]!r} is outside [-540, 540]")
+        raise InputError(f"lon_deg[{bad}] = {float(lon.ravel()[bad])!r} is outside [-540, 540]")
 
 
 @dataclass(frozen=True)
