@@ -99,7 +99,7 @@ class RunPath:
     def at(self, s_m) -> np.ndarray:
         """Points (k, 3) of the path at along-track distances ``s_m`` (k,), exactly on both curves."""
         s = np.clip(np.asarray(s_m, dtype=float), 0.0, self.length_m)
-        uh = np.interp(s, self._h_s, self._h_u)
+        uh = u_at_s(self.horizontal.spline, s, self._h_s, self._h_u)
         en = self.horizontal.spline(uh)
         uv = _invert_monotone(self.vertical.spline, s, self._v_s, self._v_u)
         alt = self.vertical.spline(uv)[:, 1]
@@ -164,6 +164,30 @@ def arc_length(points: np.ndarray, k: np.ndarray) -> np.ndarray:
     km = 0.5 * (k[:-1] + k[1:])
     ds = c * (1.0 + (km * c) ** 2 / 24.0)
     return np.concatenate([[0.0], np.cumsum(ds)])
+
+
+_GL_X, _GL_W = np.polynomial.legendre.leggauss(5)
+
+
+def u_at_s(spline, s, s_samples, u_samples, iterations: int = 3) -> np.ndarray:
+    """Curve parameter at arc length ``s`` (Newton on the arc length from the sample below)."""
+    s = np.asarray(s, dtype=float)
+    j = np.clip(np.searchsorted(s_samples, s, side="right") - 1, 0, len(s_samples) - 2)
+    ua, sa = u_samples[j], s_samples[j]
+    u = np.interp(s, s_samples, u_samples)
+    x = 0.5 * (_GL_X + 1.0)
+    w = 0.5 * _GL_W
+    for _ in range(iterations):
+        span = u - ua
+        q = ua[:, None] + span[:, None] * x[None, :]
+        d = spline(q.ravel(), 1).reshape(q.shape + (2,))
+        speed = np.hypot(d[..., 0], d[..., 1])
+        arc = sa + span * (speed * w).sum(axis=1)
+        d1 = spline(u, 1)
+        v = np.hypot(d1[:, 0], d1[:, 1])
+        ok = v > 1e-12
+        u = np.clip(u - np.where(ok, (arc - s) / np.where(ok, v, 1.0), 0.0), 0.0, 1.0)
+    return u
 
 
 def _invert_monotone(spline, s, s_samples, u_samples, iterations: int = 3):
@@ -300,6 +324,47 @@ def subdivide_for_corners(points, k_max: float) -> tuple[np.ndarray, np.ndarray]
     return out, index
 
 
+#: A leg whose along-track length on the curve is below this fraction of its share of the
+#: curve (leg length / polyline length · curve length) is "collapsed" (see spread_collapsed).
+COLLAPSED_LEG_FRACTION = 0.25
+
+
+def spread_collapsed(s_vertex: np.ndarray, points_en: np.ndarray, length_m: float) -> np.ndarray:
+    """Spread the waypoints of collapsed legs along the curve, in proportion to the legs.
+
+    Where the smoothed curve cannot reach a vertex (a hairpin tip the bound removes), the
+    nearest curve points of neighbouring waypoints coincide, and an altitude change between
+    them would have to be flown over no distance at all. Each maximal group of collapsed legs
+    gets its waypoints' ``s`` spread between the surrounding good ones in proportion to the
+    original leg lengths. Vertices that really coincide keep their shared ``s``.
+    """
+    s = np.asarray(s_vertex, dtype=float).copy()
+    leg = np.hypot(*np.diff(points_en, axis=0).T)
+    total = leg.sum()
+    if s.size < 3 or total <= 0:
+        return s
+    share = leg / total * length_m
+    bad = (np.diff(s) < COLLAPSED_LEG_FRACTION * share) & (leg > 0)
+    i = 0
+    n_legs = bad.size
+    while i < n_legs:
+        if not bad[i]:
+            i += 1
+            continue
+        j = i
+        while j + 1 < n_legs and bad[j + 1]:
+            j += 1
+        a, b = i, j + 1  # vertices bounding the group of legs i..j
+        # widen by one leg on each side until the group has room along the curve
+        while s[b] - s[a] < COLLAPSED_LEG_FRACTION * share[a:b].sum() and (a > 0 or b < s.size - 1):
+            a, b = max(a - 1, 0), min(b + 1, s.size - 1)
+        cum = np.concatenate([[0.0], np.cumsum(leg[a:b])])
+        if cum[-1] > 0 and s[b] > s[a]:
+            s[a:b + 1] = s[a] + (s[b] - s[a]) * cum / cum[-1]
+        i = max(j + 1, b)
+    return s
+
+
 def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: float = 1.0,
                    min_step_m: float = 0.05, max_step_m: float = 20.0,
                    seqs: Sequence[int] | None = None, smoother: Callable | None = None,
@@ -352,7 +417,7 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
     u_near = nearest_parameters(H.spline, pts, vertex_u)
     s_vertex = np.interp(u_near, uh, sh)
     s_vertex[0], s_vertex[-1] = 0.0, L
-    s_vertex = np.maximum.accumulate(s_vertex)
+    s_vertex = spread_collapsed(np.maximum.accumulate(s_vertex), pts[:, :2], L)
     s_corner = np.interp(vertex_u, uh, sh)
 
     # --- vertical plane, (s, alt)
@@ -391,6 +456,9 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
     # --- one grid of along-track samples for both planes
     s_all = np.union1d(sh, sv[(sv > 0) & (sv < L)])
     u_all = np.interp(s_all, sh, uh)
+    extra = ~np.isin(s_all, sh)
+    if extra.any():
+        u_all[extra] = u_at_s(H.spline, s_all[extra], sh, uh)
     e0, e1, e2 = _derivs(H.spline, u_all)
     samples = PathSamples(
         s_m=s_all, east_m=e0[:, 0].copy(), north_m=e0[:, 1].copy(),

@@ -51,6 +51,11 @@ def render_smoothing_png(result, title: str = "", dpi: int = 130) -> bytes:
             e, n, _ = frame.geodetic_to_enu([p.lat_deg for p in pos], [p.lon_deg for p in pos], 0.0)
             ax_plan.plot(e, n, "-", color="#9e9e9e", lw=1.2, zorder=1, label="original legs")
             ax_plan.plot(e, n, "o", ms=3.5, mfc="white", mec="#7f7f7f", zorder=2)
+            anchors = {orig.items[i].seq for i in result.split.anchors}
+            for p, x, y in zip(pos, e, n):
+                if p.seq not in anchors:
+                    ax_plan.annotate(str(p.seq), (x, y), xytext=(4, -9), textcoords="offset points",
+                                     fontsize=7, color="#8a8a8a", zorder=2)
         if orig.has_home and orig.items and orig.items[0].has_position:
             h = orig.items[0]
             he, hn, _ = frame.geodetic_to_enu([h.lat_deg], [h.lon_deg], 0.0)

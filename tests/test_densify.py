@@ -1,0 +1,101 @@
+"""Densify on curves whose geometry is known in closed form, checked by an independent oracle
+(the exact curve resampled 40x finer than the densifier saw it)."""
+import numpy as np
+import pytest
+
+from uavspline.densify import densify
+from uavspline.errors import InputError
+from uavspline.path import PathSamples
+
+
+def _samples(s, e, n, alt, k, add):
+    z = np.zeros_like(s)
+    return PathSamples(s_m=s, east_m=e, north_m=n, alt_m=alt, k_h_1_m=k, k_v_1_m=z, slope=z, alt_dd_1_m=add)
+
+
+def arc(R, angle, m):
+    s = np.linspace(0.0, R * angle, m)
+    return s, R * np.sin(s / R), R * (1 - np.cos(s / R))
+
+
+def _oracle_leg_deviation(curve, s_pts):
+    """Largest horizontal distance from the exact curve between consecutive points to their chord."""
+    worst = 0.0
+    for a, b in zip(s_pts[:-1], s_pts[1:]):
+        s = np.linspace(a, b, 400)
+        p = curve(s)
+        pa, pb = curve(np.array([a]))[0], curve(np.array([b]))[0]
+        d = pb - pa
+        L = np.hypot(*d)
+        t = np.clip(((p - pa) @ d) / L ** 2, 0, 1)
+        worst = max(worst, float(np.max(np.hypot(*(p - pa - t[:, None] * d).T))))
+    return worst
+
+
+@pytest.mark.parametrize("R,tol", [(40.0, 1.0), (150.0, 0.5), (60.0, 5.0)])
+def test_circle_count_is_near_the_bound_and_legs_stay_within_tolerance(R, tol):
+    angle = 3.0
+    s, e, n = arc(R, angle, 4000)
+    smp = _samples(s, e, n, np.full_like(s, 100.0), np.full_like(s, 1.0 / R), np.zeros_like(s))
+    res = densify(smp, tol)
+    bound = R * angle * np.sqrt(1.0 / (8.0 * R * tol))
+    assert res.lower_bound == pytest.approx(bound, rel=1e-9)
+    # target: within 1.3x of the bound plus the two run ends
+    assert res.count + 2 <= 1.3 * bound + 2
+    s_pts = np.concatenate([[0.0], res.s_m, [s[-1]]])
+    curve = lambda q: np.column_stack([R * np.sin(q / R), R * (1 - np.cos(q / R))])
+    assert _oracle_leg_deviation(curve, s_pts) <= tol
+    assert res.tolerance_met
+
+
+def test_varying_curvature_and_vertical_profile():
+    # an S-shaped curve with curvature k(s) = k0 sin(2 pi s / P), and a sine altitude profile
+    k0, P, A, W = 1 / 50.0, 600.0, 20.0, 400.0
+    s = np.linspace(0.0, 1200.0, 60001)
+    k = k0 * np.sin(2 * np.pi * s / P)
+    heading = np.concatenate([[0.0], np.cumsum(0.5 * (k[1:] + k[:-1]) * np.diff(s))])
+    e = np.concatenate([[0.0], np.cumsum(0.5 * (np.cos(heading[1:]) + np.cos(heading[:-1])) * np.diff(s))])
+    n = np.concatenate([[0.0], np.cumsum(0.5 * (np.sin(heading[1:]) + np.sin(heading[:-1])) * np.diff(s))])
+    alt = 100 + A * np.sin(2 * np.pi * s / W)
+    add = -A * (2 * np.pi / W) ** 2 * np.sin(2 * np.pi * s / W)
+    fine = _samples(s, e, n, alt, np.abs(k), add)
+    coarse_idx = np.arange(0, s.size, 40)
+    coarse = _samples(*(a[coarse_idx] for a in (s, e, n, alt, np.abs(k), add)))
+    res = densify(coarse, 1.0, 0.5)
+    idx = coarse_idx[res.indices]
+    # oracle on the 40x finer samples: horizontal and vertical deviation of every leg
+    worst_h = worst_v = 0.0
+    for a, b in zip(idx[:-1], idx[1:]):
+        pa, pb = np.array([e[a], n[a]]), np.array([e[b], n[b]])
+        p = np.column_stack([e[a:b + 1], n[a:b + 1]])
+        d = pb - pa
+        t = np.clip(((p - pa) @ d) / (d @ d), 0, 1)
+        worst_h = max(worst_h, float(np.max(np.hypot(*(p - pa - t[:, None] * d).T))))
+        worst_v = max(worst_v, float(np.max(np.abs(alt[a:b + 1] - (alt[a] + t * (alt[b] - alt[a]))))))
+    assert worst_h <= 1.0 and worst_v <= 0.5
+    assert res.count <= 1.3 * res.lower_bound_3d + 2
+    assert res.lower_bound_3d >= res.lower_bound
+
+
+def test_spacing_limits():
+    s, e, n = arc(40.0, 3.0, 4000)
+    smp = _samples(s, e, n, np.zeros_like(s), np.full_like(s, 1 / 40.0), np.zeros_like(s))
+    # min spacing beyond what the tolerance needs: legs stay long, the tolerance is reported unmet
+    res = densify(smp, 0.05, min_spacing_m=10.0)
+    assert res.spacing_min_m >= 10.0 * 0.98 and not res.tolerance_met
+    # a straight line with a maximum spacing
+    s = np.linspace(0, 5000, 2001)
+    z = np.zeros_like(s)
+    res = densify(_samples(s, s, z, z, z, z), 1.0, max_spacing_m=700.0)
+    assert res.spacing_max_m <= 700.0 + 1e-9 and res.count == int(np.ceil(5000 / 700.0)) - 1
+    assert res.lower_bound == 0.0
+
+
+def test_bad_arguments():
+    s = np.linspace(0, 10, 11)
+    z = np.zeros_like(s)
+    smp = _samples(s, s, z, z, z, z)
+    with pytest.raises(InputError, match="tolerance_h_m"):
+        densify(smp, 0.0)
+    with pytest.raises(InputError, match="min_spacing_m"):
+        densify(smp, 1.0, min_spacing_m=5.0, max_spacing_m=5.0)

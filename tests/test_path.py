@@ -1,0 +1,131 @@
+"""The 3D path of a run, checked against scipy BSplines built here by hand (uniform cubic
+B-spline through the polyline with a midpoint on every leg, clamped at the ends: the curve the
+segment method smooths), sampled densely as the oracle."""
+import numpy as np
+import pytest
+from scipy.interpolate import BSpline
+
+from uavspline.errors import InputError
+from uavspline.path import (CORNER_ROOM_SLACK, build_run_path, corner_room, spread_collapsed,
+                            subdivide_for_corners)
+
+
+class _Res:
+    pass
+
+
+def midpoint_spline(points, k_max=None, method="auto"):
+    """Hand-built curve with the smooth_polyline result fields (no curvature bounding)."""
+    P = np.asarray(points, float)
+    M = 0.5 * (P[:-1] + P[1:])
+    poly = np.empty((2 * len(P) - 1, 2))
+    poly[0::2], poly[1::2] = P, M
+    # clamp by a phantom point 2*P0 - M01 (and at the end), then knot insertion: use the
+    # equivalent control points of the lead's construction
+    ctrl = np.vstack([P[:1], (2 * P[:1] + M[:1]) / 3, poly[1:-1], (2 * P[-1:] + M[-1:]) / 3, P[-1:]])
+    m = len(ctrl)
+    inner = np.arange(1, m - 3, dtype=float)
+    t = np.concatenate([[0.0] * 4, inner, [m - 3.0] * 4]) / (m - 3.0)
+    r = _Res()
+    r.spline = BSpline(t, ctrl, 3)
+    r.control_points = ctrl
+    r.k_max = k_max
+    u = np.linspace(0, 1, 20001)
+    d1, d2 = r.spline(u, 1), r.spline(u, 2)
+    r.max_curvature = float(np.max(np.abs(d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]) /
+                                   np.maximum(np.hypot(*d1.T), 1e-12) ** 3))
+    # vertex j owns knot 2j (the polyline index 2j in the midpoint-inserted sequence)
+    r.vertex_u = np.clip(2.0 * np.arange(len(P)) / (m - 3.0), 0, 1)
+    return r
+
+
+def _oracle_curvature(spline, u):
+    d1, d2 = spline(u, 1), spline(u, 2)
+    return np.abs(d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]) / np.hypot(*d1.T) ** 3
+
+
+@pytest.mark.parametrize("deg", [30.0, 60.0, 90.0, 135.0])
+def test_corner_room_gives_the_bound_at_the_corner(deg):
+    k_max = 1 / 40.0
+    a = np.radians(180.0 - deg)  # turn by deg
+    P = np.array([[-3000.0, 0.0], [0.0, 0.0], [3000.0 * np.cos(a), 3000.0 * np.sin(a)]])
+    poly, idx = subdivide_for_corners(P, k_max)
+    assert len(poly) == 5 and list(idx) == [0, 2, 4]
+    # inserted points lie on the original legs, L* from the corner
+    room = corner_room(P, k_max)[1]
+    assert np.hypot(*(poly[1] - P[1])) == pytest.approx(room)
+    assert np.hypot(*(poly[3] - P[1])) == pytest.approx(room)
+    sp = midpoint_spline(poly).spline
+    k = _oracle_curvature(sp, np.linspace(0, 1, 400001))
+    # the peak of the corner is the bound (reduced by the slack)
+    assert k.max() == pytest.approx(k_max / CORNER_ROOM_SLACK, rel=2e-3)
+
+
+def test_subdivide_leaves_short_legs_alone():
+    P = np.array([[0.0, 0.0], [50.0, 0.0], [50.0, 50.0], [0.0, 50.0]])
+    poly, idx = subdivide_for_corners(P, 1 / 40.0)
+    assert np.array_equal(poly, P) and list(idx) == [0, 1, 2, 3]
+
+
+def test_spread_collapsed_spreads_a_skipped_vertex():
+    pts = np.array([[0.0, 0], [100, 0], [200, 0], [300, 0]])
+    s = spread_collapsed(np.array([0.0, 100.0, 100.0, 300.0]), pts, 300.0)
+    assert np.all(np.diff(s) > 0) and s[0] == 0 and s[-1] == 300
+    s2 = spread_collapsed(np.array([0.0, 100.0, 200.0, 300.0]), pts, 300.0)
+    assert np.array_equal(s2, [0, 100, 200, 300])
+
+
+def _zigzag():
+    return np.array([[0.0, 0.0, 100.0], [400.0, 0.0, 100.0], [500.0, 300.0, 130.0], [900.0, 350.0, 130.0],
+                     [1000.0, -100.0, 90.0], [1500.0, -50.0, 90.0]])
+
+
+def test_run_path_against_the_oracle():
+    pts = _zigzag()
+    k_h, k_v = 1 / 40.0, 1 / 60.0
+    p = build_run_path(pts, k_h, k_v, smoother=midpoint_spline, seqs=range(10, 16))
+    H, V = p.horizontal.spline, p.vertical.spline
+    u = np.linspace(0, 1, 400001)
+    C = H(u)
+    s_or = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(C, axis=0).T))])
+    assert p.length_m == pytest.approx(s_or[-1], rel=1e-7)
+    assert p.s_vertex_m[0] == 0 and p.s_vertex_m[-1] == pytest.approx(s_or[-1])
+    assert np.all(np.diff(p.s_vertex_m) > 0)
+    # s of each vertex is the s of the curve point nearest to it
+    for i in range(1, len(pts) - 1):
+        j = np.argmin(np.hypot(*(C - pts[i, :2]).T))
+        assert p.s_vertex_m[i] == pytest.approx(s_or[j], abs=0.05)
+    # the vertical curve passes through the ends and is a function of s
+    VC = V(u)
+    assert np.all(np.diff(VC[:, 0]) >= -1e-9)
+    assert VC[0, 1] == pytest.approx(pts[0, 2]) and VC[-1, 1] == pytest.approx(pts[-1, 2])
+    # points from at(s) lie on the horizontal curve at that arc length and on the vertical curve
+    s_q = np.linspace(0, p.length_m, 37)
+    q = p.at(s_q)
+    for (e, n, a), s in zip(q, s_q):
+        j = np.searchsorted(s_or, s)
+        j = min(j, len(C) - 1)
+        assert np.hypot(C[j, 0] - e, C[j, 1] - n) < 0.05
+        assert a == pytest.approx(np.interp(s, VC[:, 0], VC[:, 1]), abs=1e-3)
+    # sampled curvature agrees with the oracle
+    S = p.samples
+    k_or = np.interp(S.s_m, s_or[1:-1], _oracle_curvature(H, u[1:-1]))
+    assert np.max(np.abs(S.k_h_1_m - k_or)) < 1e-3 * max(k_h, k_or.max())
+    assert len(p.grades) == len(pts) - 1 and len(p.corner_deviation_m) == len(pts)
+
+
+def test_grades_per_leg_follow_the_profile():
+    pts = np.array([[0.0, 0, 100], [1000, 0, 100], [2000, 0, 300], [3000, 0, 300]])
+    p = build_run_path(pts, 1 / 40.0, 1 / 60.0, smoother=midpoint_spline)
+    g = p.grades
+    assert g[0].descent_rad == pytest.approx(0, abs=1e-9) and g[2].descent_rad == pytest.approx(0, abs=1e-9)
+    # the smoothed climb over leg 1 is at least the drawn 11.3° (the curve is tangent to the leg)
+    assert np.degrees(g[1].climb_rad) >= np.degrees(np.arctan(0.2)) - 0.05
+    assert g[1].descent_rad == pytest.approx(0, abs=1e-9)
+
+
+def test_bad_input():
+    with pytest.raises(InputError, match="shape"):
+        build_run_path(np.zeros((3, 2)), 0.1, 0.1, smoother=midpoint_spline)
+    with pytest.raises(InputError, match="k_h_1_m"):
+        build_run_path(_zigzag(), 0.0, 0.1, smoother=midpoint_spline)

@@ -1,0 +1,250 @@
+"""Runs and reassembly: real missions (expected runs worked out by hand from the rules) and
+hypothesis properties (every non-waypoint item survives in order, DO_JUMPs keep their target)."""
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from uavspline.errors import InputError
+from uavspline.mission import (DO_CHANGE_SPEED, DO_JUMP, DO_LAND_START, NAV_LAND, NAV_LOITER_TURNS,
+                               NAV_RETURN_TO_LAUNCH, NAV_TAKEOFF, NAV_WAYPOINT, Mission, MissionItem)
+from uavspline.runs import DenseRun, reassemble, split_runs
+from uavspline.validate import validate_mission
+
+REAL = Path(__file__).resolve().parents[1].parent / "shared" / "missions-real"
+CONDITION_DELAY = 112
+
+
+def _read(name):
+    from uavspline import read_mission
+    p = REAL / name
+    if not p.exists():
+        pytest.skip(f"{p} absent")
+    return read_mission(p)
+
+
+def _runs(m, pins=()):
+    split = split_runs(m, pins)
+    return [(m.items[r.nodes[0]].seq, m.items[r.nodes[-1]].seq) for r in split.runs], split
+
+
+def test_cmac_grid_runs_end_at_the_jump_and_start_at_its_target():
+    m = _read("CMAC-grid.waypoints")
+    runs, split = _runs(m)
+    # takeoff at 0/0 is not a point; WP2 is the DO_JUMP target; WP15 precedes the DO_JUMP
+    assert runs == [(2, 15)]
+    assert split.anchors[2] == "jump-target"
+
+
+def test_dalby_runs_vtol_jump_and_speed_change():
+    m = _read("Dalby-OBC2016.waypoints")
+    runs, split = _runs(m)
+    assert runs == [(1, 9), (9, 13), (15, 19), (20, 34)]
+    # DO_CHANGE_SPEED 31 follows interior waypoint 30: it is carried with the run
+    assert split.trailing[30] == (31,)
+    # DO_CHANGE_SPEED 16 follows run start 15: it stays where it is
+    assert 15 not in split.trailing
+
+
+def test_flaps_land_start_breaks_the_run():
+    m = _read("flaps.waypoints")
+    runs, _ = _runs(m)
+    assert runs == [(2, 5), (8, 11)]
+
+
+def test_ap_terrain_frame_change_and_takeoff_here():
+    m = _read("ap-terrain.waypoints")
+    runs, split = _runs(m)
+    # 2,3 (terrain frame) have no interior waypoint; 5 (relative frame) starts 5-6-LAND 7
+    assert runs == [(5, 7)]
+    assert 1 not in split.anchors  # takeoff at 0/0 is never a point
+
+
+def _wp(lat, lon, alt=100.0, frame=3, **kw):
+    return MissionItem(seq=0, command=NAV_WAYPOINT, frame=frame, lat_deg=lat, lon_deg=lon, alt_m=alt, **kw)
+
+
+def _simple():
+    items = [_wp(-35.0, 149.0, 0.0, frame=0)]  # home
+    items += [_wp(-35.0 + 0.001 * i, 149.0 + 0.001 * (i % 2)) for i in range(1, 7)]
+    return Mission.from_items(items)
+
+
+def test_pin_splits_a_run_and_bad_pins_are_refused():
+    m = _simple()
+    assert _runs(m)[0] == [(1, 6)]
+    assert _runs(m, pins=[3])[0] == [(1, 3), (3, 6)]
+    with pytest.raises(InputError, match="--pin 99"):
+        split_runs(m, pins=[99])
+    with pytest.raises(InputError, match="--pin 0"):
+        split_runs(m, pins=[0])  # home
+
+
+def test_hold_time_and_no_autocontinue_are_anchors():
+    m = _simple()
+    items = list(m.items)
+    items[3] = _wp(items[3].lat_deg, items[3].lon_deg, param1=5.0)
+    items[5] = _wp(items[5].lat_deg, items[5].lon_deg, autocontinue=0)
+    runs, split = _runs(Mission.from_items(items))
+    assert runs == [(1, 3), (3, 5)]
+    assert split.anchors[3] == "hold-time" and split.anchors[5] == "no-autocontinue"
+
+
+def test_reassemble_places_do_items_after_the_chosen_dense_waypoint_and_remaps_jumps():
+    items = [_wp(-35.0, 149.0, 0.0, frame=0),
+             MissionItem(seq=0, command=NAV_TAKEOFF, alt_m=30.0),
+             _wp(-35.000, 149.000), _wp(-35.001, 149.000),
+             MissionItem(seq=0, command=DO_CHANGE_SPEED, param2=18.0),
+             _wp(-35.001, 149.001), _wp(-35.002, 149.001),
+             MissionItem(seq=0, command=DO_JUMP, param1=2.0, param2=-1.0)]
+    m = Mission.from_items(items)
+    split = split_runs(m)
+    assert [(r.nodes[0], r.nodes[-1]) for r in split.runs] == [(2, 6)]
+    dense = [_wp(-35.0, 149.0005 + 1e-5 * k) for k in range(4)]
+    # interior nodes 3 and 5; the DO item of node 3 goes after dense waypoint 1
+    new, origin = reassemble(m, split, [DenseRun(items=dense, attach=[1, 2])])
+    cmds = [it.command for it in new.items]
+    assert cmds == [16, 22, 16, 16, 16, DO_CHANGE_SPEED, 16, 16, 16, DO_JUMP]
+    assert new.items[-1].param1 == 2.0 and origin[2] == 2
+    validate_mission(new)
+
+
+# ------------------------------------------------------------------------------ properties
+KINDS = ["wp", "wp", "wp", "wp", "wp10", "hold", "takeoff_here", "takeoff", "land", "loiter", "rtl",
+         "speed", "delay", "jump", "land_start"]
+
+
+@st.composite
+def missions(draw):
+    n = draw(st.integers(min_value=1, max_value=28))
+    kinds = draw(st.lists(st.sampled_from(KINDS), min_size=n, max_size=n))
+    has_home = draw(st.booleans())
+    items = [_wp(-35.0, 149.0, 0.0, frame=0)] if has_home else []
+    for i, k in enumerate(kinds):
+        lat, lon = -35.0 + 0.0007 * i, 149.0 + 0.0005 * ((i * 7) % 5)
+        if k == "wp":
+            items.append(_wp(lat, lon))
+        elif k == "wp10":
+            items.append(_wp(lat, lon, frame=10))
+        elif k == "hold":
+            items.append(_wp(lat, lon, param1=3.0))
+        elif k == "takeoff_here":
+            items.append(MissionItem(seq=0, command=NAV_TAKEOFF, alt_m=40.0))
+        elif k == "takeoff":
+            items.append(MissionItem(seq=0, command=NAV_TAKEOFF, lat_deg=lat, lon_deg=lon, alt_m=40.0))
+        elif k == "land":
+            items.append(MissionItem(seq=0, command=NAV_LAND, lat_deg=lat, lon_deg=lon))
+        elif k == "loiter":
+            items.append(MissionItem(seq=0, command=NAV_LOITER_TURNS, param1=2, lat_deg=lat, lon_deg=lon, alt_m=80))
+        elif k == "rtl":
+            items.append(MissionItem(seq=0, command=NAV_RETURN_TO_LAUNCH))
+        elif k == "speed":
+            items.append(MissionItem(seq=0, command=DO_CHANGE_SPEED, param2=float(i)))
+        elif k == "delay":
+            items.append(MissionItem(seq=0, command=CONDITION_DELAY, param1=float(i)))
+        elif k == "land_start":
+            items.append(MissionItem(seq=0, command=DO_LAND_START, lat_deg=lat, lon_deg=lon))
+        else:
+            items.append(MissionItem(seq=0, command=DO_JUMP, param1=-1.0, param2=2.0))
+    first = 1 if has_home else 0
+    # DO_JUMP targets: any other non-home item
+    fixed = []
+    for i, it in enumerate(items):
+        if it.command == DO_JUMP:
+            choices = [j for j in range(first, len(items)) if j != i]
+            if not choices:
+                it = MissionItem(seq=0, command=DO_CHANGE_SPEED, param2=1.0)
+            else:
+                it = MissionItem(seq=0, command=DO_JUMP, param1=float(draw(st.sampled_from(choices))), param2=2.0)
+        fixed.append(it)
+    pins = []
+    m = Mission.from_items(fixed, has_home=has_home)
+    candidates = [i for i, it in enumerate(m.items) if it.command == NAV_WAYPOINT and i >= first]
+    if candidates:
+        pins = draw(st.lists(st.sampled_from(candidates), max_size=2, unique=True))
+    return m, pins
+
+
+@st.composite
+def missions_and_dense(draw):
+    m, pins = draw(missions())
+    split = split_runs(m, pins)
+    dense = []
+    for r, run in enumerate(split.runs):
+        k = draw(st.integers(min_value=0, max_value=5))
+        its = [_wp(-36.0 - 0.0001 * j, 148.0 - 0.0001 * r, frame=run.frame) for j in range(k)]
+        att = sorted(draw(st.lists(st.integers(min_value=-1, max_value=max(k - 1, -1)),
+                                   min_size=len(run.interior), max_size=len(run.interior))))
+        dense.append(DenseRun(items=its, attach=att))
+    return m, pins, split, dense
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(missions_and_dense())
+def test_property_items_survive_in_order_and_jumps_keep_their_target(case):
+    m, pins, split, dense = case
+    validate_mission(m)
+    new, origin = reassemble(m, split, dense)
+    replaced_nodes = {i for run in split.runs for i in run.interior}
+    # every item that is not a replaced waypoint survives, once, in the same order
+    kept = [i for i in range(len(m.items)) if i not in replaced_nodes]
+    assert [int(o) for o in origin if o >= 0] == kept
+    for out_i, o in enumerate(origin):
+        if o < 0:
+            assert new.items[out_i].command == NAV_WAYPOINT
+            continue
+        a, b = m.items[o], new.items[out_i]
+        if a.command == DO_JUMP:
+            # the jump still points at the same logical item
+            assert origin[int(b.param1)] == int(a.param1)
+            assert b.param2 == a.param2
+        else:
+            assert (a.command, a.param1, a.lat_deg, a.lon_deg, a.alt_m) == (b.command, b.param1, b.lat_deg,
+                                                                          b.lon_deg, b.alt_m)
+    assert len(new.items) == len(m.items) - len(replaced_nodes) + sum(len(d.items) for d in dense)
+    assert new.has_home == m.has_home
+    validate_mission(new)
+
+
+def _breaks_between(m, a, b, targets):
+    """Independent restatement of what must not lie inside a run between nodes a and b."""
+    for j in range(a + 1, b):
+        it = m.items[j]
+        if it.is_nav or it.command in (DO_JUMP, DO_LAND_START) or j in targets:
+            return True
+    return False
+
+
+@settings(max_examples=150, deadline=None)
+@given(missions())
+def test_property_runs_are_plain_waypoints_between_anchors(case):
+    m, pins = case
+    split = split_runs(m, pins)
+    targets = {int(it.param1) for it in m.items if it.command == DO_JUMP}
+    interior_all = set()
+    for run in split.runs:
+        assert len(run.nodes) >= 3
+        for a, b in zip(run.nodes[:-1], run.nodes[1:]):
+            assert not _breaks_between(m, a, b, targets)
+            assert m.items[a].frame == m.items[b].frame == run.frame
+        for i in run.interior:
+            it = m.items[i]
+            assert it.command == NAV_WAYPOINT and it.param1 == 0 and it.has_position
+            assert i not in targets and i not in pins and i not in split.anchors
+            interior_all.add(i)
+        for end in (run.nodes[0], run.nodes[-1]):
+            assert end in split.anchors
+    # maximality: a plain waypoint between two nodes it is joined to without a break is interior
+    first = 1 if m.has_home else 0
+    nodes = [i for i in range(first, len(m.items)) if m.items[i].is_nav and m.items[i].has_position]
+    for p, i, q in zip(nodes, nodes[1:], nodes[2:]):
+        it = m.items[i]
+        eligible = (it.command == NAV_WAYPOINT and it.param1 == 0 and i not in targets and i not in pins
+                    and m.items[p].frame == it.frame == m.items[q].frame)
+        joined = not _breaks_between(m, p, i, targets) and not _breaks_between(m, i, q, targets) \
+            and i not in targets
+        if eligible and joined:
+            assert i in interior_all, (i, split)
+    assert np.all(np.diff([r.nodes[0] for r in split.runs]) > 0) if len(split.runs) > 1 else True

@@ -1,0 +1,38 @@
+"""``uavspline check IN``: what the aircraft cannot fly as drawn, per corner and per leg."""
+from __future__ import annotations
+
+import argparse
+
+from uavspline.commands._limits_args import add_limits_arguments, describe_limits, limits_from_args
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "check", help="report corners and legs the aircraft cannot fly as drawn (exit 1 if any)",
+        description="Check a mission against the vehicle limits without changing it: turns that do not "
+                    "fit between their legs at the tightest turn radius, pull-ups/push-overs that do not "
+                    "fit at the vertical radius, and climbs/descents steeper than the aircraft can hold. "
+                    "Exit status 1 when anything is found.")
+    p.add_argument("input", metavar="IN", help="mission file (.waypoints, .txt, .plan)")
+    p.add_argument("-q", "--quiet", action="store_true", help="print only the findings")
+    add_limits_arguments(p)
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from uavspline.feasibility import check_mission
+    from uavspline.formats import read_mission
+
+    mission = read_mission(args.input)
+    limits = limits_from_args(args)
+    findings = check_mission(mission, limits)
+    if not args.quiet:
+        for line in describe_limits(limits, args):
+            print(line)
+    for f in findings:
+        print(f.message)
+    if not args.quiet:
+        corners = sum(1 for f in findings if f.to_seq is None)
+        print(f"{args.input}: {corners} corner(s) and {len(findings) - corners} leg(s) cannot be flown as drawn"
+              if findings else f"{args.input}: every corner and leg can be flown as drawn")
+    return 1 if findings else 0

@@ -1,0 +1,167 @@
+"""``uavspline smooth IN -o OUT``: make a mission flyable and write it back as dense waypoints."""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+from pathlib import Path
+
+from uavspline.commands._limits_args import add_limits_arguments, describe_limits, limits_from_args
+from uavspline.errors import InputError
+
+OUTPUT_EXTENSIONS = (".waypoints", ".txt", ".plan", ".kml", ".geojson")
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "smooth", help="smooth a mission into a flyable dense mission",
+        description="Replace every run of plain waypoints by a curvature-bounded cubic B-spline "
+                    "(horizontal: bank limit; vertical: pull-up/push-over limit) and write it back as "
+                    "dense waypoints. Takeoffs, landings, loiters, DO_JUMP targets and pinned items "
+                    "stay where they are; DO_* items keep their place; DO_JUMPs are renumbered.")
+    p.add_argument("input", metavar="IN", help="mission file (.waypoints, .txt, .plan)")
+    p.add_argument("-o", "--output", metavar="OUT", required=True,
+                   help="output file; format by extension: " + ", ".join(OUTPUT_EXTENSIONS))
+    p.add_argument("--report", metavar="FILE.json", help="write the JSON report (curves, deviations, counts)")
+    p.add_argument("--plot", metavar="FILE.png", help="write a plot: plan view, curvature, altitude profile")
+    p.add_argument("--tolerance", type=float, default=1.0, metavar="M",
+                   help="largest distance between a written leg and the curve, horizontal and vertical "
+                        "(default 1 m)")
+    p.add_argument("--max-items", type=int, default=700, metavar="N",
+                   help="fit the output in N items by coarsening the tolerance (default 700; 0 = unlimited)")
+    p.add_argument("--pin", type=int, action="append", default=[], metavar="SEQ",
+                   help="keep waypoint SEQ exactly (repeatable)")
+    p.add_argument("--max-deviation", type=float, metavar="M",
+                   help="fail if the path must leave the original legs by more than M metres")
+    p.add_argument("--strict", action="store_true", help="climb/descent angles beyond the limits are an error")
+    p.add_argument("-q", "--quiet", action="store_true", help="print nothing but errors")
+    add_limits_arguments(p)
+    p.set_defaults(func=run)
+
+
+def _check_output_paths(args) -> None:
+    ext = Path(args.output).suffix.lower()
+    if ext not in OUTPUT_EXTENSIONS:
+        raise InputError(f"{args.output}: unknown output extension {ext or '(none)'!r}; expected one of "
+                         + ", ".join(OUTPUT_EXTENSIONS))
+    outs = [args.output] + [p for p in (args.report, args.plot) if p]
+    for p in outs:
+        d = os.path.dirname(os.path.abspath(p))
+        if not os.path.isdir(d):
+            raise InputError(f"{p}: directory {d} does not exist")
+    if len({os.path.abspath(p) for p in outs}) != len(outs):
+        raise InputError("--output, --report and --plot must be different files")
+    if os.path.abspath(args.output) == os.path.abspath(args.input):
+        raise InputError(f"{args.output}: refusing to overwrite the input mission")
+    if args.plot and Path(args.plot).suffix.lower() != ".png":
+        raise InputError(f"{args.plot}: --plot writes a PNG; name it .png")
+
+
+def _smoothed_geodetic(result):
+    """The smoothed path of every run as (lat, lon, alt), runs joined in order."""
+    import numpy as np
+    lats, lons, alts = [], [], []
+    for rr in result.runs:
+        if rr.path is None:
+            continue
+        S = rr.path.samples
+        step = max(1, S.s_m.size // 4000)
+        idx = np.unique(np.r_[np.arange(0, S.s_m.size, step), S.s_m.size - 1])
+        lat, lon, alt = result.frame.enu_to_geodetic(S.east_m[idx], S.north_m[idx], S.alt_m[idx])
+        lats.append(lat), lons.append(lon), alts.append(alt)
+    if not lats:
+        return None
+    return np.concatenate(lats), np.concatenate(lons), np.concatenate(alts)
+
+
+def summary_lines(result) -> list[str]:
+    """The short summary printed after smoothing."""
+    rep = result.report
+    runs = [r for r in rep["runs"] if r.get("smoothed")]
+    out = [f"runs: {len(rep['runs'])} ("
+           + ", ".join(f"{r['first_seq']}-{r['last_seq']}" for r in rep["runs"]) + ")" if rep["runs"]
+           else "runs: none (nothing to smooth: no two plain waypoints between anchors)"]
+    tol = rep["tolerance_m"]
+    tol_note = "" if math.isclose(tol, rep["tolerance_requested_m"]) else \
+        f", coarsened from {rep['tolerance_requested_m']:g} m to fit --max-items {rep['max_items']}"
+    out.append(f"items: {rep['items_in']} in -> {rep['items_out']} out; {rep['dense_item_count']} dense waypoints "
+               f"(lower bound {rep['lower_bound']:.1f} at tolerance {tol:.3g} m{tol_note})")
+    if runs:
+        kh = max(r["horizontal"]["max_curvature_1_m"] for r in runs)
+        kv = max(r["vertical"]["max_curvature_1_m"] for r in runs)
+        lim = rep["limits"]
+        out.append(f"curvature: horizontal max {kh:.5g} <= bound {lim['k_h_1_m']:.5g} 1/m "
+                   f"(radius {1 / kh if kh > 0 else math.inf:.1f} m >= {lim['turn_radius_m']:.1f} m); "
+                   f"vertical max {kv:.5g} <= bound {lim['k_v_1_m']:.5g} 1/m")
+        worst = max(((c["deviation_m"], c["seq"]) for r in runs for c in r["corner_deviation_m"]), default=(0, None))
+        out.append(f"deviation from the original legs: max {rep['deviation_max_m']:.1f} m (near seq {worst[1]}), "
+                   f"mean {rep['deviation_mean_m']:.1f} m")
+        L0, L1 = rep["length_in_m"], rep["length_out_m"]
+        out.append(f"length of the smoothed runs: {L0:.0f} m -> {L1:.0f} m ({100 * (L1 - L0) / L0:+.1f} %)"
+                   if L0 > 0 else "length: 0 m")
+    for w in result.warnings:
+        out.append(f"warning: {w}")
+    return out
+
+
+def run(args: argparse.Namespace) -> int:
+    from uavspline.formats import read_mission, write_mission
+    from uavspline.formats._io import atomic_write_text
+    from uavspline.pipeline import smooth_mission
+
+    _check_output_paths(args)
+    mission = read_mission(args.input)
+    limits = limits_from_args(args)
+    result = smooth_mission(mission, limits, tolerance_m=args.tolerance, max_items=args.max_items,
+                            pins=args.pin, max_deviation_m=args.max_deviation, strict=args.strict)
+    # everything that can fail is computed before the first file is written
+    png = None
+    if args.plot:
+        from uavspline.plot import render_smoothing_png
+        png = render_smoothing_png(result, title=os.path.basename(args.input))
+    report_text = None
+    if args.report:
+        rep = dict(result.report)
+        rep["input"] = str(args.input)
+        rep["limits_used"] = {k: v for k, v in limits.to_dict().items()}
+        report_text = json.dumps(rep, indent=1, allow_nan=False) + "\n"
+
+    ext = Path(args.output).suffix.lower()
+    if ext == ".kml":
+        from uavspline.formats.kml import write_kml
+        write_kml(mission, args.output, smoothed_path=_smoothed_geodetic(result), dense_waypoints=result.mission)
+    elif ext == ".geojson":
+        from uavspline.formats.geojson import write_geojson
+        write_geojson(mission, args.output, smoothed_path=_smoothed_geodetic(result),
+                      dense_waypoints=result.mission)
+    else:
+        write_mission(result.mission, args.output)
+    if report_text is not None:
+        atomic_write_text(args.report, report_text)
+    if png is not None:
+        _atomic_write_bytes(args.plot, png)
+
+    if not args.quiet:
+        for line in describe_limits(limits, args):
+            print(line)
+        for line in summary_lines(result):
+            print(line)
+        wrote = [args.output] + [p for p in (args.report, args.plot) if p]
+        print("wrote " + ", ".join(wrote))
+    return 0
+
+
+def _atomic_write_bytes(path: str, data: bytes) -> None:
+    import tempfile
+    d = os.path.dirname(os.path.abspath(path))
+    fd, tmp = tempfile.mkstemp(prefix=".uavspline-", suffix=".tmp", dir=d)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
