@@ -2,7 +2,8 @@
 
 The definition (the one the ``sitl_logs/README.md`` table uses, reproduced by the tests):
 
-* **Frame.** Azimuthal equidistant projection (pyproj ``aeqd``, WGS84) centred on the first
+* **Frame.** Azimuthal equidistant projection (:class:`uavspline.geo.LocalFrame`: pyproj
+  ``aeqd``, WGS84) centred on the first
   *positioned* nav item of the mission, not counting the home item (seq 0 on ArduPilot).
   Never centre on seq 0: ArduPilot rewrites it with its own home, which can still be 0/0 when
   the mission is uploaded before the GPS fix.
@@ -52,28 +53,29 @@ _CORNER_MIN_TURN_RAD = np.radians(1.0)
 # --------------------------------------------------------------------------------------------
 
 class LocalProjection:
-    """Azimuthal equidistant projection centred on (lat0, lon0): lat/lon <-> east/north metres."""
+    """Azimuthal equidistant projection centred on (lat0, lon0): lat/lon <-> east/north metres.
+
+    A thin adapter over :class:`uavspline.geo.LocalFrame` (the project's one local frame), with
+    (n, 2) arrays in and out.
+    """
 
     def __init__(self, lat0_deg: float, lon0_deg: float):
-        from pyproj import CRS, Transformer
+        from uavspline.geo import LocalFrame
 
-        self.lat0_deg = float(lat0_deg)
-        self.lon0_deg = float(lon0_deg)
-        crs = CRS.from_proj4(f"+proj=aeqd +lat_0={self.lat0_deg!r} +lon_0={self.lon0_deg!r} "
-                             "+datum=WGS84 +units=m +no_defs")
-        self._fwd = Transformer.from_crs("EPSG:4326", crs, always_xy=True)
-        self._inv = Transformer.from_crs(crs, "EPSG:4326", always_xy=True)
+        self.frame = LocalFrame(float(lat0_deg), float(lon0_deg))
+        self.lat0_deg = self.frame.lat0_deg
+        self.lon0_deg = self.frame.lon0_deg
 
     def to_en(self, lat_deg, lon_deg) -> np.ndarray:
         """(n,) lat, lon in degrees -> (n, 2) east, north in metres."""
-        e, n = self._fwd.transform(np.asarray(lon_deg, float), np.asarray(lat_deg, float))
-        return np.column_stack([np.atleast_1d(e), np.atleast_1d(n)])
+        e, n, _ = self.frame.geodetic_to_enu(np.atleast_1d(lat_deg), np.atleast_1d(lon_deg))
+        return np.column_stack([e, n])
 
     def to_latlon(self, en) -> tuple[np.ndarray, np.ndarray]:
         """(n, 2) east, north in metres -> (lat_deg, lon_deg), each (n,)."""
         en = np.asarray(en, float).reshape(-1, 2)
-        lon, lat = self._inv.transform(en[:, 0], en[:, 1])
-        return np.asarray(lat), np.asarray(lon)
+        lat, lon, _ = self.frame.enu_to_geodetic(en[:, 0], en[:, 1])
+        return lat, lon
 
 
 # --------------------------------------------------------------------------------------------
