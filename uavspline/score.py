@@ -408,7 +408,7 @@ def score_flight(log, plan: Mission | None = None, roll_limit_deg: float | None 
     path = plan_path(mission)
     from_log = roll_limit_from_params(log.params)
     if from_log is not None:
-        limit, source = from_log, "log"
+        limit, source = from_log, getattr(log, "params_source", "log")
     elif roll_limit_deg is not None:
         limit, source = float(roll_limit_deg), "argument"
     else:

@@ -1,0 +1,89 @@
+"""``uavspline fly MISSION``: fly a mission with the kinematic fixed-wing model and score it."""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+HELP = "fly a mission with the kinematic ArduPlane model and score it like logcheck"
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "fly", help=HELP, description=HELP + ". The model: coordinated turns under bank and "
+        "roll-rate limits, L1 guidance and ArduPlane's waypoint switching (README 'fly').")
+    p.add_argument("mission", metavar="MISSION", help="mission file (.waypoints / .plan)")
+    g = p.add_argument_group("aircraft and autopilot (ArduPlane parameter names in brackets)")
+    g.add_argument("--airspeed", type=float, default=22.0, metavar="M_S",
+                   help="cruise airspeed, EAS [AIRSPEED_CRUISE] (default 22)")
+    g.add_argument("--roll-limit", type=float, default=45.0, metavar="DEG",
+                   help="bank limit [ROLL_LIMIT_DEG] (default 45)")
+    g.add_argument("--roll-rate", type=float, default=90.0, metavar="DEG_S",
+                   help="roll-rate limit (default 90)")
+    g.add_argument("--wp-radius", type=float, default=90.0, metavar="M",
+                   help="[WP_RADIUS] (default 90)")
+    g.add_argument("--navl1-period", type=float, default=17.0, metavar="S",
+                   help="[NAVL1_PERIOD] (default 17)")
+    g.add_argument("--navl1-damping", type=float, default=0.75, metavar="D",
+                   help="[NAVL1_DAMPING] (default 0.75)")
+    g.add_argument("--climb-max", type=float, default=5.0, metavar="M_S", help="[TECS_CLMB_MAX]")
+    g.add_argument("--sink-max", type=float, default=5.0, metavar="M_S", help="[TECS_SINK_MAX]")
+    g.add_argument("--wind-speed", type=float, default=0.0, metavar="M_S", help="wind speed")
+    g.add_argument("--wind-from", type=float, default=0.0, metavar="DEG",
+                   help="direction the wind blows from, degrees true")
+    g.add_argument("--turn-efficiency", type=float, default=None, metavar="K",
+                   help="fraction of the coordinated turn rate the airframe realises "
+                        "(default 1; --sitl sets 0.70)")
+    g.add_argument("--sitl", action="store_true",
+                   help="the ArduPilot SITL 'plane' airframe (turn efficiency 0.70)")
+    g.add_argument("--max-time", type=float, default=3600.0, metavar="S",
+                   help="stop the flight after S seconds (missions that loop forever)")
+    p.add_argument("--max-distance", type=float, metavar="M",
+                   help="fail (exit 1) when the p95 distance to the path exceeds M metres")
+    p.add_argument("--max-roll-saturation", type=float, metavar="F",
+                   help="fail (exit 1) when the share of time at >= 95%% of the roll limit exceeds F")
+    p.add_argument("--original", metavar="FILE", help="unsmoothed mission to draw in the plot")
+    p.add_argument("--report", metavar="FILE.json", help="write the scores as JSON")
+    p.add_argument("--plot", metavar="FILE.png", help="write a plot of the simulated flight")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from uavspline.commands.logcheck import check_thresholds, format_score, write_json
+    from uavspline.flysim import SITL_PLANE_TURN_EFFICIENCY, FlyParams, fly
+    from uavspline.formats import read_mission
+    from uavspline.score import score_flight
+
+    mission = read_mission(args.mission)
+    eff = args.turn_efficiency
+    if eff is None:
+        eff = SITL_PLANE_TURN_EFFICIENCY if args.sitl else 1.0
+    # wind "from" a direction blows towards the opposite one
+    to = math.radians(args.wind_from + 180.0)
+    params = FlyParams(
+        airspeed_m_s=args.airspeed, roll_limit_deg=args.roll_limit,
+        roll_rate_max_deg_s=args.roll_rate, wp_radius_m=args.wp_radius,
+        navl1_period_s=args.navl1_period, navl1_damping=args.navl1_damping,
+        climb_max_m_s=args.climb_max, sink_max_m_s=args.sink_max,
+        wind_e_m_s=args.wind_speed * math.sin(to), wind_n_m_s=args.wind_speed * math.cos(to),
+        turn_efficiency=eff, max_time_s=args.max_time)
+    flight = fly(mission, params)
+    score = score_flight(flight)
+    name = Path(args.mission).name
+    print(format_score(score, f"{name} (simulated, {flight.ended} at "
+                              f"t = {flight.track.t_s[-1]:.0f} s)"))
+    fails = check_thresholds(score, args.max_distance, args.max_roll_saturation)
+    if args.report:
+        write_json(args.report, {"mission": str(args.mission), "simulated": True,
+                                 "ended": flight.ended, **score.to_dict(),
+                                 "failures": fails, "passed": not fails})
+    if args.plot:
+        from uavspline.logplot import plot_flight
+
+        original = read_mission(args.original) if args.original else None
+        plot_flight(score, args.plot, title=f"{name} flown by the model", original=original,
+                    max_distance_m=args.max_distance)
+    for f in fails:
+        print(f"FAIL: {f}")
+    if not fails and (args.max_distance is not None or args.max_roll_saturation is not None):
+        print("PASS")
+    return 1 if fails else 0
