@@ -222,3 +222,26 @@ def test_failed_plan_write_keeps_old_file(tmp_path):
     with pytest.raises(MissionFormatError, match="DO_JUMP to missing item 5"):
         write_mission(bad, out)
     assert out.read_text() == "{}" and os.listdir(tmp_path) == ["keep.plan"]
+
+
+from hypothesis import given, settings, strategies as st  # noqa: E402
+
+_param = st.one_of(st.floats(allow_nan=False, allow_infinity=False, min_value=-1e6, max_value=1e6), st.just(math.nan))
+
+
+@settings(max_examples=50, deadline=None)
+@given(st.lists(st.tuples(st.sampled_from([16, 21, 22, 178, 206]), st.sampled_from([2, 3, 10]),
+                          st.floats(-90, 90), st.floats(-180, 180), st.floats(-500, 5000), _param, _param,
+                          st.booleans()), min_size=1, max_size=10),
+       st.integers(1, 10))
+def test_plan_round_trip_property(rows, jump_to):
+    items = [MissionItem(seq=0, command=16, frame=0, lat_deg=-35.0, lon_deg=149.0, alt_m=584.0)]
+    for cmd, frame, lat, lon, alt, p1, p4, auto in rows:
+        items.append(MissionItem(seq=0, command=cmd, frame=frame, lat_deg=lat, lon_deg=lon, alt_m=alt,
+                                 param1=p1 if cmd != 16 else 0.0, param4=p4, autocontinue=int(auto)))
+    items.append(MissionItem(seq=0, command=177, frame=2, param1=float(min(jump_to, len(items) - 1)), param2=2.0))
+    m = Mission.from_items(items)
+    text = format_plan(m)
+    back = parse_plan(text)
+    assert back == m
+    assert format_plan(back) == text

@@ -83,7 +83,8 @@ def test_real_missions_read_and_round_trip(path, tmp_path):
 finite = st.floats(allow_nan=False, allow_infinity=False, width=64, min_value=-1e7, max_value=1e7)
 items_st = st.lists(
     st.tuples(st.sampled_from([16, 22, 21, 178, 19, 189]), st.sampled_from([0, 3, 10, 6]),
-              st.floats(-90, 90), st.floats(-180, 180), finite, finite, finite, st.integers(0, 1)),
+              st.floats(-90, 90), st.floats(-180, 180), finite, finite,
+              st.one_of(finite, st.just(float("nan"))), st.integers(0, 1)),
     min_size=1, max_size=12)
 
 

@@ -124,9 +124,17 @@ def parse_plan(text: str, path: str | None = None) -> Mission:
     if text.strip() == "":
         raise MissionFormatError("empty file (expected a QGroundControl plan, JSON)", path=path, line=1)
     try:
-        doc = loads_with_lines(text)
+        doc = json.loads(text)
     except json.JSONDecodeError as exc:
         raise MissionFormatError(f"not valid JSON: {exc.msg}", path=path, line=exc.lineno) from None
+    try:
+        return _from_doc(doc, path)
+    except MissionFormatError:
+        # Parse again, slowly, keeping each object's line, to say where the problem is.
+        return _from_doc(loads_with_lines(text), path)
+
+
+def _from_doc(doc: Any, path: str | None) -> Mission:
     if not isinstance(doc, dict):
         raise MissionFormatError("not a QGroundControl plan (top level is not an object)", path=path, line=1)
     if doc.get("fileType") != "Plan":

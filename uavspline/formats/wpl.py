@@ -134,6 +134,10 @@ def format_number(x: float, min_digits: int) -> str:
         return "nan" if x != x else ("inf" if x > 0 else "-inf")
     if x == 0.0:
         x = 0.0  # no "-0.00000000"
+    r = repr(x)  # the shortest text that reads back as x
+    if "e" not in r:
+        decimals = len(r) - r.index(".") - 1
+        return r + "0" * (min_digits - decimals) if decimals < min_digits else r
     return np.format_float_positional(x, unique=True, trim="k", min_digits=min_digits)
 
 
