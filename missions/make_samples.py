@@ -58,8 +58,7 @@ def survey_short_lanes() -> Mission:
             first = False
     items.append(do(206, 0.0))  # camera off
     items.append(MissionItem(seq=0, command=20, frame=REL))  # RTL
-    return Mission.from_items(items, meta={"comments": [
-        (0, "uavspline sample: survey with 40-60 m lane spacing near CMAC (turn radius needed ~49 m)")]})
+    return Mission.from_items(items)
 
 
 def circuit_sharp() -> Mission:
@@ -78,8 +77,7 @@ def circuit_sharp() -> Mission:
              MissionItem(seq=0, command=189, frame=REL, lat_deg=at(-200, 600)[0], lon_deg=at(-200, 600)[1]),
              wp(-150, 600, 60), wp(250, 450, 40), wp(450, 150, 25),
              wp(300, -50, 0, cmd=21)]                    # NAV_LAND
-    return Mission.from_items(items, meta={"comments": [
-        (0, "uavspline sample: circuit with sharp corners, takeoff, speed change, DO_JUMP, landing")]})
+    return Mission.from_items(items)
 
 
 def climb_steps() -> Mission:
@@ -90,8 +88,7 @@ def climb_steps() -> Mission:
            (2500, -50, 220), (2000, -200, 80), (1400, -150, 80)]
     items = [home(), wp(0, 120, 40, cmd=22, param1=12.0)] + [wp(e, n, a) for e, n, a in pts]
     items.append(MissionItem(seq=0, command=20, frame=REL))
-    return Mission.from_items(items, meta={"comments": [
-        (0, "uavspline sample: climb with altitude steps, some steeper than a 22 m/s plane can climb")]})
+    return Mission.from_items(items)
 
 
 SAMPLES = {"survey-short-lanes.waypoints": survey_short_lanes,

@@ -232,3 +232,12 @@ def test_write_replaces_file_and_keeps_mode(tmp_path):
     assert read_mission(out) == m
     assert (os.stat(out).st_mode & 0o777) == 0o640
     assert sorted(os.listdir(tmp_path)) == ["m.waypoints"]
+
+
+def test_comments_can_be_left_out_for_qgroundcontrol(tmp_path):
+    from uavspline.formats.wpl import write_wpl
+    m = read_mission(GOLDEN / "hand.waypoints")
+    write_wpl(m, tmp_path / "qgc.waypoints", comments=False)
+    text = (tmp_path / "qgc.waypoints").read_text()
+    assert "#" not in text and read_mission(tmp_path / "qgc.waypoints") == m
+    assert all(len(ln.split("\t")) == 12 for ln in text.splitlines()[1:])

@@ -150,10 +150,14 @@ def format_item(it: MissionItem) -> str:
     return "\t".join(fields)
 
 
-def format_wpl(mission: Mission) -> str:
-    """The QGC WPL 110 text of ``mission`` (validated first), comments back in their places."""
+def format_wpl(mission: Mission, comments: bool = True) -> str:
+    """The QGC WPL 110 text of ``mission`` (validated first), comments back in their places.
+
+    QGroundControl refuses files with comment lines (MAVProxy and pymavlink skip them); pass
+    ``comments=False`` to leave them out.
+    """
     validate_mission(mission)
-    comments = list(mission.meta.get("comments", ()) if mission.meta else ())
+    comments = list(mission.meta.get("comments", ()) if (mission.meta and comments) else ())
     by_index: dict[int, list[str]] = {}
     n = len(mission.items)
     for idx, text in comments:
@@ -168,13 +172,14 @@ def format_wpl(mission: Mission) -> str:
     return "\n".join(out) + "\n"
 
 
-def write_wpl(mission: Mission, path: str | os.PathLike) -> None:
+def write_wpl(mission: Mission, path: str | os.PathLike, comments: bool = True) -> None:
     """Write ``mission`` as QGC WPL 110, atomically (temp file + ``os.replace``).
 
     A PX4-style mission (``has_home=False``) is written as it is, without inventing a home.
+    ``comments=False`` leaves out the comment lines kept in ``mission.meta["comments"]``.
     """
     try:
-        text = format_wpl(mission)
+        text = format_wpl(mission, comments=comments)
     except MissionFormatError as exc:
         raise MissionFormatError(f"refusing to write an invalid mission: {exc.message}", path=str(path)) from None
     atomic_write_text(path, text)
