@@ -45,9 +45,9 @@ def test_distances_within_1e4_relative_of_geodesics(origin, seed):
     e, n, _ = LocalFrame(lat0, lon0).geodetic_to_enu(lat, lon, 0.0)
     # azimuthal equidistant: distance and bearing from the origin are the geodesic ones
     assert np.max(np.abs(np.hypot(e, n) - dist)) < 1e-3  # 1 mm
-    far = dist > 1.0
-    bearing = np.degrees(np.arctan2(e, n))
-    assert np.max(np.abs((bearing - az + 180) % 360 - 180)[far]) < 1e-5
+    # ... and so is the bearing: the point sits where (distance, azimuth) puts it, to 1 mm
+    a = np.radians(az)
+    assert np.max(np.hypot(e - dist * np.sin(a), n - dist * np.cos(a))) < 1e-3
     # any pair of points within 100 km of the origin
     i, j = rng.integers(0, len(lat), (2, 400))
     _, _, d_true = GEOD.inv(lon[i], lat[i], lon[j], lat[j])
