@@ -83,7 +83,8 @@ def test_real_missions_read_and_round_trip(path, tmp_path):
 finite = st.floats(allow_nan=False, allow_infinity=False, width=64, min_value=-1e7, max_value=1e7)
 items_st = st.lists(
     st.tuples(st.sampled_from([16, 22, 21, 178, 19, 189]), st.sampled_from([0, 3, 10, 6]),
-              st.floats(-90, 90), st.floats(-180, 180), finite, finite, finite, st.integers(0, 1)),
+              st.floats(-90, 90), st.floats(-180, 180), finite, finite,
+              st.one_of(finite, st.just(float("nan"))), st.integers(0, 1)),
     min_size=1, max_size=12)
 
 
@@ -231,3 +232,12 @@ def test_write_replaces_file_and_keeps_mode(tmp_path):
     assert read_mission(out) == m
     assert (os.stat(out).st_mode & 0o777) == 0o640
     assert sorted(os.listdir(tmp_path)) == ["m.waypoints"]
+
+
+def test_comments_can_be_left_out_for_qgroundcontrol(tmp_path):
+    from uavspline.formats.wpl import write_wpl
+    m = read_mission(GOLDEN / "hand.waypoints")
+    write_wpl(m, tmp_path / "qgc.waypoints", comments=False)
+    text = (tmp_path / "qgc.waypoints").read_text()
+    assert "#" not in text and read_mission(tmp_path / "qgc.waypoints") == m
+    assert all(len(ln.split("\t")) == 12 for ln in text.splitlines()[1:])
