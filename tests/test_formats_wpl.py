@@ -241,3 +241,24 @@ def test_comments_can_be_left_out_for_qgroundcontrol(tmp_path):
     text = (tmp_path / "qgc.waypoints").read_text()
     assert "#" not in text and read_mission(tmp_path / "qgc.waypoints") == m
     assert all(len(ln.split("\t")) == 12 for ln in text.splitlines()[1:])
+
+
+def test_comments_follow_their_items_through_renumbering():
+    from uavspline.formats.wpl import place_comments
+    m = read_mission(GOLDEN / "hand.waypoints")
+    # insert two dense waypoints after the takeoff, as smoothing does, and drop nothing else
+    extra = [MissionItem(seq=0, command=16, lat_deg=-35.362, lon_deg=149.164, alt_m=70.0),
+             MissionItem(seq=0, command=16, lat_deg=-35.3615, lon_deg=149.1635, alt_m=90.0)]
+    items = list(m.items[:2]) + extra + list(m.items[2:])
+    items[-1] = MissionItem(seq=0, command=177, param1=4.0, param2=-1.0)  # jump target renumbered
+    new = Mission.from_items(items, meta=m.meta)
+    text = format_wpl(new)
+    lines = text.splitlines()
+    i = lines.index("# a point given to 1e-10 degrees")
+    assert lines[i + 1].startswith("4\t0\t3\t16\t") and "-35.3612345678" in lines[i + 1]
+    assert lines[1] == "# written by hand for uavspline tests" and lines[-1] == "# trailing note"
+    # a comment whose item is gone keeps its order after the one before it
+    gone = Mission.from_items([it for it in new.items if it.lat_deg != -35.3612345678], meta=m.meta)
+    placed = place_comments(gone)
+    assert placed[0] == ["written by hand for uavspline tests", "a point given to 1e-10 degrees"]
+    assert placed[len(gone)] == ["trailing note"]

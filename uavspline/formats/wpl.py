@@ -7,7 +7,9 @@ Layout: a header line ``QGC WPL 110``, then one line per item with 12 fields,
 Reading accepts tabs or spaces between fields, CRLF line ends, a UTF-8 BOM, blank lines, and
 comment lines starting with ``#`` (MAVProxy writes and skips these). Comments are kept in
 ``Mission.meta["comments"]`` as ``(item_index, text)`` pairs: the comment stood just before item
-``item_index`` (``len(items)`` for comments after the last item); the writer puts them back there.
+``item_index`` (``len(items)`` for comments after the last item); the writer puts them back before
+that same item, even when the mission was renumbered or smoothed in between (see
+:func:`place_comments`).
 
 Writing uses tabs, ``\\n`` line ends, latitude/longitude with at least 8 decimals and every
 other value with at least 6, each with as many more digits as needed to read back the exact
@@ -118,6 +120,7 @@ def parse_wpl(text: str, path: str | None = None) -> Mission:
     meta: dict[str, Any] = {"format": "wpl"}
     if comments:
         meta["comments"] = comments
+        meta["comment_items"] = [items[i] if i < len(items) else None for i, _ in comments]
     mission = Mission(items=tuple(items), has_home=has_home, meta=meta)
     return validate_mission(mission, path=path, lines=lines)
 
@@ -150,6 +153,43 @@ def format_item(it: MissionItem) -> str:
     return "\t".join(fields)
 
 
+def _same_item(a: MissionItem, b: MissionItem) -> bool:
+    return a.with_seq(0) == b.with_seq(0)
+
+
+def place_comments(mission: Mission) -> dict[int, list[str]]:
+    """Where each kept comment goes: ``{index of the item it precedes: [text, ...]}``.
+
+    A comment stays before the item it preceded when read (``meta["comment_items"]``), found by
+    content ignoring seq, so comments follow their items through renumbering and smoothing; a
+    comment whose item is gone goes where the comment before it went (order is kept), and one
+    without a recorded item goes at its recorded index.
+    """
+    meta = mission.meta or {}
+    comments = list(meta.get("comments", ()))
+    anchors = list(meta.get("comment_items", ()))
+    items = mission.items
+    n = len(items)
+    placed: dict[int, list[str]] = {}
+    pos = 0  # comments stay in order: never place one before the previous one
+    for k, (idx, text) in enumerate(comments):
+        # a comment is one line: a newline inside would become a malformed item line
+        one_line = " ".join(str(text).splitlines())
+        idx = min(max(int(idx), 0), n)
+        anchor = anchors[k] if k < len(anchors) else "unknown"
+        if anchor == "unknown":
+            where = max(idx, pos)
+        elif anchor is None:  # comment after the last item
+            where = n
+        elif idx < n and idx >= pos and items[idx] == anchor:
+            where = idx
+        else:
+            where = next((j for j in range(pos, n) if _same_item(items[j], anchor)), pos)
+        placed.setdefault(where, []).append(one_line)
+        pos = where
+    return placed
+
+
 def format_wpl(mission: Mission, comments: bool = True) -> str:
     """The QGC WPL 110 text of ``mission`` (validated first), comments back in their places.
 
@@ -157,18 +197,12 @@ def format_wpl(mission: Mission, comments: bool = True) -> str:
     ``comments=False`` to leave them out.
     """
     validate_mission(mission)
-    comments = list(mission.meta.get("comments", ()) if (mission.meta and comments) else ())
-    by_index: dict[int, list[str]] = {}
-    n = len(mission.items)
-    for idx, text in comments:
-        # a comment is one line: a newline inside would become a malformed item line
-        one_line = " ".join(str(text).splitlines())
-        by_index.setdefault(min(max(int(idx), 0), n), []).append(one_line)
+    placed = place_comments(mission) if comments else {}
     out = [HEADER]
     for i, it in enumerate(mission.items):
-        out += [f"# {c}" if c else "#" for c in by_index.get(i, ())]
+        out += [f"# {c}" if c else "#" for c in placed.get(i, ())]
         out.append(format_item(it))
-    out += [f"# {c}" if c else "#" for c in by_index.get(n, ())]
+    out += [f"# {c}" if c else "#" for c in placed.get(len(mission.items), ())]
     return "\n".join(out) + "\n"
 
 
