@@ -381,30 +381,62 @@ def _crc_ok_at(data: bytes, i: int, geom) -> bool:
     return _x25(data[start:end], lay[2]) == got
 
 
+def _candidates(data: bytes):
+    """Every offset where a record could start (a magic byte 8 bytes in) whose frame fits in
+    the data, with the frame's end, message id, header and payload length. Vectorised."""
+    buf = np.frombuffer(data, dtype=np.uint8)
+    n = buf.size
+    if n < 18:
+        z = np.zeros(0, dtype=np.int64)
+        return z, z, z, z, z
+    m = buf[8:]
+    c2 = np.flatnonzero(m == 0xFD)
+    c2 = c2[c2 + 18 <= n]
+    c1 = np.flatnonzero(m == 0xFE)
+    c1 = c1[c1 + 14 <= n]
+    pl2 = buf[c2 + 9].astype(np.int64)
+    end2 = c2 + 8 + 12 + pl2 + 13 * (buf[c2 + 10] & 1).astype(np.int64)
+    id2 = (buf[c2 + 15].astype(np.int64) | (buf[c2 + 16].astype(np.int64) << 8)
+           | (buf[c2 + 17].astype(np.int64) << 16))
+    pl1 = buf[c1 + 9].astype(np.int64)
+    end1 = c1 + 8 + 8 + pl1
+    id1 = buf[c1 + 13].astype(np.int64)
+    c = np.concatenate([c2, c1]).astype(np.int64)
+    e = np.concatenate([end2, end1])
+    ids = np.concatenate([id2, id1])
+    hdr = np.concatenate([np.full(c2.size, 10, np.int64), np.full(c1.size, 6, np.int64)])
+    pl = np.concatenate([pl2, pl1])
+    ok = e <= n
+    o = np.argsort(c[ok], kind="stable")
+    return c[ok][o], e[ok][o], ids[ok][o], hdr[ok][o], pl[ok][o]
+
+
 def _scan(data: bytes):
     """Frame the whole buffer. Returns arrays (offset, msgid, hdr_len, payload_len), the skipped
-    byte ranges, and the offset where a truncated tail starts (or None)."""
+    byte ranges, and the offset where a truncated tail starts (or None).
+
+    The common case (records back to back) follows a precomputed offset -> next-offset map;
+    only where that chain breaks does the slow path resynchronise byte by byte.
+    """
     n = len(data)
+    cand, cend, cid, chdr, cpl = _candidates(data)
+    nxt = dict(zip(cand.tolist(), cend.tolist()))
     offs: list[int] = []
-    ids: list[int] = []
-    hdrs: list[int] = []
-    plens: list[int] = []
     skipped: list[tuple[int, int]] = []
     stopped = None
     i = 0
+    get = nxt.get
+    append = offs.append
     while i < n:
-        g = _frame_at(data, i, n)
-        if g is not None and g != "short":
-            flen, msgid, hdr, plen = g
-            offs.append(i)
-            ids.append(msgid)
-            hdrs.append(hdr)
-            plens.append(plen)
-            i += 8 + flen
+        j = get(i)
+        if j is not None:
+            append(i)
+            i = j
             continue
         # Resynchronise: the next record whose frame checks out (magic, length, CRC). Start
         # just after the previous record: a corrupt length byte there may have swallowed the
         # real start of the next one.
+        g = _frame_at(data, i, n)
         prev = offs[-1] if offs else -1
         j = _resync(data, prev + 1, n)
         if j is None:
@@ -414,15 +446,15 @@ def _scan(data: bytes):
             break
         if offs and j < i:
             # the previous "record" overlapped a real one: its length byte was garbage
-            offs.pop(), ids.pop(), hdrs.pop(), plens.pop()
+            offs.pop()
             start_bad = prev
         else:
             start_bad = i
         skipped.append((start_bad, j - start_bad))
         i = j
-    return (np.asarray(offs, dtype=np.int64), np.asarray(ids, dtype=np.int64),
-            np.asarray(hdrs, dtype=np.int64), np.asarray(plens, dtype=np.int64),
-            skipped, stopped)
+    o = np.asarray(offs, dtype=np.int64)
+    k = np.searchsorted(cand, o)
+    return o, cid[k], chdr[k], cpl[k], skipped, stopped
 
 
 def _resync(data: bytes, start: int, n: int) -> int | None:
