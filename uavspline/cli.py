@@ -14,7 +14,7 @@ import sys
 from uavspline.errors import UavsplineError
 
 #: Subcommand modules, in the order ``--help`` lists them.
-COMMANDS: tuple[str, ...] = ("logcheck",)
+COMMANDS: tuple[str, ...] = ("logcheck", "convert")
 
 
 def build_parser() -> argparse.ArgumentParser:
