@@ -33,6 +33,7 @@ from typing import Any
 
 from uavspline.errors import MissionFormatError
 from uavspline.formats._io import atomic_write_text, read_text
+from uavspline.home import with_home
 from uavspline.mission import DO_JUMP, FRAME_GLOBAL, NAV_WAYPOINT, Mission, MissionItem
 from uavspline.validate import validate_mission
 
@@ -273,23 +274,13 @@ def _default_plan(mission: Mission) -> tuple[dict, dict]:
     return top, rest
 
 
-def _with_home(mission: Mission) -> Mission:
-    """A PX4-style mission with a home item in front (QGC's model), DO_JUMP targets shifted."""
-    first = next((it for it in mission.items if it.has_position), None)
-    lat, lon = (first.lat_deg, first.lon_deg) if first is not None else (0.0, 0.0)
-    home = MissionItem(seq=0, command=NAV_WAYPOINT, frame=FRAME_GLOBAL, lat_deg=lat, lon_deg=lon, alt_m=0.0)
-    shifted = [replace(it, param1=it.param1 + 1) if it.command == DO_JUMP else it
-               for it in mission.items]
-    return Mission.from_items([home] + shifted, has_home=True, meta=mission.meta)
-
-
 def format_plan(mission: Mission) -> str:
     """The ``.plan`` JSON text of ``mission`` (validated first). See the module doc."""
     validate_mission(mission)
     info = (mission.meta or {}).get("plan") or {}
     if not mission.has_home:
         # plannedHomePosition is required; use the first positioned item, altitude unknown (0).
-        mission = _with_home(mission)
+        mission = with_home(mission)
     top, rest = (copy.deepcopy(info["top"]), copy.deepcopy(info["mission"])) if info else _default_plan(mission)
     items = mission.items
     home = items[0]

@@ -30,6 +30,7 @@ import numpy as np
 
 from uavspline.errors import MissionFormatError
 from uavspline.formats._io import atomic_write_text, read_text
+from uavspline.home import with_home
 from uavspline.mission import NAV_WAYPOINT, Mission, MissionItem
 from uavspline.validate import validate_mission
 
@@ -197,6 +198,10 @@ def format_wpl(mission: Mission, comments: bool = True) -> str:
     ``comments=False`` to leave them out.
     """
     validate_mission(mission)
+    if not mission.has_home and is_home_like(mission.items[0]):
+        # Written as is, item 0 would read back as home (and ArduPilot would overwrite it):
+        # put a home in front as QGroundControl does, so the items keep their meaning.
+        mission = with_home(mission)
     placed = place_comments(mission) if comments else {}
     out = [HEADER]
     for i, it in enumerate(mission.items):
@@ -209,7 +214,9 @@ def format_wpl(mission: Mission, comments: bool = True) -> str:
 def write_wpl(mission: Mission, path: str | os.PathLike, comments: bool = True) -> None:
     """Write ``mission`` as QGC WPL 110, atomically (temp file + ``os.replace``).
 
-    A PX4-style mission (``has_home=False``) is written as it is, without inventing a home.
+    A PX4-style mission (``has_home=False``) is written as it is, without inventing a home,
+    unless its item 0 would read back as home (a NAV_WAYPOINT in frame 0 or 5): then a home is
+    put in front (see :func:`uavspline.home.with_home`) and DO_JUMP targets shift by one.
     ``comments=False`` leaves out the comment lines kept in ``mission.meta["comments"]``.
     """
     try:
