@@ -83,7 +83,8 @@ def test_real_missions_read_and_round_trip(path, tmp_path):
 finite = st.floats(allow_nan=False, allow_infinity=False, width=64, min_value=-1e7, max_value=1e7)
 items_st = st.lists(
     st.tuples(st.sampled_from([16, 22, 21, 178, 19, 189]), st.sampled_from([0, 3, 10, 6]),
-              st.floats(-90, 90), st.floats(-180, 180), finite, finite, finite, st.integers(0, 1)),
+              st.floats(-90, 90), st.floats(-180, 180), finite, finite,
+              st.one_of(finite, st.just(float("nan"))), st.integers(0, 1)),
     min_size=1, max_size=12)
 
 
@@ -231,3 +232,33 @@ def test_write_replaces_file_and_keeps_mode(tmp_path):
     assert read_mission(out) == m
     assert (os.stat(out).st_mode & 0o777) == 0o640
     assert sorted(os.listdir(tmp_path)) == ["m.waypoints"]
+
+
+def test_comments_can_be_left_out_for_qgroundcontrol(tmp_path):
+    from uavspline.formats.wpl import write_wpl
+    m = read_mission(GOLDEN / "hand.waypoints")
+    write_wpl(m, tmp_path / "qgc.waypoints", comments=False)
+    text = (tmp_path / "qgc.waypoints").read_text()
+    assert "#" not in text and read_mission(tmp_path / "qgc.waypoints") == m
+    assert all(len(ln.split("\t")) == 12 for ln in text.splitlines()[1:])
+
+
+def test_comments_follow_their_items_through_renumbering():
+    from uavspline.formats.wpl import place_comments
+    m = read_mission(GOLDEN / "hand.waypoints")
+    # insert two dense waypoints after the takeoff, as smoothing does, and drop nothing else
+    extra = [MissionItem(seq=0, command=16, lat_deg=-35.362, lon_deg=149.164, alt_m=70.0),
+             MissionItem(seq=0, command=16, lat_deg=-35.3615, lon_deg=149.1635, alt_m=90.0)]
+    items = list(m.items[:2]) + extra + list(m.items[2:])
+    items[-1] = MissionItem(seq=0, command=177, param1=4.0, param2=-1.0)  # jump target renumbered
+    new = Mission.from_items(items, meta=m.meta)
+    text = format_wpl(new)
+    lines = text.splitlines()
+    i = lines.index("# a point given to 1e-10 degrees")
+    assert lines[i + 1].startswith("4\t0\t3\t16\t") and "-35.3612345678" in lines[i + 1]
+    assert lines[1] == "# written by hand for uavspline tests" and lines[-1] == "# trailing note"
+    # a comment whose item is gone keeps its order after the one before it
+    gone = Mission.from_items([it for it in new.items if it.lat_deg != -35.3612345678], meta=m.meta)
+    placed = place_comments(gone)
+    assert placed[0] == ["written by hand for uavspline tests", "a point given to 1e-10 degrees"]
+    assert placed[len(gone)] == ["trailing note"]

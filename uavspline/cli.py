@@ -14,7 +14,7 @@ import sys
 from uavspline.errors import UavsplineError
 
 #: Subcommand modules, in the order ``--help`` lists them.
-COMMANDS: tuple[str, ...] = ("smooth", "check", "logcheck")
+COMMANDS: tuple[str, ...] = ("smooth", "check", "convert", "logcheck", "fly")
 
 
 def build_parser() -> argparse.ArgumentParser:

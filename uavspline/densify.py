@@ -33,6 +33,11 @@ DENSITY_MARGIN = 1.03
 _MAX_SPLIT_ROUNDS = 40
 #: Rounds of error equidistribution, and the fraction of the limit each leg is aimed at.
 EQUIDISTRIBUTION_ROUNDS = 3
+#: Rounds of the final pass that drops waypoints whose merged legs still meet the tolerance.
+MERGE_ROUNDS = 4
+#: Up to this many waypoints (estimated) per run the exact farthest-reach placement is used; it
+#: runs a Python loop per waypoint, so longer runs use the vectorised equidistribution instead.
+GREEDY_MAX_WAYPOINTS = 2000
 TARGET_FILL = 0.95
 
 
@@ -52,6 +57,9 @@ class DensifyResult:
         ∫ sqrt(k_h/(8 tol_h)) ds: waypoints needed for the horizontal tolerance alone.
     lower_bound_3d : float
         ∫ max(sqrt(k_h/(8 tol_h)), sqrt(|alt''|/(8 tol_v))) ds: both planes.
+    lower_bound_spacing : float
+        The same with the density at least 1/max_spacing: what the maximum spacing adds on
+        straight stretches included.
     deviation_h_max_m, deviation_v_max_m : float
         Largest horizontal / vertical distance between a leg and the curve (on the samples).
     spacing_min_m, spacing_max_m : float
@@ -65,6 +73,7 @@ class DensifyResult:
     count: int
     lower_bound: float
     lower_bound_3d: float
+    lower_bound_spacing: float
     deviation_h_max_m: float
     deviation_v_max_m: float
     spacing_min_m: float
@@ -138,13 +147,15 @@ def densify(samples, tolerance_h_m: float, tolerance_v_m: float | None = None, *
     s = samples.s_m
     m = s.size
     if m < 2 or s[-1] <= 0:
-        return DensifyResult(np.array([0, m - 1]), np.empty(0), 0, 0.0, 0.0, 0.0, 0.0,
+        return DensifyResult(np.array([0, m - 1]), np.empty(0), 0, 0.0, 0.0, 0.0, 0.0, 0.0,
                              float(s[-1] if m else 0.0), float(s[-1] if m else 0.0), tol_h, tol_v, True)
     rho_h = np.sqrt(np.maximum(samples.k_h_1_m, 0.0) / (8.0 * tol_h))
     rho_v = np.sqrt(np.abs(samples.alt_dd_1_m) / (8.0 * tol_v))
     rho_hv = np.maximum(rho_h, rho_v)
     bound_h = float(_cumtrapz(rho_h, s)[-1])
     bound_3d = float(_cumtrapz(rho_hv, s)[-1])
+    floor = 1.0 / max_spacing_m if np.isfinite(max_spacing_m) else 0.0
+    bound_sp = float(_cumtrapz(np.maximum(rho_hv, floor), s)[-1])
     rho = rho_hv * DENSITY_MARGIN
     lim_h = tol_h * (1.0 - MEASURE_MARGIN)
     lim_v = tol_v * (1.0 - MEASURE_MARGIN)
@@ -161,6 +172,9 @@ def densify(samples, tolerance_h_m: float, tolerance_v_m: float | None = None, *
 
     rho = np.clip(rho, rho_lo, rho_hi)
     phi, idx = place(rho)
+    if phi[-1] <= GREEDY_MAX_WAYPOINTS:
+        idx, met = _greedy(samples, phi, lim_h, lim_v, min_spacing_m, max_spacing_m)
+        return _result(samples, idx, met, bound_h, bound_3d, bound_sp, tol_h, tol_v, lim_h, lim_v)
     # Equidistribute the error: a leg's deviation grows as its length squared, so scaling the
     # density on a leg by sqrt(dev/limit) makes its deviation about the limit. A few rounds
     # absorb the variation of curvature inside each leg that the sagitta rule ignores.
@@ -193,11 +207,120 @@ def densify(samples, tolerance_h_m: float, tolerance_v_m: float | None = None, *
         mid = np.searchsorted(phi, 0.5 * (phi[a] + phi[b]))
         mid = np.clip(mid, a + 1, b - 1)
         idx = np.unique(np.concatenate([idx, mid]))
+    if MERGE_ROUNDS:
+        idx = _merge_pass(samples, idx, lim_h, lim_v, min_spacing_m, max_spacing_m)
+    return _result(samples, idx, met, bound_h, bound_3d, bound_sp, tol_h, tol_v, lim_h, lim_v)
+
+
+def _result(samples, idx, met, bound_h, bound_3d, bound_sp, tol_h, tol_v, lim_h, lim_v) -> DensifyResult:
+    s = samples.s_m
     dev_h, dev_v = leg_deviations(samples, idx)
     met = met and bool(np.all(dev_h <= lim_h) and np.all(dev_v <= lim_v))
     length = s[idx[1:]] - s[idx[:-1]]
     return DensifyResult(indices=idx, s_m=s[idx[1:-1]].copy(), count=int(idx.size - 2),
-                         lower_bound=bound_h, lower_bound_3d=bound_3d,
+                         lower_bound=bound_h, lower_bound_3d=bound_3d, lower_bound_spacing=bound_sp,
                          deviation_h_max_m=float(dev_h.max()), deviation_v_max_m=float(dev_v.max()),
                          spacing_min_m=float(length.min()), spacing_max_m=float(length.max()),
                          tolerance_h_m=tol_h, tolerance_v_m=tol_v, tolerance_met=met)
+
+
+def _merge_pass(samples, idx, lim_h, lim_v, min_spacing_m, max_spacing_m):
+    """Drop waypoints whose two legs, merged into one, still meet the tolerance.
+
+    Alternately tries every other interior waypoint (so no two neighbours go at once): the
+    merged legs are exactly the legs of the index list without them, measured in one pass.
+    """
+    s = samples.s_m
+    for _ in range(MERGE_ROUNDS):
+        removed = False
+        for parity in (1, 2):
+            if idx.size <= 2:
+                break
+            cand = np.arange(parity, idx.size - 1, 2)
+            if cand.size == 0:
+                continue
+            keep = np.ones(idx.size, bool)
+            keep[cand] = False
+            trial = idx[keep]
+            dev_h, dev_v = leg_deviations(samples, trial)
+            length = s[trial[1:]] - s[trial[:-1]]
+            ok = (dev_h <= lim_h) & (dev_v <= lim_v) & (length <= max_spacing_m)
+            # merged leg k of ``trial`` spans candidate cand[j] when trial[k] == idx[cand[j] - 1]
+            pos = np.searchsorted(trial, idx[cand - 1])
+            drop = cand[ok[pos]]
+            if drop.size:
+                keep = np.ones(idx.size, bool)
+                keep[drop] = False
+                idx = idx[keep]
+                removed = True
+        if not removed:
+            break
+    return idx
+
+
+def _greedy(samples, phi, lim_h, lim_v, min_spacing_m, max_spacing_m):
+    """Farthest-reach placement: from each waypoint, the farthest sample whose leg meets the
+    tolerance (galloping from the density estimate, then bisection). Fewest waypoints when a
+    leg that meets the tolerance has sub-legs that meet it too, which holds for the sagitta.
+
+    Returns the chosen sample indices and whether the tolerance was met everywhere.
+    """
+    s, E, N, A = samples.s_m, samples.east_m, samples.north_m, samples.alt_m
+    m = s.size
+
+    def ok(a, b):
+        ex, ny = E[b] - E[a], N[b] - N[a]
+        px, py = E[a:b + 1] - E[a], N[a:b + 1] - N[a]
+        L2 = ex * ex + ny * ny
+        t = (px * ex + py * ny) / L2 if L2 > 0 else np.zeros(b - a + 1)
+        np.clip(t, 0.0, 1.0, out=t)
+        if np.max(np.hypot(px - t * ex, py - t * ny)) > lim_h:
+            return False
+        return np.max(np.abs(A[a:b + 1] - (A[a] + t * (A[b] - A[a])))) <= lim_v
+
+    out = [0]
+    met = True
+    a = 0
+    while a < m - 1:
+        b_max = min(m - 1, int(np.searchsorted(s, s[a] + max_spacing_m, side="right")) - 1)
+        b_min = min(b_max, max(a + 1, int(np.searchsorted(s, s[a] + min_spacing_m, side="left"))))
+        if b_min >= b_max:
+            b = b_max
+            met = met and ok(a, b)
+        elif not ok(a, b_min):
+            b = b_min  # the minimum spacing wins over the tolerance here
+            met = False
+        else:
+            lo, hi = b_min, b_max + 1  # ok(lo); hi: first index not known to be ok
+            g = min(max(int(np.searchsorted(phi, phi[a] + 1.0)), lo + 1), b_max)
+            step = max(1, (g - a) // 4)
+            if ok(a, g):
+                lo = g
+                while lo + step <= b_max and ok(a, lo + step):
+                    lo += step
+                    step *= 2
+                hi = min(hi, lo + step)
+            else:
+                hi = g
+                while hi - step > lo and not ok(a, hi - step):
+                    hi -= step
+                    step *= 2
+                lo = max(lo, hi - step)
+            while hi - lo > 1:
+                mid = (lo + hi) // 2
+                if ok(a, mid):
+                    lo = mid
+                else:
+                    hi = mid
+            b = lo
+        out.append(b)
+        a = b
+    # the last leg is whatever remained: keep it no shorter than the minimum spacing
+    if len(out) >= 3 and s[out[-1]] - s[out[-2]] < min_spacing_m:
+        a0 = out[-3]
+        if ok(a0, out[-1]) and s[out[-1]] - s[a0] <= max_spacing_m:
+            del out[-2]
+        else:
+            mid = int(np.searchsorted(s, 0.5 * (s[a0] + s[out[-1]])))
+            out[-2] = min(max(mid, a0 + 1), out[-1] - 1)
+    return np.asarray(out, dtype=np.int64), met

@@ -403,6 +403,7 @@ def _report(mission, new, split, runs, frame, lim, tol_h, tol_v, factor, max_ite
             "deviation_max_m": float(corner_dev.max()), "deviation_mean_m": p.deviation_mean_m,
             "corner_deviation_m": [{"seq": s, "deviation_m": float(v)} for s, v in zip(rr.node_seqs, corner_dev)],
             "dense_count": d.count, "lower_bound": d.lower_bound, "lower_bound_3d": d.lower_bound_3d,
+            "lower_bound_spacing": d.lower_bound_spacing,
             "dense_deviation_h_max_m": d.deviation_h_max_m, "dense_deviation_v_max_m": d.deviation_v_max_m,
             "spacing_min_m": d.spacing_min_m, "spacing_max_m": d.spacing_max_m,
             "tolerance_met": d.tolerance_met,
