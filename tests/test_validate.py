@@ -53,3 +53,12 @@ def test_lines_and_path_in_message():
     with pytest.raises(MissionFormatError) as ei:
         validate_mission(m, path="x.waypoints", lines=[2, 7])
     assert str(ei.value) == "x.waypoints:7: item 1: sequence gap: expected seq 1, got 2"
+
+
+def test_field_widths():
+    with pytest.raises(MissionFormatError, match=r"item 1: command 70000 out of range \[0, 65535\]"):
+        validate_mission(_m(HOME, MissionItem(seq=0, command=70000)))
+    with pytest.raises(MissionFormatError, match=r"item 1: frame 300 out of range \[0, 255\]"):
+        validate_mission(_m(HOME, MissionItem(seq=0, command=16, frame=300, lat_deg=-35, lon_deg=149)))
+    with pytest.raises(MissionFormatError, match="autocontinue -1"):
+        validate_mission(_m(HOME, MissionItem(seq=0, command=178, autocontinue=-1)))

@@ -51,7 +51,8 @@ def validate_mission(mission: Mission, path: str | None = None,
                      lines: Sequence[int] | None = None) -> Mission:
     """Check a mission's items; return it unchanged when valid.
 
-    Checks: at least one item; ``items[i].seq == i`` (no gaps, no repeats); finite, in-range
+    Checks: at least one item; ``items[i].seq == i`` (no gaps, no repeats); command, frame,
+    current and autocontinue within their MAVLink widths; finite, in-range
     latitude/longitude and a finite altitude on every item that needs a position (lat = lon = 0
     means "current position" and is allowed); DO_JUMP (177) targets (param1 = target seq) that
     exist, are not the home item and are not the jump itself, and repeat counts (param2) that
@@ -90,6 +91,11 @@ def validate_mission(mission: Mission, path: str | None = None,
                 raise err(i, f"sequence gap: expected seq {i}, got {it.seq}")
             raise err(i, f"sequence out of order: expected seq {i}, got {it.seq}")
     for i, it in enumerate(items):
+        # the MAVLink field widths: command uint16, frame/current/autocontinue uint8
+        for name, v, top in (("command", it.command, 65535), ("frame", it.frame, 255),
+                             ("current", it.current, 255), ("autocontinue", it.autocontinue, 255)):
+            if not 0 <= int(v) <= top:
+                raise err(i, f"{name} {int(v)} out of range [0, {top}]")
         lat, lon, alt = float(it.lat_deg), float(it.lon_deg), float(it.alt_m)
         if needs_position(it):
             for name, v in (("latitude", lat), ("longitude", lon), ("altitude", alt)):
