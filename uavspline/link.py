@@ -1,0 +1,227 @@
+"""Opening a MAVLink link to a vehicle (pymavlink ``mavutil``), MAVLink 2.
+
+:func:`connect` opens a pymavlink connection string (``udpin:HOST:PORT``, ``udpout:HOST:PORT``,
+``tcp:HOST:PORT``, ``tcpin:``, or a serial device path with ``baud``), announces us with our own
+system/component id (default 255/190, a ground station), waits for the first *autopilot*
+heartbeat (``autopilot != MAV_AUTOPILOT_INVALID``; optionally from one chosen system id) and
+returns a :class:`Link` that targets it.
+
+The autopilot flavour comes from that heartbeat: ``"ardupilot"`` (MAV_AUTOPILOT_ARDUPILOTMEGA;
+mission item 0 is home, rewritten by the vehicle), ``"px4"`` (no home item) or ``"generic"``
+(anything else, e.g. the MAVSDK vehicle of :mod:`uavspline.sim`; no home item, every item is
+stored as sent).
+
+A :class:`Link` has the small interface the transfer client (:mod:`uavspline.transfer`) needs:
+``recv_match(blocking=True, timeout=s)``, ``mav`` (a pymavlink ``MAVLink`` object with the
+``*_send`` methods), ``target_system``, ``target_component``, ``source_system`` and ``flavour``.
+"""
+from __future__ import annotations
+
+import errno
+import os
+import time
+from dataclasses import dataclass
+
+from uavspline.errors import LinkError
+
+os.environ.setdefault("MAVLINK20", "1")
+from pymavlink import mavutil  # noqa: E402  (MAVLINK20 must be set before the import)
+
+if getattr(mavutil.mavlink, "WIRE_PROTOCOL_VERSION", "2.0") != "2.0":  # imported earlier as v1
+    os.environ["MAVLINK20"] = "1"
+    mavutil.set_dialect("ardupilotmega")
+
+MAV_AUTOPILOT_GENERIC = 0
+MAV_AUTOPILOT_ARDUPILOTMEGA = 3
+MAV_AUTOPILOT_INVALID = 8
+MAV_AUTOPILOT_PX4 = 12
+MAV_TYPE_GCS = 6
+MAV_MODE_FLAG_SAFETY_ARMED = 128
+MAV_MODE_FLAG_AUTO_ENABLED = 4
+MAV_STATE_ACTIVE = 4
+ARDUPLANE_MODE_AUTO = 10
+PX4_MAIN_MODE_AUTO = 4
+PX4_SUB_MODE_AUTO_MISSION = 4
+
+DEFAULT_SOURCE_SYSTEM = 255
+DEFAULT_SOURCE_COMPONENT = 190  # MAV_COMP_ID_MISSIONPLANNER: a ground station
+
+
+def flavour_of(autopilot: int) -> str:
+    """``"ardupilot"``, ``"px4"`` or ``"generic"`` from HEARTBEAT.autopilot."""
+    if autopilot == MAV_AUTOPILOT_ARDUPILOTMEGA:
+        return "ardupilot"
+    if autopilot == MAV_AUTOPILOT_PX4:
+        return "px4"
+    return "generic"
+
+
+@dataclass(frozen=True)
+class VehicleState:
+    """What the last heartbeat said about the vehicle."""
+
+    autopilot: int
+    vehicle_type: int
+    base_mode: int
+    custom_mode: int
+    system_status: int
+
+    @property
+    def armed(self) -> bool:
+        return bool(self.base_mode & MAV_MODE_FLAG_SAFETY_ARMED)
+
+    def in_auto(self, flavour: str) -> bool:
+        """True when the vehicle flies its mission (ArduPlane AUTO, PX4 AUTO.MISSION)."""
+        if flavour == "ardupilot":
+            return self.custom_mode == ARDUPLANE_MODE_AUTO
+        if flavour == "px4":
+            main = (self.custom_mode >> 16) & 0xFF
+            sub = (self.custom_mode >> 24) & 0xFF
+            return main == PX4_MAIN_MODE_AUTO and sub == PX4_SUB_MODE_AUTO_MISSION
+        return bool(self.base_mode & MAV_MODE_FLAG_AUTO_ENABLED)
+
+    def flying_in_auto(self, flavour: str) -> bool:
+        return self.armed and self.system_status == MAV_STATE_ACTIVE and self.in_auto(flavour)
+
+
+class Link:
+    """A pymavlink connection aimed at one autopilot.
+
+    Parameters
+    ----------
+    conn : pymavlink ``mavfile``
+        The open connection.
+    target_system, target_component : int
+        The vehicle (from its heartbeat).
+    state : VehicleState
+        Its first heartbeat.
+    url : str
+        The connection string, for messages.
+    heartbeat_interval_s : float
+        We send our own GCS heartbeat at most this often while receiving.
+    """
+
+    def __init__(self, conn, target_system: int, target_component: int, state: VehicleState,
+                 url: str = "", heartbeat_interval_s: float = 1.0):
+        self.conn = conn
+        self.mav = conn.mav
+        self.target_system = int(target_system)
+        self.target_component = int(target_component)
+        self.state = state
+        self.flavour = flavour_of(state.autopilot)
+        self.url = url
+        self.heartbeat_interval_s = heartbeat_interval_s
+        self._last_hb = 0.0
+
+    @property
+    def source_system(self) -> int:
+        return int(self.mav.srcSystem)
+
+    @property
+    def source_component(self) -> int:
+        return int(self.mav.srcComponent)
+
+    def send_heartbeat(self) -> None:
+        self.mav.heartbeat_send(MAV_TYPE_GCS, MAV_AUTOPILOT_INVALID, 0, 0, 0)
+        self._last_hb = time.monotonic()
+
+    def recv_match(self, blocking: bool = True, timeout: float | None = None, **kw):
+        """pymavlink ``recv_match``; keeps our heartbeat going and the vehicle state fresh."""
+        if time.monotonic() - self._last_hb >= self.heartbeat_interval_s:
+            try:
+                self.send_heartbeat()
+            except OSError:
+                pass  # an unreachable peer is reported by the transfer's timeouts
+        msg = self.conn.recv_match(blocking=blocking, timeout=timeout, **kw)
+        if (msg is not None and msg.get_type() == "HEARTBEAT"
+                and msg.get_srcSystem() == self.target_system
+                and msg.get_srcComponent() == self.target_component):
+            self.state = VehicleState(msg.autopilot, msg.type, msg.base_mode, msg.custom_mode,
+                                      msg.system_status)
+        return msg
+
+    def close(self) -> None:
+        try:
+            self.conn.close()
+        except Exception:  # closing a half-open serial port must not mask the real error
+            pass
+
+    def __enter__(self) -> "Link":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def open_connection(url: str, baud: int = 57600, source_system: int = DEFAULT_SOURCE_SYSTEM,
+                    source_component: int = DEFAULT_SOURCE_COMPONENT):
+    """Open a pymavlink connection with clear :class:`LinkError`\\ s."""
+    if not url:
+        raise LinkError("no connection string given (e.g. udpin:0.0.0.0:14550)")
+    is_net = url.split(":", 1)[0] in ("udp", "udpin", "udpout", "udpbcast", "tcp", "tcpin")
+    if not is_net and not os.path.exists(url.split(",")[0]):
+        raise LinkError(f"serial device {url} does not exist (is the radio plugged in?)")
+    try:
+        return mavutil.mavlink_connection(url, baud=baud, source_system=source_system,
+                                          source_component=source_component, autoreconnect=False)
+    except OSError as exc:
+        if exc.errno == errno.EADDRINUSE:
+            raise LinkError(f"{url}: address already in use (another ground station or "
+                            f"uavspline is listening on that port)") from None
+        if exc.errno in (errno.ECONNREFUSED,):
+            raise LinkError(f"{url}: connection refused") from None
+        raise LinkError(f"{url}: cannot open: {exc.strerror or exc}") from None
+    except Exception as exc:  # pyserial's SerialException, bad host names, ...
+        raise LinkError(f"{url}: cannot open: {exc}") from None
+
+
+def wait_vehicle(conn, timeout_s: float = 10.0, target_system: int | None = None,
+                 url: str = ""):
+    """Wait for the first autopilot heartbeat; return (sysid, compid, VehicleState).
+
+    Sends our heartbeat every second meanwhile (a ``udpout`` peer learns our address from it).
+    """
+    deadline = time.monotonic() + timeout_s
+    last_hb = 0.0
+    while True:
+        now = time.monotonic()
+        if now >= deadline:
+            who = "" if target_system is None else f" with system id {target_system}"
+            raise LinkError(f"no heartbeat from a vehicle{who} on {url or 'the link'} "
+                            f"within {timeout_s:g} s")
+        if now - last_hb >= 1.0:
+            try:
+                conn.mav.heartbeat_send(MAV_TYPE_GCS, MAV_AUTOPILOT_INVALID, 0, 0, 0)
+            except OSError:
+                pass
+            last_hb = now
+        msg = conn.recv_match(type="HEARTBEAT", blocking=True,
+                              timeout=min(0.5, max(0.01, deadline - now)))
+        if msg is None or msg.autopilot == MAV_AUTOPILOT_INVALID or msg.type == MAV_TYPE_GCS:
+            continue
+        if target_system is not None and msg.get_srcSystem() != target_system:
+            continue
+        return (msg.get_srcSystem(), msg.get_srcComponent(),
+                VehicleState(msg.autopilot, msg.type, msg.base_mode, msg.custom_mode,
+                             msg.system_status))
+
+
+def connect(url: str, baud: int = 57600, source_system: int = DEFAULT_SOURCE_SYSTEM,
+            source_component: int = DEFAULT_SOURCE_COMPONENT, target_system: int | None = None,
+            heartbeat_timeout_s: float = 10.0) -> Link:
+    """Open ``url`` and wait for an autopilot; return a :class:`Link` aimed at it.
+
+    Raises
+    ------
+    LinkError
+        The port is in use, the serial device is missing, or no autopilot heartbeat came
+        within ``heartbeat_timeout_s``.
+    """
+    conn = open_connection(url, baud=baud, source_system=source_system,
+                           source_component=source_component)
+    try:
+        sysid, compid, state = wait_vehicle(conn, heartbeat_timeout_s, target_system, url)
+    except BaseException:
+        conn.close()
+        raise
+    return Link(conn, sysid, compid, state, url=url)

@@ -1,0 +1,192 @@
+"""The built-in simulated vehicle: MAVSDK (PyPI ``mavsdk``, the native binding) as an autopilot.
+
+A :class:`SimVehicle` is a real, separate implementation of the vehicle side of the MAVLink
+mission protocol (MAVSDK's ``MissionRawServer``) plus a parameter server (``ParamServer``) and
+heartbeats, listening on UDP. It is what ``uavspline sim`` runs, what
+``uavspline process --connect sim`` starts in-process, and the peer the tests talk to.
+
+MAVSDK's server keeps whatever mission was last uploaded and serves it on download; it has no
+call to set a mission directly, so a preloaded mission is uploaded at start through a private
+loopback connection with uavspline's own client and verified by download.
+
+The vehicle reports itself as a fixed wing with a generic autopilot (MAVSDK's heartbeat):
+:mod:`uavspline.link` calls that flavour ``"generic"`` (every item stored as sent). Missions
+written for ArduPilot (item 0 = home) are stored as they are.
+"""
+from __future__ import annotations
+
+import ctypes
+import socket
+import threading
+import time
+from dataclasses import dataclass
+
+from uavspline.errors import LinkError
+from uavspline.mission import Mission
+
+#: Plausible ArduPlane parameters (the SITL plane model's, ROLL_LIMIT_DEG 45; WP_RADIUS 50).
+DEFAULT_PARAMS: dict[str, float] = {
+    "AIRSPEED_CRUISE": 22.0,
+    "AIRSPEED_MIN": 10.0,
+    "AIRSPEED_MAX": 30.0,
+    "ROLL_LIMIT_DEG": 45.0,
+    "PTCH_LIM_MAX_DEG": 25.0,
+    "PTCH_LIM_MIN_DEG": -20.0,
+    "TECS_CLMB_MAX": 5.0,
+    "TECS_SINK_MAX": 5.0,
+    "TECS_VERT_ACC": 7.0,
+    "WP_RADIUS": 50.0,
+}
+
+MAV_TYPE_FIXED_WING = 1
+
+
+def free_udp_port(host: str = "127.0.0.1") -> int:
+    """A UDP port nobody listens on right now (bind to 0, read it, release it)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind((host, 0))
+        return s.getsockname()[1]
+
+
+def _quiet_mavsdk_logs() -> None:
+    """MAVSDK logs every discovered system at Info level to stdout; keep only warnings."""
+    try:
+        from mavsdk import LogLevel, log_subscribe
+
+        def handler(level, message, file, line):  # noqa: ARG001
+            return level < LogLevel.WARN  # True = suppress
+
+        log_subscribe(handler)
+    except Exception:  # logging hooks are cosmetic
+        pass
+
+
+@dataclass(frozen=True)
+class SimStats:
+    missions_received: int
+    last_count: int
+
+
+class SimVehicle:
+    """A MAVSDK autopilot on ``udpin://HOST:PORT``.
+
+    Parameters
+    ----------
+    port : int or None
+        UDP port to listen on (a free one when None).
+    host : str
+        Address to listen on (127.0.0.1 by default; 0.0.0.0 to be reachable).
+    mission : Mission or None
+        Preloaded mission (uploaded through a private loopback connection at start).
+    params : dict or None
+        Float parameters served by name (:data:`DEFAULT_PARAMS` when None).
+    system_id : int
+        The vehicle's MAVLink system id (component 1, the autopilot).
+
+    Use as a context manager, or call :meth:`start` / :meth:`stop`. Clients connect with
+    ``udpout:HOST:PORT`` (:attr:`client_url`).
+    """
+
+    def __init__(self, port: int | None = None, host: str = "127.0.0.1",
+                 mission: Mission | None = None, params: dict | None = None,
+                 system_id: int = 1, quiet: bool = True):
+        self.host = host
+        self.port = int(port) if port else free_udp_port(host if host != "0.0.0.0" else "127.0.0.1")
+        self.mission = mission
+        self.params = dict(DEFAULT_PARAMS if params is None else params)
+        self.system_id = int(system_id)
+        self.quiet = quiet
+        self._mavsdk = None
+        self._mission_server = None
+        self._param_server = None
+        self._received = 0
+        self._last_count = -1
+        self._lock = threading.Lock()
+
+    @property
+    def listen_url(self) -> str:
+        return f"udpin://{self.host}:{self.port}"
+
+    @property
+    def client_url(self) -> str:
+        """The pymavlink connection string a client uses to reach this vehicle."""
+        host = "127.0.0.1" if self.host in ("0.0.0.0", "") else self.host
+        return f"udpout:{host}:{self.port}"
+
+    def stats(self) -> SimStats:
+        with self._lock:
+            return SimStats(self._received, self._last_count)
+
+    def _on_mission(self, result, plan, _user) -> None:
+        with self._lock:
+            self._received += 1
+            self._last_count = len(plan.mission_items)
+
+    def start(self) -> "SimVehicle":
+        try:
+            from mavsdk import ComponentType, Configuration, Mavsdk
+            from mavsdk.cmavsdk_loader import _cmavsdk_lib
+            from mavsdk.plugins.mission_raw_server import MissionRawServer
+            from mavsdk.plugins.param_server import ParamServer
+        except ImportError as exc:  # pragma: no cover - mavsdk is a dependency
+            raise LinkError(f"the simulated vehicle needs the mavsdk package: {exc}") from None
+        if self.quiet:
+            _quiet_mavsdk_logs()
+        cfg = Configuration.create_with_component_type(ComponentType.AUTOPILOT)
+        cfg.system_id = self.system_id
+        try:  # a fixed wing, not MAV_TYPE_GENERIC (not exposed by the Python wrapper)
+            _cmavsdk_lib.mavsdk_configuration_set_mav_type.argtypes = [ctypes.c_void_p, ctypes.c_int]
+            _cmavsdk_lib.mavsdk_configuration_set_mav_type.restype = None
+            _cmavsdk_lib.mavsdk_configuration_set_mav_type(cfg._handle, MAV_TYPE_FIXED_WING)
+        except AttributeError:
+            pass
+        self._mavsdk = Mavsdk(cfg)
+        try:
+            self._mavsdk.add_any_connection(self.listen_url)
+        except Exception as exc:
+            self._mavsdk.destroy()
+            self._mavsdk = None
+            raise LinkError(f"simulated vehicle cannot listen on {self.listen_url}: {exc}") from None
+        component = self._mavsdk.server_component()
+        self._mission_server = MissionRawServer(component)
+        self._mission_server.subscribe_incoming_mission(self._on_mission)
+        self._param_server = ParamServer(component)
+        for name, value in self.params.items():
+            self._param_server.provide_param_float(str(name), float(value))
+        if self.mission is not None and len(self.mission) > 0:
+            self._preload(self.mission)
+        return self
+
+    def _preload(self, mission: Mission) -> None:
+        """Upload ``mission`` through a private loopback connection and verify it."""
+        from uavspline.link import connect
+        from uavspline.transfer import TransferConfig, upload_mission, verify_mission
+
+        port = free_udp_port()
+        handle = self._mavsdk.add_any_connection_with_handle(f"udpin://127.0.0.1:{port}")
+        try:
+            with connect(f"udpout:127.0.0.1:{port}", source_system=254, heartbeat_timeout_s=5) as link:
+                cfg = TransferConfig.fast()
+                upload_mission(link, mission, cfg)
+                verify_mission(link, mission, cfg)
+        finally:
+            self._mavsdk.remove_connection(handle)
+
+    def stop(self) -> None:
+        if self._mavsdk is not None:
+            self._mavsdk.destroy()
+        self._mavsdk = self._mission_server = self._param_server = None
+
+    def __enter__(self) -> "SimVehicle":
+        return self.start()
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+    def run_forever(self, stop_event: threading.Event | None = None) -> None:
+        """Serve until Ctrl-C (or until ``stop_event`` is set)."""
+        try:
+            while stop_event is None or not stop_event.is_set():
+                time.sleep(0.2)
+        except KeyboardInterrupt:
+            pass

@@ -1,0 +1,532 @@
+"""The MAVLink mission transfer client: download, upload, verify (mission_type MISSION only).
+
+One state machine per direction, both driven by the vehicle's messages, after the MAVLink
+mission protocol and the behaviour of QGroundControl, MAVSDK and ArduPilot
+(``docs/mission-protocol.md``):
+
+* **Upload**: ``MISSION_COUNT`` (resent on silence, ``retries`` times); then every in-range
+  ``MISSION_REQUEST_INT`` *or* ``MISSION_REQUEST`` is answered with ``MISSION_ITEM_INT`` (always the
+  INT form); our own pointer never moves on a request that jumps ahead; after the last item we
+  wait up to ``final_ack_timeout_s`` for the final ``MISSION_ACK`` and never resend the last item.
+  A mid-upload ``INVALID_SEQUENCE`` (ArduPilot, duplicated requests on a noisy link) and a stale
+  ``DENIED`` are ignored; every other error ACK aborts at once. A request for seq >= count, the
+  same seq requested more than ``max_repeats`` times in a row, an ``ACCEPTED`` before every item
+  was sent, or a vehicle silent for ``retries`` reply timeouts abort.
+* **Download**: ``MISSION_REQUEST_LIST`` (resent on silence), ``MISSION_COUNT`` (``opaque_id``
+  kept), then ``MISSION_REQUEST_INT`` seq by seq (re-requested on silence); duplicate and
+  out-of-order items are dropped; ``MISSION_ACK(ACCEPTED)`` at the end.
+* **Verify**: :func:`compare_missions` — lat/lon as int 1e7 exactly, altitude and params to float32
+  precision, frames by altitude reference; with ArduPilot item 0 (home) is excluded and the fields
+  ArduPilot does not store are not compared (:data:`ARDUPILOT_UNSTORED`).
+
+Every failure is a :class:`~uavspline.errors.TransferError` with a human message, the
+MAV_MISSION_RESULT ``code`` (when the vehicle sent one) and the ``seq`` concerned.
+
+The connection abstraction
+--------------------------
+Every function takes ``link``: any object with
+
+* ``recv_match(blocking=True, timeout=seconds)`` returning a pymavlink message or ``None``;
+* ``mav``: a pymavlink ``MAVLink`` object (``mission_count_send``, ``mission_item_int_send``,
+  ``mission_request_list_send``, ``mission_request_int_send``, ``mission_ack_send``; ``srcSystem``);
+* ``target_system``, ``target_component`` (the vehicle), and optionally ``flavour``
+  (``"ardupilot"``, ``"px4"``, ``"generic"``).
+
+:class:`uavspline.link.Link` is one; a replay peer or a test harness can be another. Messages are
+used through ``get_type()``, ``get_srcSystem()``, ``get_srcComponent()``, their fields, and
+``get_msgbuf()`` (for MAVLink 2 extension fields pymavlink's dialect may not decode).
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from uavspline.errors import TransferError
+from uavspline.mission import Mission, MissionItem
+
+MISSION_TYPE_MISSION = 0
+
+#: MAV_MISSION_RESULT → (name, what it means for the user).
+MISSION_RESULTS: dict[int, tuple[str, str]] = {
+    0: ("ACCEPTED", "mission accepted"),
+    1: ("ERROR", "the vehicle rejected the mission (generic error; e.g. a DO_JUMP to an invalid item)"),
+    2: ("UNSUPPORTED_FRAME", "the vehicle does not support an item's coordinate frame"),
+    3: ("UNSUPPORTED", "the vehicle does not support an item's command"),
+    4: ("NO_SPACE", "the mission has more items than the vehicle can store"),
+    5: ("INVALID", "an item's parameters are invalid"),
+    6: ("INVALID_PARAM1", "an item's param1 is invalid"),
+    7: ("INVALID_PARAM2", "an item's param2 is invalid"),
+    8: ("INVALID_PARAM3", "an item's param3 is invalid"),
+    9: ("INVALID_PARAM4", "an item's param4 is invalid"),
+    10: ("INVALID_PARAM5_X", "an item's param5 / latitude is invalid"),
+    11: ("INVALID_PARAM6_Y", "an item's param6 / longitude is invalid"),
+    12: ("INVALID_PARAM7", "an item's param7 / altitude is invalid"),
+    13: ("INVALID_SEQUENCE", "an item arrived out of sequence"),
+    14: ("DENIED", "the vehicle refused the transfer (busy, or not accepting missions now)"),
+    15: ("OPERATION_CANCELLED", "the vehicle cancelled the transfer (it timed out waiting for us)"),
+}
+MAV_MISSION_ACCEPTED = 0
+MAV_MISSION_INVALID_SEQUENCE = 13
+MAV_MISSION_DENIED = 14
+MAV_MISSION_OPERATION_CANCELLED = 15
+
+#: Frames whose x/y are local metres * 1e4 (MISSION_ITEM_INT); every other frame: degrees * 1e7.
+LOCAL_FRAMES = frozenset({1, 4, 7, 8, 9, 20, 21})
+
+#: (command, field) pairs ArduPilot does not store as sent, seen in real ArduPlane SITL
+#: round trips (``sitl_logs/protocol-exchanges.tlog``) and in AP_Mission's 15-byte storage:
+#: NAV_WAYPOINT keeps only integer acceptance / pass-by radii (<= 255 m), no hold time, no yaw;
+#: LOITER_TIME's param3 and LAND's param4 come back rewritten.
+ARDUPILOT_UNSTORED: frozenset[tuple[int, str]] = frozenset({
+    (16, "param1"), (16, "param4"), (19, "param3"), (21, "param4"),
+})
+_ARDUPILOT_INT255 = frozenset({(16, "param2"), (16, "param3")})
+
+
+def result_message(code: int) -> str:
+    name, text = MISSION_RESULTS.get(int(code), (f"RESULT_{code}", "unknown result code"))
+    return f"MAV_MISSION_{name} ({code}): {text}"
+
+
+@dataclass(frozen=True)
+class TransferConfig:
+    """Timeouts and retries of the transfer client.
+
+    The defaults work over a 57600-baud telemetry radio: QGC's and the spec's 1.5 s reply
+    timeout with 5 retries; 5 s for the final ACK (ArduPilot holds it until the mission
+    checksum is computed, >= 0.5 s after the last item).
+    """
+
+    reply_timeout_s: float = 1.5
+    retries: int = 5
+    final_ack_timeout_s: float = 5.0
+    max_repeats: int = 10
+
+    @classmethod
+    def fast(cls) -> "TransferConfig":
+        """Short timeouts for a loopback link (tests, the in-process simulator)."""
+        return cls(reply_timeout_s=0.3, retries=5, final_ack_timeout_s=1.5)
+
+
+@dataclass(frozen=True)
+class UploadResult:
+    count: int
+    acked: bool  # False: every item was sent but the final ACK never came (settle by verify)
+    seconds: float
+    items_sent: int  # including resends
+    opaque_id: int | None = None
+
+
+@dataclass(frozen=True)
+class DownloadResult:
+    mission: Mission
+    seconds: float
+    opaque_id: int | None = None
+    float_items: int = 0  # items that came as float MISSION_ITEM (less precise)
+
+
+# --- conversions --------------------------------------------------------------------------
+
+def _scale(frame: int) -> float:
+    return 1e4 if int(frame) in LOCAL_FRAMES else 1e7
+
+
+def item_to_wire(it: MissionItem) -> dict:
+    """MissionItem → MISSION_ITEM_INT fields (x, y as int32)."""
+    s = _scale(it.frame)
+    return dict(seq=int(it.seq), frame=int(it.frame), command=int(it.command),
+                current=int(it.current), autocontinue=int(it.autocontinue),
+                param1=float(it.param1), param2=float(it.param2), param3=float(it.param3),
+                param4=float(it.param4), x=int(round(it.lat_deg * s)), y=int(round(it.lon_deg * s)),
+                z=float(it.alt_m))
+
+
+def item_from_msg(msg) -> MissionItem:
+    """MISSION_ITEM_INT (or float MISSION_ITEM) → MissionItem."""
+    s = _scale(msg.frame)
+    if msg.get_type() == "MISSION_ITEM_INT":
+        lat, lon = msg.x / s, msg.y / s
+    else:
+        lat, lon = float(msg.x), float(msg.y)
+    return MissionItem(seq=int(msg.seq), command=int(msg.command), frame=int(msg.frame),
+                       current=int(msg.current), param1=float(msg.param1), param2=float(msg.param2),
+                       param3=float(msg.param3), param4=float(msg.param4), lat_deg=lat, lon_deg=lon,
+                       alt_m=float(msg.z), autocontinue=int(msg.autocontinue))
+
+
+def opaque_id_of(msg) -> int | None:
+    """The MAVLink 2 ``opaque_id`` extension of MISSION_COUNT / MISSION_ACK, or None if absent.
+
+    Read from the raw frame when the installed pymavlink dialect does not decode it.
+    """
+    val = getattr(msg, "opaque_id", None)
+    if val is not None:
+        return int(val) or None
+    try:
+        buf = bytes(msg.get_msgbuf())
+    except Exception:
+        return None
+    if len(buf) < 10 or buf[0] != 0xFD:
+        return None
+    payload = buf[10:10 + buf[1]]
+    start = {"MISSION_COUNT": 5, "MISSION_ACK": 4}.get(msg.get_type())
+    if start is None or len(payload) <= start:
+        return None  # MAVLink 2 truncates trailing zeros: no bytes there means 0 / not sent
+    raw = (payload[start:start + 4] + b"\0\0\0\0")[:4]
+    val = int.from_bytes(raw, "little")
+    return val or None
+
+
+# --- the receive loop -----------------------------------------------------------------------
+
+def _mission_type(msg) -> int:
+    return int(getattr(msg, "mission_type", 0) or 0)
+
+
+class _Rx:
+    """Receives messages from the target addressed to us, until a deadline."""
+
+    def __init__(self, link):
+        self.link = link
+        self.ts = int(link.target_system)
+        self.tc = int(link.target_component)
+        self.me = int(getattr(link, "source_system", None) or link.mav.srcSystem)
+
+    def drain(self) -> None:
+        """Drop what is already queued (stale messages from an earlier transfer)."""
+        for _ in range(10000):
+            if self.link.recv_match(blocking=False) is None:
+                return
+
+    def get(self, deadline: float, types: frozenset):
+        while True:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                return None
+            msg = self.link.recv_match(blocking=True, timeout=left)
+            if msg is None:
+                continue
+            try:
+                t = msg.get_type()
+                if t not in types:
+                    continue
+                if msg.get_srcSystem() != self.ts or msg.get_srcComponent() != self.tc:
+                    continue  # another vehicle / component: not ours to answer
+                tgt = getattr(msg, "target_system", 0)
+                if tgt not in (0, self.me):
+                    continue
+                if _mission_type(msg) != MISSION_TYPE_MISSION:
+                    continue  # fence / rally: left alone
+            except Exception:  # a malformed stray message must never crash a transfer
+                continue
+            return msg
+
+
+_UP_TYPES = frozenset({"MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"})
+_DOWN_TYPES = frozenset({"MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_ITEM", "MISSION_ACK"})
+
+
+def _cancel(link) -> None:
+    """Tell the vehicle we give up (MISSION_ACK OPERATION_CANCELLED), best effort."""
+    try:
+        link.mav.mission_ack_send(link.target_system, link.target_component,
+                                  MAV_MISSION_OPERATION_CANCELLED, MISSION_TYPE_MISSION)
+    except Exception:
+        pass
+
+
+# --- upload ---------------------------------------------------------------------------------
+
+def upload_mission(link, mission: Mission, config: TransferConfig | None = None,
+                   progress: Callable[[int, int], None] | None = None) -> UploadResult:
+    """Upload ``mission`` (every item, renumbered 0..n-1) to the vehicle.
+
+    Parameters
+    ----------
+    link : see the module docstring
+    mission : Mission
+        With ArduPilot item 0 must be the home item (the vehicle rewrites it).
+    config : TransferConfig
+    progress : callable(done, total) or None
+
+    Returns
+    -------
+    UploadResult
+        ``acked`` is False when every item went out but the final ACK never came: the result
+        is unknown until a download settles it.
+
+    Raises
+    ------
+    TransferError
+        Error ACK (with its code and the seq last requested), no reply to MISSION_COUNT,
+        vehicle silent mid-upload, protocol violations. The vehicle's mission is then in an
+        unknown state (ArduPilot truncates on MISSION_COUNT), except where the message says
+        "vehicle mission unchanged".
+    """
+    cfg = config or TransferConfig()
+    wires = [item_to_wire(it.with_seq(i)) for i, it in enumerate(mission.items)]
+    n = len(wires)
+    rx = _Rx(link)
+    ts, tc = rx.ts, rx.tc
+    t0 = time.monotonic()
+    rx.drain()
+
+    def send_count():
+        link.mav.mission_count_send(ts, tc, n, MISSION_TYPE_MISSION)
+
+    send_count()
+    count_sends = 1
+    served: set[int] = set()
+    last_req: int | None = None
+    repeats = 0
+    silent = 0
+    sent = 0
+    deadline = time.monotonic() + cfg.reply_timeout_s
+    try:
+        while True:
+            msg = rx.get(deadline, _UP_TYPES)
+            if msg is None:
+                if last_req is None:  # no request yet: MISSION_COUNT may be lost
+                    if count_sends > cfg.retries:
+                        raise TransferError(
+                            f"no reply to MISSION_COUNT after {count_sends} tries "
+                            f"({cfg.reply_timeout_s:g} s each); vehicle mission unchanged",
+                            code=None, seq=None)
+                    send_count()
+                    count_sends += 1
+                    deadline = time.monotonic() + cfg.reply_timeout_s
+                    continue
+                if len(served) == n:
+                    # Final ACK lost (or very late): report, let verification settle it.
+                    return UploadResult(n, False, time.monotonic() - t0, sent, None)
+                silent += 1
+                if silent > cfg.retries:
+                    raise TransferError(
+                        f"vehicle stopped requesting items: nothing for "
+                        f"{silent * cfg.reply_timeout_s:g} s after seq {last_req} "
+                        f"({len(served)}/{n} items sent)", code=None, seq=last_req)
+                deadline = time.monotonic() + cfg.reply_timeout_s
+                continue
+            t = msg.get_type()
+            if t == "MISSION_ACK":
+                code = int(msg.type)
+                if code == MAV_MISSION_ACCEPTED:
+                    if len(served) == n:
+                        return UploadResult(n, True, time.monotonic() - t0, sent, opaque_id_of(msg))
+                    if last_req is None:
+                        continue  # a stale ACCEPTED from an earlier transfer
+                    missing = min(set(range(n)) - served)
+                    raise TransferError(
+                        f"protocol error: vehicle sent ACCEPTED after {len(served)} of {n} items "
+                        f"(item {missing} never sent)", code=0, seq=missing)
+                if last_req is not None and code in (MAV_MISSION_INVALID_SEQUENCE, MAV_MISSION_DENIED):
+                    continue  # ArduPilot mid-upload INVALID_SEQUENCE / stale DENIED: it re-requests
+                where = "on MISSION_COUNT" if last_req is None else f"at seq {last_req}"
+                raise TransferError(f"upload rejected {where}: {result_message(code)}",
+                                    code=code, seq=last_req)
+            seq = int(msg.seq)
+            if seq < 0 or seq >= n:
+                _cancel(link)
+                raise TransferError(f"protocol error: vehicle requested seq {seq} of a "
+                                    f"{n}-item upload", code=None, seq=seq)
+            if seq == last_req:
+                repeats += 1
+                if repeats > cfg.max_repeats:
+                    _cancel(link)
+                    raise TransferError(f"vehicle requested seq {seq} {repeats + 1} times in a row",
+                                        code=None, seq=seq)
+            else:
+                repeats = 0
+            last_req = seq
+            link.mav.mission_item_int_send(ts, tc, **wires[seq], mission_type=MISSION_TYPE_MISSION)
+            sent += 1
+            silent = 0
+            if seq not in served:
+                served.add(seq)
+                if progress is not None:
+                    progress(len(served), n)
+            deadline = time.monotonic() + (cfg.final_ack_timeout_s if len(served) == n
+                                           else cfg.reply_timeout_s)
+    except KeyboardInterrupt:
+        _cancel(link)
+        raise
+    except TransferError as exc:
+        if exc.code is None:
+            _cancel(link)
+        raise
+
+
+# --- download -------------------------------------------------------------------------------
+
+def download_mission(link, config: TransferConfig | None = None,
+                     progress: Callable[[int, int], None] | None = None,
+                     has_home: bool | None = None) -> DownloadResult:
+    """Download the vehicle's mission.
+
+    Parameters
+    ----------
+    link : see the module docstring
+    config : TransferConfig
+    progress : callable(done, total) or None
+    has_home : bool or None
+        Whether item 0 is home; default from ``link.flavour`` (True only for ArduPilot).
+
+    Raises
+    ------
+    TransferError
+        No MISSION_COUNT after the retries, an item not received after the retries, or an
+        error ACK from the vehicle.
+    """
+    cfg = config or TransferConfig()
+    if has_home is None:
+        has_home = getattr(link, "flavour", "generic") == "ardupilot"
+    rx = _Rx(link)
+    ts, tc = rx.ts, rx.tc
+    t0 = time.monotonic()
+    rx.drain()
+    try:
+        count_msg = None
+        for attempt in range(cfg.retries + 1):
+            link.mav.mission_request_list_send(ts, tc, MISSION_TYPE_MISSION)
+            deadline = time.monotonic() + cfg.reply_timeout_s
+            while count_msg is None:
+                msg = rx.get(deadline, _DOWN_TYPES)
+                if msg is None:
+                    break
+                if msg.get_type() == "MISSION_COUNT":
+                    count_msg = msg
+                elif msg.get_type() == "MISSION_ACK" and int(msg.type) != MAV_MISSION_ACCEPTED:
+                    raise TransferError(f"download refused: {result_message(msg.type)}",
+                                        code=int(msg.type), seq=None)
+            if count_msg is not None:
+                break
+        if count_msg is None:
+            raise TransferError(f"no MISSION_COUNT from the vehicle after {cfg.retries + 1} "
+                                f"MISSION_REQUEST_LIST ({cfg.reply_timeout_s:g} s each)")
+        n = int(count_msg.count)
+        opaque = opaque_id_of(count_msg)
+        items: list[MissionItem] = []
+        floats = 0
+        for seq in range(n):
+            got = None
+            for attempt in range(cfg.retries + 1):
+                link.mav.mission_request_int_send(ts, tc, seq, MISSION_TYPE_MISSION)
+                deadline = time.monotonic() + cfg.reply_timeout_s
+                while got is None:
+                    msg = rx.get(deadline, _DOWN_TYPES)
+                    if msg is None:
+                        break
+                    t = msg.get_type()
+                    if t in ("MISSION_ITEM_INT", "MISSION_ITEM"):
+                        if int(msg.seq) == seq:
+                            got = msg
+                        # other seqs: duplicates / out of order, dropped (never duplicated)
+                    elif t == "MISSION_ACK" and int(msg.type) != MAV_MISSION_ACCEPTED:
+                        raise TransferError(f"download aborted by the vehicle at seq {seq}: "
+                                            f"{result_message(msg.type)}", code=int(msg.type), seq=seq)
+                if got is not None:
+                    break
+            if got is None:
+                raise TransferError(f"item {seq} of {n} not received after {cfg.retries + 1} "
+                                    f"requests", code=None, seq=seq)
+            if got.get_type() == "MISSION_ITEM":
+                floats += 1
+            items.append(item_from_msg(got))
+            if progress is not None:
+                progress(seq + 1, n)
+        link.mav.mission_ack_send(ts, tc, MAV_MISSION_ACCEPTED, MISSION_TYPE_MISSION)
+    except KeyboardInterrupt:
+        _cancel(link)
+        raise
+    except TransferError:
+        _cancel(link)
+        raise
+    mission = Mission(items=tuple(items), has_home=bool(has_home and n > 0),
+                      meta={"source": "vehicle", "opaque_id": opaque})
+    return DownloadResult(mission, time.monotonic() - t0, opaque, floats)
+
+
+# --- verification ---------------------------------------------------------------------------
+
+def _f32_equal(a: float, b: float) -> bool:
+    fa, fb = np.float32(a), np.float32(b)
+    return bool(fa == fb or (np.isnan(fa) and np.isnan(fb)))
+
+
+def _same_frame(a: int, b: int) -> bool:
+    from uavspline.mission import FRAME_ALT_REFERENCE
+    if a == b:
+        return True
+    ra, rb = FRAME_ALT_REFERENCE.get(int(a)), FRAME_ALT_REFERENCE.get(int(b))
+    return ra is not None and ra == rb
+
+
+def compare_missions(expected: Mission, actual: Mission, flavour: str = "generic") -> list[str]:
+    """Item-by-item differences between what was sent and what the vehicle holds.
+
+    Lat/lon compared as int 1e7 exactly; altitude and param1-4 to float32 precision;
+    command and autocontinue exactly; frames by altitude reference (int and non-int variants
+    agree). With ``flavour="ardupilot"`` item 0 (home, rewritten by the vehicle) is excluded,
+    the frame of non-NAV items and the fields in :data:`ARDUPILOT_UNSTORED` are not compared,
+    and NAV_WAYPOINT radii are compared as ArduPilot stores them (integers, <= 255 m).
+
+    Returns
+    -------
+    list of str
+        One line per difference; empty when the vehicle holds the mission.
+    """
+    diffs: list[str] = []
+    e_items, a_items = list(expected.items), list(actual.items)
+    if len(e_items) != len(a_items):
+        diffs.append(f"item count: sent {len(e_items)}, vehicle has {len(a_items)}")
+        return diffs
+    ap = flavour == "ardupilot"
+    for i, (e, a) in enumerate(zip(e_items, a_items)):
+        if ap and i == 0:
+            continue
+        we, wa = item_to_wire(e), item_to_wire(a)
+        for f in ("command", "autocontinue", "x", "y"):
+            if we[f] != wa[f]:
+                diffs.append(f"item {i}: {f} sent {we[f]}, vehicle has {wa[f]}")
+        if not (ap and not e.is_nav) and not _same_frame(we["frame"], wa["frame"]):
+            diffs.append(f"item {i}: frame sent {we['frame']}, vehicle has {wa['frame']}")
+        for f in ("param1", "param2", "param3", "param4", "z"):
+            if ap and (e.command, f) in ARDUPILOT_UNSTORED:
+                continue
+            ev = we[f]
+            if ap and (e.command, f) in _ARDUPILOT_INT255:
+                ev = float(min(255, max(0, int(ev))))
+            if not _f32_equal(ev, wa[f]):
+                diffs.append(f"item {i}: {f} sent {we[f]!r}, vehicle has {wa[f]!r}")
+    return diffs
+
+
+def verify_mission(link, expected: Mission, config: TransferConfig | None = None,
+                   progress: Callable[[int, int], None] | None = None) -> DownloadResult:
+    """Download the vehicle's mission and compare it with ``expected``.
+
+    Raises
+    ------
+    TransferError
+        The download failed, or the vehicle's mission differs (message lists the first
+        differences).
+    """
+    flavour = getattr(link, "flavour", "generic")
+    res = download_mission(link, config, progress, has_home=expected.has_home)
+    diffs = compare_missions(expected, res.mission, flavour)
+    if diffs:
+        more = f" (+{len(diffs) - 3} more)" if len(diffs) > 3 else ""
+        raise VerificationError("verification failed: " + "; ".join(diffs[:3]) + more,
+                                diffs=diffs)
+    return res
+
+
+class VerificationError(TransferError):
+    """The vehicle's mission, downloaded after an upload, differs from what was sent."""
+
+    def __init__(self, message: str, diffs: list[str] | None = None):
+        super().__init__(message, code=None, seq=None)
+        self.diffs = list(diffs or [])
