@@ -93,3 +93,22 @@ class LinkError(UavsplineError):
     """The MAVLink link could not be opened or the vehicle does not answer."""
 
     exit_code = 6
+
+
+class UploadRestoredError(TransferError):
+    """The upload failed; the vehicle's original mission was re-uploaded and verified."""
+
+    exit_code = 7
+
+
+class VehicleStateUnknownError(TransferError):
+    """The upload failed and restoring the original mission failed too: the vehicle's mission
+    is unknown (possibly a mix of old and new items). The message names the backup file."""
+
+    exit_code = 8
+
+
+class VehicleBusyError(UavsplineError):
+    """The vehicle is flying its mission in AUTO; uploading now is refused (use --force)."""
+
+    exit_code = 9

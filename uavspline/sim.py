@@ -49,12 +49,12 @@ def free_udp_port(host: str = "127.0.0.1") -> int:
 
 
 def _quiet_mavsdk_logs() -> None:
-    """MAVSDK logs every discovered system at Info level to stdout; keep only warnings."""
+    """MAVSDK logs every discovered system and unknown parameter to stdout; keep only errors."""
     try:
         from mavsdk import LogLevel, log_subscribe
 
         def handler(level, message, file, line):  # noqa: ARG001
-            return level < LogLevel.WARN  # True = suppress
+            return level < LogLevel.ERROR  # True = suppress
 
         log_subscribe(handler)
     except Exception:  # logging hooks are cosmetic
@@ -172,10 +172,15 @@ class SimVehicle:
         finally:
             self._mavsdk.remove_connection(handle)
 
-    def stop(self) -> None:
-        if self._mavsdk is not None:
-            self._mavsdk.destroy()
-        self._mavsdk = self._mission_server = self._param_server = None
+    def stop(self, timeout_s: float = 5.0) -> None:
+        """Shut MAVSDK down; never hang the caller (a wedged server plugin blocks destroy())."""
+        mav, self._mavsdk = self._mavsdk, None
+        self._mission_server = self._param_server = None
+        if mav is None:
+            return
+        t = threading.Thread(target=mav.destroy, name="uavspline-sim-stop", daemon=True)
+        t.start()
+        t.join(timeout_s)
 
     def __enter__(self) -> "SimVehicle":
         return self.start()

@@ -4,7 +4,7 @@ One state machine per direction, both driven by the vehicle's messages, after th
 mission protocol and the behaviour of QGroundControl, MAVSDK and ArduPilot
 (``docs/mission-protocol.md``):
 
-* **Upload**: ``MISSION_COUNT`` (resent on silence, ``retries`` times); then every in-range
+* **Upload**: ``MISSION_COUNT`` (``MISSION_CLEAR_ALL`` for an empty mission; resent on silence, ``retries`` times); then every in-range
   ``MISSION_REQUEST_INT`` *or* ``MISSION_REQUEST`` is answered with ``MISSION_ITEM_INT`` (always the
   INT form); our own pointer never moves on a request that jumps ahead; after the last item we
   wait up to ``final_ack_timeout_s`` for the final ``MISSION_ACK`` and never resend the last item.
@@ -275,7 +275,12 @@ def upload_mission(link, mission: Mission, config: TransferConfig | None = None,
     rx.drain()
 
     def send_count():
-        link.mav.mission_count_send(ts, tc, n, MISSION_TYPE_MISSION)
+        if n == 0:
+            # Clearing: MISSION_CLEAR_ALL, as QGC and MAVSDK do. (A MISSION_COUNT of 0 is valid
+            # too, but wedges MAVSDK 4.1's MissionRawServer until it is destroyed.)
+            link.mav.mission_clear_all_send(ts, tc, MISSION_TYPE_MISSION)
+        else:
+            link.mav.mission_count_send(ts, tc, n, MISSION_TYPE_MISSION)
 
     send_count()
     count_sends = 1
@@ -291,8 +296,9 @@ def upload_mission(link, mission: Mission, config: TransferConfig | None = None,
             if msg is None:
                 if last_req is None:  # no request yet: MISSION_COUNT may be lost
                     if count_sends > cfg.retries:
+                        what = "MISSION_CLEAR_ALL" if n == 0 else "MISSION_COUNT"
                         raise TransferError(
-                            f"no reply to MISSION_COUNT after {count_sends} tries "
+                            f"no reply to {what} after {count_sends} tries "
                             f"({cfg.reply_timeout_s:g} s each); vehicle mission unchanged",
                             code=None, seq=None)
                     send_count()
@@ -372,7 +378,8 @@ def download_mission(link, config: TransferConfig | None = None,
     config : TransferConfig
     progress : callable(done, total) or None
     has_home : bool or None
-        Whether item 0 is home; default from ``link.flavour`` (True only for ArduPilot).
+        Whether item 0 is home. Default from ``link.flavour``: ArduPilot yes, PX4 no, a
+        generic vehicle when item 0 looks like a home (NAV_WAYPOINT in an absolute frame).
 
     Raises
     ------
@@ -381,8 +388,7 @@ def download_mission(link, config: TransferConfig | None = None,
         error ACK from the vehicle.
     """
     cfg = config or TransferConfig()
-    if has_home is None:
-        has_home = getattr(link, "flavour", "generic") == "ardupilot"
+    flavour = getattr(link, "flavour", "generic")
     rx = _Rx(link)
     ts, tc = rx.ts, rx.tc
     t0 = time.monotonic()
@@ -444,6 +450,12 @@ def download_mission(link, config: TransferConfig | None = None,
     except TransferError:
         _cancel(link)
         raise
+    if has_home is None:
+        if flavour == "generic":  # no convention: the ground stations' rule for item 0
+            from uavspline.formats.wpl import is_home_like
+            has_home = bool(items) and is_home_like(items[0])
+        else:
+            has_home = flavour == "ardupilot"
     mission = Mission(items=tuple(items), has_home=bool(has_home and n > 0),
                       meta={"source": "vehicle", "opaque_id": opaque})
     return DownloadResult(mission, time.monotonic() - t0, opaque, floats)
@@ -480,6 +492,8 @@ def compare_missions(expected: Mission, actual: Mission, flavour: str = "generic
     """
     diffs: list[str] = []
     e_items, a_items = list(expected.items), list(actual.items)
+    if flavour == "ardupilot" and not e_items and len(a_items) == 1:
+        return diffs  # a cleared ArduPilot mission still holds its home item
     if len(e_items) != len(a_items):
         diffs.append(f"item count: sent {len(e_items)}, vehicle has {len(a_items)}")
         return diffs

@@ -1,0 +1,133 @@
+"""The transfer client against a real peer: MAVSDK's MissionRawServer over UDP on 127.0.0.1."""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from uavspline import read_mission
+from uavspline.link import connect
+from uavspline.mission import Mission, MissionItem
+from uavspline.params import read_params
+from uavspline.sim import DEFAULT_PARAMS, SimVehicle
+from uavspline.transfer import (
+    TransferConfig,
+    compare_missions,
+    download_mission,
+    item_to_wire,
+    upload_mission,
+    verify_mission,
+)
+
+REPO = Path(__file__).resolve().parents[1]
+SHARED = REPO.parent / "shared" / "missions-real"
+MISSION_FILES = sorted(REPO.glob("missions/*.waypoints")) + sorted(SHARED.glob("*.waypoints"))
+CFG = TransferConfig.fast()
+
+
+
+@pytest.fixture(scope="module")
+def sim():
+    with SimVehicle(params={**DEFAULT_PARAMS, "LIM_ROLL_CD": 4500.0}) as vehicle:
+        yield vehicle
+
+
+@pytest.fixture(scope="module")
+def link(sim):
+    with connect(sim.client_url, heartbeat_timeout_s=10) as ln:
+        yield ln
+
+
+def random_mission(n: int, seed: int) -> Mission:
+    """Items with awkward values: 7-digit positions, non-representable altitudes, NaN params."""
+    rng = np.random.default_rng(seed)
+    items = [MissionItem(seq=0, command=16, frame=0, lat_deg=-35.3632621, lon_deg=149.1652374, alt_m=584.09)]
+    for i in range(1, n):
+        cmd = int(rng.choice([16, 16, 16, 178, 19, 22]))
+        items.append(MissionItem(
+            seq=i, command=cmd, frame=int(rng.choice([3, 6, 10])),
+            param1=float(rng.uniform(0, 30)), param2=float(rng.integers(0, 100)),
+            param3=float("nan") if cmd == 178 else 0.0, param4=float(rng.uniform(-180, 180)),
+            lat_deg=float(rng.uniform(-89.9, 89.9)), lon_deg=float(rng.uniform(-179.9, 179.9)),
+            alt_m=float(rng.uniform(-50, 3000)), autocontinue=int(rng.integers(0, 2))))
+    return Mission.from_items(items, has_home=True)
+
+
+def test_sim_reports_an_autopilot(link):
+    assert link.target_system == 1 and link.target_component == 1
+    assert link.flavour == "generic"
+    assert link.state.vehicle_type == 1  # MAV_TYPE_FIXED_WING
+
+
+@pytest.mark.parametrize("path", MISSION_FILES, ids=lambda p: p.name)
+def test_round_trip_of_real_missions(link, path):
+    mission = read_mission(path)
+    res = upload_mission(link, mission, CFG)
+    assert res.acked and res.count == len(mission)
+    got = download_mission(link, CFG).mission
+    assert len(got) == len(mission)
+    assert compare_missions(mission, got) == []
+    # the independent check: the raw wire integers and float32 values, field by field
+    for a, b in zip(mission.items, got.items):
+        wa, wb = item_to_wire(a), item_to_wire(b)
+        assert (wa["x"], wa["y"], wa["command"], wa["frame"]) == (wb["x"], wb["y"], wb["command"], wb["frame"])
+        assert np.float32(wa["z"]) == np.float32(wb["z"])
+    assert got.has_home == mission.has_home
+
+
+def test_thousand_items_round_trip(link):
+    mission = random_mission(1000, seed=1)
+    assert upload_mission(link, mission, CFG).acked
+    res = verify_mission(link, mission, CFG)
+    assert len(res.mission) == 1000
+    # lat/lon survive as int 1e7 exactly
+    for a, b in zip(mission.items, res.mission.items):
+        assert round(a.lat_deg * 1e7) == round(b.lat_deg * 1e7)
+        assert math.isnan(b.param3) == math.isnan(a.param3)
+
+
+def test_empty_mission_clears_and_downloads(link):
+    upload_mission(link, random_mission(5, seed=2), CFG)
+    res = upload_mission(link, Mission.from_items([]), CFG)
+    assert res.acked and res.count == 0
+    got = download_mission(link, CFG).mission
+    assert len(got) == 0 and got.items == ()
+
+
+def test_verification_catches_a_different_mission(link):
+    sent = random_mission(20, seed=3)
+    upload_mission(link, sent, CFG)
+    items = list(sent.items)
+    items[7] = MissionItem(**{**items[7].__dict__, "lat_deg": items[7].lat_deg + 1e-7})
+    with pytest.raises(Exception) as exc:
+        verify_mission(link, Mission.from_items(items), CFG)
+    assert "item 7: x" in str(exc.value)
+
+
+def test_progress_callback_counts_every_item(link):
+    seen = []
+    mission = random_mission(50, seed=4)
+    upload_mission(link, mission, CFG, progress=lambda d, t: seen.append((d, t)))
+    assert seen[-1] == (50, 50) and [d for d, _ in seen] == list(range(1, 51))
+    seen.clear()
+    download_mission(link, CFG, progress=lambda d, t: seen.append((d, t)))
+    assert seen[-1] == (50, 50)
+
+
+def test_params_read_by_name(link):
+    res = read_params(link, ["AIRSPEED_CRUISE", "ROLL_LIMIT_DEG", "LIM_ROLL_CD", "NO_SUCH_PARAM"],
+                      timeout_s=0.3, retries=1)
+    assert res.values == {"AIRSPEED_CRUISE": 22.0, "ROLL_LIMIT_DEG": 45.0, "LIM_ROLL_CD": 4500.0}
+    assert res.missing == ("NO_SUCH_PARAM",)
+
+
+def test_preloaded_mission_is_served(tmp_path):
+    path = SHARED / "flaps.waypoints"
+    if not path.exists():
+        pytest.skip("shared missions absent")
+    mission = read_mission(path)
+    with SimVehicle(mission=mission) as vehicle, connect(vehicle.client_url) as ln:
+        got = download_mission(ln, CFG).mission
+    assert compare_missions(mission, got) == []
