@@ -95,24 +95,30 @@ def leg_deviations(samples, indices: np.ndarray):
     samples and the leg's linearly interpolated altitude.
     """
     idx = np.asarray(indices)
-    m = samples.s_m.size
+    n_legs = idx.size - 1
+    # samples idx[k] .. idx[k+1]-1 belong to leg k (a leg's end sample is the next one's start,
+    # where both deviations are 0 anyway); the last sample goes with the last leg
+    counts = np.diff(idx)
+    counts[-1] += 1
     j = np.arange(idx[0], idx[-1] + 1)
-    leg = np.clip(np.searchsorted(idx, j, side="right") - 1, 0, idx.size - 2)
-    a, b = idx[leg], idx[leg + 1]
     E, N, A = samples.east_m, samples.north_m, samples.alt_m
-    abx, aby = E[b] - E[a], N[b] - N[a]
-    apx, apy = E[j] - E[a], N[j] - N[a]
+    ea, na, aa = E[idx[:-1]], N[idx[:-1]], A[idx[:-1]]
+    abx, aby, abz = E[idx[1:]] - ea, N[idx[1:]] - na, A[idx[1:]] - aa
     L2 = abx * abx + aby * aby
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t = np.where(L2 > 0, (apx * abx + apy * aby) / np.where(L2 > 0, L2, 1.0), 0.0)
-    t = np.clip(t, 0.0, 1.0)
-    dh = np.hypot(apx - t * abx, apy - t * aby)
-    dv = np.abs(A[j] - (A[a] + t * (A[b] - A[a])))
-    dev_h = np.zeros(idx.size - 1)
-    dev_v = np.zeros(idx.size - 1)
-    np.maximum.at(dev_h, leg, dh)
-    np.maximum.at(dev_v, leg, dv)
-    del m
+    inv = np.divide(1.0, L2, out=np.zeros_like(L2), where=L2 > 0)
+    rep = lambda v: np.repeat(v, counts)
+    apx, apy = E[j] - rep(ea), N[j] - rep(na)
+    bx, by = rep(abx), rep(aby)
+    t = (apx * bx + apy * by) * rep(inv)
+    np.clip(t, 0.0, 1.0, out=t)
+    dh = np.hypot(apx - t * bx, apy - t * by)
+    dv = np.abs(A[j] - rep(aa) - t * rep(abz))
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    nonempty = counts > 0
+    dev_h = np.zeros(n_legs)
+    dev_v = np.zeros(n_legs)
+    dev_h[nonempty] = np.maximum.reduceat(dh, starts[nonempty])
+    dev_v[nonempty] = np.maximum.reduceat(dv, starts[nonempty])
     return dev_h, dev_v
 
 
@@ -187,8 +193,9 @@ def densify(samples, tolerance_h_m: float, tolerance_v_m: float | None = None, *
         # and spread the raise to the neighbouring legs so the extra point can slide there
         f = np.maximum(1.0, np.sqrt(ratio))
         f = np.maximum.reduce([f, np.r_[1.0, f[:-1]], np.r_[f[1:], 1.0]])
-        leg = np.clip(np.searchsorted(idx, np.arange(m), side="right") - 1, 0, idx.size - 2)
-        rho = np.clip(rho * f[leg], rho_lo, rho_hi)
+        counts = np.diff(idx)
+        counts[-1] += 1
+        rho = np.clip(rho * np.repeat(f, counts), rho_lo, rho_hi)
         phi, idx = place(rho)
     met = True
     for _ in range(_MAX_SPLIT_ROUNDS):

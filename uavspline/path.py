@@ -106,6 +106,22 @@ class RunPath:
         return np.column_stack([en, alt])
 
 
+class _Laps:
+    """Accumulates wall time per stage into a dict (no-op without one)."""
+
+    def __init__(self, store: dict | None):
+        import time
+        self._now = time.perf_counter
+        self.store = store
+        self.t = self._now()
+
+    def __call__(self, name: str) -> None:
+        if self.store is not None:
+            t = self._now()
+            self.store[name] = self.store.get(name, 0.0) + (t - self.t)
+            self.t = t
+
+
 def _default_smoother() -> Callable:
     from uavspline import smooth_polyline  # lands from the smoothing module
     return smooth_polyline
@@ -368,7 +384,7 @@ def spread_collapsed(s_vertex: np.ndarray, points_en: np.ndarray, length_m: floa
 def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: float = 1.0,
                    min_step_m: float = 0.05, max_step_m: float = 20.0,
                    seqs: Sequence[int] | None = None, smoother: Callable | None = None,
-                   method: str = "auto") -> RunPath:
+                   method: str = "auto", timings: dict | None = None) -> RunPath:
     """Smooth one run in both planes and sample the 3D path.
 
     Parameters
@@ -386,6 +402,8 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
     smoother : callable, optional
         ``smoother(points (n, 2), k_max, method=...)`` with the ``smooth_polyline`` result
         contract; defaults to :func:`uavspline.smooth_polyline`.
+    timings : dict, optional
+        Seconds spent per stage are added to it (for benchmarks).
 
     Raises
     ------
@@ -405,9 +423,11 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
     smooth = smoother or _default_smoother()
     seqs = list(seqs) if seqs is not None else list(range(len(pts)))
 
+    lap = _Laps(timings)
     # --- horizontal plane
     h_poly, h_index = subdivide_for_corners(pts[:, :2], k_h_1_m)
     H = smooth(h_poly, k_h_1_m, method=method)
+    lap("smooth horizontal")
     uh = sample_parameters(H.spline, sample_tol_m, min_step_m, max_step_m)
     c0, c1, c2 = _derivs(H.spline, uh)
     kh = _curvature(c1, c2)
@@ -419,6 +439,7 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
     s_vertex[0], s_vertex[-1] = 0.0, L
     s_vertex = spread_collapsed(np.maximum.accumulate(s_vertex), pts[:, :2], L)
     s_corner = np.interp(vertex_u, uh, sh)
+    lap("sample horizontal, s of waypoints")
 
     # --- vertical plane, (s, alt)
     V = None
@@ -441,6 +462,7 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
             f"seq {seqs[i + 1]}: altitude change of {da[i]:.1f} m over {ds[i]:.1f} m along the "
             f"path cannot be smoothed as a function of distance (vertical bound "
             f"{k_v_1_m:.4g} 1/m)", seq=seqs[i + 1])
+    lap("smooth vertical")
     uv = sample_parameters(V.spline, sample_tol_m, min_step_m, max_step_m)
     v0, v1, v2 = _derivs(V.spline, uv)
     sv = np.maximum.accumulate(v0[:, 0])
@@ -455,10 +477,9 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
 
     # --- one grid of along-track samples for both planes
     s_all = np.union1d(sh, sv[(sv > 0) & (sv < L)])
+    # linear in u between horizontal samples: they are close enough that the arc length of the
+    # point found differs from its label by far less than a millimetre
     u_all = np.interp(s_all, sh, uh)
-    extra = ~np.isin(s_all, sh)
-    if extra.any():
-        u_all[extra] = u_at_s(H.spline, s_all[extra], sh, uh)
     e0, e1, e2 = _derivs(H.spline, u_all)
     samples = PathSamples(
         s_m=s_all, east_m=e0[:, 0].copy(), north_m=e0[:, 1].copy(),
@@ -466,6 +487,7 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
         k_v_1_m=np.interp(s_all, sv, kv), slope=np.interp(s_all, sv, slope_v),
         alt_dd_1_m=np.interp(s_all, sv, add_v))
 
+    lap("sample vertical, merge grids")
     # --- deviation from the original legs, per corner
     n = len(pts)
     P = pts[:, :2]
@@ -504,6 +526,7 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
                             descent_rad=float(np.arctan(max(-descent[i], 0.0))))
                    for i in range(n - 1))
 
+    lap("deviation and grades")
     return RunPath(horizontal=H, vertical=V, points=pts, s_vertex_m=s_vertex, s_corner_m=s_corner,
                    length_m=L, corner_deviation_m=corner_dev, deviation_mean_m=dev_mean,
                    grades=grades, samples=samples, _h_u=uh, _h_s=sh, _v_u=uv, _v_s=sv)

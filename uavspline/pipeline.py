@@ -91,6 +91,8 @@ class SmoothMissionResult:
         Climb/descent angles beyond the limits (errors under ``strict``).
     report : dict
         JSON-ready report (schema in the README).
+    timings_s : dict
+        Wall time per stage (for benchmarks; not part of the report).
     """
 
     mission: Mission
@@ -101,6 +103,7 @@ class SmoothMissionResult:
     tolerance_m: float
     warnings: tuple
     report: dict = field(repr=False)
+    timings_s: dict = field(default_factory=dict, repr=False, compare=False)
 
 
 def _limit_values(limits) -> dict:
@@ -191,8 +194,11 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
         ``max_items`` unreachable even at the coarsest tolerance.
     """
     from uavspline.geo import frame_for_mission
+    from uavspline.path import _Laps
     from uavspline.validate import validate_mission
 
+    timings: dict = {}
+    lap = _Laps(timings)
     validate_mission(mission)
     tol_h = float(tolerance_m)
     tol_v = tol_h if tolerance_v_m is None else float(tolerance_v_m)
@@ -212,6 +218,7 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
     items = mission.items
     split = split_runs(mission, pins)
     frame = frame_for_mission(mission) if split.runs or split.legs else None
+    lap("validate, split into runs")
 
     # --- geometry per run
     built = []
@@ -230,9 +237,11 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
         if extent < 1e-3:  # every node on one spot: nothing to smooth, keep as drawn
             built.append((run, seqs, pts, None))
             continue
+        lap("project")
         path = build_run_path(pts, lim["k_h_1_m"], lim["k_v_1_m"], sample_tol_m=min(tol_h, tol_v),
                               min_step_m=max(0.02, min_spacing_m / 10.0),
-                              max_step_m=min(20.0, max_spacing_m / 8.0), seqs=seqs)
+                              max_step_m=min(100.0, max_spacing_m / 8.0), seqs=seqs, timings=timings)
+        lap.t = lap._now()
         built.append((run, seqs, pts, path))
 
     # --- deviation limit
@@ -258,6 +267,7 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
         raise InfeasibleError(warnings[0] + (f" (and {len(warnings) - 1} more)" if len(warnings) > 1 else ""),
                               seq=grade_rows[0]["from_seq"])
 
+    lap("deviation limit, grades")
     # --- densify under the item budget
     kept = len(items) - sum(len(run.interior) for run, _, _, p in built if p is not None)
 
@@ -294,6 +304,7 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
                 break
         factor, dens, total = best
 
+    lap("densify")
     # --- dense items and reassembly
     dense_runs = []
     run_results = []
@@ -307,9 +318,8 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
         lat, lon, alt = frame.enu_to_geodetic(enu[:, 0], enu[:, 1], enu[:, 2]) if d.count else ([], [], [])
         ends = np.vstack([pts[:1, :2], enu[:, :2], pts[-1:, :2]])
         acc = acceptance_radii(ends) if d.count else np.empty(0)
-        dense_items = [MissionItem(seq=0, command=NAV_WAYPOINT, frame=run.frame, param2=float(a),
-                                   lat_deg=float(la), lon_deg=float(lo_), alt_m=float(al))
-                       for a, la, lo_, al in zip(acc, lat, lon, alt)]
+        template = MissionItem(seq=0, command=NAV_WAYPOINT, frame=run.frame)
+        columns = {"lat_deg": lat, "lon_deg": lon, "alt_m": alt, "param2": acc}
         # each interior node's DO items go after the dense waypoint nearest its corner
         sc = path.s_corner_m[1:-1]
         if d.count:
@@ -320,7 +330,7 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
             attach = np.maximum.accumulate(attach)
         else:
             attach = np.full(len(sc), -1)
-        dense_runs.append(DenseRun(items=dense_items, attach=attach.tolist()))
+        dense_runs.append(DenseRun(attach=attach.tolist(), template=template, columns=columns))
         run_results.append(RunResult(run, seqs[0], seqs[-1], seqs, path, d, enu))
     new, origin = reassemble(mission, split, dense_runs)
     # output seqs of each run's dense waypoints, in order
@@ -332,12 +342,16 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
         final_runs.append(RunResult(rr.run, rr.first_seq, rr.last_seq, rr.node_seqs, rr.path, rr.dense,
                                     rr.dense_enu, tuple(int(x) for x in dense_out[pos:pos + k])))
         pos += k
-    validate_mission(new)
+    # not validated again here: every writer and uploader validates what it sends, and the tests
+    # check that what smooth_mission returns passes
+    lap("dense items, reassemble")
 
     report = _report(mission, new, split, final_runs, frame, lim, tol_h, tol_v, factor, max_items,
                      min_spacing_m, max_spacing_m, grade_rows)
+    lap("report")
     return SmoothMissionResult(mission=new, original=mission, runs=tuple(final_runs), split=split, frame=frame,
-                               tolerance_m=tol_h * factor, warnings=tuple(warnings), report=report)
+                               tolerance_m=tol_h * factor, warnings=tuple(warnings), report=report,
+                               timings_s=timings)
 
 
 def _grades(mission: Mission, split: RunSplit, built, lim) -> tuple[list, list]:

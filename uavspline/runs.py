@@ -185,9 +185,8 @@ def split_runs(mission: Mission, pins: Iterable[int] = ()) -> RunSplit:
                         cur = [idx]
             seg_start = k
     for run in runs:
-        for a, b in zip(run.nodes[:-1], run.nodes[1:]):
-            if a in run.interior:
-                trailing[a] = tuple(range(a + 1, b))
+        for a, b in zip(run.nodes[1:-1], run.nodes[2:]):  # interior nodes and their successors
+            trailing[a] = tuple(range(a + 1, b))
     return RunSplit(runs=tuple(runs), anchors=anchors, trailing=trailing, legs=legs)
 
 
@@ -198,15 +197,46 @@ class DenseRun:
     Attributes
     ----------
     items : sequence of MissionItem
-        The dense NAV_WAYPOINT items (seq ignored), in flight order.
+        The dense items (seq ignored), in flight order. Alternatively, for speed with tens of
+        thousands of waypoints, ``template`` and ``columns``.
     attach : sequence of int
-        For each interior node of the run, in order, the index into ``items`` after which that
-        node's trailing DO/CONDITION items are emitted (-1: before the first dense waypoint).
+        For each interior node of the run, in order, the index into the dense items after which
+        that node's trailing DO/CONDITION items are emitted (-1: before the first one).
         Must be non-decreasing.
+    template : MissionItem, optional
+        A NAV_WAYPOINT whose fields every dense item copies, except those in ``columns``.
+    columns : mapping of field name -> sequence, optional
+        Per-item values (e.g. ``lat_deg``, ``lon_deg``, ``alt_m``, ``param2``), all the same length.
     """
 
-    items: Sequence[MissionItem]
-    attach: Sequence[int]
+    items: Sequence[MissionItem] = ()
+    attach: Sequence[int] = ()
+    template: MissionItem | None = None
+    columns: dict | None = None
+
+    def __len__(self) -> int:
+        if self.columns:
+            return len(next(iter(self.columns.values())))
+        return len(self.items)
+
+    def make(self, first_seq: int) -> list[MissionItem]:
+        """The dense items, numbered from ``first_seq``."""
+        if not self.columns:
+            return [_with_seq(it, first_seq + k) for k, it in enumerate(self.items)]
+        # copying a template's fields is 10x faster than the dataclass constructor
+        base = dict(self.template.__dict__)
+        names = list(self.columns)
+        cols = [np.asarray(self.columns[n], dtype=float).tolist() for n in names]
+        cls = type(self.template)
+        out = []
+        for k, values in enumerate(zip(*cols)):
+            d = dict(base)
+            d.update(zip(names, values))
+            d["seq"] = first_seq + k
+            it = object.__new__(cls)
+            it.__dict__.update(d)
+            out.append(it)
+        return out
 
 
 def reassemble(mission: Mission, split: RunSplit, dense: Sequence[DenseRun]) -> tuple[Mission, np.ndarray]:
@@ -243,6 +273,11 @@ def reassemble(mission: Mission, split: RunSplit, dense: Sequence[DenseRun]) -> 
                              f"{len(dense[r].attach)} attach positions")
     out: list[MissionItem] = []
     origin: list[int] = []
+
+    def emit_original(j):
+        out.append(_with_seq(items[j], len(out)))
+        origin.append(j)
+
     for i, it in enumerate(items):
         if i in block_at:
             r = block_at[i]
@@ -251,40 +286,50 @@ def reassemble(mission: Mission, split: RunSplit, dense: Sequence[DenseRun]) -> 
             if np.any(np.diff(attach) < 0):
                 raise InputError(f"reassemble: run {r}: attach positions must be non-decreasing")
             pending = [split.trailing.get(node, ()) for node in run.interior]
-            k = 0
-            # items attached before the first dense waypoint
-            while k < len(attach) and attach[k] < 0:
-                for j in pending[k]:
-                    out.append(items[j]); origin.append(j)
-                k += 1
-            for m, dit in enumerate(d.items):
-                out.append(dit); origin.append(-1)
-                while k < len(attach) and attach[k] <= m:
-                    for j in pending[k]:
-                        out.append(items[j]); origin.append(j)
-                    k += 1
-            while k < len(attach):  # attach beyond the last dense waypoint
-                for j in pending[k]:
-                    out.append(items[j]); origin.append(j)
-                k += 1
+            n_dense = len(d)
+            # group the trailing items by the dense waypoint they follow (-1: before the first)
+            groups: dict[int, list[int]] = {}
+            for k, a in enumerate(attach.tolist()):
+                groups.setdefault(min(a, n_dense - 1), []).extend(pending[k])
+            for j in groups.pop(-1, []):
+                emit_original(j)
+            if not groups:
+                out.extend(d.make(len(out)))
+                origin.extend([-1] * n_dense)
+                continue
+            made = d.make(0)
+            for m, dit in enumerate(made):
+                out.append(_with_seq(dit, len(out)))
+                origin.append(-1)
+                for j in groups.get(m, ()):
+                    emit_original(j)
             continue
         if i in replaced:
             continue
-        out.append(it); origin.append(i)
+        emit_original(i)
     origin_arr = np.asarray(origin, dtype=int)
     new_index = np.full(len(items), -1, dtype=int)
     new_index[origin_arr[origin_arr >= 0]] = np.nonzero(origin_arr >= 0)[0]
-    fixed = []
-    for it in out:
-        if it.command == DO_JUMP and math.isfinite(it.param1):
-            t = int(round(it.param1))
+    for k, o in enumerate(origin):
+        if o >= 0 and out[k].command == DO_JUMP and math.isfinite(out[k].param1):
+            t = int(round(out[k].param1))
             if 0 <= t < len(items) and new_index[t] >= 0:
-                it = _replace_param1(it, float(new_index[t]))
-        fixed.append(it)
-    new = Mission.from_items(fixed, has_home=mission.has_home, meta=dict(mission.meta))
+                out[k] = _replace_param1(out[k], float(new_index[t]))
+    new = Mission(items=tuple(out), has_home=mission.has_home, meta=dict(mission.meta))
     return new, origin_arr
 
 
 def _replace_param1(item: MissionItem, value: float) -> MissionItem:
     from dataclasses import replace
     return replace(item, param1=value)
+
+
+def _with_seq(item: MissionItem, seq: int) -> MissionItem:
+    """``item`` with ``seq``: a shallow copy instead of ``dataclasses.replace``, which is 20x
+    slower for the tens of thousands of items a dense mission can have."""
+    if item.seq == seq:
+        return item
+    new = object.__new__(type(item))
+    new.__dict__.update(item.__dict__)
+    object.__setattr__(new, "seq", seq)
+    return new
