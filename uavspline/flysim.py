@@ -78,7 +78,9 @@ class FlyParams:
     climb_max_m_s, sink_max_m_s : [TECS_CLMB_MAX, TECS_SINK_MAX].
     alt_tau_s : time constant of the altitude response.
     takeoff_pitch_deg : climb angle of a takeoff (the item's param1 when > 0).
-    dt_s : integration step; guidance runs every step.
+    dt_s : integration step of the airframe.
+    nav_hz : rate of the guidance and the waypoint logic (ArduPlane: 10 Hz, at most one
+        waypoint completed per update).
     sample_hz : rate of the recorded track / attitude (SITL streams at 10 Hz).
     max_time_s : the flight stops here (missions with DO_JUMP forever).
     """
@@ -100,13 +102,14 @@ class FlyParams:
     alt_tau_s: float = 3.0
     takeoff_pitch_deg: float = 15.0
     dt_s: float = 0.05
+    nav_hz: float = 10.0
     sample_hz: float = 10.0
     max_time_s: float = 3600.0
 
     def __post_init__(self):
         positive = ("airspeed_m_s", "roll_limit_deg", "turn_efficiency", "roll_rate_max_deg_s", "roll_tau_s",
                     "wp_radius_m", "navl1_period_s", "navl1_damping", "climb_max_m_s",
-                    "sink_max_m_s", "alt_tau_s", "dt_s", "sample_hz", "max_time_s")
+                    "sink_max_m_s", "alt_tau_s", "dt_s", "nav_hz", "sample_hz", "max_time_s")
         for name in positive:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
@@ -363,6 +366,8 @@ def fly(mission: Mission, params: FlyParams | None = None, start: FlyStart | Non
         takeoff_climb = min(p.climb_max_m_s, V * math.sin(math.radians(pitch)))
 
     phi_cmd = 0.0
+    hdot = 0.0
+    nav_every = max(1, int(round(1.0 / (p.nav_hz * dt))))
     wp_dist = 0.0
     xtrack = 0.0
     leg_turn = 90.0 if cur is None else turn_angle_deg(prev_ne, cur) if not taking_off else 90.0
@@ -375,10 +380,12 @@ def fly(mission: Mission, params: FlyParams | None = None, start: FlyStart | Non
         ve = V * math.sin(psi) + we
         gs = math.hypot(vn, ve)
 
-        if taking_off:
+        if step % nav_every:
+            pass  # guidance runs at the autopilot's navigation rate; the airframe every step
+        elif taking_off:
             # straight climb on the initial heading, wings level
             phi_cmd = 0.0
-            h += takeoff_climb * dt
+            hdot = takeoff_climb
             wp_dist = 0.0
             if h >= takeoff_alt:
                 reached_t.append(t)
@@ -448,11 +455,11 @@ def fly(mission: Mission, params: FlyParams | None = None, start: FlyStart | Non
             prop = ((pn - prev_ne[0]) * leg_n + (pe - prev_ne[1]) * leg_e) / leg2 if leg2 > 0 else 1.0
             h_tgt = prev_alt + max(0.0, min(1.0, prop)) * (b_alt - prev_alt)
             hdot = max(-p.sink_max_m_s, min(p.climb_max_m_s, (h_tgt - h) / p.alt_tau_s))
-            h += hdot * dt
 
             # ---- waypoint switching (Plane::verify_nav_wp) ----
             wp_dist = math.hypot(b[0] - pn, b[1] - pe)
-            acc = int(it.param2) & 0xFF if it.command == 16 else 0
+            # ArduPilot keeps param2 (acceptance radius) as one byte of whole metres
+            acc = min(max(int(it.param2), 0), 255) if it.command == 16 else 0
             if acc > 0:
                 accept = float(acc)
             else:
@@ -505,6 +512,7 @@ def fly(mission: Mission, params: FlyParams | None = None, start: FlyStart | Non
         dphi = (phi_cmd - phi) / p.roll_tau_s
         dphi = max(-rate_lim, min(rate_lim, dphi))
         phi += dphi * dt
+        h += hdot * dt
         psi = _wrap_pi(psi + turn_k * math.tan(phi) * dt)
         pn += vn * dt
         pe += ve * dt
