@@ -17,6 +17,7 @@ from uavspline.formats import read_mission, write_mission
 from uavspline.validate import validate_mission
 from uavspline.geo import LocalFrame, frame_for_mission
 from uavspline.limits import Limits, read_param_file
+from uavspline.pipeline import SmoothMissionResult, smooth_mission
 
 __version__ = "0.1.0"
 
@@ -38,4 +39,6 @@ __all__ = [
     "__version__",
     "frame_for_mission",
     "read_param_file",
+    "SmoothMissionResult",
+    "smooth_mission",
 ]
