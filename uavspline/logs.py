@@ -178,6 +178,7 @@ class MissionTransfer:
     mission : the items as a Mission when every seq 0..count-1 was seen, else None.
     result : MAV_MISSION_RESULT of the closing MISSION_ACK (0 = accepted), None when none came.
     missing_seqs : the seqs never seen (empty when complete).
+    received : the items that were seen, by seq (all of them when complete).
     interim_acks : non-final MISSION_ACK codes seen during the transfer (13, INVALID_SEQUENCE:
         ArduPilot's answer to an out-of-order item, after which it asks again).
     """
@@ -189,6 +190,7 @@ class MissionTransfer:
     result: int | None
     missing_seqs: tuple[int, ...] = ()
     interim_acks: tuple[int, ...] = ()
+    received: tuple[MissionItem, ...] = ()
 
     @property
     def complete(self) -> bool:
@@ -590,7 +592,8 @@ def _build_transfers(dec: dict[int, _Decoded], clock: _Clock, gcs_sysid: int):
                               meta={"source": "tlog", "direction": direction})
         transfers.append(MissionTransfer(direction=direction, t_s=st["t_s"], count=count,
                                          mission=mission, result=result, missing_seqs=missing,
-                                         interim_acks=tuple(st["warnings"])))
+                                         interim_acks=tuple(st["warnings"]),
+                                         received=tuple(st["items"][s] for s in sorted(st["items"]))))
 
     for _, key, r, sysid, wall in events:
         if int(r["mission_type"]) != 0:
@@ -608,7 +611,7 @@ def _build_transfers(dec: dict[int, _Decoded], clock: _Clock, gcs_sysid: int):
                 continue
             frame = int(r["frame"])
             if key == "MISSION_ITEM_INT" and frame in _GLOBAL_FRAMES:
-                lat, lon = int(r["x"]) * 1e-7, int(r["y"]) * 1e-7
+                lat, lon = int(r["x"]) / 1e7, int(r["y"]) / 1e7
             else:
                 lat, lon = float(r["x"]), float(r["y"])
             st["items"][seq] = MissionItem(
@@ -685,7 +688,7 @@ def read_tlog(path: str | os.PathLike, gcs_sysid: int = GCS_SYSID) -> FlightLog:
         t = r["time_boot_ms"].astype(np.float64) * 1e-3
         o = np.argsort(t, kind="stable")
         r, t = r[o], t[o]
-        track = Track(t_s=_ro(t), lat_deg=_ro(r["lat"] * 1e-7), lon_deg=_ro(r["lon"] * 1e-7),
+        track = Track(t_s=_ro(t), lat_deg=_ro(r["lat"] / 1e7), lon_deg=_ro(r["lon"] / 1e7),
                       alt_m=_ro(r["alt"] * 1e-3), rel_alt_m=_ro(r["relative_alt"] * 1e-3),
                       vn_m_s=_ro(r["vx"] * 1e-2), ve_m_s=_ro(r["vy"] * 1e-2),
                       vd_m_s=_ro(r["vz"] * 1e-2))
