@@ -26,3 +26,8 @@ __all__ = [
     "UavsplineError",
     "__version__",
 ]
+
+from uavspline.corner import peak_curvature  # noqa: E402
+from uavspline.smooth import SmoothResult, smooth_polyline  # noqa: E402
+
+__all__ += ["SmoothResult", "peak_curvature", "smooth_polyline"]
