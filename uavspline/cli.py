@@ -14,7 +14,7 @@ import sys
 from uavspline.errors import UavsplineError
 
 #: Subcommand modules, in the order ``--help`` lists them.
-COMMANDS: tuple[str, ...] = ("logcheck", "fly", "convert")
+COMMANDS: tuple[str, ...] = ("logcheck", "fly", "convert", "download", "upload", "process", "params", "sim")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -104,17 +104,17 @@ class LinkError(UavsplineError):
 class UploadRestoredError(TransferError):
     """The upload failed; the vehicle's original mission was re-uploaded and verified."""
 
-    exit_code = 7
+    exit_code = 20
 
 
 class VehicleStateUnknownError(TransferError):
     """The upload failed and restoring the original mission failed too: the vehicle's mission
     is unknown (possibly a mix of old and new items). The message names the backup file."""
 
-    exit_code = 8
+    exit_code = 21
 
 
 class VehicleBusyError(UavsplineError):
     """The vehicle is flying its mission in AUTO; uploading now is refused (use --force)."""
 
-    exit_code = 9
+    exit_code = 22

@@ -9,7 +9,7 @@ cruise airspeed        AIRSPEED_CRUISE     TRIM_ARSPD_CM (cm/s)        FW_AIRSPD
 bank limit             ROLL_LIMIT_DEG      LIM_ROLL_CD (centideg)      FW_R_LIM
 max climb rate         TECS_CLMB_MAX                                   FW_T_CLMB_MAX
 max sink rate          TECS_SINK_MAX                                   FW_T_SINK_MAX
-vertical acceleration  TECS_VERT_ACC
+vertical acceleration  TECS_VERT_ACC                                   FW_T_VERT_ACC
 waypoint radius        WP_RADIUS                                       NAV_ACC_RAD
 =====================  ==================  ==========================  =================
 
@@ -27,7 +27,7 @@ from dataclasses import dataclass
 ARDUPLANE_PARAMS = ("AIRSPEED_CRUISE", "TRIM_ARSPD_CM", "ROLL_LIMIT_DEG", "LIM_ROLL_CD",
                     "TECS_CLMB_MAX", "TECS_SINK_MAX", "TECS_VERT_ACC", "WP_RADIUS",
                     "AIRSPEED_MIN", "AIRSPEED_MAX", "PTCH_LIM_MAX_DEG", "PTCH_LIM_MIN_DEG")
-PX4_PARAMS = ("FW_AIRSPD_TRIM", "FW_R_LIM", "FW_T_CLMB_MAX", "FW_T_SINK_MAX", "NAV_ACC_RAD",
+PX4_PARAMS = ("FW_AIRSPD_TRIM", "FW_R_LIM", "FW_T_CLMB_MAX", "FW_T_SINK_MAX", "FW_T_VERT_ACC", "NAV_ACC_RAD",
               "FW_AIRSPD_MIN", "FW_AIRSPD_MAX", "FW_P_LIM_MAX", "FW_P_LIM_MIN")
 
 

@@ -10,9 +10,9 @@ the three outcomes happened:
 outcome                   exit code   meaning
 ========================  ==========  ===========================================================
 ``"verified"``            0           the vehicle holds the new mission, checked item by item
-``"restored"``            7           the upload failed; the original is back on the vehicle,
+``"restored"``            20          the upload failed; the original is back on the vehicle,
                                       checked item by item (:class:`UploadRestoredError`)
-``"unknown"``             8           the upload failed and so did the restore: the vehicle may
+``"unknown"``             21          the upload failed and so did the restore: the vehicle may
                                       hold a mix of old and new items; the backup file is named
                                       (:class:`VehicleStateUnknownError`)
 ========================  ==========  ===========================================================

@@ -89,7 +89,8 @@ class SimVehicle:
 
     def __init__(self, port: int | None = None, host: str = "127.0.0.1",
                  mission: Mission | None = None, params: dict | None = None,
-                 system_id: int = 1, quiet: bool = True):
+                 system_id: int = 1, quiet: bool = True, listen_url: str | None = None):
+        self._listen_url = listen_url
         self.host = host
         self.port = int(port) if port else free_udp_port(host if host != "0.0.0.0" else "127.0.0.1")
         self.mission = mission
@@ -105,7 +106,8 @@ class SimVehicle:
 
     @property
     def listen_url(self) -> str:
-        return f"udpin://{self.host}:{self.port}"
+        """The MAVSDK connection URL (``udpin://HOST:PORT`` unless given)."""
+        return self._listen_url or f"udpin://{self.host}:{self.port}"
 
     @property
     def client_url(self) -> str:

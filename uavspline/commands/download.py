@@ -1,0 +1,35 @@
+"""``uavspline download --connect URL -o FILE``: save the vehicle's mission to a file."""
+from __future__ import annotations
+
+import argparse
+
+from uavspline.commands._link import add_link_args, log_for, open_link, progress_factory
+
+HELP = "download the vehicle's mission to a file (.waypoints, .plan)"
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser("download", help=HELP, description=HELP + ". Written atomically.")
+    add_link_args(p)
+    p.add_argument("-o", "--output", required=True, metavar="FILE", help="mission file to write")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from uavspline.formats import write_mission
+    from uavspline.safeupload import write_backup
+    from uavspline.transfer import download_mission
+
+    log = log_for(args)
+    with open_link(args) as (link, cfg):
+        bar = progress_factory(args)("download", 0)
+        try:
+            res = download_mission(link, cfg, bar.update)
+        finally:
+            bar.close()
+    if len(res.mission) == 0:
+        write_backup(res.mission, args.output)  # a header-only file: the vehicle had no mission
+    else:
+        write_mission(res.mission, args.output)
+    log(f"download: {len(res.mission)} items in {res.seconds:.2f} s -> {args.output}")
+    return 0
