@@ -16,23 +16,14 @@ from uavspline.commands._link import (
     print_outcome_banner,
     progress_factory,
 )
+from uavspline.commands._limits_args import _FIELDS as LIMIT_FIELDS
+from uavspline.commands._limits_args import add_limits_arguments
 from uavspline.commands.upload import add_safety_args
 
 HELP = "smooth the vehicle's mission in place: download, backup, smooth, upload, verify"
 
-#: CLI option -> Limits field (command-line values override the vehicle's parameters).
-LIMIT_OPTIONS = {
-    "airspeed": "airspeed_m_s",
-    "wind": "wind_m_s",
-    "bank_max": "bank_max_deg",
-    "min_turn_radius": "min_turn_radius_m",
-    "vert_accel": "vert_accel_m_s2",
-    "climb_rate": "climb_rate_m_s",
-    "sink_rate": "sink_rate_m_s",
-}
-
 #: Items the vehicle can hold when the user gives no --max-items (docs/fixed-wing-facts.md).
-CAPACITY = {"ardupilot": 700, "px4": 500}
+CAPACITY = {"ardupilot": 700, "px4": 500, "generic": 700}
 
 
 def register(subparsers) -> None:
@@ -41,18 +32,17 @@ def register(subparsers) -> None:
         description=HELP + ". Exit codes: 0 new mission verified; 20 failed, original restored and "
         "verified; 21 failed, vehicle state unknown (the backup path is printed).")
     add_link_args(p)
-    s = p.add_argument_group("smoothing (defaults from the vehicle's parameters)")
-    s.add_argument("--airspeed", type=float, metavar="M_S", help="cruise airspeed, m/s")
-    s.add_argument("--wind", type=float, metavar="M_S", help="wind to allow for, m/s (default 0)")
-    s.add_argument("--bank-max", type=float, metavar="DEG", help="bank limit, degrees")
-    s.add_argument("--min-turn-radius", type=float, metavar="M", help="overrides bank and wind")
-    s.add_argument("--vert-accel", type=float, metavar="M_S2", help="pull-up/push-over acceleration")
-    s.add_argument("--climb-rate", type=float, metavar="M_S", help="max climb rate, m/s")
-    s.add_argument("--sink-rate", type=float, metavar="M_S", help="max sink rate, m/s")
-    s.add_argument("--tolerance", type=float, default=None, metavar="M",
-                   help="max distance between the smoothed path and the dense waypoints")
+    add_limits_arguments(p)
+    s = p.add_argument_group("smoothing")
+    s.add_argument("--tolerance", type=float, default=1.0, metavar="M",
+                   help="largest distance between a written leg and the curve (default 1 m)")
     s.add_argument("--max-items", type=int, default=None, metavar="N",
-                   help="item budget (default: the vehicle's capacity, 700 ArduPilot / 500 PX4)")
+                   help="item budget (default: the vehicle's capacity, 700 ArduPilot / 500 PX4 / 700 other)")
+    s.add_argument("--pin", type=int, action="append", default=[], metavar="SEQ",
+                   help="keep this waypoint exactly (repeatable)")
+    s.add_argument("--max-deviation", type=float, metavar="M",
+                   help="fail (uploading nothing) if the path must leave the legs by more than this")
+    s.add_argument("--strict", action="store_true", help="climb/descent angles beyond the limits are an error")
     p.add_argument("-o", "--output", metavar="FILE", help="also save the smoothed mission here")
     p.add_argument("--dry-run", action="store_true",
                    help="download, backup and smooth, but upload nothing")
@@ -60,28 +50,24 @@ def register(subparsers) -> None:
     p.set_defaults(func=run)
 
 
-def smooth_step(mission, limits, tolerance_m, max_items):
-    """The smoothing stage: one call to ``uavspline.smooth_mission``; returns a Mission."""
+def smooth_step(mission, limits, args, max_items):
+    """The smoothing stage: one call to :func:`uavspline.smooth_mission`."""
+    from uavspline import smooth_mission
     from uavspline.errors import UavsplineError
 
     try:
-        from uavspline import smooth_mission
-    except ImportError:
-        raise UavsplineError("this uavspline build has no smoothing stage (uavspline.smooth_mission)") from None
-    kwargs = {}
-    if tolerance_m is not None:
-        kwargs["tolerance_m"] = tolerance_m
-    if max_items is not None:
-        kwargs["max_items"] = max_items
-    result = smooth_mission(mission, limits, **kwargs)
-    return getattr(result, "mission", result)
+        return smooth_mission(mission, limits, tolerance_m=args.tolerance, max_items=max_items,
+                              pins=args.pin, max_deviation_m=args.max_deviation, strict=args.strict)
+    except ImportError as exc:  # a partial build without the smoothing core
+        raise UavsplineError(f"smoothing is not available in this build: {exc}") from None
 
 
 def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from uavspline.formats import write_mission
-    from uavspline.limits import Limits
+    from uavspline.commands.smooth import summary_lines
+    from uavspline.limits import Limits, read_param_file
     from uavspline.params import read_params
     from uavspline.safeupload import (
         check_not_flying_auto,
@@ -92,7 +78,8 @@ def run(args: argparse.Namespace) -> int:
     )
 
     log = log_for(args)
-    overrides = {field: getattr(args, opt) for opt, field in LIMIT_OPTIONS.items()}
+    overrides = {field: getattr(args, dest, None) for dest, field in LIMIT_FIELDS.items()}
+    file_params = read_param_file(args.params) if args.params else {}
     out_dir = Path(args.output).resolve().parent if args.output else Path.cwd()
     backup_path = args.backup or default_backup_path(out_dir)
     with open_link(args) as (link, cfg):
@@ -100,7 +87,9 @@ def run(args: argparse.Namespace) -> int:
             check_not_flying_auto(link, args.force)  # refuse before anything is sent
         log("1/5 params: reading the vehicle's limit parameters")
         params = read_params(link, timeout_s=max(0.5, cfg.reply_timeout_s), retries=2)
-        limits = Limits.from_params(params.values, **overrides)
+        if file_params:
+            log(f"      {args.params} overrides the vehicle's values for {len(file_params)} parameters")
+        limits = Limits.from_params({**params.values, **file_params}, **overrides)
         for line in limits.describe():
             log("      " + line)
         log("2/5 download + 3/5 backup")
@@ -112,8 +101,10 @@ def run(args: argparse.Namespace) -> int:
         log(f"      {len(original)} items on the vehicle")
         max_items = args.max_items if args.max_items is not None else CAPACITY.get(link.flavour)
         log("4/5 smooth")
-        smoothed = smooth_step(original, limits, args.tolerance, max_items)
-        log(f"      {len(original)} -> {len(smoothed)} items")
+        result = smooth_step(original, limits, args, max_items)
+        smoothed = result.mission
+        for line in summary_lines(result):
+            log("      " + line)
         if args.output:
             write_mission(smoothed, args.output)
             log(f"      saved to {args.output}")
