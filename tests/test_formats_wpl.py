@@ -6,7 +6,7 @@ from pathlib import Path
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from uavspline import Mission, MissionFormatError, MissionItem, read_mission, write_mission
+from uavspline import Mission, MissionFormatError, MissionItem, read_mission, validate_mission, write_mission
 from uavspline.formats.wpl import format_wpl, parse_wpl
 
 GOLDEN = Path(__file__).parent / "golden" / "formats"
@@ -125,9 +125,16 @@ def test_empty_file(tmp_path):
     assert str(e) == f"{path}:1: empty file (expected the header 'QGC WPL 110')"
 
 
-def test_header_only(tmp_path):
-    path, e = _err(tmp_path, H)
-    assert e.path == path and e.line is not None and "no mission items" in str(e)
+def test_header_only_is_an_empty_mission(tmp_path):
+    # what a vehicle with no mission backs up to; the pipeline refuses it, the formats do not
+    p = tmp_path / "empty.waypoints"
+    p.write_text(H + "# the vehicle's mission was empty\n")
+    m = read_mission(p)
+    assert len(m) == 0 and not m.has_home
+    write_mission(m, tmp_path / "again.waypoints")
+    assert (tmp_path / "again.waypoints").read_text() == H + "# the vehicle's mission was empty\n"
+    with pytest.raises(MissionFormatError, match="mission has no items"):
+        validate_mission(m)
 
 
 def test_wrong_header(tmp_path):

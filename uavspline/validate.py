@@ -48,7 +48,7 @@ def _is_int(x: float) -> bool:
 
 
 def validate_mission(mission: Mission, path: str | None = None,
-                     lines: Sequence[int] | None = None) -> Mission:
+                     lines: Sequence[int] | None = None, *, allow_empty: bool = False) -> Mission:
     """Check a mission's items; return it unchanged when valid.
 
     Checks: at least one item; ``items[i].seq == i`` (no gaps, no repeats); command, frame,
@@ -66,6 +66,9 @@ def validate_mission(mission: Mission, path: str | None = None,
         File the mission was read from (or is written to); named in every error.
     lines : sequence of int, optional
         1-based line number of each item in that file, for the error message.
+    allow_empty : bool
+        Accept a mission without items (a vehicle's empty mission; files read and written
+        allow it, the smoothing pipeline does not).
 
     Returns
     -------
@@ -78,6 +81,8 @@ def validate_mission(mission: Mission, path: str | None = None,
         On the first problem found, naming the path, the line (when known) and the item's seq.
     """
     items = mission.items
+    if not items and allow_empty:
+        return mission
     if not items:
         raise MissionFormatError("mission has no items", path=path, line=None if lines is None else 1)
 

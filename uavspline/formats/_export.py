@@ -71,4 +71,4 @@ def as_path(name: str, path: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray] |
 
 
 def check_mission(mission: Mission) -> Mission:
-    return validate_mission(mission)
+    return validate_mission(mission, allow_empty=True)

@@ -276,7 +276,7 @@ def _default_plan(mission: Mission) -> tuple[dict, dict]:
 
 def format_plan(mission: Mission) -> str:
     """The ``.plan`` JSON text of ``mission`` (validated first). See the module doc."""
-    validate_mission(mission)
+    validate_mission(mission, allow_empty=True)
     info = (mission.meta or {}).get("plan") or {}
     if not mission.has_home:
         # plannedHomePosition is required; use the first positioned item, altitude unknown (0).

@@ -115,15 +115,14 @@ def parse_wpl(text: str, path: str | None = None) -> Mission:
                                  param1=p1, param2=p2, param3=p3, param4=p4,
                                  lat_deg=x, lon_deg=y, alt_m=z, autocontinue=autocontinue))
         lines.append(lineno)
-    if not items:
-        raise MissionFormatError("no mission items after the header", path=path, line=len(rows))
-    has_home = is_home_like(items[0])
+    # A header without items is an empty mission (what a vehicle with no mission backs up to).
+    has_home = bool(items) and is_home_like(items[0])
     meta: dict[str, Any] = {"format": "wpl"}
     if comments:
         meta["comments"] = comments
         meta["comment_items"] = [items[i] if i < len(items) else None for i, _ in comments]
     mission = Mission(items=tuple(items), has_home=has_home, meta=meta)
-    return validate_mission(mission, path=path, lines=lines)
+    return validate_mission(mission, path=path, lines=lines, allow_empty=True)
 
 
 def read_wpl(path: str | os.PathLike) -> Mission:
@@ -197,8 +196,8 @@ def format_wpl(mission: Mission, comments: bool = True) -> str:
     QGroundControl refuses files with comment lines (MAVProxy and pymavlink skip them); pass
     ``comments=False`` to leave them out.
     """
-    validate_mission(mission)
-    if not mission.has_home and is_home_like(mission.items[0]):
+    validate_mission(mission, allow_empty=True)
+    if mission.items and not mission.has_home and is_home_like(mission.items[0]):
         # Written as is, item 0 would read back as home (and ArduPilot would overwrite it):
         # put a home in front as QGroundControl does, so the items keep their meaning.
         mission = with_home(mission)
