@@ -8,23 +8,39 @@ from uavspline.errors import (
     InputError,
     LinkError,
     MissionFormatError,
+    ParamFormatError,
     TransferError,
     UavsplineError,
 )
 from uavspline.mission import Mission, MissionItem
+from uavspline.formats import read_mission, write_mission
+from uavspline.validate import validate_mission
+from uavspline.geo import LocalFrame, frame_for_mission
+from uavspline.limits import Limits, read_param_file
+from uavspline.pipeline import SmoothMissionResult, smooth_mission
 
 __version__ = "0.1.0"
 
 __all__ = [
     "InfeasibleError",
     "InputError",
+    "Limits",
+    "LocalFrame",
     "LinkError",
     "Mission",
     "MissionFormatError",
     "MissionItem",
+    "ParamFormatError",
     "TransferError",
     "UavsplineError",
+    "read_mission",
+    "validate_mission",
+    "write_mission",
     "__version__",
+    "frame_for_mission",
+    "read_param_file",
+    "SmoothMissionResult",
+    "smooth_mission",
 ]
 
 from uavspline.corner import peak_curvature  # noqa: E402

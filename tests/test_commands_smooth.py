@@ -1,0 +1,99 @@
+"""`uavspline smooth` in-process: outputs by extension, and bad input -> one line, non-zero exit,
+no output file created or overwritten."""
+import json
+from pathlib import Path
+
+import pytest
+
+import uavspline
+from uavspline.cli import main
+
+ROOT = Path(__file__).resolve().parents[1]
+SAMPLE = ROOT / "missions" / "circuit-sharp.waypoints"
+
+needs_smoother = pytest.mark.skipif(not hasattr(uavspline, "smooth_polyline"),
+                                    reason="uavspline.smooth_polyline not available yet")
+
+
+def _one_error_line(capsys):
+    err = capsys.readouterr().err
+    assert err.startswith("uavspline: error: ") and err.count("\n") == 1, err
+    return err
+
+
+@needs_smoother
+def test_smooth_writes_mission_report_and_plot(tmp_path, capsys):
+    out, rep, png = tmp_path / "o.waypoints", tmp_path / "r.json", tmp_path / "p.png"
+    rc = main(["smooth", str(SAMPLE), "-o", str(out), "--report", str(rep), "--plot", str(png),
+               "--airspeed", "22"])
+    assert rc == 0
+    text = capsys.readouterr().out
+    assert "turn radius" in text and "items: 20 in ->" in text and "(argument)" in text
+    m = uavspline.read_mission(out)
+    r = json.loads(rep.read_text())
+    assert r["items_out"] == len(m) and r["frame"]["projection"].startswith("+proj=aeqd")
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+@needs_smoother
+@pytest.mark.parametrize("ext", [".plan", ".kml", ".geojson", ".txt"])
+def test_smooth_output_formats(tmp_path, ext):
+    out = tmp_path / f"o{ext}"
+    assert main(["smooth", str(SAMPLE), "-o", str(out), "--airspeed", "22", "-q"]) == 0
+    assert out.stat().st_size > 0
+    if ext in (".plan", ".txt"):
+        assert len(uavspline.read_mission(out)) > 20
+    if ext == ".geojson":
+        json.loads(out.read_text())
+
+
+@needs_smoother
+def test_params_file_gives_the_airspeed(tmp_path, capsys):
+    p = tmp_path / "plane.param"
+    p.write_text("AIRSPEED_CRUISE,22\nROLL_LIMIT_DEG,40\n")
+    out = tmp_path / "o.waypoints"
+    assert main(["smooth", str(SAMPLE), "-o", str(out), "--params", str(p)]) == 0
+    text = capsys.readouterr().out
+    assert "AIRSPEED_CRUISE" in text and "40 deg" in text
+
+
+BAD = [
+    (["--airspeed", "22", "--tolerance", "-1"], "tolerance"),
+    ([], "airspeed"),
+    (["--airspeed", "-5"], "airspeed"),
+    (["--airspeed", "22", "--max-items", "5"], "--max-items"),
+    (["--airspeed", "22", "--pin", "2"], "--pin 2"),
+    (["--airspeed", "22", "--max-deviation", "1"], "deviation"),
+    (["--airspeed", "22", "--strict", "--climb-rate", "0.5"], "climb"),
+]
+
+
+@pytest.mark.parametrize("extra,needle", BAD, ids=[b[1] for b in BAD])
+def test_bad_arguments_leave_no_output(tmp_path, capsys, extra, needle):
+    if not hasattr(uavspline, "smooth_polyline") and needle in ("--max-items", "deviation", "climb"):
+        pytest.skip("needs the smoother")
+    out = tmp_path / "o.waypoints"
+    rep = tmp_path / "r.json"
+    rc = main(["smooth", str(SAMPLE), "-o", str(out), "--report", str(rep)] + extra)
+    assert rc != 0
+    assert needle in _one_error_line(capsys)
+    assert not out.exists() and not rep.exists()
+
+
+def test_bad_input_files_never_touch_an_existing_output(tmp_path, capsys):
+    out = tmp_path / "o.waypoints"
+    out.write_text("keep me\n")
+    bad = tmp_path / "bad.waypoints"
+    bad.write_text("QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t-35.0\t149.0\n")  # 10 columns
+    for argv in (["smooth", str(bad), "-o", str(out), "--airspeed", "22"],
+                 ["smooth", str(tmp_path / "missing.waypoints"), "-o", str(out), "--airspeed", "22"],
+                 ["smooth", str(SAMPLE), "-o", str(tmp_path / "o.csv"), "--airspeed", "22"],
+                 ["smooth", str(SAMPLE), "-o", str(tmp_path / "nodir" / "o.waypoints"), "--airspeed", "22"],
+                 ["smooth", str(SAMPLE), "-o", str(out), "--airspeed", "22", "--params", str(bad)]):
+        rc = main(argv)
+        assert rc != 0
+        _one_error_line(capsys)
+        assert out.read_text() == "keep me\n"
+    assert not (tmp_path / "o.csv").exists()
+    err_line = main(["smooth", str(bad), "-o", str(out), "--airspeed", "22"])
+    assert err_line == 3 and "bad.waypoints:2" in capsys.readouterr().err

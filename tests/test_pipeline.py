@@ -1,0 +1,213 @@
+"""smooth_mission end to end on the real missions and the samples, checked by an independent
+oracle: the curves are rebuilt from the report JSON with scipy, the dense waypoints are taken
+from the written mission file and projected with pyproj from the report's projection string."""
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from pyproj import CRS, Transformer
+from scipy.interpolate import BSpline
+
+import uavspline
+from uavspline.errors import InfeasibleError
+from uavspline.limits import Limits
+from uavspline.mission import DO_CHANGE_SPEED, DO_JUMP, NAV_VTOL_LAND, NAV_WAYPOINT
+
+ROOT = Path(__file__).resolve().parents[1]
+REAL = ROOT.parent / "shared" / "missions-real"
+SAMPLES = ROOT / "missions"
+
+needs_smoother = pytest.mark.skipif(not hasattr(uavspline, "smooth_polyline"),
+                                    reason="uavspline.smooth_polyline not available yet")
+pytestmark = needs_smoother
+
+CASES = [(REAL / f, 20.0) for f in ("CMAC-grid.waypoints", "Dalby-OBC2016.waypoints", "flaps.waypoints",
+                                     "ap-terrain.waypoints")] + \
+        [(SAMPLES / f, 22.0) for f in ("survey-short-lanes.waypoints", "circuit-sharp.waypoints",
+                                        "climb-steps.waypoints")]
+
+
+def _smooth(path, airspeed, **kw):
+    if not path.exists():
+        pytest.skip(f"{path} absent")
+    m = uavspline.read_mission(path)
+    return m, uavspline.smooth_mission(m, Limits(airspeed_m_s=airspeed), **kw)
+
+
+def _curvature(sp, u):
+    d1, d2 = sp(u, 1), sp(u, 2)
+    sp_ = np.hypot(d1[:, 0], d1[:, 1])
+    ok = sp_ > 1e-9 * np.max(sp_)
+    return np.abs(d1[ok, 0] * d2[ok, 1] - d1[ok, 1] * d2[ok, 0]) / sp_[ok] ** 3
+
+
+def _params(knots, per_span=400):
+    """Curve parameters: ``per_span`` per knot span, so short and long spans are both resolved."""
+    b = np.unique(knots)
+    f = np.arange(per_span) / per_span
+    return np.concatenate([(b[:-1, None] + np.diff(b)[:, None] * f[None, :]).ravel(), [b[-1]]])
+
+
+def _oracle(report, mission_out, m_in):
+    """Rebuild every run's curves from the report and check the written dense waypoints."""
+    crs = CRS.from_proj4(report["frame"]["projection"])
+    to_local = Transformer.from_crs(CRS.from_epsg(4326), crs, always_xy=True)
+    items = mission_out.items
+    tol_h, tol_v = report["tolerance_m"], report["tolerance_v_m"]
+    worst = {"k_h": 0.0, "k_v": 0.0, "dev_h": 0.0, "dev_v": 0.0, "on_curve": 0.0}
+    for run in report["runs"]:
+        if not run.get("smoothed"):
+            continue
+        Hd, Vd = run["horizontal"], run["vertical"]
+        H = BSpline(np.array(Hd["knots"]), np.array(Hd["control_points"]), Hd["degree"])
+        V = BSpline(np.array(Vd["knots"]), np.array(Vd["control_points"]), Vd["degree"])
+        u, uv = _params(H.t), _params(V.t)
+        # curvature bounds on the rebuilt splines
+        kh, kv = _curvature(H, u).max(), _curvature(V, uv).max()
+        assert kh <= Hd["k_max_1_m"] * (1 + 1e-6), (run["first_seq"], kh, Hd["k_max_1_m"])
+        assert kv <= Vd["k_max_1_m"] * (1 + 1e-6), (run["first_seq"], kv, Vd["k_max_1_m"])
+        worst["k_h"] = max(worst["k_h"], kh / Hd["k_max_1_m"])
+        worst["k_v"] = max(worst["k_v"], kv / Vd["k_max_1_m"])
+        # the altitude is a function of the distance flown
+        VC = V(uv)
+        assert np.all(np.diff(VC[:, 0]) >= -1e-6)
+        C = H(u)
+        s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(C, axis=0).T))])
+        alt_at = lambda q: np.interp(q, VC[:, 0], VC[:, 1])
+        # the chain of points the aircraft flies: run start, dense waypoints, run end
+        seq_of = {it.seq: it for it in m_in.items}
+        chain = [seq_of[run["first_seq"]]] + [items[k] for k in run["dense_seqs"]] + [seq_of[run["last_seq"]]]
+        assert all(items[k].command == NAV_WAYPOINT for k in run["dense_seqs"])
+        assert len(run["dense_seqs"]) == run["dense_count"]
+        e, n = to_local.transform([it.lon_deg for it in chain], [it.lat_deg for it in chain])
+        P = np.column_stack([e, n])
+        alt = np.array([it.alt_m for it in chain])
+        # each dense waypoint lies on the horizontal curve: find its parameter (nearest sample,
+        # then a fine search between the neighbouring samples)
+        if m_in.items[[it.seq for it in m_in.items].index(run["last_seq"])].command == NAV_VTOL_LAND:
+            # a VTOL landing is approached level; it descends vertically at the point
+            alt[-1] = alt_at(s[-1])
+            assert alt[-1] == pytest.approx(seq_of[run["node_seqs"][-2]].alt_m)
+        us = [0.0]
+        lo = 0
+        for k, p in enumerate(P[1:-1], start=1):
+            d = np.hypot(*(C[lo:] - p).T)
+            j = lo + int(np.argmin(d))
+            uf = np.linspace(u[max(j - 1, 0)], u[min(j + 1, len(u) - 1)], 4001)
+            df = np.hypot(*(H(uf) - p).T)
+            dist = float(df.min())
+            worst["on_curve"] = max(worst["on_curve"], dist)
+            assert dist < 0.01, (run["first_seq"], k, dist)
+            uk = float(uf[np.argmin(df)])
+            # and on the vertical curve at that distance
+            assert abs(alt[k] - alt_at(np.interp(uk, u, s))) < 0.05
+            us.append(uk)
+            lo = j
+        us.append(1.0)
+        # every straight leg stays within the tolerance of the curve between its ends
+        for ua, ub, pa, pb, za, zb in zip(us[:-1], us[1:], P[:-1], P[1:], alt[:-1], alt[1:]):
+            uq = np.linspace(ua, ub, 600)
+            seg = H(uq)
+            d = pb - pa
+            L2 = d @ d
+            if L2 == 0:
+                continue
+            t = np.clip(((seg - pa) @ d) / L2, 0, 1)
+            dh = np.hypot(*(seg - pa - t[:, None] * d).T).max()
+            dv = np.abs(alt_at(np.interp(uq, u, s)) - (za + t * (zb - za))).max()
+            worst["dev_h"] = max(worst["dev_h"], dh / tol_h)
+            worst["dev_v"] = max(worst["dev_v"], dv / tol_v)
+        if run["tolerance_met"]:
+            assert worst["dev_h"] <= 1.0 + 1e-3 and worst["dev_v"] <= 1.0 + 1e-3, worst
+        # the waypoint count against the lower bound: within 1.3x, plus one for rounding (the
+        # bound counts fractions of a leg; a single gentle corner still needs one waypoint)
+        assert run["dense_count"] <= 1.3 * run["lower_bound_spacing"] + 1, (run["dense_count"], run["lower_bound_spacing"])
+    return worst
+
+
+@pytest.mark.parametrize("path,airspeed", CASES, ids=[c[0].name for c in CASES])
+def test_end_to_end_with_the_oracle(path, airspeed, tmp_path):
+    m, res = _smooth(path, airspeed, max_items=0)
+    out = tmp_path / "out.waypoints"
+    uavspline.write_mission(res.mission, out)
+    back = uavspline.read_mission(out)
+    report = json.loads(json.dumps(res.report))  # the report is plain JSON
+    _oracle(report, back, m)
+    uavspline.validate_mission(back)
+    # every non-waypoint item survives in order
+    kept_in = [(it.command, it.param2) for it in m.items if it.command != NAV_WAYPOINT]
+    kept_out = [(it.command, it.param2) for it in back.items if it.command != NAV_WAYPOINT]
+    assert kept_in == kept_out
+    # DO_JUMPs point at an item equal to their original target
+    jumps_in = [it for it in m.items if it.command == DO_JUMP]
+    jumps_out = [it for it in back.items if it.command == DO_JUMP]
+    for a, b in zip(jumps_in, jumps_out):
+        t_in, t_out = m.items[int(a.param1)], back.items[int(b.param1)]
+        assert (t_in.command, t_in.lat_deg, t_in.lon_deg, t_in.alt_m) == \
+               (t_out.command, pytest.approx(t_out.lat_deg, abs=1e-8), pytest.approx(t_out.lon_deg, abs=1e-8),
+                pytest.approx(t_out.alt_m, abs=1e-6))
+
+
+def test_do_items_follow_the_dense_waypoint_nearest_their_corner():
+    m, res = _smooth(REAL / "Dalby-OBC2016.waypoints", 20.0, max_items=0)
+    out = res.mission.items
+    k = [i for i, it in enumerate(out) if it.command == DO_CHANGE_SPEED and it.param2 == 20.0][-1]
+    before = out[k - 1]
+    assert before.command == NAV_WAYPOINT
+    # the corner of waypoint 30 on the curve: the waypoint right before the speed change is the
+    # dense waypoint nearest to it (among the run's dense waypoints)
+    rr = [r for r in res.runs if 30 in r.node_seqs][0]
+    i30 = rr.node_seqs.index(30)
+    corner = rr.path.at([rr.path.s_corner_m[i30]])[0]
+    d = np.hypot(*(rr.dense_enu[:, :2] - corner[:2]).T)
+    assert out[rr.dense_seqs[int(np.argmin(d))]] == before
+
+
+def test_acceptance_radius_is_half_the_spacing():
+    m, res = _smooth(SAMPLES / "circuit-sharp.waypoints", 22.0)
+    rr = res.runs[0]
+    for k, seq in enumerate(rr.dense_seqs):
+        r = res.mission.items[seq].param2
+        assert r == int(r) and 1 <= r <= 255
+    gaps = np.hypot(*np.diff(rr.dense_enu[:, :2], axis=0).T)
+    inner = [res.mission.items[s].param2 for s in rr.dense_seqs[1:-1]]
+    assert np.all(np.array(inner) <= 0.5 * np.minimum(gaps[:-1], gaps[1:]) + 1e-9)
+    assert np.all(gaps >= res.report["min_spacing_m"] * 0.98)
+
+
+def test_max_items_coarsens_the_tolerance_to_fit():
+    m, free = _smooth(REAL / "Dalby-OBC2016.waypoints", 20.0, max_items=0)
+    n_free = len(free.mission)
+    budget = len(m) + (n_free - len(m)) // 2
+    _, fit = _smooth(REAL / "Dalby-OBC2016.waypoints", 20.0, max_items=budget)
+    assert len(fit.mission) <= budget and fit.tolerance_m > 1.0
+    # a slightly smaller tolerance would not fit (smallest tolerance, to within the search step)
+    _, finer = _smooth(REAL / "Dalby-OBC2016.waypoints", 20.0, max_items=0, tolerance_m=fit.tolerance_m / 1.05)
+    assert len(finer.mission) > budget or fit.tolerance_m / 1.05 < 1.0
+    with pytest.raises(InfeasibleError, match="--max-items is 40"):
+        _smooth(REAL / "Dalby-OBC2016.waypoints", 20.0, max_items=40)
+
+
+def test_max_deviation_names_the_waypoint_and_the_radius():
+    with pytest.raises(InfeasibleError) as e:
+        _smooth(SAMPLES / "survey-short-lanes.waypoints", 22.0, max_items=0, max_deviation_m=5.0)
+    msg = str(e.value)
+    assert e.value.seq is not None and f"seq {e.value.seq}" in msg
+    assert "49.4 m" in msg or "turn radius" in msg
+
+
+def test_strict_grades():
+    m, res = _smooth(SAMPLES / "climb-steps.waypoints", 22.0, max_items=0)
+    assert any("climb" in w for w in res.warnings)
+    with pytest.raises(InfeasibleError, match="climb"):
+        _smooth(SAMPLES / "climb-steps.waypoints", 22.0, max_items=0, strict=True)
+
+
+def test_pins_are_kept_exactly():
+    m, res = _smooth(SAMPLES / "circuit-sharp.waypoints", 22.0, max_items=0, pins=[7])
+    pinned = m.items[7]
+    assert any(it.lat_deg == pinned.lat_deg and it.lon_deg == pinned.lon_deg and it.alt_m == pinned.alt_m
+               for it in res.mission.items)
+    assert 7 in [r["last_seq"] for r in res.report["runs"]]
