@@ -42,3 +42,8 @@ __all__ = [
     "SmoothMissionResult",
     "smooth_mission",
 ]
+
+from uavspline.corner import peak_curvature  # noqa: E402
+from uavspline.smooth import SmoothResult, smooth_polyline  # noqa: E402
+
+__all__ += ["SmoothResult", "peak_curvature", "smooth_polyline"]
