@@ -14,7 +14,8 @@ import sys
 from uavspline.errors import UavsplineError
 
 #: Subcommand modules, in the order ``--help`` lists them.
-COMMANDS: tuple[str, ...] = ("smooth", "check", "convert", "logcheck", "fly")
+COMMANDS: tuple[str, ...] = ("smooth", "check", "convert", "logcheck", "fly", "download", "upload", "process", "params",
+                             "sim")
 
 
 def build_parser() -> argparse.ArgumentParser:

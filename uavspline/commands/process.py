@@ -1,0 +1,122 @@
+"""``uavspline process --connect URL``: download → backup → smooth → upload → verify.
+
+The whole job on a vehicle: read its limit parameters, download its mission and save it as a
+backup, smooth it (``uavspline.smooth_mission``), upload the result and verify it by read-back;
+on any failure re-upload the backup and verify that. ``--connect sim`` runs the built-in
+simulated vehicle in-process, preloaded with a bundled sample mission.
+"""
+from __future__ import annotations
+
+import argparse
+
+from uavspline.commands._link import (
+    add_link_args,
+    log_for,
+    open_link,
+    print_outcome_banner,
+    progress_factory,
+)
+from uavspline.commands._limits_args import _FIELDS as LIMIT_FIELDS
+from uavspline.commands._limits_args import add_limits_arguments
+from uavspline.commands.upload import add_safety_args
+
+HELP = "smooth the vehicle's mission in place: download, backup, smooth, upload, verify"
+
+#: Items the vehicle can hold when the user gives no --max-items (docs/fixed-wing-facts.md).
+CAPACITY = {"ardupilot": 700, "px4": 500, "generic": 700}
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "process", help=HELP,
+        description=HELP + ". Exit codes: 0 new mission verified; 20 failed, original restored and "
+        "verified; 21 failed, vehicle state unknown (the backup path is printed).")
+    add_link_args(p)
+    add_limits_arguments(p)
+    s = p.add_argument_group("smoothing")
+    s.add_argument("--tolerance", type=float, default=1.0, metavar="M",
+                   help="largest distance between a written leg and the curve (default 1 m)")
+    s.add_argument("--max-items", type=int, default=None, metavar="N",
+                   help="item budget (default: the vehicle's capacity, 700 ArduPilot / 500 PX4 / 700 other)")
+    s.add_argument("--pin", type=int, action="append", default=[], metavar="SEQ",
+                   help="keep this waypoint exactly (repeatable)")
+    s.add_argument("--max-deviation", type=float, metavar="M",
+                   help="fail (uploading nothing) if the path must leave the legs by more than this")
+    s.add_argument("--strict", action="store_true", help="climb/descent angles beyond the limits are an error")
+    p.add_argument("-o", "--output", metavar="FILE", help="also save the smoothed mission here")
+    p.add_argument("--dry-run", action="store_true",
+                   help="download, backup and smooth, but upload nothing")
+    add_safety_args(p)
+    p.set_defaults(func=run)
+
+
+def smooth_step(mission, limits, args, max_items):
+    """The smoothing stage: one call to :func:`uavspline.smooth_mission`."""
+    from uavspline import smooth_mission
+    from uavspline.errors import UavsplineError
+
+    try:
+        return smooth_mission(mission, limits, tolerance_m=args.tolerance, max_items=max_items,
+                              pins=args.pin, max_deviation_m=args.max_deviation, strict=args.strict)
+    except ImportError as exc:  # a partial build without the smoothing core
+        raise UavsplineError(f"smoothing is not available in this build: {exc}") from None
+
+
+def run(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from uavspline.formats import write_mission
+    from uavspline.commands.smooth import summary_lines
+    from uavspline.limits import Limits, read_param_file
+    from uavspline.params import read_params
+    from uavspline.safeupload import (
+        check_not_flying_auto,
+        default_backup_path,
+        raise_for_outcome,
+        safe_upload,
+        take_backup,
+    )
+
+    log = log_for(args)
+    overrides = {field: getattr(args, dest, None) for dest, field in LIMIT_FIELDS.items()}
+    file_params = read_param_file(args.params) if args.params else {}
+    out_dir = Path(args.output).resolve().parent if args.output else Path.cwd()
+    backup_path = args.backup or default_backup_path(out_dir)
+    with open_link(args) as (link, cfg):
+        if not args.dry_run:
+            check_not_flying_auto(link, args.force)  # refuse before anything is sent
+        log("1/5 params: reading the vehicle's limit parameters")
+        params = read_params(link, timeout_s=max(0.5, cfg.reply_timeout_s), retries=2)
+        if file_params:
+            log(f"      {args.params} overrides the vehicle's values for {len(file_params)} parameters")
+        limits = Limits.from_params({**params.values, **file_params}, **overrides)
+        for line in limits.describe():
+            log("      " + line)
+        log("2/5 download + 3/5 backup")
+        bar = progress_factory(args)("download", 0)
+        try:
+            original = take_backup(link, backup_path, cfg, bar.update, log)
+        finally:
+            bar.close()
+        log(f"      {len(original)} items on the vehicle")
+        max_items = args.max_items if args.max_items is not None else CAPACITY.get(link.flavour)
+        log("4/5 smooth")
+        result = smooth_step(original, limits, args, max_items)
+        smoothed = result.mission
+        for line in summary_lines(result):
+            log("      " + line)
+        if args.output:
+            write_mission(smoothed, args.output)
+            log(f"      saved to {args.output}")
+        if args.dry_run:
+            log("dry run: nothing uploaded; the vehicle still holds its original mission")
+            return 0
+        log("5/5 upload + verify")
+        outcome = safe_upload(link, smoothed, None, cfg, verify=not args.no_verify, force=args.force,
+                              backup=original, progress_factory=progress_factory(args), log=log)
+    outcome = type(outcome)(**{**outcome.__dict__, "backup_path": str(backup_path)})
+    print_outcome_banner(outcome)
+    raise_for_outcome(outcome)
+    log(f"done: the vehicle flies the smoothed mission ({len(smoothed)} items, verified); "
+        f"original saved in {backup_path}")
+    return 0
