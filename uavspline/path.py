@@ -185,36 +185,57 @@ def arc_length(points: np.ndarray, k: np.ndarray) -> np.ndarray:
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(5)
 
 
-def u_at_s(spline, s, s_samples, u_samples, iterations: int = 3) -> np.ndarray:
-    """Curve parameter at arc length ``s`` (Newton on the arc length from the sample below)."""
+def u_at_s(spline, s, s_samples, u_samples, iterations: int = 8) -> np.ndarray:
+    """Curve parameter at arc length ``s``.
+
+    Newton on the arc length measured from the sample below (5-point Gauss-Legendre, exact for
+    the speed of a straight cubic span), kept inside the bracket of the two samples around
+    ``s`` and falling back to bisection: spans where the parametric speed drops to almost zero
+    (points the bounding loop stacked) defeat a plain linear or Newton inversion.
+    """
     s = np.asarray(s, dtype=float)
     j = np.clip(np.searchsorted(s_samples, s, side="right") - 1, 0, len(s_samples) - 2)
     ua, sa = u_samples[j], s_samples[j]
-    u = np.interp(s, s_samples, u_samples)
+    lo, hi = ua.copy(), u_samples[j + 1].copy()
+    u = np.clip(np.interp(s, s_samples, u_samples), lo, hi)
     x = 0.5 * (_GL_X + 1.0)
     w = 0.5 * _GL_W
     for _ in range(iterations):
         span = u - ua
         q = ua[:, None] + span[:, None] * x[None, :]
         d = spline(q.ravel(), 1).reshape(q.shape + (2,))
-        speed = np.hypot(d[..., 0], d[..., 1])
-        arc = sa + span * (speed * w).sum(axis=1)
+        f = sa + span * (np.hypot(d[..., 0], d[..., 1]) * w).sum(axis=1) - s
         d1 = spline(u, 1)
         v = np.hypot(d1[:, 0], d1[:, 1])
-        ok = v > 1e-12
-        u = np.clip(u - np.where(ok, (arc - s) / np.where(ok, v, 1.0), 0.0), 0.0, 1.0)
+        hi = np.where(f > 0, u, hi)
+        lo = np.where(f <= 0, u, lo)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            un = u - f / v
+        bad = ~np.isfinite(un) | (un <= lo) | (un >= hi)
+        u = np.where(bad, 0.5 * (lo + hi), un)
     return u
 
 
-def _invert_monotone(spline, s, s_samples, u_samples, iterations: int = 3):
-    """u with spline(u)[0] == s for a curve monotone in its first coordinate."""
-    u = np.interp(s, s_samples, u_samples)
+def _invert_monotone(spline, s, s_samples, u_samples, iterations: int = 12):
+    """u with spline(u)[0] == s for a curve non-decreasing in its first coordinate.
+
+    Newton kept inside the bracket of samples around ``s`` (bisection when a step would leave
+    it): near a vertical-plane corner the first coordinate's speed drops and plain Newton
+    converges slowly.
+    """
+    s = np.asarray(s, dtype=float)
+    j = np.clip(np.searchsorted(s_samples, s, side="right") - 1, 0, len(s_samples) - 2)
+    lo, hi = u_samples[j].copy(), u_samples[j + 1].copy()
+    u = np.clip(np.interp(s, s_samples, u_samples), lo, hi)
     for _ in range(iterations):
-        x = spline(u)[:, 0]
+        x = spline(u)[:, 0] - s
         dx = spline(u, 1)[:, 0]
-        ok = dx > 1e-12
-        step = np.where(ok, (x - s) / np.where(ok, dx, 1.0), 0.0)
-        u = np.clip(u - step, 0.0, 1.0)
+        hi = np.where(x > 0, u, hi)
+        lo = np.where(x <= 0, u, lo)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            un = u - x / dx
+        bad = ~np.isfinite(un) | (un <= lo) | (un >= hi)
+        u = np.where(bad, 0.5 * (lo + hi), un)
     return u
 
 
@@ -477,9 +498,10 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
 
     # --- one grid of along-track samples for both planes
     s_all = np.union1d(sh, sv[(sv > 0) & (sv < L)])
-    # linear in u between horizontal samples: they are close enough that the arc length of the
-    # point found differs from its label by far less than a millimetre
     u_all = np.interp(s_all, sh, uh)
+    extra = ~np.isin(s_all, sh)
+    if extra.any():
+        u_all[extra] = u_at_s(H.spline, s_all[extra], sh, uh)
     e0, e1, e2 = _derivs(H.spline, u_all)
     samples = PathSamples(
         s_m=s_all, east_m=e0[:, 0].copy(), north_m=e0[:, 1].copy(),
