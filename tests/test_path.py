@@ -103,9 +103,8 @@ def test_run_path_against_the_oracle():
     s_q = np.linspace(0, p.length_m, 37)
     q = p.at(s_q)
     for (e, n, a), s in zip(q, s_q):
-        j = np.searchsorted(s_or, s)
-        j = min(j, len(C) - 1)
-        assert np.hypot(C[j, 0] - e, C[j, 1] - n) < 0.05
+        ce, cn = np.interp(s, s_or, C[:, 0]), np.interp(s, s_or, C[:, 1])
+        assert np.hypot(ce - e, cn - n) < 0.01
         assert a == pytest.approx(np.interp(s, VC[:, 0], VC[:, 1]), abs=1e-3)
     # sampled curvature agrees with the oracle
     S = p.samples

@@ -211,7 +211,7 @@ def u_at_s(spline, s, s_samples, u_samples, iterations: int = 8) -> np.ndarray:
         lo = np.where(f <= 0, u, lo)
         with np.errstate(divide="ignore", invalid="ignore"):
             un = u - f / v
-        bad = ~np.isfinite(un) | (un <= lo) | (un >= hi)
+        bad = ~np.isfinite(un) | (un < lo) | (un > hi)
         u = np.where(bad, 0.5 * (lo + hi), un)
     return u
 
@@ -234,7 +234,7 @@ def _invert_monotone(spline, s, s_samples, u_samples, iterations: int = 12):
         lo = np.where(x <= 0, u, lo)
         with np.errstate(divide="ignore", invalid="ignore"):
             un = u - x / dx
-        bad = ~np.isfinite(un) | (un <= lo) | (un >= hi)
+        bad = ~np.isfinite(un) | (un < lo) | (un > hi)
         u = np.where(bad, 0.5 * (lo + hi), un)
     return u
 
