@@ -11,7 +11,8 @@ The definition (the one the ``sitl_logs/README.md`` table uses, reproduced by th
   non-zero lat/lon, home excluded) in seq order: the mission as drawn.
 * **Window.** From the first MISSION_CURRENT beyond the first positioned nav item (that item
   is done, the aircraft is on the path) to the first MISSION_CURRENT at or beyond the start of
-  the landing (DO_LAND_START, else the first NAV_LAND), or the end of the log. Without
+  the landing (DO_LAND_START, else the first NAV_LAND or NAV_RETURN_TO_LAUNCH), or the end of
+  the log. Without
   mission progress in the log, the whole track.
 * **Distance.** For each track sample (GLOBAL_POSITION_INT) in the window, the horizontal
   distance to the nearest point of the path; reported as p50 / p95 / max.
@@ -38,6 +39,7 @@ from uavspline.mission import (
     DO_LAND_START,
     FRAME_ALT_REFERENCE,
     NAV_LAND,
+    NAV_RETURN_TO_LAUNCH,
     Mission,
 )
 
@@ -92,7 +94,8 @@ class PlanPath:
     lat_deg, lon_deg, alt_m : (m,) the items' positions; altitude in the mission's frame.
     alt_reference : ``"relative"``, ``"amsl"`` or ``"terrain"`` (of the first vertex).
     en : (m, 2) east/north metres in ``projection``.
-    land_start_seq : seq where the landing starts (DO_LAND_START, else first NAV_LAND), or None.
+    land_start_seq : seq where the landing starts (DO_LAND_START, else the first NAV_LAND or
+        NAV_RETURN_TO_LAUNCH), or None.
     """
 
     seqs: np.ndarray
@@ -124,7 +127,7 @@ def plan_path(mission: Mission, projection: LocalProjection | None = None) -> Pl
         projection = LocalProjection(lat[0], lon[0])
     land = [it.seq for it in mission.items if it.command == DO_LAND_START]
     if not land:
-        land = [it.seq for it in mission.items if it.command == NAV_LAND]
+        land = [it.seq for it in mission.items if it.command in (NAV_LAND, NAV_RETURN_TO_LAUNCH)]
     return PlanPath(
         seqs=np.array([it.seq for it in items], dtype=np.int64), lat_deg=lat, lon_deg=lon,
         alt_m=np.array([it.alt_m for it in items], dtype=float),
