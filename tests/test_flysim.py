@@ -222,3 +222,29 @@ def test_track_agreement_against_exact_distances():
     d = np.concatenate([nearest_on_polyline(a, b)[0], nearest_on_polyline(b, a)[0]])
     assert got["p95"] == pytest.approx(np.percentile(d, 95), abs=0.1)
     assert got["max"] == pytest.approx(d.max(), abs=0.1)
+
+
+def test_l1_follows_a_dense_curve_outside_it_more_with_a_longer_period():
+    # ArduPlane's L1 has no curvature feed-forward: on a dense polyline along an arc it settles
+    # outside the arc, by an offset growing with the L1 distance (NAVL1_PERIOD). This is what
+    # bounds how closely any dense (smoothed) mission can be flown.
+    f = LocalFrame(-35.36, 149.16)
+    R, sp = 150.0, 20.0
+    pts = [(x, 0.0) for x in np.arange(0, 400, sp)]
+    pts += [(400 + R * np.sin(a), R - R * np.cos(a)) for a in np.arange(0, np.pi, sp / R)]
+    pts += [(400 - x, 2 * R) for x in np.arange(0, 400, sp)]
+    pts += [(-R * np.sin(a), R + R * np.cos(a)) for a in np.arange(0, np.pi, sp / R)]
+    pts = pts * 2 + [(0.0, 0.0)]
+    items = [MissionItem(seq=0, command=16, frame=0, lat_deg=-35.36, lon_deg=149.16)]
+    for e, n in pts:
+        la, lo, _ = f.enu_to_geodetic(e, n)
+        items.append(MissionItem(seq=0, command=16, frame=3, param2=10.0, lat_deg=float(la),
+                                 lon_deg=float(lo), alt_m=100.0))
+    m = Mission.from_items(items)
+    off = []
+    for period in (17.0, 12.0, 8.0):
+        s = score_flight(fly(m, FlyParams(airspeed_m_s=22.0, navl1_period_s=period)))
+        late = s.track_t_s > s.track_t_s[0] + 60  # after the initial capture
+        off.append(float(np.percentile(s.track_distance_m[late], 50)))
+    assert off[0] > off[1] > off[2]
+    assert off[0] > 10.0 and off[2] < 5.0

@@ -51,3 +51,15 @@ def test_errors_are_one_line(tmp_path, capsys):
     empty.write_bytes(b"")
     assert main(["logcheck", str(empty)]) == 3
     assert "no complete mission" in capsys.readouterr().err
+
+
+def test_dataflash_log(tmp_path, capsys):
+    from tests.test_logs import write_tiny_bin
+
+    p = tmp_path / "tiny.bin"
+    write_tiny_bin(p, n=200)
+    assert main(["logcheck", str(p), "--max-roll-saturation", "0.5"]) == 0
+    out = capsys.readouterr().out
+    # ROLL_LIMIT_DEG 40 from PARM; roll ramps 0..39 deg: >= 38 deg is 2 of every 40 samples
+    assert "limit from log" in out and "of 40 deg" in out
+    assert " 5.0 % of the time" in out

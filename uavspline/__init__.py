@@ -47,3 +47,10 @@ from uavspline.corner import peak_curvature  # noqa: E402
 from uavspline.smooth import SmoothResult, smooth_polyline  # noqa: E402
 
 __all__ += ["SmoothResult", "peak_curvature", "smooth_polyline"]
+
+from uavspline.logs import FlightLog, read_dataflash, read_log, read_tlog  # noqa: E402
+from uavspline.score import FlightScore, score_flight  # noqa: E402
+from uavspline.flysim import FlyParams, fly  # noqa: E402
+
+__all__ += ["FlightLog", "FlightScore", "FlyParams", "fly", "read_dataflash", "read_log",
+            "read_tlog", "score_flight"]
