@@ -32,8 +32,20 @@ def _oracle_leg_deviation(curve, s_pts):
     return worst
 
 
+@pytest.fixture(params=["greedy", "probe-reach", "equidistribution"])
+def method(request, monkeypatch):
+    """Run each test with every placement: exact farthest reach (short runs), the vectorised
+    probe reach and the equidistribution fallback (long runs)."""
+    import uavspline.densify as D
+    if request.param != "greedy":
+        monkeypatch.setattr(D, "GREEDY_MAX_WAYPOINTS", 0)
+    if request.param == "equidistribution":
+        monkeypatch.setattr(D, "PROBE_REACH", False)
+    return request.param
+
+
 @pytest.mark.parametrize("R,tol", [(40.0, 1.0), (150.0, 0.5), (60.0, 5.0)])
-def test_circle_count_is_near_the_bound_and_legs_stay_within_tolerance(R, tol):
+def test_circle_count_is_near_the_bound_and_legs_stay_within_tolerance(R, tol, method):
     angle = 3.0
     s, e, n = arc(R, angle, 4000)
     smp = _samples(s, e, n, np.full_like(s, 100.0), np.full_like(s, 1.0 / R), np.zeros_like(s))
@@ -48,7 +60,7 @@ def test_circle_count_is_near_the_bound_and_legs_stay_within_tolerance(R, tol):
     assert res.tolerance_met
 
 
-def test_varying_curvature_and_vertical_profile():
+def test_varying_curvature_and_vertical_profile(method):
     # an S-shaped curve with curvature k(s) = k0 sin(2 pi s / P), and a sine altitude profile
     k0, P, A, W = 1 / 50.0, 600.0, 20.0, 400.0
     s = np.linspace(0.0, 1200.0, 60001)
@@ -77,7 +89,7 @@ def test_varying_curvature_and_vertical_profile():
     assert res.lower_bound_3d >= res.lower_bound
 
 
-def test_spacing_limits():
+def test_spacing_limits(method):
     s, e, n = arc(40.0, 3.0, 4000)
     smp = _samples(s, e, n, np.zeros_like(s), np.full_like(s, 1 / 40.0), np.zeros_like(s))
     # min spacing beyond what the tolerance needs: legs stay long, the tolerance is reported unmet

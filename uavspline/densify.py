@@ -38,6 +38,8 @@ MERGE_ROUNDS = 4
 #: Up to this many waypoints (estimated) per run the exact farthest-reach placement is used; it
 #: runs a Python loop per waypoint, so longer runs use the vectorised equidistribution instead.
 GREEDY_MAX_WAYPOINTS = 2000
+PROBE_REACH = True
+PROBE_STRIDE = 2
 TARGET_FILL = 0.95
 
 
@@ -180,11 +182,14 @@ def densify(samples, tolerance_h_m: float, tolerance_v_m: float | None = None, *
     phi, idx = place(rho)
     if phi[-1] <= GREEDY_MAX_WAYPOINTS:
         idx, met = _greedy(samples, phi, lim_h, lim_v, min_spacing_m, max_spacing_m)
-        return _result(samples, idx, met, bound_h, bound_3d, bound_sp, tol_h, tol_v, lim_h, lim_v)
+        return _result(samples, idx, met, bound_h, bound_3d, bound_sp, tol_h, tol_v, lim_h, lim_v,
+                       min_spacing_m, max_spacing_m)
+    if PROBE_REACH:
+        idx = _probe_reach(samples, phi, lim_h, lim_v, min_spacing_m, max_spacing_m, PROBE_STRIDE)
     # Equidistribute the error: a leg's deviation grows as its length squared, so scaling the
     # density on a leg by sqrt(dev/limit) makes its deviation about the limit. A few rounds
     # absorb the variation of curvature inside each leg that the sagitta rule ignores.
-    for _ in range(EQUIDISTRIBUTION_ROUNDS):
+    for _ in range(0 if PROBE_REACH else EQUIDISTRIBUTION_ROUNDS):
         dev_h, dev_v = leg_deviations(samples, idx)
         ratio = np.maximum(dev_h / lim_h, dev_v / lim_v) / TARGET_FILL
         if not np.any(ratio > 1.0):
@@ -214,13 +219,33 @@ def densify(samples, tolerance_h_m: float, tolerance_v_m: float | None = None, *
         mid = np.searchsorted(phi, 0.5 * (phi[a] + phi[b]))
         mid = np.clip(mid, a + 1, b - 1)
         idx = np.unique(np.concatenate([idx, mid]))
-    if MERGE_ROUNDS:
+    if MERGE_ROUNDS and not PROBE_REACH:
         idx = _merge_pass(samples, idx, lim_h, lim_v, min_spacing_m, max_spacing_m)
-    return _result(samples, idx, met, bound_h, bound_3d, bound_sp, tol_h, tol_v, lim_h, lim_v)
+    return _result(samples, idx, met, bound_h, bound_3d, bound_sp, tol_h, tol_v, lim_h, lim_v,
+                       min_spacing_m, max_spacing_m)
 
 
-def _result(samples, idx, met, bound_h, bound_3d, bound_sp, tol_h, tol_v, lim_h, lim_v) -> DensifyResult:
+def _fix_last_leg(samples, idx, lim_h, lim_v, min_spacing_m, max_spacing_m):
+    """The last leg is whatever remained after the others: keep it no shorter than the minimum
+    spacing, by dropping the waypoint before it when the merged leg meets the tolerance, else
+    by moving that waypoint to the middle of its two legs."""
     s = samples.s_m
+    if idx.size < 3 or s[idx[-1]] - s[idx[-2]] >= min_spacing_m:
+        return idx
+    a0, end = idx[-3], idx[-1]
+    dh, dv = leg_deviations(samples, np.array([a0, end]))
+    if dh[0] <= lim_h and dv[0] <= lim_v and s[end] - s[a0] <= max_spacing_m:
+        return np.concatenate([idx[:-2], idx[-1:]])
+    mid = int(np.searchsorted(s, 0.5 * (s[a0] + s[end])))
+    out = idx.copy()
+    out[-2] = min(max(mid, a0 + 1), end - 1)
+    return out
+
+
+def _result(samples, idx, met, bound_h, bound_3d, bound_sp, tol_h, tol_v, lim_h, lim_v,
+            min_spacing_m=0.0, max_spacing_m=np.inf) -> DensifyResult:
+    s = samples.s_m
+    idx = _fix_last_leg(samples, np.asarray(idx), lim_h, lim_v, min_spacing_m, max_spacing_m)
     dev_h, dev_v = leg_deviations(samples, idx)
     met = met and bool(np.all(dev_h <= lim_h) and np.all(dev_v <= lim_v))
     length = s[idx[1:]] - s[idx[:-1]]
@@ -322,12 +347,58 @@ def _greedy(samples, phi, lim_h, lim_v, min_spacing_m, max_spacing_m):
             b = lo
         out.append(b)
         a = b
-    # the last leg is whatever remained: keep it no shorter than the minimum spacing
-    if len(out) >= 3 and s[out[-1]] - s[out[-2]] < min_spacing_m:
-        a0 = out[-3]
-        if ok(a0, out[-1]) and s[out[-1]] - s[a0] <= max_spacing_m:
-            del out[-2]
-        else:
-            mid = int(np.searchsorted(s, 0.5 * (s[a0] + s[out[-1]])))
-            out[-2] = min(max(mid, a0 + 1), out[-1] - 1)
     return np.asarray(out, dtype=np.int64), met
+
+
+def _probe_reach(samples, phi, lim_h, lim_v, min_spacing_m, max_spacing_m, stride: int = 1):
+    """Farthest-reach placement for long runs, vectorised over every candidate start.
+
+    Candidates are every ``stride``-th sample (and the last). For each candidate a, the
+    farthest candidate b whose leg meets the tolerance at five probe samples spread along it
+    (bisection, all starts at once, within 0.4-2.5 units of integrated density of a); then the
+    chain from the first sample is followed. The probes can miss a deviation peak between
+    them: the caller measures every leg and splits those that fail.
+    """
+    s_all, E, N, A = samples.s_m, samples.east_m, samples.north_m, samples.alt_m
+    m_all = s_all.size
+    cidx = np.unique(np.concatenate([np.arange(0, m_all, stride), [m_all - 1]]))
+    s, ph = s_all[cidx], phi[cidx]
+    m = cidx.size
+    a = np.arange(m - 1)
+    cap = np.minimum(m - 1, np.searchsorted(s, s[:-1] + max_spacing_m, side="right") - 1)
+    cap = np.maximum(cap, a + 1)
+    lo = np.maximum(a + 1, np.searchsorted(s, s[:-1] + min_spacing_m, side="left"))
+    lo = np.maximum(lo, np.searchsorted(ph, ph[:-1] + 0.4))
+    lo = np.minimum(lo, cap)
+    hi = np.minimum(cap, np.searchsorted(ph, ph[:-1] + 2.5)) + 1
+    hi = np.maximum(hi, lo + 1)
+    frac = np.array([1, 2, 3, 4, 5]) / 6.0
+
+    def ok(ca, cb):
+        aa, bb = cidx[ca], cidx[cb]
+        ex, ny, az = E[bb] - E[aa], N[bb] - N[aa], A[bb] - A[aa]
+        L2 = ex * ex + ny * ny
+        inv = np.divide(1.0, L2, out=np.zeros_like(L2), where=L2 > 0)
+        good = np.ones(aa.size, bool)
+        for f in frac:
+            j = aa + np.round((bb - aa) * f).astype(np.int64)
+            px, py = E[j] - E[aa], N[j] - N[aa]
+            t = np.clip((px * ex + py * ny) * inv, 0.0, 1.0)
+            good &= np.hypot(px - t * ex, py - t * ny) <= lim_h
+            good &= np.abs(A[j] - A[aa] - t * az) <= lim_v
+        return good
+
+    act = np.nonzero(hi - lo > 1)[0]
+    while act.size:
+        mid = (lo[act] + hi[act]) // 2
+        g = ok(act, mid)
+        lo[act] = np.where(g, mid, lo[act])
+        hi[act] = np.where(g, hi[act], mid)
+        act = act[hi[act] - lo[act] > 1]
+    reach = lo.tolist()
+    out = [0]
+    k = 0
+    while k < m - 1:
+        k = reach[k]
+        out.append(k)
+    return cidx[np.asarray(out, dtype=np.int64)]

@@ -185,57 +185,68 @@ def arc_length(points: np.ndarray, k: np.ndarray) -> np.ndarray:
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(5)
 
 
-def u_at_s(spline, s, s_samples, u_samples, iterations: int = 8) -> np.ndarray:
+def u_at_s(spline, s, s_samples, u_samples, iterations: int = 30, tol_m: float = 1e-7) -> np.ndarray:
     """Curve parameter at arc length ``s``.
 
     Newton on the arc length measured from the sample below (5-point Gauss-Legendre, exact for
     the speed of a straight cubic span), kept inside the bracket of the two samples around
     ``s`` and falling back to bisection: spans where the parametric speed drops to almost zero
-    (points the bounding loop stacked) defeat a plain linear or Newton inversion.
+    (points the bounding loop stacked) defeat a plain linear or Newton inversion. Iterates only
+    on the entries not yet within ``tol_m``.
     """
-    s = np.asarray(s, dtype=float)
+    s = np.atleast_1d(np.asarray(s, dtype=float))
     j = np.clip(np.searchsorted(s_samples, s, side="right") - 1, 0, len(s_samples) - 2)
     ua, sa = u_samples[j], s_samples[j]
     lo, hi = ua.copy(), u_samples[j + 1].copy()
     u = np.clip(np.interp(s, s_samples, u_samples), lo, hi)
     x = 0.5 * (_GL_X + 1.0)
     w = 0.5 * _GL_W
+    act = np.arange(s.size)
     for _ in range(iterations):
-        span = u - ua
-        q = ua[:, None] + span[:, None] * x[None, :]
+        if act.size == 0:
+            break
+        ui, uai = u[act], ua[act]
+        span = ui - uai
+        q = uai[:, None] + span[:, None] * x[None, :]
         d = spline(q.ravel(), 1).reshape(q.shape + (2,))
-        f = sa + span * (np.hypot(d[..., 0], d[..., 1]) * w).sum(axis=1) - s
-        d1 = spline(u, 1)
+        f = sa[act] + span * (np.hypot(d[..., 0], d[..., 1]) * w).sum(axis=1) - s[act]
+        d1 = spline(ui, 1)
         v = np.hypot(d1[:, 0], d1[:, 1])
-        hi = np.where(f > 0, u, hi)
-        lo = np.where(f <= 0, u, lo)
+        hi[act] = np.where(f > 0, ui, hi[act])
+        lo[act] = np.where(f <= 0, ui, lo[act])
         with np.errstate(divide="ignore", invalid="ignore"):
-            un = u - f / v
-        bad = ~np.isfinite(un) | (un < lo) | (un > hi)
-        u = np.where(bad, 0.5 * (lo + hi), un)
+            un = ui - f / v
+        bad = ~np.isfinite(un) | (un < lo[act]) | (un > hi[act])
+        u[act] = np.where(bad, 0.5 * (lo[act] + hi[act]), un)
+        act = act[(np.abs(f) > tol_m) | bad]
     return u
 
 
-def _invert_monotone(spline, s, s_samples, u_samples, iterations: int = 12):
+def _invert_monotone(spline, s, s_samples, u_samples, iterations: int = 40, tol_m: float = 1e-9):
     """u with spline(u)[0] == s for a curve non-decreasing in its first coordinate.
 
     Newton kept inside the bracket of samples around ``s`` (bisection when a step would leave
     it): near a vertical-plane corner the first coordinate's speed drops and plain Newton
-    converges slowly.
+    converges slowly. Iterates only on the entries not yet within ``tol_m``.
     """
-    s = np.asarray(s, dtype=float)
+    s = np.atleast_1d(np.asarray(s, dtype=float))
     j = np.clip(np.searchsorted(s_samples, s, side="right") - 1, 0, len(s_samples) - 2)
     lo, hi = u_samples[j].copy(), u_samples[j + 1].copy()
     u = np.clip(np.interp(s, s_samples, u_samples), lo, hi)
+    act = np.arange(s.size)
     for _ in range(iterations):
-        x = spline(u)[:, 0] - s
-        dx = spline(u, 1)[:, 0]
-        hi = np.where(x > 0, u, hi)
-        lo = np.where(x <= 0, u, lo)
+        if act.size == 0:
+            break
+        ui = u[act]
+        x = spline(ui)[:, 0] - s[act]
+        dx = spline(ui, 1)[:, 0]
+        hi[act] = np.where(x > 0, ui, hi[act])
+        lo[act] = np.where(x <= 0, ui, lo[act])
         with np.errstate(divide="ignore", invalid="ignore"):
-            un = u - x / dx
-        bad = ~np.isfinite(un) | (un < lo) | (un > hi)
-        u = np.where(bad, 0.5 * (lo + hi), un)
+            un = ui - x / dx
+        bad = ~np.isfinite(un) | (un < lo[act]) | (un > hi[act])
+        u[act] = np.where(bad, 0.5 * (lo[act] + hi[act]), un)
+        act = act[(np.abs(x) > tol_m) | bad]
     return u
 
 
