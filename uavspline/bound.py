@@ -51,8 +51,11 @@ from uavspline.corner import _corner_so, _peak_so
 __all__ = ["BoundResult", "bound_polyline"]
 
 _BISECT_ITERS = 34  # 2**-34 ~ 6e-11 of the motion: far below any flight tolerance
+_SOLVE_ITERS = 16   # regula falsi converges superlinearly; the last few halve the bracket
+_BISECT_TAIL = 3
 _LAMBDA_GRID = np.array([0.5, 0.42, 0.35, 0.28, 0.22, 0.17, 0.13, 0.1, 0.07, 0.05, 0.03, 0.015])
 _FLATTEN = 0.9
+_MAX_GENERATION = 4
 _MERGE_REL = 1e-9
 _RELAX = 0.85
 _RELAX_FLOOR = 0.3
@@ -98,87 +101,112 @@ def _corner_k(p):
 
 
 def _triple_k(a, v, c):
-    """Peak curvature of the corners (a, v, c), arrays of shape (k, 2) each."""
-    d1 = v - a
-    d2 = c - v
-    l1 = np.hypot(d1[:, 0], d1[:, 1])
-    l2 = np.hypot(d2[:, 0], d2[:, 1])
-    with np.errstate(divide="ignore", invalid="ignore"):
-        ua = -d1 / l1[:, None]
-        ub = d2 / l2[:, None]
-        s = np.abs(ua[:, 0] * ub[:, 1] - ua[:, 1] * ub[:, 0])
-        dx = ua[:, 0] - ub[:, 0]
-        dy = ua[:, 1] - ub[:, 1]
-        omc = 0.5 * (dx * dx + dy * dy)
-        # Canonical (shorter leg first) so that both orientations compute identical bits.
-        lo = np.minimum(l1, l2)
-        hi = np.maximum(l1, l2)
-        k = _peak_so(lo, hi / lo, s, omc)[0]
-    degenerate = (l1 == 0) | (l2 == 0)
-    return np.where(degenerate, np.inf, np.where(np.isnan(k), np.inf, k))
+    """Peak curvature of the corners (a, v, c), arrays of shape (k, 2) each.
+
+    The hot path of the loop: component-wise, no temporaries of shape (k, 2), run under the
+    caller's ``np.errstate``. Zero-length legs and NaNs come out as inf.
+    """
+    ax = v[:, 0] - a[:, 0]
+    ay = v[:, 1] - a[:, 1]
+    bx = c[:, 0] - v[:, 0]
+    by = c[:, 1] - v[:, 1]
+    l1 = np.sqrt(ax * ax + ay * ay)
+    l2 = np.sqrt(bx * bx + by * by)
+    s = np.abs(ax * by - ay * bx) / (l1 * l2)
+    # 1 - cos(alpha) = |a_hat - b_hat|**2 / 2 with a_hat = -d1/l1, b_hat = d2/l2
+    dx = ax / l1 + bx / l2
+    dy = ay / l1 + by / l2
+    omc = 0.5 * (dx * dx + dy * dy)
+    # Canonical (shorter leg first) so that both orientations compute identical bits.
+    lo = np.minimum(l1, l2)
+    r = np.maximum(l1, l2) / lo
+    one_r = 1.0 + r
+    rw = r * omc
+    b_ = 4.0 * (one_r - rw)
+    w = np.minimum(1.0, 4.0 / (np.sqrt(b_ * b_ + 20.0 * (one_r * one_r - 2.0 * rw)) - b_))
+    e = 2.0 - one_r * w
+    d = e * e + 2.0 * rw * w * (2.0 - w)
+    k = 16.0 * r * np.sqrt(w) * s / (lo * d * np.sqrt(d))
+    # sin = 0 with 1 - cos < 1 is an exact reversal (a cusp); D = 0 likewise.
+    bad = ~(d > 0) | np.isnan(k) | ((s == 0) & (omc < 1.0)) | (lo == 0)
+    k[bad] = np.inf
+    return k
 
 
-def _mirror_hash(m_corners):
-    """Pseudo-random priority of each corner, equal for mirror positions (c, m-1-c)."""
-    c = np.arange(m_corners, dtype=np.uint64)
-    key = np.minimum(c, np.uint64(m_corners - 1) - c)
-    # splitmix64 finalizer: well-mixed, deterministic.
+def _mirror_hash(v, m, phase):
+    """Pseudo-random priority of vertices ``v`` of an m-vertex polyline, equal for mirror
+    positions (v, m-1-v), different every phase (splitmix64 finalizer)."""
+    key = np.minimum(v, m - 1 - v).astype(np.uint64)
     with np.errstate(over="ignore"):
-        z = key + np.uint64(0x9E3779B97F4A7C15)
+        z = key + np.uint64((0x9E3779B97F4A7C15 * (phase + 1)) & 0xFFFFFFFFFFFFFFFF)
         z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
         z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
         z = z ^ (z >> np.uint64(31))
     return z
 
 
-def _independent_set(viol, phase):
-    """A maximal set of violating corners, no two adjacent (except a mirror-tied middle pair)."""
-    m = viol.size
-    prio = _mirror_hash(m) ^ np.uint64(phase * 0x2545F4914F6CDD1D & 0xFFFFFFFFFFFFFFFF)
-    # Mirror positions must keep equal priority: re-derive from the mirrored key.
-    prio = np.minimum(prio, prio[::-1])
-    avail = viol.copy()
-    picked = np.zeros(m, dtype=bool)
-    for _ in range(64):
-        if not avail.any():
-            break
-        p = np.where(avail, prio, np.uint64(0)).astype(np.uint64)
-        left = np.concatenate(([np.uint64(0)], p[:-1]))
-        right = np.concatenate((p[1:], [np.uint64(0)]))
-        lav = np.concatenate(([False], avail[:-1]))
-        rav = np.concatenate((avail[1:], [False]))
+def _independent_set(vv, m, phase):
+    """A maximal subset of the violating vertices ``vv`` (sorted), no two adjacent.
+
+    Luby-style rounds by a mirror-symmetric priority, on the compressed list, so a phase
+    costs O(len(vv)). Only the mirror-tied middle pair can both win (they are handled
+    jointly by the caller).
+    """
+    prio = _mirror_hash(vv, m, phase)
+    adj = np.diff(vv) == 1  # adj[i]: vv[i] and vv[i+1] are neighbours
+    avail = np.ones(len(vv), dtype=bool)
+    picked = np.zeros(len(vv), dtype=bool)
+    zero = np.uint64(0)
+    while avail.any():
+        p = np.where(avail, prio, zero)
+        lav = np.concatenate(([False], adj & avail[:-1]))
+        rav = np.concatenate((adj & avail[1:], [False]))
+        left = np.concatenate(([zero], p[:-1]))
+        right = np.concatenate((p[1:], [zero]))
         win = avail & (~lav | (p >= left)) & (~rav | (p >= right))
         picked |= win
         blocked = win.copy()
-        blocked[1:] |= win[:-1]
-        blocked[:-1] |= win[1:]
+        blocked[1:] |= win[:-1] & adj
+        blocked[:-1] |= win[1:] & adj
         avail &= ~blocked
-    return np.flatnonzero(picked)
+    return vv[picked]
 
 
 def _single_moves(p, ci, k_target):
-    """New positions of the vertices of corners ``ci`` by the single-peak solution."""
+    """Single-peak solution for corners ``ci``: new vertex positions and the fraction moved.
+
+    The fraction is found by the Illinois variant of regula falsi on k(l) - k_target, started
+    from the chapter's estimate (Eq. 9.16), keeping a bracket whose upper end is always
+    feasible, so the answer is feasible however the iteration ends.
+    """
     a, v, c = p[ci], p[ci + 1], p[ci + 2]
     l1 = np.hypot(*(v - a).T)
     l2 = np.hypot(*(c - v).T)
     # Symmetric in (a, c) so a reversed polyline computes the same bits.
     o = (l2[:, None] * a + l1[:, None] * c) / (l1 + l2)[:, None]
     step = o - v
-    lo = np.zeros(len(ci))
-    hi = np.ones(len(ci))
-    k0 = _triple_k(a, v, c)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        guess = np.clip(1.0 - k_target / k0, 0.0, 1.0)  # Eq. 9.16
-    kg = _triple_k(a, v + guess[:, None] * step, c)
-    ok = kg <= k_target
-    hi = np.where(ok, guess, hi)
-    lo = np.where(ok, lo, guess)
-    for _ in range(_BISECT_ITERS):
-        mid = 0.5 * (lo + hi)
-        km = _triple_k(a, v + mid[:, None] * step, c)
-        ok = km <= k_target
-        hi = np.where(ok, mid, hi)
-        lo = np.where(ok, lo, mid)
+    n = len(ci)
+    lo = np.zeros(n)
+    hi = np.ones(n)
+    f_lo = _triple_k(a, v, c) - k_target
+    f_hi = np.full(n, -k_target)  # at l = 1 the corner is straight: k = 0
+    side = np.zeros(n, dtype=np.int8)
+    for it in range(_SOLVE_ITERS):
+        if it < _SOLVE_ITERS - _BISECT_TAIL:
+            x = hi - f_hi * (hi - lo) / (f_hi - f_lo)
+            x = np.where(np.isfinite(x) & (x > lo) & (x < hi), x, 0.5 * (lo + hi))
+        else:
+            x = 0.5 * (lo + hi)
+        fx = _triple_k(a, v + x[:, None] * step, c) - k_target
+        ok = fx <= 0
+        # Illinois: halve the stale end's value when the same end is kept twice in a row.
+        f_lo = np.where(ok & (side == 1), 0.5 * f_lo, f_lo)
+        f_hi = np.where(~ok & (side == -1), 0.5 * f_hi, f_hi)
+        side = np.where(ok, 1, -1).astype(np.int8)
+        hi = np.where(ok, x, hi)
+        f_hi = np.where(ok, fx, f_hi)
+        lo = np.where(ok, lo, x)
+        f_lo = np.where(ok, f_lo, fx)
     return v + hi[:, None] * step, hi
 
 
@@ -262,7 +290,7 @@ def _double_moves(p, ci, k_target):
     if refine.any():
         lo = best.copy()
         hi = bad.copy()
-        for _ in range(20):
+        for _ in range(12):
             mid = 0.5 * (lo + hi)
             ok = feasible(mid)
             lo = np.where(refine & ok, mid, lo)
@@ -271,6 +299,11 @@ def _double_moves(p, ci, k_target):
     p2 = v + best[:, None] * (a - v)
     p4 = v + best[:, None] * (c - v)
     return found, p2, p4
+
+
+def _vertex_k(p, v):
+    """Peak curvature of the corners at vertices ``v`` (interior indices of p)."""
+    return _triple_k(p[v - 1], p[v], p[v + 1])
 
 
 def bound_polyline(points, k_max, method="auto", max_phases=60):
@@ -284,101 +317,130 @@ def bound_polyline(points, k_max, method="auto", max_phases=60):
     BoundResult
     """
     p = np.array(points, dtype=np.float64)
-    origin = np.arange(len(p), dtype=np.float64)
-    split = np.zeros(len(p), dtype=bool)  # vertex created by a double-peak step
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        return _bound_loop(p, k_max, method, max_phases)
+
+
+def _bound_loop(p, k_max, method, max_phases):
+    n0 = len(p)
+    origin = np.arange(n0, dtype=np.float64)
+    split = np.zeros(n0, dtype=np.intp)  # double-peak generation that created the vertex
     # How often each vertex was moved. A corner that its neighbours' fixes keep pushing back
     # over the bound is aimed progressively lower, which gives the next fix slack to absorb:
-    # without it two sharp neighbours can trade the violation back and forth forever.
-    fixes = np.zeros(len(p), dtype=np.intp)
+    # without it two sharp neighbours can trade the violation back and forth for long.
+    fixes = np.zeros(n0, dtype=np.intp)
+    kv = np.zeros(n0)  # peak curvature of the corner at each vertex (0 at the two ends)
+    if n0 >= 3:
+        kv[1:-1] = _corner_k(p)
     k_target = k_max * _TARGET
+    tiny = _MERGE_REL * float(np.max(np.abs(p - p[0]))) if n0 else 0.0
     n_single = n_double = n_deleted = 0
     phase = 0
-    tiny = _MERGE_REL * float(np.max(np.abs(p - p[0]))) if len(p) else 0.0
+    legs = None  # legs to check for merging (None: all)
     while True:
+        m = len(p)
         # Vertices the fixes brought together (a collinear chain can keep one a hair apart
         # with k = 0) are merged: a near-zero leg leaves the curve a near-zero speed.
-        step = np.hypot(*np.diff(p, axis=0).T)
-        close = step <= tiny
-        if close.any():
-            # Merge each close pair into its midpoint (an end point stays put): symmetric under
-            # reversal, unlike keeping either one.
-            i = np.flatnonzero(close)
-            i = i[np.concatenate(([True], np.diff(i) > 1))]  # chains: one pair per phase
+        if legs is None:
+            close = np.flatnonzero(np.hypot(*np.diff(p, axis=0).T) <= tiny)
+        else:
+            d = p[legs + 1] - p[legs]
+            close = legs[np.hypot(d[:, 0], d[:, 1]) <= tiny]
+        legs = None
+        if close.size:
+            # Merge each close pair into its midpoint (an end point stays put): symmetric
+            # under reversal, unlike keeping either one. Chains: one pair per pass.
+            i = close[np.concatenate(([True], np.diff(close) > 1))]
             mid = 0.5 * (p[i] + p[i + 1])
             mid = np.where((i == 0)[:, None], p[i], mid)
-            mid = np.where((i + 1 == len(p) - 1)[:, None], p[i + 1], mid)
-            p[i] = mid
-            origin[i] = 0.5 * (origin[i] + origin[i + 1])
-            keep = np.ones(len(p), dtype=bool)
-            keep[i + 1] = False
-            last = i + 1 == len(p) - 1
+            mid = np.where((i + 1 == m - 1)[:, None], p[i + 1], mid)
+            p[i] = p[i + 1] = mid
+            origin[i] = origin[i + 1] = 0.5 * (origin[i] + origin[i + 1])
+            keep = np.ones(m, dtype=bool)
+            last = i + 1 == m - 1
+            keep[i[~last] + 1] = False
             keep[i[last]] = False
-            keep[i[last] + 1] = True
             p, origin, split, fixes = p[keep], origin[keep], split[keep], fixes[keep]
-        k = _corner_k(p)
-        viol = k > k_target
-        if not viol.any():
+            kv = np.zeros(len(p))
+            if len(p) >= 3:
+                kv[1:-1] = _corner_k(p)
+            continue
+        vv = np.flatnonzero(kv > k_target)
+        if not vv.size:
             break
-        ci = _independent_set(viol, phase)
+        vi = _independent_set(vv, m, phase)
         phase += 1
+        dirty = np.zeros(m, dtype=bool)
+        delete = np.zeros(m, dtype=bool)
         if phase > max_phases:
             # Legs far shorter than the turn: cut the picked vertices out altogether.
-            keep = np.ones(len(p), dtype=bool)
-            keep[ci + 1] = False
-            p, origin, split, fixes = p[keep], origin[keep], split[keep], fixes[keep]
-            n_deleted += len(ci)
-            continue
+            delete[vi] = True
+            n_deleted += len(vi)
+            vi = vi[:0]
         # A mirror-tied middle pair (the only adjacent picks) is fixed jointly.
-        adjacent = np.flatnonzero(np.diff(ci) == 1)
+        adjacent = np.flatnonzero(np.diff(vi) == 1)
         if adjacent.size:
-            pair = ci[adjacent]
-            p[pair + 1], p[pair + 2] = _pair_moves(p, pair, k_target)
+            pair = vi[adjacent]
+            p[pair], p[pair + 1] = _pair_moves(p, pair - 1, k_target)
+            fixes[pair] += 1
             fixes[pair + 1] += 1
-            fixes[pair + 2] += 1
+            dirty[pair] = dirty[pair + 1] = True
             n_single += 2 * len(pair)
-            keep = np.ones(len(ci), dtype=bool)
+            keep = np.ones(len(vi), dtype=bool)
             keep[adjacent] = keep[adjacent + 1] = False
-            ci = ci[keep]
-        use_double = np.zeros(len(ci), dtype=bool)
-        if method in ("auto", "double") and len(ci):
-            cand = ~split[ci + 1]
+            vi = vi[keep]
+        use_double = np.zeros(len(vi), dtype=bool)
+        if method in ("auto", "double") and len(vi):
+            cand = split[vi] < _MAX_GENERATION
             if cand.any():
-                found, p2, p4 = _double_moves(p, ci[cand], k_target)
+                found, p2, p4 = _double_moves(p, vi[cand] - 1, k_target)
                 use_double[np.flatnonzero(cand)[found]] = True
                 p2, p4 = p2[found], p4[found]
         single = ~use_double
-        delete = np.zeros(len(p), dtype=bool)
         if single.any():
-            cs = ci[single]
-            tgt = k_target * np.maximum(_RELAX_FLOOR, _RELAX ** fixes[cs + 1])
-            moved, frac = _single_moves(p, cs, tgt)
-            p[cs + 1] = moved
-            fixes[cs + 1] += 1
-            # A corner that must be all but straightened is better removed: the chord AC as
-            # one leg instead of two collinear ones keeps its neighbours' legs long.
-            # An exact reversal (k = inf) cannot be eased by sliding its vertex: the motion
-            # jumps from a cusp to straight. Remove it.
-            flat = (frac >= _FLATTEN) | ~np.isfinite(k[cs])
-            delete[cs[flat] + 1] = True
+            vs = vi[single]
+            tgt = k_target * np.maximum(_RELAX_FLOOR, _RELAX ** fixes[vs])
+            moved, frac = _single_moves(p, vs - 1, tgt)
+            p[vs] = moved
+            fixes[vs] += 1
+            dirty[vs] = True
+            # A corner that must be all but straightened is better removed: the chord as one
+            # leg instead of two collinear ones keeps its neighbours' legs long. So is an
+            # exact reversal (k = inf): sliding its vertex jumps from a cusp to straight.
+            flat = (frac >= _FLATTEN) | ~np.isfinite(kv[vs])
+            delete[vs[flat]] = True
             n_single += int((~flat).sum())
             n_deleted += int(flat.sum())
-        if use_double.any():
-            cd = ci[use_double]
-            vi = cd + 1
-            n_double += len(cd)
-            # Each picked vertex becomes two: build the new arrays in one pass.
-            reps = np.ones(len(p), dtype=np.intp)
-            reps[vi] = 2
-            first = (np.cumsum(reps) - reps)[vi]  # index of each doubled vertex's first copy
-            p, origin, split, fixes, delete = (np.repeat(x, reps, axis=0)
-                                               for x in (p, origin, split, fixes, delete))
-            p[first] = p2
-            p[first + 1] = p4
-            origin[first] = origin[first] - 0.25
-            origin[first + 1] = origin[first + 1] + 0.25
-            split[first] = split[first + 1] = True
-        if delete.any():
-            keep = ~delete
-            p, origin, split, fixes = p[keep], origin[keep], split[keep], fixes[keep]
-    return BoundResult(points=p, origin=origin, corner_k=_corner_k(p), phases=phase,
+        if use_double.any() or delete.any():
+            # One pass rebuilds every array: 0 copies of a removed vertex, 2 of a split one.
+            reps = np.ones(m, dtype=np.intp)
+            # The neighbours of a removed vertex get a new leg.
+            dirty[:-1] |= delete[1:]
+            dirty[1:] |= delete[:-1]
+            reps[delete] = 0
+            vd = vi[use_double] if use_double.any() else vi[:0]
+            reps[vd] = 2
+            first = (np.cumsum(reps) - reps)[vd]  # index of each split vertex's first copy
+            p, origin, split, fixes, dirty, kv = (
+                np.repeat(x, reps, axis=0) for x in (p, origin, split, fixes, dirty, kv))
+            if vd.size:
+                n_double += len(vd)
+                p[first] = p2
+                p[first + 1] = p4
+                off = 0.25 * 0.5 ** split[first]  # nested splits stay between their neighbours
+                origin[first] = origin[first] - off
+                origin[first + 1] = origin[first + 1] + off
+                split[first] += 1
+                split[first + 1] += 1
+                dirty[first] = dirty[first + 1] = True
+        # Re-evaluate the corners whose vertex or a neighbour moved.
+        near = dirty.copy()
+        near[1:] |= dirty[:-1]
+        near[:-1] |= dirty[1:]
+        near[0] = near[-1] = False
+        v = np.flatnonzero(near)
+        if v.size:
+            kv[v] = _vertex_k(p, v)
+        legs = np.unique(np.concatenate((v - 1, v)))
+    return BoundResult(points=p, origin=origin, corner_k=kv[1:-1].copy(), phases=phase,
                        n_single=n_single, n_double=n_double, n_deleted=n_deleted)

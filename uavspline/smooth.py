@@ -180,52 +180,68 @@ def _length(spline, n_span):
     return float(np.sum(speed @ _GL_W * h))
 
 
-def _point_segment_distance(q, a, b):
-    ab = b - a
-    aq = q - a
-    den = np.einsum("...i,...i->...", ab, ab)
+def _point_segment_distance(qx, qy, ax, ay, bx, by):
+    """Distance from points q to segments ab, component-wise (broadcasting)."""
+    abx = bx - ax
+    aby = by - ay
+    aqx = qx - ax
+    aqy = qy - ay
+    den = abx * abx + aby * aby
     with np.errstate(divide="ignore", invalid="ignore"):
-        t = np.clip(np.einsum("...i,...i->...", aq, ab) / den, 0.0, 1.0)
+        t = np.clip((aqx * abx + aqy * aby) / den, 0.0, 1.0)
     t = np.where(den > 0, t, 0.0)
-    d = aq - t[..., None] * ab
-    return np.hypot(d[..., 0], d[..., 1])
+    return np.hypot(aqx - t * abx, aqy - t * aby)
 
 
 def _deviation(spline, n_span, origin, raw):
     """Distance of the curve to the input legs near the corner each curve point belongs to.
 
     A curve point on the piece of bounded vertex j is compared with the input legs between
-    the input vertices that j's neighbours stand for (one more on each side), so the measure
+    the input vertices that j's neighbours stand for, so the measure
     is local (a far-away leg crossing the curve does not hide a deviation) and linear-time.
-    The max is refined by dense sampling of the spans around the sampled maximum; the mean
-    is weighted by arc length.
+    Each knot span is sampled at a few points; the spans around the sampled maximum are then
+    sampled densely. The mean is weighted by arc length.
     """
     n_leg = len(raw) - 1
+    span = np.arange(n_span)
+    # span s lies between knots s and s+1; vertex j owns knots 2j-1 .. 2j+1
+    j = np.clip((span + 1) // 2, 0, len(origin) - 1)
+    jl = np.maximum(j - 1, 0)
+    jr = np.minimum(j + 1, len(origin) - 1)
+    # legs (indexed by their first vertex) from the input vertex j's left neighbour stands
+    # for to the one its right neighbour stands for
+    lo_all = np.clip(np.floor(origin[jl]).astype(np.intp), 0, n_leg - 1)
+    hi_all = np.clip(np.ceil(origin[jr]).astype(np.intp) - 1, lo_all, n_leg - 1)
 
-    def dist(u):
-        q = spline(u)
-        j = np.clip(np.rint(u * n_span / 2.0).astype(np.intp), 0, len(origin) - 1)
-        jl = np.maximum(j - 1, 0)
-        jr = np.minimum(j + 1, len(origin) - 1)
-        lo = np.clip(np.floor(origin[jl]).astype(np.intp) - 1, 0, n_leg - 1)
-        hi = np.clip(np.ceil(origin[jr]).astype(np.intp) + 1, 0, n_leg - 1)
-        width = int(min(np.max(hi - lo) + 1, 64))
-        best = np.full(len(u), np.inf)
-        for off in range(width):
-            seg = np.minimum(lo + off, hi)
-            best = np.minimum(best, _point_segment_distance(q, raw[seg], raw[seg + 1]))
-        return best
+    def dist(spans, frac):
+        u = (spans[:, None] + frac[None, :]) / n_span
+        q = spline(u.ravel()).reshape(len(spans), len(frac), 2)
+        qx, qy = q[..., 0], q[..., 1]
+        lo, hi = lo_all[spans], hi_all[spans]
+        best = np.full(qx.shape, np.inf)
+        act = np.arange(len(spans))
+        # Windows are a few legs wide except where vertices were cut out: walk the wider
+        # ones only, so the cost follows the total window size, not the widest window.
+        for off in range(65):
+            act = act[lo[act] + off <= hi[act]]
+            if not act.size:
+                break
+            seg = (lo[act] + off)[:, None]
+            d = _point_segment_distance(qx[act], qy[act], raw[seg, 0], raw[seg, 1],
+                                        raw[seg + 1, 0], raw[seg + 1, 1])
+            best[act] = np.minimum(best[act], d)
+        return best, u
 
-    per_span = 12
-    u = (np.arange(n_span * per_span) + 0.5) / (n_span * per_span)
-    d = dist(u)
-    d1 = spline(u, 1)
+    frac = (np.arange(4) + 0.5) / 4
+    d, u = dist(span, frac)
+    d1 = spline(u.ravel(), 1)
     w = np.hypot(d1[:, 0], d1[:, 1])
+    d = d.ravel()
     mean = float(np.sum(d * w) / np.sum(w)) if np.sum(w) > 0 else 0.0
-    top = np.unique(np.floor(u[np.argsort(d)[-8:]] * n_span))
-    fine = ((top[:, None] + np.linspace(-1.0, 2.0, 601)[None, :]) / n_span).ravel()
-    fine = np.clip(fine, 0.0, 1.0)
-    return float(max(d.max(), dist(fine).max())), mean
+    worst = np.argsort(d.reshape(n_span, -1).max(axis=1))[-4:] if n_span > 4 else span
+    near = np.unique(np.clip(np.concatenate([worst - 1, worst, worst + 1]), 0, n_span - 1))
+    fine, _ = dist(near, np.linspace(0.0, 1.0, 201))
+    return float(max(d.max(), fine.max())), mean
 
 
 def smooth_polyline(points, k_max, method="auto"):
