@@ -3,7 +3,7 @@
 The state is the waypoint polyline itself; the curve is always the uniform cubic B-spline of
 that polyline with midpoints inserted (see :mod:`uavspline.corner`), so the peak curvature of
 the corner at vertex ``V`` depends only on ``V`` and its two neighbours. Fixing one corner
-changes its neighbours' legs, so the loop re-evaluates every corner after each phase.
+changes its neighbours' legs, so the loop re-evaluates them after each phase.
 
 Solutions
 ---------
@@ -24,21 +24,34 @@ double
     (between the leg midpoints and the vertex), so the neighbours' corners change least. The
     new corners' angles are ``pi - gamma_A`` and ``pi - gamma_C``, gentler than the original.
 auto
-    The double-peak solution where one exists (it stays closest to the legs), the
-    single-peak solution elsewhere. Vertices created by a double-peak step are only moved by
-    the single-peak solution afterwards, so the polyline grows at most by the number of
-    corners.
+    The double-peak solution where one exists (it keeps the vertex's neighbours' angles and
+    shortens the path, Eq. 9.17), the single-peak solution elsewhere. Double-peak vertices
+    may be split again up to 4 generations, so the polyline grows by a bounded factor.
+    ``method="double"`` is the same rule; ``"single"`` never splits.
 
 The loop
 --------
 Each phase picks a set of violating corners no two of which are adjacent (their fixes move
-different vertices and read only fixed ones), fixes them all at once, and re-evaluates. The
-choice is a maximal independent set by priority, the priority a hash of the position
-mirrored about the middle of the polyline: deterministic, O(log n) rounds, and symmetric,
-so a reversed polyline gives the reversed curve. After ``max_phases`` phases without
-convergence (a polyline whose legs are far shorter than the turn radius), each further phase
-deletes the picked violating vertices instead; that strictly shrinks the polyline, so the
-loop terminates on every input, in the limit with the straight chord, which is feasible.
+different vertices and read only fixed ones), fixes them all at once, and re-evaluates only
+the corners whose vertices moved. The set is a maximal independent set by priority (Luby
+rounds), the priority a hash of each vertex's coordinates normalized by a reference that is
+symmetric in the two ends: a reversed polyline ranks the same vertices the same way (so the
+curve is the reversed curve), and a power-of-two scaling changes no bit.
+
+Three rules make it terminate, on every input, with every corner at or below ``k_max``:
+
+- a corner that must be all but straightened (single-peak fraction >= 0.9), or an exact
+  reversal (k = inf, where sliding the vertex jumps from a cusp to straight), has its vertex
+  removed: the chord as one leg keeps the neighbours' legs long;
+- a vertex fixed again after its neighbours pushed it back over the bound is aimed lower
+  (``0.85**fixes``, floor 0.3), so two sharp neighbours cannot trade a violation forever;
+- after ``max_phases`` phases each further phase removes the picked violating vertices
+  instead. That strictly shrinks the polyline; the limit is the straight chord (k = 0).
+
+Known limit: two sharp corners joined by a leg shorter than about 4 turn radii (a survey
+U-turn between close lanes) cannot both be eased by sliding their vertices, since each slide
+shortens the shared leg; the loop then cuts the turn wide. The result is feasible and its
+deviation is reported; a flyable U-turn there needs a path outside the convex hull.
 """
 from __future__ import annotations
 
@@ -50,7 +63,7 @@ from uavspline.corner import _corner_so, _peak_so
 
 __all__ = ["BoundResult", "bound_polyline"]
 
-_BISECT_ITERS = 34  # 2**-34 ~ 6e-11 of the motion: far below any flight tolerance
+
 _SOLVE_ITERS = 16   # regula falsi converges superlinearly; the last few halve the bracket
 _BISECT_TAIL = 3
 _LAMBDA_GRID = np.array([0.5, 0.42, 0.35, 0.28, 0.22, 0.17, 0.13, 0.1, 0.07, 0.05, 0.03, 0.015])
@@ -133,26 +146,34 @@ def _triple_k(a, v, c):
     return k
 
 
-def _mirror_hash(v, m, phase):
-    """Pseudo-random priority of vertices ``v`` of an m-vertex polyline, equal for mirror
-    positions (v, m-1-v), different every phase (splitmix64 finalizer)."""
-    key = np.minimum(v, m - 1 - v).astype(np.uint64)
+def _mix(z):
+    """splitmix64 finalizer on uint64 arrays."""
+    z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+    z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+    return z ^ (z >> np.uint64(31))
+
+
+def _priority(q, phase):
+    """Pseudo-random priority of vertices from their (normalized) coordinates.
+
+    A property of the vertex itself, not of its index, so a reversed polyline ranks the same
+    vertices the same way; normalized by a reference point and extent that are symmetric in
+    the two ends, so scaling by a power of two changes nothing. Only coincident vertices tie,
+    and those are merged.
+    """
     with np.errstate(over="ignore"):
-        z = key + np.uint64((0x9E3779B97F4A7C15 * (phase + 1)) & 0xFFFFFFFFFFFFFFFF)
-        z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
-        z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
-        z = z ^ (z >> np.uint64(31))
-    return z
+        bits = np.ascontiguousarray(q).view(np.uint64)
+        z = _mix(bits[:, 0] + np.uint64((0x9E3779B97F4A7C15 * (phase + 1)) & 0xFFFFFFFFFFFFFFFF))
+        return _mix(z ^ bits[:, 1])
 
 
-def _independent_set(vv, m, phase):
+def _independent_set(vv, q, phase):
     """A maximal subset of the violating vertices ``vv`` (sorted), no two adjacent.
 
-    Luby-style rounds by a mirror-symmetric priority, on the compressed list, so a phase
-    costs O(len(vv)). Only the mirror-tied middle pair can both win (they are handled
-    jointly by the caller).
+    Luby-style rounds by a coordinate-hash priority (``q``: the normalized coordinates of
+    the vertices ``vv``), on the compressed list, so a phase costs O(len(vv)).
     """
-    prio = _mirror_hash(vv, m, phase)
+    prio = _priority(q, phase)
     adj = np.diff(vv) == 1  # adj[i]: vv[i] and vv[i+1] are neighbours
     avail = np.ones(len(vv), dtype=bool)
     picked = np.zeros(len(vv), dtype=bool)
@@ -163,7 +184,9 @@ def _independent_set(vv, m, phase):
         rav = np.concatenate((adj & avail[1:], [False]))
         left = np.concatenate(([zero], p[:-1]))
         right = np.concatenate((p[1:], [zero]))
-        win = avail & (~lav | (p >= left)) & (~rav | (p >= right))
+        win = avail & (~lav | (p > left)) & (~rav | (p > right))
+        if not win.any():
+            break  # only equal-priority (coincident) neighbours are left: merged next phase
         picked |= win
         blocked = win.copy()
         blocked[1:] |= win[:-1] & adj
@@ -208,55 +231,6 @@ def _single_moves(p, ci, k_target):
         lo = np.where(ok, lo, x)
         f_lo = np.where(ok, f_lo, fx)
     return v + hi[:, None] * step, hi
-
-
-def _pair_moves(p, ci, k_target):
-    """Joint fix of adjacent corners ``ci`` and ``ci + 1`` (polygon A, V1, V2, C).
-
-    Used only for the mirror-tied middle pair, which a symmetric choice cannot split. Both
-    vertices move toward their own single-peak targets with one shared fraction, the smallest
-    that makes both corners feasible. Where even the full motion is not feasible (each target
-    assumed the other vertex fixed), both slide toward the chord AC instead, to the points
-    dividing it as the legs divide the polygon; at the end of that motion the chain is
-    straight (k = 0), so a feasible fraction always exists.
-    """
-    a, v1, v2, c = p[ci], p[ci + 1], p[ci + 2], p[ci + 3]
-    la = np.hypot(*(v1 - a).T)
-    lm = np.hypot(*(v2 - v1).T)
-    lc = np.hypot(*(c - v2).T)
-    o1 = (lm[:, None] * a + la[:, None] * v2) / (la + lm)[:, None]
-    o2 = (lc[:, None] * v1 + lm[:, None] * c) / (lm + lc)[:, None]
-    tot = la + lm + lc
-    t1 = ((lm + lc) / tot)[:, None]
-    t2 = ((la + lm) / tot)[:, None]
-    q1 = t1 * a + (1.0 - t1) * c
-    q2 = (1.0 - t2) * a + t2 * c
-
-    def feasible(s1, s2, f):
-        w1 = v1 + f[:, None] * s1
-        w2 = v2 + f[:, None] * s2
-        return np.maximum(_triple_k(a, w1, w2), _triple_k(w1, w2, c)) <= k_target
-
-    n = len(ci)
-    s1, s2 = o1 - v1, o2 - v2
-    # The own targets can collide (a symmetric U-turn sends both to one point), so look for
-    # the first feasible fraction on a grid, then refine below it.
-    hi = np.full(n, np.nan)
-    for g in np.linspace(0.1, 1.0, 10)[::-1]:
-        good = feasible(s1, s2, np.full(n, g))
-        hi = np.where(good, g, hi)
-    own = ~np.isnan(hi)
-    s1 = np.where(own[:, None], s1, q1 - v1)
-    s2 = np.where(own[:, None], s2, q2 - v2)
-    hi = np.where(own, hi, 1.0)
-    lo = np.where(own, hi - 0.1, 0.0)
-    for _ in range(_BISECT_ITERS):
-        mid = 0.5 * (lo + hi)
-        good = feasible(s1, s2, mid)
-        hi = np.where(good, mid, hi)
-        lo = np.where(good, lo, mid)
-    f = hi
-    return v1 + f[:, None] * s1, v2 + f[:, None] * s2
 
 
 def _double_moves(p, ci, k_target):
@@ -334,6 +308,9 @@ def _bound_loop(p, k_max, method, max_phases):
         kv[1:-1] = _corner_k(p)
     k_target = k_max * _TARGET
     tiny = _MERGE_REL * float(np.max(np.abs(p - p[0]))) if n0 else 0.0
+    # symmetric in the two ends (reversal) and exact under power-of-two scaling
+    ref = 0.5 * (p[0] + p[-1])
+    scale = max(float(np.max(np.abs(p - ref))), np.finfo(float).tiny)
     n_single = n_double = n_deleted = 0
     phase = 0
     legs = None  # legs to check for merging (None: all)
@@ -368,7 +345,7 @@ def _bound_loop(p, k_max, method, max_phases):
         vv = np.flatnonzero(kv > k_target)
         if not vv.size:
             break
-        vi = _independent_set(vv, m, phase)
+        vi = _independent_set(vv, (p[vv] - ref) / scale, phase)
         phase += 1
         dirty = np.zeros(m, dtype=bool)
         delete = np.zeros(m, dtype=bool)
@@ -377,18 +354,6 @@ def _bound_loop(p, k_max, method, max_phases):
             delete[vi] = True
             n_deleted += len(vi)
             vi = vi[:0]
-        # A mirror-tied middle pair (the only adjacent picks) is fixed jointly.
-        adjacent = np.flatnonzero(np.diff(vi) == 1)
-        if adjacent.size:
-            pair = vi[adjacent]
-            p[pair], p[pair + 1] = _pair_moves(p, pair - 1, k_target)
-            fixes[pair] += 1
-            fixes[pair + 1] += 1
-            dirty[pair] = dirty[pair + 1] = True
-            n_single += 2 * len(pair)
-            keep = np.ones(len(vi), dtype=bool)
-            keep[adjacent] = keep[adjacent + 1] = False
-            vi = vi[keep]
         use_double = np.zeros(len(vi), dtype=bool)
         if method in ("auto", "double") and len(vi):
             cand = split[vi] < _MAX_GENERATION

@@ -62,7 +62,7 @@ TABLE_SHAPE = (32, 48)
 _R_MAX = 100.0
 _ALPHA_MIN = np.radians(1.0)
 _ALPHA_MAX = np.pi
-_CHUNK = 4096  # elements per block of the table path: its temporaries stay in L1/L2 cache
+_CHUNK = 16384  # elements per block of the table path: its temporaries stay in L2 cache
 
 
 def _critical_w(r, omc):
