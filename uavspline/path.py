@@ -106,6 +106,22 @@ class RunPath:
         return np.column_stack([en, alt])
 
 
+class _Laps:
+    """Accumulates wall time per stage into a dict (no-op without one)."""
+
+    def __init__(self, store: dict | None):
+        import time
+        self._now = time.perf_counter
+        self.store = store
+        self.t = self._now()
+
+    def __call__(self, name: str) -> None:
+        if self.store is not None:
+            t = self._now()
+            self.store[name] = self.store.get(name, 0.0) + (t - self.t)
+            self.t = t
+
+
 def _default_smoother() -> Callable:
     from uavspline import smooth_polyline  # lands from the smoothing module
     return smooth_polyline
@@ -169,36 +185,57 @@ def arc_length(points: np.ndarray, k: np.ndarray) -> np.ndarray:
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(5)
 
 
-def u_at_s(spline, s, s_samples, u_samples, iterations: int = 3) -> np.ndarray:
-    """Curve parameter at arc length ``s`` (Newton on the arc length from the sample below)."""
+def u_at_s(spline, s, s_samples, u_samples, iterations: int = 8) -> np.ndarray:
+    """Curve parameter at arc length ``s``.
+
+    Newton on the arc length measured from the sample below (5-point Gauss-Legendre, exact for
+    the speed of a straight cubic span), kept inside the bracket of the two samples around
+    ``s`` and falling back to bisection: spans where the parametric speed drops to almost zero
+    (points the bounding loop stacked) defeat a plain linear or Newton inversion.
+    """
     s = np.asarray(s, dtype=float)
     j = np.clip(np.searchsorted(s_samples, s, side="right") - 1, 0, len(s_samples) - 2)
     ua, sa = u_samples[j], s_samples[j]
-    u = np.interp(s, s_samples, u_samples)
+    lo, hi = ua.copy(), u_samples[j + 1].copy()
+    u = np.clip(np.interp(s, s_samples, u_samples), lo, hi)
     x = 0.5 * (_GL_X + 1.0)
     w = 0.5 * _GL_W
     for _ in range(iterations):
         span = u - ua
         q = ua[:, None] + span[:, None] * x[None, :]
         d = spline(q.ravel(), 1).reshape(q.shape + (2,))
-        speed = np.hypot(d[..., 0], d[..., 1])
-        arc = sa + span * (speed * w).sum(axis=1)
+        f = sa + span * (np.hypot(d[..., 0], d[..., 1]) * w).sum(axis=1) - s
         d1 = spline(u, 1)
         v = np.hypot(d1[:, 0], d1[:, 1])
-        ok = v > 1e-12
-        u = np.clip(u - np.where(ok, (arc - s) / np.where(ok, v, 1.0), 0.0), 0.0, 1.0)
+        hi = np.where(f > 0, u, hi)
+        lo = np.where(f <= 0, u, lo)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            un = u - f / v
+        bad = ~np.isfinite(un) | (un < lo) | (un > hi)
+        u = np.where(bad, 0.5 * (lo + hi), un)
     return u
 
 
-def _invert_monotone(spline, s, s_samples, u_samples, iterations: int = 3):
-    """u with spline(u)[0] == s for a curve monotone in its first coordinate."""
-    u = np.interp(s, s_samples, u_samples)
+def _invert_monotone(spline, s, s_samples, u_samples, iterations: int = 12):
+    """u with spline(u)[0] == s for a curve non-decreasing in its first coordinate.
+
+    Newton kept inside the bracket of samples around ``s`` (bisection when a step would leave
+    it): near a vertical-plane corner the first coordinate's speed drops and plain Newton
+    converges slowly.
+    """
+    s = np.asarray(s, dtype=float)
+    j = np.clip(np.searchsorted(s_samples, s, side="right") - 1, 0, len(s_samples) - 2)
+    lo, hi = u_samples[j].copy(), u_samples[j + 1].copy()
+    u = np.clip(np.interp(s, s_samples, u_samples), lo, hi)
     for _ in range(iterations):
-        x = spline(u)[:, 0]
+        x = spline(u)[:, 0] - s
         dx = spline(u, 1)[:, 0]
-        ok = dx > 1e-12
-        step = np.where(ok, (x - s) / np.where(ok, dx, 1.0), 0.0)
-        u = np.clip(u - step, 0.0, 1.0)
+        hi = np.where(x > 0, u, hi)
+        lo = np.where(x <= 0, u, lo)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            un = u - x / dx
+        bad = ~np.isfinite(un) | (un < lo) | (un > hi)
+        u = np.where(bad, 0.5 * (lo + hi), un)
     return u
 
 
@@ -368,7 +405,7 @@ def spread_collapsed(s_vertex: np.ndarray, points_en: np.ndarray, length_m: floa
 def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: float = 1.0,
                    min_step_m: float = 0.05, max_step_m: float = 20.0,
                    seqs: Sequence[int] | None = None, smoother: Callable | None = None,
-                   method: str = "auto") -> RunPath:
+                   method: str = "auto", timings: dict | None = None) -> RunPath:
     """Smooth one run in both planes and sample the 3D path.
 
     Parameters
@@ -386,6 +423,8 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
     smoother : callable, optional
         ``smoother(points (n, 2), k_max, method=...)`` with the ``smooth_polyline`` result
         contract; defaults to :func:`uavspline.smooth_polyline`.
+    timings : dict, optional
+        Seconds spent per stage are added to it (for benchmarks).
 
     Raises
     ------
@@ -405,9 +444,11 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
     smooth = smoother or _default_smoother()
     seqs = list(seqs) if seqs is not None else list(range(len(pts)))
 
+    lap = _Laps(timings)
     # --- horizontal plane
     h_poly, h_index = subdivide_for_corners(pts[:, :2], k_h_1_m)
     H = smooth(h_poly, k_h_1_m, method=method)
+    lap("smooth horizontal")
     uh = sample_parameters(H.spline, sample_tol_m, min_step_m, max_step_m)
     c0, c1, c2 = _derivs(H.spline, uh)
     kh = _curvature(c1, c2)
@@ -419,6 +460,7 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
     s_vertex[0], s_vertex[-1] = 0.0, L
     s_vertex = spread_collapsed(np.maximum.accumulate(s_vertex), pts[:, :2], L)
     s_corner = np.interp(vertex_u, uh, sh)
+    lap("sample horizontal, s of waypoints")
 
     # --- vertical plane, (s, alt)
     V = None
@@ -441,6 +483,7 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
             f"seq {seqs[i + 1]}: altitude change of {da[i]:.1f} m over {ds[i]:.1f} m along the "
             f"path cannot be smoothed as a function of distance (vertical bound "
             f"{k_v_1_m:.4g} 1/m)", seq=seqs[i + 1])
+    lap("smooth vertical")
     uv = sample_parameters(V.spline, sample_tol_m, min_step_m, max_step_m)
     v0, v1, v2 = _derivs(V.spline, uv)
     sv = np.maximum.accumulate(v0[:, 0])
@@ -466,6 +509,7 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
         k_v_1_m=np.interp(s_all, sv, kv), slope=np.interp(s_all, sv, slope_v),
         alt_dd_1_m=np.interp(s_all, sv, add_v))
 
+    lap("sample vertical, merge grids")
     # --- deviation from the original legs, per corner
     n = len(pts)
     P = pts[:, :2]
@@ -504,6 +548,7 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
                             descent_rad=float(np.arctan(max(-descent[i], 0.0))))
                    for i in range(n - 1))
 
+    lap("deviation and grades")
     return RunPath(horizontal=H, vertical=V, points=pts, s_vertex_m=s_vertex, s_corner_m=s_corner,
                    length_m=L, corner_deviation_m=corner_dev, deviation_mean_m=dev_mean,
                    grades=grades, samples=samples, _h_u=uh, _h_s=sh, _v_u=uv, _v_s=sv)
