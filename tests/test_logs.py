@@ -309,3 +309,43 @@ def test_dataflash_truncated(tmp_path):
     L = read_dataflash(q)
     assert 45 <= len(L.track) <= 50
     assert L.report.stopped_at is not None and L.report.stopped_at < len(data) - 7
+
+
+def test_mavlink1_and_signed_frames(tmp_path):
+    # a tlog written by pymavlink: MAVLink 1 frames, MAVLink 2 frames, signed MAVLink 2 frames
+    from pymavlink.dialects.v20 import ardupilotmega as d
+
+    veh = d.MAVLink(None, srcSystem=1, srcComponent=1)
+    signed = d.MAVLink(None, srcSystem=1, srcComponent=1)
+    signed.signing.secret_key = bytes(range(32))
+    signed.signing.link_id = 1
+    signed.signing.sign_outgoing = True
+    gcs = d.MAVLink(None, srcSystem=255, srcComponent=190)
+    out = bytearray()
+    t_us = 1_700_000_000_000_000
+    want = []
+    for k in range(60):
+        enc = (veh, signed, veh)[k % 3]
+        lat, lon = -353600000 + 10 * k, 1491600000 - 7 * k
+        msg = d.MAVLink_global_position_int_message(1000 * k, lat, lon, 600000, 100000, 5, -3, 0, 9000)
+        buf = msg.pack(enc, force_mavlink1=(k % 3 == 2))
+        out += struct.pack(">Q", t_us + 50_000 * k) + buf
+        want.append((k, lat, lon))
+    items = [d.MAVLink_mission_item_int_message(1, 0, s, 3, 16, 0, 1, 0, 0, 0, 0,
+                                                -353600000 + 1000 * s, 1491600000, 50.0, 0)
+             for s in range(3)]
+    frames = [d.MAVLink_mission_count_message(1, 0, 3, 0)] + items
+    for f in frames:
+        out += struct.pack(">Q", t_us) + f.pack(gcs, force_mavlink1=True)
+    out += struct.pack(">Q", t_us) + d.MAVLink_mission_ack_message(255, 190, 0, 0).pack(veh)
+    p = tmp_path / "v1v2.tlog"
+    p.write_bytes(bytes(out))
+    L = read_tlog(p)
+    assert L.report.clean and L.report.frames == 60 + 5
+    assert len(L.track) == 60
+    np.testing.assert_allclose(L.track.t_s, [w[0] for w in want])
+    np.testing.assert_array_equal(np.round(L.track.lat_deg * 1e7), [w[1] for w in want])
+    np.testing.assert_array_equal(np.round(L.track.lon_deg * 1e7), [w[2] for w in want])
+    m = L.accepted_mission()
+    assert m is not None and [round(i.lat_deg * 1e7) for i in m.items] == \
+        [-353600000, -353599000, -353598000]
