@@ -349,3 +349,28 @@ def test_mavlink1_and_signed_frames(tmp_path):
     m = L.accepted_mission()
     assert m is not None and [round(i.lat_deg * 1e7) for i in m.items] == \
         [-353600000, -353599000, -353598000]
+
+
+def test_dataflash_corrupt_quietly_reported(tmp_path, capfd):
+    p = tmp_path / "tiny.bin"
+    write_tiny_bin(p, n=300)
+    data = bytearray(p.read_bytes())
+    rng = np.random.default_rng(11)
+    for s in rng.integers(2000, len(data) - 100, size=6):
+        data[s:s + 5] = rng.integers(0, 256, size=5, dtype=np.uint8).tobytes()
+    q = tmp_path / "bad.bin"
+    q.write_bytes(bytes(data))
+    L = read_dataflash(q)
+    assert 250 <= len(L.track) < 300
+    assert L.report.skipped and not L.report.clean
+    assert "unreadable bytes skipped" in L.report.describe()
+    # random bytes: nothing readable, and no exception other than InputError
+    g = tmp_path / "garbage.bin"
+    g.write_bytes(rng.integers(0, 256, size=50_000, dtype=np.uint8).tobytes())
+    try:
+        G = read_dataflash(g)
+        assert len(G.track) == 0
+    except InputError:
+        pass
+    out, err = capfd.readouterr()
+    assert out == "" and err == ""  # DFReader's per-byte complaints stay off the terminal

@@ -794,10 +794,62 @@ def read_dataflash(path: str | os.PathLike) -> FlightLog:
         raise InputError(f"{path}: cannot read log: {exc.strerror or exc}") from None
     from pymavlink import DFReader
 
-    try:
-        reader = DFReader.DFReader_binary(path, zero_time_base=False)
-    except Exception as exc:  # DFReader raises bare exceptions on files it cannot index
-        raise InputError(f"{path}: not a readable DataFlash log ({exc})") from None
+    # DFReader (and its C indexer, straight to file descriptor 2) prints a line for every bad
+    # byte it skips: keep that off the terminal, and turn its "Skipped N bad bytes in log at
+    # offset X" lines into the report
+    with _CapturedOutput() as chatter:
+        try:
+            reader = DFReader.DFReader_binary(path, zero_time_base=False)
+        except Exception as exc:  # DFReader raises bare exceptions on files it cannot index
+            raise InputError(f"{path}: not a readable DataFlash log ({exc})") from None
+        return _read_dataflash_messages(reader, path, size, chatter)
+
+
+class _CapturedOutput:
+    """Capture stdout and stderr at the file-descriptor level (C code included)."""
+
+    def __enter__(self):
+        import sys
+        import tempfile
+
+        self._tmp = tempfile.TemporaryFile(mode="w+b")
+        self._saved = []
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except Exception:
+                pass
+        for fd in (1, 2):
+            try:
+                self._saved.append((fd, os.dup(fd)))
+                os.dup2(self._tmp.fileno(), fd)
+            except OSError:
+                pass
+        import contextlib
+
+        self._py = contextlib.ExitStack()
+        import io
+
+        self._buf = io.StringIO()
+        self._py.enter_context(contextlib.redirect_stdout(self._buf))
+        self._py.enter_context(contextlib.redirect_stderr(self._buf))
+        return self
+
+    def getvalue(self) -> str:
+        self._tmp.flush()
+        self._tmp.seek(0)
+        return self._buf.getvalue() + self._tmp.read().decode("utf-8", errors="replace")
+
+    def __exit__(self, *exc):
+        self._py.close()
+        for fd, saved in self._saved:
+            os.dup2(saved, fd)
+            os.close(saved)
+        self._tmp.close()
+        return False
+
+
+def _read_dataflash_messages(reader, path: str, size: int, chatter) -> FlightLog:
 
     cols: dict[str, list] = {k: [] for k in ("pos", "gps", "att", "parm", "msg", "cmd")}
     frames = 0
@@ -866,11 +918,13 @@ def read_dataflash(path: str | os.PathLike) -> FlightLog:
             if not transfers or transfers[-1].mission != mission:
                 transfers.append(MissionTransfer("download", t_first, ctot, mission, 0))
     hist = tuple(cols["parm"])
+    skipped = tuple((int(m.group(2)), int(m.group(1))) for m in re.finditer(
+        r"Skipped (\d+) bad bytes in log at offset (\d+)", chatter.getvalue()))
     z = _ro(np.zeros(0))
     zi = _ro(np.zeros(0), np.int64)
     nan0 = NavOutput(z, z, z, z, z, z, z, z, z)
     report = ReadReport(path=path, bytes_total=size, frames=frames, decoded=frames,
-                        stopped_at=stopped)
+                        skipped=skipped, stopped_at=stopped)
     return FlightLog(path=path, track=track, attitude=attitude, nav=nan0,
                      progress=MissionProgress(z, zi, z, zi), statustexts=tuple(cols["msg"]),
                      param_history=hist, transfers=tuple(transfers), report=report,
