@@ -64,9 +64,9 @@ from uavspline.corner import _corner_so, _peak_so
 __all__ = ["BoundResult", "bound_polyline"]
 
 
-_SOLVE_ITERS = 16   # regula falsi converges superlinearly; the last few halve the bracket
+_SOLVE_ITERS = 12   # regula falsi converges superlinearly; the last few halve the bracket
 _BISECT_TAIL = 3
-_LAMBDA_GRID = np.array([0.5, 0.42, 0.35, 0.28, 0.22, 0.17, 0.13, 0.1, 0.07, 0.05, 0.03, 0.015])
+_LAMBDA_GRID = np.array([0.5, 0.38, 0.28, 0.2, 0.13, 0.08, 0.045, 0.02])
 _FLATTEN = 0.9
 _MAX_GENERATION = 4
 _MERGE_REL = 1e-9
@@ -241,35 +241,36 @@ def _double_moves(p, ci, k_target):
     bad = np.zeros(n)  # a smaller-than-best infeasible lam, for refinement
     found = np.zeros(n, dtype=bool)
 
-    def feasible(lam):
-        p2 = v + lam[:, None] * (a - v)
-        p4 = v + lam[:, None] * (c - v)
-        k = np.maximum(_triple_k(a, p2, p4), _triple_k(p2, p4, c))
+    def feasible_at(i, lam):
+        ai, vi, ci_ = a[i], v[i], c[i]
+        p2 = vi + lam[:, None] * (ai - vi)
+        p4 = vi + lam[:, None] * (ci_ - vi)
+        k = np.maximum(_triple_k(ai, p2, p4), _triple_k(p2, p4, ci_))
         return k <= k_target
 
-    prev = np.full(n, _LAMBDA_GRID[0])
+    prev = _LAMBDA_GRID[0]
     for lam in _LAMBDA_GRID:
-        todo = ~found
-        if not todo.any():
+        todo = np.flatnonzero(~found)
+        if not todo.size:
             break
-        lam_v = np.full(n, lam)
-        ok = feasible(lam_v) & todo
-        best = np.where(ok, lam, best)
-        bad = np.where(ok, np.where(lam == _LAMBDA_GRID[0], lam, prev), bad)
-        found |= ok
-        prev = lam_v
+        ok = feasible_at(todo, np.full(len(todo), lam))
+        hit = todo[ok]
+        best[hit] = lam
+        bad[hit] = lam if lam == _LAMBDA_GRID[0] else prev
+        found[hit] = True
+        prev = lam
     # Refine toward the larger (shorter-path) side between the feasible grid value and the
     # infeasible one above it.
-    refine = found & (bad > best)
-    if refine.any():
-        lo = best.copy()
-        hi = bad.copy()
-        for _ in range(12):
+    refine = np.flatnonzero(found & (bad > best))
+    if refine.size:
+        lo = best[refine]
+        hi = bad[refine]
+        for _ in range(10):
             mid = 0.5 * (lo + hi)
-            ok = feasible(mid)
-            lo = np.where(refine & ok, mid, lo)
-            hi = np.where(refine & ~ok, mid, hi)
-        best = np.where(refine, lo, best)
+            ok = feasible_at(refine, mid)
+            lo = np.where(ok, mid, lo)
+            hi = np.where(ok, hi, mid)
+        best[refine] = lo
     p2 = v + best[:, None] * (a - v)
     p4 = v + best[:, None] * (c - v)
     return found, p2, p4
@@ -280,7 +281,7 @@ def _vertex_k(p, v):
     return _triple_k(p[v - 1], p[v], p[v + 1])
 
 
-def bound_polyline(points, k_max, method="auto", max_phases=60):
+def bound_polyline(points, k_max, method="auto", max_phases=25):
     """Bound the corner curvature of a polyline's midpoint B-spline to ``k_max``.
 
     Internal: inputs are assumed validated (finite, (n, 2), no repeated consecutive points,
