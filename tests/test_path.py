@@ -128,3 +128,26 @@ def test_bad_input():
         build_run_path(np.zeros((3, 2)), 0.1, 0.1, smoother=midpoint_spline)
     with pytest.raises(InputError, match="k_h_1_m"):
         build_run_path(_zigzag(), 0.0, 0.1, smoother=midpoint_spline)
+
+
+def test_distance_to_polyline_against_brute_force():
+    from uavspline.path import _segment_distance, distance_to_polyline
+    rng = np.random.default_rng(3)
+    t = np.linspace(0, 6 * np.pi, 300)
+    poly = np.column_stack([t * 40 * np.cos(t), t * 40 * np.sin(t)])  # a spiral: many near misses
+    pts = rng.uniform(-800, 800, (400, 2))
+    d = distance_to_polyline(pts, poly)
+    brute = np.min([_segment_distance(pts, np.repeat(poly[i:i + 1], len(pts), 0),
+                                      np.repeat(poly[i + 1:i + 2], len(pts), 0)) for i in range(len(poly) - 1)],
+                   axis=0)
+    assert np.allclose(d, brute, atol=1e-9)
+
+
+def test_a_waypoint_the_curve_skips_counts_as_deviation():
+    # a hairpin far tighter than the turn radius: the curve cannot reach its tip
+    pts = np.array([[0.0, 0, 100], [1000, 0, 100], [1010, 30, 100], [0, 60, 100]])
+    p = build_run_path(pts, 1 / 200.0, 1 / 60.0, smoother=midpoint_spline)
+    C = p.horizontal.spline(np.linspace(0, 1, 200001))
+    tip_miss = np.hypot(*(C - pts[2, :2]).T).min()
+    assert p.miss_m[2] == pytest.approx(tip_miss, abs=0.05)
+    assert p.corner_deviation_m[2] >= tip_miss - 0.05

@@ -72,8 +72,11 @@ class RunPath:
     length_m : float
         Horizontal length of the smoothed curve.
     corner_deviation_m : ndarray (n,)
-        For each node, the largest horizontal distance from its part of the curve to the
-        original legs next to it.
+        For each node, how far the smoothed path leaves the drawn one there: the larger of the
+        distance from the node to the curve (anywhere) and the largest horizontal distance from
+        the node's part of the curve to the legs next to it.
+    miss_m : ndarray (n,)
+        Distance from each node to the nearest point of the curve.
     deviation_mean_m : float
         Mean horizontal distance from the curve to the nearest adjacent leg (by arc length).
     grades : tuple of LegGrade
@@ -88,6 +91,7 @@ class RunPath:
     s_corner_m: np.ndarray
     length_m: float
     corner_deviation_m: np.ndarray
+    miss_m: np.ndarray
     deviation_mean_m: float
     grades: tuple
     samples: PathSamples
@@ -260,6 +264,30 @@ def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray
     t = np.clip(t, 0.0, 1.0)
     d = ap - t[:, None] * ab
     return np.hypot(d[:, 0], d[:, 1])
+
+
+def distance_to_polyline(points: np.ndarray, poly: np.ndarray) -> np.ndarray:
+    """Distance from each of ``points`` (n, 2) to the polyline through ``poly`` (m, 2).
+
+    The nearest vertices come from a k-d tree; the distance is then taken to the segments on
+    both sides of each, which is exact unless the polyline passes closer along a segment
+    whose ends are both further than the nearest vertices (the 8 nearest are tried).
+    """
+    from scipy.spatial import cKDTree
+
+    P = np.asarray(points, dtype=float)
+    Q = np.asarray(poly, dtype=float)
+    if len(Q) == 1:
+        return np.hypot(*(P - Q[0]).T)
+    k = min(8, len(Q))
+    _, nn = cKDTree(Q).query(P, k=k)
+    nn = nn.reshape(len(P), k)
+    best = np.full(len(P), np.inf)
+    for c in range(k):
+        i = nn[:, c]
+        for a, b in ((np.maximum(i - 1, 0), i), (i, np.minimum(i + 1, len(Q) - 1))):
+            best = np.minimum(best, _segment_distance(P, Q[a], Q[b]))
+    return best
 
 
 def nearest_parameters(spline, points: np.ndarray, vertex_u: np.ndarray, grid: int = 17) -> np.ndarray:
@@ -540,6 +568,10 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
     dev = np.where(np.isfinite(dev), dev, 0.0)
     corner_dev = np.zeros(n)
     np.maximum.at(corner_dev, w, dev)
+    # a waypoint the curve does not come near (a vertex the bounding removed) is a deviation
+    # too, though every curve point may be close to some leg
+    miss = distance_to_polyline(P, c0)
+    corner_dev = np.maximum(corner_dev, miss)
     wts = np.gradient(sh) if sh.size > 1 else np.ones(1)
     dev_mean = float(np.sum(dev * wts) / np.sum(wts)) if np.sum(wts) > 0 else 0.0
 
@@ -561,5 +593,5 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
 
     lap("deviation and grades")
     return RunPath(horizontal=H, vertical=V, points=pts, s_vertex_m=s_vertex, s_corner_m=s_corner,
-                   length_m=L, corner_deviation_m=corner_dev, deviation_mean_m=dev_mean,
+                   length_m=L, corner_deviation_m=corner_dev, miss_m=miss, deviation_mean_m=dev_mean,
                    grades=grades, samples=samples, _h_u=uh, _h_s=sh, _v_u=uv, _v_s=sv)
