@@ -211,3 +211,34 @@ def test_pins_are_kept_exactly():
     assert any(it.lat_deg == pinned.lat_deg and it.lon_deg == pinned.lon_deg and it.alt_m == pinned.alt_m
                for it in res.mission.items)
     assert 7 in [r["last_seq"] for r in res.report["runs"]]
+
+
+def test_runs_meet_a_pinned_waypoint_without_a_corner():
+    # long legs, so every corner (and the turn onto the pin's bisector) fits without bounding
+    from uavspline import LocalFrame, Mission, MissionItem
+    f0 = LocalFrame(-35.363262, 149.165237)
+    enu = [(0, 0), (1500, 0), (1500, 1500), (3000, 1800), (3000, 3300)]
+    lat, lon, _ = f0.enu_to_geodetic([p[0] for p in enu], [p[1] for p in enu], 0.0)
+    items = [MissionItem(seq=0, command=NAV_WAYPOINT, frame=0, lat_deg=-35.363262, lon_deg=149.165237, alt_m=584.0)]
+    items += [MissionItem(seq=0, command=NAV_WAYPOINT, lat_deg=float(a), lon_deg=float(b), alt_m=100.0)
+              for a, b in zip(lat, lon)]
+    m = Mission.from_items(items)
+    res = uavspline.smooth_mission(m, Limits(airspeed_m_s=22.0), max_items=0, pins=[3])
+    runs = {r["last_seq"]: r for r in res.report["runs"]}
+    first = {r["first_seq"]: r for r in res.report["runs"]}
+    a, b = runs[3], first[3]
+
+    def tangent(run, u):
+        H = run["horizontal"]
+        sp = BSpline(np.array(H["knots"]), np.array(H["control_points"]), H["degree"])
+        d = sp(u, 1)
+        return d / np.hypot(*d)
+
+    ta, tb = tangent(a, 1.0), tangent(b, 0.0)
+    assert np.dot(ta, tb) > 1 - 1e-9  # same direction: the path is C1 through the pin
+    # and that direction bisects the two drawn legs at the pin
+    u_in, u_out = np.array([0.0, 1.0]), np.array([1500.0, 300.0]) / np.hypot(1500.0, 300.0)
+    bis = (u_in + u_out) / np.hypot(*(u_in + u_out))
+    assert np.dot(ta, bis) > 1 - 1e-6
+    # the pinned waypoint itself is kept exactly
+    assert any(it.lat_deg == m.items[3].lat_deg and it.lon_deg == m.items[3].lon_deg for it in res.mission.items)

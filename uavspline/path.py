@@ -441,10 +441,61 @@ def spread_collapsed(s_vertex: np.ndarray, points_en: np.ndarray, length_m: floa
     return s
 
 
+def with_end_tangents(points, k_max: float, start_tangent=None, end_tangent=None):
+    """Add a point after the first / before the last one so the curve ends along a direction.
+
+    The smoothed curve leaves its first point along the first leg. To fly *through* an anchor
+    waypoint (a DO_JUMP target, a pinned waypoint) without a corner there, the runs on both
+    sides must meet it along one direction: the bisector of its two legs, or the direction of
+    the straight leg on its other side. A point at distance d along that direction makes the
+    first leg point that way; d is the corner room (:func:`corner_room`) of the turn from it
+    onto the original first leg, at most half of that leg.
+
+    Returns the polyline and the position of each input point in it.
+    """
+    P = np.asarray(points, dtype=float)
+    n = len(P)
+    index = np.arange(n)
+    if n < 2:
+        return P, index
+    def aux(end, nxt, t):
+        t = np.asarray(t, dtype=float)
+        t = t / np.hypot(*t)
+        leg = nxt - end
+        ell = float(np.hypot(*leg))
+        if ell <= 0:
+            return None
+        cosang = float(np.clip(np.dot(t, leg / ell), -1.0, 1.0))
+        if cosang > 1.0 - 1e-9:
+            return None  # already along the leg
+        if cosang < -0.5:
+            return None  # would have to turn back more than 120°: leave the corner
+        turn = np.arccos(cosang)
+        half = 0.5 * (np.pi - turn)
+        d = CORNER_ROOM_SLACK * 4.0 * np.cos(half) / np.sin(half) ** 2 / k_max
+        return end + min(d, 0.5 * ell) * t
+
+    first = aux(P[0], P[1], start_tangent) if start_tangent is not None else None
+    last = aux(P[-1], P[-2], -np.asarray(end_tangent, float)) if end_tangent is not None else None
+    rows = [P[:1]]
+    if first is not None:
+        rows.append(first[None, :])
+    rows.append(P[1:-1])
+    if last is not None:
+        rows.append(last[None, :])
+    rows.append(P[-1:])
+    out = np.concatenate(rows)
+    index = np.arange(n) + (1 if first is not None else 0)
+    index[0] = 0
+    index[-1] = len(out) - 1
+    return out, index
+
+
 def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: float = 1.0,
                    min_step_m: float = 0.05, max_step_m: float = 20.0,
                    seqs: Sequence[int] | None = None, smoother: Callable | None = None,
-                   method: str = "auto", timings: dict | None = None) -> RunPath:
+                   method: str = "auto", timings: dict | None = None,
+                   start_tangent=None, end_tangent=None) -> RunPath:
     """Smooth one run in both planes and sample the 3D path.
 
     Parameters
@@ -464,6 +515,9 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
         contract; defaults to :func:`uavspline.smooth_polyline`.
     timings : dict, optional
         Seconds spent per stage are added to it (for benchmarks).
+    start_tangent, end_tangent : array_like (2,), optional
+        Direction the curve must have at its first / last point, when not along the first /
+        last leg (a waypoint anchor the aircraft flies through: see :func:`with_end_tangents`).
 
     Raises
     ------
@@ -485,7 +539,9 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
 
     lap = _Laps(timings)
     # --- horizontal plane
-    h_poly, h_index = subdivide_for_corners(pts[:, :2], k_h_1_m)
+    e_poly, e_index = with_end_tangents(pts[:, :2], k_h_1_m, start_tangent, end_tangent)
+    h_poly, h_index = subdivide_for_corners(e_poly, k_h_1_m)
+    h_index = h_index[e_index]
     H = smooth(h_poly, k_h_1_m, method=method)
     lap("smooth horizontal")
     uh = sample_parameters(H.spline, sample_tol_m, min_step_m, max_step_m)

@@ -17,7 +17,7 @@ import numpy as np
 
 from uavspline.densify import DensifyResult, densify
 from uavspline.errors import InfeasibleError, InputError
-from uavspline.mission import NAV_VTOL_LAND, NAV_VTOL_TAKEOFF, NAV_WAYPOINT, Mission, MissionItem
+from uavspline.mission import DO_JUMP, NAV_VTOL_LAND, NAV_VTOL_TAKEOFF, NAV_WAYPOINT, Mission, MissionItem
 from uavspline.path import RunPath, build_run_path
 from uavspline.runs import DenseRun, Run, RunSplit, reassemble, split_runs
 
@@ -34,6 +34,9 @@ DEFAULT_MAX_SPACING_M = 2000.0
 #: The coarsest tolerance tried to fit ``max_items``, in turn radii: at R/2 a 90° turn already
 #: gets a single waypoint, anything coarser is no longer a curve.
 COARSEST_TOLERANCE_TURN_RADII = 0.5
+#: Also shape run ends toward / from DO_JUMP legs (off: the leg after the jump's last pass is
+#: flown from the same waypoint, so shaping toward the jump target bends that exit).
+JUMP_TANGENTS = False
 #: ArduPlane stores the acceptance radius (param2) as a whole number of metres in one byte.
 ACCEPTANCE_MAX_M = 255
 
@@ -221,8 +224,9 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
     lap("validate, split into runs")
 
     # --- geometry per run
+    tangents = _end_tangents(mission, split, frame) if split.runs else {}
     built = []
-    for run in split.runs:
+    for r_i, run in enumerate(split.runs):
         nodes = [items[i] for i in run.nodes]
         e, n, _ = frame.geodetic_to_enu([it.lat_deg for it in nodes], [it.lon_deg for it in nodes],
                                         [0.0] * len(nodes))
@@ -238,9 +242,11 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
             built.append((run, seqs, pts, None))
             continue
         lap("project")
+        t0, t1 = tangents.get(r_i, (None, None))
         path = build_run_path(pts, lim["k_h_1_m"], lim["k_v_1_m"], sample_tol_m=min(tol_h, tol_v),
                               min_step_m=max(0.02, min_spacing_m / 10.0),
-                              max_step_m=min(100.0, max_spacing_m / 8.0), seqs=seqs, timings=timings)
+                              max_step_m=min(100.0, max_spacing_m / 8.0), seqs=seqs, timings=timings,
+                              start_tangent=t0, end_tangent=t1)
         lap.t = lap._now()
         built.append((run, seqs, pts, path))
 
@@ -352,6 +358,76 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
     return SmoothMissionResult(mission=new, original=mission, runs=tuple(final_runs), split=split, frame=frame,
                                tolerance_m=tol_h * factor, warnings=tuple(warnings), report=report,
                                timings_s=timings)
+
+
+def _end_tangents(mission: Mission, split: RunSplit, frame) -> dict:
+    """Run index -> (start direction, end direction) for runs ending at a waypoint flown through.
+
+    A run ends at an anchor; when the anchor is a plain NAV_WAYPOINT the aircraft flies
+    through it (a DO_JUMP target, a pinned waypoint, the waypoint a DO_JUMP leaves from), so
+    the curve should not make a corner there. Directions (unit east/north vectors, None to keep
+    the leg's): the bisector of the two legs when a run continues on the other side; the
+    direction of the straight leg flown on the other side otherwise (the leg to the DO_JUMP
+    target, the leg from its source, an unsmoothed leg between two anchors).
+    """
+    items = mission.items
+    nodes = sorted({i for leg in split.legs for i in leg} | {i for r in split.runs for i in r.nodes})
+    if not nodes:
+        return {}
+    e, n, _ = frame.geodetic_to_enu([items[i].lat_deg for i in nodes], [items[i].lon_deg for i in nodes],
+                                    [0.0] * len(nodes))
+    pos = {i: np.array([x, y]) for i, x, y in zip(nodes, e, n)}
+
+    def unit(a, b):
+        d = pos[b] - pos[a]
+        L = float(np.hypot(*d))
+        return d / L if L > 0 else None
+
+    succ = {a: b for a, b in split.legs}
+    pred = {b: a for a, b in split.legs}
+    in_run = {(a, b) for r in split.runs for a, b in zip(r.nodes[:-1], r.nodes[1:])}
+    node_set = set(nodes)
+    # DO_JUMP: the node it leaves from (the nav item right before it) and the node it arrives at
+    depart, arrive = {}, {}
+    for j, it in enumerate(items):
+        if it.command != DO_JUMP:
+            continue
+        k = j - 1
+        while k >= 0 and not items[k].is_nav:
+            k -= 1
+        t = int(round(it.param1)) if math.isfinite(it.param1) else -1
+        while 0 <= t < len(items) and not items[t].is_nav:
+            t += 1
+        if k in node_set and 0 <= t < len(items) and t in node_set and t != k:
+            depart.setdefault(k, t)
+            arrive.setdefault(t, k)
+
+    def bisector(u, v):
+        if u is None or v is None:
+            return None
+        b = u + v
+        L = float(np.hypot(*b))
+        return b / L if L > 1e-6 else None
+
+    out = {}
+    for r_i, run in enumerate(split.runs):
+        A, second, before_last, B = run.nodes[0], run.nodes[1], run.nodes[-2], run.nodes[-1]
+        t0 = t1 = None
+        if items[A].command == NAV_WAYPOINT:
+            if A in pred:
+                p = pred[A]
+                t0 = bisector(unit(p, A), unit(A, second)) if (p, A) in in_run else unit(p, A)
+            elif A in arrive and JUMP_TANGENTS:
+                t0 = unit(arrive[A], A)
+        if items[B].command == NAV_WAYPOINT:
+            if B in succ:
+                q = succ[B]
+                t1 = bisector(unit(before_last, B), unit(B, q)) if (B, q) in in_run else unit(B, q)
+            elif B in depart and JUMP_TANGENTS:
+                t1 = unit(B, depart[B])
+        if t0 is not None or t1 is not None:
+            out[r_i] = (t0, t1)
+    return out
 
 
 def _grades(mission: Mission, split: RunSplit, built, lim) -> tuple[list, list]:
