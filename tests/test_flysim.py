@@ -248,3 +248,10 @@ def test_l1_follows_a_dense_curve_outside_it_more_with_a_longer_period():
         off.append(float(np.percentile(s.track_distance_m[late], 50)))
     assert off[0] > off[1] > off[2]
     assert off[0] > 10.0 and off[2] < 5.0
+    # the steady-state formula bounds it, and is close where the integrator stays out
+    from uavspline.flysim import l1_arc_offset_m
+
+    gs = 22.0 * fly(m, FlyParams(airspeed_m_s=22.0, max_time_s=1)).fly_params.eas2tas
+    pred = [l1_arc_offset_m(R, gs, p) for p in (17.0, 12.0, 8.0)]
+    assert all(o <= 1.05 * q for o, q in zip(off, pred))
+    assert off[0] == pytest.approx(pred[0], rel=0.3)

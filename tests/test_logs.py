@@ -374,3 +374,39 @@ def test_dataflash_corrupt_quietly_reported(tmp_path, capfd):
         pass
     out, err = capfd.readouterr()
     assert out == "" and err == ""  # DFReader's per-byte complaints stay off the terminal
+
+
+@functools.lru_cache(maxsize=None)
+def _proto_clean():
+    return read_tlog(PROTO)
+
+
+def test_random_damage_never_raises_and_only_returns_genuine_data(tmp_path_factory):
+    from hypothesis import HealthCheck, given, settings, strategies as st
+
+    data = PROTO.read_bytes()
+    clean = _proto_clean()
+    clean_items = {(t.direction, t.count, it.seq, it.command, it.lat_deg)
+                   for t in clean.transfers for it in t.received}
+    d = tmp_path_factory.mktemp("damage")
+
+    @settings(max_examples=int(os.environ.get("UAVSPLINE_DAMAGE_EXAMPLES", "30")), deadline=None,
+              derandomize=True, suppress_health_check=list(HealthCheck))
+    @given(st.lists(st.tuples(st.integers(0, len(data) - 1), st.binary(min_size=0, max_size=64),
+                              st.integers(0, 64)), min_size=1, max_size=8),
+           st.integers(0, len(data)))
+    def check(edits, cut):
+        b = bytearray(data[:cut])
+        for pos, new, drop in edits:  # replace `drop` bytes at `pos` by `new`
+            pos = min(pos, len(b))
+            b[pos:pos + drop] = new
+        p = d / "x.tlog"
+        p.write_bytes(bytes(b))
+        L = read_tlog(p)
+        assert L.report.frames <= clean.report.frames + len(edits)
+        for t in L.transfers:
+            for it in t.received:
+                # every item decoded is one the clean log has (a CRC-valid fake is ~impossible)
+                assert (t.direction, t.count, it.seq, it.command, it.lat_deg) in clean_items
+
+    check()

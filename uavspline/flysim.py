@@ -544,6 +544,32 @@ def _freeze(a: np.ndarray) -> np.ndarray:
     return a
 
 
+def l1_arc_offset_m(radius_m: float, groundspeed_m_s: float, navl1_period_s: float = 17.0,
+                    navl1_damping: float = 0.75) -> float:
+    """Steady outward offset of ArduPlane's L1 guidance on a dense polyline along an arc.
+
+    L1 steers to a point on the current (straight) leg and has no curvature feed-forward, so on
+    an arc of radius R it settles outside it, at the offset d where the lateral demand of the
+    L1 law for a cross-track of d, ``K V^2 d / L1^2`` (``K = 4 damping^2``), equals the
+    centripetal acceleration ``V^2 / (R + d)``: ``d = (sqrt(R^2 + 4 L1^2 / K) - R) / 2`` with
+    ``L1 = damping * period * V / pi``. An upper bound where the cross-track integrator
+    (active below 5 degrees of Nu1) pulls the aircraft back in.
+
+    Parameters
+    ----------
+    radius_m : arc radius (> 0).
+    groundspeed_m_s : ground speed (> 0).
+    navl1_period_s, navl1_damping : NAVL1_PERIOD, NAVL1_DAMPING.
+    """
+    for name, v in (("radius_m", radius_m), ("groundspeed_m_s", groundspeed_m_s),
+                    ("navl1_period_s", navl1_period_s), ("navl1_damping", navl1_damping)):
+        if not (math.isfinite(v) and v > 0):
+            raise InputError(f"{name} must be a finite number > 0, got {v!r}")
+    l1 = 0.3183099 * navl1_damping * navl1_period_s * groundspeed_m_s
+    k = 4.0 * navl1_damping ** 2
+    return 0.5 * (math.sqrt(radius_m ** 2 + 4.0 * l1 * l1 / k) - radius_m)
+
+
 def _densify(en: np.ndarray, spacing_m: float) -> np.ndarray:
     seg = np.hypot(*np.diff(en, axis=0).T)
     k = np.maximum(1, np.ceil(seg / spacing_m).astype(int))

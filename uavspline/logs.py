@@ -361,6 +361,8 @@ def _frame_at(data: bytes, i: int, n: int):
         msgid = data[i + 15] | (data[i + 16] << 8) | (data[i + 17] << 16)
         hdr = 10
     elif magic == 0xFE:
+        if i + 14 > n:
+            return "short"
         plen = data[i + 9]
         flen = 8 + plen
         msgid = data[i + 13]
