@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import os
 import re
-import struct
 from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Mapping
@@ -30,13 +29,7 @@ from typing import Mapping
 import numpy as np
 
 from uavspline.errors import InputError
-from uavspline.mission import (
-    DO_LAND_START,
-    FRAME_MISSION,
-    NAV_LAND,
-    Mission,
-    MissionItem,
-)
+from uavspline.mission import Mission, MissionItem
 
 #: System id of the ground side in the logs uavspline reads (QGC, MAVProxy and pymavlink default).
 GCS_SYSID = 255
