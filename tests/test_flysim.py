@@ -255,3 +255,22 @@ def test_l1_follows_a_dense_curve_outside_it_more_with_a_longer_period():
     pred = [l1_arc_offset_m(R, gs, p) for p in (17.0, 12.0, 8.0)]
     assert all(o <= 1.05 * q for o, q in zip(off, pred))
     assert off[0] == pytest.approx(pred[0], rel=0.3)
+
+
+def test_fly_cli_params_file(tmp_path, capsys):
+    par = tmp_path / "sitl.param"
+    par.write_text("AIRSPEED_CRUISE 22\nWP_RADIUS 50\nNAVL1_PERIOD 15\nROLL_LIMIT_DEG 40\n")
+    mission = str(LOGS / "flaps.waypoints")
+    rep = tmp_path / "r.json"
+    assert main(["fly", mission, "--sitl", "--params", str(par), "--report", str(rep)]) == 0
+    import json
+
+    assert json.loads(rep.read_text())["roll_limit_deg"] == 40.0
+    # an explicit argument beats the file
+    assert main(["fly", mission, "--params", str(par), "--roll-limit", "35",
+                 "--report", str(rep)]) == 0
+    assert json.loads(rep.read_text())["roll_limit_deg"] == 35.0
+    bad = tmp_path / "bad.param"
+    bad.write_text("ROLL_LIMIT_DEG forty\n")
+    assert main(["fly", mission, "--params", str(bad)]) != 0
+    assert "bad.param" in capsys.readouterr().err

@@ -12,21 +12,26 @@ def register(subparsers) -> None:
         "fly", help=HELP, description=HELP + ". The model: coordinated turns under bank and "
         "roll-rate limits, L1 guidance and ArduPlane's waypoint switching (README 'fly').")
     p.add_argument("mission", metavar="MISSION", help="mission file (.waypoints / .plan)")
-    g = p.add_argument_group("aircraft and autopilot (ArduPlane parameter names in brackets)")
-    g.add_argument("--airspeed", type=float, default=22.0, metavar="M_S",
+    g = p.add_argument_group("aircraft and autopilot (ArduPlane parameter names in brackets)",
+                             "each from its argument, else the --params file, else the default")
+    g.add_argument("--params", metavar="FILE",
+                   help="autopilot parameter file (.param/.parm): AIRSPEED_CRUISE, ROLL_LIMIT_DEG, "
+                        "WP_RADIUS, NAVL1_PERIOD, NAVL1_DAMPING, TECS_CLMB_MAX, TECS_SINK_MAX "
+                        "(and their pre-4.5 names)")
+    g.add_argument("--airspeed", type=float, default=None, metavar="M_S",
                    help="cruise airspeed, EAS [AIRSPEED_CRUISE] (default 22)")
-    g.add_argument("--roll-limit", type=float, default=45.0, metavar="DEG",
+    g.add_argument("--roll-limit", type=float, default=None, metavar="DEG",
                    help="bank limit [ROLL_LIMIT_DEG] (default 45)")
-    g.add_argument("--roll-rate", type=float, default=90.0, metavar="DEG_S",
+    g.add_argument("--roll-rate", type=float, default=None, metavar="DEG_S",
                    help="roll-rate limit (default 90)")
-    g.add_argument("--wp-radius", type=float, default=90.0, metavar="M",
+    g.add_argument("--wp-radius", type=float, default=None, metavar="M",
                    help="[WP_RADIUS] (default 90)")
-    g.add_argument("--navl1-period", type=float, default=17.0, metavar="S",
+    g.add_argument("--navl1-period", type=float, default=None, metavar="S",
                    help="[NAVL1_PERIOD] (default 17)")
-    g.add_argument("--navl1-damping", type=float, default=0.75, metavar="D",
+    g.add_argument("--navl1-damping", type=float, default=None, metavar="D",
                    help="[NAVL1_DAMPING] (default 0.75)")
-    g.add_argument("--climb-max", type=float, default=5.0, metavar="M_S", help="[TECS_CLMB_MAX]")
-    g.add_argument("--sink-max", type=float, default=5.0, metavar="M_S", help="[TECS_SINK_MAX]")
+    g.add_argument("--climb-max", type=float, default=None, metavar="M_S", help="[TECS_CLMB_MAX]")
+    g.add_argument("--sink-max", type=float, default=None, metavar="M_S", help="[TECS_SINK_MAX]")
     g.add_argument("--wind-speed", type=float, default=0.0, metavar="M_S", help="wind speed")
     g.add_argument("--wind-from", type=float, default=0.0, metavar="DEG",
                    help="direction the wind blows from, degrees true")
@@ -59,12 +64,19 @@ def run(args) -> int:
         eff = SITL_PLANE_TURN_EFFICIENCY if args.sitl else 1.0
     # wind "from" a direction blows towards the opposite one
     to = math.radians(args.wind_from + 180.0)
+    base = {}
+    if args.params:
+        from uavspline.limits import read_param_file
+
+        base = FlyParams.from_autopilot(read_param_file(args.params)).__dict__
+    explicit = {"airspeed_m_s": args.airspeed, "roll_limit_deg": args.roll_limit,
+                "roll_rate_max_deg_s": args.roll_rate, "wp_radius_m": args.wp_radius,
+                "navl1_period_s": args.navl1_period, "navl1_damping": args.navl1_damping,
+                "climb_max_m_s": args.climb_max, "sink_max_m_s": args.sink_max}
+    kw = {k: v for k, v in base.items() if k in explicit}
+    kw.update({k: v for k, v in explicit.items() if v is not None})
     params = FlyParams(
-        airspeed_m_s=args.airspeed, roll_limit_deg=args.roll_limit,
-        roll_rate_max_deg_s=args.roll_rate, wp_radius_m=args.wp_radius,
-        navl1_period_s=args.navl1_period, navl1_damping=args.navl1_damping,
-        climb_max_m_s=args.climb_max, sink_max_m_s=args.sink_max,
-        wind_e_m_s=args.wind_speed * math.sin(to), wind_n_m_s=args.wind_speed * math.cos(to),
+        **kw, wind_e_m_s=args.wind_speed * math.sin(to), wind_n_m_s=args.wind_speed * math.cos(to),
         turn_efficiency=eff, max_time_s=args.max_time)
     flight = fly(mission, params)
     score = score_flight(flight)
