@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import os
 import re
-import struct
 from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Mapping
@@ -30,13 +29,7 @@ from typing import Mapping
 import numpy as np
 
 from uavspline.errors import InputError
-from uavspline.mission import (
-    DO_LAND_START,
-    FRAME_MISSION,
-    NAV_LAND,
-    Mission,
-    MissionItem,
-)
+from uavspline.mission import Mission, MissionItem
 
 #: System id of the ground side in the logs uavspline reads (QGC, MAVProxy and pymavlink default).
 GCS_SYSID = 255
@@ -361,6 +354,8 @@ def _frame_at(data: bytes, i: int, n: int):
         msgid = data[i + 15] | (data[i + 16] << 8) | (data[i + 17] << 16)
         hdr = 10
     elif magic == 0xFE:
+        if i + 14 > n:
+            return "short"
         plen = data[i + 9]
         flen = 8 + plen
         msgid = data[i + 13]
