@@ -100,6 +100,15 @@ class RunPath:
     _v_u: np.ndarray
     _v_s: np.ndarray
 
+    def at_samples(self, indices) -> np.ndarray:
+        """Points (k, 3) of the path at sample indices: the samples' horizontal positions (on the
+        curve at their along-track distance) and the vertical curve's altitude there."""
+        idx = np.asarray(indices, dtype=int)
+        s = self.samples.s_m[idx]
+        uv = _invert_monotone(self.vertical.spline, s, self._v_s, self._v_u)
+        alt = self.vertical.spline(uv)[:, 1]
+        return np.column_stack([self.samples.east_m[idx], self.samples.north_m[idx], alt])
+
     def at(self, s_m) -> np.ndarray:
         """Points (k, 3) of the path at along-track distances ``s_m`` (k,), exactly on both curves."""
         s = np.clip(np.asarray(s_m, dtype=float), 0.0, self.length_m)
@@ -254,6 +263,17 @@ def _invert_monotone(spline, s, s_samples, u_samples, iterations: int = 40, tol_
     return u
 
 
+def _group_reduce(ufunc, values: np.ndarray, group: np.ndarray, n: int, empty: float) -> np.ndarray:
+    """``ufunc`` over the values of each group 0..n-1, for non-decreasing ``group`` (``ufunc.at``
+    is an order of magnitude slower); ``empty`` for groups without values."""
+    out = np.full(n, empty)
+    if values.size == 0:
+        return out
+    starts = np.concatenate([[0], np.nonzero(np.diff(group))[0] + 1])
+    out[group[starts]] = ufunc.reduceat(values, starts)
+    return out
+
+
 def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Distance from points p (m, 2) to segments a->b (m, 2) row by row."""
     ab = b - a
@@ -266,27 +286,32 @@ def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray
     return np.hypot(d[:, 0], d[:, 1])
 
 
-def distance_to_polyline(points: np.ndarray, poly: np.ndarray) -> np.ndarray:
+def distance_to_polyline(points: np.ndarray, poly: np.ndarray, stride: int = 8) -> np.ndarray:
     """Distance from each of ``points`` (n, 2) to the polyline through ``poly`` (m, 2).
 
-    The nearest vertices come from a k-d tree; the distance is then taken to the segments on
-    both sides of each, which is exact unless the polyline passes closer along a segment
-    whose ends are both further than the nearest vertices (the 8 nearest are tried).
+    Candidates come from a k-d tree over every ``stride``-th vertex (the 4 nearest); the
+    distance is then taken exactly to every segment within ``stride`` vertices of each
+    candidate. Exact unless the polyline's nearest part lies further along it than that from
+    every candidate, which takes a polyline folding back within a few samples.
     """
     from scipy.spatial import cKDTree
 
     P = np.asarray(points, dtype=float)
     Q = np.asarray(poly, dtype=float)
-    if len(Q) == 1:
+    m = len(Q)
+    if m == 1:
         return np.hypot(*(P - Q[0]).T)
-    k = min(8, len(Q))
-    _, nn = cKDTree(Q).query(P, k=k)
-    nn = nn.reshape(len(P), k)
+    anchors = np.unique(np.concatenate([np.arange(0, m, stride), [m - 1]]))
+    k = min(4, anchors.size)
+    _, nn = cKDTree(Q[anchors]).query(P, k=k)
+    nn = anchors[np.asarray(nn).reshape(len(P), k)]
     best = np.full(len(P), np.inf)
+    offs = np.arange(-stride, stride + 1)
     for c in range(k):
-        i = nn[:, c]
-        for a, b in ((np.maximum(i - 1, 0), i), (i, np.minimum(i + 1, len(Q) - 1))):
-            best = np.minimum(best, _segment_distance(P, Q[a], Q[b]))
+        a = np.clip(nn[:, c][:, None] + offs[None, :], 0, m - 2)  # segment a -> a+1
+        pa, pb = Q[a], Q[a + 1]
+        d = _segment_distance(np.repeat(P, a.shape[1], axis=0), pa.reshape(-1, 2), pb.reshape(-1, 2))
+        best = np.minimum(best, d.reshape(a.shape).min(axis=1))
     return best
 
 
@@ -592,15 +617,18 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
     kv = _curvature(v1, v2)
 
     # --- one grid of along-track samples for both planes
-    s_all = np.union1d(sh, sv[(sv > 0) & (sv < L)])
-    u_all = np.interp(s_all, sh, uh)
-    extra = ~np.isin(s_all, sh)
-    if extra.any():
-        u_all[extra] = u_at_s(H.spline, s_all[extra], sh, uh)
-    e0, e1, e2 = _derivs(H.spline, u_all)
+    # the horizontal samples are already evaluated; only the vertical grid's extra distances
+    # need a horizontal point (found by arc length)
+    s_extra = np.setdiff1d(sv[(sv > 0) & (sv < L)], sh)
+    u_extra = u_at_s(H.spline, s_extra, sh, uh) if s_extra.size else np.empty(0)
+    x0, x1, x2 = _derivs(H.spline, u_extra) if s_extra.size else (np.empty((0, 2)),) * 3
+    order = np.argsort(np.concatenate([sh, s_extra]), kind="stable")
+    s_all = np.concatenate([sh, s_extra])[order]
+    pos = np.concatenate([c0, x0])[order]
+    k_all = np.concatenate([kh, _curvature(x1, x2)])[order]
     samples = PathSamples(
-        s_m=s_all, east_m=e0[:, 0].copy(), north_m=e0[:, 1].copy(),
-        alt_m=np.interp(s_all, sv, v0[:, 1]), k_h_1_m=_curvature(e1, e2),
+        s_m=s_all, east_m=pos[:, 0].copy(), north_m=pos[:, 1].copy(),
+        alt_m=np.interp(s_all, sv, v0[:, 1]), k_h_1_m=k_all,
         k_v_1_m=np.interp(s_all, sv, kv), slope=np.interp(s_all, sv, slope_v),
         alt_dd_1_m=np.interp(s_all, sv, add_v))
 
@@ -622,8 +650,7 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
     d_next[next_ok] = _segment_distance(c0[next_ok], P[w[next_ok]], P[w[next_ok] + 1])
     dev = np.minimum(d_prev, d_next)
     dev = np.where(np.isfinite(dev), dev, 0.0)
-    corner_dev = np.zeros(n)
-    np.maximum.at(corner_dev, w, dev)
+    corner_dev = _group_reduce(np.maximum, dev, w, n, 0.0)
     # a waypoint the curve does not come near (a vertex the bounding removed) is a deviation
     # too, though every curve point may be close to some leg
     miss = distance_to_polyline(P, c0)
@@ -633,10 +660,8 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
 
     # --- climb / descent per leg on the flown (smoothed) profile
     leg = np.clip(np.searchsorted(s_vertex, sv, side="right") - 1, 0, n - 2)
-    climb = np.full(n - 1, -np.inf)
-    descent = np.full(n - 1, np.inf)
-    np.maximum.at(climb, leg, slope_v)
-    np.minimum.at(descent, leg, slope_v)
+    climb = _group_reduce(np.maximum, slope_v, leg, n - 1, -np.inf)
+    descent = _group_reduce(np.minimum, slope_v, leg, n - 1, np.inf)
     ds_leg = np.diff(s_vertex)
     da_leg = np.diff(pts[:, 2])
     with np.errstate(divide="ignore", invalid="ignore"):

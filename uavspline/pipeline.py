@@ -320,7 +320,7 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
                                        attach=list(range(len(run.interior)))))
             run_results.append(RunResult(run, seqs[0], seqs[-1], seqs, None, None, np.empty((0, 3))))
             continue
-        enu = path.at(d.s_m) if d.count else np.empty((0, 3))
+        enu = path.at_samples(d.indices[1:-1]) if d.count else np.empty((0, 3))
         lat, lon, alt = frame.enu_to_geodetic(enu[:, 0], enu[:, 1], enu[:, 2]) if d.count else ([], [], [])
         ends = np.vstack([pts[:1, :2], enu[:, :2], pts[-1:, :2]])
         acc = acceptance_radii(ends) if d.count else np.empty(0)

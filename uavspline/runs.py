@@ -290,7 +290,8 @@ def reassemble(mission: Mission, split: RunSplit, dense: Sequence[DenseRun]) -> 
             # group the trailing items by the dense waypoint they follow (-1: before the first)
             groups: dict[int, list[int]] = {}
             for k, a in enumerate(attach.tolist()):
-                groups.setdefault(min(a, n_dense - 1), []).extend(pending[k])
+                if pending[k]:
+                    groups.setdefault(min(a, n_dense - 1), []).extend(pending[k])
             for j in groups.pop(-1, []):
                 emit_original(j)
             if not groups:
