@@ -274,3 +274,17 @@ def test_fly_cli_params_file(tmp_path, capsys):
     bad.write_text("ROLL_LIMIT_DEG forty\n")
     assert main(["fly", mission, "--params", str(bad)]) != 0
     assert "bad.param" in capsys.readouterr().err
+
+
+def test_do_change_speed_takes_effect():
+    m, _ = _square_mission(side_m=2000)
+    items = list(m.items)
+    items.insert(3, MissionItem(seq=0, command=178, param1=0, param2=15.0))  # after seq 2
+    ms = Mission.from_items(items)
+    fl = fly(ms, FlyParams(airspeed_m_s=22.0, eas2tas=1.0, max_time_s=200))
+    gs = np.hypot(fl.track.vn_m_s, fl.track.ve_m_s)
+    t = fl.track.t_s
+    t2 = fl.progress.reached_t_s[list(fl.progress.reached_seq).index(2)]
+    assert 80 < t2 < 95  # 2 km east at 22 m/s
+    assert np.all(gs[t < t2] == pytest.approx(22.0, abs=1e-6))
+    assert np.all(gs[t > t2 + 0.2] == pytest.approx(15.0, abs=1e-6))

@@ -26,7 +26,8 @@ Model
 * Mission logic: NAV_TAKEOFF (straight climb on the initial heading to its altitude), positioned
   nav items flown as waypoints (loiters are passed through, not loitered), NAV_LAND (flown to,
   ends the flight), NAV_RETURN_TO_LAUNCH (to home, ends), DO_JUMP with repeat counts (-1 =
-  forever), every other DO_/CONDITION_ item is passed. The flight ends when the mission ends or
+  forever), DO_CHANGE_SPEED (its speed becomes the airspeed); every other DO_/CONDITION_ item
+  is passed. The flight ends when the mission ends or
   at ``max_time_s``.
 
 Pure numerics: a mission and parameters in, arrays out.
@@ -43,6 +44,7 @@ import numpy as np
 from uavspline.errors import InputError
 from uavspline.logs import Attitude, MissionProgress, NavOutput, ReadReport, Track
 from uavspline.mission import (
+    DO_CHANGE_SPEED,
     DO_JUMP,
     FRAME_ALT_REFERENCE,
     NAV_LAND,
@@ -274,12 +276,18 @@ def fly(mission: Mission, params: FlyParams | None = None, start: FlyStart | Non
     jump_left = {it.seq: int(it.param2) for it in items if it.command == DO_JUMP}
 
     # ---- mission sequencing ------------------------------------------------------------
-    def next_nav(idx: int, consume: bool):
-        """First nav item at or after idx, following DO_JUMPs; (seq or None)."""
+    def next_nav(idx: int, consume: bool, execute: bool = False):
+        """First nav item at or after idx, following DO_JUMPs; (seq or None). ``execute``: the
+        mission really moves on, so the DO items passed take effect (DO_CHANGE_SPEED)."""
+        nonlocal V, turn_k
         guard = 0
         while idx < n_items and guard < 4 * n_items + 8:
             guard += 1
             it = items[idx]
+            if execute and it.command == DO_CHANGE_SPEED and it.param2 > 0:
+                # param1 0/1 (air/ground speed): flown as the new airspeed; -1 / 0 = no change
+                V = float(it.param2) * eas2tas
+                turn_k = p.turn_efficiency * G / V
             if it.command == DO_JUMP:
                 tgt = int(it.param1)
                 left = jump_left[idx]
@@ -329,7 +337,7 @@ def fly(mission: Mission, params: FlyParams | None = None, start: FlyStart | Non
         crosstrack = start.crosstrack
         taking_off = False
     else:
-        first = next_nav(0, consume=True)
+        first = next_nav(0, consume=True, execute=True)
         pn, pe = NE[0] if home is not None else NE[positioned[0].seq]
         phi = 0.0
         after = first
@@ -393,7 +401,7 @@ def fly(mission: Mission, params: FlyParams | None = None, start: FlyStart | Non
                 taking_off = False
                 prev_ne, prev_alt = (pn, pe), h
                 crosstrack = False  # ArduPlane does not cross-track the leg after a takeoff
-                cur = next_nav(cur + 1, consume=True)
+                cur = next_nav(cur + 1, consume=True, execute=True)
                 if cur is None:
                     continue
                 leg_turn = turn_angle_deg(prev_ne, cur)
@@ -404,7 +412,7 @@ def fly(mission: Mission, params: FlyParams | None = None, start: FlyStart | Non
                 reached_t.append(t)
                 reached_seq.append(cur)
                 prev_ne, prev_alt = (pn, pe), h
-                cur = next_nav(cur + 1, consume=True)
+                cur = next_nav(cur + 1, consume=True, execute=True)
                 if cur is not None:
                     leg_turn = turn_angle_deg(prev_ne, cur)
                 continue
@@ -479,7 +487,7 @@ def fly(mission: Mission, params: FlyParams | None = None, start: FlyStart | Non
                 reached_seq.append(cur)
                 new_prev = b
                 new_prev_alt = b_alt
-                cur = next_nav(cur + 1, consume=True)
+                cur = next_nav(cur + 1, consume=True, execute=True)
                 if cur is None:
                     ended = "mission complete"
                     break
