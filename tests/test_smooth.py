@@ -52,6 +52,14 @@ def _check_result(p, k_max, res):
     # ends
     np.testing.assert_allclose(sp(0.0), p[0], rtol=0, atol=1e-9 * scale)
     np.testing.assert_allclose(sp(1.0), p[-1], rtol=0, atol=1e-9 * scale)
+    # tangent to the first and last legs of the bounded polygon (the input's own legs unless
+    # the bound had to move the second or second-to-last vertex)
+    poly = res.polygon
+    for u, leg in ((0.0, poly[1] - poly[0]), (1.0, poly[-1] - poly[-2])):
+        d = sp(u, 1)
+        cross = d[0] * leg[1] - d[1] * leg[0]
+        assert abs(cross) <= 1e-7 * np.hypot(*d) * np.hypot(*leg)
+        assert d @ leg > 0
     # curvature bound, measured independently
     kmax = max_curvature_scipy(sp, per_span=48)
     assert kmax <= k_max * (1 + 1e-6), (kmax, k_max)
@@ -157,6 +165,16 @@ def test_lengths_and_deviation_against_dense_sampling():
     d = np.hypot(*(q[:, None, :] - a - t[..., None] * ab).transpose(2, 0, 1)).min(axis=1)
     assert res.deviation_max_m == pytest.approx(d.max(), rel=1e-2)
     assert 0 < res.deviation_mean_m < res.deviation_max_m
+
+
+def test_feasible_polyline_is_left_alone_and_tangent_to_its_legs():
+    p = np.array([[0, 0], [500, 0], [900, 300], [1500, 300.0]])
+    res = smooth_polyline(p, 1 / 50)  # every corner already under the bound
+    np.testing.assert_array_equal(res.polygon, p)
+    assert res.n_single == res.n_double == res.n_deleted == 0
+    d0, d1 = res.spline(0.0, 1), res.spline(1.0, 1)
+    assert d0[1] == pytest.approx(0.0, abs=1e-12) and d0[0] > 0
+    assert d1[1] == pytest.approx(0.0, abs=1e-12) and d1[0] > 0
 
 
 def test_vertex_u_orders_and_maps_to_corners():
