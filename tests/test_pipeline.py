@@ -242,3 +242,16 @@ def test_runs_meet_a_pinned_waypoint_without_a_corner():
     assert np.dot(ta, bis) > 1 - 1e-6
     # the pinned waypoint itself is kept exactly
     assert any(it.lat_deg == m.items[3].lat_deg and it.lon_deg == m.items[3].lon_deg for it in res.mission.items)
+
+
+def test_an_out_and_back_too_tight_to_smooth_is_kept_as_drawn():
+    from uavspline import Mission, MissionItem
+    pts = [(-35.0, 149.0), (-35.0027, 149.0), (-35.0, 149.0)]  # 300 m out and straight back
+    items = [MissionItem(seq=0, command=NAV_WAYPOINT, frame=0, lat_deg=-35.0, lon_deg=149.0, alt_m=500.0)]
+    items += [MissionItem(seq=0, command=NAV_WAYPOINT, lat_deg=a, lon_deg=b, alt_m=100.0) for a, b in pts]
+    m = Mission.from_items(items)
+    res = uavspline.smooth_mission(m, Limits(airspeed_m_s=22.0), max_items=0)
+    assert res.mission == m
+    assert any("left as drawn" in w for w in res.warnings)
+    with pytest.raises(InfeasibleError, match="left as drawn"):
+        uavspline.smooth_mission(m, Limits(airspeed_m_s=22.0), max_items=0, strict=True)

@@ -135,6 +135,11 @@ class _Laps:
             self.t = t
 
 
+class CollapsedRun(Exception):
+    """The horizontal smoothing left no curve (a reversal far tighter than the turn radius
+    bounded down to a point). Internal: the pipeline then keeps the run as drawn."""
+
+
 def _default_smoother() -> Callable:
     from uavspline import smooth_polyline  # lands from the smoothing module
     return smooth_polyline
@@ -574,6 +579,9 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
     kh = _curvature(c1, c2)
     sh = arc_length(c0, kh)
     L = float(sh[-1])
+    poly_len = float(np.sum(np.hypot(*np.diff(pts[:, :2], axis=0).T)))
+    if not L > 1e-6 * max(poly_len, 1.0):
+        raise CollapsedRun(f"the smoothed curve of a {poly_len:.0f} m run has length {L:.3g} m")
     vertex_u = np.asarray(H.vertex_u, dtype=float)[h_index]
     u_near = nearest_parameters(H.spline, pts, vertex_u)
     s_vertex = np.interp(u_near, uh, sh)

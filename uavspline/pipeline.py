@@ -18,7 +18,7 @@ import numpy as np
 from uavspline.densify import DensifyResult, densify
 from uavspline.errors import InfeasibleError, InputError
 from uavspline.mission import DO_JUMP, NAV_VTOL_LAND, NAV_VTOL_TAKEOFF, NAV_WAYPOINT, Mission, MissionItem
-from uavspline.path import RunPath, build_run_path
+from uavspline.path import CollapsedRun, RunPath, build_run_path
 from uavspline.runs import DenseRun, Run, RunSplit, reassemble, split_runs
 
 #: ArduPlane runs its mission update at 10 Hz and completes at most one waypoint per update;
@@ -226,6 +226,7 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
     # --- geometry per run
     tangents = _end_tangents(mission, split, frame) if split.runs else {}
     built = []
+    collapsed = []
     for r_i, run in enumerate(split.runs):
         nodes = [items[i] for i in run.nodes]
         e, n, _ = frame.geodetic_to_enu([it.lat_deg for it in nodes], [it.lon_deg for it in nodes],
@@ -243,10 +244,16 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
             continue
         lap("project")
         t0, t1 = tangents.get(r_i, (None, None))
-        path = build_run_path(pts, lim["k_h_1_m"], lim["k_v_1_m"], sample_tol_m=min(tol_h, tol_v),
-                              min_step_m=max(0.02, min_spacing_m / 10.0),
-                              max_step_m=min(100.0, max_spacing_m / 8.0), seqs=seqs, timings=timings,
-                              start_tangent=t0, end_tangent=t1)
+        try:
+            path = build_run_path(pts, lim["k_h_1_m"], lim["k_v_1_m"], sample_tol_m=min(tol_h, tol_v),
+                                  min_step_m=max(0.02, min_spacing_m / 10.0),
+                                  max_step_m=min(100.0, max_spacing_m / 8.0), seqs=seqs, timings=timings,
+                                  start_tangent=t0, end_tangent=t1)
+        except CollapsedRun:
+            collapsed.append(seqs)
+            built.append((run, seqs, pts, None))
+            lap.t = lap._now()
+            continue
         lap.t = lap._now()
         built.append((run, seqs, pts, path))
 
@@ -269,9 +276,12 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
 
     # --- grades, per leg (smoothed profile inside runs, drawn legs elsewhere)
     warnings, grade_rows = _grades(mission, split, built, lim)
+    for seqs in collapsed:
+        warnings.insert(0, f"run {seqs[0]}-{seqs[-1]}: left as drawn, its turns are far tighter than the "
+                           f"{lim['turn_radius_m']:.1f} m turn radius (the smoothed path would be a point)")
     if strict and warnings:
         raise InfeasibleError(warnings[0] + (f" (and {len(warnings) - 1} more)" if len(warnings) > 1 else ""),
-                              seq=grade_rows[0]["from_seq"])
+                              seq=collapsed[0][1] if collapsed else grade_rows[0]["from_seq"])
 
     lap("deviation limit, grades")
     # --- densify under the item budget
