@@ -10,8 +10,8 @@ Each direction (``"up"``: client → vehicle, ``"down"``: vehicle → client) ha
 delay plus jitter, and a bytes-per-second cap (packets are serialised through a link of that
 rate, e.g. 5760 B/s for a 57600-baud radio). All randomness comes from one seeded generator, so
 a run is reproducible as far as the thread timing allows. :meth:`Relay.blackout` switches to 100%
-loss both ways (a lost link); ``hook(direction, msgid, relay)`` runs on every packet so a test can
-trigger it mid-transfer (e.g. after the 5th MISSION_ITEM_INT).
+loss both ways (a lost link); ``hook(direction, msgid, relay, data)`` runs on every packet so a test can
+trigger it mid-transfer (e.g. after the 5th MISSION_ITEM_INT) or drop one chosen packet (returns True).
 
 Used by the tests and the benchmark; 127.0.0.1 only.
 """
@@ -59,8 +59,8 @@ class Relay:
     up, down : Faults
         Client → vehicle and vehicle → client faults.
     seed : int
-    hook : callable(direction, msgid, relay) or None
-        Called for every packet before the faults are applied.
+    hook : callable(direction, msgid, relay, data) or None
+        Called for every packet before the faults are applied; a true return drops it.
     """
 
     def __init__(self, vehicle_port: int, up: Faults = Faults(), down: Faults = Faults(),
@@ -155,8 +155,11 @@ class Relay:
                     direction = "up"
                 else:
                     direction = "down"
-                if self.hook is not None:
-                    self.hook(direction, mavlink_msgid(data), self)
+                if self.hook is not None and self.hook(direction, mavlink_msgid(data), self, data):
+                    with self._lock:
+                        self.counts[direction]["in"] += 1
+                        self.counts[direction]["dropped"] += 1
+                    continue  # the hook chose to drop this one packet
                 self._schedule(direction, data)
 
     def start(self) -> "Relay":

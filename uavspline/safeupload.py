@@ -107,6 +107,8 @@ def restore(link, backup: Mission, config: TransferConfig, attempts: int = 3,
     """Re-upload ``backup`` and verify it, up to ``attempts`` times; None on success, else why not."""
     last = "not attempted"
     for k in range(1, attempts + 1):
+        if k > 1:  # let a vehicle-side session of the failed attempt time out first
+            time.sleep(2 * config.reply_timeout_s)
         try:
             upload_mission(link, backup, config)
             verify_mission(link, backup, config)

@@ -10,8 +10,10 @@ mission protocol and the behaviour of QGroundControl, MAVSDK and ArduPilot
   wait up to ``final_ack_timeout_s`` for the final ``MISSION_ACK`` and never resend the last item.
   A mid-upload ``INVALID_SEQUENCE`` (ArduPilot, duplicated requests on a noisy link) and a stale
   ``DENIED`` are ignored; every other error ACK aborts at once. A request for seq >= count, the
-  same seq requested more than ``max_repeats`` times in a row, an ``ACCEPTED`` before every item
-  was sent, or a vehicle silent for ``retries`` reply timeouts abort.
+  same seq requested more than ``max_repeats`` times in a row, or an ``ACCEPTED`` before every item
+  was sent abort. A vehicle silent for ``retries`` reply timeouts mid-transfer makes the client
+  start over (``restarts`` times) before failing. A ``MISSION_COUNT`` from the vehicle during an
+  upload (a download whose final ACK it missed) is acknowledged so it accepts our upload.
 * **Download**: ``MISSION_REQUEST_LIST`` (resent on silence), ``MISSION_COUNT`` (``opaque_id``
   kept), then ``MISSION_REQUEST_INT`` seq by seq (re-requested on silence); duplicate and
   out-of-order items are dropped; ``MISSION_ACK(ACCEPTED)`` at the end.
@@ -98,12 +100,18 @@ class TransferConfig:
     The defaults work over a 57600-baud telemetry radio: QGC's and the spec's 1.5 s reply
     timeout with 5 retries; 5 s for the final ACK (ArduPilot holds it until the mission
     checksum is computed, >= 0.5 s after the last item).
+
+    ``restarts``: when the vehicle stalls mid-transfer (no request / no item for ``retries``
+    timeouts), start the whole transfer again this many times before failing. A vehicle whose
+    state machine was reset by a late duplicate MISSION_COUNT / MISSION_REQUEST_LIST (MAVSDK's
+    server then ignores every request "out of sequence") recovers only this way.
     """
 
     reply_timeout_s: float = 1.5
     retries: int = 5
     final_ack_timeout_s: float = 5.0
     max_repeats: int = 10
+    restarts: int = 2
 
     @classmethod
     def fast(cls) -> "TransferConfig":
@@ -186,6 +194,10 @@ def _mission_type(msg) -> int:
     return int(getattr(msg, "mission_type", 0) or 0)
 
 
+class _Stall(TransferError):
+    """The vehicle went silent mid-transfer (restartable)."""
+
+
 class _Rx:
     """Receives messages from the target addressed to us, until a deadline."""
 
@@ -225,7 +237,7 @@ class _Rx:
             return msg
 
 
-_UP_TYPES = frozenset({"MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"})
+_UP_TYPES = frozenset({"MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK", "MISSION_COUNT"})
 _DOWN_TYPES = frozenset({"MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_ITEM", "MISSION_ACK"})
 
 
@@ -266,6 +278,19 @@ def upload_mission(link, mission: Mission, config: TransferConfig | None = None,
         unknown state (ArduPilot truncates on MISSION_COUNT), except where the message says
         "vehicle mission unchanged".
     """
+    cfg = config or TransferConfig()
+    for attempt in range(cfg.restarts + 1):
+        try:
+            return _upload_once(link, mission, cfg, progress)
+        except _Stall as exc:
+            if attempt == cfg.restarts:
+                raise TransferError(f"{exc.message}; {cfg.restarts} restarts tried",
+                                    code=None, seq=exc.seq) from None
+    raise AssertionError("unreachable")
+
+
+def _upload_once(link, mission: Mission, config: TransferConfig | None = None,
+                 progress: Callable[[int, int], None] | None = None) -> UploadResult:
     cfg = config or TransferConfig()
     wires = [item_to_wire(it.with_seq(i)) for i, it in enumerate(mission.items)]
     n = len(wires)
@@ -310,13 +335,20 @@ def upload_mission(link, mission: Mission, config: TransferConfig | None = None,
                     return UploadResult(n, False, time.monotonic() - t0, sent, None)
                 silent += 1
                 if silent > cfg.retries:
-                    raise TransferError(
+                    raise _Stall(
                         f"vehicle stopped requesting items: nothing for "
                         f"{silent * cfg.reply_timeout_s:g} s after seq {last_req} "
                         f"({len(served)}/{n} items sent)", code=None, seq=last_req)
                 deadline = time.monotonic() + cfg.reply_timeout_s
                 continue
             t = msg.get_type()
+            if t == "MISSION_COUNT":
+                # The vehicle still runs a download whose final ACK it never got (MAVSDK resends
+                # its COUNT until then and ignores our MISSION_COUNT meanwhile): close it.
+                link.mav.mission_ack_send(ts, tc, MAV_MISSION_ACCEPTED, MISSION_TYPE_MISSION)
+                if last_req is None:
+                    send_count()
+                continue
             if t == "MISSION_ACK":
                 code = int(msg.type)
                 if code == MAV_MISSION_ACCEPTED:
@@ -388,6 +420,20 @@ def download_mission(link, config: TransferConfig | None = None,
         error ACK from the vehicle.
     """
     cfg = config or TransferConfig()
+    for attempt in range(cfg.restarts + 1):
+        try:
+            return _download_once(link, cfg, progress, has_home)
+        except _Stall as exc:
+            if attempt == cfg.restarts:
+                raise TransferError(f"{exc.message}; {cfg.restarts} restarts tried",
+                                    code=None, seq=exc.seq) from None
+    raise AssertionError("unreachable")
+
+
+def _download_once(link, config: TransferConfig | None = None,
+                   progress: Callable[[int, int], None] | None = None,
+                   has_home: bool | None = None) -> DownloadResult:
+    cfg = config or TransferConfig()
     flavour = getattr(link, "flavour", "generic")
     rx = _Rx(link)
     ts, tc = rx.ts, rx.tc
@@ -436,8 +482,8 @@ def download_mission(link, config: TransferConfig | None = None,
                 if got is not None:
                     break
             if got is None:
-                raise TransferError(f"item {seq} of {n} not received after {cfg.retries + 1} "
-                                    f"requests", code=None, seq=seq)
+                raise _Stall(f"item {seq} of {n} not received after {cfg.retries + 1} "
+                             f"requests", code=None, seq=seq)
             if got.get_type() == "MISSION_ITEM":
                 floats += 1
             items.append(item_from_msg(got))
