@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import os
 import re
-import struct
 from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Mapping
@@ -30,13 +29,7 @@ from typing import Mapping
 import numpy as np
 
 from uavspline.errors import InputError
-from uavspline.mission import (
-    DO_LAND_START,
-    FRAME_MISSION,
-    NAV_LAND,
-    Mission,
-    MissionItem,
-)
+from uavspline.mission import Mission, MissionItem
 
 #: System id of the ground side in the logs uavspline reads (QGC, MAVProxy and pymavlink default).
 GCS_SYSID = 255
@@ -178,6 +171,7 @@ class MissionTransfer:
     mission : the items as a Mission when every seq 0..count-1 was seen, else None.
     result : MAV_MISSION_RESULT of the closing MISSION_ACK (0 = accepted), None when none came.
     missing_seqs : the seqs never seen (empty when complete).
+    received : the items that were seen, by seq (all of them when complete).
     interim_acks : non-final MISSION_ACK codes seen during the transfer (13, INVALID_SEQUENCE:
         ArduPilot's answer to an out-of-order item, after which it asks again).
     """
@@ -189,6 +183,7 @@ class MissionTransfer:
     result: int | None
     missing_seqs: tuple[int, ...] = ()
     interim_acks: tuple[int, ...] = ()
+    received: tuple[MissionItem, ...] = ()
 
     @property
     def complete(self) -> bool:
@@ -359,6 +354,8 @@ def _frame_at(data: bytes, i: int, n: int):
         msgid = data[i + 15] | (data[i + 16] << 8) | (data[i + 17] << 16)
         hdr = 10
     elif magic == 0xFE:
+        if i + 14 > n:
+            return "short"
         plen = data[i + 9]
         flen = 8 + plen
         msgid = data[i + 13]
@@ -590,7 +587,8 @@ def _build_transfers(dec: dict[int, _Decoded], clock: _Clock, gcs_sysid: int):
                               meta={"source": "tlog", "direction": direction})
         transfers.append(MissionTransfer(direction=direction, t_s=st["t_s"], count=count,
                                          mission=mission, result=result, missing_seqs=missing,
-                                         interim_acks=tuple(st["warnings"])))
+                                         interim_acks=tuple(st["warnings"]),
+                                         received=tuple(st["items"][s] for s in sorted(st["items"]))))
 
     for _, key, r, sysid, wall in events:
         if int(r["mission_type"]) != 0:
@@ -608,7 +606,7 @@ def _build_transfers(dec: dict[int, _Decoded], clock: _Clock, gcs_sysid: int):
                 continue
             frame = int(r["frame"])
             if key == "MISSION_ITEM_INT" and frame in _GLOBAL_FRAMES:
-                lat, lon = int(r["x"]) * 1e-7, int(r["y"]) * 1e-7
+                lat, lon = int(r["x"]) / 1e7, int(r["y"]) / 1e7
             else:
                 lat, lon = float(r["x"]), float(r["y"])
             st["items"][seq] = MissionItem(
@@ -685,7 +683,7 @@ def read_tlog(path: str | os.PathLike, gcs_sysid: int = GCS_SYSID) -> FlightLog:
         t = r["time_boot_ms"].astype(np.float64) * 1e-3
         o = np.argsort(t, kind="stable")
         r, t = r[o], t[o]
-        track = Track(t_s=_ro(t), lat_deg=_ro(r["lat"] * 1e-7), lon_deg=_ro(r["lon"] * 1e-7),
+        track = Track(t_s=_ro(t), lat_deg=_ro(r["lat"] / 1e7), lon_deg=_ro(r["lon"] / 1e7),
                       alt_m=_ro(r["alt"] * 1e-3), rel_alt_m=_ro(r["relative_alt"] * 1e-3),
                       vn_m_s=_ro(r["vx"] * 1e-2), ve_m_s=_ro(r["vy"] * 1e-2),
                       vd_m_s=_ro(r["vz"] * 1e-2))
@@ -791,10 +789,62 @@ def read_dataflash(path: str | os.PathLike) -> FlightLog:
         raise InputError(f"{path}: cannot read log: {exc.strerror or exc}") from None
     from pymavlink import DFReader
 
-    try:
-        reader = DFReader.DFReader_binary(path, zero_time_base=False)
-    except Exception as exc:  # DFReader raises bare exceptions on files it cannot index
-        raise InputError(f"{path}: not a readable DataFlash log ({exc})") from None
+    # DFReader (and its C indexer, straight to file descriptor 2) prints a line for every bad
+    # byte it skips: keep that off the terminal, and turn its "Skipped N bad bytes in log at
+    # offset X" lines into the report
+    with _CapturedOutput() as chatter:
+        try:
+            reader = DFReader.DFReader_binary(path, zero_time_base=False)
+        except Exception as exc:  # DFReader raises bare exceptions on files it cannot index
+            raise InputError(f"{path}: not a readable DataFlash log ({exc})") from None
+        return _read_dataflash_messages(reader, path, size, chatter)
+
+
+class _CapturedOutput:
+    """Capture stdout and stderr at the file-descriptor level (C code included)."""
+
+    def __enter__(self):
+        import sys
+        import tempfile
+
+        self._tmp = tempfile.TemporaryFile(mode="w+b")
+        self._saved = []
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except Exception:
+                pass
+        for fd in (1, 2):
+            try:
+                self._saved.append((fd, os.dup(fd)))
+                os.dup2(self._tmp.fileno(), fd)
+            except OSError:
+                pass
+        import contextlib
+
+        self._py = contextlib.ExitStack()
+        import io
+
+        self._buf = io.StringIO()
+        self._py.enter_context(contextlib.redirect_stdout(self._buf))
+        self._py.enter_context(contextlib.redirect_stderr(self._buf))
+        return self
+
+    def getvalue(self) -> str:
+        self._tmp.flush()
+        self._tmp.seek(0)
+        return self._buf.getvalue() + self._tmp.read().decode("utf-8", errors="replace")
+
+    def __exit__(self, *exc):
+        self._py.close()
+        for fd, saved in self._saved:
+            os.dup2(saved, fd)
+            os.close(saved)
+        self._tmp.close()
+        return False
+
+
+def _read_dataflash_messages(reader, path: str, size: int, chatter) -> FlightLog:
 
     cols: dict[str, list] = {k: [] for k in ("pos", "gps", "att", "parm", "msg", "cmd")}
     frames = 0
@@ -863,11 +913,13 @@ def read_dataflash(path: str | os.PathLike) -> FlightLog:
             if not transfers or transfers[-1].mission != mission:
                 transfers.append(MissionTransfer("download", t_first, ctot, mission, 0))
     hist = tuple(cols["parm"])
+    skipped = tuple((int(m.group(2)), int(m.group(1))) for m in re.finditer(
+        r"Skipped (\d+) bad bytes in log at offset (\d+)", chatter.getvalue()))
     z = _ro(np.zeros(0))
     zi = _ro(np.zeros(0), np.int64)
     nan0 = NavOutput(z, z, z, z, z, z, z, z, z)
     report = ReadReport(path=path, bytes_total=size, frames=frames, decoded=frames,
-                        stopped_at=stopped)
+                        skipped=skipped, stopped_at=stopped)
     return FlightLog(path=path, track=track, attitude=attitude, nav=nan0,
                      progress=MissionProgress(z, zi, z, zi), statustexts=tuple(cols["msg"]),
                      param_history=hist, transfers=tuple(transfers), report=report,

@@ -72,8 +72,11 @@ class RunPath:
     length_m : float
         Horizontal length of the smoothed curve.
     corner_deviation_m : ndarray (n,)
-        For each node, the largest horizontal distance from its part of the curve to the
-        original legs next to it.
+        For each node, how far the smoothed path leaves the drawn one there: the larger of the
+        distance from the node to the curve (anywhere) and the largest horizontal distance from
+        the node's part of the curve to the legs next to it.
+    miss_m : ndarray (n,)
+        Distance from each node to the nearest point of the curve.
     deviation_mean_m : float
         Mean horizontal distance from the curve to the nearest adjacent leg (by arc length).
     grades : tuple of LegGrade
@@ -88,6 +91,7 @@ class RunPath:
     s_corner_m: np.ndarray
     length_m: float
     corner_deviation_m: np.ndarray
+    miss_m: np.ndarray
     deviation_mean_m: float
     grades: tuple
     samples: PathSamples
@@ -104,6 +108,22 @@ class RunPath:
         uv = _invert_monotone(self.vertical.spline, s, self._v_s, self._v_u)
         alt = self.vertical.spline(uv)[:, 1]
         return np.column_stack([en, alt])
+
+
+class _Laps:
+    """Accumulates wall time per stage into a dict (no-op without one)."""
+
+    def __init__(self, store: dict | None):
+        import time
+        self._now = time.perf_counter
+        self.store = store
+        self.t = self._now()
+
+    def __call__(self, name: str) -> None:
+        if self.store is not None:
+            t = self._now()
+            self.store[name] = self.store.get(name, 0.0) + (t - self.t)
+            self.t = t
 
 
 def _default_smoother() -> Callable:
@@ -169,36 +189,68 @@ def arc_length(points: np.ndarray, k: np.ndarray) -> np.ndarray:
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(5)
 
 
-def u_at_s(spline, s, s_samples, u_samples, iterations: int = 3) -> np.ndarray:
-    """Curve parameter at arc length ``s`` (Newton on the arc length from the sample below)."""
-    s = np.asarray(s, dtype=float)
+def u_at_s(spline, s, s_samples, u_samples, iterations: int = 30, tol_m: float = 1e-7) -> np.ndarray:
+    """Curve parameter at arc length ``s``.
+
+    Newton on the arc length measured from the sample below (5-point Gauss-Legendre, exact for
+    the speed of a straight cubic span), kept inside the bracket of the two samples around
+    ``s`` and falling back to bisection: spans where the parametric speed drops to almost zero
+    (points the bounding loop stacked) defeat a plain linear or Newton inversion. Iterates only
+    on the entries not yet within ``tol_m``.
+    """
+    s = np.atleast_1d(np.asarray(s, dtype=float))
     j = np.clip(np.searchsorted(s_samples, s, side="right") - 1, 0, len(s_samples) - 2)
     ua, sa = u_samples[j], s_samples[j]
-    u = np.interp(s, s_samples, u_samples)
+    lo, hi = ua.copy(), u_samples[j + 1].copy()
+    u = np.clip(np.interp(s, s_samples, u_samples), lo, hi)
     x = 0.5 * (_GL_X + 1.0)
     w = 0.5 * _GL_W
+    act = np.arange(s.size)
     for _ in range(iterations):
-        span = u - ua
-        q = ua[:, None] + span[:, None] * x[None, :]
+        if act.size == 0:
+            break
+        ui, uai = u[act], ua[act]
+        span = ui - uai
+        q = uai[:, None] + span[:, None] * x[None, :]
         d = spline(q.ravel(), 1).reshape(q.shape + (2,))
-        speed = np.hypot(d[..., 0], d[..., 1])
-        arc = sa + span * (speed * w).sum(axis=1)
-        d1 = spline(u, 1)
+        f = sa[act] + span * (np.hypot(d[..., 0], d[..., 1]) * w).sum(axis=1) - s[act]
+        d1 = spline(ui, 1)
         v = np.hypot(d1[:, 0], d1[:, 1])
-        ok = v > 1e-12
-        u = np.clip(u - np.where(ok, (arc - s) / np.where(ok, v, 1.0), 0.0), 0.0, 1.0)
+        hi[act] = np.where(f > 0, ui, hi[act])
+        lo[act] = np.where(f <= 0, ui, lo[act])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            un = ui - f / v
+        bad = ~np.isfinite(un) | (un < lo[act]) | (un > hi[act])
+        u[act] = np.where(bad, 0.5 * (lo[act] + hi[act]), un)
+        act = act[(np.abs(f) > tol_m) | bad]
     return u
 
 
-def _invert_monotone(spline, s, s_samples, u_samples, iterations: int = 3):
-    """u with spline(u)[0] == s for a curve monotone in its first coordinate."""
-    u = np.interp(s, s_samples, u_samples)
+def _invert_monotone(spline, s, s_samples, u_samples, iterations: int = 40, tol_m: float = 1e-9):
+    """u with spline(u)[0] == s for a curve non-decreasing in its first coordinate.
+
+    Newton kept inside the bracket of samples around ``s`` (bisection when a step would leave
+    it): near a vertical-plane corner the first coordinate's speed drops and plain Newton
+    converges slowly. Iterates only on the entries not yet within ``tol_m``.
+    """
+    s = np.atleast_1d(np.asarray(s, dtype=float))
+    j = np.clip(np.searchsorted(s_samples, s, side="right") - 1, 0, len(s_samples) - 2)
+    lo, hi = u_samples[j].copy(), u_samples[j + 1].copy()
+    u = np.clip(np.interp(s, s_samples, u_samples), lo, hi)
+    act = np.arange(s.size)
     for _ in range(iterations):
-        x = spline(u)[:, 0]
-        dx = spline(u, 1)[:, 0]
-        ok = dx > 1e-12
-        step = np.where(ok, (x - s) / np.where(ok, dx, 1.0), 0.0)
-        u = np.clip(u - step, 0.0, 1.0)
+        if act.size == 0:
+            break
+        ui = u[act]
+        x = spline(ui)[:, 0] - s[act]
+        dx = spline(ui, 1)[:, 0]
+        hi[act] = np.where(x > 0, ui, hi[act])
+        lo[act] = np.where(x <= 0, ui, lo[act])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            un = ui - x / dx
+        bad = ~np.isfinite(un) | (un < lo[act]) | (un > hi[act])
+        u[act] = np.where(bad, 0.5 * (lo[act] + hi[act]), un)
+        act = act[(np.abs(x) > tol_m) | bad]
     return u
 
 
@@ -212,6 +264,30 @@ def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray
     t = np.clip(t, 0.0, 1.0)
     d = ap - t[:, None] * ab
     return np.hypot(d[:, 0], d[:, 1])
+
+
+def distance_to_polyline(points: np.ndarray, poly: np.ndarray) -> np.ndarray:
+    """Distance from each of ``points`` (n, 2) to the polyline through ``poly`` (m, 2).
+
+    The nearest vertices come from a k-d tree; the distance is then taken to the segments on
+    both sides of each, which is exact unless the polyline passes closer along a segment
+    whose ends are both further than the nearest vertices (the 8 nearest are tried).
+    """
+    from scipy.spatial import cKDTree
+
+    P = np.asarray(points, dtype=float)
+    Q = np.asarray(poly, dtype=float)
+    if len(Q) == 1:
+        return np.hypot(*(P - Q[0]).T)
+    k = min(8, len(Q))
+    _, nn = cKDTree(Q).query(P, k=k)
+    nn = nn.reshape(len(P), k)
+    best = np.full(len(P), np.inf)
+    for c in range(k):
+        i = nn[:, c]
+        for a, b in ((np.maximum(i - 1, 0), i), (i, np.minimum(i + 1, len(Q) - 1))):
+            best = np.minimum(best, _segment_distance(P, Q[a], Q[b]))
+    return best
 
 
 def nearest_parameters(spline, points: np.ndarray, vertex_u: np.ndarray, grid: int = 17) -> np.ndarray:
@@ -368,7 +444,7 @@ def spread_collapsed(s_vertex: np.ndarray, points_en: np.ndarray, length_m: floa
 def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: float = 1.0,
                    min_step_m: float = 0.05, max_step_m: float = 20.0,
                    seqs: Sequence[int] | None = None, smoother: Callable | None = None,
-                   method: str = "auto") -> RunPath:
+                   method: str = "auto", timings: dict | None = None) -> RunPath:
     """Smooth one run in both planes and sample the 3D path.
 
     Parameters
@@ -386,6 +462,8 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
     smoother : callable, optional
         ``smoother(points (n, 2), k_max, method=...)`` with the ``smooth_polyline`` result
         contract; defaults to :func:`uavspline.smooth_polyline`.
+    timings : dict, optional
+        Seconds spent per stage are added to it (for benchmarks).
 
     Raises
     ------
@@ -405,9 +483,11 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
     smooth = smoother or _default_smoother()
     seqs = list(seqs) if seqs is not None else list(range(len(pts)))
 
+    lap = _Laps(timings)
     # --- horizontal plane
     h_poly, h_index = subdivide_for_corners(pts[:, :2], k_h_1_m)
     H = smooth(h_poly, k_h_1_m, method=method)
+    lap("smooth horizontal")
     uh = sample_parameters(H.spline, sample_tol_m, min_step_m, max_step_m)
     c0, c1, c2 = _derivs(H.spline, uh)
     kh = _curvature(c1, c2)
@@ -419,6 +499,7 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
     s_vertex[0], s_vertex[-1] = 0.0, L
     s_vertex = spread_collapsed(np.maximum.accumulate(s_vertex), pts[:, :2], L)
     s_corner = np.interp(vertex_u, uh, sh)
+    lap("sample horizontal, s of waypoints")
 
     # --- vertical plane, (s, alt)
     V = None
@@ -441,6 +522,7 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
             f"seq {seqs[i + 1]}: altitude change of {da[i]:.1f} m over {ds[i]:.1f} m along the "
             f"path cannot be smoothed as a function of distance (vertical bound "
             f"{k_v_1_m:.4g} 1/m)", seq=seqs[i + 1])
+    lap("smooth vertical")
     uv = sample_parameters(V.spline, sample_tol_m, min_step_m, max_step_m)
     v0, v1, v2 = _derivs(V.spline, uv)
     sv = np.maximum.accumulate(v0[:, 0])
@@ -466,6 +548,7 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
         k_v_1_m=np.interp(s_all, sv, kv), slope=np.interp(s_all, sv, slope_v),
         alt_dd_1_m=np.interp(s_all, sv, add_v))
 
+    lap("sample vertical, merge grids")
     # --- deviation from the original legs, per corner
     n = len(pts)
     P = pts[:, :2]
@@ -485,6 +568,10 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
     dev = np.where(np.isfinite(dev), dev, 0.0)
     corner_dev = np.zeros(n)
     np.maximum.at(corner_dev, w, dev)
+    # a waypoint the curve does not come near (a vertex the bounding removed) is a deviation
+    # too, though every curve point may be close to some leg
+    miss = distance_to_polyline(P, c0)
+    corner_dev = np.maximum(corner_dev, miss)
     wts = np.gradient(sh) if sh.size > 1 else np.ones(1)
     dev_mean = float(np.sum(dev * wts) / np.sum(wts)) if np.sum(wts) > 0 else 0.0
 
@@ -504,6 +591,7 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
                             descent_rad=float(np.arctan(max(-descent[i], 0.0))))
                    for i in range(n - 1))
 
+    lap("deviation and grades")
     return RunPath(horizontal=H, vertical=V, points=pts, s_vertex_m=s_vertex, s_corner_m=s_corner,
-                   length_m=L, corner_deviation_m=corner_dev, deviation_mean_m=dev_mean,
+                   length_m=L, corner_deviation_m=corner_dev, miss_m=miss, deviation_mean_m=dev_mean,
                    grades=grades, samples=samples, _h_u=uh, _h_s=sh, _v_u=uv, _v_s=sv)
