@@ -198,6 +198,24 @@ class _Stall(TransferError):
     """The vehicle went silent mid-transfer (restartable)."""
 
 
+def _with_restarts(once, cfg: TransferConfig):
+    """Run a transfer; after a stall start it over, ``cfg.restarts`` times at most."""
+    first: _Stall | None = None
+    for attempt in range(cfg.restarts + 1):
+        try:
+            return once()
+        except _Stall as exc:
+            first = first or exc
+            last = exc
+        except TransferError as exc:
+            if first is None:
+                raise
+            raise TransferError(f"{first.message}; then, restarting: {exc.message}",
+                                code=exc.code, seq=first.seq) from None
+    raise TransferError(f"{first.message} ({cfg.restarts} restarts tried; last: {last.message})"
+                        if cfg.restarts else first.message, code=None, seq=first.seq)
+
+
 class _Rx:
     """Receives messages from the target addressed to us, until a deadline."""
 
@@ -279,14 +297,7 @@ def upload_mission(link, mission: Mission, config: TransferConfig | None = None,
         "vehicle mission unchanged".
     """
     cfg = config or TransferConfig()
-    for attempt in range(cfg.restarts + 1):
-        try:
-            return _upload_once(link, mission, cfg, progress)
-        except _Stall as exc:
-            if attempt == cfg.restarts:
-                raise TransferError(f"{exc.message}; {cfg.restarts} restarts tried",
-                                    code=None, seq=exc.seq) from None
-    raise AssertionError("unreachable")
+    return _with_restarts(lambda: _upload_once(link, mission, cfg, progress), cfg)
 
 
 def _upload_once(link, mission: Mission, config: TransferConfig | None = None,
@@ -420,14 +431,7 @@ def download_mission(link, config: TransferConfig | None = None,
         error ACK from the vehicle.
     """
     cfg = config or TransferConfig()
-    for attempt in range(cfg.restarts + 1):
-        try:
-            return _download_once(link, cfg, progress, has_home)
-        except _Stall as exc:
-            if attempt == cfg.restarts:
-                raise TransferError(f"{exc.message}; {cfg.restarts} restarts tried",
-                                    code=None, seq=exc.seq) from None
-    raise AssertionError("unreachable")
+    return _with_restarts(lambda: _download_once(link, cfg, progress, has_home), cfg)
 
 
 def _download_once(link, config: TransferConfig | None = None,
