@@ -50,7 +50,7 @@ Three rules make it terminate, on every input, with every corner at or below ``k
 
 Known limit: two sharp corners joined by a leg shorter than about 4 turn radii (a survey
 U-turn between close lanes) cannot both be eased by sliding their vertices, since each slide
-shortens the shared leg; the loop then cuts the turn wide. The result is feasible and its
+shortens the shared leg; the loop then cuts across the turn. The result is feasible and its
 deviation is reported; a flyable U-turn there needs a path outside the convex hull.
 """
 from __future__ import annotations
