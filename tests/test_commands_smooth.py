@@ -89,11 +89,13 @@ def test_bad_input_files_never_touch_an_existing_output(tmp_path, capsys):
                  ["smooth", str(tmp_path / "missing.waypoints"), "-o", str(out), "--airspeed", "22"],
                  ["smooth", str(SAMPLE), "-o", str(tmp_path / "o.csv"), "--airspeed", "22"],
                  ["smooth", str(SAMPLE), "-o", str(tmp_path / "nodir" / "o.waypoints"), "--airspeed", "22"],
-                 ["smooth", str(SAMPLE), "-o", str(out), "--airspeed", "22", "--params", str(bad)]):
+                 ["smooth", str(SAMPLE), "-o", str(out), "--airspeed", "22", "--params", str(bad)],
+                 ["smooth", str(bad), "-o", str(out), "--report", str(bad), "--airspeed", "22"]):
         rc = main(argv)
         assert rc != 0
         _one_error_line(capsys)
         assert out.read_text() == "keep me\n"
     assert not (tmp_path / "o.csv").exists()
+    assert bad.read_text().startswith("QGC WPL 110\n0\t1")  # the input is never overwritten
     err_line = main(["smooth", str(bad), "-o", str(out), "--airspeed", "22"])
     assert err_line == 3 and "bad.waypoints:2" in capsys.readouterr().err

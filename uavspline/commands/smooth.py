@@ -52,8 +52,9 @@ def _check_output_paths(args) -> None:
             raise InputError(f"{p}: directory {d} does not exist")
     if len({os.path.abspath(p) for p in outs}) != len(outs):
         raise InputError("--output, --report and --plot must be different files")
-    if os.path.abspath(args.output) == os.path.abspath(args.input):
-        raise InputError(f"{args.output}: refusing to overwrite the input mission")
+    for p in outs:
+        if os.path.abspath(p) == os.path.abspath(args.input):
+            raise InputError(f"{p}: refusing to overwrite the input mission")
     if args.plot and Path(args.plot).suffix.lower() != ".png":
         raise InputError(f"{args.plot}: --plot writes a PNG; name it .png")
 
@@ -125,7 +126,7 @@ def run(args: argparse.Namespace) -> int:
         rep = dict(result.report)
         rep["input"] = str(args.input)
         rep["limits_used"] = {k: v for k, v in limits.to_dict().items()}
-        report_text = json.dumps(rep, indent=1, allow_nan=False) + "\n"
+        report_text = json.dumps(_finite(rep), indent=1, allow_nan=False) + "\n"
 
     ext = Path(args.output).suffix.lower()
     if ext == ".kml":
@@ -150,6 +151,17 @@ def run(args: argparse.Namespace) -> int:
         wrote = [args.output] + [p for p in (args.report, args.plot) if p]
         print("wrote " + ", ".join(wrote))
     return 0
+
+
+def _finite(obj):
+    """The report with non-finite numbers as null (strict JSON has no NaN or Infinity)."""
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_finite(v) for v in obj]
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
 
 
 def _atomic_write_bytes(path: str, data: bytes) -> None:
