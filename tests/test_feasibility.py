@@ -69,8 +69,18 @@ def test_check_cli_exit_codes(tmp_path, capsys):
     assert main(["check", str(p), "--airspeed", "20", "--min-turn-radius", "40", "-q"]) == 0
     assert main(["check", str(p), "--airspeed", "20", "--min-turn-radius", "60", "-q"]) == 1
     out = capsys.readouterr().out
-    assert "seq 2: 90° turn needs 60 m" in out
+    assert "seq 2: 90° turn needs 60.0 m" in out
     assert main(["check", str(tmp_path / "missing.waypoints"), "--airspeed", "20"]) != 0
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and err.startswith("uavspline: error:")
     assert main(["check", str(p)]) == 3  # no airspeed anywhere
+
+
+def test_do_jump_legs_are_checked():
+    from uavspline.mission import DO_JUMP
+    m = _mission([(0, 0, 100), (1000, 0, 100), (1000, 100, 100)])
+    items = list(m.items[:3]) + [MissionItem(seq=0, command=DO_JUMP, param1=1.0, param2=-1.0)] + list(m.items[3:])
+    m = Mission.from_items(items)
+    found = check_mission(m, Limits(airspeed_m_s=20.0, min_turn_radius_m=50.0))
+    # the jump makes the aircraft reverse at seq 2 (from 1->2 back to 1): an impossible corner
+    assert any(f.seq == 2 and f.kind == "turn" and f.value == float("inf") for f in found)

@@ -18,7 +18,7 @@ import math
 from dataclasses import dataclass
 
 from uavspline.mission import NAV_VTOL_LAND, NAV_VTOL_TAKEOFF, Mission
-from uavspline.runs import split_runs
+from uavspline.runs import jump_legs, split_runs
 
 
 @dataclass(frozen=True)
@@ -58,10 +58,14 @@ def check_mission(mission: Mission, limits) -> tuple[Finding, ...]:
     validate_mission(mission)
     items = mission.items
     split = split_runs(mission)
-    if not split.legs:
+    first = 1 if mission.has_home else 0
+    positioned = [i for i in range(first, len(items)) if items[i].is_nav and items[i].has_position]
+    # the legs flown in sequence, and those a DO_JUMP makes the aircraft fly
+    legs = list(split.legs) + [leg for leg in jump_legs(mission, positioned) if leg not in split.legs]
+    if not legs:
         return ()
     frame = frame_for_mission(mission)
-    idx = sorted({i for leg in split.legs for i in leg})
+    idx = sorted({i for leg in legs for i in leg})
     e, n, _ = frame.geodetic_to_enu([items[i].lat_deg for i in idx], [items[i].lon_deg for i in idx],
                                     [0.0] * len(idx))
     pos = {i: (float(x), float(y), float(items[i].alt_m)) for i, x, y in zip(idx, e, n)}
@@ -76,8 +80,8 @@ def check_mission(mission: Mission, limits) -> tuple[Finding, ...]:
         return d, math.atan2(yb - ya, xb - xa), math.atan2(zb - za, d) if (d > 0 or zb != za) else 0.0
 
     out: list[Finding] = []
-    by_start = {a: b for a, b in split.legs}
-    for a, b in split.legs:
+    by_start = {a: b for a, b in legs}
+    for a, b in legs:
         A, B = items[a], items[b]
         d, _, gamma = geom(a, b)
         # corner at b, if the aircraft goes on from b to c
@@ -91,17 +95,17 @@ def check_mission(mission: Mission, limits) -> tuple[Finding, ...]:
                 room = 0.5 * min(d, d2)
                 if need > room:
                     out.append(Finding(B.seq, None, "turn", need, room,
-                                       f"seq {B.seq}: {math.degrees(theta):.0f}° turn needs {need:.0f} m of each "
-                                       f"leg at the {R:.1f} m turn radius; half the shorter leg is {room:.0f} m"))
+                                       f"seq {B.seq}: {math.degrees(theta):.0f}° turn needs {need:.1f} m of each "
+                                       f"leg at the {R:.1f} m turn radius; half the shorter leg is {room:.1f} m"))
                 if not (_vertical_leg(A, B) or _vertical_leg(B, items[c])):
                     dg = g2 - g1
                     need_v = Rv * math.tan(abs(dg) / 2)
                     if need_v > room:
                         kind = "pull-up" if dg > 0 else "push-over"
                         out.append(Finding(B.seq, None, kind, need_v, room,
-                                           f"seq {B.seq}: {kind} of {math.degrees(abs(dg)):.1f}° needs {need_v:.0f} m "
-                                           f"of each leg at the {Rv:.0f} m vertical radius; half the shorter leg "
-                                           f"is {room:.0f} m"))
+                                           f"seq {B.seq}: {kind} of {math.degrees(abs(dg)):.1f}° needs {need_v:.1f} m "
+                                           f"of each leg at the {Rv:.1f} m vertical radius; half the shorter leg "
+                                           f"is {room:.1f} m"))
         if _vertical_leg(A, B):
             continue
         if gamma > climb_max + 1e-12:

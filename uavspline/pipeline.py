@@ -19,7 +19,7 @@ from uavspline.densify import DensifyResult, densify
 from uavspline.errors import InfeasibleError, InputError
 from uavspline.mission import DO_JUMP, NAV_VTOL_LAND, NAV_VTOL_TAKEOFF, NAV_WAYPOINT, Mission, MissionItem
 from uavspline.path import CollapsedRun, RunPath, build_run_path
-from uavspline.runs import DenseRun, Run, RunSplit, reassemble, split_runs
+from uavspline.runs import DenseRun, Run, RunSplit, jump_legs, reassemble, split_runs
 
 #: ArduPlane runs its mission update at 10 Hz and completes at most one waypoint per update;
 #: legs shorter than a few updates' worth of flight make it fall behind the mission.
@@ -399,18 +399,9 @@ def _end_tangents(mission: Mission, split: RunSplit, frame) -> dict:
     node_set = set(nodes)
     # DO_JUMP: the node it leaves from (the nav item right before it) and the node it arrives at
     depart, arrive = {}, {}
-    for j, it in enumerate(items):
-        if it.command != DO_JUMP:
-            continue
-        k = j - 1
-        while k >= 0 and not items[k].is_nav:
-            k -= 1
-        t = int(round(it.param1)) if math.isfinite(it.param1) else -1
-        while 0 <= t < len(items) and not items[t].is_nav:
-            t += 1
-        if k in node_set and 0 <= t < len(items) and t in node_set and t != k:
-            depart.setdefault(k, t)
-            arrive.setdefault(t, k)
+    for k, t in jump_legs(mission, node_set):
+        depart.setdefault(k, t)
+        arrive.setdefault(t, k)
 
     def bisector(u, v):
         if u is None or v is None:

@@ -101,6 +101,26 @@ def jump_targets(mission: Mission) -> set[int]:
     return out
 
 
+def jump_legs(mission: Mission, nodes: Iterable[int]) -> list[tuple[int, int]]:
+    """(from, to) node pairs the aircraft flies because of a DO_JUMP: from the NAV item right
+    before the jump to the first NAV item at or after its target (both in ``nodes``)."""
+    items = mission.items
+    node_set = set(nodes)
+    out = []
+    for j, it in enumerate(items):
+        if it.command != DO_JUMP or not math.isfinite(it.param1):
+            continue
+        k = j - 1
+        while k >= 0 and not items[k].is_nav:
+            k -= 1
+        t = int(round(it.param1))
+        while 0 <= t < len(items) and not items[t].is_nav:
+            t += 1
+        if k in node_set and t in node_set and t != k and (k, t) not in out:
+            out.append((k, t))
+    return out
+
+
 def split_runs(mission: Mission, pins: Iterable[int] = ()) -> RunSplit:
     """Split ``mission`` into runs of plain waypoints between anchors.
 
