@@ -80,7 +80,13 @@ def run(args: argparse.Namespace) -> int:
     log = log_for(args)
     overrides = {field: getattr(args, dest, None) for dest, field in LIMIT_FIELDS.items()}
     file_params = read_param_file(args.params) if args.params else {}
-    out_dir = Path(args.output).resolve().parent if args.output else Path.cwd()
+    if args.output:
+        out_dir = Path(args.output).resolve().parent
+    elif args.connect == "sim":  # the in-process vehicle's mission dies with it: no clutter in cwd
+        import tempfile
+        out_dir = Path(tempfile.gettempdir())
+    else:
+        out_dir = Path.cwd()
     backup_path = args.backup or default_backup_path(out_dir)
     with open_link(args) as (link, cfg):
         if not args.dry_run:
