@@ -5,8 +5,10 @@ Prints, for 100 and 1,000 items:
 * MAVSDK's own client (``mavsdk`` System MissionRaw upload_mission / download_mission), same
   vehicle, same mission, same run: the reference; ratio ours / theirs (target <= 1.0);
 * the same over the lossy relay emulating a 57600-baud radio (5760 B/s each way, 5% loss both
-  ways, 10 ms latency), against the theoretical minimum: bytes that must cross the link
-  (measured at the relay: every frame both ways of the clean transfer) / 5760 B/s.
+  ways), against the theoretical minimum: bytes that must cross the link (measured at the relay:
+  every frame of a clean upload + verify) / 5760 B/s, for the busier direction (full duplex) and
+  for both (half duplex, and the bound of any stop-and-wait protocol such as this one: an item
+  is requested only after the previous one arrived).
 
 Run: ``python benchmarks/bench_transfer.py [--quick]``. Numbers, not asserts.
 """
@@ -30,7 +32,8 @@ RADIO_BYTES_PER_S = 57600 / 10  # 8N1: 10 bits a byte
 
 
 def make_mission(n: int) -> Mission:
-    items = [MissionItem(seq=0, command=16, frame=0, lat_deg=-35.3632620, lon_deg=149.1652370, alt_m=584.0)]
+    # current=1 on item 0: MAVSDK's client refuses a mission without exactly one current item
+    items = [MissionItem(seq=0, command=16, frame=0, current=1, lat_deg=-35.3632620, lon_deg=149.1652370, alt_m=584.0)]
     items += [MissionItem(seq=i, command=16, frame=3, lat_deg=-35.36 + 1e-5 * i, lon_deg=149.16 + 7e-6 * i,
                           alt_m=80.0 + (i % 50)) for i in range(1, n)]
     return Mission.from_items(items)
@@ -121,9 +124,10 @@ def main(argv=None) -> int:
         print(f"{n:>6} {ours_up:>10.3f} {ours_upv:>17.3f} {n / ours_upv:>8.0f} "
               f"{theirs_up:>12.3f} {theirs_upd:>17.3f} {ours_up / theirs_up:>9.2f} {ours_upv / theirs_upd:>16.2f}")
 
-    print(f"\n57600-baud radio emulation: {RADIO_BYTES_PER_S:.0f} B/s each way, 5% loss both ways, 10 ms latency")
-    print("theory min = bytes of the busier direction / rate (full duplex); half-duplex radios (SiK TDM) "
-          "need (up + down) / rate")
+    print(f"\n57600-baud radio emulation: {RADIO_BYTES_PER_S:.0f} B/s each way, 5% loss both ways; "
+          f"default TransferConfig (1.5 s replies, 0.25 s item re-requests)")
+    print("theory min = bytes of the busier direction / rate (full duplex); half-duplex = (up + down) / rate, "
+          "also the floor of any stop-and-wait transfer")
     print(f"{'items':>6} {'bytes up':>9} {'bytes down':>11} {'theory min s':>13} {'half-duplex s':>14} "
           f"{'ours up+verify s':>17} {'x theory':>9}  outcome")
     radio_cfg = TransferConfig()  # the defaults meant for a 57600 radio
@@ -133,7 +137,7 @@ def main(argv=None) -> int:
             b_up, b_down = bytes_on_link(sim.port, mission)
             theory = max(b_up, b_down) / RADIO_BYTES_PER_S
             half = (b_up + b_down) / RADIO_BYTES_PER_S
-            f = Faults(drop=0.05, delay_s=0.01, bytes_per_s=RADIO_BYTES_PER_S)
+            f = Faults(drop=0.05, bytes_per_s=RADIO_BYTES_PER_S)
             with Relay(sim.port, f, f, seed=n) as relay, connect(relay.client_url) as link:
                 t0 = time.perf_counter()
                 try:
@@ -143,7 +147,7 @@ def main(argv=None) -> int:
                 except Exception as exc:  # report, do not hide
                     outcome = f"FAILED: {exc}"
                 dt = time.perf_counter() - t0
-        print(f"{n:>6} {b_up:>9} {b_down:>11} {theory:>13.2f} {half:>14.2f} {dt:>17.2f} {dt / theory:>9.2f}  {outcome}")
+        print(f"{n:>6} {b_up:>9} {b_down:>11} {theory:>13.2f} {half:>14.2f} {dt:>17.2f} {dt / theory:>9.2f}  {outcome}; x half-duplex {dt / half:.2f}")
     return 0
 
 

@@ -98,7 +98,8 @@ class TransferConfig:
     """Timeouts and retries of the transfer client.
 
     The defaults work over a 57600-baud telemetry radio: QGC's and the spec's 1.5 s reply
-    timeout with 5 retries; 5 s for the final ACK (ArduPilot holds it until the mission
+    timeout with 5 retries (MISSION_COUNT, MISSION_REQUEST_LIST, a vehicle silent mid-upload);
+    their 250 ms for re-requesting a download item (``item_timeout_s``); 5 s for the final ACK (ArduPilot holds it until the mission
     checksum is computed, >= 0.5 s after the last item).
 
     ``restarts``: when the vehicle stalls mid-transfer (no request / no item for ``retries``
@@ -108,6 +109,7 @@ class TransferConfig:
     """
 
     reply_timeout_s: float = 1.5
+    item_timeout_s: float = 0.25
     retries: int = 5
     final_ack_timeout_s: float = 5.0
     max_repeats: int = 10
@@ -116,7 +118,7 @@ class TransferConfig:
     @classmethod
     def fast(cls) -> "TransferConfig":
         """Short timeouts for a loopback link (tests, the in-process simulator)."""
-        return cls(reply_timeout_s=0.3, retries=5, final_ack_timeout_s=1.5)
+        return cls(reply_timeout_s=0.3, item_timeout_s=0.25, retries=5, final_ack_timeout_s=1.5)
 
 
 @dataclass(frozen=True)
@@ -470,7 +472,7 @@ def _download_once(link, config: TransferConfig | None = None,
             got = None
             for attempt in range(cfg.retries + 1):
                 link.mav.mission_request_int_send(ts, tc, seq, MISSION_TYPE_MISSION)
-                deadline = time.monotonic() + cfg.reply_timeout_s
+                deadline = time.monotonic() + cfg.item_timeout_s
                 while got is None:
                     msg = rx.get(deadline, _DOWN_TYPES)
                     if msg is None:

@@ -50,8 +50,8 @@ def transfer_config(args, is_sim: bool):
 
     base = TransferConfig.fast() if is_sim else TransferConfig()
     timeout = args.timeout if args.timeout is not None else base.reply_timeout_s
-    return TransferConfig(reply_timeout_s=timeout, retries=args.retries,
-                          final_ack_timeout_s=max(base.final_ack_timeout_s, 3 * timeout))
+    return TransferConfig(reply_timeout_s=timeout, item_timeout_s=min(base.item_timeout_s, timeout),
+                          retries=args.retries, final_ack_timeout_s=max(base.final_ack_timeout_s, 3 * timeout))
 
 
 def bundled_sim_mission():
