@@ -97,24 +97,31 @@ def leg_deviations(samples, indices: np.ndarray):
     samples and the leg's linearly interpolated altitude.
     """
     idx = np.asarray(indices)
-    n_legs = idx.size - 1
     # samples idx[k] .. idx[k+1]-1 belong to leg k (a leg's end sample is the next one's start,
     # where both deviations are 0 anyway); the last sample goes with the last leg
     counts = np.diff(idx)
     counts[-1] += 1
-    j = np.arange(idx[0], idx[-1] + 1)
+    sl = slice(int(idx[0]), int(idx[-1]) + 1)
+    return _span_deviations(samples, idx[:-1], idx[1:], counts,
+                            samples.east_m[sl], samples.north_m[sl], samples.alt_m[sl])
+
+
+def _span_deviations(samples, a, b, counts, Ej, Nj, Aj):
+    """Deviations of the legs a[k] -> b[k] over the samples ``Ej, Nj, Aj``: the ``counts[k]``
+    samples from a[k] on, legs one after the other (see :func:`leg_deviations`)."""
+    n_legs = a.size
     E, N, A = samples.east_m, samples.north_m, samples.alt_m
-    ea, na, aa = E[idx[:-1]], N[idx[:-1]], A[idx[:-1]]
-    abx, aby, abz = E[idx[1:]] - ea, N[idx[1:]] - na, A[idx[1:]] - aa
+    ea, na, aa = E[a], N[a], A[a]
+    abx, aby, abz = E[b] - ea, N[b] - na, A[b] - aa
     L2 = abx * abx + aby * aby
     inv = np.divide(1.0, L2, out=np.zeros_like(L2), where=L2 > 0)
     rep = lambda v: np.repeat(v, counts)
-    apx, apy = E[j] - rep(ea), N[j] - rep(na)
+    apx, apy = Ej - rep(ea), Nj - rep(na)
     bx, by = rep(abx), rep(aby)
     t = (apx * bx + apy * by) * rep(inv)
     np.clip(t, 0.0, 1.0, out=t)
     dh = np.hypot(apx - t * bx, apy - t * by)
-    dv = np.abs(A[j] - rep(aa) - t * rep(abz))
+    dv = np.abs(Aj - rep(aa) - t * rep(abz))
     starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
     nonempty = counts > 0
     dev_h = np.zeros(n_legs)
@@ -122,6 +129,18 @@ def leg_deviations(samples, indices: np.ndarray):
     dev_h[nonempty] = np.maximum.reduceat(dh, starts[nonempty])
     dev_v[nonempty] = np.maximum.reduceat(dv, starts[nonempty])
     return dev_h, dev_v
+
+
+def _pair_deviations(samples, a, b, last: int):
+    """:func:`leg_deviations` of the separate legs a[k] -> b[k], as if each were part of a
+    chain ending at sample ``last`` (a leg ending there also counts its end sample)."""
+    counts = b - a
+    counts = counts + (b == last)
+    total = int(counts.sum())
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    j = np.arange(total) - np.repeat(starts - a, counts)
+    return _span_deviations(samples, a, b, counts, samples.east_m[j], samples.north_m[j],
+                            samples.alt_m[j])
 
 
 def densify(samples, tolerance_h_m: float, tolerance_v_m: float | None = None, *,
@@ -170,22 +189,27 @@ def densify(samples, tolerance_h_m: float, tolerance_v_m: float | None = None, *
     rho_lo = 1.0 / max_spacing_m if np.isfinite(max_spacing_m) else 0.0
     rho_hi = 1.0 / min_spacing_m if min_spacing_m > 0 else np.inf
 
-    def place(rho):
-        phi = _cumtrapz(rho, s)
+    def place_at(phi):
         n_legs = max(1, int(np.ceil(phi[-1] - 1e-9)))
         targets = phi[-1] * np.arange(1, n_legs) / n_legs
         inner = np.searchsorted(phi, targets)
         inner = np.clip(inner, 1, m - 2) if m > 2 else inner[:0]
-        return phi, np.unique(np.concatenate([[0], inner, [m - 1]]))
+        return np.unique(np.concatenate([[0], inner, [m - 1]]))
+
+    def place(rho):
+        phi = _cumtrapz(rho, s)
+        return phi, place_at(phi)
 
     rho = np.clip(rho, rho_lo, rho_hi)
-    phi, idx = place(rho)
+    phi = _cumtrapz(rho, s)
     if phi[-1] <= GREEDY_MAX_WAYPOINTS:
         idx, met = _greedy(samples, phi, lim_h, lim_v, min_spacing_m, max_spacing_m)
         return _result(samples, idx, met, bound_h, bound_3d, bound_sp, tol_h, tol_v, lim_h, lim_v,
                        min_spacing_m, max_spacing_m)
     if PROBE_REACH:
         idx = _probe_reach(samples, phi, lim_h, lim_v, min_spacing_m, max_spacing_m, PROBE_STRIDE)
+    else:
+        idx = place_at(phi)
     # Equidistribute the error: a leg's deviation grows as its length squared, so scaling the
     # density on a leg by sqrt(dev/limit) makes its deviation about the limit. A few rounds
     # absorb the variation of curvature inside each leg that the sagitta rule ignores.
@@ -203,8 +227,9 @@ def densify(samples, tolerance_h_m: float, tolerance_v_m: float | None = None, *
         rho = np.clip(rho * np.repeat(f, counts), rho_lo, rho_hi)
         phi, idx = place(rho)
     met = True
+    # deviations of the current legs; after a split only the new legs are measured
+    dev_h, dev_v = leg_deviations(samples, idx)
     for _ in range(_MAX_SPLIT_ROUNDS):
-        dev_h, dev_v = leg_deviations(samples, idx)
         length = s[idx[1:]] - s[idx[:-1]]
         bad = (dev_h > lim_h) | (dev_v > lim_v) | (length > max_spacing_m * (1 + 1e-9))
         if not bad.any():
@@ -218,11 +243,23 @@ def densify(samples, tolerance_h_m: float, tolerance_v_m: float | None = None, *
         a, b = idx[k], idx[k + 1]
         mid = np.searchsorted(phi, 0.5 * (phi[a] + phi[b]))
         mid = np.clip(mid, a + 1, b - 1)
-        idx = np.unique(np.concatenate([idx, mid]))
+        # each mid lies strictly inside its own leg: inserting keeps idx sorted and unique
+        idx = np.insert(idx, k + 1, mid)
+        first = k + np.arange(k.size)  # new position of the first half of split leg k
+        ha = np.empty(2 * k.size, dtype=idx.dtype)
+        hb = np.empty_like(ha)
+        ha[0::2], ha[1::2] = a, mid
+        hb[0::2], hb[1::2] = mid, b
+        nh, nv = _pair_deviations(samples, ha, hb, int(idx[-1]))
+        dev_h = np.insert(dev_h, k + 1, 0.0)
+        dev_v = np.insert(dev_v, k + 1, 0.0)
+        dev_h[first], dev_h[first + 1] = nh[0::2], nh[1::2]
+        dev_v[first], dev_v[first + 1] = nv[0::2], nv[1::2]
     if MERGE_ROUNDS and not PROBE_REACH:
         idx = _merge_pass(samples, idx, lim_h, lim_v, min_spacing_m, max_spacing_m)
+        dev_h = dev_v = None
     return _result(samples, idx, met, bound_h, bound_3d, bound_sp, tol_h, tol_v, lim_h, lim_v,
-                       min_spacing_m, max_spacing_m)
+                   min_spacing_m, max_spacing_m, devs=None if dev_h is None else (idx, dev_h, dev_v))
 
 
 def _fix_last_leg(samples, idx, lim_h, lim_v, min_spacing_m, max_spacing_m):
@@ -243,10 +280,16 @@ def _fix_last_leg(samples, idx, lim_h, lim_v, min_spacing_m, max_spacing_m):
 
 
 def _result(samples, idx, met, bound_h, bound_3d, bound_sp, tol_h, tol_v, lim_h, lim_v,
-            min_spacing_m=0.0, max_spacing_m=np.inf) -> DensifyResult:
+            min_spacing_m=0.0, max_spacing_m=np.inf, devs=None) -> DensifyResult:
+    """``devs``: (idx, dev_h, dev_v) already measured for ``idx``, reused when the last leg
+    needs no fixing."""
     s = samples.s_m
-    idx = _fix_last_leg(samples, np.asarray(idx), lim_h, lim_v, min_spacing_m, max_spacing_m)
-    dev_h, dev_v = leg_deviations(samples, idx)
+    fixed = _fix_last_leg(samples, np.asarray(idx), lim_h, lim_v, min_spacing_m, max_spacing_m)
+    if devs is not None and fixed is devs[0]:
+        dev_h, dev_v = devs[1], devs[2]
+    else:
+        dev_h, dev_v = leg_deviations(samples, fixed)
+    idx = fixed
     met = met and bool(np.all(dev_h <= lim_h) and np.all(dev_v <= lim_v))
     length = s[idx[1:]] - s[idx[:-1]]
     return DensifyResult(indices=idx, s_m=s[idx[1:-1]].copy(), count=int(idx.size - 2),
@@ -350,6 +393,22 @@ def _greedy(samples, phi, lim_h, lim_v, min_spacing_m, max_spacing_m):
     return np.asarray(out, dtype=np.int64), met
 
 
+#: Elements per chunk of the vectorised probes (temporaries of 16k doubles stay in cache).
+_CHUNK = 16384
+
+
+def _within(dx: np.ndarray, dy: np.ndarray, lim: float) -> np.ndarray:
+    """``np.hypot(dx, dy) <= lim``, decided on the squares (np.hypot is several times slower)
+    and with np.hypot itself only where the squares are too close to the limit to tell."""
+    q = dx * dx + dy * dy
+    lim2 = lim * lim
+    out = q <= lim2
+    near = np.nonzero(np.abs(q - lim2) <= 1e-9 * lim2)[0]
+    if near.size:
+        out[near] = np.hypot(dx[near], dy[near]) <= lim
+    return out
+
+
 def _probe_reach(samples, phi, lim_h, lim_v, min_spacing_m, max_spacing_m, stride: int = 1):
     """Farthest-reach placement for long runs, vectorised over every candidate start.
 
@@ -361,7 +420,9 @@ def _probe_reach(samples, phi, lim_h, lim_v, min_spacing_m, max_spacing_m, strid
     """
     s_all, E, N, A = samples.s_m, samples.east_m, samples.north_m, samples.alt_m
     m_all = s_all.size
-    cidx = np.unique(np.concatenate([np.arange(0, m_all, stride), [m_all - 1]]))
+    cidx = np.arange(0, m_all, stride)
+    if cidx[-1] != m_all - 1:
+        cidx = np.append(cidx, m_all - 1)
     s, ph = s_all[cidx], phi[cidx]
     m = cidx.size
     a = np.arange(m - 1)
@@ -374,19 +435,31 @@ def _probe_reach(samples, phi, lim_h, lim_v, min_spacing_m, max_spacing_m, strid
     hi = np.maximum(hi, lo + 1)
     frac = np.array([1, 2, 3, 4, 5]) / 6.0
 
-    def ok(ca, cb):
+    Ec, Nc, Ac = E[cidx], N[cidx], A[cidx]
+
+    def ok_chunk(ca, cb):
         aa, bb = cidx[ca], cidx[cb]
-        ex, ny, az = E[bb] - E[aa], N[bb] - N[aa], A[bb] - A[aa]
+        ea, na, za = Ec[ca], Nc[ca], Ac[ca]
+        ex, ny, az = Ec[cb] - ea, Nc[cb] - na, Ac[cb] - za
         L2 = ex * ex + ny * ny
         inv = np.divide(1.0, L2, out=np.zeros_like(L2), where=L2 > 0)
+        span = bb - aa
         good = np.ones(aa.size, bool)
         for f in frac:
-            j = aa + np.round((bb - aa) * f).astype(np.int64)
-            px, py = E[j] - E[aa], N[j] - N[aa]
+            j = aa + np.round(span * f).astype(np.int64)
+            px, py = E[j] - ea, N[j] - na
             t = np.clip((px * ex + py * ny) * inv, 0.0, 1.0)
-            good &= np.hypot(px - t * ex, py - t * ny) <= lim_h
-            good &= np.abs(A[j] - A[aa] - t * az) <= lim_v
+            good &= _within(px - t * ex, py - t * ny, lim_h)
+            good &= np.abs(A[j] - za - t * az) <= lim_v
         return good
+
+    def ok(ca, cb):
+        # in chunks: temporaries that stay in cache are several times faster than ones the
+        # size of the whole run
+        if ca.size <= _CHUNK:
+            return ok_chunk(ca, cb)
+        return np.concatenate([ok_chunk(ca[i:i + _CHUNK], cb[i:i + _CHUNK])
+                               for i in range(0, ca.size, _CHUNK)])
 
     act = np.nonzero(hi - lo > 1)[0]
     while act.size:

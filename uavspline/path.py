@@ -291,6 +291,29 @@ def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray
     return np.hypot(d[:, 0], d[:, 1])
 
 
+def _leg_distance(p: np.ndarray, poly: np.ndarray, seg: np.ndarray) -> np.ndarray:
+    """Distance from points p (m, 2) to the segments poly[seg] -> poly[seg + 1] (seg clipped
+    to the polyline), as :func:`_segment_distance` but per component (no (m, 2) temporaries)."""
+    seg = np.clip(seg, 0, len(poly) - 2)
+    ab = poly[1:] - poly[:-1]
+    L2 = np.einsum("ij,ij->i", ab, ab)
+    ax, ay = poly[seg, 0], poly[seg, 1]
+    bx, by, l2 = ab[seg, 0], ab[seg, 1], L2[seg]
+    apx = p[:, 0] - ax
+    apy = p[:, 1] - ay
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where(l2 > 0, (apx * bx + apy * by) / np.where(l2 > 0, l2, 1.0), 0.0)
+    np.clip(t, 0.0, 1.0, out=t)
+    return np.hypot(apx - t * bx, apy - t * by)
+
+
+def _leg_grade(index: int, climb_rad: float, descent_rad: float) -> LegGrade:
+    """A LegGrade without the frozen dataclass constructor (10,000 legs add up)."""
+    g = object.__new__(LegGrade)
+    g.__dict__.update(index=index, climb_rad=climb_rad, descent_rad=descent_rad)
+    return g
+
+
 def distance_to_polyline(points: np.ndarray, poly: np.ndarray, stride: int = 8) -> np.ndarray:
     """Distance from each of ``points`` (n, 2) to the polyline through ``poly`` (m, 2).
 
@@ -646,18 +669,23 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
     P = pts[:, :2]
     if n >= 3:
         mid = 0.5 * (vertex_u[:-1] + vertex_u[1:])
-        w = np.searchsorted(mid, uh, side="right")  # corner window of each sample, 0..n-1
+        # corner window of each sample, 0..n-1: np.searchsorted(mid, uh, side="right"), counted
+        # from the other side (uh is sorted, mid short)
+        if np.all(mid[1:] >= mid[:-1]):
+            hits = np.bincount(np.searchsorted(uh, mid, side="left"), minlength=uh.size + 1)
+            w = np.cumsum(hits[:uh.size])
+        else:
+            w = np.searchsorted(mid, uh, side="right")
     else:
         w = np.where(uh < 0.5, 0, 1)
-    big = np.full(uh.size, np.inf)
-    prev_ok = w >= 1
-    d_prev = big.copy()
-    d_prev[prev_ok] = _segment_distance(c0[prev_ok], P[w[prev_ok] - 1], P[w[prev_ok]])
-    next_ok = w <= n - 2
-    d_next = big.copy()
-    d_next[next_ok] = _segment_distance(c0[next_ok], P[w[next_ok]], P[w[next_ok] + 1])
+    # distance of each sample to the leg before its window's vertex (w-1 -> w) and after it
+    # (w -> w+1); none before the first vertex, none after the last
+    d_prev = _leg_distance(c0, P, w - 1)
+    d_prev[w < 1] = np.inf
+    d_next = _leg_distance(c0, P, w)
+    d_next[w > n - 2] = np.inf
     dev = np.minimum(d_prev, d_next)
-    dev = np.where(np.isfinite(dev), dev, 0.0)
+    dev[~np.isfinite(dev)] = 0.0
     corner_dev = _group_reduce(np.maximum, dev, w, n, 0.0)
     # a waypoint the curve does not come near (a vertex the bounding removed) is a deviation
     # too, though every curve point may be close to some leg
@@ -676,9 +704,9 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
         drawn = np.where(ds_leg > 0, da_leg / np.where(ds_leg > 0, ds_leg, 1.0), np.sign(da_leg) * np.inf)
     climb = np.where(np.isfinite(climb), climb, drawn)
     descent = np.where(np.isfinite(descent), descent, drawn)
-    grades = tuple(LegGrade(index=i, climb_rad=float(np.arctan(max(climb[i], 0.0))),
-                            descent_rad=float(np.arctan(max(-descent[i], 0.0))))
-                   for i in range(n - 1))
+    climb_rad = np.arctan(np.maximum(climb, 0.0)).tolist()
+    descent_rad = np.arctan(np.maximum(-descent, 0.0)).tolist()
+    grades = tuple(_leg_grade(i, c, d) for i, c, d in zip(range(n - 1), climb_rad, descent_rad))
 
     lap("deviation and grades")
     return RunPath(horizontal=H, vertical=V, points=pts, s_vertex_m=s_vertex, s_corner_m=s_corner,
