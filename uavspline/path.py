@@ -329,17 +329,24 @@ def distance_to_polyline(points: np.ndarray, poly: np.ndarray, stride: int = 8) 
     m = len(Q)
     if m == 1:
         return np.hypot(*(P - Q[0]).T)
-    anchors = np.unique(np.concatenate([np.arange(0, m, stride), [m - 1]]))
+    anchors = np.arange(0, m, stride)
+    if anchors[-1] != m - 1:
+        anchors = np.append(anchors, m - 1)
     k = min(4, anchors.size)
     _, nn = cKDTree(Q[anchors]).query(P, k=k)
     nn = anchors[np.asarray(nn).reshape(len(P), k)]
     best = np.full(len(P), np.inf)
     offs = np.arange(-stride, stride + 1)
-    for c in range(k):
-        a = np.clip(nn[:, c][:, None] + offs[None, :], 0, m - 2)  # segment a -> a+1
-        pa, pb = Q[a], Q[a + 1]
-        d = _segment_distance(np.repeat(P, a.shape[1], axis=0), pa.reshape(-1, 2), pb.reshape(-1, 2))
-        best = np.minimum(best, d.reshape(a.shape).min(axis=1))
+    # in chunks of points: the (points x segments) temporaries then stay in cache
+    step = max(1, 16384 // offs.size)
+    for lo in range(0, len(P), step):
+        Pc, nc = P[lo:lo + step], nn[lo:lo + step]
+        bc = best[lo:lo + step]
+        for c in range(k):
+            a = np.clip(nc[:, c][:, None] + offs[None, :], 0, m - 2)  # segment a -> a+1
+            pa, pb = Q[a], Q[a + 1]
+            d = _segment_distance(np.repeat(Pc, a.shape[1], axis=0), pa.reshape(-1, 2), pb.reshape(-1, 2))
+            np.minimum(bc, d.reshape(a.shape).min(axis=1), out=bc)
     return best
 
 

@@ -381,9 +381,26 @@ def _end_tangents(mission: Mission, split: RunSplit, frame) -> dict:
     target, the leg from its source, an unsmoothed leg between two anchors).
     """
     items = mission.items
-    nodes = sorted({i for leg in split.legs for i in leg} | {i for r in split.runs for i in r.nodes})
-    if not nodes:
+    if not split.runs:
         return {}
+    succ = {a: b for a, b in split.legs}
+    pred = {b: a for a, b in split.legs}
+    in_run = {(a, b) for r in split.runs for a, b in zip(r.nodes[:-1], r.nodes[1:])}
+    node_set = {i for leg in split.legs for i in leg} | {i for r in split.runs for i in r.nodes}
+    # DO_JUMP: the node it leaves from (the nav item right before it) and the node it arrives at
+    depart, arrive = {}, {}
+    for k, t in jump_legs(mission, node_set):
+        depart.setdefault(k, t)
+        arrive.setdefault(t, k)
+    # only the run ends and their neighbours are looked at: project just those
+    nodes = set()
+    for run in split.runs:
+        A, B = run.nodes[0], run.nodes[-1]
+        nodes.update((A, run.nodes[1], run.nodes[-2], B))
+        for d, key in ((pred, A), (arrive, A), (succ, B), (depart, B)):
+            if key in d:
+                nodes.add(d[key])
+    nodes = sorted(nodes)
     e, n, _ = frame.geodetic_to_enu([items[i].lat_deg for i in nodes], [items[i].lon_deg for i in nodes],
                                     [0.0] * len(nodes))
     pos = {i: np.array([x, y]) for i, x, y in zip(nodes, e, n)}
@@ -392,16 +409,6 @@ def _end_tangents(mission: Mission, split: RunSplit, frame) -> dict:
         d = pos[b] - pos[a]
         L = float(np.hypot(*d))
         return d / L if L > 0 else None
-
-    succ = {a: b for a, b in split.legs}
-    pred = {b: a for a, b in split.legs}
-    in_run = {(a, b) for r in split.runs for a, b in zip(r.nodes[:-1], r.nodes[1:])}
-    node_set = set(nodes)
-    # DO_JUMP: the node it leaves from (the nav item right before it) and the node it arrives at
-    depart, arrive = {}, {}
-    for k, t in jump_legs(mission, node_set):
-        depart.setdefault(k, t)
-        arrive.setdefault(t, k)
 
     def bisector(u, v):
         if u is None or v is None:

@@ -331,8 +331,8 @@ def reassemble(mission: Mission, split: RunSplit, dense: Sequence[DenseRun]) -> 
     origin_arr = np.asarray(origin, dtype=int)
     new_index = np.full(len(items), -1, dtype=int)
     new_index[origin_arr[origin_arr >= 0]] = np.nonzero(origin_arr >= 0)[0]
-    for k, o in enumerate(origin):
-        if o >= 0 and out[k].command == DO_JUMP and math.isfinite(out[k].param1):
+    for k in np.nonzero(origin_arr >= 0)[0].tolist():  # dense waypoints are never DO_JUMPs
+        if out[k].command == DO_JUMP and math.isfinite(out[k].param1):
             t = int(round(out[k].param1))
             if 0 <= t < len(items) and new_index[t] >= 0:
                 out[k] = _replace_param1(out[k], float(new_index[t]))
