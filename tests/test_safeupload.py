@@ -188,3 +188,25 @@ def test_refuses_to_upload_while_flying_in_auto(tmp_path):
         link.flavour = "generic"
         assert compare_missions(OLD, download_mission(link, TransferConfig.fast()).mission) == []
         assert not (tmp_path / "b.waypoints").exists()  # refused before anything happened
+
+
+def test_ctrl_c_mid_upload_restores_the_original(tmp_path):
+    """Ctrl-C (KeyboardInterrupt) after 5 items: the backup goes back and is verified."""
+
+    class InterruptingBar:
+        def __init__(self, label, total):
+            self.label = label
+
+        def update(self, done, total=None):
+            if self.label == "upload" and done == 5:
+                raise KeyboardInterrupt
+
+        def close(self):
+            pass
+
+    with SimVehicle(mission=OLD) as sim, connect(sim.client_url) as link:
+        outcome = safe_upload(link, NEW, tmp_path / "b.waypoints", TransferConfig.fast(),
+                              progress_factory=InterruptingBar)
+        held = download_mission(link, TransferConfig.fast()).mission
+    assert outcome.status == "restored" and "Ctrl-C" in outcome.error, outcome
+    assert compare_missions(OLD, held) == []

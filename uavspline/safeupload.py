@@ -102,13 +102,35 @@ def _say(log, text: str) -> None:
         log(text)
 
 
+def wait_until_quiet(link, quiet_s: float, max_s: float = 10.0) -> float:
+    """Read (and ignore) messages until the vehicle sent no mission request for ``quiet_s``.
+
+    Returns the time waited. Bounded by ``max_s`` (ArduPilot drops a stalled upload after 8 s).
+    """
+    t0 = time.monotonic()
+    quiet_since = t0
+    ts, tc = int(link.target_system), int(link.target_component)
+    while True:
+        now = time.monotonic()
+        if now - quiet_since >= quiet_s or now - t0 >= max_s:
+            return now - t0
+        try:
+            msg = link.recv_match(blocking=True, timeout=min(0.1, quiet_s))
+        except OSError:
+            return time.monotonic() - t0
+        if (msg is not None and msg.get_type() in ("MISSION_REQUEST", "MISSION_REQUEST_INT")
+                and msg.get_srcSystem() == ts and msg.get_srcComponent() == tc):
+            quiet_since = time.monotonic()
+
+
 def restore(link, backup: Mission, config: TransferConfig, attempts: int = 3,
             log: Callable[[str], None] | None = None) -> str | None:
     """Re-upload ``backup`` and verify it, up to ``attempts`` times; None on success, else why not."""
     last = "not attempted"
     for k in range(1, attempts + 1):
-        if k > 1:  # let a vehicle-side session of the failed attempt time out first
-            time.sleep(2 * config.reply_timeout_s)
+        # The vehicle may still run the failed upload's session (MAVSDK ignores a new
+        # MISSION_COUNT meanwhile and goes on requesting the old seqs): wait until it is quiet.
+        wait_until_quiet(link, quiet_s=max(1.2, 2 * config.reply_timeout_s))
         try:
             upload_mission(link, backup, config)
             verify_mission(link, backup, config)

@@ -171,6 +171,9 @@ class SimVehicle:
                 cfg = TransferConfig.fast()
                 upload_mission(link, mission, cfg)
                 verify_mission(link, mission, cfg)
+                # Let MAVSDK take our final download ACK before the connection goes; a server
+                # left waiting for it ignores every other client for its 2.5 s session timeout.
+                time.sleep(0.3)
         finally:
             self._mavsdk.remove_connection(handle)
 

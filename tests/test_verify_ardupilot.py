@@ -1,0 +1,59 @@
+"""Verification against what real ArduPilot stores: the 529-item upload of the recorded ArduPlane
+SITL exchange (``sitl_logs/protocol-exchanges.tlog``) and its read-back."""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+from uavspline.mission import Mission
+from uavspline.transfer import compare_missions, item_from_msg
+
+TLOG = Path(__file__).resolve().parents[1].parent / "shared" / "sitl_logs" / "protocol-exchanges.tlog"
+
+
+@pytest.fixture(scope="module")
+def exchange2():
+    if not TLOG.exists():
+        pytest.skip("sitl_logs absent")
+    os.environ.setdefault("MAVLINK20", "1")
+    from pymavlink import mavutil
+
+    conn = mavutil.mavlink_connection(str(TLOG))
+    phase, sent, held = 0, {}, {}
+    while True:
+        m = conn.recv_match()
+        if m is None:
+            break
+        t = m.get_type()
+        if t == "STATUSTEXT" and m.get_srcSystem() == 255 and m.text.startswith("GCS:"):
+            phase = int(m.text.split()[1])
+        elif phase == 2 and t == "MISSION_ITEM_INT":
+            (sent if m.get_srcSystem() == 255 else held)[m.seq] = item_from_msg(m)
+    assert len(sent) == len(held) == 529
+    return (Mission(tuple(sent[i] for i in range(529))), Mission(tuple(held[i] for i in range(529))))
+
+
+def test_real_ardupilot_read_back_verifies_with_the_ardupilot_rules(exchange2):
+    sent, held = exchange2
+    assert compare_missions(sent, held, flavour="ardupilot") == []
+
+
+def test_the_same_read_back_differs_field_by_field_without_them(exchange2):
+    sent, held = exchange2
+    diffs = compare_missions(sent, held, flavour="generic")
+    # home rewritten, DO_* frames set to 0, LOITER_TIME param3 / LAND param4 rewritten
+    assert any(d.startswith("item 0: x") for d in diffs)
+    assert any("frame" in d for d in diffs)
+    assert any("param3" in d for d in diffs) and any("param4" in d for d in diffs)
+
+
+def test_a_real_change_is_still_caught_with_the_ardupilot_rules(exchange2):
+    from dataclasses import replace
+
+    sent, held = exchange2
+    items = list(held.items)
+    items[300] = replace(items[300], alt_m=items[300].alt_m + 0.5)
+    diffs = compare_missions(sent, Mission(tuple(items)), flavour="ardupilot")
+    assert diffs and diffs[0].startswith("item 300: z")
