@@ -99,3 +99,22 @@ def test_bad_input_files_never_touch_an_existing_output(tmp_path, capsys):
     assert bad.read_text().startswith("QGC WPL 110\n0\t1")  # the input is never overwritten
     err_line = main(["smooth", str(bad), "-o", str(out), "--airspeed", "22"])
     assert err_line == 3 and "bad.waypoints:2" in capsys.readouterr().err
+
+
+def test_cut_turns_are_warned_about(tmp_path, capsys):
+    # 40-60 m lanes at a 49 m turn radius: the U-turns cannot be rounded between the lanes
+    out = tmp_path / "s.waypoints"
+    rc = main(["smooth", str(ROOT / "missions" / "survey-short-lanes.waypoints"), "-o", str(out),
+                   "--airspeed", "22"])
+    text = capsys.readouterr()
+    assert rc == 0 and out.exists()
+    assert "cuts across" in text.out + text.err
+
+
+def test_rounded_turns_are_not_warned_about(tmp_path, capsys):
+    out = tmp_path / "s.waypoints"
+    rc = main(["smooth", str(ROOT / "missions" / "climb-steps.waypoints"), "-o", str(out),
+                   "--airspeed", "22"])
+    text = capsys.readouterr()
+    assert rc == 0
+    assert "cuts across" not in text.out + text.err

@@ -76,6 +76,10 @@ def _smoothed_geodetic(result):
     return np.concatenate(lats), np.concatenate(lons), np.concatenate(alts)
 
 
+#: A deviation beyond this many turn radii means turns were cut across, not rounded.
+CUT_WARNING_RADII = 2.0
+
+
 def summary_lines(result) -> list[str]:
     """The short summary printed after smoothing."""
     rep = result.report
@@ -101,6 +105,13 @@ def summary_lines(result) -> list[str]:
         L0, L1 = rep["length_in_m"], rep["length_out_m"]
         out.append(f"length of the smoothed runs: {L0:.0f} m -> {L1:.0f} m ({100 * (L1 - L0) / L0:+.1f} %)"
                    if L0 > 0 else "length: 0 m")
+        radius = lim["turn_radius_m"]
+        if rep["deviation_max_m"] > CUT_WARNING_RADII * radius:
+            # Said loudly: the file is written, but it is not the mission that was drawn.
+            out.append(f"warning: the turns near seq {worst[1]} do not fit the {radius:.0f} m turn radius "
+                       f"between the drawn legs: the smoothed path cuts across them, up to "
+                       f"{rep['deviation_max_m']:.0f} m from the legs (length {100 * (L1 - L0) / L0:+.0f} %); "
+                       f"--max-deviation M refuses such output")
     for w in result.warnings:
         out.append(f"warning: {w}")
     return out
