@@ -30,3 +30,11 @@ def test_format_error_message_names_path_and_line():
     assert isinstance(err, UavsplineError) and isinstance(err, ValueError)
     with pytest.raises(ValueError):
         raise err
+
+
+def test_packaged_sim_mission_matches_the_sample():
+    # the copy inside the package serves non-editable installs; it must not drift
+    from pathlib import Path
+    root = Path(__file__).resolve().parents[1]
+    assert (root / "uavspline" / "data" / "circuit-sharp.waypoints").read_bytes() == \
+        (root / "missions" / "circuit-sharp.waypoints").read_bytes()

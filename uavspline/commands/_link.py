@@ -55,13 +55,18 @@ def transfer_config(args, is_sim: bool):
 
 
 def bundled_sim_mission():
-    """The sample mission ``--connect sim`` starts with (from ``missions/``), or None."""
+    """The sample mission ``--connect sim`` starts with, or None.
+
+    From the repository's ``missions/`` in a checkout, else the copy shipped inside the package
+    (``uavspline/data/``), so a plain (non-editable) install has it too.
+    """
     from uavspline.formats import read_mission
 
-    here = Path(__file__).resolve().parents[2] / "missions"
-    for name in SIM_MISSIONS:
-        if (here / name).exists():
-            return read_mission(here / name), str(here / name)
+    pkg = Path(__file__).resolve().parents[1]
+    for here in (pkg.parent / "missions", pkg / "data"):
+        for name in SIM_MISSIONS:
+            if (here / name).exists():
+                return read_mission(here / name), str(here / name)
     return None, None
 
 
