@@ -149,7 +149,10 @@ def _derivs(spline, u):
     return spline(u), spline(u, 1), spline(u, 2)
 
 
-def _curvature(d1: np.ndarray, d2: np.ndarray) -> np.ndarray:
+def _curvature(d1: np.ndarray, d2: np.ndarray, chunk: int = 16384) -> np.ndarray:
+    if len(d1) > chunk:  # row by row: in chunks whose temporaries stay in cache
+        return np.concatenate([_curvature(d1[i:i + chunk], d2[i:i + chunk], chunk)
+                               for i in range(0, len(d1), chunk)])
     cross = d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]
     speed = np.hypot(d1[:, 0], d1[:, 1])
     with np.errstate(divide="ignore", invalid="ignore"):

@@ -356,7 +356,7 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
     for rr in run_results:
         k = 0 if rr.dense is None else rr.dense.count
         final_runs.append(RunResult(rr.run, rr.first_seq, rr.last_seq, rr.node_seqs, rr.path, rr.dense,
-                                    rr.dense_enu, tuple(int(x) for x in dense_out[pos:pos + k])))
+                                    rr.dense_enu, tuple(dense_out[pos:pos + k].tolist())))
         pos += k
     # not validated again here: every writer and uploader validates what it sends, and the tests
     # check that what smooth_mission returns passes

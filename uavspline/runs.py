@@ -25,6 +25,7 @@ Breaks (no curve crosses them; the nodes on both sides become run ends):
 """
 from __future__ import annotations
 
+import gc
 import math
 from dataclasses import dataclass
 from typing import Iterable, Sequence
@@ -249,13 +250,21 @@ class DenseRun:
         cols = [np.asarray(self.columns[n], dtype=float).tolist() for n in names]
         cls = type(self.template)
         out = []
-        for k, values in enumerate(zip(*cols)):
-            d = dict(base)
-            d.update(zip(names, values))
-            d["seq"] = first_seq + k
-            it = object.__new__(cls)
-            it.__dict__.update(d)
-            out.append(it)
+        # tens of thousands of new objects would trigger several full garbage collections
+        # (none of them can be garbage: they all end up in ``out``)
+        was_enabled = gc.isenabled()
+        gc.disable()
+        try:
+            for k, values in enumerate(zip(*cols)):
+                d = dict(base)
+                d.update(zip(names, values))
+                d["seq"] = first_seq + k
+                it = object.__new__(cls)
+                it.__dict__.update(d)
+                out.append(it)
+        finally:
+            if was_enabled:
+                gc.enable()
         return out
 
 
