@@ -11,8 +11,6 @@ from uavspline.cli import main
 ROOT = Path(__file__).resolve().parents[1]
 SAMPLE = ROOT / "missions" / "circuit-sharp.waypoints"
 
-needs_smoother = pytest.mark.skipif(not hasattr(uavspline, "smooth_polyline"),
-                                    reason="uavspline.smooth_polyline not available yet")
 
 
 def _one_error_line(capsys):
@@ -21,7 +19,6 @@ def _one_error_line(capsys):
     return err
 
 
-@needs_smoother
 def test_smooth_writes_mission_report_and_plot(tmp_path, capsys):
     out, rep, png = tmp_path / "o.waypoints", tmp_path / "r.json", tmp_path / "p.png"
     rc = main(["smooth", str(SAMPLE), "-o", str(out), "--report", str(rep), "--plot", str(png),
@@ -35,7 +32,6 @@ def test_smooth_writes_mission_report_and_plot(tmp_path, capsys):
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
-@needs_smoother
 @pytest.mark.parametrize("ext", [".plan", ".kml", ".geojson", ".txt"])
 def test_smooth_output_formats(tmp_path, ext):
     out = tmp_path / f"o{ext}"
@@ -47,7 +43,6 @@ def test_smooth_output_formats(tmp_path, ext):
         json.loads(out.read_text())
 
 
-@needs_smoother
 def test_params_file_gives_the_airspeed(tmp_path, capsys):
     p = tmp_path / "plane.param"
     p.write_text("AIRSPEED_CRUISE,22\nROLL_LIMIT_DEG,40\n")
@@ -70,8 +65,6 @@ BAD = [
 
 @pytest.mark.parametrize("extra,needle", BAD, ids=[b[1] for b in BAD])
 def test_bad_arguments_leave_no_output(tmp_path, capsys, extra, needle):
-    if not hasattr(uavspline, "smooth_polyline") and needle in ("--max-items", "deviation", "climb"):
-        pytest.skip("needs the smoother")
     out = tmp_path / "o.waypoints"
     rep = tmp_path / "r.json"
     rc = main(["smooth", str(SAMPLE), "-o", str(out), "--report", str(rep)] + extra)

@@ -19,9 +19,6 @@ ROOT = Path(__file__).resolve().parents[1]
 REAL = ROOT.parent / "shared" / "missions-real"
 SAMPLES = ROOT / "missions"
 
-needs_smoother = pytest.mark.skipif(not hasattr(uavspline, "smooth_polyline"),
-                                    reason="uavspline.smooth_polyline not available yet")
-pytestmark = needs_smoother
 
 CASES = [(REAL / f, 20.0) for f in ("CMAC-grid.waypoints", "Dalby-OBC2016.waypoints", "flaps.waypoints",
                                      "ap-terrain.waypoints")] + \
