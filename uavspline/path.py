@@ -24,6 +24,8 @@ from uavspline.errors import InfeasibleError, InputError
 SAMPLE_FACTOR = 0.35
 #: Probes per knot span used to estimate its length and peak curvature.
 _PROBES = 9
+#: Rows per chunk of the per-sample computations (temporaries of 16k doubles stay in cache).
+_CHUNK = 16384
 
 
 @dataclass(frozen=True)
@@ -149,7 +151,7 @@ def _derivs(spline, u):
     return spline(u), spline(u, 1), spline(u, 2)
 
 
-def _curvature(d1: np.ndarray, d2: np.ndarray, chunk: int = 16384) -> np.ndarray:
+def _curvature(d1: np.ndarray, d2: np.ndarray, chunk: int = _CHUNK) -> np.ndarray:
     if len(d1) > chunk:  # row by row: in chunks whose temporaries stay in cache
         return np.concatenate([_curvature(d1[i:i + chunk], d2[i:i + chunk], chunk)
                                for i in range(0, len(d1), chunk)])
@@ -300,6 +302,14 @@ def _leg_distance(p: np.ndarray, poly: np.ndarray, seg: np.ndarray) -> np.ndarra
     seg = np.clip(seg, 0, len(poly) - 2)
     ab = poly[1:] - poly[:-1]
     L2 = np.einsum("ij,ij->i", ab, ab)
+    if len(p) <= _CHUNK:
+        return _leg_distance_chunk(p, poly, seg, ab, L2)
+    # point by point: in chunks whose temporaries stay in cache
+    return np.concatenate([_leg_distance_chunk(p[i:i + _CHUNK], poly, seg[i:i + _CHUNK], ab, L2)
+                           for i in range(0, len(p), _CHUNK)])
+
+
+def _leg_distance_chunk(p, poly, seg, ab, L2):
     ax, ay = poly[seg, 0], poly[seg, 1]
     bx, by, l2 = ab[seg, 0], ab[seg, 1], L2[seg]
     apx = p[:, 0] - ax
