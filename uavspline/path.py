@@ -208,6 +208,21 @@ def arc_length(points: np.ndarray, k: np.ndarray) -> np.ndarray:
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(5)
 
 
+def _bracketed_newton_step(u, lo, hi, act, ui, f, df):
+    """One safeguarded Newton step for the entries ``act`` (in place on u, lo, hi).
+
+    ``f`` (increasing in u) and its derivative ``df`` at ``ui = u[act]`` shrink the bracket;
+    a step that would leave it, or is not finite, bisects instead. Returns the bisected mask.
+    """
+    hi[act] = np.where(f > 0, ui, hi[act])
+    lo[act] = np.where(f <= 0, ui, lo[act])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        un = ui - f / df
+    bad = ~np.isfinite(un) | (un < lo[act]) | (un > hi[act])
+    u[act] = np.where(bad, 0.5 * (lo[act] + hi[act]), un)
+    return bad
+
+
 def u_at_s(spline, s, s_samples, u_samples, iterations: int = 30, tol_m: float = 1e-7) -> np.ndarray:
     """Curve parameter at arc length ``s``.
 
@@ -234,13 +249,7 @@ def u_at_s(spline, s, s_samples, u_samples, iterations: int = 30, tol_m: float =
         d = spline(q.ravel(), 1).reshape(q.shape + (2,))
         f = sa[act] + span * (np.hypot(d[..., 0], d[..., 1]) * w).sum(axis=1) - s[act]
         d1 = spline(ui, 1)
-        v = np.hypot(d1[:, 0], d1[:, 1])
-        hi[act] = np.where(f > 0, ui, hi[act])
-        lo[act] = np.where(f <= 0, ui, lo[act])
-        with np.errstate(divide="ignore", invalid="ignore"):
-            un = ui - f / v
-        bad = ~np.isfinite(un) | (un < lo[act]) | (un > hi[act])
-        u[act] = np.where(bad, 0.5 * (lo[act] + hi[act]), un)
+        bad = _bracketed_newton_step(u, lo, hi, act, ui, f, np.hypot(d1[:, 0], d1[:, 1]))
         act = act[(np.abs(f) > tol_m) | bad]
     return u
 
@@ -262,13 +271,7 @@ def _invert_monotone(spline, s, s_samples, u_samples, iterations: int = 40, tol_
             break
         ui = u[act]
         x = spline(ui)[:, 0] - s[act]
-        dx = spline(ui, 1)[:, 0]
-        hi[act] = np.where(x > 0, ui, hi[act])
-        lo[act] = np.where(x <= 0, ui, lo[act])
-        with np.errstate(divide="ignore", invalid="ignore"):
-            un = ui - x / dx
-        bad = ~np.isfinite(un) | (un < lo[act]) | (un > hi[act])
-        u[act] = np.where(bad, 0.5 * (lo[act] + hi[act]), un)
+        bad = _bracketed_newton_step(u, lo, hi, act, ui, x, spline(ui, 1)[:, 0])
         act = act[(np.abs(x) > tol_m) | bad]
     return u
 
