@@ -179,16 +179,18 @@ def wait_vehicle(conn, timeout_s: float = 10.0, target_system: int | None = None
                  url: str = ""):
     """Wait for the first autopilot heartbeat; return (sysid, compid, VehicleState).
 
+    With ``target_system`` only that system's autopilot heartbeat counts; the others are noted,
+    so that the error when it never appears names the system ids that were heard.
     Sends our heartbeat every second meanwhile (a ``udpout`` peer learns our address from it).
     """
     deadline = time.monotonic() + timeout_s
     last_hb = 0.0
+    heard: dict[int, set[int]] = {}  # sysid -> compids of autopilot heartbeats heard
+    others: set[int] = set()  # sysids of non-autopilot heartbeats (ground stations, cameras)
     while True:
         now = time.monotonic()
         if now >= deadline:
-            who = "" if target_system is None else f" with system id {target_system}"
-            raise LinkError(f"no heartbeat from a vehicle{who} on {url or 'the link'} "
-                            f"within {timeout_s:g} s")
+            raise LinkError(_no_vehicle_message(url, timeout_s, target_system, heard, others))
         if now - last_hb >= 1.0:
             try:
                 conn.mav.heartbeat_send(MAV_TYPE_GCS, MAV_AUTOPILOT_INVALID, 0, 0, 0)
@@ -197,13 +199,34 @@ def wait_vehicle(conn, timeout_s: float = 10.0, target_system: int | None = None
             last_hb = now
         msg = conn.recv_match(type="HEARTBEAT", blocking=True,
                               timeout=min(0.5, max(0.01, deadline - now)))
-        if msg is None or msg.autopilot == MAV_AUTOPILOT_INVALID or msg.type == MAV_TYPE_GCS:
+        if msg is None:
             continue
-        if target_system is not None and msg.get_srcSystem() != target_system:
+        sysid, compid = msg.get_srcSystem(), msg.get_srcComponent()
+        if msg.autopilot == MAV_AUTOPILOT_INVALID or msg.type == MAV_TYPE_GCS:
+            if sysid != conn.mav.srcSystem:
+                others.add(sysid)
             continue
-        return (msg.get_srcSystem(), msg.get_srcComponent(),
+        if target_system is not None and sysid != target_system:
+            heard.setdefault(sysid, set()).add(compid)
+            continue
+        return (sysid, compid,
                 VehicleState(msg.autopilot, msg.type, msg.base_mode, msg.custom_mode,
                              msg.system_status))
+
+
+def _no_vehicle_message(url: str, timeout_s: float, target_system: int | None,
+                        heard: dict[int, set[int]], others: set[int]) -> str:
+    who = "" if target_system is None else f" with system id {target_system}"
+    text = f"no heartbeat from a vehicle{who} on {url or 'the link'} within {timeout_s:g} s"
+    if heard:
+        ids = ", ".join(f"{s} (component {', '.join(str(c) for c in sorted(heard[s]))})"
+                        for s in sorted(heard))
+        text += f"; heard autopilot system ids: {ids} (choose one with --target-system)"
+    elif target_system is not None:
+        text += "; heard no other autopilot either"
+    if others:
+        text += f"; non-autopilot system ids: {', '.join(str(s) for s in sorted(others))}"
+    return text
 
 
 def connect(url: str, baud: int = 57600, source_system: int = DEFAULT_SOURCE_SYSTEM,

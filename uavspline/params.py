@@ -113,7 +113,7 @@ def read_params(link, names=None, timeout_s: float = 1.0, retries: int = 2,
             msg = link.recv_match(blocking=True, timeout=left)
             if msg is None or msg.get_type() != "PARAM_VALUE":
                 continue
-            if msg.get_srcSystem() != ts:
+            if msg.get_srcSystem() != ts or msg.get_srcComponent() != tc:
                 continue
             name = _name(msg.param_id)
             if name in wanted:

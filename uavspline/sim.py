@@ -144,19 +144,28 @@ class SimVehicle:
             pass
         self._mavsdk = Mavsdk(cfg)
         try:
-            self._mavsdk.add_any_connection(self.listen_url)
-        except Exception as exc:
-            self._mavsdk.destroy()
-            self._mavsdk = None
-            raise LinkError(f"simulated vehicle cannot listen on {self.listen_url}: {exc}") from None
-        component = self._mavsdk.server_component()
-        self._mission_server = MissionRawServer(component)
-        self._mission_server.subscribe_incoming_mission(self._on_mission)
-        self._param_server = ParamServer(component)
-        for name, value in self.params.items():
-            self._param_server.provide_param_float(str(name), float(value))
-        if self.mission is not None and len(self.mission) > 0:
-            self._preload(self.mission)
+            component = self._mavsdk.server_component()
+            self._mission_server = MissionRawServer(component)
+            self._mission_server.subscribe_incoming_mission(self._on_mission)
+            self._param_server = ParamServer(component)
+            for name, value in self.params.items():
+                self._param_server.provide_param_float(str(name), float(value))
+            # The preload comes first, the public connection after it: a client must never see
+            # the vehicle (its heartbeats) while its mission is still empty.
+            if self.mission is not None and len(self.mission) > 0:
+                self._preload(self.mission)
+            from mavsdk import ConnectionResult
+
+            try:
+                res = self._mavsdk.add_any_connection(self.listen_url)
+            except Exception as exc:
+                res = exc
+            if res != ConnectionResult.SUCCESS:  # usually returned, not raised
+                raise LinkError(f"simulated vehicle cannot listen on {self.listen_url}: "
+                                f"{getattr(res, 'name', res)}")
+        except BaseException:
+            self.stop()
+            raise
         return self
 
     def _preload(self, mission: Mission) -> None:
@@ -175,6 +184,20 @@ class SimVehicle:
                 # left waiting for it ignores every other client for its 2.5 s session timeout.
                 time.sleep(0.3)
         finally:
+            self._mavsdk.remove_connection(handle)
+
+    def add_connection(self, url: str):
+        """Also serve on ``url`` (a MAVSDK URL such as ``udpin://127.0.0.1:PORT``); returns a
+        handle for :meth:`remove_connection`. MAVSDK sends every message on all connections."""
+        if self._mavsdk is None:
+            raise LinkError("simulated vehicle not started")
+        try:
+            return self._mavsdk.add_any_connection_with_handle(url)
+        except Exception as exc:
+            raise LinkError(f"simulated vehicle cannot open {url}: {exc}") from None
+
+    def remove_connection(self, handle) -> None:
+        if self._mavsdk is not None:
             self._mavsdk.remove_connection(handle)
 
     def stop(self, timeout_s: float = 5.0) -> None:

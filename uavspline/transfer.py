@@ -219,13 +219,21 @@ def _with_restarts(once, cfg: TransferConfig):
 
 
 class _Rx:
-    """Receives messages from the target addressed to us, until a deadline."""
+    """Receives messages from the target addressed to us, until a deadline.
+
+    Only messages *from* the target system and component (``link.target_system`` /
+    ``target_component``) and addressed to us (target system 0 or ours, target component 0 or
+    ours) count: with several vehicles on one link, another vehicle's MISSION_REQUEST_INT or
+    MISSION_ITEM_INT for the same seq, addressed to the same ground-station id, must never be
+    taken for an answer (``tests/test_target_system.py``).
+    """
 
     def __init__(self, link):
         self.link = link
         self.ts = int(link.target_system)
         self.tc = int(link.target_component)
         self.me = int(getattr(link, "source_system", None) or link.mav.srcSystem)
+        self.my_comp = int(getattr(link.mav, "srcComponent", 0) or 0)
 
     def drain(self) -> None:
         """Drop what is already queued (stale messages from an earlier transfer)."""
@@ -249,7 +257,10 @@ class _Rx:
                     continue  # another vehicle / component: not ours to answer
                 tgt = getattr(msg, "target_system", 0)
                 if tgt not in (0, self.me):
-                    continue
+                    continue  # the vehicle answers another ground station
+                tgc = getattr(msg, "target_component", 0)
+                if tgc not in (0, self.my_comp) and self.my_comp:
+                    continue  # ... or another component of ours (same system id)
                 if _mission_type(msg) != MISSION_TYPE_MISSION:
                     continue  # fence / rally: left alone
             except Exception:  # a malformed stray message must never crash a transfer
