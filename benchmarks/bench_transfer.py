@@ -10,7 +10,10 @@ Prints, for 100 and 1,000 items:
   for both (half duplex, and the bound of any stop-and-wait protocol such as this one: an item
   is requested only after the previous one arrived).
 
-Run: ``python benchmarks/bench_transfer.py [--quick]``. Numbers, not asserts.
+Both clients are connected to the same vehicle at once, each on its own UDP connection, and run
+alternately (A B B A ...), so that both see the same machine load; min and median of the runs.
+
+Run: ``python benchmarks/bench_transfer.py [--quick] [--repeats N] [--no-radio]``. Numbers, not asserts.
 """
 from __future__ import annotations
 
@@ -25,7 +28,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from uavspline.link import connect  # noqa: E402
 from uavspline.mission import Mission, MissionItem  # noqa: E402
 from uavspline.relay import Faults, Relay  # noqa: E402
-from uavspline.sim import SimVehicle  # noqa: E402
+from uavspline.sim import SimVehicle, free_udp_port  # noqa: E402
 from uavspline.transfer import TransferConfig, upload_mission, verify_mission  # noqa: E402
 
 RADIO_BYTES_PER_S = 57600 / 10  # 8N1: 10 bits a byte
@@ -54,47 +57,83 @@ def mavsdk_items(mission: Mission):
     return out
 
 
-def time_ours(url: str, mission: Mission, cfg: TransferConfig, repeats: int):
-    up, upv = [], []
-    with connect(url) as link:
-        for _ in range(repeats):
-            t0 = time.perf_counter()
-            upload_mission(link, mission, cfg)
-            t1 = time.perf_counter()
-            verify_mission(link, mission, cfg)
-            t2 = time.perf_counter()
-            up.append(t1 - t0)
-            upv.append(t2 - t0)
-    return statistics.median(up), statistics.median(upv)
+class _Ours:
+    """uavspline's client on its own connection of the vehicle."""
+
+    def __init__(self, url: str, cfg: TransferConfig):
+        self.link = connect(url)
+        self.cfg = cfg
+
+    def run(self, mission: Mission) -> tuple[float, float]:
+        t0 = time.perf_counter()
+        upload_mission(self.link, mission, self.cfg)
+        t1 = time.perf_counter()
+        verify_mission(self.link, mission, self.cfg)  # download + item-by-item compare
+        t2 = time.perf_counter()
+        return t1 - t0, t2 - t0
+
+    def close(self) -> None:
+        self.link.close()
 
 
-def time_mavsdk(port: int, mission: Mission, repeats: int):
-    from mavsdk import ComponentType, Configuration, Mavsdk
-    from mavsdk.plugins.mission_raw import MissionRaw
+class _Theirs:
+    """MAVSDK's own client (System + MissionRaw) on another connection of the same vehicle."""
 
-    cfg = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
-    cfg.system_id = 245
-    m = Mavsdk(cfg)
-    try:
-        m.add_any_connection(f"udpout://127.0.0.1:{port}")
-        system = m.first_autopilot(10.0)
+    def __init__(self, port: int):
+        from mavsdk import ComponentType, Configuration, Mavsdk
+        from mavsdk.plugins.mission_raw import MissionRaw
+
+        cfg = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
+        cfg.system_id = 245
+        self.mavsdk = Mavsdk(cfg)
+        self.mavsdk.add_any_connection(f"udpout://127.0.0.1:{port}")
+        system = self.mavsdk.first_autopilot(10.0)
         if system is None:
+            self.mavsdk.destroy()
             raise RuntimeError("MAVSDK client found no autopilot")
-        raw = MissionRaw(system)
-        items = mavsdk_items(mission)
-        up, upd = [], []
-        for _ in range(repeats):
-            t0 = time.perf_counter()
-            raw.upload_mission(items)
-            t1 = time.perf_counter()
-            got = raw.download_mission()
-            t2 = time.perf_counter()
-            assert len(got) == len(items)
-            up.append(t1 - t0)
-            upd.append(t2 - t0)
-        return statistics.median(up), statistics.median(upd)
-    finally:
-        m.destroy()
+        self.raw = MissionRaw(system)
+
+    def run(self, items) -> tuple[float, float]:
+        t0 = time.perf_counter()
+        self.raw.upload_mission(items)
+        t1 = time.perf_counter()
+        got = self.raw.download_mission()  # download only: MAVSDK compares nothing
+        t2 = time.perf_counter()
+        assert len(got) == len(items)
+        return t1 - t0, t2 - t0
+
+    def close(self) -> None:
+        self.mavsdk.destroy()
+
+
+def time_both(mission: Mission, cfg: TransferConfig, repeats: int) -> dict[str, list[float]]:
+    """Both clients on one vehicle, each on its own UDP connection (MAVSDK routes each client's
+    messages to its connection only), alternating A B B A ... so that both see the same load."""
+    times: dict[str, list[float]] = {"ours_up": [], "ours_upv": [], "theirs_up": [], "theirs_upd": []}
+    with SimVehicle() as sim:
+        port = free_udp_port()
+        handle = sim.add_connection(f"udpin://127.0.0.1:{port}")
+        ours, theirs = _Ours(sim.client_url, cfg), _Theirs(port)
+        try:
+            items = mavsdk_items(mission)
+            ours.run(mission)  # warm-up: first-use costs (imports, caches) on both sides
+            theirs.run(items)
+            for r in range(repeats):
+                order = ("ours", "theirs") if r % 2 == 0 else ("theirs", "ours")
+                for who in order:
+                    if who == "ours":
+                        up, upv = ours.run(mission)
+                        times["ours_up"].append(up)
+                        times["ours_upv"].append(upv)
+                    else:
+                        up, upd = theirs.run(items)
+                        times["theirs_up"].append(up)
+                        times["theirs_upd"].append(upd)
+        finally:
+            ours.close()
+            theirs.close()
+            sim.remove_connection(handle)
+    return times
 
 
 def bytes_on_link(sim_port: int, mission: Mission) -> tuple[int, int]:
@@ -109,21 +148,31 @@ def bytes_on_link(sim_port: int, mission: Mission) -> tuple[int, int]:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="one repeat, radio case for 100 items only")
+    ap.add_argument("--quick", action="store_true", help="3 repeats, radio case for 100 items only")
+    ap.add_argument("--repeats", type=int, default=None, help="loopback repeats (default 15)")
+    ap.add_argument("--no-radio", action="store_true", help="skip the 57600-baud radio emulation")
     args = ap.parse_args(argv)
-    repeats = 1 if args.quick else 3
+    repeats = args.repeats or (3 if args.quick else 15)
     fast = TransferConfig.fast()
-    print("loopback UDP, MAVSDK vehicle (uavspline.sim), median of", repeats)
-    print(f"{'items':>6} {'ours up s':>10} {'ours up+verify s':>17} {'items/s':>8} "
-          f"{'MAVSDK up s':>12} {'MAVSDK up+down s':>17} {'ratio up':>9} {'ratio up+verify':>16}")
-    for n in (100, 1000):
-        mission = make_mission(n)
-        with SimVehicle() as sim:
-            ours_up, ours_upv = time_ours(sim.client_url, mission, fast, repeats)
-            theirs_up, theirs_upd = time_mavsdk(sim.port, mission, repeats)
-        print(f"{n:>6} {ours_up:>10.3f} {ours_upv:>17.3f} {n / ours_upv:>8.0f} "
-              f"{theirs_up:>12.3f} {theirs_upd:>17.3f} {ours_up / theirs_up:>9.2f} {ours_upv / theirs_upd:>16.2f}")
+    print(f"loopback UDP, MAVSDK vehicle (uavspline.sim); both clients connected to it at once, "
+          f"alternating, {repeats} runs each; seconds as min / median")
+    print("ours up+verify = upload + download + item-by-item compare; MAVSDK up+down = upload + "
+          "download (no compare)")
+    print(f"{'items':>6} {'ours up':>15} {'ours up+verify':>15} {'items/s':>8} {'MAVSDK up':>15} "
+          f"{'MAVSDK up+down':>15} {'ratio up':>11} {'ratio up+verify':>16}")
 
+    def mm(xs):
+        return min(xs), statistics.median(xs)
+
+    for n in (100, 1000):
+        t = time_both(make_mission(n), fast, repeats)
+        ou, ov, tu, td = mm(t["ours_up"]), mm(t["ours_upv"]), mm(t["theirs_up"]), mm(t["theirs_upd"])
+        print(f"{n:>6} {ou[0]:>7.3f}/{ou[1]:<7.3f} {ov[0]:>7.3f}/{ov[1]:<7.3f} {n / ov[1]:>8.0f} "
+              f"{tu[0]:>7.3f}/{tu[1]:<7.3f} {td[0]:>7.3f}/{td[1]:<7.3f} "
+              f"{ou[0] / tu[0]:>5.2f}/{ou[1] / tu[1]:<5.2f} {ov[0] / td[0]:>8.2f}/{ov[1] / td[1]:<5.2f}")
+    print("ratios: ours / MAVSDK (min/min, median/median); target <= 1.0")
+    if args.no_radio:
+        return 0
     print(f"\n57600-baud radio emulation: {RADIO_BYTES_PER_S:.0f} B/s each way, 5% loss both ways; "
           f"default TransferConfig (1.5 s replies, 0.25 s item re-requests)")
     print("theory min = bytes of the busier direction / rate (full duplex); half-duplex = (up + down) / rate, "

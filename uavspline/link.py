@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import errno
 import os
+import select
 import time
 from dataclasses import dataclass
 
@@ -112,6 +113,12 @@ class Link:
         self.url = url
         self.heartbeat_interval_s = heartbeat_interval_s
         self._last_hb = 0.0
+        # UDP: datagrams are read directly and mission messages decoded by uavspline.wire
+        self._reader = None
+        if isinstance(conn, mavutil.mavudp) and hasattr(conn, "port"):
+            from uavspline.wire import FrameReader
+
+            self._reader = FrameReader.for_mav(conn.mav)
 
     @property
     def source_system(self) -> int:
@@ -132,13 +139,56 @@ class Link:
                 self.send_heartbeat()
             except OSError:
                 pass  # an unreachable peer is reported by the transfer's timeouts
-        msg = self.conn.recv_match(blocking=blocking, timeout=timeout, **kw)
+        if self._reader is not None and not kw and self.conn.mav.buf_len() == 0:
+            msg = self._recv_datagram(blocking, timeout)
+        else:
+            msg = self.conn.recv_match(blocking=blocking, timeout=timeout, **kw)
         if (msg is not None and msg.get_type() == "HEARTBEAT"
                 and msg.get_srcSystem() == self.target_system
                 and msg.get_srcComponent() == self.target_component):
             self.state = VehicleState(msg.autopilot, msg.type, msg.base_mode, msg.custom_mode,
                                       msg.system_status)
         return msg
+
+    def _recv_datagram(self, blocking: bool, timeout: float | None):
+        """``recv_match`` for a UDP link, one datagram at a time, without pymavlink's layers.
+
+        Mission messages in single-frame datagrams are decoded by :mod:`uavspline.wire`;
+        everything else goes through pymavlink's parser and ``post_message`` exactly as
+        ``mavudp.recv_msg`` does. The socket bookkeeping of ``mavudp.recv`` (the peers a
+        ``udpin`` link answers, a broadcast link's peer) is kept. Waits in ``select``, never
+        in a sleep loop.
+        """
+        conn = self.conn
+        sock = conn.port
+        deadline = None if timeout is None else time.monotonic() + timeout
+        while True:
+            try:
+                data, addr = sock.recvfrom(mavutil.UDP_MAX_PACKET_LEN)
+            except (BlockingIOError, InterruptedError, ConnectionRefusedError):
+                data = None
+            if data is None:
+                if not blocking:
+                    return None
+                left = None if deadline is None else deadline - time.monotonic()
+                if left is not None and left <= 0:
+                    return None
+                select.select([sock], [], [], left)
+                continue
+            if conn.udp_server:
+                conn.clients.add(addr)
+                conn.clients_last_alive[addr] = time.time()
+            elif conn.broadcast:
+                conn.last_address = addr
+            msg = self._reader.decode(data)
+            if msg is not None:
+                return msg
+            if conn.first_byte:
+                conn.auto_mavlink_version(data)
+            msg = conn.mav.parse_char(data)
+            if msg is not None:
+                conn.post_message(msg)
+                return msg
 
     def close(self) -> None:
         try:

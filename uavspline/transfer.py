@@ -281,6 +281,62 @@ def _cancel(link) -> None:
         pass
 
 
+def _item_sender(link, items, ts: int, tc: int):
+    """``(send(seq), prepare(seq))``: MISSION_ITEM_INT for item ``seq`` (renumbered to its
+    position); ``prepare`` converts and packs it ahead of its request.
+
+    Each item is converted and packed once and reused for resends; frames go
+    out through :class:`uavspline.wire.FrameWriter`, or pymavlink's ``mission_item_int_send``
+    where that cannot frame them (signing, MAVLink 1)."""
+    from uavspline.wire import FrameWriter
+
+    tx = FrameWriter.for_mav(link.mav)
+    cache: dict[int, object] = {}
+
+    def wire(seq: int) -> dict:
+        w = item_to_wire(items[seq])
+        w["seq"] = seq
+        return w
+
+    if tx is None:
+        def prepare(seq: int) -> dict:
+            w = cache.get(seq)
+            if w is None:
+                w = cache[seq] = wire(seq)
+            return w
+
+        def send(seq: int) -> None:
+            link.mav.mission_item_int_send(ts, tc, **prepare(seq), mission_type=MISSION_TYPE_MISSION)
+        return send, prepare
+
+    def prepare_fast(seq: int) -> bytes:
+        p = cache.get(seq)
+        if p is None:
+            w = wire(seq)
+            w["target_system"], w["target_component"], w["mission_type"] = ts, tc, MISSION_TYPE_MISSION
+            p = cache[seq] = tx.payload("MISSION_ITEM_INT", w)
+        return p
+
+    def send_fast(seq: int) -> None:
+        tx.send_payload("MISSION_ITEM_INT", prepare_fast(seq))
+    return send_fast, prepare_fast
+
+
+def _request_sender(link, ts: int, tc: int):
+    """``send(seq)``: MISSION_REQUEST_INT for ``seq`` (fast framing where possible)."""
+    from uavspline.wire import FrameWriter
+
+    tx = FrameWriter.for_mav(link.mav)
+    if tx is None:
+        return lambda seq: link.mav.mission_request_int_send(ts, tc, seq, MISSION_TYPE_MISSION)
+    fields = {"target_system": ts, "target_component": tc, "seq": 0, "mission_type": MISSION_TYPE_MISSION}
+
+    def send(seq: int) -> None:
+        fields["seq"] = seq
+        tx.send("MISSION_REQUEST_INT", fields)
+    return send
+
+
 # --- upload ---------------------------------------------------------------------------------
 
 def upload_mission(link, mission: Mission, config: TransferConfig | None = None,
@@ -316,10 +372,11 @@ def upload_mission(link, mission: Mission, config: TransferConfig | None = None,
 def _upload_once(link, mission: Mission, config: TransferConfig | None = None,
                  progress: Callable[[int, int], None] | None = None) -> UploadResult:
     cfg = config or TransferConfig()
-    wires = [item_to_wire(it.with_seq(i)) for i, it in enumerate(mission.items)]
-    n = len(wires)
+    items = mission.items
+    n = len(items)
     rx = _Rx(link)
     ts, tc = rx.ts, rx.tc
+    send_item, prepare_item = _item_sender(link, items, ts, tc)
     t0 = time.monotonic()
     rx.drain()
 
@@ -403,7 +460,7 @@ def _upload_once(link, mission: Mission, config: TransferConfig | None = None,
             else:
                 repeats = 0
             last_req = seq
-            link.mav.mission_item_int_send(ts, tc, **wires[seq], mission_type=MISSION_TYPE_MISSION)
+            send_item(seq)
             sent += 1
             silent = 0
             if seq not in served:
@@ -412,6 +469,8 @@ def _upload_once(link, mission: Mission, config: TransferConfig | None = None,
                     progress(len(served), n)
             deadline = time.monotonic() + (cfg.final_ack_timeout_s if len(served) == n
                                            else cfg.reply_timeout_s)
+            if seq + 1 < n:
+                prepare_item(seq + 1)  # the likely next request, packed while the vehicle works
     except KeyboardInterrupt:
         _cancel(link)
         raise
@@ -449,11 +508,13 @@ def download_mission(link, config: TransferConfig | None = None,
 
 def _download_once(link, config: TransferConfig | None = None,
                    progress: Callable[[int, int], None] | None = None,
-                   has_home: bool | None = None) -> DownloadResult:
+                   has_home: bool | None = None,
+                   on_item: Callable[[MissionItem], None] | None = None) -> DownloadResult:
     cfg = config or TransferConfig()
     flavour = getattr(link, "flavour", "generic")
     rx = _Rx(link)
     ts, tc = rx.ts, rx.tc
+    send_request = _request_sender(link, ts, tc)
     t0 = time.monotonic()
     rx.drain()
     try:
@@ -479,10 +540,13 @@ def _download_once(link, config: TransferConfig | None = None,
         opaque = opaque_id_of(count_msg)
         items: list[MissionItem] = []
         floats = 0
+        requested = -1  # the seq of the last MISSION_REQUEST_INT sent
         for seq in range(n):
             got = None
             for attempt in range(cfg.retries + 1):
-                link.mav.mission_request_int_send(ts, tc, seq, MISSION_TYPE_MISSION)
+                if attempt or requested != seq:
+                    send_request(seq)
+                    requested = seq
                 deadline = time.monotonic() + cfg.item_timeout_s
                 while got is None:
                     msg = rx.get(deadline, _DOWN_TYPES)
@@ -501,12 +565,23 @@ def _download_once(link, config: TransferConfig | None = None,
             if got is None:
                 raise _Stall(f"item {seq} of {n} not received after {cfg.retries + 1} "
                              f"requests", code=None, seq=seq)
+            # Still one request at a time (item seq+1 is asked for only now that item seq
+            # arrived), but asked for before converting item seq: the vehicle works meanwhile.
+            if seq + 1 < n:
+                send_request(seq + 1)
+                requested = seq + 1
+            else:
+                link.mav.mission_ack_send(ts, tc, MAV_MISSION_ACCEPTED, MISSION_TYPE_MISSION)
             if got.get_type() == "MISSION_ITEM":
                 floats += 1
-            items.append(item_from_msg(got))
+            item = item_from_msg(got)
+            items.append(item)
+            if on_item is not None:
+                on_item(item)
             if progress is not None:
                 progress(seq + 1, n)
-        link.mav.mission_ack_send(ts, tc, MAV_MISSION_ACCEPTED, MISSION_TYPE_MISSION)
+        if n == 0:
+            link.mav.mission_ack_send(ts, tc, MAV_MISSION_ACCEPTED, MISSION_TYPE_MISSION)
     except KeyboardInterrupt:
         _cancel(link)
         raise

@@ -1,0 +1,227 @@
+"""uavspline.wire against pymavlink as the oracle: the frames it writes are byte-identical to
+pymavlink's, the messages it decodes equal pymavlink's decode, and everything it must not
+handle (bad CRC, signed, MAVLink 1, several frames per datagram, other messages) is left to
+pymavlink — also through a real UDP Link."""
+from __future__ import annotations
+
+import math
+import os
+import socket
+import struct
+import time
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+os.environ.setdefault("MAVLINK20", "1")
+from pymavlink import mavutil  # noqa: E402
+from pymavlink.dialects.v10 import ardupilotmega as v10  # noqa: E402
+
+from uavspline.link import Link, VehicleState, open_connection  # noqa: E402
+from uavspline.wire import MISSION_MESSAGES, FrameReader, FrameWriter  # noqa: E402
+
+D = mavutil.mavlink
+
+
+class Capture:
+    def __init__(self):
+        self.frames: list[bytes] = []
+
+    def write(self, buf) -> None:
+        self.frames.append(bytes(buf))
+
+
+def twins(src=(255, 190)):
+    """Two MAVLink objects with the same ids: pymavlink sends on one, FrameWriter on the other."""
+    a, b = Capture(), Capture()
+    return (D.MAVLink(a, srcSystem=src[0], srcComponent=src[1]), a,
+            D.MAVLink(b, srcSystem=src[0], srcComponent=src[1]), b)
+
+
+u8 = st.integers(0, 255)
+u16 = st.integers(0, 65535)
+i32 = st.integers(-2**31, 2**31 - 1)
+f32 = st.one_of(st.floats(width=32, allow_nan=False), st.just(0.0), st.just(float("nan")))
+
+item_fields = st.fixed_dictionaries(dict(
+    target_system=u8, target_component=u8, seq=u16, frame=u8, command=u16, current=u8,
+    autocontinue=u8, param1=f32, param2=f32, param3=f32, param4=f32, x=i32, y=i32, z=f32,
+    mission_type=u8))
+
+
+def fields_of(msg) -> dict:
+    return {n: getattr(msg, n) for n in msg.get_fieldnames()}
+
+
+def same_fields(a: dict, b: dict) -> bool:
+    return a.keys() == b.keys() and all(
+        (isinstance(a[k], float) and math.isnan(a[k]) and math.isnan(b[k])) or a[k] == b[k] for k in a)
+
+
+@settings(max_examples=200, deadline=None)
+@given(fields=item_fields)
+def test_item_frames_are_byte_identical_to_pymavlink(fields):
+    pm, pa, fm, fb = twins()
+    FrameWriter.for_mav(fm).send("MISSION_ITEM_INT", dict(fields))
+    pm.mission_item_int_send(**fields)
+    assert fb.frames == pa.frames
+    assert fm.seq == pm.seq == 1 and fm.total_bytes_sent == pm.total_bytes_sent
+
+
+def test_every_mission_message_and_the_sequence_wrap():
+    pm, pa, fm, fb = twins((7, 1))
+    w = FrameWriter.for_mav(fm)
+    for i in range(300):  # past the 8-bit packet sequence number
+        pm.mission_request_int_send(1, 1, i, 0)
+        w.send("MISSION_REQUEST_INT", dict(target_system=1, target_component=1, seq=i, mission_type=0))
+        pm.mission_ack_send(1, 1, i % 16, 0)
+        w.send("MISSION_ACK", dict(target_system=1, target_component=1, type=i % 16, mission_type=0))
+        pm.mission_count_send(1, 1, i, 0)
+        w.send("MISSION_COUNT", dict(target_system=1, target_component=1, count=i, mission_type=0))
+    pm.mission_request_list_send(1, 1, 0)
+    w.send("MISSION_REQUEST_LIST", dict(target_system=1, target_component=1, mission_type=0))
+    pm.mission_clear_all_send(1, 1, 0)
+    w.send("MISSION_CLEAR_ALL", dict(target_system=1, target_component=1, mission_type=0))
+    assert fb.frames == pa.frames and len(fb.frames) == 902
+    assert fm.seq == pm.seq == 902 % 256
+
+
+@settings(max_examples=200, deadline=None)
+@given(fields=item_fields, seq=u8, src=st.tuples(u8, u8))
+def test_decoded_items_equal_pymavlink_decode(fields, seq, src):
+    enc = D.MAVLink(None, srcSystem=src[0], srcComponent=src[1])
+    enc.seq = seq
+    frame = bytes(enc.mission_item_int_encode(**fields).pack(enc))
+    ours = FrameReader.for_mav(D.MAVLink(None)).decode(frame)
+    theirs = D.MAVLink(None).decode(bytearray(frame))
+    assert ours is not None and ours.get_type() == theirs.get_type() == "MISSION_ITEM_INT"
+    assert same_fields(fields_of(ours), fields_of(theirs))
+    assert same_fields(fields_of(ours), fields)  # and both equal what was sent
+    assert (ours.get_srcSystem(), ours.get_srcComponent(), ours.get_seq()) == (src[0], src[1], seq)
+    assert bytes(ours.get_msgbuf()) == frame == bytes(theirs.get_msgbuf())
+
+
+def test_every_mission_message_type_decodes_like_pymavlink():
+    enc = D.MAVLink(None, srcSystem=1, srcComponent=1)
+    frames = [enc.mission_request_int_encode(255, 190, 513, 0), enc.mission_request_encode(255, 190, 3, 0),
+              enc.mission_ack_encode(255, 190, 13, 0), enc.mission_count_encode(255, 190, 1000, 0),
+              enc.mission_item_encode(255, 190, 2, 3, 16, 0, 1, 0, 0, 0, 0, -35.25, 149.5, 80.0, 0),
+              enc.mission_request_list_encode(1, 1, 0), enc.mission_clear_all_encode(1, 1, 0),
+              enc.mission_item_int_encode(255, 190, 4, 3, 16, 0, 1, 0, 0, 0, 0, -352500000, 1495000000, 80.0, 0),
+              enc.mission_count_encode(0, 0, 0, 0)]  # all-zero payload: one byte kept
+    reader = FrameReader.for_mav(D.MAVLink(None))
+    seen = set()
+    for m in frames:
+        frame = bytes(m.pack(enc))
+        ours, theirs = reader.decode(frame), D.MAVLink(None).decode(bytearray(frame))
+        assert ours is not None and ours.get_type() == theirs.get_type()
+        assert same_fields(fields_of(ours), fields_of(theirs))
+        seen.add(ours.get_type())
+    assert seen == set(MISSION_MESSAGES)
+
+
+def test_frames_for_pymavlink_are_left_to_it():
+    enc = D.MAVLink(None, srcSystem=1, srcComponent=1)
+    reader = FrameReader.for_mav(D.MAVLink(None))
+    good = bytes(enc.mission_request_int_encode(255, 190, 5, 0).pack(enc))
+    assert reader.decode(good) is not None
+    bad_crc = good[:-1] + bytes([good[-1] ^ 0xFF])
+    assert reader.decode(bad_crc) is None
+    assert reader.decode(good + good) is None          # two frames in one datagram
+    assert reader.decode(good[:-3]) is None            # truncated
+    assert reader.decode(bytes(enc.heartbeat_encode(1, 3, 0, 0, 0).pack(enc))) is None  # not ours to decode
+    enc1 = v10.MAVLink(None, srcSystem=1, srcComponent=1)
+    assert reader.decode(bytes(enc1.mission_request_int_encode(255, 190, 5).pack(enc1))) is None  # MAVLink 1
+    signer = D.MAVLink(None, srcSystem=1, srcComponent=1)
+    signer.signing.secret_key = bytes(32)
+    signer.signing.sign_outgoing = True
+    signer.signing.link_id = 1
+    signer.signing.timestamp = 1
+    assert reader.decode(bytes(signer.mission_request_int_encode(255, 190, 5, 0).pack(signer))) is None
+    assert FrameWriter.for_mav(signer) is None        # signing: pymavlink sends
+    checking = D.MAVLink(None)
+    checking.signing.secret_key = bytes(32)
+    assert FrameReader.for_mav(checking).decode(good) is None  # signatures required: pymavlink checks
+    assert FrameWriter.for_mav(v10.MAVLink(Capture())) is None
+
+
+def test_unknown_extension_bytes_are_kept_in_the_buffer():
+    """A MISSION_ACK longer than this dialect's (MAVLink 2 opaque_id): fields decoded, raw kept."""
+    from uavspline.transfer import opaque_id_of
+
+    spec = D.MAVLink_mission_ack_message
+    payload = struct.pack("<BBBB", 255, 190, 0, 0) + struct.pack("<I", 0xDEADBEEF)
+    enc = D.MAVLink(None, srcSystem=1, srcComponent=1)
+    m = spec(255, 190, 0, 0)
+    frame = bytes(m._pack(enc, spec.crc_extra, payload))  # pymavlink frames it
+    ours, theirs = FrameReader.for_mav(D.MAVLink(None)).decode(frame), D.MAVLink(None).decode(bytearray(frame))
+    assert ours is not None and same_fields(fields_of(ours), fields_of(theirs))
+    assert opaque_id_of(ours) == opaque_id_of(theirs) == 0xDEADBEEF
+
+
+def test_udp_link_receives_mixed_datagrams_in_order():
+    """Over a real socket: single mission frames (fast path), a datagram with three frames,
+    a MAVLink 1 frame and a corrupted one (pymavlink), all in order, nothing lost or doubled."""
+    conn = open_connection(f"udpin:127.0.0.1:{_free_port()}")
+    port = conn.port.getsockname()[1]
+    link = Link(conn, 1, 1, VehicleState(3, 1, 0, 0, 0), heartbeat_interval_s=3600)
+    link._last_hb = time.monotonic()
+    peer = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        enc = D.MAVLink(None, srcSystem=1, srcComponent=1)
+        enc1 = v10.MAVLink(None, srcSystem=1, srcComponent=1)
+        f = lambda m, e=enc: bytes(m.pack(e))  # noqa: E731
+        datagrams = [
+            f(enc.mission_request_int_encode(255, 190, 0, 0)),
+            f(enc.heartbeat_encode(1, 3, 0, 0, 0)) + f(enc.mission_request_int_encode(255, 190, 1, 0))
+            + f(enc.mission_ack_encode(255, 190, 13, 0)),
+            f(enc1.mission_request_encode(255, 190, 2), enc1),
+            f(enc.mission_request_int_encode(255, 190, 99, 0))[:-1] + b"\x00",  # bad CRC
+            f(enc.mission_request_int_encode(255, 190, 3, 0)),
+        ]
+        for d in datagrams:
+            peer.sendto(d, ("127.0.0.1", port))
+        got = []
+        deadline = time.monotonic() + 5
+        while time.monotonic() < deadline and len(got) < 6:
+            m = link.recv_match(blocking=True, timeout=0.2)
+            if m is not None and m.get_type() != "BAD_DATA":
+                got.append((m.get_type(), getattr(m, "seq", getattr(m, "type", None))))
+        assert got == [("MISSION_REQUEST_INT", 0), ("HEARTBEAT", 1), ("MISSION_REQUEST_INT", 1),
+                       ("MISSION_ACK", 13), ("MISSION_REQUEST", 2), ("MISSION_REQUEST_INT", 3)]
+        assert link.recv_match(blocking=True, timeout=0.05) is None
+        assert conn.clients  # udpin: the peer's address was learnt (replies go there)
+    finally:
+        peer.close()
+        link.close()
+
+
+def _free_port() -> int:
+    from uavspline.sim import free_udp_port
+
+    return free_udp_port()
+
+
+def test_a_signing_link_sends_through_pymavlink():
+    """With signing on, the transfer's senders fall back to pymavlink: frames carry valid signatures."""
+    from types import SimpleNamespace
+
+    from uavspline.mission import MissionItem
+    from uavspline.transfer import _item_sender, _request_sender
+
+    key = bytes(range(32))
+    cap = Capture()
+    mav = D.MAVLink(cap, srcSystem=255, srcComponent=190)
+    mav.signing.secret_key, mav.signing.sign_outgoing = key, True
+    mav.signing.link_id, mav.signing.timestamp = 1, 1
+    link = SimpleNamespace(mav=mav)
+    items = (MissionItem(seq=0, command=16, frame=3, lat_deg=-35.1, lon_deg=149.2, alt_m=80.0),)
+    send, _prepare = _item_sender(link, items, 1, 1)
+    send(0)
+    _request_sender(link, 1, 1)(7)
+    checker = D.MAVLink(None)
+    checker.signing.secret_key = key
+    msgs = [checker.decode(bytearray(f)) for f in cap.frames]
+    assert [m.get_type() for m in msgs] == ["MISSION_ITEM_INT", "MISSION_REQUEST_INT"]
+    assert all(m.get_signed() for m in msgs) and msgs[0].x == -351000000 and msgs[1].seq == 7
