@@ -18,6 +18,7 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from uavspline.errors import InfeasibleError, InputError
+from uavspline.ppoly import CubicPieces
 
 #: Sample spacing is ``SAMPLE_FACTOR * sqrt(tol / k)``: the sagitta between two samples is then
 #: k·h²/8 = tol/65, so chord deviations measured on the samples miss at most ~1.5 % of tol.
@@ -101,23 +102,32 @@ class RunPath:
     _h_s: np.ndarray
     _v_u: np.ndarray
     _v_s: np.ndarray
+    _h_pp: Any = None
+    _v_pp: Any = None
+
+    def _pieces(self):
+        h = self._h_pp if self._h_pp is not None else _as_pieces(self.horizontal)
+        v = self._v_pp if self._v_pp is not None else _as_pieces(self.vertical)
+        return h, v
 
     def at_samples(self, indices) -> np.ndarray:
         """Points (k, 3) of the path at sample indices: the samples' horizontal positions (on the
         curve at their along-track distance) and the vertical curve's altitude there."""
         idx = np.asarray(indices, dtype=int)
         s = self.samples.s_m[idx]
-        uv = _invert_monotone(self.vertical.spline, s, self._v_s, self._v_u)
-        alt = self.vertical.spline(uv)[:, 1]
+        _, vp = self._pieces()
+        uv = _invert_monotone(vp, s, self._v_s, self._v_u)
+        alt = vp(uv)[:, 1]
         return np.column_stack([self.samples.east_m[idx], self.samples.north_m[idx], alt])
 
     def at(self, s_m) -> np.ndarray:
         """Points (k, 3) of the path at along-track distances ``s_m`` (k,), exactly on both curves."""
         s = np.clip(np.asarray(s_m, dtype=float), 0.0, self.length_m)
-        uh = u_at_s(self.horizontal.spline, s, self._h_s, self._h_u)
-        en = self.horizontal.spline(uh)
-        uv = _invert_monotone(self.vertical.spline, s, self._v_s, self._v_u)
-        alt = self.vertical.spline(uv)[:, 1]
+        hp, vp = self._pieces()
+        uh = u_at_s(hp, s, self._h_s, self._h_u)
+        en = hp(uh)
+        uv = _invert_monotone(vp, s, self._v_s, self._v_u)
+        alt = vp(uv)[:, 1]
         return np.column_stack([en, alt])
 
 
@@ -147,8 +157,20 @@ def _default_smoother() -> Callable:
     return smooth_polyline
 
 
-def _derivs(spline, u):
-    return spline(u), spline(u, 1), spline(u, 2)
+def _as_pieces(spline) -> CubicPieces:
+    """The :class:`CubicPieces` of a BSpline, of a smoothing result (which may carry them
+    already) or the pieces themselves."""
+    if isinstance(spline, CubicPieces):
+        return spline
+    pp = getattr(spline, "pieces", None)
+    if isinstance(pp, CubicPieces):
+        return pp
+    return CubicPieces(getattr(spline, "spline", spline))
+
+
+def _derivs(spline, u, span=None):
+    """Value, first and second derivative at u, (k, d) each."""
+    return _as_pieces(spline).derivs(u, span=span)
 
 
 def _curvature(d1: np.ndarray, d2: np.ndarray, chunk: int = _CHUNK) -> np.ndarray:
@@ -166,17 +188,19 @@ def sample_parameters(spline, tol_m: float, h_min_m: float, h_max_m: float) -> n
     """Curve parameters u in [0, 1] spaced so neighbouring samples are close in arc length.
 
     Spacing per knot span: ``clip(SAMPLE_FACTOR*sqrt(tol/k_span), h_min, h_max)`` metres, with
-    ``k_span`` the span's peak curvature estimated from a few probes.
+    ``k_span`` the span's peak curvature estimated from a few probes. ``spline``: a BSpline on
+    [0, 1] (or its :class:`uavspline.ppoly.CubicPieces`).
     """
-    t = np.asarray(spline.t)
-    breaks = np.unique(t[(t >= 0.0) & (t <= 1.0)])
-    if breaks.size < 2:
-        breaks = np.array([0.0, 1.0])
+    return _sample_parameters(_as_pieces(spline), tol_m, h_min_m, h_max_m)[0]
+
+
+def _sample_parameters(pp: CubicPieces, tol_m: float, h_min_m: float, h_max_m: float):
+    """:func:`sample_parameters` and the span of ``pp`` holding each sample."""
+    breaks = pp.breaks
     lo, hi = breaks[:-1], breaks[1:]
     frac = (np.arange(_PROBES) + 0.5) / _PROBES
     up = (lo[:, None] + (hi - lo)[:, None] * frac[None, :]).ravel()
-    d1 = spline(up, 1)
-    d2 = spline(up, 2)
+    d1, d2 = pp.derivs(up, span=np.repeat(np.arange(lo.size), _PROBES), orders=(1, 2))
     speed = np.hypot(d1[:, 0], d1[:, 1]).reshape(-1, _PROBES)
     k = _curvature(d1, d2).reshape(-1, _PROBES)
     span_len = speed.mean(axis=1) * (hi - lo)
@@ -191,7 +215,7 @@ def sample_parameters(spline, tol_m: float, h_min_m: float, h_max_m: float) -> n
     start = np.concatenate([[0], np.cumsum(n_span)[:-1]])
     j = np.arange(total) - start[span_id]
     u = lo[span_id] + (hi - lo)[span_id] * (j / n_span[span_id])
-    return np.concatenate([u, [1.0]])
+    return np.concatenate([u, [breaks[-1]]]), np.concatenate([span_id, [lo.size - 1]])
 
 
 def arc_length(points: np.ndarray, k: np.ndarray) -> np.ndarray:
@@ -223,6 +247,43 @@ def _bracketed_newton_step(u, lo, hi, act, ui, f, df):
     return bad
 
 
+def _arc_start(pp, s, sa, sb, ua, ub, rounds: int = 8):
+    """Starting u for the arc-length inversion between the samples (ua, sa) and (ub, sb).
+
+    The speed over [ua, ub] is modelled by the parabola through its values at both ends and
+    the middle (exact on a straight span, where the speed is a quadratic in u; close on the
+    short curved brackets), its integral F(t) (a cubic) scaled to the bracket, and
+    F(t) / F(1) = (s - sa) / (sb - sa) solved by safeguarded Newton. On the long straight
+    spans the parametric speed varies by an order of magnitude (unevenly spaced control
+    points): a linear start is metres off there and the inversion then needs many rounds.
+    """
+    n = ua.size
+    (d,) = pp.derivs(np.concatenate([ua, 0.5 * (ua + ub), ub]), orders=(1,))
+    speed = np.hypot(d[:, 0], d[:, 1])
+    v0, vm, v1 = speed[:n], speed[n:2 * n], speed[2 * n:]
+    # speed(t) = v0 + b t + c t^2 through t = 0, 1/2, 1; F(t) = v0 t + b t^2 / 2 + c t^3 / 3
+    b = -3.0 * v0 + 4.0 * vm - v1
+    c = 2.0 * v0 - 4.0 * vm + 2.0 * v1
+    total = v0 + 0.5 * b + c / 3.0
+    ds = sb - sa
+    with np.errstate(divide="ignore", invalid="ignore"):
+        frac = np.where(ds > 0, (s - sa) / ds, 0.0)
+    frac = np.clip(frac, 0.0, 1.0)
+    target = frac * total
+    t = frac.copy()
+    tlo, thi = np.zeros(n), np.ones(n)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        for _ in range(rounds):
+            f = t * (v0 + t * (0.5 * b + t * (c / 3.0))) - target
+            fp = v0 + t * (b + t * c)
+            thi = np.where(f > 0, t, thi)
+            tlo = np.where(f <= 0, t, tlo)
+            tn = t - f / fp
+            t = np.where(np.isfinite(tn) & (tn >= tlo) & (tn <= thi), tn, 0.5 * (tlo + thi))
+    t = np.where(np.isfinite(t), t, frac)
+    return np.clip(ua + t * (ub - ua), ua, ub)
+
+
 def u_at_s(spline, s, s_samples, u_samples, iterations: int = 30, tol_m: float = 1e-7) -> np.ndarray:
     """Curve parameter at arc length ``s``.
 
@@ -232,11 +293,12 @@ def u_at_s(spline, s, s_samples, u_samples, iterations: int = 30, tol_m: float =
     (points the bounding loop stacked) defeat a plain linear or Newton inversion. Iterates only
     on the entries not yet within ``tol_m``.
     """
+    spline = _as_pieces(spline)
     s = np.atleast_1d(np.asarray(s, dtype=float))
     j = np.clip(np.searchsorted(s_samples, s, side="right") - 1, 0, len(s_samples) - 2)
     ua, sa = u_samples[j], s_samples[j]
     lo, hi = ua.copy(), u_samples[j + 1].copy()
-    u = np.clip(np.interp(s, s_samples, u_samples), lo, hi)
+    u = _arc_start(spline, s, sa, s_samples[j + 1], lo, hi)
     x = 0.5 * (_GL_X + 1.0)
     w = 0.5 * _GL_W
     act = np.arange(s.size)
@@ -246,10 +308,11 @@ def u_at_s(spline, s, s_samples, u_samples, iterations: int = 30, tol_m: float =
         ui, uai = u[act], ua[act]
         span = ui - uai
         q = uai[:, None] + span[:, None] * x[None, :]
-        d = spline(q.ravel(), 1).reshape(q.shape + (2,))
-        f = sa[act] + span * (np.hypot(d[..., 0], d[..., 1]) * w).sum(axis=1) - s[act]
-        d1 = spline(ui, 1)
-        bad = _bracketed_newton_step(u, lo, hi, act, ui, f, np.hypot(d1[:, 0], d1[:, 1]))
+        # the speed at the Gauss points and at u itself, in one evaluation
+        (d,) = spline.derivs(np.concatenate([q.ravel(), ui]), orders=(1,))
+        speed = np.hypot(d[:, 0], d[:, 1])
+        f = sa[act] + span * (speed[:q.size].reshape(q.shape) * w).sum(axis=1) - s[act]
+        bad = _bracketed_newton_step(u, lo, hi, act, ui, f, speed[q.size:])
         act = act[(np.abs(f) > tol_m) | bad]
     return u
 
@@ -261,6 +324,7 @@ def _invert_monotone(spline, s, s_samples, u_samples, iterations: int = 40, tol_
     it): near a vertical-plane corner the first coordinate's speed drops and plain Newton
     converges slowly. Iterates only on the entries not yet within ``tol_m``.
     """
+    spline = _as_pieces(spline)
     s = np.atleast_1d(np.asarray(s, dtype=float))
     j = np.clip(np.searchsorted(s_samples, s, side="right") - 1, 0, len(s_samples) - 2)
     lo, hi = u_samples[j].copy(), u_samples[j + 1].copy()
@@ -270,8 +334,9 @@ def _invert_monotone(spline, s, s_samples, u_samples, iterations: int = 40, tol_
         if act.size == 0:
             break
         ui = u[act]
-        x = spline(ui)[:, 0] - s[act]
-        bad = _bracketed_newton_step(u, lo, hi, act, ui, x, spline(ui, 1)[:, 0])
+        c0, c1 = spline.derivs(ui, orders=(0, 1))
+        x = c0[:, 0] - s[act]
+        bad = _bracketed_newton_step(u, lo, hi, act, ui, x, c1[:, 0])
         act = act[(np.abs(x) > tol_m) | bad]
     return u
 
@@ -372,6 +437,7 @@ def nearest_parameters(spline, points: np.ndarray, vertex_u: np.ndarray, grid: i
     The window of vertex i is [mid(u[i-1], u[i]), mid(u[i], u[i+1])]; the ends get 0 and 1.
     Returns non-decreasing parameters (n,).
     """
+    spline = _as_pieces(spline)
     vu = np.asarray(vertex_u, dtype=float)
     n = vu.size
     out = vu.copy()
@@ -394,7 +460,7 @@ def nearest_parameters(spline, points: np.ndarray, vertex_u: np.ndarray, grid: i
     uhi = np.minimum(hi, u + cell)
     # Newton on f(u) = (C(u) - P) . C'(u), kept inside the cell found on the grid
     for _ in range(4):
-        c0, c1, c2 = spline(u), spline(u, 1), spline(u, 2)
+        c0, c1, c2 = spline.derivs(u)
         r = c0 - P
         f = (r * c1).sum(axis=1)
         fp = (c1 * c1).sum(axis=1) + (r * c2).sum(axis=1)
@@ -619,9 +685,10 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
     h_poly, h_index = subdivide_for_corners(e_poly, k_h_1_m)
     h_index = h_index[e_index]
     H = smooth(h_poly, k_h_1_m, method=method)
+    hp = _as_pieces(H)
     lap("smooth horizontal")
-    uh = sample_parameters(H.spline, sample_tol_m, min_step_m, max_step_m)
-    c0, c1, c2 = _derivs(H.spline, uh)
+    uh, uh_span = _sample_parameters(hp, sample_tol_m, min_step_m, max_step_m)
+    c0, c1, c2 = hp.derivs(uh, span=uh_span)
     kh = _curvature(c1, c2)
     sh = arc_length(c0, kh)
     L = float(sh[-1])
@@ -629,7 +696,7 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
     if not L > 1e-6 * max(poly_len, 1.0):
         raise CollapsedRun(f"the smoothed curve of a {poly_len:.0f} m run has length {L:.3g} m")
     vertex_u = np.asarray(H.vertex_u, dtype=float)[h_index]
-    u_near = nearest_parameters(H.spline, pts, vertex_u)
+    u_near = nearest_parameters(hp, pts, vertex_u)
     s_vertex = np.interp(u_near, uh, sh)
     s_vertex[0], s_vertex[-1] = 0.0, L
     s_vertex = spread_collapsed(np.maximum.accumulate(s_vertex), pts[:, :2], L)
@@ -658,8 +725,9 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
             f"path cannot be smoothed as a function of distance (vertical bound "
             f"{k_v_1_m:.4g} 1/m)", seq=seqs[i + 1])
     lap("smooth vertical")
-    uv = sample_parameters(V.spline, sample_tol_m, min_step_m, max_step_m)
-    v0, v1, v2 = _derivs(V.spline, uv)
+    vp = _as_pieces(V)
+    uv, uv_span = _sample_parameters(vp, sample_tol_m, min_step_m, max_step_m)
+    v0, v1, v2 = vp.derivs(uv, span=uv_span)
     sv = np.maximum.accumulate(v0[:, 0])
     sv[0], sv[-1] = 0.0, L
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -674,8 +742,8 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
     # the horizontal samples are already evaluated; only the vertical grid's extra distances
     # need a horizontal point (found by arc length)
     s_extra = np.setdiff1d(sv[(sv > 0) & (sv < L)], sh)
-    u_extra = u_at_s(H.spline, s_extra, sh, uh) if s_extra.size else np.empty(0)
-    x0, x1, x2 = _derivs(H.spline, u_extra) if s_extra.size else (np.empty((0, 2)),) * 3
+    u_extra = u_at_s(hp, s_extra, sh, uh) if s_extra.size else np.empty(0)
+    x0, x1, x2 = hp.derivs(u_extra) if s_extra.size else (np.empty((0, 2)),) * 3
     order = np.argsort(np.concatenate([sh, s_extra]), kind="stable")
     s_all = np.concatenate([sh, s_extra])[order]
     pos = np.concatenate([c0, x0])[order]
@@ -734,4 +802,5 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
     lap("deviation and grades")
     return RunPath(horizontal=H, vertical=V, points=pts, s_vertex_m=s_vertex, s_corner_m=s_corner,
                    length_m=L, corner_deviation_m=corner_dev, miss_m=miss, deviation_mean_m=dev_mean,
-                   grades=grades, samples=samples, _h_u=uh, _h_s=sh, _v_u=uv, _v_s=sv)
+                   grades=grades, samples=samples, _h_u=uh, _h_s=sh, _v_u=uv, _v_s=sv,
+                   _h_pp=hp, _v_pp=vp)

@@ -18,13 +18,15 @@ curve passes through ``M j(j+1)`` at knot ``2j + 1`` with zero curvature.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from scipy.interpolate import BSpline
 
 from uavspline.bound import bound_polyline
 from uavspline.errors import InputError
+from uavspline.ppoly import CubicPieces
 
 __all__ = ["SmoothResult", "smooth_polyline", "spline_from_polyline", "curvature"]
 
@@ -59,6 +61,8 @@ class SmoothResult:
         The method asked for.
     n_single, n_double, n_deleted : int
         Corner fixes applied by the bounding loop.
+    pieces : uavspline.ppoly.CubicPieces
+        ``spline`` in piecewise-polynomial form, for fast evaluation.
     """
 
     spline: BSpline
@@ -75,6 +79,7 @@ class SmoothResult:
     n_single: int = 0
     n_double: int = 0
     n_deleted: int = 0
+    pieces: Any = field(default=None, repr=False, compare=False)
 
     @property
     def max_curvature_1_m(self) -> float:
@@ -172,10 +177,14 @@ _GL_W = 0.5 * _GL_W
 
 
 def _length(spline, n_span):
+    """Arc length: Gauss-Legendre on every span (``spline``: BSpline or CubicPieces)."""
     edges = np.linspace(0.0, 1.0, n_span + 1)
     h = np.diff(edges)
     u = (edges[:-1, None] + h[:, None] * _GL_X[None, :]).ravel()
-    d1 = spline(u, 1)
+    if isinstance(spline, CubicPieces) and spline.n_int == n_span:
+        (d1,) = spline.derivs(u, span=np.repeat(np.arange(n_span), _GL_X.size), orders=(1,))
+    else:
+        d1 = spline(u, 1)
     speed = np.hypot(d1[:, 0], d1[:, 1]).reshape(n_span, -1)
     return float(np.sum(speed @ _GL_W * h))
 
@@ -193,14 +202,15 @@ def _point_segment_distance(qx, qy, ax, ay, bx, by):
     return np.hypot(aqx - t * abx, aqy - t * aby)
 
 
-def _deviation(spline, n_span, origin, raw):
+def _deviation(pieces, n_span, origin, raw):
     """Distance of the curve to the input legs near the corner each curve point belongs to.
 
     A curve point on the piece of bounded vertex j is compared with the input legs between
     the input vertices that j's neighbours stand for, so the measure
     is local (a far-away leg crossing the curve does not hide a deviation) and linear-time.
     Each knot span is sampled at a few points; the spans around the sampled maximum are then
-    sampled densely. The mean is weighted by arc length.
+    sampled densely. The mean is weighted by arc length. ``pieces``: the spline's
+    :class:`uavspline.ppoly.CubicPieces`.
     """
     n_leg = len(raw) - 1
     span = np.arange(n_span)
@@ -213,10 +223,12 @@ def _deviation(spline, n_span, origin, raw):
     lo_all = np.clip(np.floor(origin[jl]).astype(np.intp), 0, n_leg - 1)
     hi_all = np.clip(np.ceil(origin[jr]).astype(np.intp) - 1, lo_all, n_leg - 1)
 
-    def dist(spans, frac):
+    def dist(spans, frac, speed=False):
         u = (spans[:, None] + frac[None, :]) / n_span
-        q = spline(u.ravel()).reshape(len(spans), len(frac), 2)
-        qx, qy = q[..., 0], q[..., 1]
+        # span s of the pieces is knot span s: [s, s + 1] / n_span
+        ev = pieces.derivs(u.ravel(), span=np.repeat(spans, len(frac)), orders=(0, 1) if speed else (0,))
+        shape = (len(spans), len(frac))
+        qx, qy = ev[0][:, 0].reshape(shape), ev[0][:, 1].reshape(shape)
         lo, hi = lo_all[spans], hi_all[spans]
         best = np.full(qx.shape, np.inf)
         act = np.arange(len(spans))
@@ -230,12 +242,10 @@ def _deviation(spline, n_span, origin, raw):
             d = _point_segment_distance(qx[act], qy[act], raw[seg, 0], raw[seg, 1],
                                         raw[seg + 1, 0], raw[seg + 1, 1])
             best[act] = np.minimum(best[act], d)
-        return best, u
+        return best, (np.hypot(ev[1][:, 0], ev[1][:, 1]) if speed else None)
 
     frac = (np.arange(4) + 0.5) / 4
-    d, u = dist(span, frac)
-    d1 = spline(u.ravel(), 1)
-    w = np.hypot(d1[:, 0], d1[:, 1])
+    d, w = dist(span, frac, speed=True)
     d = d.ravel()
     mean = float(np.sum(d * w) / np.sum(w)) if np.sum(w) > 0 else 0.0
     worst = np.argsort(d.reshape(n_span, -1).max(axis=1))[-4:] if n_span > 4 else span
@@ -296,13 +306,14 @@ def smooth_polyline(points, k_max, method="auto"):
     poly[0] = raw[0]
     poly[-1] = raw[-1]
     spline = spline_from_polyline(poly)
+    pieces = CubicPieces(spline)
     n_span = 2 * len(poly) - 2
     vertex_knot = np.arange(len(poly), dtype=np.float64) * 2.0 / n_span
     # Input vertex i -> merged vertex group[i] -> bounded vertex standing for it.
     vertex_u = np.interp(group.astype(np.float64), bounded.origin, vertex_knot)
     vertex_u[0], vertex_u[-1] = 0.0, 1.0
     # Deviation is measured against the merged polyline: the legs as the user drew them.
-    dev_max, dev_mean = _deviation(spline, n_span, bounded.origin, merged)
+    dev_max, dev_mean = _deviation(pieces, n_span, bounded.origin, merged)
     kmax_found = float(bounded.corner_k.max()) if bounded.corner_k.size else 0.0
     return SmoothResult(
         spline=spline,
@@ -312,11 +323,12 @@ def smooth_polyline(points, k_max, method="auto"):
         max_curvature=kmax_found,
         deviation_max_m=dev_max,
         deviation_mean_m=dev_mean,
-        length_m=_length(spline, n_span),
+        length_m=_length(pieces, n_span),
         polyline_length_m=float(np.sum(np.hypot(*np.diff(raw, axis=0).T))),
         vertex_u=vertex_u,
         method=method,
         n_single=bounded.n_single,
         n_double=bounded.n_double,
         n_deleted=bounded.n_deleted,
+        pieces=pieces,
     )

@@ -1,0 +1,120 @@
+"""CubicPieces against scipy's BSpline (the oracle): values and derivatives everywhere."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.interpolate import BSpline
+
+from uavspline.ppoly import CubicPieces
+from uavspline.smooth import smooth_polyline, spline_from_polyline
+
+SETTINGS = settings(max_examples=40, deadline=None)
+
+
+def _close(got, want, rel=1e-9):
+    """Agreement to rounding, relative to the size of the values compared."""
+    got, want = np.asarray(got), np.asarray(want)
+    assert got.shape == want.shape
+    scale = max(1.0, float(np.nanmax(np.abs(want))) if want.size else 1.0)
+    np.testing.assert_allclose(got, want, rtol=0, atol=rel * scale)
+
+
+def _check(sp, u):
+    pp = CubicPieces(sp)
+    for nu in range(4):
+        _close(pp(u, nu), sp(u, nu))
+    p0, p1, p2 = pp.derivs(u)
+    _close(p0, sp(u))
+    _close(p1, sp(u, 1))
+    _close(p2, sp(u, 2))
+    return pp
+
+
+@st.composite
+def clamped_splines(draw):
+    """Clamped cubic splines with uneven, sometimes repeated interior knots; 1 to 3 coordinates."""
+    n_int = draw(st.integers(0, 12))
+    seed = draw(st.integers(0, 2**32 - 1))
+    rng = np.random.default_rng(seed)
+    a = draw(st.floats(-5.0, 5.0))
+    width = draw(st.floats(1e-3, 1e3))
+    inner = np.sort(rng.uniform(a, a + width, n_int))
+    if n_int >= 2 and draw(st.booleans()):
+        inner[1] = inner[0]  # a double knot: C1 there, the pieces must still match
+    t = np.concatenate([[a] * 4, inner, [a + width] * 4])
+    dim = draw(st.integers(0, 3))
+    shape = (len(t) - 4,) if dim == 0 else (len(t) - 4, dim)
+    c = rng.normal(0.0, draw(st.floats(1e-2, 1e5)), shape)
+    return BSpline(t, c, 3, extrapolate=False), rng
+
+
+@SETTINGS
+@given(clamped_splines())
+def test_matches_scipy_at_knots_and_random_points(case):
+    sp, rng = case
+    a, b = sp.t[3], sp.t[-4]
+    u = np.concatenate([np.unique(sp.t), rng.uniform(a, b, 200), [a, b]])
+    _check(sp, u)
+
+
+@SETTINGS
+@given(st.integers(2, 60), st.integers(0, 2**32 - 1))
+def test_midpoint_splines_uniform_lookup(n, seed):
+    """The smoother's splines have uniform breaks: the multiplicative span lookup must agree
+    with a search at every knot and on random parameters."""
+    rng = np.random.default_rng(seed)
+    pts = np.cumsum(rng.normal(0, 100, (n, 2)), axis=0)
+    pts = pts[np.r_[True, np.any(np.diff(pts, axis=0) != 0, axis=1)]]
+    if len(pts) < 2:
+        return
+    sp = spline_from_polyline(pts)
+    u = np.concatenate([np.unique(sp.t), rng.uniform(0, 1, 300), np.nextafter(np.unique(sp.t), 2.0)])
+    u = np.clip(u, 0.0, 1.0)
+    pp = _check(sp, u)
+    assert pp._uniform
+    i = pp.span(u)
+    br = pp.breaks
+    assert np.all(br[i] <= u)
+    assert np.all((u < br[i + 1]) | ((i == pp.n_int - 1) & (u <= br[-1])))
+
+
+def test_smoothing_result_carries_its_pieces():
+    res = smooth_polyline([[0, 0], [300, 0], [300, 300], [0, 320], [50, 600]], k_max=1 / 40)
+    assert isinstance(res.pieces, CubicPieces)
+    u = np.linspace(0, 1, 1001)
+    for nu in range(3):
+        _close(res.pieces(u, nu), res.spline(u, nu))
+
+
+def test_known_span_and_orders():
+    rng = np.random.default_rng(3)
+    sp = spline_from_polyline(np.cumsum(rng.normal(0, 50, (30, 2)), axis=0))
+    pp = CubicPieces(sp)
+    u = np.sort(rng.uniform(0, 1, 5000))  # more than one chunk is not needed for this check
+    d1, d3 = pp.derivs(u, span=pp.span(u), orders=(1, 3))
+    _close(d1, sp(u, 1))
+    _close(d3, sp(u, 3))
+    many = rng.uniform(0, 1, 40000)  # several internal chunks
+    _close(pp(many), sp(many))
+
+
+def test_outside_the_base_interval():
+    t = np.r_[[0.0] * 4, 0.3, 0.5, [1.0] * 4]
+    c = np.arange(6.0)
+    sp = BSpline(t, c, 3, extrapolate=False)
+    out = CubicPieces(sp)(np.array([-0.1, 0.0, 1.0, 1.1]))
+    assert np.isnan(out[0]) and np.isnan(out[3])
+    _close(out[1:3], sp(np.array([0.0, 1.0])))
+    ext = BSpline(t, c, 3, extrapolate=True)
+    u = np.array([-0.1, 1.1])
+    _close(CubicPieces(ext)(u), ext(u))
+
+
+def test_rejects_other_degrees():
+    t = np.r_[[0.0] * 3, 0.5, [1.0] * 3]
+    with pytest.raises(ValueError):
+        CubicPieces(BSpline(t, np.arange(4.0), 2))
+    with pytest.raises(ValueError):
+        CubicPieces(spline_from_polyline([[0, 0], [1, 0]])).derivs(np.array([0.5]), orders=(4,))

@@ -1,0 +1,152 @@
+"""Fast evaluation of cubic B-splines in piecewise-polynomial (power) form.
+
+``scipy.interpolate.BSpline.__call__`` runs de Boor's recursion for every point and every
+derivative order, with an interval search each time; the pipeline evaluates half a million
+points of one curve for the value and the first two derivatives, several times over.
+:class:`CubicPieces` converts the spline once to per-span power coefficients (what
+``scipy.interpolate.PPoly.from_spline`` computes: the derivatives at each span's left
+break, divided by j!) and evaluates all three orders by Horner's rule on coefficients gathered
+once per point. The interval lookup is a multiplication where the breaks are uniform (every
+midpoint spline of :mod:`uavspline.smooth`) and skipped altogether when the caller knows the
+span. Results agree with scipy to rounding (about 1e-15 relative to the coordinates).
+
+Pure numpy.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+__all__ = ["CubicPieces"]
+
+#: Points per chunk: the temporaries of 16k doubles stay in cache.
+_CHUNK = 16384
+
+
+class CubicPieces:
+    """A degree-3 ``scipy.interpolate.BSpline`` as per-span cubic polynomials.
+
+    Parameters
+    ----------
+    spline : scipy.interpolate.BSpline
+        Degree 3; coefficients of shape (n,) or (n, d).
+
+    Notes
+    -----
+    Outside the base interval ``[t[3], t[n]]`` the result is NaN when the spline does not
+    extrapolate (as scipy's), else the end polynomials are continued.
+
+    Examples
+    --------
+    >>> from uavspline.smooth import spline_from_polyline
+    >>> sp = spline_from_polyline([[0, 0], [10, 0], [10, 10]])
+    >>> CubicPieces(sp)(np.array([0.0, 1.0])).tolist()
+    [[0.0, 0.0], [10.0, 10.0]]
+    """
+
+    def __init__(self, spline):
+        if int(spline.k) != 3:
+            raise ValueError(f"CubicPieces needs a cubic spline, got degree {spline.k}")
+        t = np.asarray(spline.t, dtype=float)
+        c = np.asarray(spline.c, dtype=float)
+        self._scalar = c.ndim == 1
+        n = len(t) - 4
+        self.a, self.b = float(t[3]), float(t[n])
+        breaks = np.unique(t[3:n + 1])
+        if breaks.size < 2:
+            raise ValueError("CubicPieces: the spline's base interval is empty")
+        self.breaks = breaks
+        x0 = breaks[:-1]
+        self.x0 = x0
+        self.n_int = x0.size
+        # derivatives at each span's left break; scipy takes the span starting there
+        # (right-continuous), which is the one whose third derivative we need
+        d = [np.asarray(spline(x0, nu), dtype=float).reshape(x0.size, -1) for nu in range(4)]
+        self.dim = d[0].shape[1]
+        # one contiguous array per (power, coordinate): gathers and Horner steps then run on
+        # contiguous memory
+        self._c = [[np.ascontiguousarray(d[p][:, j] / math.factorial(p)) for j in range(self.dim)]
+                   for p in range(4)]
+        self.extrapolate = bool(getattr(spline, "extrapolate", True))
+        h = np.diff(breaks)
+        step = (self.b - self.a) / self.n_int
+        self._uniform = bool(np.all(np.abs(h - step) <= 1e-9 * step))
+        self._inv_step = 1.0 / step
+
+    # --- interval lookup
+    def span(self, u: np.ndarray) -> np.ndarray:
+        """Index of the span holding each of ``u`` (the last span for u at the right end;
+        the end spans for u outside)."""
+        u = np.asarray(u, dtype=float)
+        last = self.n_int - 1
+        if not self._uniform:
+            return np.clip(np.searchsorted(self.breaks, u, side="right") - 1, 0, last)
+        with np.errstate(invalid="ignore"):
+            g = np.floor((u - self.a) * self._inv_step)
+        i = np.clip(np.nan_to_num(g, nan=0.0), 0, last).astype(np.intp)
+        # the guess is off by one where rounding puts u on the wrong side of a break
+        i -= (u < self.x0[i]) & (i > 0)
+        i += (i < last) & (u >= self.breaks[np.minimum(i + 1, last)])
+        return i
+
+    # --- evaluation
+    def derivs(self, u, span=None, orders=(0, 1, 2)):
+        """Value and derivatives at ``u`` (k,), each (k, d) (or (k,) for a scalar spline).
+
+        ``span``: the span index of every u when the caller knows it (skips the lookup).
+        ``orders``: which of 0, 1, 2, 3 to return, in that order. The (k, d) results are
+        views of (d, k) arrays: each coordinate's column is contiguous.
+        """
+        u = np.ascontiguousarray(u, dtype=float).ravel()
+        k = u.size
+        for order in orders:
+            if order not in (0, 1, 2, 3):
+                raise ValueError(f"derivative order {order} not in 0..3")
+        outs = [np.empty((self.dim, k)) for _ in orders]
+        for lo in range(0, k, _CHUNK):
+            hi = min(k, lo + _CHUNK)
+            uc = u[lo:hi]
+            sc = self.span(uc) if span is None else np.asarray(span[lo:hi])
+            self._eval_chunk(uc, sc, orders, [o[:, lo:hi] for o in outs])
+        if not self.extrapolate:
+            with np.errstate(invalid="ignore"):
+                out_of = ~((u >= self.a) & (u <= self.b))
+            if out_of.any():
+                for o in outs:
+                    o[:, out_of] = np.nan
+        if self._scalar:
+            return tuple(o[0] for o in outs)
+        return tuple(o.T for o in outs)
+
+    def _eval_chunk(self, u, span, orders, outs):
+        x = u - self.x0.take(span)
+        x3 = 3.0 * x if 1 in orders else None
+        x6 = 6.0 * x if 2 in orders else None
+        for j in range(self.dim):
+            c0, c1, c2, c3 = (self._c[p][j].take(span) if p >= min(orders) else None for p in range(4))
+            for order, o in zip(orders, outs):
+                r = o[j]
+                if order == 0:  # ((c3 x + c2) x + c1) x + c0
+                    np.multiply(c3, x, out=r)
+                    r += c2
+                    r *= x
+                    r += c1
+                    r *= x
+                    r += c0
+                elif order == 1:  # (3 c3 x + 2 c2) x + c1
+                    np.multiply(c3, x3, out=r)
+                    r += 2.0 * c2
+                    r *= x
+                    r += c1
+                elif order == 2:  # 6 c3 x + 2 c2
+                    np.multiply(c3, x6, out=r)
+                    r += 2.0 * c2
+                else:
+                    np.multiply(c3, 6.0, out=r)
+
+    def __call__(self, u, nu: int = 0) -> np.ndarray:
+        """Like ``BSpline.__call__(u, nu)`` for ``nu`` in 0..3: shape ``u.shape + (d,)``."""
+        u = np.asarray(u, dtype=float)
+        out = self.derivs(u.ravel(), orders=(int(nu),))[0]
+        return out.reshape(u.shape + (() if self._scalar else (self.dim,)))
