@@ -395,6 +395,8 @@ def _greedy(samples, phi, lim_h, lim_v, min_spacing_m, max_spacing_m):
 
 #: Elements per chunk of the vectorised probes (temporaries of 16k doubles stay in cache).
 _CHUNK = 16384
+#: Candidates between the starts of the chains :func:`_probe_reach` follows at once.
+LANE_SPACING = 64
 
 
 def _within(dx: np.ndarray, dy: np.ndarray, lim: float) -> np.ndarray:
@@ -410,13 +412,20 @@ def _within(dx: np.ndarray, dy: np.ndarray, lim: float) -> np.ndarray:
 
 
 def _probe_reach(samples, phi, lim_h, lim_v, min_spacing_m, max_spacing_m, stride: int = 1):
-    """Farthest-reach placement for long runs, vectorised over every candidate start.
+    """Farthest-reach placement for long runs, vectorised over many chains at once.
 
-    Candidates are every ``stride``-th sample (and the last). For each candidate a, the
-    farthest candidate b whose leg meets the tolerance at five probe samples spread along it
-    (bisection, all starts at once, within 0.4-2.5 units of integrated density of a); then the
-    chain from the first sample is followed. The probes can miss a deviation peak between
+    Candidates are every ``stride``-th sample (and the last). The reach of a candidate a is
+    the farthest candidate b whose leg meets the tolerance at five probe samples spread along
+    it (bisection within 0.4-2.5 units of integrated density of a); the placement is the
+    chain of reaches from the first sample. The probes can miss a deviation peak between
     them: the caller measures every leg and splits those that fail.
+
+    Only the chain's reaches matter, and chains started anywhere join the chain from the
+    first sample within a few steps (the reach is nearly monotone). So chains are followed
+    from ``LANE_SPACING``-spaced starts all at once, one step per round, each until it
+    arrives at a candidate whose reach is already known: the reaches computed are those of
+    the chain plus a few per start, not those of every candidate, and the chain followed
+    from the first sample is exactly the one of the full computation.
     """
     s_all, E, N, A = samples.s_m, samples.east_m, samples.north_m, samples.alt_m
     m_all = s_all.size
@@ -425,14 +434,6 @@ def _probe_reach(samples, phi, lim_h, lim_v, min_spacing_m, max_spacing_m, strid
         cidx = np.append(cidx, m_all - 1)
     s, ph = s_all[cidx], phi[cidx]
     m = cidx.size
-    a = np.arange(m - 1)
-    cap = np.minimum(m - 1, np.searchsorted(s, s[:-1] + max_spacing_m, side="right") - 1)
-    cap = np.maximum(cap, a + 1)
-    lo = np.maximum(a + 1, np.searchsorted(s, s[:-1] + min_spacing_m, side="left"))
-    lo = np.maximum(lo, np.searchsorted(ph, ph[:-1] + 0.4))
-    lo = np.minimum(lo, cap)
-    hi = np.minimum(cap, np.searchsorted(ph, ph[:-1] + 2.5)) + 1
-    hi = np.maximum(hi, lo + 1)
     frac = np.array([1, 2, 3, 4, 5]) / 6.0
 
     Ec, Nc, Ac = E[cidx], N[cidx], A[cidx]
@@ -461,17 +462,39 @@ def _probe_reach(samples, phi, lim_h, lim_v, min_spacing_m, max_spacing_m, strid
         return np.concatenate([ok_chunk(ca[i:i + _CHUNK], cb[i:i + _CHUNK])
                                for i in range(0, ca.size, _CHUNK)])
 
-    act = np.nonzero(hi - lo > 1)[0]
-    while act.size:
-        mid = (lo[act] + hi[act]) // 2
-        g = ok(act, mid)
-        lo[act] = np.where(g, mid, lo[act])
-        hi[act] = np.where(g, hi[act], mid)
-        act = act[hi[act] - lo[act] > 1]
-    reach = lo.tolist()
+    def reach_of(a):
+        """Reach of the candidates ``a`` (sorted, unique, < m - 1): bisection, all at once."""
+        sa, pa = s[a], ph[a]
+        cap = np.minimum(m - 1, np.searchsorted(s, sa + max_spacing_m, side="right") - 1)
+        cap = np.maximum(cap, a + 1)
+        lo = np.maximum(a + 1, np.searchsorted(s, sa + min_spacing_m, side="left"))
+        lo = np.maximum(lo, np.searchsorted(ph, pa + 0.4))
+        lo = np.minimum(lo, cap)
+        hi = np.minimum(cap, np.searchsorted(ph, pa + 2.5)) + 1
+        hi = np.maximum(hi, lo + 1)
+        act = np.nonzero(hi - lo > 1)[0]
+        while act.size:
+            mid = (lo[act] + hi[act]) // 2
+            g = ok(a[act], mid)
+            lo[act] = np.where(g, mid, lo[act])
+            hi[act] = np.where(g, hi[act], mid)
+            act = act[hi[act] - lo[act] > 1]
+        return lo
+
+    reach = np.full(m, -1, dtype=np.int64)
+    reach[m - 1] = m - 1
+    pos = np.unique(np.concatenate([[0], np.arange(0, m - 1, max(1, LANE_SPACING))]))
+    pos = pos[pos < m - 1]
+    while pos.size:
+        r = reach_of(pos)
+        reach[pos] = r
+        # a chain stops where it arrives at a known reach (it has joined another one there);
+        # two arriving at the same candidate go on as one
+        pos = np.unique(r[reach[r] < 0])
+    nxt = reach.tolist()
     out = [0]
     k = 0
     while k < m - 1:
-        k = reach[k]
+        k = nxt[k]
         out.append(k)
     return cidx[np.asarray(out, dtype=np.int64)]
