@@ -29,7 +29,8 @@ README_TABLE = {
 
 @pytest.mark.parametrize("name", sorted(README_TABLE))
 def test_reproduces_readme_table(name):
-    s = score_flight(read_tlog(LOGS / f"{name}.tlog"))
+    # the README's definition: the seq-order polyline, without the DO_JUMP legs
+    s = score_flight(read_tlog(LOGS / f"{name}.tlog"), jump_legs=False)
     p50, p95, dmax, sat = README_TABLE[name]
     assert s.distance_p50_m == pytest.approx(p50, rel=0.05)
     assert s.distance_p95_m == pytest.approx(p95, rel=0.05)
@@ -161,3 +162,37 @@ def test_errors():
 
     with pytest.raises(InputError, match="no complete mission"):
         score_flight(dataclasses.replace(L, transfers=()))
+
+
+def test_do_jump_leg_is_part_of_the_path():
+    # a square flown twice: 1 -> 2 -> 3 -> 4, DO_JUMP back to 1; the track flies the return
+    # leg 4 -> 1, which is no leg of the seq-order polyline
+    proj = LocalProjection(-35.0, 149.0)
+    en = np.array([[0, 0], [1000, 0], [1000, 1000], [0, 1000]], float)
+    lat, lon = proj.to_latlon(en)
+    jump = MissionItem(seq=5, command=177, frame=0, param1=1.0, param2=1.0)
+    a_lat, a_lon = proj.to_latlon([[2000.0, 1000.0]])
+    after = MissionItem(seq=6, command=16, frame=3, lat_deg=float(a_lat[0]),
+                        lon_deg=float(a_lon[0]), alt_m=100.0)
+    mission = _mission(list(zip(lat, lon)), extra=(jump, after))
+    plan = plan_path(mission)
+    np.testing.assert_array_equal(plan.jump_seqs, [[4, 1]])
+    assert plan_path(mission, jumps=False).jump_seqs.shape == (0, 2)
+    # 5 m west of the return leg (x = -5, from y = 900 down to 100), 30 m above it
+    y = np.linspace(900, 100, 801)
+    track = np.column_stack([np.full_like(y, -5.0), y])
+    tl = proj.to_latlon(track)
+    t = np.arange(y.size) * 0.1
+    zero = np.zeros_like(y)
+    on = score_track(plan, t, *tl, np.full_like(y, 130.0), t, zero, roll_limit_deg=45.0)
+    assert on.distance_max_m == pytest.approx(5.0, abs=1e-3)
+    assert on.alt_error_max_m == pytest.approx(30.0, abs=1e-6)
+    # the polyline alone: the nearest leg is 3 -> 4 / the leg to seq 6, far from the track
+    off = score_track(plan_path(mission, jumps=False), t, *tl, np.full_like(y, 130.0), t, zero,
+                      roll_limit_deg=45.0)
+    oracle = np.min([np.hypot(track[:, 0] - p[0], track[:, 1] - p[1])
+                     for a, b in zip(np.vstack([en, proj.to_en(after.lat_deg, after.lon_deg)])[:-1],
+                                     np.vstack([en, proj.to_en(after.lat_deg, after.lon_deg)])[1:])
+                     for p in a + np.linspace(0, 1, 2001)[:, None] * (b - a)], axis=0)
+    np.testing.assert_allclose(off.track_distance_m, oracle, atol=0.5)
+    assert off.distance_max_m > 400

@@ -79,6 +79,9 @@ def plot_flight(score: FlightScore, path: str | os.PathLike, *, title: str = "",
             pass
     ax.plot(plan[:, 0], plan[:, 1], "-", color="#1f77b4", lw=1.4, alpha=0.9, zorder=2,
             label="plan (path given)")
+    for k, (a, b) in enumerate(score.plan.jump_en):
+        ax.plot([a[0], b[0]], [a[1], b[1]], ":", color="#1f77b4", lw=1.4, alpha=0.9, zorder=2,
+                label="DO_JUMP leg" if k == 0 else None)
     if len(plan) <= 60:
         ax.plot(plan[:, 0], plan[:, 1], "o", color="#1f77b4", ms=4, zorder=3)
     seg = np.stack([en[:-1], en[1:]], axis=1)

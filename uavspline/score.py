@@ -8,7 +8,11 @@ The definition (the one the ``sitl_logs/README.md`` table uses, reproduced by th
   Never centre on seq 0: ArduPilot rewrites it with its own home, which can still be 0/0 when
   the mission is uploaded before the GPS fix.
 * **Path.** The polyline through the mission's positioned nav items (NAV_* commands with a
-  non-zero lat/lon, home excluded) in seq order: the mission as drawn.
+  non-zero lat/lon, home excluded) in seq order: the mission as drawn; plus each DO_JUMP's
+  leg, from the nav item before the jump to the first nav item at or after its target: the
+  vehicle was given that leg too and flies it on every repeat. Without jump legs a mission
+  that loops back (a survey flown twice, a circuit) would score every lap's return leg as a
+  stray of hundreds of metres. ``plan_path(..., jumps=False)`` scores the polyline alone.
 * **Window.** From the first MISSION_CURRENT beyond the first positioned nav item (that item
   is done, the aircraft is on the path) to the first MISSION_CURRENT at or beyond the start of
   the landing (DO_LAND_START, else the first NAV_LAND or NAV_RETURN_TO_LAUNCH), or the end of
@@ -96,6 +100,9 @@ class PlanPath:
     en : (m, 2) east/north metres in ``projection``.
     land_start_seq : seq where the landing starts (DO_LAND_START, else the first NAV_LAND or
         NAV_RETURN_TO_LAUNCH), or None.
+    jump_seqs : (k, 2) (from, to) seqs of the DO_JUMP legs.
+    jump_en : (k, 2, 2) their end points, east/north metres.
+    jump_alt_m : (k, 2) their end altitudes.
     """
 
     seqs: np.ndarray
@@ -106,10 +113,14 @@ class PlanPath:
     en: np.ndarray
     projection: LocalProjection
     land_start_seq: int | None
+    jump_seqs: np.ndarray = field(default_factory=lambda: np.empty((0, 2), np.int64))
+    jump_en: np.ndarray = field(default_factory=lambda: np.empty((0, 2, 2)))
+    jump_alt_m: np.ndarray = field(default_factory=lambda: np.empty((0, 2)))
 
 
-def plan_path(mission: Mission, projection: LocalProjection | None = None) -> PlanPath:
-    """The scored path of a mission (see the module docstring).
+def plan_path(mission: Mission, projection: LocalProjection | None = None,
+              jumps: bool = True) -> PlanPath:
+    """The scored path of a mission (see the module docstring); ``jumps`` adds the DO_JUMP legs.
 
     Raises
     ------
@@ -128,12 +139,29 @@ def plan_path(mission: Mission, projection: LocalProjection | None = None) -> Pl
     land = [it.seq for it in mission.items if it.command == DO_LAND_START]
     if not land:
         land = [it.seq for it in mission.items if it.command in (NAV_LAND, NAV_RETURN_TO_LAUNCH)]
+    en = projection.to_en(lat, lon)
+    alt = np.array([it.alt_m for it in items], dtype=float)
+    where = {id(it): i for i, it in enumerate(items)}
+    index = [where.get(id(it)) for it in mission.items]
+    legs = []
+    if jumps:
+        from uavspline.runs import jump_legs
+
+        nodes = [k for k, i in enumerate(index) if i is not None]
+        for a, b in jump_legs(mission, nodes):
+            ia, ib = index[a], index[b]
+            if abs(ia - ib) != 1:  # a jump to the next item is a leg of the polyline already
+                legs.append((ia, ib))
+    ia = np.array([a for a, _ in legs], dtype=np.int64)
+    ib = np.array([b for _, b in legs], dtype=np.int64)
     return PlanPath(
         seqs=np.array([it.seq for it in items], dtype=np.int64), lat_deg=lat, lon_deg=lon,
-        alt_m=np.array([it.alt_m for it in items], dtype=float),
-        alt_reference=FRAME_ALT_REFERENCE.get(items[0].frame, "relative"),
-        en=projection.to_en(lat, lon), projection=projection,
-        land_start_seq=land[0] if land else None)
+        alt_m=alt, alt_reference=FRAME_ALT_REFERENCE.get(items[0].frame, "relative"),
+        en=en, projection=projection, land_start_seq=land[0] if land else None,
+        jump_seqs=np.column_stack([[items[a].seq for a in ia], [items[b].seq for b in ib]]
+                                  ).astype(np.int64).reshape(-1, 2),
+        jump_en=np.stack([en[ia], en[ib]], axis=1).reshape(-1, 2, 2),
+        jump_alt_m=np.column_stack([alt[ia], alt[ib]]).reshape(-1, 2))
 
 
 # --------------------------------------------------------------------------------------------
@@ -314,6 +342,11 @@ def score_track(plan: PlanPath, t_s, lat_deg, lon_deg, alt_m, att_t_s, roll_rad,
     en = plan.projection.to_en(lat, lon)
     dist, seg, u = nearest_on_polyline(en, plan.en)
     alt_plan = plan.alt_m[seg] + u * (plan.alt_m[seg + 1] - plan.alt_m[seg])
+    for (a, b), (za, zb) in zip(plan.jump_en, plan.jump_alt_m):
+        dj, _, uj = nearest_on_polyline(en, np.stack([a, b]))
+        closer = dj < dist
+        dist = np.where(closer, dj, dist)
+        alt_plan = np.where(closer, za + uj * (zb - za), alt_plan)
     alt_err = alt - alt_plan
     asel = (at >= t[0]) & (at <= t[-1]) if window is not None else np.ones(at.shape, bool)
     r_deg = np.degrees(np.abs(roll[asel]))
@@ -386,8 +419,8 @@ def roll_limit_from_params(params) -> float | None:
     return None
 
 
-def score_flight(log, plan: Mission | None = None, roll_limit_deg: float | None = None
-                 ) -> FlightScore:
+def score_flight(log, plan: Mission | None = None, roll_limit_deg: float | None = None,
+                 jump_legs: bool = True) -> FlightScore:
     """Score a flight log (:class:`uavspline.logs.FlightLog` or a simulated flight).
 
     Parameters
@@ -396,6 +429,8 @@ def score_flight(log, plan: Mission | None = None, roll_limit_deg: float | None 
         ``accepted_mission()`` like :class:`uavspline.logs.FlightLog`.
     plan : the mission to score against; default the log's accepted mission.
     roll_limit_deg : used when the log carries no ROLL_LIMIT_DEG; default 45.
+    jump_legs : score against the DO_JUMP legs too (False: the seq-order polyline alone, the
+        definition of the ``sitl_logs/README.md`` table).
 
     Raises
     ------
@@ -408,7 +443,7 @@ def score_flight(log, plan: Mission | None = None, roll_limit_deg: float | None 
                          "upload; give the plan")
     if len(log.track) == 0:
         raise InputError(f"{getattr(log, 'path', 'log')}: the log has no position fixes")
-    path = plan_path(mission)
+    path = plan_path(mission, jumps=jump_legs)
     from_log = roll_limit_from_params(log.params)
     if from_log is not None:
         limit, source = from_log, getattr(log, "params_source", "log")

@@ -30,6 +30,9 @@ def register(subparsers) -> None:
                         "exceeds F (0..1)")
     p.add_argument("--roll-limit", type=float, metavar="DEG",
                    help="roll limit when the log has no ROLL_LIMIT_DEG (default 45)")
+    p.add_argument("--no-jump-legs", dest="jump_legs", action="store_false",
+                   help="score against the seq-order legs only, not the DO_JUMP legs (the "
+                        "definition of sitl_logs/README.md's table)")
     p.add_argument("--report", metavar="FILE.json", help="write the scores as JSON")
     p.add_argument("--plot", metavar="FILE.png", help="write a plot of the flight")
     p.set_defaults(func=run)
@@ -97,7 +100,7 @@ def run(args) -> int:
         print(f"warning: {log.report.describe()}", file=sys.stderr)
     plan = read_mission(args.plan) if args.plan else None
     original = read_mission(args.original) if args.original else None
-    score = score_flight(log, plan=plan, roll_limit_deg=args.roll_limit)
+    score = score_flight(log, plan=plan, roll_limit_deg=args.roll_limit, jump_legs=args.jump_legs)
     print(format_score(score, Path(args.log).name))
     fails = check_thresholds(score, args.max_distance, args.max_roll_saturation)
     if args.report:
