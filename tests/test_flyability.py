@@ -5,6 +5,13 @@ degrees (15 degrees below the autopilot's 45 degree ROLL_LIMIT_DEG, left for the
 correct with) at 22 m/s, then flown by :func:`uavspline.flysim.fly` with ArduPlane's defaults.
 The smoothed flight must stay within 5 m (p95) of its plan and never reach 95 % of the roll
 limit; the original must fail one of the two.
+
+The dense waypoints carry the guidance lead (``Limits.guidance_lead_m``) as their acceptance
+radius: without it ArduPlane's L1 guidance settles 10-25 m outside every smoothed turn at the
+default NAVL1_PERIOD of 17 s (``test_without_the_lead_the_turns_are_flown_wide``).
+
+``NOT_YET`` lists the missions the pipeline does not make flyable yet, each with the reason
+measured on it; they are strict xfails, so fixing one fails the suite until it moves out.
 """
 from __future__ import annotations
 
@@ -27,15 +34,28 @@ MODEL = FlyParams(airspeed_m_s=AIRSPEED, roll_limit_deg=45.0, max_time_s=1800.0)
 P95_MAX_M = 5.0
 
 
+NOT_YET = {
+    "circuit-sharp.waypoints": "p95 5.1 m: 15-19 m cuts at the DO_JUMP target and source, whose "
+                               "second pass arrives / leaves in another direction than the first",
+    "survey-short-lanes.waypoints": "U-turns between lanes closer than 4 turn radii are cut across",
+    "CMAC-grid.waypoints": "U-turns between lanes closer than 4 turn radii are cut across",
+    "flaps.waypoints": "the 93 m wide circuit collapses to a straight line at an 85 m turn radius",
+    "Dalby-OBC2016.waypoints": "the quadplane's VTOL land / takeoff in mid-mission is flown by a "
+                               "fixed-wing model; 133 m at the turn onto the first leg",
+    "ap-terrain.waypoints": "the first waypoint reverses the takeoff leg (a 170 degree corner at an "
+                            "anchor): 96 m overshoot",
+}
+
+
 @functools.lru_cache(maxsize=None)
-def flown(path: Path, smoothed: bool):
+def flown(path: Path, smoothed: bool, lead: bool = True):
     mission = read_mission(path)
     if smoothed:
         from uavspline import smooth_mission
         from uavspline.limits import Limits
 
-        mission = smooth_mission(mission, Limits(airspeed_m_s=AIRSPEED,
-                                                 bank_max_deg=SMOOTH_BANK_DEG)).mission
+        mission = smooth_mission(mission, Limits(airspeed_m_s=AIRSPEED, bank_max_deg=SMOOTH_BANK_DEG),
+                                 lead=lead).mission
     return score_flight(fly(mission, MODEL))
 
 
@@ -49,11 +69,17 @@ def test_original_is_not_flyable_as_drawn(path):
     assert s.distance_p95_m > P95_MAX_M or s.roll_saturation > 0, s.to_dict()
 
 
-@pytest.mark.xfail(strict=True, reason="smooth_mission does not yet produce flyable missions "
-                   "for these: tight turns are straightened out (the path then cuts across), "
-                   "and anchors (DO_JUMP targets, takeoff and landing legs) keep sharp corners")
-@pytest.mark.parametrize("path", MISSIONS, ids=IDS)
+@pytest.mark.parametrize("path", [
+    pytest.param(p, marks=pytest.mark.xfail(strict=True, reason=NOT_YET[p.name])) if p.name in NOT_YET
+    else p for p in MISSIONS], ids=IDS)
 def test_smoothed_is_flyable(path):
     s = flown(path, True)
     assert s.distance_p95_m <= P95_MAX_M, s.to_dict()
     assert s.roll_saturation == 0.0, s.to_dict()
+
+
+def test_without_the_lead_the_turns_are_flown_wide():
+    path = ROOT / "missions" / "climb-steps.waypoints"
+    with_lead, without = flown(path, True, True), flown(path, True, False)
+    assert with_lead.distance_p95_m <= P95_MAX_M, with_lead.to_dict()
+    assert without.distance_p95_m > 2 * P95_MAX_M, without.to_dict()

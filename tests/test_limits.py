@@ -1,6 +1,7 @@
 """Limits: the bounds against hand-computed physics, validation, parameters and .param files."""
 import math
 
+import numpy as np
 import pytest
 
 from uavspline import InputError, Limits, ParamFormatError, read_param_file
@@ -60,7 +61,41 @@ def test_from_arduplane_params_new_names():
     assert lim.sources == {"airspeed_m_s": "param AIRSPEED_CRUISE", "bank_max_deg": "param ROLL_LIMIT_DEG",
                            "climb_rate_m_s": "param TECS_CLMB_MAX", "sink_rate_m_s": "param TECS_SINK_MAX",
                            "vert_accel_m_s2": "param TECS_VERT_ACC", "wind_m_s": "default",
-                           "min_turn_radius_m": "default"}
+                           "min_turn_radius_m": "default", "navl1_period_s": "default",
+                           "navl1_damping": "default"}
+
+
+def test_navl1_from_params_and_validation():
+    lim = Limits.from_params({"AIRSPEED_CRUISE": 22.0, "NAVL1_PERIOD": 15.0, "NAVL1_DAMPING": 0.8})
+    assert (lim.navl1_period_s, lim.navl1_damping) == (15.0, 0.8)
+    assert lim.sources["navl1_period_s"] == "param NAVL1_PERIOD"
+    assert lim.l1_distance_m == pytest.approx(0.8 * 15.0 * 22.0 / math.pi)
+    with pytest.raises(InputError, match="navl1_period_s = 0.0 must be in"):
+        Limits(22.0, navl1_period_s=0.0)
+    with pytest.raises(InputError, match="navl1_damping = 3.0 .*must be in"):
+        Limits.from_params({"AIRSPEED_CRUISE": 22.0, "NAVL1_DAMPING": 3.0})
+
+
+@pytest.mark.parametrize("damping", [0.72, 0.75, 0.85, 1.0])
+@pytest.mark.parametrize("radius_m", [150.0, 400.0, 2000.0])
+def test_guidance_lead_balances_the_l1_law_on_an_arc(damping, radius_m):
+    # independent check of the closed form: put the aircraft on an arc of radius R, heading
+    # along it, tracking the chord whose midpoint is `lead` ahead (the chord of one dense
+    # spacing); ArduPlane's L1 law (AP_L1_Control::update_waypoint) must then demand the
+    # arc's own lateral acceleration V^2/R, to first order in lead/R
+    lim = Limits(22.0, navl1_damping=damping)
+    V, L1, a = 22.0, lim.l1_distance_m, lim.guidance_lead_m
+    R, half = radius_m, 5.0 / radius_m  # a 10 m chord
+    th1, th2 = a / R - half, a / R + half
+    A = R * np.array([np.sin(th1), 1 - np.cos(th1)])  # turning left about (0, R)
+    B = R * np.array([np.sin(th2), 1 - np.cos(th2)])
+    ab = (B - A) / np.linalg.norm(B - A)
+    vel = np.array([V, 0.0])
+    xtrack = -(ab[0] * (0 - A[1]) - ab[1] * (0 - A[0]))  # left of the leg is negative here
+    nu2 = math.atan2(vel[0] * ab[1] - vel[1] * ab[0], vel @ ab)
+    nu1 = math.asin(max(-0.7071, min(0.7071, xtrack / L1)))
+    lat_acc = 4 * damping ** 2 * V ** 2 / L1 * math.sin(nu1 + nu2)
+    assert lat_acc == pytest.approx(V ** 2 / R, rel=0.02 + 0.05 * a / R)
 
 
 def test_from_arduplane_params_old_names_scaled():

@@ -1,6 +1,7 @@
 """smooth_mission end to end on the real missions and the samples, checked by an independent
 oracle: the curves are rebuilt from the report JSON with scipy, the dense waypoints are taken
 from the written mission file and projected with pyproj from the report's projection string."""
+import dataclasses
 import json
 import math
 from pathlib import Path
@@ -13,7 +14,7 @@ from scipy.interpolate import BSpline
 import uavspline
 from uavspline.errors import InfeasibleError
 from uavspline.limits import Limits
-from uavspline.mission import DO_CHANGE_SPEED, DO_JUMP, NAV_VTOL_LAND, NAV_WAYPOINT
+from uavspline.mission import DO_CHANGE_SPEED, DO_JUMP, NAV_VTOL_LAND, NAV_WAYPOINT, Mission
 
 ROOT = Path(__file__).resolve().parents[1]
 REAL = ROOT.parent / "shared" / "missions-real"
@@ -147,23 +148,50 @@ def test_end_to_end_with_the_oracle(path, airspeed, tmp_path):
                 pytest.approx(t_out.alt_m, abs=1e-6))
 
 
-def test_do_items_follow_the_dense_waypoint_nearest_their_corner():
-    m, res = _smooth(REAL / "Dalby-OBC2016.waypoints", 20.0, max_items=0)
+@pytest.mark.parametrize("lead", [False, True])
+def test_do_items_follow_the_dense_waypoint_nearest_their_corner(lead):
+    m, res = _smooth(REAL / "Dalby-OBC2016.waypoints", 20.0, max_items=0, lead=lead)
     out = res.mission.items
     k = [i for i, it in enumerate(out) if it.command == DO_CHANGE_SPEED and it.param2 == 20.0][-1]
     before = out[k - 1]
     assert before.command == NAV_WAYPOINT
     # the corner of waypoint 30 on the curve: the waypoint right before the speed change is the
-    # dense waypoint nearest to it (among the run's dense waypoints)
+    # dense waypoint nearest to it (among the run's dense waypoints); with the guidance lead,
+    # nearest to the point one lead further on, where the aircraft is when that waypoint
+    # completes at the lead's distance
     rr = [r for r in res.runs if 30 in r.node_seqs][0]
     i30 = rr.node_seqs.index(30)
-    corner = rr.path.at([rr.path.s_corner_m[i30]])[0]
+    ahead = Limits(airspeed_m_s=20.0).guidance_lead_m if lead else 0.0
+    assert ahead == 0.0 or ahead > 30.0
+    corner = rr.path.at([min(rr.path.s_corner_m[i30] + ahead, rr.path.length_m)])[0]
     d = np.hypot(*(rr.dense_enu[:, :2] - corner[:2]).T)
     assert out[rr.dense_seqs[int(np.argmin(d))]] == before
 
 
+def test_dense_waypoints_carry_the_guidance_lead():
+    lim = Limits(airspeed_m_s=22.0, navl1_period_s=12.0)
+    m = uavspline.read_mission(SAMPLES / "circuit-sharp.waypoints")
+    res = uavspline.smooth_mission(m, lim)
+    dense = [s for rr in res.runs for s in rr.dense_seqs]
+    assert dense
+    # round(0.75 * 12 * 22 / pi * (1 - sqrt(1 - 2 / 2.25))), written as whole metres
+    want = round(0.75 * 12.0 * 22.0 / math.pi * (1.0 - math.sqrt(1.0 - 2.0 / 2.25)))
+    assert {res.mission.items[s].param2 for s in dense} == {float(want)}
+    # the items the smoothing keeps keep their own param2
+    kept = [it for it in res.mission.items if it.seq not in set(dense) and it.command == NAV_WAYPOINT]
+    assert all(it.param2 == 0.0 for it in kept)
+    # a PX4-style mission (no home) gets no lead: PX4's guidance switches by its own rules
+    body = [dataclasses.replace(it, param1=it.param1 - 1) if it.command == DO_JUMP else it
+            for it in m.items[1:]]
+    px4 = uavspline.smooth_mission(Mission.from_items(body, has_home=False), lim)
+    for rr in px4.runs:
+        gaps = np.hypot(*np.diff(rr.dense_enu[:, :2], axis=0).T)
+        inner = [px4.mission.items[s].param2 for s in rr.dense_seqs[1:-1]]
+        assert np.all(np.array(inner) <= 0.5 * np.minimum(gaps[:-1], gaps[1:]) + 1e-9)
+
+
 def test_acceptance_radius_is_half_the_spacing():
-    m, res = _smooth(SAMPLES / "circuit-sharp.waypoints", 22.0)
+    m, res = _smooth(SAMPLES / "circuit-sharp.waypoints", 22.0, lead=False)
     rr = res.runs[0]
     for k, seq in enumerate(rr.dense_seqs):
         r = res.mission.items[seq].param2

@@ -30,10 +30,13 @@ PARAM_NAMES: dict[str, tuple[tuple[str, float], ...]] = {
     "climb_rate_m_s": (("TECS_CLMB_MAX", 1.0), ("FW_T_CLMB_MAX", 1.0)),
     "sink_rate_m_s": (("TECS_SINK_MAX", 1.0), ("FW_T_SINK_MAX", 1.0)),
     "vert_accel_m_s2": (("TECS_VERT_ACC", 1.0), ("FW_T_VERT_ACC", 1.0)),
+    "navl1_period_s": (("NAVL1_PERIOD", 1.0),),
+    "navl1_damping": (("NAVL1_DAMPING", 1.0),),
 }
 
 _UNITS = {"airspeed_m_s": "m/s", "wind_m_s": "m/s", "bank_max_deg": "deg", "min_turn_radius_m": "m",
-          "vert_accel_m_s2": "m/s^2", "climb_rate_m_s": "m/s", "sink_rate_m_s": "m/s"}
+          "vert_accel_m_s2": "m/s^2", "climb_rate_m_s": "m/s", "sink_rate_m_s": "m/s",
+          "navl1_period_s": "s", "navl1_damping": ""}
 
 
 @dataclass(frozen=True)
@@ -55,6 +58,9 @@ class Limits:
         Vertical acceleration for pull-up/push-over (> 0).
     climb_rate_m_s, sink_rate_m_s : float
         Maximum climb and sink rates (> 0, below the airspeed).
+    navl1_period_s, navl1_damping : float
+        ArduPlane's L1 guidance, NAVL1_PERIOD (> 0) and NAVL1_DAMPING (in (0, 2]); they set
+        the guidance lead (:attr:`guidance_lead_m`) written into the dense waypoints.
     sources : mapping, optional
         Where each value came from ("argument", "default", "param AIRSPEED_CRUISE", ...);
         filled in for fields it does not name. Not compared.
@@ -72,6 +78,8 @@ class Limits:
     vert_accel_m_s2: float = 7.0
     climb_rate_m_s: float = 5.0
     sink_rate_m_s: float = 5.0
+    navl1_period_s: float = 17.0
+    navl1_damping: float = 0.75
     sources: Mapping[str, str] = field(default_factory=dict, compare=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -102,6 +110,8 @@ class Limits:
         for name in ("climb_rate_m_s", "sink_rate_m_s"):
             check(name, 0.0 < getattr(self, name) < self.airspeed_m_s,
                   f"must be > 0 and below the airspeed ({self.airspeed_m_s:g} m/s)")
+        check("navl1_period_s", 0.0 < self.navl1_period_s <= 100.0, "must be in (0, 100] s")
+        check("navl1_damping", 0.0 < self.navl1_damping <= 2.0, "must be in (0, 2]")
 
     @staticmethod
     def _label(name: str, v: Any, sources: Mapping[str, str]) -> str:
@@ -130,6 +140,30 @@ class Limits:
     def k_v_1_m(self) -> float:
         """Vertical curvature bound, 1/m: vert_accel/airspeed²."""
         return self.vert_accel_m_s2 / self.airspeed_m_s ** 2
+
+    @property
+    def l1_distance_m(self) -> float:
+        """Look-ahead of ArduPlane's L1 guidance at cruise: damping · period · airspeed / pi."""
+        return self.navl1_damping * self.navl1_period_s * self.airspeed_m_s / math.pi
+
+    @property
+    def guidance_lead_m(self) -> float:
+        """How far ahead of the aircraft the active dense leg should be, metres.
+
+        L1 steers onto the current straight leg and has no curvature feed-forward: on a chain
+        of dense waypoints along an arc it only turns once it is outside the leg, and settles
+        outside the arc by about ``(sqrt(R^2 + 4 L1^2/K) - R) / 2`` (K = 4 damping^2; 24 m at
+        R = 85 m with the default period). When the leg it tracks is a chord ``a`` ahead
+        instead (the dense waypoints' acceptance radius is ``a``: each completes ``a`` before
+        the aircraft gets there), the heading error to that chord supplies the turn. On the
+        arc, the lateral demand ``K V^2/L1 · sin(Nu1 + Nu2)`` with ``Nu2 = a/R`` and
+        cross-track ``-a^2/(2R)`` equals ``V^2/R`` when ``x - x^2/2 = 1/K``, ``x = a/L1``
+        (to first order in ``a/R``, so for every radius): ``a = L1 (1 - sqrt(1 - 2/K))``,
+        0.67 L1 at the default damping; ``a = L1`` when damping <= 0.707 has no root.
+        """
+        K = 4.0 * self.navl1_damping ** 2
+        x = 1.0 - math.sqrt(1.0 - 2.0 / K) if K > 2.0 else 1.0
+        return x * self.l1_distance_m
 
     @property
     def climb_angle_max_deg(self) -> float:
@@ -191,6 +225,7 @@ class Limits:
         d = {f.name: getattr(self, f.name) for f in fields(self) if f.name != "sources"}
         d.update(k_h_1_m=self.k_h_1_m, turn_radius_m=self.turn_radius_m, k_v_1_m=self.k_v_1_m,
                  climb_angle_max_deg=self.climb_angle_max_deg, sink_angle_max_deg=self.sink_angle_max_deg,
+                 l1_distance_m=self.l1_distance_m, guidance_lead_m=self.guidance_lead_m,
                  sources=dict(self.sources))
         return d
 
@@ -208,6 +243,8 @@ class Limits:
         out.append(f"turn radius        {self.turn_radius_m:.1f} m (k_h {self.k_h_1_m:.5g} 1/m{why})")
         out.append(f"vertical bound     k_v {self.k_v_1_m:.5g} 1/m (radius {1 / self.k_v_1_m:.1f} m)")
         out.append(f"climb/sink angles  {self.climb_angle_max_deg:.1f} / {self.sink_angle_max_deg:.1f} deg")
+        out.append(f"guidance lead      {self.guidance_lead_m:.1f} m (L1 distance {self.l1_distance_m:.1f} m; "
+                   "the dense waypoints' acceptance radius, ArduPilot missions)")
         return out
 
 

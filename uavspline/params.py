@@ -11,6 +11,8 @@ max climb rate         TECS_CLMB_MAX                                   FW_T_CLMB
 max sink rate          TECS_SINK_MAX                                   FW_T_SINK_MAX
 vertical acceleration  TECS_VERT_ACC                                   FW_T_VERT_ACC
 waypoint radius        WP_RADIUS                                       NAV_ACC_RAD
+L1 guidance            NAVL1_PERIOD,
+                       NAVL1_DAMPING
 =====================  ==================  ==========================  =================
 
 :func:`read_params` asks for every name at once, collects the ``PARAM_VALUE`` answers, and
@@ -36,6 +38,8 @@ PARAM_GROUPS: tuple[tuple[str, ...], ...] = (
     ("AIRSPEED_MAX", "ARSPD_FBW_MAX", "FW_AIRSPD_MAX"),
     ("PTCH_LIM_MAX_DEG", "LIM_PITCH_MAX", "FW_P_LIM_MAX"),
     ("PTCH_LIM_MIN_DEG", "LIM_PITCH_MIN", "FW_P_LIM_MIN"),
+    ("NAVL1_PERIOD",),
+    ("NAVL1_DAMPING",),
 )
 _PX4 = {"FW_AIRSPD_TRIM", "FW_R_LIM", "FW_T_CLMB_MAX", "FW_T_SINK_MAX", "FW_T_VERT_ACC", "NAV_ACC_RAD",
         "FW_AIRSPD_MIN", "FW_AIRSPD_MAX", "FW_P_LIM_MAX", "FW_P_LIM_MIN"}

@@ -130,6 +130,7 @@ def _limit_values(limits) -> dict:
         "ground_speed_m_s": get("ground_speed_m_s", default=airspeed + wind),
         "climb_rad": math.radians(get("climb_angle_max_deg")),
         "sink_rad": math.radians(get("sink_angle_max_deg")),
+        "guidance_lead_m": get("guidance_lead_m", default=0.0),
     }
 
 
@@ -157,7 +158,8 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
                    pins: Iterable[int] = (), max_deviation_m: float | None = None,
                    strict: bool = False, *, tolerance_v_m: float | None = None,
                    min_spacing_m: float | None = None,
-                   max_spacing_m: float = DEFAULT_MAX_SPACING_M) -> SmoothMissionResult:
+                   max_spacing_m: float = DEFAULT_MAX_SPACING_M,
+                   lead: bool = True) -> SmoothMissionResult:
     """Make a mission flyable: smooth every run of plain waypoints and densify it.
 
     Parameters
@@ -181,6 +183,12 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
     tolerance_v_m, min_spacing_m, max_spacing_m : float, optional
         Vertical tolerance; leg length bounds (defaults: 3 autopilot updates of flight at
         ground speed, at least 2 m; 2000 m).
+    lead : bool
+        On ArduPilot missions (with a home item), give the dense waypoints an acceptance
+        radius (param2) of ``limits.guidance_lead_m``, so ArduPlane's L1 guidance tracks a leg
+        that far ahead and follows the curve instead of settling outside it; DO items then
+        follow the dense waypoint that lead beyond their corner, so they still run when the
+        aircraft is at the corner. False: half the spacing (no lead).
 
     Returns
     -------
@@ -322,6 +330,8 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
 
     lap("densify")
     # --- dense items and reassembly
+    lead_m = lim["guidance_lead_m"] if (lead and mission.has_home) else 0.0
+    lead_acc = float(np.clip(round(lead_m), 1, ACCEPTANCE_MAX_M)) if lead_m > 0 else None
     dense_runs = []
     run_results = []
     for (run, seqs, pts, path), d in zip(built, dens):
@@ -333,11 +343,17 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
         enu = path.at_samples(d.indices[1:-1]) if d.count else np.empty((0, 3))
         lat, lon, alt = frame.enu_to_geodetic(enu[:, 0], enu[:, 1], enu[:, 2]) if d.count else ([], [], [])
         ends = np.vstack([pts[:1, :2], enu[:, :2], pts[-1:, :2]])
-        acc = acceptance_radii(ends) if d.count else np.empty(0)
+        if not d.count:
+            acc = np.empty(0)
+        elif lead_acc is not None:
+            acc = np.full(d.count, lead_acc)
+        else:
+            acc = acceptance_radii(ends)
         template = MissionItem(seq=0, command=NAV_WAYPOINT, frame=run.frame)
         columns = {"lat_deg": lat, "lon_deg": lon, "alt_m": alt, "param2": acc}
-        # each interior node's DO items go after the dense waypoint nearest its corner
-        sc = path.s_corner_m[1:-1]
+        # each interior node's DO items go after the dense waypoint nearest its corner; with a
+        # lead that waypoint completes lead_m early, so the one lead_m further on is used
+        sc = np.minimum(path.s_corner_m[1:-1] + lead_m, path.length_m)
         if d.count:
             j = np.clip(np.searchsorted(d.s_m, sc), 1, max(d.count - 1, 1))
             left = np.abs(sc - d.s_m[np.maximum(j - 1, 0)])

@@ -24,7 +24,8 @@ from dataclasses import dataclass
 from uavspline.errors import LinkError
 from uavspline.mission import Mission
 
-#: Plausible ArduPlane parameters (the SITL plane model's, ROLL_LIMIT_DEG 45; WP_RADIUS 50).
+#: Plausible ArduPlane parameters (the SITL plane model's, ROLL_LIMIT_DEG 45; WP_RADIUS 50;
+#: NAVL1_PERIOD 15 as in sitl_logs/).
 DEFAULT_PARAMS: dict[str, float] = {
     "AIRSPEED_CRUISE": 22.0,
     "AIRSPEED_MIN": 10.0,
@@ -36,6 +37,8 @@ DEFAULT_PARAMS: dict[str, float] = {
     "TECS_SINK_MAX": 5.0,
     "TECS_VERT_ACC": 7.0,
     "WP_RADIUS": 50.0,
+    "NAVL1_PERIOD": 15.0,
+    "NAVL1_DAMPING": 0.75,
 }
 
 MAV_TYPE_FIXED_WING = 1

@@ -18,6 +18,8 @@ _FIELDS = {
     "vert_accel": "vert_accel_m_s2",
     "climb_rate": "climb_rate_m_s",
     "sink_rate": "sink_rate_m_s",
+    "navl1_period": "navl1_period_s",
+    "navl1_damping": "navl1_damping",
 }
 
 
@@ -37,6 +39,13 @@ def add_limits_arguments(parser: argparse.ArgumentParser) -> None:
                    help="pull-up/push-over acceleration (default 7, TECS_VERT_ACC)")
     g.add_argument("--climb-rate", type=float, metavar="M/S", help="maximum climb rate (default 5, TECS_CLMB_MAX)")
     g.add_argument("--sink-rate", type=float, metavar="M/S", help="maximum sink rate (default 5, TECS_SINK_MAX)")
+    g.add_argument("--navl1-period", type=float, metavar="S",
+                   help="ArduPlane L1 period (default 17, NAVL1_PERIOD): sets the guidance lead")
+    g.add_argument("--navl1-damping", type=float, metavar="X",
+                   help="ArduPlane L1 damping (default 0.75, NAVL1_DAMPING)")
+    g.add_argument("--no-lead", dest="lead", action="store_false",
+                   help="dense waypoints get half their spacing as acceptance radius instead of the "
+                        "guidance lead (ArduPlane then flies outside curves, up to tens of metres)")
 
 
 def limits_from_args(args: argparse.Namespace):

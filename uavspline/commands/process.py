@@ -57,7 +57,8 @@ def smooth_step(mission, limits, args, max_items):
 
     try:
         return smooth_mission(mission, limits, tolerance_m=args.tolerance, max_items=max_items,
-                              pins=args.pin, max_deviation_m=args.max_deviation, strict=args.strict)
+                              pins=args.pin, max_deviation_m=args.max_deviation, strict=args.strict,
+                              lead=getattr(args, "lead", True))
     except ImportError as exc:  # a partial build without the smoothing core
         raise UavsplineError(f"smoothing is not available in this build: {exc}") from None
 

@@ -126,7 +126,8 @@ def run(args: argparse.Namespace) -> int:
     mission = read_mission(args.input)
     limits = limits_from_args(args)
     result = smooth_mission(mission, limits, tolerance_m=args.tolerance, max_items=args.max_items,
-                            pins=args.pin, max_deviation_m=args.max_deviation, strict=args.strict)
+                            pins=args.pin, max_deviation_m=args.max_deviation, strict=args.strict,
+                            lead=getattr(args, "lead", True))
     # everything that can fail is computed before the first file is written
     png = None
     if args.plot:
