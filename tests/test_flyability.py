@@ -93,3 +93,33 @@ def test_without_the_lead_the_turns_are_flown_wide():
     with_lead, without = flown(path, True, True), flown(path, True, False)
     assert with_lead.distance_p95_m <= P95_MAX_M, with_lead.to_dict()
     assert without.distance_p95_m > 2 * P95_MAX_M, without.to_dict()
+
+
+def test_the_turn_after_a_takeoff_is_smoothed_from_where_the_aircraft_took_off():
+    # takeoff from home (its lat/lon left 0: ArduPlane ignores it), climb-out north to the
+    # first waypoint, then a 56 degree turn there onto the next leg
+    import numpy as np
+    from scipy.interpolate import BSpline
+
+    from uavspline import smooth_mission
+    from uavspline.geo import LocalFrame
+    from uavspline.limits import Limits
+    from uavspline.mission import Mission, MissionItem
+
+    f = LocalFrame(-35.0, 149.0)
+
+    def at(e, n, cmd=16, alt=100.0):
+        la, lo, _ = f.enu_to_geodetic(e, n)
+        return MissionItem(seq=0, command=cmd, frame=3, lat_deg=float(la), lon_deg=float(lo), alt_m=alt)
+
+    items = [MissionItem(seq=0, command=16, frame=0, lat_deg=-35.0, lon_deg=149.0, alt_m=0.0),
+             MissionItem(seq=0, command=22, frame=3, param1=15.0, alt_m=60.0),
+             at(0, 1500), at(1200, 2300), at(2400, 2300), at(3000, 1000), at(3000, 0, 21, 0.0)]
+    m = Mission.from_items(items)
+    res = smooth_mission(m, Limits(airspeed_m_s=AIRSPEED, bank_max_deg=SMOOTH_BANK_DEG))
+    H = res.report["runs"][0]["horizontal"]
+    sp = BSpline(np.array(H["knots"]), np.array(H["control_points"]), H["degree"])
+    d = sp(0.0, 1)
+    assert np.dot(d / np.hypot(*d), [0.0, 1.0]) > 1 - 1e-9  # leaves along home -> waypoint 2
+    s = score_flight(fly(res.mission, MODEL))
+    assert s.distance_max_m <= P95_MAX_M and s.roll_saturation == 0.0, s.to_dict()

@@ -17,7 +17,8 @@ import numpy as np
 
 from uavspline.densify import DensifyResult, densify
 from uavspline.errors import InfeasibleError, InputError
-from uavspline.mission import DO_JUMP, NAV_VTOL_LAND, NAV_VTOL_TAKEOFF, NAV_WAYPOINT, Mission, MissionItem
+from uavspline.mission import (DO_JUMP, NAV_TAKEOFF, NAV_VTOL_LAND, NAV_VTOL_TAKEOFF, NAV_WAYPOINT, Mission,
+                               MissionItem)
 from uavspline.path import CollapsedRun, RunPath, build_run_path
 from uavspline.runs import DenseRun, Run, RunSplit, jump_legs, reassemble, split_runs
 
@@ -397,7 +398,8 @@ def _end_tangents(mission: Mission, split: RunSplit, frame) -> dict:
     direction of the straight leg flown on the other side otherwise (an unsmoothed leg between
     two anchors; the DO_JUMP leg at its source and target, for the runs on both sides: a target
     is arrived at from its predecessor once and along the jump leg on every repeat, a source is
-    left along the jump leg on every repeat and towards its successor once).
+    left along the jump leg on every repeat and towards its successor once); after a takeoff,
+    the direction from where the aircraft took off (home, or where a quadplane landed before).
     """
     items = mission.items
     if not split.runs:
@@ -411,12 +413,29 @@ def _end_tangents(mission: Mission, split: RunSplit, frame) -> dict:
     for k, t in jump_legs(mission, node_set):
         depart.setdefault(k, t)
         arrive.setdefault(t, k)
+    # a run that starts right after a takeoff is flown from where the aircraft took off (ArduPlane
+    # ignores the takeoff's lat/lon): home, or the node before a quadplane's second takeoff
+    home_ok = mission.has_home and items[0].has_position and (items[0].lat_deg, items[0].lon_deg) != (0.0, 0.0)
+    took_off = {}
+    for run in split.runs:
+        A = run.nodes[0]
+        k = A - 1
+        while k >= 0 and not items[k].is_nav:
+            k -= 1
+        if k >= 0 and items[k].command in (NAV_TAKEOFF, NAV_VTOL_TAKEOFF):
+            j = k - 1
+            while j > 0 and not (items[j].is_nav and items[j].has_position):
+                j -= 1
+            origin = j if j > 0 else (0 if home_ok else None)
+            if origin is not None:
+                took_off[A] = origin
     # only the run ends and their neighbours are looked at: project just those
     nodes = set()
     for run in split.runs:
         A, B = run.nodes[0], run.nodes[-1]
         nodes.update((A, run.nodes[1], run.nodes[-2], B))
-        for d, key in ((pred, A), (arrive, A), (depart, A), (succ, B), (depart, B), (arrive, B)):
+        for d, key in ((pred, A), (arrive, A), (depart, A), (took_off, A), (succ, B), (depart, B),
+                       (arrive, B)):
             if key in d:
                 nodes.add(d[key])
     nodes = sorted(nodes)
@@ -448,6 +467,8 @@ def _end_tangents(mission: Mission, split: RunSplit, frame) -> dict:
             elif A in depart and JUMP_TANGENTS:
                 # the exit after the last pass leaves the jump's source along the jump leg
                 t0 = unit(A, depart[A])
+            elif A in took_off:
+                t0 = unit(took_off[A], A)
             elif A in pred:
                 p = pred[A]
                 t0 = bisector(unit(p, A), unit(A, second)) if (p, A) in in_run else unit(p, A)
