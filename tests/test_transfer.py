@@ -131,3 +131,81 @@ def test_preloaded_mission_is_served(tmp_path):
     with SimVehicle(mission=mission) as vehicle, connect(vehicle.client_url) as ln:
         got = download_mission(ln, CFG).mission
     assert compare_missions(mission, got) == []
+
+
+# --- the vectorised pre-check of compare_missions against its item-by-item rules -------------
+
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+from uavspline.transfer import _item_diffs, _rows_surely_equal  # noqa: E402
+
+_values = st.one_of(st.floats(-1e6, 1e6), st.sampled_from([0.0, 0.5, 10.5, 255.0, 300.0, -5.0, float("nan")]))
+_items = st.builds(
+    MissionItem, seq=st.just(1), command=st.sampled_from([16, 16, 19, 21, 22, 177, 178]),
+    frame=st.sampled_from([0, 1, 3, 5, 6, 10, 11, 2]), current=st.just(0),
+    param1=_values, param2=_values, param3=_values, param4=_values,
+    lat_deg=st.floats(-90, 90), lon_deg=st.floats(-180, 180), alt_m=_values,
+    autocontinue=st.integers(0, 1))
+_tweaks = st.sampled_from([None, ("lat_deg", 1e-7), ("lat_deg", 1e-9), ("lon_deg", -1e-7), ("alt_m", 1e-3),
+                           ("alt_m", 1e-9), ("param1", 1.0), ("param2", 0.25), ("param3", 0.6), ("param4", 1e-12),
+                           ("frame", 3), ("frame", 6), ("frame", 0), ("command", 1), ("autocontinue", 1),
+                           ("param2", float("nan"))])
+
+
+def _tweak(it: MissionItem, tw) -> MissionItem:
+    if tw is None:
+        return it
+    name, d = tw
+    v = getattr(it, name)
+    if name in ("frame",):
+        v = d
+    elif name in ("command", "autocontinue"):
+        v = (v + d) % 2 if name == "autocontinue" else v + d
+    elif isinstance(d, float) and math.isnan(d):
+        v = d
+    else:
+        v = v + d
+    return MissionItem(**{**it.__dict__, name: v})
+
+
+@settings(max_examples=400, deadline=None)
+@given(e=_items, tw=_tweaks)
+def test_pre_check_never_hides_a_difference(e, tw):
+    a = _tweak(e, tw)
+    for ap in (False, True):
+        if _rows_surely_equal([e], [a], ap)[0]:
+            assert _item_diffs(0, e, a, ap) == [], (e, a, ap)
+    if tw is None and all(math.isfinite(v) for v in (e.param1, e.param2, e.param3, e.param4, e.alt_m)):
+        assert _rows_surely_equal([e], [a], False)[0]  # the fast path is taken, not bypassed
+
+
+def test_compare_reports_the_same_as_before_on_a_real_round_trip_shape():
+    sent = random_mission(300, seed=11)
+    got = list(sent.items)
+    got[5] = MissionItem(**{**got[5].__dict__, "alt_m": got[5].alt_m + 0.01})
+    got[250] = MissionItem(**{**got[250].__dict__, "frame": {3: 6, 6: 3, 10: 11}[got[250].frame]})  # same reference
+    diffs = compare_missions(sent, Mission.from_items(got, has_home=True))
+    assert len(diffs) == 1 and diffs[0].startswith("item 5: z sent")
+
+
+def test_items_from_messages_are_plain_mission_items():
+    """item_from_msg's fast construction gives exactly what the constructor gives."""
+    import dataclasses
+    import os
+
+    os.environ.setdefault("MAVLINK20", "1")
+    from pymavlink import mavutil
+
+    from uavspline.transfer import item_from_msg
+
+    enc = mavutil.mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    msg = mavutil.mavlink.MAVLink(None).decode(bytearray(enc.mission_item_int_encode(
+        255, 190, 17, 3, 16, 0, 1, 1.5, 2.0, 0.0, float("nan"), -351234567, 1491234567, 100.5, 0).pack(enc)))
+    got = item_from_msg(msg)
+    want = MissionItem(seq=17, command=16, frame=3, current=0, param1=1.5, param2=2.0, param3=0.0,
+                       param4=float("nan"), lat_deg=-35.1234567, lon_deg=149.1234567, alt_m=100.5, autocontinue=1)
+    assert type(got) is MissionItem and got == want and hash(got) == hash(want)
+    assert dataclasses.astuple(got)[:7] == dataclasses.astuple(want)[:7] and math.isnan(got.param4)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        got.seq = 3

@@ -225,3 +225,33 @@ def test_a_signing_link_sends_through_pymavlink():
     msgs = [checker.decode(bytearray(f)) for f in cap.frames]
     assert [m.get_type() for m in msgs] == ["MISSION_ITEM_INT", "MISSION_REQUEST_INT"]
     assert all(m.get_signed() for m in msgs) and msgs[0].x == -351000000 and msgs[1].seq == 7
+
+
+def test_payload_maker_matches_pymavlink():
+    pm, pa, fm, fb = twins()
+    make = FrameWriter.for_mav(fm).payload_maker("MISSION_REQUEST_INT", {"target_system": 3, "target_component": 1,
+                                                                        "mission_type": 0}, "seq")
+    w = FrameWriter.for_mav(fm)
+    for seq in (0, 1, 255, 256, 65535):
+        pm.mission_request_int_send(3, 1, seq, 0)
+        w.send_payload("MISSION_REQUEST_INT", make(seq))
+    assert fb.frames == pa.frames
+
+
+def test_item_payloads_of_the_transfer_match_pymavlink():
+    """The upload's packed items (tuple_packer + _wire_tuple) equal pymavlink's frames."""
+    from types import SimpleNamespace
+
+    from uavspline.mission import MissionItem
+    from uavspline.transfer import _item_sender, item_to_wire
+
+    items = (MissionItem(seq=9, command=16, frame=3, param1=1.5, param4=float("nan"), lat_deg=-35.123456789,
+                         lon_deg=149.98765432, alt_m=584.09),
+             MissionItem(seq=0, command=21, frame=1, lat_deg=12.3456, lon_deg=-7.5, alt_m=-3.25),  # local frame
+             MissionItem(seq=5, command=178, frame=2, param2=22.0, param3=-1.0))
+    pm, pa, fm, fb = twins()
+    send, _prepare = _item_sender(SimpleNamespace(mav=fm), items, 1, 1)
+    for seq in (0, 1, 2, 1):
+        send(seq)
+        pm.mission_item_int_send(1, 1, **{**item_to_wire(items[seq]), "seq": seq}, mission_type=0)
+    assert fb.frames == pa.frames

@@ -18,6 +18,7 @@ A :class:`Link` has the small interface the transfer client (:mod:`uavspline.tra
 from __future__ import annotations
 
 import errno
+import math
 import os
 import select
 import time
@@ -115,6 +116,7 @@ class Link:
         self._last_hb = 0.0
         # UDP: datagrams are read directly and mission messages decoded by uavspline.wire
         self._reader = None
+        self._poller = None
         if isinstance(conn, mavutil.mavudp) and hasattr(conn, "port"):
             from uavspline.wire import FrameReader
 
@@ -156,24 +158,31 @@ class Link:
         Mission messages in single-frame datagrams are decoded by :mod:`uavspline.wire`;
         everything else goes through pymavlink's parser and ``post_message`` exactly as
         ``mavudp.recv_msg`` does. The socket bookkeeping of ``mavudp.recv`` (the peers a
-        ``udpin`` link answers, a broadcast link's peer) is kept. Waits in ``select``, never
-        in a sleep loop.
+        ``udpin`` link answers, a broadcast link's peer) is kept. Waits in ``poll`` before
+        reading (after a request the answer is rarely there yet), never in a sleep loop.
         """
         conn = self.conn
         sock = conn.port
         deadline = None if timeout is None else time.monotonic() + timeout
+        poller = self._poller
+        if poller is None:
+            poller = self._poller = select.poll()
+            poller.register(sock, select.POLLIN)
         while True:
+            if blocking:  # wait first: after a request, the answer is rarely there yet
+                if deadline is None:
+                    poller.poll()
+                else:
+                    left = deadline - time.monotonic()
+                    if left <= 0:
+                        return None
+                    if not poller.poll(math.ceil(left * 1000)):
+                        continue  # timed out: the deadline check above ends it
             try:
                 data, addr = sock.recvfrom(mavutil.UDP_MAX_PACKET_LEN)
             except (BlockingIOError, InterruptedError, ConnectionRefusedError):
-                data = None
-            if data is None:
                 if not blocking:
                     return None
-                left = None if deadline is None else deadline - time.monotonic()
-                if left is not None and left <= 0:
-                    return None
-                select.select([sock], [], [], left)
                 continue
             if conn.udp_server:
                 conn.clients.add(addr)

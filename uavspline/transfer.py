@@ -40,8 +40,12 @@ used through ``get_type()``, ``get_srcSystem()``, ``get_srcComponent()``, their 
 """
 from __future__ import annotations
 
+import itertools
+import operator
+import struct
 import time
 from dataclasses import dataclass, field
+from dataclasses import fields as dataclass_fields
 from typing import Callable
 
 import numpy as np
@@ -154,6 +158,27 @@ def item_to_wire(it: MissionItem) -> dict:
                 z=float(it.alt_m))
 
 
+_WIRE_ITEM_NAMES = ("seq", "frame", "command", "current", "autocontinue", "param1", "param2", "param3",
+                    "param4", "x", "y", "z")
+
+
+def _wire_tuple(it: MissionItem, seq: int) -> tuple:
+    """:func:`item_to_wire` as a tuple in :data:`_WIRE_ITEM_NAMES` order, seq replaced."""
+    s = 1e4 if int(it.frame) in LOCAL_FRAMES else 1e7
+    return (seq, int(it.frame), int(it.command), int(it.current), int(it.autocontinue),
+            float(it.param1), float(it.param2), float(it.param3), float(it.param4),
+            int(round(it.lat_deg * s)), int(round(it.lon_deg * s)), float(it.alt_m))
+
+
+_ITEM_FIELDS = tuple(f.name for f in dataclass_fields(MissionItem))
+# A frozen dataclass's __init__ sets each field through object.__setattr__ (~6 µs an item);
+# filling __dict__ gives the identical object, as long as the class has no __post_init__
+# and no __slots__ (checked here; otherwise the constructor is used).
+_FAST_ITEM = (not hasattr(MissionItem, "__post_init__") and not hasattr(MissionItem, "__slots__")
+              and _ITEM_FIELDS == ("seq", "command", "frame", "current", "param1", "param2", "param3",
+                                   "param4", "lat_deg", "lon_deg", "alt_m", "autocontinue"))
+
+
 def item_from_msg(msg) -> MissionItem:
     """MISSION_ITEM_INT (or float MISSION_ITEM) → MissionItem."""
     s = _scale(msg.frame)
@@ -161,10 +186,14 @@ def item_from_msg(msg) -> MissionItem:
         lat, lon = msg.x / s, msg.y / s
     else:
         lat, lon = float(msg.x), float(msg.y)
-    return MissionItem(seq=int(msg.seq), command=int(msg.command), frame=int(msg.frame),
-                       current=int(msg.current), param1=float(msg.param1), param2=float(msg.param2),
-                       param3=float(msg.param3), param4=float(msg.param4), lat_deg=lat, lon_deg=lon,
-                       alt_m=float(msg.z), autocontinue=int(msg.autocontinue))
+    values = (int(msg.seq), int(msg.command), int(msg.frame), int(msg.current), float(msg.param1),
+              float(msg.param2), float(msg.param3), float(msg.param4), lat, lon, float(msg.z),
+              int(msg.autocontinue))
+    if not _FAST_ITEM:
+        return MissionItem(*values)
+    it = object.__new__(MissionItem)
+    it.__dict__.update(zip(_ITEM_FIELDS, values))
+    return it
 
 
 def opaque_id_of(msg) -> int | None:
@@ -309,12 +338,13 @@ def _item_sender(link, items, ts: int, tc: int):
             link.mav.mission_item_int_send(ts, tc, **prepare(seq), mission_type=MISSION_TYPE_MISSION)
         return send, prepare
 
+    pack = tx.tuple_packer("MISSION_ITEM_INT", _WIRE_ITEM_NAMES,
+                           {"target_system": ts, "target_component": tc, "mission_type": MISSION_TYPE_MISSION})
+
     def prepare_fast(seq: int) -> bytes:
         p = cache.get(seq)
         if p is None:
-            w = wire(seq)
-            w["target_system"], w["target_component"], w["mission_type"] = ts, tc, MISSION_TYPE_MISSION
-            p = cache[seq] = tx.payload("MISSION_ITEM_INT", w)
+            p = cache[seq] = pack(_wire_tuple(items[seq], seq))
         return p
 
     def send_fast(seq: int) -> None:
@@ -329,12 +359,9 @@ def _request_sender(link, ts: int, tc: int):
     tx = FrameWriter.for_mav(link.mav)
     if tx is None:
         return lambda seq: link.mav.mission_request_int_send(ts, tc, seq, MISSION_TYPE_MISSION)
-    fields = {"target_system": ts, "target_component": tc, "seq": 0, "mission_type": MISSION_TYPE_MISSION}
-
-    def send(seq: int) -> None:
-        fields["seq"] = seq
-        tx.send("MISSION_REQUEST_INT", fields)
-    return send
+    make = tx.payload_maker("MISSION_REQUEST_INT", {"target_system": ts, "target_component": tc,
+                                                    "mission_type": MISSION_TYPE_MISSION}, "seq")
+    return lambda seq: tx.send_payload("MISSION_REQUEST_INT", make(seq))
 
 
 # --- upload ---------------------------------------------------------------------------------
@@ -614,6 +641,62 @@ def _same_frame(a: int, b: int) -> bool:
     return ra is not None and ra == rb
 
 
+_ROW_FIELDS = operator.attrgetter("lat_deg", "lon_deg", "alt_m", "param1", "param2", "param3",
+                                  "param4", "command", "autocontinue", "frame")
+_ROW = struct.Struct("<7d3q")
+_ROW_DTYPE = np.dtype([("f", "<f8", (7,)), ("k", "<i8", (3,))])
+
+
+def _rows_surely_equal(e_items, a_items, ardupilot: bool) -> np.ndarray:
+    """Vectorised pre-check of :func:`compare_missions`: True where an item pair has no
+    difference under its rules; False means "let the item-by-item rules decide".
+
+    Strict on purpose: every field compared (also those ArduPilot does not store, and non-NAV
+    frames), so a True here implies an empty list from the detailed rules; rows with
+    non-finite positions, or NaN radii for ArduPilot, are always left to them.
+    """
+    from uavspline.mission import FRAME_ALT_REFERENCE
+
+    n = len(e_items)
+    if n == 0:
+        return np.zeros(0, dtype=bool)
+
+    def cols(items):
+        raw = b"".join(itertools.starmap(_ROW.pack, map(_ROW_FIELDS, items)))
+        rec = np.frombuffer(raw, dtype=_ROW_DTYPE)
+        return rec["f"], rec["k"]
+
+    try:
+        (fe, ke), (fa, ka) = cols(e_items), cols(a_items)
+    except (struct.error, TypeError):  # a field of an odd type: the detailed rules decide
+        return np.zeros(n, dtype=bool)
+    local = np.array(sorted(LOCAL_FRAMES))
+    with np.errstate(invalid="ignore", over="ignore"):
+        scale_e = np.where(np.isin(ke[:, 2], local), 1e4, 1e7)
+        scale_a = np.where(np.isin(ka[:, 2], local), 1e4, 1e7)
+        xy_e = np.rint(fe[:, :2] * scale_e[:, None])  # round half even, as round()
+        xy_a = np.rint(fa[:, :2] * scale_a[:, None])
+        ok = np.isfinite(xy_e).all(axis=1) & np.isfinite(xy_a).all(axis=1) & (xy_e == xy_a).all(axis=1)
+        ok &= (ke[:, :2] == ka[:, :2]).all(axis=1)
+        refs = sorted(set(FRAME_ALT_REFERENCE.values()))
+        lut = np.full(256, -1)
+        for f, ref in FRAME_ALT_REFERENCE.items():
+            lut[f] = refs.index(ref)
+        ge, ga = lut[ke[:, 2] & 0xFF], lut[ka[:, 2] & 0xFF]
+        in_range = (ke[:, 2] >= 0) & (ke[:, 2] < 256) & (ka[:, 2] >= 0) & (ka[:, 2] < 256)
+        ok &= (ke[:, 2] == ka[:, 2]) | ((ge == ga) & (ge >= 0) & in_range)
+        ev = fe[:, 2:].copy()  # alt, param1..4
+        if ardupilot:  # NAV_WAYPOINT radii compared as ArduPilot stores them
+            wp = ke[:, 0] == 16
+            radii = ev[wp][:, 2:4]
+            ok[wp] &= np.isfinite(radii).all(axis=1)
+            ev[wp, 2:4] = np.clip(np.trunc(np.nan_to_num(radii)), 0, 255)
+        e32 = ev.astype(np.float32)
+        a32 = fa[:, 2:].astype(np.float32)
+        ok &= ((e32 == a32) | (np.isnan(e32) & np.isnan(a32))).all(axis=1)
+    return ok
+
+
 def compare_missions(expected: Mission, actual: Mission, flavour: str = "generic") -> list[str]:
     """Item-by-item differences between what was sent and what the vehicle holds.
 
@@ -636,23 +719,31 @@ def compare_missions(expected: Mission, actual: Mission, flavour: str = "generic
         diffs.append(f"item count: sent {len(e_items)}, vehicle has {len(a_items)}")
         return diffs
     ap = flavour == "ardupilot"
+    clean = _rows_surely_equal(e_items, a_items, ap)
     for i, (e, a) in enumerate(zip(e_items, a_items)):
-        if ap and i == 0:
+        if clean[i] or (ap and i == 0):
             continue
-        we, wa = item_to_wire(e), item_to_wire(a)
-        for f in ("command", "autocontinue", "x", "y"):
-            if we[f] != wa[f]:
-                diffs.append(f"item {i}: {f} sent {we[f]}, vehicle has {wa[f]}")
-        if not (ap and not e.is_nav) and not _same_frame(we["frame"], wa["frame"]):
-            diffs.append(f"item {i}: frame sent {we['frame']}, vehicle has {wa['frame']}")
-        for f in ("param1", "param2", "param3", "param4", "z"):
-            if ap and (e.command, f) in ARDUPILOT_UNSTORED:
-                continue
-            ev = we[f]
-            if ap and (e.command, f) in _ARDUPILOT_INT255:
-                ev = float(min(255, max(0, int(ev))))
-            if not _f32_equal(ev, wa[f]):
-                diffs.append(f"item {i}: {f} sent {we[f]!r}, vehicle has {wa[f]!r}")
+        diffs.extend(_item_diffs(i, e, a, ap))
+    return diffs
+
+
+def _item_diffs(i: int, e: MissionItem, a: MissionItem, ap: bool) -> list[str]:
+    """The item-by-item rules of :func:`compare_missions` for one pair (``ap``: ArduPilot)."""
+    diffs: list[str] = []
+    we, wa = item_to_wire(e), item_to_wire(a)
+    for f in ("command", "autocontinue", "x", "y"):
+        if we[f] != wa[f]:
+            diffs.append(f"item {i}: {f} sent {we[f]}, vehicle has {wa[f]}")
+    if not (ap and not e.is_nav) and not _same_frame(we["frame"], wa["frame"]):
+        diffs.append(f"item {i}: frame sent {we['frame']}, vehicle has {wa['frame']}")
+    for f in ("param1", "param2", "param3", "param4", "z"):
+        if ap and (e.command, f) in ARDUPILOT_UNSTORED:
+            continue
+        ev = we[f]
+        if ap and (e.command, f) in _ARDUPILOT_INT255:
+            ev = float(min(255, max(0, int(ev))))
+        if not _f32_equal(ev, wa[f]):
+            diffs.append(f"item {i}: {f} sent {we[f]!r}, vehicle has {wa[f]!r}")
     return diffs
 
 

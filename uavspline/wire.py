@@ -22,6 +22,7 @@ dialect's generated classes, never from tables of our own.
 """
 from __future__ import annotations
 
+import operator
 import struct
 import sys
 
@@ -30,6 +31,7 @@ from pymavlink.generator import mavcrc
 _BODY = struct.Struct("<BBBBBBHB")  # the MAVLink 2 header after its magic byte
 _CRC = struct.Struct("<H")
 MAGIC_V2 = 0xFD
+_new = object.__new__
 
 #: The messages the transfer client sends and reads in its loops.
 MISSION_MESSAGES = ("MISSION_ITEM_INT", "MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK",
@@ -117,6 +119,38 @@ class FrameWriter:
         raw = spec.unpacker.pack(*[fields[n] for n in spec.wire_names])
         return raw.rstrip(b"\0") or raw[:1]
 
+    def payload_maker(self, name: str, fields: dict, var: str):
+        """``make(value)``: the payload of ``fields`` with field ``var`` set to ``value``
+        (e.g. the seq of a MISSION_REQUEST_INT), without building a dict per message."""
+        spec = self.specs[name]
+        values = [fields.get(n, 0) for n in spec.wire_names]
+        i = spec.wire_names.index(var)
+        pack = spec.unpacker.pack
+
+        def make(value) -> bytes:
+            values[i] = value
+            raw = pack(*values)
+            return raw.rstrip(b"\0") or raw[:1]
+        return make
+
+    def tuple_packer(self, name: str, names: tuple, fixed: dict):
+        """``pack(values)``: the payload from a tuple of the fields ``names`` (in that order)
+        plus the ``fixed`` ones; reordered to wire order by one ``itemgetter``."""
+        spec = self.specs[name]
+        fixed_names = tuple(n for n in spec.wire_names if n not in names)
+        missing = [n for n in fixed_names if n not in fixed]
+        if missing:
+            raise KeyError(f"{name}: no value for {', '.join(missing)}")
+        pool = tuple(names) + fixed_names
+        extra = tuple(fixed[n] for n in fixed_names)
+        getter = operator.itemgetter(*[pool.index(n) for n in spec.wire_names])
+        pack = spec.unpacker.pack
+
+        def packer(values: tuple) -> bytes:
+            raw = pack(*getter(values + extra))
+            return raw.rstrip(b"\0") or raw[:1]
+        return packer
+
     def send_payload(self, name: str, payload: bytes) -> None:
         """Frame ``payload`` with the link's next sequence number and send it (``MAVLink.send``)."""
         spec = self.specs[name]
@@ -167,18 +201,20 @@ class FrameReader:
         if _crc16(spec.extra, _crc16(data[1:n - 2], 0xFFFF)) != crc:
             return None  # pymavlink reports / drops it as it always did
         mlen = data[1]
-        payload = data[10:n - 2]
-        if mlen < spec.size:
-            payload += bytes(spec.size - mlen)  # MAVLink 2 trailing-zero truncation
-        elif mlen > spec.size:
-            payload = payload[:spec.size]  # extensions this dialect does not know
-        msg = spec.cls.__new__(spec.cls)
+        body = data[10:n - 2]
+        if mlen == spec.size:
+            payload = body
+        elif mlen < spec.size:
+            payload = body + bytes(spec.size - mlen)  # MAVLink 2 trailing-zero truncation
+        else:
+            payload = body[:spec.size]  # extensions this dialect does not know
+        msg = _new(spec.cls)
         d = msg.__dict__
         d.update(spec.template)
         d.update(zip(spec.wire_names, spec.unpacker.unpack(payload)))
         d["_header"] = self.header_cls(spec.msgid, 0, data[3], mlen, data[4], data[5], data[6])
         d["_msgbuf"] = bytearray(data)
-        d["_payload"] = data[10:n - 2]
+        d["_payload"] = body
         d["_crc"] = crc
         mav.total_packets_received += 1
         mav.total_bytes_received += n
