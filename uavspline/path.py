@@ -101,6 +101,8 @@ class RunPath:
     _h_s: np.ndarray
     _v_u: np.ndarray
     _v_s: np.ndarray
+    #: Groups of corners turned outside (:class:`uavspline.turns.OutsideTurn`), by node index.
+    outside_turns: tuple = ()
 
     def at_samples(self, indices) -> np.ndarray:
         """Points (k, 3) of the path at sample indices: the samples' horizontal positions (on the
@@ -567,11 +569,23 @@ def with_end_tangents(points, k_max: float, start_tangent=None, end_tangent=None
     return out, index
 
 
+def _turns_step(points_en: np.ndarray, k_max: float, turns: str):
+    """The outside-turns stage (:mod:`uavspline.turns`): polygon, index of each node, turns."""
+    from uavspline.turns import TURN_MODES, plan_outside_turns
+
+    if turns not in TURN_MODES:
+        raise InputError(f"turns must be one of {TURN_MODES}, got {turns!r}")
+    if turns == "inside":
+        return points_en, np.arange(len(points_en)), ()
+    res = plan_outside_turns(points_en, k_max)
+    return res.points, res.index, res.turns
+
+
 def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: float = 1.0,
                    min_step_m: float = 0.05, max_step_m: float = 20.0,
                    seqs: Sequence[int] | None = None, smoother: Callable | None = None,
                    method: str = "auto", timings: dict | None = None,
-                   start_tangent=None, end_tangent=None) -> RunPath:
+                   start_tangent=None, end_tangent=None, turns: str = "outside") -> RunPath:
     """Smooth one run in both planes and sample the 3D path.
 
     Parameters
@@ -594,6 +608,10 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
     start_tangent, end_tangent : array_like (2,), optional
         Direction the curve must have at its first / last point, when not along the first /
         last leg (a waypoint anchor the aircraft flies through: see :func:`with_end_tangents`).
+    turns : {"outside", "inside"}
+        ``"outside"``: U-turns too tight for the segment method are planned as bulbs beyond
+        the legs (:func:`uavspline.turns.plan_outside_turns`); ``"inside"``: never (the curve
+        stays in the hull of the waypoints, cutting across such turns).
 
     Raises
     ------
@@ -615,9 +633,10 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
 
     lap = _Laps(timings)
     # --- horizontal plane
-    e_poly, e_index = with_end_tangents(pts[:, :2], k_h_1_m, start_tangent, end_tangent)
+    t_poly, t_index, t_turns = _turns_step(pts[:, :2], k_h_1_m, turns)
+    e_poly, e_index = with_end_tangents(t_poly, k_h_1_m, start_tangent, end_tangent)
     h_poly, h_index = subdivide_for_corners(e_poly, k_h_1_m)
-    h_index = h_index[e_index]
+    h_index = h_index[e_index][t_index]
     H = smooth(h_poly, k_h_1_m, method=method)
     lap("smooth horizontal")
     uh = sample_parameters(H.spline, sample_tol_m, min_step_m, max_step_m)
@@ -734,4 +753,5 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
     lap("deviation and grades")
     return RunPath(horizontal=H, vertical=V, points=pts, s_vertex_m=s_vertex, s_corner_m=s_corner,
                    length_m=L, corner_deviation_m=corner_dev, miss_m=miss, deviation_mean_m=dev_mean,
-                   grades=grades, samples=samples, _h_u=uh, _h_s=sh, _v_u=uv, _v_s=sv)
+                   grades=grades, samples=samples, _h_u=uh, _h_s=sh, _v_u=uv, _v_s=sv,
+                   outside_turns=t_turns)

@@ -157,7 +157,8 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
                    pins: Iterable[int] = (), max_deviation_m: float | None = None,
                    strict: bool = False, *, tolerance_v_m: float | None = None,
                    min_spacing_m: float | None = None,
-                   max_spacing_m: float = DEFAULT_MAX_SPACING_M) -> SmoothMissionResult:
+                   max_spacing_m: float = DEFAULT_MAX_SPACING_M,
+                   turns: str = "outside") -> SmoothMissionResult:
     """Make a mission flyable: smooth every run of plain waypoints and densify it.
 
     Parameters
@@ -181,6 +182,12 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
     tolerance_v_m, min_spacing_m, max_spacing_m : float, optional
         Vertical tolerance; leg length bounds (defaults: 3 autopilot updates of flight at
         ground speed, at least 2 m; 2000 m).
+    turns : {"outside", "inside"}
+        ``"outside"`` (default): a U-turn too tight for the turn radius (two corners turning
+        the same way joined by a short leg, which the inside solution would cut across) is
+        flown as a bulb beyond the legs, through the lane ends along the lanes
+        (:mod:`uavspline.turns`); ``"inside"``: the curve always stays inside the hull of
+        the waypoints.
 
     Returns
     -------
@@ -210,6 +217,9 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
             raise InputError(f"{name} must be a positive number of metres, got {v}")
     if not (isinstance(max_items, (int, np.integer)) and max_items >= 0):
         raise InputError(f"max_items must be a whole number >= 0 (0 = unlimited), got {max_items!r}")
+    from uavspline.turns import TURN_MODES
+    if turns not in TURN_MODES:
+        raise InputError(f"turns must be one of {TURN_MODES}, got {turns!r}")
     if max_deviation_m is not None and not (math.isfinite(max_deviation_m) and max_deviation_m > 0):
         raise InputError(f"max_deviation_m must be a positive number of metres, got {max_deviation_m}")
     lim = _limit_values(limits)
@@ -248,7 +258,7 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
             path = build_run_path(pts, lim["k_h_1_m"], lim["k_v_1_m"], sample_tol_m=min(tol_h, tol_v),
                                   min_step_m=max(0.02, min_spacing_m / 10.0),
                                   max_step_m=min(100.0, max_spacing_m / 8.0), seqs=seqs, timings=timings,
-                                  start_tangent=t0, end_tangent=t1)
+                                  start_tangent=t0, end_tangent=t1, turns=turns)
         except CollapsedRun:
             collapsed.append(seqs)
             built.append((run, seqs, pts, None))
@@ -364,10 +374,37 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
 
     report = _report(mission, new, split, final_runs, frame, lim, tol_h, tol_v, factor, max_items,
                      min_spacing_m, max_spacing_m, grade_rows)
+    report["turns"] = turns
+    report["outside_turns"] = _outside_turns_report(final_runs)
+    report["outside_excursion_max_m"] = max((t["excursion_m"] for t in report["outside_turns"]), default=0.0)
     lap("report")
     return SmoothMissionResult(mission=new, original=mission, runs=tuple(final_runs), split=split, frame=frame,
                                tolerance_m=tol_h * factor, warnings=tuple(warnings), report=report,
                                timings_s=timings)
+
+
+def _outside_turns_report(runs) -> list:
+    """One row per group of corners turned outside: its seqs, the planned turn, and how far
+    the smoothed curve leaves the convex hull of the run's waypoints between its ends."""
+    from uavspline.turns import hull_excursion_m
+
+    rows = []
+    for rr in runs:
+        p = rr.path
+        if p is None or not p.outside_turns:
+            continue
+        S = p.samples
+        curve = np.column_stack([S.east_m, S.north_m])
+        for t in p.outside_turns:
+            a, b = t.first_index, t.last_index
+            sel = (S.s_m >= p.s_vertex_m[a]) & (S.s_m <= p.s_vertex_m[b])
+            exc = hull_excursion_m(p.points[:, :2], curve[sel])
+            rows.append({"first_seq": rr.node_seqs[a], "last_seq": rr.node_seqs[b],
+                         "seqs": list(rr.node_seqs[a:b + 1]), "words": list(t.words),
+                         "radius_m": t.radius_m, "planned_length_m": t.length_m,
+                         "inside_miss_m": t.inside_miss_m,
+                         "excursion_m": float(exc.max()) if exc.size else 0.0})
+    return rows
 
 
 def _end_tangents(mission: Mission, split: RunSplit, frame) -> dict:

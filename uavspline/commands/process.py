@@ -18,6 +18,7 @@ from uavspline.commands._link import (
 )
 from uavspline.commands._limits_args import _FIELDS as LIMIT_FIELDS
 from uavspline.commands._limits_args import add_limits_arguments
+from uavspline.commands.smooth import add_turns_argument
 from uavspline.commands.upload import add_safety_args
 
 HELP = "smooth the vehicle's mission in place: download, backup, smooth, upload, verify"
@@ -43,6 +44,7 @@ def register(subparsers) -> None:
     s.add_argument("--max-deviation", type=float, metavar="M",
                    help="fail (uploading nothing) if the path must leave the legs by more than this")
     s.add_argument("--strict", action="store_true", help="climb/descent angles beyond the limits are an error")
+    add_turns_argument(s)
     p.add_argument("-o", "--output", metavar="FILE", help="also save the smoothed mission here")
     p.add_argument("--dry-run", action="store_true",
                    help="download, backup and smooth, but upload nothing")
@@ -57,7 +59,8 @@ def smooth_step(mission, limits, args, max_items):
 
     try:
         return smooth_mission(mission, limits, tolerance_m=args.tolerance, max_items=max_items,
-                              pins=args.pin, max_deviation_m=args.max_deviation, strict=args.strict)
+                              pins=args.pin, max_deviation_m=args.max_deviation, strict=args.strict,
+                              turns=getattr(args, "turns", "outside"))
     except ImportError as exc:  # a partial build without the smoothing core
         raise UavsplineError(f"smoothing is not available in this build: {exc}") from None
 

@@ -35,9 +35,18 @@ def register(subparsers) -> None:
     p.add_argument("--max-deviation", type=float, metavar="M",
                    help="fail if the path must leave the original legs by more than M metres")
     p.add_argument("--strict", action="store_true", help="climb/descent angles beyond the limits are an error")
+    add_turns_argument(p)
     p.add_argument("-q", "--quiet", action="store_true", help="print nothing but errors")
     add_limits_arguments(p)
     p.set_defaults(func=run)
+
+
+def add_turns_argument(parser) -> None:
+    """``--turns outside|inside`` (shared with ``process``)."""
+    parser.add_argument("--turns", choices=("outside", "inside"), default="outside",
+                        help="U-turns too tight for the turn radius (survey lane ends): 'outside' (default) "
+                             "flies them as bulbs beyond the lanes, through each lane's end waypoint along "
+                             "the lane; 'inside' keeps the path inside the waypoints' hull, cutting across them")
 
 
 def _check_output_paths(args) -> None:
@@ -106,11 +115,21 @@ def summary_lines(result) -> list[str]:
         out.append(f"length of the smoothed runs: {L0:.0f} m -> {L1:.0f} m ({100 * (L1 - L0) / L0:+.1f} %)"
                    if L0 > 0 else "length: 0 m")
         radius = lim["turn_radius_m"]
-        if rep["deviation_max_m"] > CUT_WARNING_RADII * radius:
+        turned = rep.get("outside_turns") or []
+        if turned:
+            out.append(f"outside turns: {len(turned)} U-turn(s) flown beyond the lanes (seqs "
+                       + ", ".join(f"{t['first_seq']}-{t['last_seq']}" for t in turned)
+                       + f"), planned radius {max(t['radius_m'] for t in turned):.0f} m; the path leaves "
+                       f"the waypoints' hull by up to {rep['outside_excursion_max_m']:.0f} m (--turns inside: never)")
+        outside_seqs = {s for t in turned for s in t["seqs"]}
+        cut = max(((c["deviation_m"], c["seq"]) for r in runs for c in r["corner_deviation_m"]
+                   if c["seq"] not in outside_seqs), default=(0.0, None))
+        if cut[0] > CUT_WARNING_RADII * radius:
+            worst = cut
             # Said loudly: the file is written, but it is not the mission that was drawn.
             out.append(f"warning: the turns near seq {worst[1]} do not fit the {radius:.0f} m turn radius "
                        f"between the drawn legs: the smoothed path cuts across them, up to "
-                       f"{rep['deviation_max_m']:.0f} m from the legs (length {100 * (L1 - L0) / L0:+.0f} %); "
+                       f"{cut[0]:.0f} m from the legs (length {100 * (L1 - L0) / L0:+.0f} %); "
                        f"--max-deviation M refuses such output")
     for w in result.warnings:
         out.append(f"warning: {w}")
@@ -126,7 +145,8 @@ def run(args: argparse.Namespace) -> int:
     mission = read_mission(args.input)
     limits = limits_from_args(args)
     result = smooth_mission(mission, limits, tolerance_m=args.tolerance, max_items=args.max_items,
-                            pins=args.pin, max_deviation_m=args.max_deviation, strict=args.strict)
+                            pins=args.pin, max_deviation_m=args.max_deviation, strict=args.strict,
+                            turns=args.turns)
     # everything that can fail is computed before the first file is written
     png = None
     if args.plot:

@@ -1,0 +1,541 @@
+"""Outside turns: U-turns too tight for the segment method, flown as bulbs beyond the lanes.
+
+The segment method keeps the curve inside the convex hull of its control polygon. Two sharp
+corners joined by a leg much shorter than the turn diameter (a survey U-turn between lanes
+50-100 m apart) cannot be eased there: the bounding loop cuts across the turn, deletes
+vertices, and the path loses the lanes. A fixed-wing aircraft flies such a turn *outside*:
+along the lane through its end waypoint, a bulb (teardrop) turn beyond it, and into the next
+lane at its first waypoint, along that lane.
+
+This module rewrites the run's polygon before smoothing: every original vertex stays, and
+between the vertices of a tight group it inserts the tangent polygon of a Dubins path (the
+shortest of LSL, RSR, LSR, RSL, RLR, LRL) between the group's poses. The segment method then
+rounds that polygon into a curve within about 1 % of the planned radius of the planned turn.
+
+Why the planning radius is about twice the turn radius
+------------------------------------------------------
+The curve has zero curvature at every leg midpoint (the segment method's construction), so
+along a polygon that turns by ``delta`` per vertex its curvature oscillates between 0 and a
+peak of ``2 / (rho cos(delta / 2))`` for the tangent polygon of a circle of radius ``rho``
+(``corner_room``'s formula with ``alpha = pi - delta``). For that peak to stay at ``k_max``
+the planned circle must have ``rho = 2 / (k_max cos(delta / 2))``: the aircraft banks up to its
+limit and back to level once per vertex, and on average turns on about twice its radius.
+After a first guess the radius is raised until the exact peak of every corner of the new
+polygon (:func:`uavspline.corner.peak_curvature_exact`) is below ``k_max``, so the bounding
+loop has nothing to delete.
+
+Straight-to-arc transitions: a tangent point sits in the middle of a polygon leg. So that
+every pose's waypoint is a vertex *and* its legs are equal, each pose is extended by
+``e = rho tan(delta / 2)`` straight on both sides (the Dubins path runs between the extended
+poses): the curve is then straight through the waypoint, along the pose's heading.
+
+Where outside turns are used (the rule)
+---------------------------------------
+A *tight group* is a maximal chain of at least two consecutive interior corners (turn above
+:data:`MIN_CORNER_TURN_DEG`), all turning the same way, joined by legs shorter than the
+planned turn diameter ``2 rho``, whose turns add up to at least :data:`MIN_GROUP_TURN_DEG`.
+It is turned outside when the segment method, run on the group and its two neighbours,
+leaves one of the group's waypoints more than :data:`CUT_TURN_RADII` turn radii away (it cuts
+across the turn). Each group becomes the poses: first vertex along its incoming leg, last
+vertex along its outgoing leg, vertices between along the bisector of their legs; consecutive
+poses are joined by Dubins paths. Single sharp corners, zigzags and gentle groups keep the
+inside solution.
+
+Pure numpy: arrays in, arrays out, no I/O.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from uavspline.errors import InputError
+
+__all__ = ["OutsideTurn", "TurnsResult", "plan_outside_turns", "dubins_shortest",
+           "dubins_points", "hull_excursion_m", "TURN_MODES"]
+
+#: Accepted values of the ``turns`` switch of :func:`uavspline.smooth_mission`.
+TURN_MODES = ("outside", "inside")
+#: Largest turn between two vertices of a planned arc's polygon (degrees).
+STEP_DEG = 22.5
+#: Interior vertices turning less than this are not corners (degrees).
+MIN_CORNER_TURN_DEG = 5.0
+#: A group must turn at least this much in total to be a U-turn (degrees).
+MIN_GROUP_TURN_DEG = 120.0
+#: Groups are not merged beyond this total turn (degrees): a lane between two U-turns
+#: separates them.
+MAX_GROUP_TURN_DEG = 200.0
+#: A group is turned outside when the inside solution misses one of its waypoints by more
+#: than this many turn radii.
+CUT_TURN_RADII = 1.0
+#: Margin on the planning radius over the exact-peak requirement.
+RADIUS_MARGIN = 1.02
+_RADIUS_ITERATIONS = 8
+_TWO_PI = 2.0 * math.pi
+
+
+@dataclass(frozen=True)
+class OutsideTurn:
+    """One group of corners turned outside.
+
+    Attributes
+    ----------
+    first_index, last_index : int
+        Original vertices of the run where the turn starts (along the incoming leg) and ends
+        (along the outgoing leg).
+    words : tuple of str
+        Dubins word of each piece between consecutive poses (e.g. ``("RLR",)``).
+    radius_m : float
+        Planning radius of the arcs (m).
+    length_m : float
+        Length of the planned path from the first to the last vertex (m).
+    inside_miss_m : float
+        How far the inside solution would have missed the group's waypoints (m).
+    excursion_m : float
+        Largest distance from the planned path to the convex hull of the run's waypoints (m).
+    """
+
+    first_index: int
+    last_index: int
+    words: tuple
+    radius_m: float
+    length_m: float
+    inside_miss_m: float
+    excursion_m: float
+
+
+@dataclass(frozen=True)
+class TurnsResult:
+    """Result of :func:`plan_outside_turns`.
+
+    Attributes
+    ----------
+    points : ndarray (m, 2)
+        The polygon with the turns' vertices inserted (m).
+    index : ndarray (n,)
+        Position of each original vertex in ``points``.
+    turns : tuple of OutsideTurn
+    """
+
+    points: np.ndarray
+    index: np.ndarray
+    turns: tuple
+
+
+# --------------------------------------------------------------------------- Dubins paths
+
+def _mod2pi(a):
+    return a - _TWO_PI * math.floor(a / _TWO_PI)
+
+
+def _advance(x, y, th, kind, length, rho):
+    """Pose after flying ``length`` metres of segment ``kind`` ('L', 'R', 'S')."""
+    if kind == "S":
+        return x + length * math.cos(th), y + length * math.sin(th), th
+    phi = length / rho
+    if kind == "L":
+        return (x + rho * (math.sin(th + phi) - math.sin(th)),
+                y - rho * (math.cos(th + phi) - math.cos(th)), th + phi)
+    return (x - rho * (math.sin(th - phi) - math.sin(th)),
+            y + rho * (math.cos(th - phi) - math.cos(th)), th - phi)
+
+
+def _words(d, a, b):
+    """Normalised (radius 1) Dubins candidates: word -> (t, p, q), LaValle's notation."""
+    sa, sb, ca, cb = math.sin(a), math.sin(b), math.cos(a), math.cos(b)
+    cab = math.cos(a - b)
+    out = {}
+    p2 = 2.0 + d * d - 2.0 * cab + 2.0 * d * (sa - sb)
+    if p2 >= 0:
+        t1 = math.atan2(cb - ca, d + sa - sb)
+        out["LSL"] = (_mod2pi(t1 - a), math.sqrt(p2), _mod2pi(b - t1))
+    p2 = 2.0 + d * d - 2.0 * cab + 2.0 * d * (sb - sa)
+    if p2 >= 0:
+        t1 = math.atan2(ca - cb, d - sa + sb)
+        out["RSR"] = (_mod2pi(a - t1), math.sqrt(p2), _mod2pi(t1 - b))
+    p2 = -2.0 + d * d + 2.0 * cab + 2.0 * d * (sa + sb)
+    if p2 >= 0:
+        p = math.sqrt(p2)
+        t2 = math.atan2(-ca - cb, d + sa + sb) - math.atan2(-2.0, p)
+        out["LSR"] = (_mod2pi(t2 - a), p, _mod2pi(t2 - b))
+    p2 = -2.0 + d * d + 2.0 * cab - 2.0 * d * (sa + sb)
+    if p2 >= 0:
+        p = math.sqrt(p2)
+        t2 = math.atan2(ca + cb, d - sa - sb) - math.atan2(2.0, p)
+        out["RSL"] = (_mod2pi(a - t2), p, _mod2pi(b - t2))
+    c = (6.0 - d * d + 2.0 * cab + 2.0 * d * (sa - sb)) / 8.0
+    if abs(c) <= 1.0:
+        phi = math.atan2(ca - cb, d - sa + sb)
+        p = _mod2pi(_TWO_PI - math.acos(c))
+        t = _mod2pi(a - phi + p / 2.0)
+        out["RLR"] = (t, p, _mod2pi(a - b - t + p))
+    c = (6.0 - d * d + 2.0 * cab + 2.0 * d * (sb - sa)) / 8.0
+    if abs(c) <= 1.0:
+        phi = math.atan2(ca - cb, d + sa - sb)
+        p = _mod2pi(_TWO_PI - math.acos(c))
+        t = _mod2pi(-a - phi + p / 2.0)
+        out["LRL"] = (t, p, _mod2pi(b - a - t + p))
+    return out
+
+
+def dubins_shortest(start, end, radius_m: float):
+    """The shortest Dubins path between two poses.
+
+    Parameters
+    ----------
+    start, end : (x_m, y_m, heading_rad)
+        Poses; heading counter-clockwise from the x (east) axis.
+    radius_m : float
+        Turn radius of the arcs (m), > 0.
+
+    Returns
+    -------
+    word : str
+        Three letters of L (left arc), S (straight), R (right arc).
+    segments : tuple of (str, float)
+        Each segment's kind and length (m).
+
+    Every candidate is checked by flying it: the end pose must be met within 1e-6 radius
+    (so a wrong closed form cannot slip through).
+
+    Examples
+    --------
+    >>> w, seg = dubins_shortest((0, 0, 0), (0, 20, math.pi), 10.0)
+    >>> w, [round(L, 6) for _, L in seg]
+    ('LSL', [31.415927, 0.0, 0.0])
+    """
+    x0, y0, th0 = (float(v) for v in start)
+    x1, y1, th1 = (float(v) for v in end)
+    rho = float(radius_m)
+    if not (math.isfinite(rho) and rho > 0):
+        raise InputError(f"radius_m must be a positive number, got {radius_m}")
+    dx, dy = (x1 - x0) / rho, (y1 - y0) / rho
+    d = math.hypot(dx, dy)
+    phi = math.atan2(dy, dx) if d > 0 else 0.0
+    a, b = _mod2pi(th0 - phi), _mod2pi(th1 - phi)
+    best = None
+    for word, tpq in _words(d, a, b).items():
+        segs = tuple((k, v * rho) for k, v in zip(word, tpq))
+        x, y, th = x0, y0, th0
+        for k, L in segs:
+            x, y, th = _advance(x, y, th, k, L, rho)
+        err = math.hypot(x - x1, y - y1) + rho * abs(math.remainder(th - th1, _TWO_PI))
+        if err > 1e-6 * rho:
+            continue
+        total = sum(L for _, L in segs)
+        if best is None or total < best[0] - 1e-9 * rho:
+            best = (total, word, segs)
+    if best is None:  # cannot happen for a valid pair of poses; the checks above are the arbiter
+        raise InputError(f"no Dubins path found from {start} to {end} with radius {rho}")
+    return best[1], best[2]
+
+
+def dubins_points(start, segments, radius_m: float, step_m: float) -> np.ndarray:
+    """Points (k, 2) along a Dubins path every ``step_m`` metres or less, ends included."""
+    x, y, th = (float(v) for v in start)
+    pts = [(x, y)]
+    for kind, L in segments:
+        n = max(1, int(math.ceil(L / step_m)))
+        for i in range(1, n + 1):
+            pts.append(_advance(x, y, th, kind, L * i / n, radius_m)[:2])
+        x, y, th = _advance(x, y, th, kind, L, radius_m)
+    return np.asarray(pts, dtype=float)
+
+
+def _tangent_polygon(start, segments, rho, step_rad):
+    """Vertices of the polygon tangent to a Dubins path: one per arc step of at most
+    ``step_rad``, at the intersection of the tangents at the step's ends. Straight segments
+    add none (their line is the common tangent of the arcs around them)."""
+    x, y, th = (float(v) for v in start)
+    out = []
+    for kind, L in segments:
+        if kind == "S":
+            x, y, th = _advance(x, y, th, kind, L, rho)
+            continue
+        phi = L / rho
+        if phi < 1e-9:
+            continue
+        n = max(1, int(math.ceil(phi / step_rad - 1e-9)))
+        dl = L / n
+        h = rho * math.tan(0.5 * phi / n)
+        for _ in range(n):
+            out.append((x + h * math.cos(th), y + h * math.sin(th)))
+            x, y, th = _advance(x, y, th, kind, dl, rho)
+    return out
+
+
+# --------------------------------------------------------------------------- geometry helpers
+
+def _corner_peaks(poly: np.ndarray) -> np.ndarray:
+    """Exact peak curvature of each interior corner of the segment method's curve of ``poly``."""
+    from uavspline.corner import peak_curvature_exact
+
+    if len(poly) < 3:
+        return np.zeros(0)
+    a = poly[:-2] - poly[1:-1]
+    c = poly[2:] - poly[1:-1]
+    la = np.hypot(a[:, 0], a[:, 1])
+    lc = np.hypot(c[:, 0], c[:, 1])
+    ok = (la > 0) & (lc > 0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cosang = np.where(ok, (a * c).sum(axis=1) / np.where(ok, la * lc, 1.0), -1.0)
+    alpha = np.arccos(np.clip(cosang, -1.0, 1.0))
+    k = np.full(len(a), np.inf)
+    k[ok] = peak_curvature_exact(la[ok], lc[ok] / la[ok], alpha[ok])[0]
+    return k
+
+
+def _unit(v):
+    L = float(np.hypot(*v))
+    return v / L if L > 0 else None
+
+
+def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distance from points p (m, 2) to the segment a-b (2,)."""
+    ab = b - a
+    L2 = float(ab @ ab)
+    t = np.clip(((p - a) @ ab) / L2, 0.0, 1.0) if L2 > 0 else np.zeros(len(p))
+    d = p - a - t[:, None] * ab
+    return np.hypot(d[:, 0], d[:, 1])
+
+
+def hull_excursion_m(hull_points, points) -> np.ndarray:
+    """Distance (m) from each of ``points`` (k, 2) to the convex hull of ``hull_points`` (n, 2)
+    (0 inside it)."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    H = np.asarray(hull_points, dtype=float)
+    P = np.asarray(points, dtype=float).reshape(-1, 2)
+    if len(P) == 0:
+        return np.zeros(0)
+    try:
+        hull = ConvexHull(H)
+        ring = H[hull.vertices]
+        inside = np.all(P @ hull.equations[:, :2].T + hull.equations[:, 2] <= 1e-9, axis=1)
+    except (QhullError, ValueError):  # fewer than 3 points, or all on a line: a segment
+        d = H - H[0]
+        far = H[int(np.argmax(np.hypot(d[:, 0], d[:, 1])))]
+        e = far - H[0]
+        proj = d @ e
+        ring = np.array([H[int(np.argmin(proj))], H[int(np.argmax(proj))]])
+        inside = np.zeros(len(P), bool)
+    dist = np.full(len(P), np.inf)
+    for i in range(len(ring)):
+        dist = np.minimum(dist, _segment_distance(P, ring[i], ring[(i + 1) % len(ring)]))
+    dist[inside] = 0.0
+    return dist
+
+
+# --------------------------------------------------------------------------- the planner
+
+def _turn_angles(P: np.ndarray) -> np.ndarray:
+    """Signed turn (rad, left positive) at each vertex; 0 at the ends and at repeated points."""
+    n = len(P)
+    tau = np.zeros(n)
+    if n < 3:
+        return tau
+    d = np.diff(P, axis=0)
+    h = np.arctan2(d[:, 1], d[:, 0])
+    ell = np.hypot(d[:, 0], d[:, 1])
+    t = np.remainder(h[1:] - h[:-1] + np.pi, _TWO_PI) - np.pi
+    t[(ell[1:] == 0) | (ell[:-1] == 0)] = 0.0
+    tau[1:-1] = t
+    return tau
+
+
+def _candidate_groups(P, tau, k_max, min_corner, min_total, max_total):
+    """Groups (first, last vertex) of consecutive same-way corners joined by short legs.
+
+    A leg is short when it cannot hold the corner rooms of its two corners
+    (:func:`uavspline.path.corner_room`). Short legs are merged shortest first, as long as
+    the merged group turns at most ``max_total`` in all (so a lane between two U-turns, itself
+    short for a coarse radius, never joins them into one group); groups turning at least
+    ``min_total`` are kept.
+    """
+    from uavspline.path import corner_room
+
+    n = len(P)
+    ell = np.hypot(*np.diff(P, axis=0).T)
+    room = corner_room(P, k_max)
+    corner = np.abs(tau) >= min_corner
+    corner[0] = corner[-1] = False
+    legs = [i for i in range(1, n - 2)
+            if corner[i] and corner[i + 1] and np.sign(tau[i]) == np.sign(tau[i + 1])
+            and room[i] + room[i + 1] >= ell[i]]
+    legs.sort(key=lambda i: (ell[i], i))
+    first = np.arange(n)  # group of each vertex, as [first, last] ranges
+    last = np.arange(n)
+    for i in legs:
+        a, b = first[i], last[i + 1]
+        if abs(tau[a:b + 1].sum()) > max_total:
+            continue
+        first[a:b + 1] = a
+        last[a:b + 1] = b
+    groups = []
+    for a in np.unique(first):
+        b = last[a]
+        if b > a and abs(tau[a:b + 1].sum()) >= min_total:
+            groups.append((int(a), int(b)))
+    return groups
+
+
+def _inside_miss(P, a, b, k_max):
+    """How far the segment method's curve of the group and its neighbours misses the group's
+    waypoints (m): the inside solution this module replaces."""
+    from uavspline.path import subdivide_for_corners
+    from uavspline.smooth import smooth_polyline
+
+    lo, hi = max(a - 1, 0), min(b + 1, len(P) - 1)
+    sub = P[lo:hi + 1]
+    poly, _ = subdivide_for_corners(sub, k_max)
+    res = smooth_polyline(poly, k_max)
+    n_span = max(16, 40 * len(poly))
+    q = res.spline(np.linspace(0.0, 1.0, n_span + 1))
+    d = np.hypot(q[None, :, 0] - P[a:b + 1, None, 0], q[None, :, 1] - P[a:b + 1, None, 1])
+    return float(d.min(axis=1).max())
+
+
+def _group_poses(P, a, b, e_m):
+    """Poses (point, unit heading) of the group's vertices: first along its incoming leg,
+    last along its outgoing leg, the others along the bisector of their legs."""
+    poses = []
+    for i in range(a, b + 1):
+        u_in = _unit(P[i] - P[i - 1])
+        u_out = _unit(P[i + 1] - P[i])
+        if i == a:
+            h = u_in
+        elif i == b:
+            h = u_out
+        else:
+            h = _unit(u_in + u_out) if u_in is not None and u_out is not None else None
+        if h is None:
+            return None
+        poses.append((P[i], h))
+    return poses
+
+
+def _plan_group(P, a, b, k_max, step_rad):
+    """Vertices to insert after each original vertex a..b-1, and the planned path."""
+    R = 1.0 / k_max
+    rho = RADIUS_MARGIN * 2.0 * R / math.cos(0.5 * step_rad)
+    lo, hi = max(a - 1, 0), min(b + 1, len(P) - 1)
+    for _ in range(_RADIUS_ITERATIONS):
+        e = rho * math.tan(0.5 * step_rad)
+        # the extensions stay within a third of the legs outside the group
+        e_in = min(e, float(np.hypot(*(P[a] - P[a - 1]))) / 3.0)
+        e_out = min(e, float(np.hypot(*(P[b + 1] - P[b]))) / 3.0)
+        poses = _group_poses(P, a, b, e)
+        if poses is None:
+            return None
+        inserts, words, length, samples = [], [], 0.0, []
+        for j in range(len(poses) - 1):
+            (p0, h0), (p1, h1) = poses[j], poses[j + 1]
+            ea = e_in if j == 0 else e
+            eb = e_out if j == len(poses) - 2 else e
+            s0 = p0 + ea * h0
+            s1 = p1 - eb * h1
+            start = (s0[0], s0[1], math.atan2(h0[1], h0[0]))
+            word, segs = dubins_shortest(start, (s1[0], s1[1], math.atan2(h1[1], h1[0])), rho)
+            verts = _tangent_polygon(start, segs, rho, step_rad)
+            inserts.append(np.asarray(verts, dtype=float).reshape(-1, 2))
+            words.append(word)
+            length += ea + eb + sum(L for _, L in segs)
+            samples.append(np.vstack([p0[None], dubins_points(start, segs, rho, 0.1 * rho), p1[None]]))
+        local = [P[lo:a + 1]]
+        for j, ins in enumerate(inserts):
+            local.append(ins)
+            local.append(P[a + j + 1:a + j + 2])
+        local.append(P[b + 1:hi + 1])
+        peaks = _corner_peaks(np.concatenate(local))
+        worst = float(np.max(peaks)) if peaks.size else 0.0
+        if worst <= k_max * (1.0 - 1e-3):
+            return inserts, tuple(words), rho, length, np.concatenate(samples)
+        rho *= min(2.0, worst / k_max) * 1.005
+    return None
+
+
+def plan_outside_turns(points, k_max: float, *, step_deg: float = STEP_DEG,
+                       min_group_turn_deg: float = MIN_GROUP_TURN_DEG,
+                       cut_turn_radii: float = CUT_TURN_RADII) -> TurnsResult:
+    """Insert outside (bulb) turns where the segment method would cut across a tight group.
+
+    Parameters
+    ----------
+    points : array_like (n, 2)
+        The run's waypoints, local east/north metres.
+    k_max : float
+        Curvature bound (1/m); the turn radius is ``1 / k_max``.
+    step_deg : float
+        Largest turn between two inserted vertices (degrees).
+    min_group_turn_deg : float
+        Smallest total turn of a group turned outside (degrees).
+    cut_turn_radii : float
+        A group is turned outside when the inside solution misses one of its waypoints by
+        more than this many turn radii.
+
+    Returns
+    -------
+    TurnsResult
+        The new polygon (every original vertex kept, in order), the position of each
+        original vertex in it, and the turns made (see the module docstring for the rule).
+
+    Raises
+    ------
+    InputError
+        Bad shape, non-finite values, ``k_max`` not a positive number.
+
+    Examples
+    --------
+    >>> lanes = [[0, 600], [0, 0], [40, 0], [40, 600]]     # a U-turn 40 m wide
+    >>> res = plan_outside_turns(lanes, k_max=1 / 50)
+    >>> len(res.turns), res.index.tolist()[:2], len(res.points) > 4
+    (1, [0, 1], True)
+    """
+    P = np.asarray(points, dtype=float)
+    if P.ndim != 2 or P.shape[1] != 2:
+        raise InputError(f"points must have shape (n, 2), got {P.shape}")
+    if not np.all(np.isfinite(P)):
+        raise InputError("points must be finite")
+    k_max = float(k_max)
+    if not (math.isfinite(k_max) and k_max > 0):
+        raise InputError(f"k_max must be a positive number, got {k_max}")
+    n = len(P)
+    index = np.arange(n)
+    if n < 4:
+        return TurnsResult(P.copy(), index, ())
+    step_rad = math.radians(step_deg)
+    R = 1.0 / k_max
+    tau = _turn_angles(P)
+    groups = _candidate_groups(P, tau, k_max, math.radians(MIN_CORNER_TURN_DEG),
+                               math.radians(min_group_turn_deg), math.radians(MAX_GROUP_TURN_DEG))
+    if not groups:
+        return TurnsResult(P.copy(), index, ())
+    inserts_after = {}
+    turns = []
+    planned = []
+    for a, b in groups:
+        miss = _inside_miss(P, a, b, k_max)
+        if miss <= cut_turn_radii * R:
+            continue
+        plan = _plan_group(P, a, b, k_max, step_rad)
+        if plan is None:
+            continue
+        ins, words, rho, length, samples = plan
+        for j, v in enumerate(ins):
+            inserts_after[a + j] = v
+        planned.append((a, b, words, rho, length, miss, samples))
+    if not planned:
+        return TurnsResult(P.copy(), index, ())
+    rows = []
+    for i in range(n):
+        index[i] = sum(len(r) for r in rows)
+        rows.append(P[i:i + 1])
+        if i in inserts_after:
+            rows.append(inserts_after[i])
+    out = np.concatenate(rows)
+    for a, b, words, rho, length, miss, samples in planned:
+        exc = float(hull_excursion_m(P, samples).max())
+        turns.append(OutsideTurn(first_index=a, last_index=b, words=words, radius_m=rho,
+                                 length_m=length, inside_miss_m=miss, excursion_m=exc))
+    return TurnsResult(out, index, tuple(turns))
