@@ -95,13 +95,20 @@ def test_bad_input_files_never_touch_an_existing_output(tmp_path, capsys):
 
 
 def test_cut_turns_are_warned_about(tmp_path, capsys):
-    # 40-60 m lanes at a 49 m turn radius: the U-turns cannot be rounded between the lanes
+    # 40-60 m lanes at a 49 m turn radius: the U-turns cannot be rounded between the lanes;
+    # kept inside the hull (--turns inside) they are cut across, and said so
     out = tmp_path / "s.waypoints"
     rc = main(["smooth", str(ROOT / "missions" / "survey-short-lanes.waypoints"), "-o", str(out),
-                   "--airspeed", "22"])
+                   "--airspeed", "22", "--turns", "inside"])
     text = capsys.readouterr()
     assert rc == 0 and out.exists()
     assert "cuts across" in text.out + text.err
+    # by default they are flown outside the lanes instead: no cut, the bulbs are reported
+    rc = main(["smooth", str(ROOT / "missions" / "survey-short-lanes.waypoints"), "-o", str(out),
+               "--airspeed", "22"])
+    text = capsys.readouterr()
+    assert rc == 0 and "cuts across" not in text.out + text.err
+    assert "outside turns: 8 U-turn(s)" in text.out
 
 
 def test_rounded_turns_are_not_warned_about(tmp_path, capsys):

@@ -434,7 +434,9 @@ def corner_room(points: np.ndarray, k_max: float, slack: float = CORNER_ROOM_SLA
     half = 0.5 * alpha
     with np.errstate(divide="ignore", invalid="ignore"):
         g = np.where(np.sin(half) > 1e-9, 4.0 * np.cos(half) / np.sin(half) ** 2, np.inf)
-    room[1:-1] = np.where(ok, slack * g / k_max, 0.0)
+    # a vertex within rounding of straight (arccos loses half the digits near pi) needs no room:
+    # a point micrometres from it would only make a degenerate leg
+    room[1:-1] = np.where(ok & (alpha < np.pi - 1e-6), slack * g / k_max, 0.0)
     return room
 
 
@@ -569,16 +571,17 @@ def with_end_tangents(points, k_max: float, start_tangent=None, end_tangent=None
     return out, index
 
 
-def _turns_step(points_en: np.ndarray, k_max: float, turns: str):
-    """The outside-turns stage (:mod:`uavspline.turns`): polygon, index of each node, turns."""
-    from uavspline.turns import TURN_MODES, plan_outside_turns
+def _turns_step(poly: np.ndarray, node_index: np.ndarray, k_max: float, turns: str):
+    """The outside-turns stage (:mod:`uavspline.turns`) on a polygon holding the nodes at
+    ``node_index``: new polygon, position of each old vertex in it, turns (by node index)."""
+    from uavspline.turns import TURN_MODES, plan_outside_turns, turns_by_node
 
     if turns not in TURN_MODES:
         raise InputError(f"turns must be one of {TURN_MODES}, got {turns!r}")
     if turns == "inside":
-        return points_en, np.arange(len(points_en)), ()
-    res = plan_outside_turns(points_en, k_max)
-    return res.points, res.index, res.turns
+        return poly, np.arange(len(poly)), ()
+    res = plan_outside_turns(poly, k_max)
+    return res.points, res.index, turns_by_node(res.turns, node_index)
 
 
 def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: float = 1.0,
@@ -633,10 +636,11 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
 
     lap = _Laps(timings)
     # --- horizontal plane
-    t_poly, t_index, t_turns = _turns_step(pts[:, :2], k_h_1_m, turns)
-    e_poly, e_index = with_end_tangents(t_poly, k_h_1_m, start_tangent, end_tangent)
-    h_poly, h_index = subdivide_for_corners(e_poly, k_h_1_m)
-    h_index = h_index[e_index][t_index]
+    e_poly, e_index = with_end_tangents(pts[:, :2], k_h_1_m, start_tangent, end_tangent)
+    # after the end tangents: a turn next to a run end must start from the leg really flown
+    t_poly, t_index, t_turns = _turns_step(e_poly, e_index, k_h_1_m, turns)
+    h_poly, h_index = subdivide_for_corners(t_poly, k_h_1_m)
+    h_index = h_index[t_index[e_index]]
     H = smooth(h_poly, k_h_1_m, method=method)
     lap("smooth horizontal")
     uh = sample_parameters(H.spline, sample_tol_m, min_step_m, max_step_m)

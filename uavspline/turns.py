@@ -45,6 +45,7 @@ Pure numpy: arrays in, arrays out, no I/O.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -52,7 +53,7 @@ import numpy as np
 
 from uavspline.errors import InputError
 
-__all__ = ["OutsideTurn", "TurnsResult", "plan_outside_turns", "dubins_shortest",
+__all__ = ["OutsideTurn", "TurnsResult", "plan_outside_turns", "turns_by_node", "dubins_shortest",
            "dubins_points", "hull_excursion_m", "TURN_MODES"]
 
 #: Accepted values of the ``turns`` switch of :func:`uavspline.smooth_mission`.
@@ -69,6 +70,10 @@ MAX_GROUP_TURN_DEG = 200.0
 #: A group is turned outside when the inside solution misses one of its waypoints by more
 #: than this many turn radii.
 CUT_TURN_RADII = 1.0
+#: Straight lead-in flown along each lane before its first waypoint, after an outside turn
+#: (turn radii): guidance coming off the turn's arc settles on the lane line over about
+#: this distance (survey planners call it the turnaround distance).
+LEAD_IN_TURN_RADII = 1.0
 #: Margin on the planning radius over the exact-peak requirement.
 RADIUS_MARGIN = 1.02
 _RADIUS_ITERATIONS = 8
@@ -94,6 +99,9 @@ class OutsideTurn:
         How far the inside solution would have missed the group's waypoints (m).
     excursion_m : float
         Largest distance from the planned path to the convex hull of the run's waypoints (m).
+    planned_en : ndarray (k, 2)
+        The planned path from the first to the last vertex, sampled every tenth of a radius
+        or closer (m).
     """
 
     first_index: int
@@ -103,6 +111,7 @@ class OutsideTurn:
     length_m: float
     inside_miss_m: float
     excursion_m: float
+    planned_en: np.ndarray = dataclasses.field(repr=False, compare=False, default=None)
 
 
 @dataclass(frozen=True)
@@ -415,16 +424,17 @@ def _group_poses(P, a, b, e_m):
     return poses
 
 
-def _plan_group(P, a, b, k_max, step_rad):
+def _plan_group(P, a, b, k_max, step_rad, lead_in_m):
     """Vertices to insert after each original vertex a..b-1, and the planned path."""
     R = 1.0 / k_max
     rho = RADIUS_MARGIN * 2.0 * R / math.cos(0.5 * step_rad)
     lo, hi = max(a - 1, 0), min(b + 1, len(P) - 1)
     for _ in range(_RADIUS_ITERATIONS):
         e = rho * math.tan(0.5 * step_rad)
-        # the extensions stay within a third of the legs outside the group
+        # the extensions take at most a third of the lane before and half the lane after
+        # (the lead-in matters more than the run-out)
         e_in = min(e, float(np.hypot(*(P[a] - P[a - 1]))) / 3.0)
-        e_out = min(e, float(np.hypot(*(P[b + 1] - P[b]))) / 3.0)
+        e_out = min(e + lead_in_m, float(np.hypot(*(P[b + 1] - P[b]))) / 2.0)
         poses = _group_poses(P, a, b, e)
         if poses is None:
             return None
@@ -457,7 +467,8 @@ def _plan_group(P, a, b, k_max, step_rad):
 
 def plan_outside_turns(points, k_max: float, *, step_deg: float = STEP_DEG,
                        min_group_turn_deg: float = MIN_GROUP_TURN_DEG,
-                       cut_turn_radii: float = CUT_TURN_RADII) -> TurnsResult:
+                       cut_turn_radii: float = CUT_TURN_RADII,
+                       lead_in_turn_radii: float = LEAD_IN_TURN_RADII) -> TurnsResult:
     """Insert outside (bulb) turns where the segment method would cut across a tight group.
 
     Parameters
@@ -473,6 +484,9 @@ def plan_outside_turns(points, k_max: float, *, step_deg: float = STEP_DEG,
     cut_turn_radii : float
         A group is turned outside when the inside solution misses one of its waypoints by
         more than this many turn radii.
+    lead_in_turn_radii : float
+        Straight flown along the next lane before its first waypoint (turn radii; at most a
+        third of that lane).
 
     Returns
     -------
@@ -518,7 +532,7 @@ def plan_outside_turns(points, k_max: float, *, step_deg: float = STEP_DEG,
         miss = _inside_miss(P, a, b, k_max)
         if miss <= cut_turn_radii * R:
             continue
-        plan = _plan_group(P, a, b, k_max, step_rad)
+        plan = _plan_group(P, a, b, k_max, step_rad, lead_in_turn_radii * R)
         if plan is None:
             continue
         ins, words, rho, length, samples = plan
@@ -537,5 +551,22 @@ def plan_outside_turns(points, k_max: float, *, step_deg: float = STEP_DEG,
     for a, b, words, rho, length, miss, samples in planned:
         exc = float(hull_excursion_m(P, samples).max())
         turns.append(OutsideTurn(first_index=a, last_index=b, words=words, radius_m=rho,
-                                 length_m=length, inside_miss_m=miss, excursion_m=exc))
+                                 length_m=length, inside_miss_m=miss, excursion_m=exc,
+                                 planned_en=samples))
     return TurnsResult(out, index, tuple(turns))
+
+
+def turns_by_node(turns, node_index) -> tuple:
+    """The turns with their vertex indices moved from a polygon to the nodes it holds.
+
+    ``node_index`` (n,) is the position of each node in the polygon the turns were planned on
+    (e.g. after :func:`uavspline.path.with_end_tangents` added a point); a turn starting or
+    ending on an added point is credited to the node before / after it.
+    """
+    idx = np.asarray(node_index)
+    out = []
+    for t in turns:
+        a = int(np.searchsorted(idx, t.first_index, side="right")) - 1
+        b = int(np.searchsorted(idx, t.last_index, side="left"))
+        out.append(dataclasses.replace(t, first_index=max(a, 0), last_index=min(b, len(idx) - 1)))
+    return tuple(out)

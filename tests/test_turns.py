@@ -1,0 +1,268 @@
+"""Outside (bulb) U-turns, checked on the assembled curve by an independent oracle.
+
+The curve is the horizontal spline :func:`uavspline.path.build_run_path` returns; it is
+sampled densely with scipy (positions, first and second derivatives) and compared with the
+lanes as drawn. Nothing here uses the module's own corner formulas.
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+from scipy.spatial import cKDTree
+
+from oracle import max_curvature_scipy
+from uavspline.errors import InputError
+from uavspline.path import build_run_path
+from uavspline.turns import dubins_shortest, hull_excursion_m, plan_outside_turns
+
+ROOT = Path(__file__).resolve().parent.parent
+SHARED = ROOT.parent / "shared" / "missions-real"
+K_V = 1.0 / 69.0
+#: The curve passes this close to each lane's end waypoints (m) ...
+PASS_M = 0.5
+#: ... along the lane within this angle (degrees) ...
+HEADING_DEG = 2.0
+#: ... and covers every lane: each point of the lane is this close to the curve (m).
+COVER_M = 0.5
+#: The curve stays this close to the planned Dubins turn, as a fraction of its radius.
+PLANNED_FRACTION = 0.03
+
+
+def serpentine(R, spacing_R, length_R, heading_rad, n_lanes, left):
+    """A survey: n parallel lanes, flown alternately, each U-turn turning the same way."""
+    h = np.array([math.cos(heading_rad), math.sin(heading_rad)])
+    side = np.array([-h[1], h[0]]) * (1.0 if left else -1.0)
+    pts = []
+    for i in range(n_lanes):
+        a = i * spacing_R * R * side
+        b = a + length_R * R * h
+        pts += [a, b] if i % 2 == 0 else [b, a]
+    return np.array(pts)
+
+
+def dense(spline, n=200_001):
+    u = np.linspace(0.0, 1.0, n)
+    return spline(u), spline(u, 1)
+
+
+def lane_checks(P, path, k_max):
+    """The oracle checks on one run of lanes (P: lane ends in flying order)."""
+    H = path.horizontal
+    assert max_curvature_scipy(H.spline) <= k_max * (1 + 1e-6)
+    C, D = dense(H.spline)
+    tree = cKDTree(C)
+    for i in range(len(P)):
+        lane = P[i + 1] - P[i] if i % 2 == 0 else P[i] - P[i - 1]  # the lane i belongs to
+        d, j = tree.query(P[i])
+        assert d <= PASS_M, f"waypoint {i} missed by {d:.2f} m"
+        turn = math.atan2(D[j, 1], D[j, 0]) - math.atan2(lane[1], lane[0])
+        assert abs(math.degrees(math.remainder(turn, 2 * math.pi))) <= HEADING_DEG, f"waypoint {i}"
+    for i in range(0, len(P) - 1, 2):
+        q = P[i] + np.linspace(0.0, 1.0, 400)[:, None] * (P[i + 1] - P[i])
+        gap = tree.query(q)[0].max()
+        assert gap <= COVER_M, f"lane {i}-{i + 1} not flown: {gap:.1f} m off"
+
+
+def densify_polyline(Q, step_m):
+    out = [Q[:1]]
+    for a, b in zip(Q[:-1], Q[1:]):
+        n = max(1, int(math.ceil(np.hypot(*(b - a)) / step_m)))
+        out.append(a + np.arange(1, n + 1)[:, None] / n * (b - a))
+    return np.concatenate(out)
+
+
+def build(P, k_max, **kw):
+    pts = np.column_stack([P, np.full(len(P), 100.0)])
+    return build_run_path(pts, k_max, K_V, **kw)
+
+
+# ---------------------------------------------------------------- Dubins paths
+
+def fly_segments(start, segments, radius, steps=4000):
+    """Independent integration (small chords along the heading) of a Dubins path."""
+    x, y, th = start
+    for kind, L in segments:
+        turn = {"L": 1.0, "R": -1.0, "S": 0.0}[kind] / radius
+        h = L / steps
+        # each step flies the chord of its piece of arc, along the mean heading
+        chord = h if turn == 0 else 2.0 * math.sin(0.5 * h * turn) / turn
+        for _ in range(steps):
+            mid = th + 0.5 * h * turn
+            x, y, th = x + chord * math.cos(mid), y + chord * math.sin(mid), th + h * turn
+    return x, y, th
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.floats(-500, 500), st.floats(-500, 500), st.floats(-math.pi, math.pi),
+       st.floats(-math.pi, math.pi), st.floats(5.0, 200.0))
+def test_dubins_path_reaches_the_end_pose(x1, y1, th0, th1, radius):
+    word, segs = dubins_shortest((0.0, 0.0, th0), (x1, y1, th1), radius)
+    x, y, th = fly_segments((0.0, 0.0, th0), segs, radius, steps=200)
+    assert math.hypot(x - x1, y - y1) <= 1e-6 * max(radius, 1.0) + 1e-6
+    assert abs(math.remainder(th - th1, 2 * math.pi)) <= 1e-9
+    assert sum(L for _, L in segs) >= math.hypot(x1, y1) - 1e-9
+    assert all(L >= 0 for _, L in segs) and len(word) == 3
+
+
+def test_dubins_known_lengths():
+    # a U-turn exactly one diameter wide is a half circle
+    w, segs = dubins_shortest((0, 0, 0), (0, 20, math.pi), 10.0)
+    assert sum(L for _, L in segs) == pytest.approx(math.pi * 10.0)
+    # straight ahead is straight
+    w, segs = dubins_shortest((0, 0, 0.3), (100 * math.cos(0.3), 100 * math.sin(0.3), 0.3), 10.0)
+    assert sum(L for _, L in segs) == pytest.approx(100.0)
+    # a U-turn narrower than the diameter is longer than a half circle and leaves the strip
+    w, segs = dubins_shortest((0, 0, 0), (0, 5, math.pi), 10.0)
+    assert sum(L for _, L in segs) > math.pi * 10.0
+    with pytest.raises(InputError):
+        dubins_shortest((0, 0, 0), (1, 1, 0), 0.0)
+
+
+# ---------------------------------------------------------------- lane patterns
+
+@settings(max_examples=25, deadline=None)
+@given(spacing_R=st.floats(0.2, 4.0), length_R=st.floats(3.0, 12.0),
+       heading=st.floats(0.0, 2 * math.pi), n_lanes=st.integers(2, 4), left=st.booleans(),
+       R=st.floats(40.0, 150.0))
+def test_lanes_are_flown_and_turns_go_outside(spacing_R, length_R, heading, n_lanes, left, R):
+    k = 1.0 / R
+    P = serpentine(R, spacing_R, length_R, heading, n_lanes, left)
+    path = build(P, k)
+    assert len(path.outside_turns) == n_lanes - 1
+    lane_checks(P, path, k)
+    assert path.horizontal.n_deleted == 0
+    C, _ = dense(path.horizontal.spline, 50_001)
+    tree = cKDTree(C)
+    for t in path.outside_turns:
+        a, b = t.first_index, t.last_index
+        assert (a, b) in [(i, i + 1) for i in range(1, len(P) - 1, 2)]
+        # the curve between the lane ends follows the planned turn both ways
+        ja, jb = tree.query(P[a])[1], tree.query(P[b])[1]
+        plan = densify_polyline(t.planned_en, 0.5)
+        assert cKDTree(C[ja:jb + 1]).query(plan)[0].max() <= PLANNED_FRACTION * t.radius_m
+        assert cKDTree(plan).query(C[ja:jb + 1])[0].max() <= PLANNED_FRACTION * t.radius_m
+        assert t.excursion_m > 0.5 * R
+    exc = hull_excursion_m(P, C)
+    assert exc.max() > R  # the path leaves the waypoints' hull
+
+
+def test_inside_switch_keeps_the_hull_and_cuts_across():
+    R = 60.0
+    P = serpentine(R, 1.0, 8.0, 0.4, 3, True)
+    inside = build(P, 1 / R, turns="inside")
+    assert inside.outside_turns == ()
+    C, _ = dense(inside.horizontal.spline, 20_001)
+    assert hull_excursion_m(P, C).max() <= 1e-6
+    assert inside.miss_m.max() > R  # what the outside turns are for
+    outside = build(P, 1 / R)
+    assert len(outside.outside_turns) == 2 and outside.miss_m.max() <= PASS_M
+    with pytest.raises(InputError):
+        build(P, 1 / R, turns="sideways")
+
+
+def test_planner_keeps_every_waypoint_and_inserts_outside():
+    R = 50.0
+    P = serpentine(R, 0.8, 10.0, 1.0, 3, False)
+    res = plan_outside_turns(P, 1 / R)
+    assert np.array_equal(res.points[res.index], P)
+    assert np.all(np.diff(res.index) > 0)
+    extra = np.setdiff1d(np.arange(len(res.points)), res.index)
+    assert extra.size > 0 and hull_excursion_m(P, res.points[extra]).max() > R
+
+
+@pytest.mark.parametrize("P", [
+    np.array([[0, 0], [1000, 0], [0, 60]]),                        # one hairpin
+    np.array([[0, 0], [300, 0], [340, 40], [380, 0], [700, 0]]),    # a zigzag (turns cancel)
+    np.array([[0, 0], [0, 1000], [1500, 1000], [1500, 0]]),         # lanes wide apart
+], ids=["hairpin", "zigzag", "wide-lanes"])
+def test_no_outside_turn_where_the_inside_solution_works_or_rule_does_not_apply(P):
+    res = plan_outside_turns(P.astype(float), 1 / 50.0)
+    assert res.turns == () and np.array_equal(res.points, P)
+
+
+def test_planner_input_errors():
+    with pytest.raises(InputError):
+        plan_outside_turns(np.zeros((4, 3)), 0.01)
+    with pytest.raises(InputError):
+        plan_outside_turns([[0, 0], [1, np.nan], [2, 0], [3, 0]], 0.01)
+    with pytest.raises(InputError):
+        plan_outside_turns([[0, 0], [1, 0], [2, 0], [3, 0]], -1.0)
+
+
+# ---------------------------------------------------------------- the pipeline and the CLI
+
+def _smooth(path, turns="outside"):
+    from uavspline import smooth_mission
+    from uavspline.formats import read_mission
+    from uavspline.limits import Limits
+
+    return smooth_mission(read_mission(path), Limits(airspeed_m_s=22.0, bank_max_deg=30.0), turns=turns)
+
+
+def test_report_names_the_turns_and_their_excursion():
+    res = _smooth(ROOT / "missions" / "survey-short-lanes.waypoints")
+    rows = res.report["outside_turns"]
+    assert res.report["turns"] == "outside"
+    assert [(r["first_seq"], r["last_seq"]) for r in rows] == [(s, s + 1) for s in range(5, 21, 2)]
+    assert res.report["outside_excursion_max_m"] == max(r["excursion_m"] for r in rows) > 85.0
+    # the excursion is measured on the curve, independently here
+    run = next(r for r in res.runs if r.path is not None)
+    S = run.path.samples
+    exc = hull_excursion_m(run.path.points[:, :2], np.column_stack([S.east_m, S.north_m]))
+    assert exc.max() == pytest.approx(res.report["outside_excursion_max_m"], abs=1.0)
+    inside = _smooth(ROOT / "missions" / "survey-short-lanes.waypoints", turns="inside")
+    assert inside.report["outside_turns"] == [] and inside.report["outside_excursion_max_m"] == 0.0
+
+
+def test_cli_prints_the_outside_turns(tmp_path, capsys):
+    from uavspline.cli import main
+
+    src = ROOT / "missions" / "survey-short-lanes.waypoints"
+    out = tmp_path / "o.waypoints"
+    assert main(["smooth", str(src), "-o", str(out), "--airspeed", "22", "--bank-max", "30"]) == 0
+    text = capsys.readouterr().out
+    assert "outside turns: 8 U-turn(s)" in text and "cuts across" not in text
+    assert main(["smooth", str(src), "-o", str(out), "--airspeed", "22", "--bank-max", "30",
+                 "--turns", "inside"]) == 0
+    text = capsys.readouterr().out
+    assert "outside turns" not in text and "cuts across" in text
+
+
+# ---------------------------------------------------------------- flown by the model
+
+#: The flown track passes this close to every lane end of an outside turn (m). Measured with
+#: the model (22 m/s, smoothed for 30 deg bank, ArduPlane defaults): lane ends 0.5-1.3 m,
+#: lane starts 3.0-4.9 m after the lead-in straight, 5.7 m at flaps seq 3 (its lane starts at a
+#: DO_JUMP target whose run begins with a turn) and 6.0 m at flaps seq 10 (a short final lane).
+FLOWN_PASS_M = 8.0
+FLIGHT_MISSIONS = [ROOT / "missions" / "survey-short-lanes.waypoints", SHARED / "CMAC-grid.waypoints",
+                   SHARED / "flaps.waypoints"]
+
+
+@pytest.mark.parametrize("mission_path", FLIGHT_MISSIONS, ids=[p.name for p in FLIGHT_MISSIONS])
+def test_flown_track_passes_every_lane_end(mission_path):
+    if not mission_path.exists():
+        pytest.skip(f"{mission_path} not available")
+    from uavspline.flysim import FlyParams, fly
+
+    model = FlyParams(airspeed_m_s=22.0, roll_limit_deg=45.0, max_time_s=1800.0)
+    misses = {}
+    for turns in ("outside", "inside"):
+        res = _smooth(mission_path, turns)
+        if turns == "outside":
+            seqs = sorted({s for t in res.report["outside_turns"] for s in (t["first_seq"], t["last_seq"])})
+            assert seqs, "no outside turn"
+        f = fly(res.mission, model)
+        e, n, _ = res.frame.geodetic_to_enu(f.track.lat_deg, f.track.lon_deg, np.zeros(len(f.track.lat_deg)))
+        tree = cKDTree(np.column_stack([e, n]))
+        items = {it.seq: it for it in res.original.items}
+        we, wn, _ = res.frame.geodetic_to_enu([items[s].lat_deg for s in seqs], [items[s].lon_deg for s in seqs],
+                                              [0.0] * len(seqs))
+        misses[turns] = tree.query(np.column_stack([we, wn]))[0]
+    assert misses["outside"].max() <= FLOWN_PASS_M, dict(zip(seqs, misses["outside"].round(1)))
+    # smoothed inside the hull, the same mission misses its lane ends by far more
+    assert misses["inside"].max() > 10 * FLOWN_PASS_M
