@@ -146,7 +146,7 @@ def run(args: argparse.Namespace) -> int:
     limits = limits_from_args(args)
     result = smooth_mission(mission, limits, tolerance_m=args.tolerance, max_items=args.max_items,
                             pins=args.pin, max_deviation_m=args.max_deviation, strict=args.strict,
-                            turns=args.turns)
+                            lead=getattr(args, "lead", True), turns=args.turns)
     # everything that can fail is computed before the first file is written
     png = None
     if args.plot:
