@@ -35,11 +35,14 @@ P95_MAX_M = 5.0
 
 
 NOT_YET = {
-    "circuit-sharp.waypoints": "p95 5.1 m: 15-19 m cuts at the DO_JUMP target and source, whose "
-                               "second pass arrives / leaves in another direction than the first",
-    "survey-short-lanes.waypoints": "U-turns between lanes closer than 4 turn radii are cut across",
-    "CMAC-grid.waypoints": "U-turns between lanes closer than 4 turn radii are cut across",
-    "flaps.waypoints": "the 93 m wide circuit collapses to a straight line at an 85 m turn radius",
+    # the U-turns are flown outside the lanes (uavspline.turns; lane ends passed within 8 m,
+    # tests/test_turns.py); what is left is at the anchors and the bulbs' curvature reversals
+    "survey-short-lanes.waypoints": "p95 5.7 m: 66 m and roll at the limit turning from the takeoff "
+                                    "onto the first lane, 4-7 m at each bulb's reversal of curvature",
+    "CMAC-grid.waypoints": "p95 6.5 m: 55 m cut turning from the takeoff onto the DO_JUMP target, "
+                           "38 m on the DO_JUMP leg back to it, roll at the limit there",
+    "flaps.waypoints": "p95 9.0 m: 31-36 m at the DO_JUMP target and source (the circuit's north "
+                       "U-turn is the jump leg, flown as drawn), roll at the limit there",
     "Dalby-OBC2016.waypoints": "the quadplane's VTOL land / takeoff in mid-mission is flown by a "
                                "fixed-wing model; 133 m at the turn onto the first leg",
     "ap-terrain.waypoints": "the first waypoint reverses the takeoff leg (a 170 degree corner at an "
