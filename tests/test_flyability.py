@@ -4,7 +4,8 @@ For every mission in ``missions/`` and ``../shared/missions-real/``: smoothed fo
 degrees (15 degrees below the autopilot's 45 degree ROLL_LIMIT_DEG, left for the guidance to
 correct with) at 22 m/s, then flown by :func:`uavspline.flysim.fly` with ArduPlane's defaults.
 The smoothed flight must stay within 5 m (p95) of its plan and never reach 95 % of the roll
-limit; the original must fail one of the two.
+limit, and the smoothed path must stay within 2 turn radii of the original legs (it must still
+be the mission); the original must fail one of the first two.
 
 The dense waypoints carry the guidance lead (``Limits.guidance_lead_m``) as their acceptance
 radius: without it ArduPlane's L1 guidance settles 10-25 m outside every smoothed turn at the
@@ -35,30 +36,35 @@ P95_MAX_M = 5.0
 
 
 NOT_YET = {
-    # the U-turns are flown outside the lanes (uavspline.turns; lane ends passed within 8 m,
-    # tests/test_turns.py); what is left is at the anchors and the bulbs' curvature reversals
-    "survey-short-lanes.waypoints": "p95 5.7 m: 66 m and roll at the limit turning from the takeoff "
-                                    "onto the first lane, 4-7 m at each bulb's reversal of curvature",
-    "CMAC-grid.waypoints": "p95 6.5 m: 55 m cut turning from the takeoff onto the DO_JUMP target, "
-                           "38 m on the DO_JUMP leg back to it, roll at the limit there",
-    "flaps.waypoints": "p95 9.0 m: 31-36 m at the DO_JUMP target and source (the circuit's north "
-                       "U-turn is the jump leg, flown as drawn), roll at the limit there",
-    "Dalby-OBC2016.waypoints": "the quadplane's VTOL land / takeoff in mid-mission is flown by a "
-                               "fixed-wing model; 133 m at the turn onto the first leg",
+    # U-turns too tight for the turn radius are flown as bulbs outside the lanes (uavspline.turns:
+    # lanes flown, lane ends passed, tests/test_turns.py); the bulbs count as deviation here
+    "circuit-sharp.waypoints": "deviation 478 m > 2 turn radii: the 6-7 hairpin pair is flown as an "
+                               "outside bulb (the flight itself: p95 3.7 m, no roll saturation)",
+    "survey-short-lanes.waypoints": "deviation 569 m: outside bulbs; p95 5.4 m, 66 m and roll at the "
+                                    "limit turning from the takeoff onto the first lane",
+    "CMAC-grid.waypoints": "deviation 527 m: outside bulbs; p95 6.5 m, 55 m and roll at the limit "
+                           "turning from the takeoff onto the DO_JUMP target, 38 m on the jump leg",
+    "flaps.waypoints": "deviation 567 m: outside bulbs at the south U-turns; p95 6.0 m, 38 m and roll "
+                       "at the limit where the runs meet the DO_JUMP leg (the north U-turn)",
+    "Dalby-OBC2016.waypoints": "the 250 m search loop (items 9-13) collapses at an 85 m turn radius "
+                               "(407 m) and its DO_JUMP leg reverses: flown as full-bank circles",
     "ap-terrain.waypoints": "the first waypoint reverses the takeoff leg (a 170 degree corner at an "
                             "anchor): 96 m overshoot",
 }
 
 
 @functools.lru_cache(maxsize=None)
-def flown(path: Path, smoothed: bool, lead: bool = True):
-    mission = read_mission(path)
-    if smoothed:
-        from uavspline import smooth_mission
-        from uavspline.limits import Limits
+def smoothed(path: Path, lead: bool = True):
+    from uavspline import smooth_mission
+    from uavspline.limits import Limits
 
-        mission = smooth_mission(mission, Limits(airspeed_m_s=AIRSPEED, bank_max_deg=SMOOTH_BANK_DEG),
-                                 lead=lead).mission
+    return smooth_mission(read_mission(path), Limits(airspeed_m_s=AIRSPEED, bank_max_deg=SMOOTH_BANK_DEG),
+                          lead=lead)
+
+
+@functools.lru_cache(maxsize=None)
+def flown(path: Path, smooth: bool, lead: bool = True):
+    mission = smoothed(path, lead).mission if smooth else read_mission(path)
     return score_flight(fly(mission, MODEL))
 
 
@@ -76,6 +82,11 @@ def test_original_is_not_flyable_as_drawn(path):
     pytest.param(p, marks=pytest.mark.xfail(strict=True, reason=NOT_YET[p.name])) if p.name in NOT_YET
     else p for p in MISSIONS], ids=IDS)
 def test_smoothed_is_flyable(path):
+    # flyable and still the mission: a path that cuts across the turns (a lane pattern or a
+    # circuit collapsed to a line) is easy to fly and useless
+    r = smoothed(path)
+    radius = r.report["limits"]["turn_radius_m"]
+    assert r.report["deviation_max_m"] <= 2 * radius, (r.report["deviation_max_m"], radius)
     s = flown(path, True)
     assert s.distance_p95_m <= P95_MAX_M, s.to_dict()
     assert s.roll_saturation == 0.0, s.to_dict()

@@ -288,3 +288,36 @@ def test_do_change_speed_takes_effect():
     assert 80 < t2 < 95  # 2 km east at 22 m/s
     assert np.all(gs[t < t2] == pytest.approx(22.0, abs=1e-6))
     assert np.all(gs[t > t2 + 0.2] == pytest.approx(15.0, abs=1e-6))
+
+
+def test_quadplane_climbs_and_lands_vertically_and_goes_on():
+    # VTOL takeoff 20 m north of home (ArduPlane ignores its lat/lon), a waypoint 1 km east,
+    # VTOL land there, VTOL takeoff again, back to a waypoint 1 km west of the landing spot
+    f = LocalFrame(-35.0, 149.0)
+
+    def at(e, n, cmd, alt):
+        la, lo, _ = f.enu_to_geodetic(e, n)
+        return MissionItem(seq=0, command=cmd, frame=3, lat_deg=float(la), lon_deg=float(lo), alt_m=alt)
+
+    items = [MissionItem(seq=0, command=16, frame=0, lat_deg=-35.0, lon_deg=149.0, alt_m=0.0),
+             at(0, 20, 84, 30.0), at(1000, 0, 16, 60.0), at(2000, 0, 85, 0.0), at(2000, 0, 84, 40.0),
+             at(1000, 500, 16, 60.0)]
+    fl = fly(Mission.from_items(items), FlyParams(max_time_s=600, eas2tas=1.0))
+    assert fl.ended == "mission complete"
+    assert list(fl.progress.reached_seq) == [1, 2, 3, 4, 5]
+    e, n, h = fl.en[:, 0], fl.en[:, 1], np.asarray(fl.track.rel_alt_m)
+    t = np.asarray(fl.track.t_s)
+    rt = dict(zip(fl.progress.reached_seq, fl.progress.reached_t_s))
+    # the first climb: at home, straight up at the VTOL climb rate, to 30 m
+    up = t <= rt[1]
+    assert np.max(np.hypot(e[up], n[up])) < 1e-9
+    assert rt[1] == pytest.approx(30.0 / 2.5, abs=0.3)
+    # the landing: a descent on one spot, from the approach altitude to the ground
+    down = (t > rt[2] + 60) & (t <= rt[3])
+    spot = fl.en[np.searchsorted(t, rt[3])]
+    assert np.hypot(spot[0] - 2000, spot[1]) < 60  # reached as a waypoint
+    assert np.max(np.hypot(e[down & (t > rt[3] - 20)] - spot[0], n[down & (t > rt[3] - 20)] - spot[1])) < 1e-9
+    assert h[np.searchsorted(t, rt[3])] == pytest.approx(0.0, abs=0.2)
+    # the second climb starts where it landed and reaches 40 m before flying on
+    k4 = np.searchsorted(t, rt[4])
+    assert np.hypot(e[k4] - spot[0], n[k4] - spot[1]) < 1e-9 and h[k4] == pytest.approx(40.0, abs=0.3)

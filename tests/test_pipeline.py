@@ -269,6 +269,52 @@ def test_runs_meet_a_pinned_waypoint_without_a_corner():
     assert any(it.lat_deg == m.items[3].lat_deg and it.lon_deg == m.items[3].lon_deg for it in res.mission.items)
 
 
+def test_every_pass_through_a_do_jump_loop_is_flown_without_a_corner():
+    # 1 -> 2 -> T=3 -> 4 -> 5 -> S=6, DO_JUMP to 3 twice, then on to 8: long legs and turns
+    # below 120 degrees onto the jump leg, so every turn fits (a target right after the first
+    # waypoint would be a straight leg, kept as drawn)
+    from uavspline import LocalFrame, Mission, MissionItem
+    f0 = LocalFrame(-35.363262, 149.165237)
+    enu = [(-3000, 1000), (-1500, 500), (0, 0), (2000, 0), (2000, 2000), (0, 2000), None, (-1000, 500),
+           (-3000, 0)]
+    items = [MissionItem(seq=0, command=NAV_WAYPOINT, frame=0, lat_deg=-35.363262, lon_deg=149.165237,
+                         alt_m=584.0)]
+    for p in enu:
+        if p is None:
+            items.append(MissionItem(seq=0, command=DO_JUMP, frame=0, param1=3.0, param2=2.0))
+            continue
+        la, lo, _ = f0.enu_to_geodetic([p[0]], [p[1]], 0.0)
+        items.append(MissionItem(seq=0, command=NAV_WAYPOINT, lat_deg=float(la[0]), lon_deg=float(lo[0]),
+                                 alt_m=100.0))
+    m = Mission.from_items(items)
+    res = uavspline.smooth_mission(m, Limits(airspeed_m_s=22.0), max_items=0)
+    runs = res.report["runs"]
+    by_last = {r["last_seq"]: r for r in runs}
+    by_first = {r["first_seq"]: r for r in runs}
+
+    def tangent(run, u):
+        H = run["horizontal"]
+        sp = BSpline(np.array(H["knots"]), np.array(H["control_points"]), H["degree"])
+        d = sp(u, 1)
+        return d / np.hypot(*d)
+
+    jump = np.array([0.0, -1.0])  # S (0, 2000) -> T (0, 0)
+    # the target: arrived at from waypoint 1 once and along the jump leg on every repeat, left
+    # once per pass; all along the jump leg
+    assert np.dot(tangent(by_last[3], 1.0), jump) > 1 - 1e-6
+    assert np.dot(tangent(by_first[3], 0.0), jump) > 1 - 1e-6
+    # the source: arrived at on every pass and left along the jump leg on the repeats (the exit
+    # after the last pass, across the DO_JUMP item, is a straight leg to 8)
+    assert np.dot(tangent(by_last[6], 1.0), jump) > 1 - 1e-6
+    assert 6 not in by_first
+    # and the curvature bound holds on those runs all the same (scipy, dense sampling)
+    for run in (by_last[3], by_first[3], by_last[6]):
+        H = run["horizontal"]
+        sp = BSpline(np.array(H["knots"]), np.array(H["control_points"]), H["degree"])
+        u = np.linspace(0, 1, 20001)
+        assert _curvature(sp, u).max() <= Limits(airspeed_m_s=22.0).k_h_1_m * (1 + 1e-6)
+
+
 def test_an_out_and_back_too_tight_to_smooth_is_kept_as_drawn():
     from uavspline import Mission, MissionItem
     pts = [(-35.0, 149.0), (-35.0027, 149.0), (-35.0, 149.0)]  # 300 m out and straight back

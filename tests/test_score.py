@@ -30,7 +30,7 @@ README_TABLE = {
 @pytest.mark.parametrize("name", sorted(README_TABLE))
 def test_reproduces_readme_table(name):
     # the README's definition: the seq-order polyline, without the DO_JUMP legs
-    s = score_flight(read_tlog(LOGS / f"{name}.tlog"), jump_legs=False)
+    s = score_flight(read_tlog(LOGS / f"{name}.tlog"), jump_legs=False, takeoff_at_home=False)
     p50, p95, dmax, sat = README_TABLE[name]
     assert s.distance_p50_m == pytest.approx(p50, rel=0.05)
     assert s.distance_p95_m == pytest.approx(p95, rel=0.05)
@@ -196,3 +196,28 @@ def test_do_jump_leg_is_part_of_the_path():
                      for p in a + np.linspace(0, 1, 2001)[:, None] * (b - a)], axis=0)
     np.testing.assert_allclose(off.track_distance_m, oracle, atol=0.5)
     assert off.distance_max_m > 400
+
+
+def test_takeoff_vertex_is_where_the_aircraft_takes_off():
+    # home at the origin; a takeoff whose lat/lon (ignored by ArduPlane) says 500 m north; the
+    # first waypoint 1 km east; later a quadplane lands at 2 km east and takes off again there
+    proj = LocalProjection(-35.0, 149.0)
+    en = np.array([[0, 500], [1000, 0], [2000, 0], [2000, 800], [3000, 0]], float)
+    lat, lon = proj.to_latlon(en)
+    cmds = [22, 16, 85, 84, 16]
+    items = [MissionItem(seq=0, command=16, frame=0, lat_deg=-35.0, lon_deg=149.0, alt_m=0.0)]
+    items += [MissionItem(seq=i + 1, command=c, frame=3, lat_deg=float(a), lon_deg=float(b), alt_m=50.0)
+              for i, (c, a, b) in enumerate(zip(cmds, lat, lon))]
+    mission = Mission.from_items(items)
+    plan = plan_path(mission, projection=proj)
+    np.testing.assert_allclose(plan.en, [[0, 0], [1000, 0], [2000, 0], [2000, 0], [3000, 0]], atol=1e-6)
+    drawn = plan_path(mission, projection=proj, takeoff_at_home=False)
+    np.testing.assert_allclose(drawn.en, en, atol=1e-6)
+    # flying home -> first waypoint on the line: on the path, not up to 500 m off it
+    x = np.linspace(0, 1000, 101)
+    tl = proj.to_latlon(np.column_stack([x, np.zeros_like(x)]))
+    t = np.arange(x.size, dtype=float)
+    zero = np.zeros_like(x)
+    assert score_track(plan, t, *tl, zero + 50, t, zero, 45.0).distance_max_m < 1e-6
+    far = score_track(drawn, t, *tl, zero + 50, t, zero, 45.0)
+    assert far.distance_max_m == pytest.approx(500.0 * 1000.0 / np.hypot(1000.0, 500.0), rel=1e-6)

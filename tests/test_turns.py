@@ -237,10 +237,10 @@ def test_cli_prints_the_outside_turns(tmp_path, capsys):
 #: The flown track passes this close to every lane end of an outside turn (m). Measured with
 #: the model (22 m/s, smoothed for 30 deg bank, ArduPlane defaults, dense waypoints carrying the
 #: guidance lead as acceptance radius): survey-short-lanes 0.6-1.8 m, CMAC-grid 0.3-2.5 m,
-#: flaps 1.0-4.1 m and 7.6 m at seq 3 (its lane starts at a DO_JUMP target whose run begins
-#: with a turn from the jump leg). Smoothed inside the hull, the same lane ends are missed by
-#: 111-430 m.
-FLOWN_PASS_M = 10.0
+#: flaps 1.8-5.7 m and 10.6 m at seq 3 (its lane starts at the DO_JUMP target, where the run
+#: must leave along the jump leg: the bounding of that start corner moves the lane). Smoothed
+#: inside the hull, the same lane ends are missed by 111-430 m.
+FLOWN_PASS_M = 12.0
 FLIGHT_MISSIONS = [ROOT / "missions" / "survey-short-lanes.waypoints", SHARED / "CMAC-grid.waypoints",
                    SHARED / "flaps.waypoints"]
 

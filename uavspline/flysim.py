@@ -25,7 +25,9 @@ Model
   constant and climb / sink rate limits (TECS_CLMB_MAX / TECS_SINK_MAX).
 * Mission logic: NAV_TAKEOFF (straight climb on the initial heading to its altitude), positioned
   nav items flown as waypoints (loiters are passed through, not loitered), NAV_LAND (flown to,
-  ends the flight), NAV_RETURN_TO_LAUNCH (to home, ends), DO_JUMP with repeat counts (-1 =
+  ends the flight), NAV_VTOL_TAKEOFF (a quadplane: vertical climb where it is, its lat/lon
+  ignored as ArduPlane does, then direct to the next waypoint), NAV_VTOL_LAND (flown to as a
+  waypoint, then a vertical descent on the spot; the mission goes on after it), NAV_RETURN_TO_LAUNCH (to home, ends), DO_JUMP with repeat counts (-1 =
   forever), DO_CHANGE_SPEED (its speed becomes the airspeed); every other DO_/CONDITION_ item
   is passed. The flight ends when the mission ends or
   at ``max_time_s``.
@@ -50,9 +52,15 @@ from uavspline.mission import (
     NAV_LAND,
     NAV_RETURN_TO_LAUNCH,
     NAV_TAKEOFF,
+    NAV_VTOL_LAND,
     NAV_VTOL_TAKEOFF,
     Mission,
 )
+
+#: Vertical speed of a quadplane's VTOL climb and descent (ArduPlane Q_WP_SPEED_UP /
+#: Q_WP_SPEED_DN are 2.5 / 1.5 m/s by default).
+VTOL_CLIMB_M_S = 2.5
+VTOL_SINK_M_S = 1.5
 
 G = 9.80665
 #: Turn rate of ArduPilot's SITL ``plane`` model as a fraction of g tan(bank) / V (see
@@ -353,6 +361,8 @@ def fly(mission: Mission, params: FlyParams | None = None, start: FlyStart | Non
         cur = first
         taking_off = first is not None and items[first].command in (NAV_TAKEOFF, NAV_VTOL_TAKEOFF)
         h = 0.0 if taking_off else (ALT[tgt] if tgt is not None else 0.0)
+        if taking_off and items[first].command == NAV_VTOL_TAKEOFF:
+            taking_off = False  # a vertical climb: the hover state below
         prev_ne, prev_alt = (pn, pe), h
         crosstrack = not taking_off
 
@@ -379,17 +389,47 @@ def fly(mission: Mission, params: FlyParams | None = None, start: FlyStart | Non
     wp_dist = 0.0
     xtrack = 0.0
     leg_turn = 90.0 if cur is None else turn_angle_deg(prev_ne, cur) if not taking_off else 90.0
+    hover = None  # (seq, target altitude) while a quadplane climbs or descends on the spot
+    hover_done = -1  # the VTOL takeoff / landing whose vertical part is over
     while t <= p.max_time_s:
         if cur is None:
             ended = "mission complete"
             break
         it = items[cur]
-        vn = V * math.cos(psi) + wn
-        ve = V * math.sin(psi) + we
+        if hover is None and it.command == NAV_VTOL_TAKEOFF and hover_done != cur:
+            hover = (cur, ALT[cur])
+        if hover is not None:
+            vn = ve = 0.0
+        else:
+            vn = V * math.cos(psi) + wn
+            ve = V * math.sin(psi) + we
         gs = math.hypot(vn, ve)
 
         if step % nav_every:
             pass  # guidance runs at the autopilot's navigation rate; the airframe every step
+        elif hover is not None:
+            seq_h, alt_h = hover
+            phi_cmd = 0.0
+            wp_dist = 0.0
+            hdot = VTOL_CLIMB_M_S if alt_h > h else -VTOL_SINK_M_S
+            if abs(alt_h - h) <= VTOL_SINK_M_S / p.nav_hz:
+                h = alt_h
+                hdot = 0.0
+                hover = None
+                hover_done = seq_h
+                reached_t.append(t)
+                reached_seq.append(seq_h)
+                prev_ne, prev_alt = (pn, pe), h
+                crosstrack = False  # after a VTOL climb the next leg is flown direct
+                cur = next_nav(seq_h + 1, consume=True, execute=True)
+                if cur is None:
+                    continue
+                nxt = next((s for s in range(cur, n_items) if has_pos[s] and s != 0), None)
+                if nxt is not None and items[cur].command != NAV_VTOL_TAKEOFF:
+                    psi = math.atan2(NE[nxt][1] - pe, NE[nxt][0] - pn)  # transition heading
+                phi = 0.0
+                leg_turn = turn_angle_deg(prev_ne, cur)
+                continue
         elif taking_off:
             # straight climb on the initial heading, wings level
             phi_cmd = 0.0
@@ -418,6 +458,8 @@ def fly(mission: Mission, params: FlyParams | None = None, start: FlyStart | Non
                 continue
             b = NE[0] if it.command == NAV_RETURN_TO_LAUNCH else NE[cur]
             b_alt = ALT[cur] if it.command != NAV_RETURN_TO_LAUNCH else max(prev_alt, 50.0)
+            if it.command == NAV_VTOL_LAND:
+                b_alt = prev_alt  # flown to at the altitude it has, then down on the spot
             a = prev_ne if crosstrack else (pn, pe)
             # ---- L1 (AP_L1_Control::update_waypoint), x = north, y = east ----
             l1 = max(l1_factor * gs, 0.1)
@@ -474,6 +516,13 @@ def fly(mission: Mission, params: FlyParams | None = None, start: FlyStart | Non
                 d90 = min(p.wp_radius_m * eas2tas * eas2tas, l1)
                 accept = d90 * (leg_turn / 90.0 if leg_turn < 90.0 else 1.0)
             done = wp_dist <= accept or (leg2 > 0 and prop >= 1.0)
+            if it.command == NAV_VTOL_LAND and hover_done != cur:
+                # a quadplane lands on the point: flown to it (not just near it), then a
+                # descent on the spot; the mission goes on after it
+                if wp_dist <= 2.0 or (leg2 > 0 and prop >= 1.0):
+                    hover = (cur, ALT[cur])
+                    continue
+                done = False
             if it.command == NAV_LAND and (done or h <= 0.5):
                 reached_t.append(t)
                 reached_seq.append(cur)
@@ -517,6 +566,11 @@ def fly(mission: Mission, params: FlyParams | None = None, start: FlyStart | Non
             xt_rec.append(xtrack)
 
         # ---- dynamics ----
+        if hover is not None:
+            h += hdot * dt
+            t += dt
+            step += 1
+            continue
         dphi = (phi_cmd - phi) / p.roll_tau_s
         dphi = max(-rate_lim, min(rate_lim, dphi))
         phi += dphi * dt

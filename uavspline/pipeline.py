@@ -34,9 +34,10 @@ DEFAULT_MAX_SPACING_M = 2000.0
 #: The coarsest tolerance tried to fit ``max_items``, in turn radii: at R/2 a 90° turn already
 #: gets a single waypoint, anything coarser is no longer a curve.
 COARSEST_TOLERANCE_TURN_RADII = 0.5
-#: Also shape run ends toward / from DO_JUMP legs (off: the leg after the jump's last pass is
-#: flown from the same waypoint, so shaping toward the jump target bends that exit).
-JUMP_TANGENTS = False
+#: Shape run ends along the DO_JUMP legs: every run that meets a jump's source or target
+#: waypoint meets it along the jump leg, so the loop, the first arrival at the target and the
+#: exit after the last pass are all flown through without a corner.
+JUMP_TANGENTS = True
 #: ArduPlane stores the acceptance radius (param2) as a whole number of metres in one byte.
 ACCEPTANCE_MAX_M = 255
 
@@ -429,8 +430,10 @@ def _end_tangents(mission: Mission, split: RunSplit, frame) -> dict:
     through it (a DO_JUMP target, a pinned waypoint, the waypoint a DO_JUMP leaves from), so
     the curve should not make a corner there. Directions (unit east/north vectors, None to keep
     the leg's): the bisector of the two legs when a run continues on the other side; the
-    direction of the straight leg flown on the other side otherwise (the leg to the DO_JUMP
-    target, the leg from its source, an unsmoothed leg between two anchors).
+    direction of the straight leg flown on the other side otherwise (an unsmoothed leg between
+    two anchors; the DO_JUMP leg at its source and target, for the runs on both sides: a target
+    is arrived at from its predecessor once and along the jump leg on every repeat, a source is
+    left along the jump leg on every repeat and towards its successor once).
     """
     items = mission.items
     if not split.runs:
@@ -449,7 +452,7 @@ def _end_tangents(mission: Mission, split: RunSplit, frame) -> dict:
     for run in split.runs:
         A, B = run.nodes[0], run.nodes[-1]
         nodes.update((A, run.nodes[1], run.nodes[-2], B))
-        for d, key in ((pred, A), (arrive, A), (succ, B), (depart, B)):
+        for d, key in ((pred, A), (arrive, A), (depart, A), (succ, B), (depart, B), (arrive, B)):
             if key in d:
                 nodes.add(d[key])
     nodes = sorted(nodes)
@@ -473,18 +476,26 @@ def _end_tangents(mission: Mission, split: RunSplit, frame) -> dict:
     for r_i, run in enumerate(split.runs):
         A, second, before_last, B = run.nodes[0], run.nodes[1], run.nodes[-2], run.nodes[-1]
         t0 = t1 = None
+        # a DO_JUMP's source or target is passed once per repeat along the jump leg: that
+        # direction wins over the bisector, which would fit only the one pass in seq order
         if items[A].command == NAV_WAYPOINT:
-            if A in pred:
+            if A in arrive and JUMP_TANGENTS:
+                t0 = unit(arrive[A], A)
+            elif A in depart and JUMP_TANGENTS:
+                # the exit after the last pass leaves the jump's source along the jump leg
+                t0 = unit(A, depart[A])
+            elif A in pred:
                 p = pred[A]
                 t0 = bisector(unit(p, A), unit(A, second)) if (p, A) in in_run else unit(p, A)
-            elif A in arrive and JUMP_TANGENTS:
-                t0 = unit(arrive[A], A)
         if items[B].command == NAV_WAYPOINT:
-            if B in succ:
+            if B in depart and JUMP_TANGENTS:
+                t1 = unit(B, depart[B])
+            elif B in arrive and JUMP_TANGENTS:
+                # the first arrival at the jump's target comes in along the jump leg too
+                t1 = unit(arrive[B], B)
+            elif B in succ:
                 q = succ[B]
                 t1 = bisector(unit(before_last, B), unit(B, q)) if (B, q) in in_run else unit(B, q)
-            elif B in depart and JUMP_TANGENTS:
-                t1 = unit(B, depart[B])
         if t0 is not None or t1 is not None:
             out[r_i] = (t0, t1)
     return out

@@ -13,6 +13,10 @@ The definition (the one the ``sitl_logs/README.md`` table uses, reproduced by th
   vehicle was given that leg too and flies it on every repeat. Without jump legs a mission
   that loops back (a survey flown twice, a circuit) would score every lap's return leg as a
   stray of hundreds of metres. ``plan_path(..., jumps=False)`` scores the polyline alone.
+  A NAV_TAKEOFF or NAV_VTOL_TAKEOFF vertex sits where the aircraft is when it takes off: at
+  home (when the mission has a home with a position) or at the vertex before it (a quadplane
+  taking off again where it landed). ArduPlane ignores a takeoff's lat/lon and flies the next
+  leg from there (``takeoff_at_home=False``: at the item's own lat/lon).
 * **Window.** From the first MISSION_CURRENT beyond the first positioned nav item (that item
   is done, the aircraft is on the path) to the first MISSION_CURRENT at or beyond the start of
   the landing (DO_LAND_START, else the first NAV_LAND or NAV_RETURN_TO_LAUNCH), or the end of
@@ -44,6 +48,8 @@ from uavspline.mission import (
     FRAME_ALT_REFERENCE,
     NAV_LAND,
     NAV_RETURN_TO_LAUNCH,
+    NAV_TAKEOFF,
+    NAV_VTOL_TAKEOFF,
     Mission,
 )
 
@@ -119,8 +125,9 @@ class PlanPath:
 
 
 def plan_path(mission: Mission, projection: LocalProjection | None = None,
-              jumps: bool = True) -> PlanPath:
-    """The scored path of a mission (see the module docstring); ``jumps`` adds the DO_JUMP legs.
+              jumps: bool = True, takeoff_at_home: bool = True) -> PlanPath:
+    """The scored path of a mission (see the module docstring); ``jumps`` adds the DO_JUMP legs,
+    ``takeoff_at_home`` puts takeoff vertices at home.
 
     Raises
     ------
@@ -134,6 +141,17 @@ def plan_path(mission: Mission, projection: LocalProjection | None = None,
                          "a path needs at least 2")
     lat = np.array([it.lat_deg for it in items])
     lon = np.array([it.lon_deg for it in items])
+    home = mission.home if mission.has_home else None
+    if takeoff_at_home:
+        # the aircraft takes off where it is: at home, or where it landed before
+        where = (home.lat_deg, home.lon_deg) if (home is not None and home.has_position and
+                                                 (home.lat_deg, home.lon_deg) != (0.0, 0.0)) else None
+        for i, it in enumerate(items):
+            if it.command in (NAV_TAKEOFF, NAV_VTOL_TAKEOFF):
+                if i > 0:
+                    lat[i], lon[i] = lat[i - 1], lon[i - 1]
+                elif where is not None:
+                    lat[i], lon[i] = where
     if projection is None:
         projection = LocalProjection(lat[0], lon[0])
     land = [it.seq for it in mission.items if it.command == DO_LAND_START]
@@ -420,7 +438,7 @@ def roll_limit_from_params(params) -> float | None:
 
 
 def score_flight(log, plan: Mission | None = None, roll_limit_deg: float | None = None,
-                 jump_legs: bool = True) -> FlightScore:
+                 jump_legs: bool = True, takeoff_at_home: bool = True) -> FlightScore:
     """Score a flight log (:class:`uavspline.logs.FlightLog` or a simulated flight).
 
     Parameters
@@ -429,8 +447,9 @@ def score_flight(log, plan: Mission | None = None, roll_limit_deg: float | None 
         ``accepted_mission()`` like :class:`uavspline.logs.FlightLog`.
     plan : the mission to score against; default the log's accepted mission.
     roll_limit_deg : used when the log carries no ROLL_LIMIT_DEG; default 45.
-    jump_legs : score against the DO_JUMP legs too (False: the seq-order polyline alone, the
-        definition of the ``sitl_logs/README.md`` table).
+    jump_legs, takeoff_at_home : score against the DO_JUMP legs too, with takeoffs at home (both
+        False: the seq-order polyline through the items as written, the definition of the
+        ``sitl_logs/README.md`` table).
 
     Raises
     ------
@@ -443,7 +462,7 @@ def score_flight(log, plan: Mission | None = None, roll_limit_deg: float | None 
                          "upload; give the plan")
     if len(log.track) == 0:
         raise InputError(f"{getattr(log, 'path', 'log')}: the log has no position fixes")
-    path = plan_path(mission, jumps=jump_legs)
+    path = plan_path(mission, jumps=jump_legs, takeoff_at_home=takeoff_at_home)
     from_log = roll_limit_from_params(log.params)
     if from_log is not None:
         limit, source = from_log, getattr(log, "params_source", "log")

@@ -30,9 +30,10 @@ def register(subparsers) -> None:
                         "exceeds F (0..1)")
     p.add_argument("--roll-limit", type=float, metavar="DEG",
                    help="roll limit when the log has no ROLL_LIMIT_DEG (default 45)")
-    p.add_argument("--no-jump-legs", dest="jump_legs", action="store_false",
-                   help="score against the seq-order legs only, not the DO_JUMP legs (the "
-                        "definition of sitl_logs/README.md's table)")
+    p.add_argument("--as-drawn", dest="as_drawn", action="store_true",
+                   help="score against the seq-order legs through the items as written: no DO_JUMP "
+                        "legs, takeoffs at their own lat/lon (the definition of sitl_logs/README.md's "
+                        "table)")
     p.add_argument("--report", metavar="FILE.json", help="write the scores as JSON")
     p.add_argument("--plot", metavar="FILE.png", help="write a plot of the flight")
     p.set_defaults(func=run)
@@ -100,7 +101,8 @@ def run(args) -> int:
         print(f"warning: {log.report.describe()}", file=sys.stderr)
     plan = read_mission(args.plan) if args.plan else None
     original = read_mission(args.original) if args.original else None
-    score = score_flight(log, plan=plan, roll_limit_deg=args.roll_limit, jump_legs=args.jump_legs)
+    score = score_flight(log, plan=plan, roll_limit_deg=args.roll_limit, jump_legs=not args.as_drawn,
+                         takeoff_at_home=not args.as_drawn)
     print(format_score(score, Path(args.log).name))
     fails = check_thresholds(score, args.max_distance, args.max_roll_saturation)
     if args.report:
