@@ -4,10 +4,12 @@ import doctest
 import pytest
 
 import uavspline.corner
+import uavspline.ppoly
 import uavspline.smooth
 
 
-@pytest.mark.parametrize("module", [uavspline.corner, uavspline.smooth], ids=lambda m: m.__name__)
+@pytest.mark.parametrize("module", [uavspline.corner, uavspline.smooth, uavspline.ppoly],
+                         ids=lambda m: m.__name__)
 def test_examples(module):
     result = doctest.testmod(module, optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)
     assert result.attempted > 0

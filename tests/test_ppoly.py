@@ -74,6 +74,8 @@ def test_midpoint_splines_uniform_lookup(n, seed):
     u = np.clip(u, 0.0, 1.0)
     pp = _check(sp, u)
     assert pp._uniform
+    ends = np.array([0.0, 1.0])
+    assert np.array_equal(pp(ends), sp(ends))  # the curve ends exactly at the end points
     i = pp.span(u)
     br = pp.breaks
     assert np.all(br[i] <= u)

@@ -120,7 +120,11 @@ def _span_deviations(samples, a, b, counts, Ej, Nj, Aj):
     bx, by = rep(abx), rep(aby)
     t = (apx * bx + apy * by) * rep(inv)
     np.clip(t, 0.0, 1.0, out=t)
-    dh = np.hypot(apx - t * bx, apy - t * by)
+    ex, ey = apx - t * bx, apy - t * by
+    ex *= ex
+    ey *= ey
+    ex += ey
+    dh = np.sqrt(ex, out=ex)  # np.hypot is several times slower; no overflow at these sizes
     dv = np.abs(Aj - rep(aa) - t * rep(abz))
     starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
     nonempty = counts > 0

@@ -18,7 +18,7 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from uavspline.errors import InfeasibleError, InputError
-from uavspline.ppoly import CubicPieces
+from uavspline.ppoly import CubicPieces, norm2
 
 #: Sample spacing is ``SAMPLE_FACTOR * sqrt(tol / k)``: the sagitta between two samples is then
 #: k·h²/8 = tol/65, so chord deviations measured on the samples miss at most ~1.5 % of tol.
@@ -178,7 +178,7 @@ def _curvature(d1: np.ndarray, d2: np.ndarray, chunk: int = _CHUNK) -> np.ndarra
         return np.concatenate([_curvature(d1[i:i + chunk], d2[i:i + chunk], chunk)
                                for i in range(0, len(d1), chunk)])
     cross = d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]
-    speed = np.hypot(d1[:, 0], d1[:, 1])
+    speed = norm2(d1[:, 0], d1[:, 1])
     with np.errstate(divide="ignore", invalid="ignore"):
         k = np.abs(cross) / speed ** 3
     return np.where(speed > 1e-12, k, 0.0)
@@ -201,7 +201,7 @@ def _sample_parameters(pp: CubicPieces, tol_m: float, h_min_m: float, h_max_m: f
     frac = (np.arange(_PROBES) + 0.5) / _PROBES
     up = (lo[:, None] + (hi - lo)[:, None] * frac[None, :]).ravel()
     d1, d2 = pp.derivs(up, span=np.repeat(np.arange(lo.size), _PROBES), orders=(1, 2))
-    speed = np.hypot(d1[:, 0], d1[:, 1]).reshape(-1, _PROBES)
+    speed = norm2(d1[:, 0], d1[:, 1]).reshape(-1, _PROBES)
     k = _curvature(d1, d2).reshape(-1, _PROBES)
     span_len = speed.mean(axis=1) * (hi - lo)
     k_span = k.max(axis=1)
@@ -223,7 +223,7 @@ def arc_length(points: np.ndarray, k: np.ndarray) -> np.ndarray:
 
     A chord c of an arc with curvature k is shorter than the arc by about k²c³/24.
     """
-    c = np.hypot(np.diff(points[:, 0]), np.diff(points[:, 1]))
+    c = norm2(np.diff(points[:, 0]), np.diff(points[:, 1]))
     km = 0.5 * (k[:-1] + k[1:])
     ds = c * (1.0 + (km * c) ** 2 / 24.0)
     return np.concatenate([[0.0], np.cumsum(ds)])
@@ -259,7 +259,7 @@ def _arc_start(pp, s, sa, sb, ua, ub, rounds: int = 8):
     """
     n = ua.size
     (d,) = pp.derivs(np.concatenate([ua, 0.5 * (ua + ub), ub]), orders=(1,))
-    speed = np.hypot(d[:, 0], d[:, 1])
+    speed = norm2(d[:, 0], d[:, 1])
     v0, vm, v1 = speed[:n], speed[n:2 * n], speed[2 * n:]
     # speed(t) = v0 + b t + c t^2 through t = 0, 1/2, 1; F(t) = v0 t + b t^2 / 2 + c t^3 / 3
     b = -3.0 * v0 + 4.0 * vm - v1
@@ -310,7 +310,7 @@ def u_at_s(spline, s, s_samples, u_samples, iterations: int = 30, tol_m: float =
         q = uai[:, None] + span[:, None] * x[None, :]
         # the speed at the Gauss points and at u itself, in one evaluation
         (d,) = spline.derivs(np.concatenate([q.ravel(), ui]), orders=(1,))
-        speed = np.hypot(d[:, 0], d[:, 1])
+        speed = norm2(d[:, 0], d[:, 1])
         f = sa[act] + span * (speed[:q.size].reshape(q.shape) * w).sum(axis=1) - s[act]
         bad = _bracketed_newton_step(u, lo, hi, act, ui, f, speed[q.size:])
         act = act[(np.abs(f) > tol_m) | bad]
@@ -385,7 +385,7 @@ def _leg_distance_chunk(p, poly, seg, ab, L2):
     with np.errstate(divide="ignore", invalid="ignore"):
         t = np.where(l2 > 0, (apx * bx + apy * by) / np.where(l2 > 0, l2, 1.0), 0.0)
     np.clip(t, 0.0, 1.0, out=t)
-    return np.hypot(apx - t * bx, apy - t * by)
+    return norm2(apx - t * bx, apy - t * by)
 
 
 def _leg_grade(index: int, climb_rad: float, descent_rad: float) -> LegGrade:
@@ -416,19 +416,27 @@ def distance_to_polyline(points: np.ndarray, poly: np.ndarray, stride: int = 8) 
     k = min(4, anchors.size)
     _, nn = cKDTree(Q[anchors]).query(P, k=k)
     nn = anchors[np.asarray(nn).reshape(len(P), k)]
-    best = np.full(len(P), np.inf)
+    best = np.full(len(P), np.inf)  # squared distances
     offs = np.arange(-stride, stride + 1)
+    Qx, Qy = np.ascontiguousarray(Q[:, 0]), np.ascontiguousarray(Q[:, 1])
+    dx, dy = np.diff(Qx), np.diff(Qy)
+    L2 = dx * dx + dy * dy
+    inv = np.divide(1.0, L2, out=np.zeros_like(L2), where=L2 > 0)
     # in chunks of points: the (points x segments) temporaries then stay in cache
     step = max(1, 16384 // offs.size)
     for lo in range(0, len(P), step):
-        Pc, nc = P[lo:lo + step], nn[lo:lo + step]
+        px, py = P[lo:lo + step, 0][:, None], P[lo:lo + step, 1][:, None]
+        nc = nn[lo:lo + step]
         bc = best[lo:lo + step]
         for c in range(k):
             a = np.clip(nc[:, c][:, None] + offs[None, :], 0, m - 2)  # segment a -> a+1
-            pa, pb = Q[a], Q[a + 1]
-            d = _segment_distance(np.repeat(Pc, a.shape[1], axis=0), pa.reshape(-1, 2), pb.reshape(-1, 2))
-            np.minimum(bc, d.reshape(a.shape).min(axis=1), out=bc)
-    return best
+            apx, apy = px - Qx[a], py - Qy[a]
+            bx, by = dx[a], dy[a]
+            t = (apx * bx + apy * by) * inv[a]
+            np.clip(t, 0.0, 1.0, out=t)
+            ex, ey = apx - t * bx, apy - t * by
+            np.minimum(bc, (ex * ex + ey * ey).min(axis=1), out=bc)
+    return np.sqrt(best)
 
 
 def nearest_parameters(spline, points: np.ndarray, vertex_u: np.ndarray, grid: int = 17) -> np.ndarray:
@@ -741,15 +749,28 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
     # --- one grid of along-track samples for both planes
     # the horizontal samples are already evaluated; only the vertical grid's extra distances
     # need a horizontal point (found by arc length)
-    s_extra = np.setdiff1d(sv[(sv > 0) & (sv < L)], sh)
+    # (both grids are sorted: set difference and merge by binary search, not by sorting)
+    s_extra = sv[(sv > 0) & (sv < L)]
+    if s_extra.size:
+        s_extra = s_extra[np.concatenate([[True], s_extra[1:] != s_extra[:-1]])]
+        j = np.minimum(np.searchsorted(sh, s_extra), sh.size - 1)
+        s_extra = s_extra[sh[j] != s_extra]
     u_extra = u_at_s(hp, s_extra, sh, uh) if s_extra.size else np.empty(0)
     x0, x1, x2 = hp.derivs(u_extra) if s_extra.size else (np.empty((0, 2)),) * 3
-    order = np.argsort(np.concatenate([sh, s_extra]), kind="stable")
-    s_all = np.concatenate([sh, s_extra])[order]
-    pos = np.concatenate([c0, x0])[order]
-    k_all = np.concatenate([kh, _curvature(x1, x2)])[order]
+    at_x = np.searchsorted(sh, s_extra) + np.arange(s_extra.size)  # their places in the merge
+    at_h = np.ones(sh.size + s_extra.size, dtype=bool)
+    at_h[at_x] = False
+
+    def merged(h_values, x_values):
+        out = np.empty(at_h.size)
+        out[at_h] = h_values
+        out[at_x] = x_values
+        return out
+
+    s_all = merged(sh, s_extra)
+    k_all = merged(kh, _curvature(x1, x2))
     samples = PathSamples(
-        s_m=s_all, east_m=pos[:, 0].copy(), north_m=pos[:, 1].copy(),
+        s_m=s_all, east_m=merged(c0[:, 0], x0[:, 0]), north_m=merged(c0[:, 1], x0[:, 1]),
         alt_m=np.interp(s_all, sv, v0[:, 1]), k_h_1_m=k_all,
         k_v_1_m=np.interp(s_all, sv, kv), slope=np.interp(s_all, sv, slope_v),
         alt_dd_1_m=np.interp(s_all, sv, add_v))

@@ -9,6 +9,8 @@ Pure: no I/O, no printing. The CLI writes files and prints the summary.
 """
 from __future__ import annotations
 
+import functools
+import gc
 import math
 from dataclasses import dataclass, field
 from typing import Any, Iterable, Sequence
@@ -154,6 +156,27 @@ def acceptance_radii(points_en: np.ndarray) -> np.ndarray:
     return np.clip(np.floor(0.5 * shorter), 1, ACCEPTANCE_MAX_M)
 
 
+def _without_gc(fn):
+    """Run ``fn`` with the cyclic garbage collector paused (and restored after).
+
+    A large mission makes tens of thousands of items, grades and report rows, none of them
+    garbage; each batch of new objects would trigger a collection that walks all the live
+    ones (about 10 % of the run time at 10,000 waypoints). Nothing here makes reference
+    cycles, so reference counting frees every temporary as before.
+    """
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        if not gc.isenabled():
+            return fn(*args, **kwargs)
+        gc.disable()
+        try:
+            return fn(*args, **kwargs)
+        finally:
+            gc.enable()
+    return wrapper
+
+
+@_without_gc
 def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items: int = 700,
                    pins: Iterable[int] = (), max_deviation_m: float | None = None,
                    strict: bool = False, *, tolerance_v_m: float | None = None,

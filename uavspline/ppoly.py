@@ -18,10 +18,18 @@ import math
 
 import numpy as np
 
-__all__ = ["CubicPieces"]
+__all__ = ["CubicPieces", "norm2"]
 
 #: Points per chunk: the temporaries of 16k doubles stay in cache.
 _CHUNK = 16384
+
+
+def norm2(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """``sqrt(x² + y²)``: np.hypot guards against overflow at several times the cost; the
+    lengths and speeds here (metres, at most ~1e12 per unit parameter) cannot overflow."""
+    out = x * x
+    out += y * y
+    return np.sqrt(out, out=out)
 
 
 class CubicPieces:
@@ -68,6 +76,10 @@ class CubicPieces:
         # contiguous memory
         self._c = [[np.ascontiguousarray(d[p][:, j] / math.factorial(p)) for j in range(self.dim)]
                    for p in range(4)]
+        # Horner's rule at the far end of the last span rounds: the curve's end point (where
+        # a clamped spline ends exactly at its last control point) is taken from scipy
+        self._end = [np.asarray(spline(np.array([self.b]), nu), dtype=float).reshape(self.dim)
+                     for nu in range(4)]
         self.extrapolate = bool(getattr(spline, "extrapolate", True))
         h = np.diff(breaks)
         step = (self.b - self.a) / self.n_int
@@ -109,6 +121,10 @@ class CubicPieces:
             uc = u[lo:hi]
             sc = self.span(uc) if span is None else np.asarray(span[lo:hi])
             self._eval_chunk(uc, sc, orders, [o[:, lo:hi] for o in outs])
+        at_end = np.nonzero(u == self.b)[0]
+        if at_end.size:
+            for order, o in zip(orders, outs):
+                o[:, at_end] = self._end[order][:, None]
         if not self.extrapolate:
             with np.errstate(invalid="ignore"):
                 out_of = ~((u >= self.a) & (u <= self.b))

@@ -249,18 +249,20 @@ class DenseRun:
         names = list(self.columns)
         cols = [np.asarray(self.columns[n], dtype=float).tolist() for n in names]
         cls = type(self.template)
+        new, set_attr = object.__new__, object.__setattr__
         out = []
         # tens of thousands of new objects would trigger several full garbage collections
         # (none of them can be garbage: they all end up in ``out``)
         was_enabled = gc.isenabled()
         gc.disable()
         try:
-            for k, values in enumerate(zip(*cols)):
-                d = dict(base)
-                d.update(zip(names, values))
-                d["seq"] = first_seq + k
-                it = object.__new__(cls)
-                it.__dict__.update(d)
+            for k, values in zip(range(first_seq, first_seq + len(self)), zip(*cols)):
+                d = base.copy()  # keeps the field order; existing keys keep their place
+                for name, v in zip(names, values):
+                    d[name] = v
+                d["seq"] = k
+                it = new(cls)
+                set_attr(it, "__dict__", d)  # the item owns d: no second copy
                 out.append(it)
         finally:
             if was_enabled:

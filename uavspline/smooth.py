@@ -26,7 +26,7 @@ from scipy.interpolate import BSpline
 
 from uavspline.bound import bound_polyline
 from uavspline.errors import InputError
-from uavspline.ppoly import CubicPieces
+from uavspline.ppoly import CubicPieces, norm2
 
 __all__ = ["SmoothResult", "smooth_polyline", "spline_from_polyline", "curvature"]
 
@@ -185,7 +185,7 @@ def _length(spline, n_span):
         (d1,) = spline.derivs(u, span=np.repeat(np.arange(n_span), _GL_X.size), orders=(1,))
     else:
         d1 = spline(u, 1)
-    speed = np.hypot(d1[:, 0], d1[:, 1]).reshape(n_span, -1)
+    speed = norm2(d1[:, 0], d1[:, 1]).reshape(n_span, -1)
     return float(np.sum(speed @ _GL_W * h))
 
 
@@ -199,7 +199,7 @@ def _point_segment_distance(qx, qy, ax, ay, bx, by):
     with np.errstate(divide="ignore", invalid="ignore"):
         t = np.clip((aqx * abx + aqy * aby) / den, 0.0, 1.0)
     t = np.where(den > 0, t, 0.0)
-    return np.hypot(aqx - t * abx, aqy - t * aby)
+    return norm2(aqx - t * abx, aqy - t * aby)
 
 
 def _deviation(pieces, n_span, origin, raw):
@@ -242,7 +242,7 @@ def _deviation(pieces, n_span, origin, raw):
             d = _point_segment_distance(qx[act], qy[act], raw[seg, 0], raw[seg, 1],
                                         raw[seg + 1, 0], raw[seg + 1, 1])
             best[act] = np.minimum(best[act], d)
-        return best, (np.hypot(ev[1][:, 0], ev[1][:, 1]) if speed else None)
+        return best, (norm2(ev[1][:, 0], ev[1][:, 1]) if speed else None)
 
     frac = (np.arange(4) + 0.5) / 4
     d, w = dist(span, frac, speed=True)
