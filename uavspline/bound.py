@@ -237,9 +237,7 @@ def _double_moves(p, ci, k_target):
     """Double-peak solution for corners ``ci``: (feasible, P2, P4)."""
     a, v, c = p[ci], p[ci + 1], p[ci + 2]
     n = len(ci)
-    best = np.zeros(n)
-    bad = np.zeros(n)  # a smaller-than-best infeasible lam, for refinement
-    found = np.zeros(n, dtype=bool)
+    # best: the feasible lam; bad: the infeasible grid value above it, for refinement
 
     def feasible_at(i, lam):
         ai, vi, ci_ = a[i], v[i], c[i]
@@ -248,17 +246,15 @@ def _double_moves(p, ci, k_target):
         k = np.maximum(_triple_k(ai, p2, p4), _triple_k(p2, p4, ci_))
         return k <= k_target
 
-    prev = _LAMBDA_GRID[0]
-    for lam in _LAMBDA_GRID:
-        todo = np.flatnonzero(~found)
-        if not todo.size:
-            break
-        ok = feasible_at(todo, np.full(len(todo), lam))
-        hit = todo[ok]
-        best[hit] = lam
-        bad[hit] = lam if lam == _LAMBDA_GRID[0] else prev
-        found[hit] = True
-        prev = lam
+    # the whole grid in one evaluation (few corners per phase: the call overhead dominates);
+    # each corner takes its first feasible grid value, as a scan down the grid would
+    g = len(_LAMBDA_GRID)
+    rows = np.tile(np.arange(n), g)
+    ok_grid = feasible_at(rows, np.repeat(_LAMBDA_GRID, n)).reshape(g, n)
+    found = ok_grid.any(axis=0)
+    first = np.argmax(ok_grid, axis=0)
+    best = np.where(found, _LAMBDA_GRID[first], 0.0)
+    bad = np.where(found, _LAMBDA_GRID[np.maximum(first - 1, 0)], 0.0)
     # Refine toward the larger (shorter-path) side between the feasible grid value and the
     # infeasible one above it.
     refine = np.flatnonzero(found & (bad > best))

@@ -174,14 +174,22 @@ def _derivs(spline, u, span=None):
 
 
 def _curvature(d1: np.ndarray, d2: np.ndarray, chunk: int = _CHUNK) -> np.ndarray:
-    if len(d1) > chunk:  # row by row: in chunks whose temporaries stay in cache
-        return np.concatenate([_curvature(d1[i:i + chunk], d2[i:i + chunk], chunk)
-                               for i in range(0, len(d1), chunk)])
-    cross = d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]
-    speed = norm2(d1[:, 0], d1[:, 1])
-    with np.errstate(divide="ignore", invalid="ignore"):
-        k = np.abs(cross) / speed ** 3
-    return np.where(speed > 1e-12, k, 0.0)
+    return _speed_curvature(d1, d2, chunk)[1]
+
+
+def _speed_curvature(d1: np.ndarray, d2: np.ndarray, chunk: int = _CHUNK):
+    """Speed |d1| and curvature |d1 x d2| / |d1|^3 (0 where the speed vanishes)."""
+    n = len(d1)
+    speed, k = np.empty(n), np.empty(n)
+    for i in range(0, n, chunk):  # in chunks whose temporaries stay in cache
+        a, b = d1[i:i + chunk], d2[i:i + chunk]
+        cross = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+        sp = norm2(a[:, 0], a[:, 1])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            kk = np.abs(cross) / sp ** 3
+        speed[i:i + chunk] = sp
+        k[i:i + chunk] = np.where(sp > 1e-12, kk, 0.0)
+    return speed, k
 
 
 def sample_parameters(spline, tol_m: float, h_min_m: float, h_max_m: float) -> np.ndarray:
@@ -201,8 +209,8 @@ def _sample_parameters(pp: CubicPieces, tol_m: float, h_min_m: float, h_max_m: f
     frac = (np.arange(_PROBES) + 0.5) / _PROBES
     up = (lo[:, None] + (hi - lo)[:, None] * frac[None, :]).ravel()
     d1, d2 = pp.derivs(up, span=np.repeat(np.arange(lo.size), _PROBES), orders=(1, 2))
-    speed = norm2(d1[:, 0], d1[:, 1]).reshape(-1, _PROBES)
-    k = _curvature(d1, d2).reshape(-1, _PROBES)
+    speed, k = _speed_curvature(d1, d2)
+    speed, k = speed.reshape(-1, _PROBES), k.reshape(-1, _PROBES)
     span_len = speed.mean(axis=1) * (hi - lo)
     k_span = k.max(axis=1)
     with np.errstate(divide="ignore"):
@@ -247,7 +255,7 @@ def _bracketed_newton_step(u, lo, hi, act, ui, f, df):
     return bad
 
 
-def _arc_start(pp, s, sa, sb, ua, ub, rounds: int = 8):
+def _arc_start(pp, s, sa, sb, ua, ub, rounds: int = 8, va=None, vb=None):
     """Starting u for the arc-length inversion between the samples (ua, sa) and (ub, sb).
 
     The speed over [ua, ub] is modelled by the parabola through its values at both ends and
@@ -256,11 +264,16 @@ def _arc_start(pp, s, sa, sb, ua, ub, rounds: int = 8):
     F(t) / F(1) = (s - sa) / (sb - sa) solved by safeguarded Newton. On the long straight
     spans the parametric speed varies by an order of magnitude (unevenly spaced control
     points): a linear start is metres off there and the inversion then needs many rounds.
+    ``va``, ``vb``: the speeds at ua and ub when known.
     """
     n = ua.size
-    (d,) = pp.derivs(np.concatenate([ua, 0.5 * (ua + ub), ub]), orders=(1,))
-    speed = norm2(d[:, 0], d[:, 1])
-    v0, vm, v1 = speed[:n], speed[n:2 * n], speed[2 * n:]
+    if va is None or vb is None:
+        (d,) = pp.derivs(np.concatenate([ua, 0.5 * (ua + ub), ub]), orders=(1,))
+        speed = norm2(d[:, 0], d[:, 1])
+        v0, vm, v1 = speed[:n], speed[n:2 * n], speed[2 * n:]
+    else:
+        (d,) = pp.derivs(0.5 * (ua + ub), orders=(1,))
+        v0, vm, v1 = va, norm2(d[:, 0], d[:, 1]), vb
     # speed(t) = v0 + b t + c t^2 through t = 0, 1/2, 1; F(t) = v0 t + b t^2 / 2 + c t^3 / 3
     b = -3.0 * v0 + 4.0 * vm - v1
     c = 2.0 * v0 - 4.0 * vm + 2.0 * v1
@@ -284,21 +297,26 @@ def _arc_start(pp, s, sa, sb, ua, ub, rounds: int = 8):
     return np.clip(ua + t * (ub - ua), ua, ub)
 
 
-def u_at_s(spline, s, s_samples, u_samples, iterations: int = 30, tol_m: float = 1e-7) -> np.ndarray:
+def u_at_s(spline, s, s_samples, u_samples, iterations: int = 30, tol_m: float = 1e-7,
+           speed_samples=None) -> np.ndarray:
     """Curve parameter at arc length ``s``.
 
     Newton on the arc length measured from the sample below (5-point Gauss-Legendre, exact for
     the speed of a straight cubic span), kept inside the bracket of the two samples around
     ``s`` and falling back to bisection: spans where the parametric speed drops to almost zero
     (points the bounding loop stacked) defeat a plain linear or Newton inversion. Iterates only
-    on the entries not yet within ``tol_m``.
+    on the entries not yet within ``tol_m``. ``speed_samples``: the parametric speed at the
+    samples, when known (saves evaluations).
     """
     spline = _as_pieces(spline)
     s = np.atleast_1d(np.asarray(s, dtype=float))
     j = np.clip(np.searchsorted(s_samples, s, side="right") - 1, 0, len(s_samples) - 2)
     ua, sa = u_samples[j], s_samples[j]
     lo, hi = ua.copy(), u_samples[j + 1].copy()
-    u = _arc_start(spline, s, sa, s_samples[j + 1], lo, hi)
+    va = vb = None
+    if speed_samples is not None:
+        va, vb = speed_samples[j], speed_samples[j + 1]
+    u = _arc_start(spline, s, sa, s_samples[j + 1], lo, hi, va=va, vb=vb)
     x = 0.5 * (_GL_X + 1.0)
     w = 0.5 * _GL_W
     act = np.arange(s.size)
@@ -697,7 +715,7 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
     lap("smooth horizontal")
     uh, uh_span = _sample_parameters(hp, sample_tol_m, min_step_m, max_step_m)
     c0, c1, c2 = hp.derivs(uh, span=uh_span)
-    kh = _curvature(c1, c2)
+    speed_h, kh = _speed_curvature(c1, c2)
     sh = arc_length(c0, kh)
     L = float(sh[-1])
     poly_len = float(np.sum(np.hypot(*np.diff(pts[:, :2], axis=0).T)))
@@ -755,7 +773,7 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
         s_extra = s_extra[np.concatenate([[True], s_extra[1:] != s_extra[:-1]])]
         j = np.minimum(np.searchsorted(sh, s_extra), sh.size - 1)
         s_extra = s_extra[sh[j] != s_extra]
-    u_extra = u_at_s(hp, s_extra, sh, uh) if s_extra.size else np.empty(0)
+    u_extra = u_at_s(hp, s_extra, sh, uh, speed_samples=speed_h) if s_extra.size else np.empty(0)
     x0, x1, x2 = hp.derivs(u_extra) if s_extra.size else (np.empty((0, 2)),) * 3
     at_x = np.searchsorted(sh, s_extra) + np.arange(s_extra.size)  # their places in the merge
     at_h = np.ones(sh.size + s_extra.size, dtype=bool)

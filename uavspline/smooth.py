@@ -189,8 +189,8 @@ def _length(spline, n_span):
     return float(np.sum(speed @ _GL_W * h))
 
 
-def _point_segment_distance(qx, qy, ax, ay, bx, by):
-    """Distance from points q to segments ab, component-wise (broadcasting)."""
+def _point_segment_distance2(qx, qy, ax, ay, bx, by):
+    """Squared distance from points q to segments ab, component-wise (broadcasting)."""
     abx = bx - ax
     aby = by - ay
     aqx = qx - ax
@@ -199,7 +199,12 @@ def _point_segment_distance(qx, qy, ax, ay, bx, by):
     with np.errstate(divide="ignore", invalid="ignore"):
         t = np.clip((aqx * abx + aqy * aby) / den, 0.0, 1.0)
     t = np.where(den > 0, t, 0.0)
-    return norm2(aqx - t * abx, aqy - t * aby)
+    ex = aqx - t * abx
+    ey = aqy - t * aby
+    ex *= ex
+    ey *= ey
+    ex += ey
+    return ex
 
 
 def _deviation(pieces, n_span, origin, raw):
@@ -222,6 +227,7 @@ def _deviation(pieces, n_span, origin, raw):
     # for to the one its right neighbour stands for
     lo_all = np.clip(np.floor(origin[jl]).astype(np.intp), 0, n_leg - 1)
     hi_all = np.clip(np.ceil(origin[jr]).astype(np.intp) - 1, lo_all, n_leg - 1)
+    rx, ry = np.ascontiguousarray(raw[:, 0]), np.ascontiguousarray(raw[:, 1])
 
     def dist(spans, frac, speed=False):
         u = (spans[:, None] + frac[None, :]) / n_span
@@ -230,19 +236,22 @@ def _deviation(pieces, n_span, origin, raw):
         shape = (len(spans), len(frac))
         qx, qy = ev[0][:, 0].reshape(shape), ev[0][:, 1].reshape(shape)
         lo, hi = lo_all[spans], hi_all[spans]
-        best = np.full(qx.shape, np.inf)
+        best = None  # squared distances (the square root of the minimum at the end)
         act = np.arange(len(spans))
         # Windows are a few legs wide except where vertices were cut out: walk the wider
         # ones only, so the cost follows the total window size, not the widest window.
         for off in range(65):
-            act = act[lo[act] + off <= hi[act]]
+            if off:
+                act = act[lo[act] + off <= hi[act]]
             if not act.size:
                 break
             seg = (lo[act] + off)[:, None]
-            d = _point_segment_distance(qx[act], qy[act], raw[seg, 0], raw[seg, 1],
-                                        raw[seg + 1, 0], raw[seg + 1, 1])
+            if best is None:  # every window holds its first leg
+                best = _point_segment_distance2(qx, qy, rx[seg], ry[seg], rx[seg + 1], ry[seg + 1])
+                continue
+            d = _point_segment_distance2(qx[act], qy[act], rx[seg], ry[seg], rx[seg + 1], ry[seg + 1])
             best[act] = np.minimum(best[act], d)
-        return best, (norm2(ev[1][:, 0], ev[1][:, 1]) if speed else None)
+        return np.sqrt(best), (norm2(ev[1][:, 0], ev[1][:, 1]) if speed else None)
 
     frac = (np.arange(4) + 0.5) / 4
     d, w = dist(span, frac, speed=True)
