@@ -18,6 +18,7 @@ curve passes through ``M j(j+1)`` at knot ``2j + 1`` with zero curvature.
 """
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -51,9 +52,10 @@ class SmoothResult:
     max_curvature : float
         Largest curvature of ``spline`` (1/m): the exact peak of every corner piece.
     deviation_max_m, deviation_mean_m : float
-        Distance from the curve to the input polyline, max and mean over the curve's length.
+        Distance from the curve to the input polyline, max and mean over the curve's length
+        (measured on first access: the pipeline measures its own deviations).
     length_m, polyline_length_m : float
-        Length of the curve and of the input polyline.
+        Length of the curve (measured on first access) and of the input polyline.
     vertex_u : ndarray, shape (n,)
         For each input point, the curve parameter of the knot standing for it (0 and 1 at the
         ends; a vertex replaced by a double-peak pair maps to the knot between the pair).
@@ -70,9 +72,6 @@ class SmoothResult:
     polygon: np.ndarray
     k_max: float
     max_curvature: float
-    deviation_max_m: float
-    deviation_mean_m: float
-    length_m: float
     polyline_length_m: float
     vertex_u: np.ndarray
     method: str
@@ -80,6 +79,28 @@ class SmoothResult:
     n_double: int = 0
     n_deleted: int = 0
     pieces: Any = field(default=None, repr=False, compare=False)
+    #: (n_span, bounded origin, merged input points): what the lazy measures need
+    _measure_args: Any = field(default=None, repr=False, compare=False)
+
+    @functools.cached_property
+    def _deviation_max_mean(self) -> tuple:
+        n_span, origin, merged = self._measure_args
+        return _deviation(self._pieces(), n_span, origin, merged)
+
+    @property
+    def deviation_max_m(self) -> float:
+        return self._deviation_max_mean[0]
+
+    @property
+    def deviation_mean_m(self) -> float:
+        return self._deviation_max_mean[1]
+
+    @functools.cached_property
+    def length_m(self) -> float:
+        return _length(self._pieces(), self._measure_args[0])
+
+    def _pieces(self) -> CubicPieces:
+        return self.pieces if self.pieces is not None else CubicPieces(self.spline)
 
     @property
     def max_curvature_1_m(self) -> float:
@@ -321,8 +342,8 @@ def smooth_polyline(points, k_max, method="auto"):
     # Input vertex i -> merged vertex group[i] -> bounded vertex standing for it.
     vertex_u = np.interp(group.astype(np.float64), bounded.origin, vertex_knot)
     vertex_u[0], vertex_u[-1] = 0.0, 1.0
-    # Deviation is measured against the merged polyline: the legs as the user drew them.
-    dev_max, dev_mean = _deviation(pieces, n_span, bounded.origin, merged)
+    # Deviation (measured on first access) is against the merged polyline: the legs as the
+    # user drew them.
     kmax_found = float(bounded.corner_k.max()) if bounded.corner_k.size else 0.0
     return SmoothResult(
         spline=spline,
@@ -330,9 +351,6 @@ def smooth_polyline(points, k_max, method="auto"):
         polygon=poly,
         k_max=k_max,
         max_curvature=kmax_found,
-        deviation_max_m=dev_max,
-        deviation_mean_m=dev_mean,
-        length_m=_length(pieces, n_span),
         polyline_length_m=float(np.sum(np.hypot(*np.diff(raw, axis=0).T))),
         vertex_u=vertex_u,
         method=method,
@@ -340,4 +358,5 @@ def smooth_polyline(points, k_max, method="auto"):
         n_double=bounded.n_double,
         n_deleted=bounded.n_deleted,
         pieces=pieces,
+        _measure_args=(n_span, bounded.origin, merged),
     )
