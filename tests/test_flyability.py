@@ -4,7 +4,8 @@ For every mission in ``missions/`` and ``../shared/missions-real/``: smoothed fo
 degrees (15 degrees below the autopilot's 45 degree ROLL_LIMIT_DEG, left for the guidance to
 correct with) at 22 m/s, then flown by :func:`uavspline.flysim.fly` with ArduPlane's defaults.
 The smoothed flight must stay within 5 m (p95) of its plan and never reach 95 % of the roll
-limit; the original must fail one of the two.
+limit, and the smoothed path must stay within 2 turn radii of the original legs (it must still
+be the mission); the original must fail one of the first two.
 
 The dense waypoints carry the guidance lead (``Limits.guidance_lead_m``) as their acceptance
 radius: without it ArduPlane's L1 guidance settles 10-25 m outside every smoothed turn at the
@@ -35,27 +36,31 @@ P95_MAX_M = 5.0
 
 
 NOT_YET = {
-    "circuit-sharp.waypoints": "p95 5.1 m: 15-19 m cuts at the DO_JUMP target and source, whose "
-                               "second pass arrives / leaves in another direction than the first",
-    "survey-short-lanes.waypoints": "U-turns between lanes closer than 4 turn radii are cut across",
-    "CMAC-grid.waypoints": "U-turns between lanes closer than 4 turn radii are cut across",
-    "flaps.waypoints": "the 93 m wide circuit collapses to a straight line at an 85 m turn radius",
-    "Dalby-OBC2016.waypoints": "the quadplane's VTOL land / takeoff in mid-mission is flown by a "
-                               "fixed-wing model; 133 m at the turn onto the first leg",
+    "circuit-sharp.waypoints": "p95 5.3 m: 15 m where the takeoff leg (straight, kept as drawn) "
+                               "meets the DO_JUMP target, and at the exit after the last pass",
+    "survey-short-lanes.waypoints": "U-turns between lanes closer than 4 turn radii are cut across "
+                                    "(320 m from the legs)",
+    "CMAC-grid.waypoints": "U-turns between lanes closer than 4 turn radii are cut across (463 m)",
+    "flaps.waypoints": "the 93 m wide circuit collapses to a line at an 85 m turn radius (375 m)",
+    "Dalby-OBC2016.waypoints": "the 250 m search loop (items 9-13) collapses at an 85 m turn radius "
+                               "(407 m) and its DO_JUMP leg reverses: flown as full-bank circles",
     "ap-terrain.waypoints": "the first waypoint reverses the takeoff leg (a 170 degree corner at an "
                             "anchor): 96 m overshoot",
 }
 
 
 @functools.lru_cache(maxsize=None)
-def flown(path: Path, smoothed: bool, lead: bool = True):
-    mission = read_mission(path)
-    if smoothed:
-        from uavspline import smooth_mission
-        from uavspline.limits import Limits
+def smoothed(path: Path, lead: bool = True):
+    from uavspline import smooth_mission
+    from uavspline.limits import Limits
 
-        mission = smooth_mission(mission, Limits(airspeed_m_s=AIRSPEED, bank_max_deg=SMOOTH_BANK_DEG),
-                                 lead=lead).mission
+    return smooth_mission(read_mission(path), Limits(airspeed_m_s=AIRSPEED, bank_max_deg=SMOOTH_BANK_DEG),
+                          lead=lead)
+
+
+@functools.lru_cache(maxsize=None)
+def flown(path: Path, smooth: bool, lead: bool = True):
+    mission = smoothed(path, lead).mission if smooth else read_mission(path)
     return score_flight(fly(mission, MODEL))
 
 
@@ -73,6 +78,11 @@ def test_original_is_not_flyable_as_drawn(path):
     pytest.param(p, marks=pytest.mark.xfail(strict=True, reason=NOT_YET[p.name])) if p.name in NOT_YET
     else p for p in MISSIONS], ids=IDS)
 def test_smoothed_is_flyable(path):
+    # flyable and still the mission: a path that cuts across the turns (a lane pattern or a
+    # circuit collapsed to a line) is easy to fly and useless
+    r = smoothed(path)
+    radius = r.report["limits"]["turn_radius_m"]
+    assert r.report["deviation_max_m"] <= 2 * radius, (r.report["deviation_max_m"], radius)
     s = flown(path, True)
     assert s.distance_p95_m <= P95_MAX_M, s.to_dict()
     assert s.roll_saturation == 0.0, s.to_dict()
@@ -83,3 +93,33 @@ def test_without_the_lead_the_turns_are_flown_wide():
     with_lead, without = flown(path, True, True), flown(path, True, False)
     assert with_lead.distance_p95_m <= P95_MAX_M, with_lead.to_dict()
     assert without.distance_p95_m > 2 * P95_MAX_M, without.to_dict()
+
+
+def test_the_turn_after_a_takeoff_is_smoothed_from_where_the_aircraft_took_off():
+    # takeoff from home (its lat/lon left 0: ArduPlane ignores it), climb-out north to the
+    # first waypoint, then a 56 degree turn there onto the next leg
+    import numpy as np
+    from scipy.interpolate import BSpline
+
+    from uavspline import smooth_mission
+    from uavspline.geo import LocalFrame
+    from uavspline.limits import Limits
+    from uavspline.mission import Mission, MissionItem
+
+    f = LocalFrame(-35.0, 149.0)
+
+    def at(e, n, cmd=16, alt=100.0):
+        la, lo, _ = f.enu_to_geodetic(e, n)
+        return MissionItem(seq=0, command=cmd, frame=3, lat_deg=float(la), lon_deg=float(lo), alt_m=alt)
+
+    items = [MissionItem(seq=0, command=16, frame=0, lat_deg=-35.0, lon_deg=149.0, alt_m=0.0),
+             MissionItem(seq=0, command=22, frame=3, param1=15.0, alt_m=60.0),
+             at(0, 1500), at(1200, 2300), at(2400, 2300), at(3000, 1000), at(3000, 0, 21, 0.0)]
+    m = Mission.from_items(items)
+    res = smooth_mission(m, Limits(airspeed_m_s=AIRSPEED, bank_max_deg=SMOOTH_BANK_DEG))
+    H = res.report["runs"][0]["horizontal"]
+    sp = BSpline(np.array(H["knots"]), np.array(H["control_points"]), H["degree"])
+    d = sp(0.0, 1)
+    assert np.dot(d / np.hypot(*d), [0.0, 1.0]) > 1 - 1e-9  # leaves along home -> waypoint 2
+    s = score_flight(fly(res.mission, MODEL))
+    assert s.distance_max_m <= P95_MAX_M and s.roll_saturation == 0.0, s.to_dict()

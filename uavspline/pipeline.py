@@ -19,7 +19,8 @@ import numpy as np
 
 from uavspline.densify import DensifyResult, densify
 from uavspline.errors import InfeasibleError, InputError
-from uavspline.mission import DO_JUMP, NAV_VTOL_LAND, NAV_VTOL_TAKEOFF, NAV_WAYPOINT, Mission, MissionItem
+from uavspline.mission import (DO_JUMP, NAV_TAKEOFF, NAV_VTOL_LAND, NAV_VTOL_TAKEOFF, NAV_WAYPOINT, Mission,
+                               MissionItem)
 from uavspline.path import CollapsedRun, RunPath, build_run_path
 from uavspline.runs import DenseRun, Run, RunSplit, jump_legs, reassemble, split_runs
 
@@ -36,9 +37,10 @@ DEFAULT_MAX_SPACING_M = 2000.0
 #: The coarsest tolerance tried to fit ``max_items``, in turn radii: at R/2 a 90° turn already
 #: gets a single waypoint, anything coarser is no longer a curve.
 COARSEST_TOLERANCE_TURN_RADII = 0.5
-#: Also shape run ends toward / from DO_JUMP legs (off: the leg after the jump's last pass is
-#: flown from the same waypoint, so shaping toward the jump target bends that exit).
-JUMP_TANGENTS = False
+#: Shape run ends along the DO_JUMP legs: every run that meets a jump's source or target
+#: waypoint meets it along the jump leg, so the loop, the first arrival at the target and the
+#: exit after the last pass are all flown through without a corner.
+JUMP_TANGENTS = True
 #: ArduPlane stores the acceptance radius (param2) as a whole number of metres in one byte.
 ACCEPTANCE_MAX_M = 255
 
@@ -416,8 +418,11 @@ def _end_tangents(mission: Mission, split: RunSplit, frame) -> dict:
     through it (a DO_JUMP target, a pinned waypoint, the waypoint a DO_JUMP leaves from), so
     the curve should not make a corner there. Directions (unit east/north vectors, None to keep
     the leg's): the bisector of the two legs when a run continues on the other side; the
-    direction of the straight leg flown on the other side otherwise (the leg to the DO_JUMP
-    target, the leg from its source, an unsmoothed leg between two anchors).
+    direction of the straight leg flown on the other side otherwise (an unsmoothed leg between
+    two anchors; the DO_JUMP leg at its source and target, for the runs on both sides: a target
+    is arrived at from its predecessor once and along the jump leg on every repeat, a source is
+    left along the jump leg on every repeat and towards its successor once); after a takeoff,
+    the direction from where the aircraft took off (home, or where a quadplane landed before).
     """
     items = mission.items
     if not split.runs:
@@ -431,12 +436,29 @@ def _end_tangents(mission: Mission, split: RunSplit, frame) -> dict:
     for k, t in jump_legs(mission, node_set):
         depart.setdefault(k, t)
         arrive.setdefault(t, k)
+    # a run that starts right after a takeoff is flown from where the aircraft took off (ArduPlane
+    # ignores the takeoff's lat/lon): home, or the node before a quadplane's second takeoff
+    home_ok = mission.has_home and items[0].has_position and (items[0].lat_deg, items[0].lon_deg) != (0.0, 0.0)
+    took_off = {}
+    for run in split.runs:
+        A = run.nodes[0]
+        k = A - 1
+        while k >= 0 and not items[k].is_nav:
+            k -= 1
+        if k >= 0 and items[k].command in (NAV_TAKEOFF, NAV_VTOL_TAKEOFF):
+            j = k - 1
+            while j > 0 and not (items[j].is_nav and items[j].has_position):
+                j -= 1
+            origin = j if j > 0 else (0 if home_ok else None)
+            if origin is not None:
+                took_off[A] = origin
     # only the run ends and their neighbours are looked at: project just those
     nodes = set()
     for run in split.runs:
         A, B = run.nodes[0], run.nodes[-1]
         nodes.update((A, run.nodes[1], run.nodes[-2], B))
-        for d, key in ((pred, A), (arrive, A), (succ, B), (depart, B)):
+        for d, key in ((pred, A), (arrive, A), (depart, A), (took_off, A), (succ, B), (depart, B),
+                       (arrive, B)):
             if key in d:
                 nodes.add(d[key])
     nodes = sorted(nodes)
@@ -460,18 +482,28 @@ def _end_tangents(mission: Mission, split: RunSplit, frame) -> dict:
     for r_i, run in enumerate(split.runs):
         A, second, before_last, B = run.nodes[0], run.nodes[1], run.nodes[-2], run.nodes[-1]
         t0 = t1 = None
+        # a DO_JUMP's source or target is passed once per repeat along the jump leg: that
+        # direction wins over the bisector, which would fit only the one pass in seq order
         if items[A].command == NAV_WAYPOINT:
-            if A in pred:
+            if A in arrive and JUMP_TANGENTS:
+                t0 = unit(arrive[A], A)
+            elif A in depart and JUMP_TANGENTS:
+                # the exit after the last pass leaves the jump's source along the jump leg
+                t0 = unit(A, depart[A])
+            elif A in took_off:
+                t0 = unit(took_off[A], A)
+            elif A in pred:
                 p = pred[A]
                 t0 = bisector(unit(p, A), unit(A, second)) if (p, A) in in_run else unit(p, A)
-            elif A in arrive and JUMP_TANGENTS:
-                t0 = unit(arrive[A], A)
         if items[B].command == NAV_WAYPOINT:
-            if B in succ:
+            if B in depart and JUMP_TANGENTS:
+                t1 = unit(B, depart[B])
+            elif B in arrive and JUMP_TANGENTS:
+                # the first arrival at the jump's target comes in along the jump leg too
+                t1 = unit(arrive[B], B)
+            elif B in succ:
                 q = succ[B]
                 t1 = bisector(unit(before_last, B), unit(B, q)) if (B, q) in in_run else unit(B, q)
-            elif B in depart and JUMP_TANGENTS:
-                t1 = unit(B, depart[B])
         if t0 is not None or t1 is not None:
             out[r_i] = (t0, t1)
     return out
