@@ -18,6 +18,7 @@ curve passes through ``M j(j+1)`` at knot ``2j + 1`` with zero curvature.
 """
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -26,7 +27,7 @@ from scipy.interpolate import BSpline
 
 from uavspline.bound import bound_polyline
 from uavspline.errors import InputError
-from uavspline.ppoly import CubicPieces
+from uavspline.ppoly import CubicPieces, norm2
 
 __all__ = ["SmoothResult", "smooth_polyline", "spline_from_polyline", "curvature"]
 
@@ -51,9 +52,10 @@ class SmoothResult:
     max_curvature : float
         Largest curvature of ``spline`` (1/m): the exact peak of every corner piece.
     deviation_max_m, deviation_mean_m : float
-        Distance from the curve to the input polyline, max and mean over the curve's length.
+        Distance from the curve to the input polyline, max and mean over the curve's length
+        (measured on first access: the pipeline measures its own deviations).
     length_m, polyline_length_m : float
-        Length of the curve and of the input polyline.
+        Length of the curve (measured on first access) and of the input polyline.
     vertex_u : ndarray, shape (n,)
         For each input point, the curve parameter of the knot standing for it (0 and 1 at the
         ends; a vertex replaced by a double-peak pair maps to the knot between the pair).
@@ -70,9 +72,6 @@ class SmoothResult:
     polygon: np.ndarray
     k_max: float
     max_curvature: float
-    deviation_max_m: float
-    deviation_mean_m: float
-    length_m: float
     polyline_length_m: float
     vertex_u: np.ndarray
     method: str
@@ -80,6 +79,28 @@ class SmoothResult:
     n_double: int = 0
     n_deleted: int = 0
     pieces: Any = field(default=None, repr=False, compare=False)
+    #: (n_span, bounded origin, merged input points): what the lazy measures need
+    _measure_args: Any = field(default=None, repr=False, compare=False)
+
+    @functools.cached_property
+    def _deviation_max_mean(self) -> tuple:
+        n_span, origin, merged = self._measure_args
+        return _deviation(self._pieces(), n_span, origin, merged)
+
+    @property
+    def deviation_max_m(self) -> float:
+        return self._deviation_max_mean[0]
+
+    @property
+    def deviation_mean_m(self) -> float:
+        return self._deviation_max_mean[1]
+
+    @functools.cached_property
+    def length_m(self) -> float:
+        return _length(self._pieces(), self._measure_args[0])
+
+    def _pieces(self) -> CubicPieces:
+        return self.pieces if self.pieces is not None else CubicPieces(self.spline)
 
     @property
     def max_curvature_1_m(self) -> float:
@@ -185,12 +206,12 @@ def _length(spline, n_span):
         (d1,) = spline.derivs(u, span=np.repeat(np.arange(n_span), _GL_X.size), orders=(1,))
     else:
         d1 = spline(u, 1)
-    speed = np.hypot(d1[:, 0], d1[:, 1]).reshape(n_span, -1)
+    speed = norm2(d1[:, 0], d1[:, 1]).reshape(n_span, -1)
     return float(np.sum(speed @ _GL_W * h))
 
 
-def _point_segment_distance(qx, qy, ax, ay, bx, by):
-    """Distance from points q to segments ab, component-wise (broadcasting)."""
+def _point_segment_distance2(qx, qy, ax, ay, bx, by):
+    """Squared distance from points q to segments ab, component-wise (broadcasting)."""
     abx = bx - ax
     aby = by - ay
     aqx = qx - ax
@@ -199,7 +220,12 @@ def _point_segment_distance(qx, qy, ax, ay, bx, by):
     with np.errstate(divide="ignore", invalid="ignore"):
         t = np.clip((aqx * abx + aqy * aby) / den, 0.0, 1.0)
     t = np.where(den > 0, t, 0.0)
-    return np.hypot(aqx - t * abx, aqy - t * aby)
+    ex = aqx - t * abx
+    ey = aqy - t * aby
+    ex *= ex
+    ey *= ey
+    ex += ey
+    return ex
 
 
 def _deviation(pieces, n_span, origin, raw):
@@ -222,6 +248,7 @@ def _deviation(pieces, n_span, origin, raw):
     # for to the one its right neighbour stands for
     lo_all = np.clip(np.floor(origin[jl]).astype(np.intp), 0, n_leg - 1)
     hi_all = np.clip(np.ceil(origin[jr]).astype(np.intp) - 1, lo_all, n_leg - 1)
+    rx, ry = np.ascontiguousarray(raw[:, 0]), np.ascontiguousarray(raw[:, 1])
 
     def dist(spans, frac, speed=False):
         u = (spans[:, None] + frac[None, :]) / n_span
@@ -230,19 +257,22 @@ def _deviation(pieces, n_span, origin, raw):
         shape = (len(spans), len(frac))
         qx, qy = ev[0][:, 0].reshape(shape), ev[0][:, 1].reshape(shape)
         lo, hi = lo_all[spans], hi_all[spans]
-        best = np.full(qx.shape, np.inf)
+        best = None  # squared distances (the square root of the minimum at the end)
         act = np.arange(len(spans))
         # Windows are a few legs wide except where vertices were cut out: walk the wider
         # ones only, so the cost follows the total window size, not the widest window.
         for off in range(65):
-            act = act[lo[act] + off <= hi[act]]
+            if off:
+                act = act[lo[act] + off <= hi[act]]
             if not act.size:
                 break
             seg = (lo[act] + off)[:, None]
-            d = _point_segment_distance(qx[act], qy[act], raw[seg, 0], raw[seg, 1],
-                                        raw[seg + 1, 0], raw[seg + 1, 1])
+            if best is None:  # every window holds its first leg
+                best = _point_segment_distance2(qx, qy, rx[seg], ry[seg], rx[seg + 1], ry[seg + 1])
+                continue
+            d = _point_segment_distance2(qx[act], qy[act], rx[seg], ry[seg], rx[seg + 1], ry[seg + 1])
             best[act] = np.minimum(best[act], d)
-        return best, (np.hypot(ev[1][:, 0], ev[1][:, 1]) if speed else None)
+        return np.sqrt(best), (norm2(ev[1][:, 0], ev[1][:, 1]) if speed else None)
 
     frac = (np.arange(4) + 0.5) / 4
     d, w = dist(span, frac, speed=True)
@@ -312,8 +342,8 @@ def smooth_polyline(points, k_max, method="auto"):
     # Input vertex i -> merged vertex group[i] -> bounded vertex standing for it.
     vertex_u = np.interp(group.astype(np.float64), bounded.origin, vertex_knot)
     vertex_u[0], vertex_u[-1] = 0.0, 1.0
-    # Deviation is measured against the merged polyline: the legs as the user drew them.
-    dev_max, dev_mean = _deviation(pieces, n_span, bounded.origin, merged)
+    # Deviation (measured on first access) is against the merged polyline: the legs as the
+    # user drew them.
     kmax_found = float(bounded.corner_k.max()) if bounded.corner_k.size else 0.0
     return SmoothResult(
         spline=spline,
@@ -321,9 +351,6 @@ def smooth_polyline(points, k_max, method="auto"):
         polygon=poly,
         k_max=k_max,
         max_curvature=kmax_found,
-        deviation_max_m=dev_max,
-        deviation_mean_m=dev_mean,
-        length_m=_length(pieces, n_span),
         polyline_length_m=float(np.sum(np.hypot(*np.diff(raw, axis=0).T))),
         vertex_u=vertex_u,
         method=method,
@@ -331,4 +358,5 @@ def smooth_polyline(points, k_max, method="auto"):
         n_double=bounded.n_double,
         n_deleted=bounded.n_deleted,
         pieces=pieces,
+        _measure_args=(n_span, bounded.origin, merged),
     )
