@@ -271,24 +271,23 @@ class _Rx:
                 return
 
     def get(self, deadline: float, types: frozenset):
+        recv, ts, tc, me, my_comp = self.link.recv_match, self.ts, self.tc, self.me, self.my_comp
+        monotonic = time.monotonic
         while True:
-            left = deadline - time.monotonic()
+            left = deadline - monotonic()
             if left <= 0:
                 return None
-            msg = self.link.recv_match(blocking=True, timeout=left)
+            msg = recv(blocking=True, timeout=left)
             if msg is None:
                 continue
             try:
-                t = msg.get_type()
-                if t not in types:
+                if msg.get_type() not in types:
                     continue
-                if msg.get_srcSystem() != self.ts or msg.get_srcComponent() != self.tc:
+                if msg.get_srcSystem() != ts or msg.get_srcComponent() != tc:
                     continue  # another vehicle / component: not ours to answer
-                tgt = getattr(msg, "target_system", 0)
-                if tgt not in (0, self.me):
+                if getattr(msg, "target_system", 0) not in (0, me):
                     continue  # the vehicle answers another ground station
-                tgc = getattr(msg, "target_component", 0)
-                if tgc not in (0, self.my_comp) and self.my_comp:
+                if my_comp and getattr(msg, "target_component", 0) not in (0, my_comp):
                     continue  # ... or another component of ours (same system id)
                 if _mission_type(msg) != MISSION_TYPE_MISSION:
                     continue  # fence / rally: left alone
