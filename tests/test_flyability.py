@@ -4,8 +4,9 @@ For every mission in ``missions/`` and ``../shared/missions-real/``: smoothed fo
 degrees (15 degrees below the autopilot's 45 degree ROLL_LIMIT_DEG, left for the guidance to
 correct with) at 22 m/s, then flown by :func:`uavspline.flysim.fly` with ArduPlane's defaults.
 The smoothed flight must stay within 5 m (p95) of its plan and never reach 95 % of the roll
-limit, and the smoothed path must stay within 2 turn radii of the original legs (it must still
-be the mission); the original must fail one of the first two.
+limit, and the smoothed path must not cut across the mission's turns (``pipeline.cut_across``:
+no corner smoothed inside more than 2 turn radii from its legs; outside turns pass through
+their waypoints); the original must fail one of the first two.
 
 The dense waypoints carry the guidance lead (``Limits.guidance_lead_m``) as their acceptance
 radius: without it ArduPlane's L1 guidance settles 10-25 m outside every smoothed turn at the
@@ -37,19 +38,20 @@ P95_MAX_M = 5.0
 
 NOT_YET = {
     # U-turns too tight for the turn radius are flown as bulbs outside the lanes (uavspline.turns:
-    # lanes flown, lane ends passed, tests/test_turns.py); the bulbs count as deviation here
-    "circuit-sharp.waypoints": "deviation 478 m > 2 turn radii: the 6-7 hairpin pair is flown as an "
-                               "outside bulb (the flight itself: p95 3.7 m, no roll saturation)",
-    "survey-short-lanes.waypoints": "deviation 569 m: outside bulbs; p95 5.4 m, 66 m and roll at the "
-                                    "limit turning from the takeoff onto the first lane",
-    "CMAC-grid.waypoints": "deviation 527 m: outside bulbs; p95 6.5 m, 55 m and roll at the limit "
-                           "turning from the takeoff onto the DO_JUMP target, 38 m on the jump leg",
-    "flaps.waypoints": "deviation 567 m: outside bulbs at the south U-turns; p95 6.0 m, 38 m and roll "
-                       "at the limit where the runs meet the DO_JUMP leg (the north U-turn)",
-    "Dalby-OBC2016.waypoints": "the 250 m search loop (items 9-13) collapses at an 85 m turn radius "
-                               "(407 m) and its DO_JUMP leg reverses: flown as full-bank circles",
-    "ap-terrain.waypoints": "the first waypoint reverses the takeoff leg (a 170 degree corner at an "
-                            "anchor): 96 m overshoot",
+    # lanes flown, lane ends passed, tests/test_turns.py)
+    "circuit-sharp.waypoints": "cuts across the 8-9-10 zigzag (206 m from the legs at seq 9, 2.4 turn "
+                               "radii: single hairpins are rounded inside); flown p95 3.7 m, no "
+                               "roll saturation",
+    "survey-short-lanes.waypoints": "p95 5.4 m: 66 m and roll at the limit turning from the takeoff "
+                                    "onto the first lane (a reversal at the run start)",
+    "CMAC-grid.waypoints": "p95 6.5 m: 55 m and roll at the limit turning from the takeoff onto the "
+                           "DO_JUMP target, 38 m on the jump leg",
+    "flaps.waypoints": "p95 6.0 m: 38 m and roll at the limit turning from the takeoff onto the DO_JUMP "
+                       "target",
+    "Dalby-OBC2016.waypoints": "cuts across the 250 m search loop (items 9-13, 407 m at seq 12): "
+                               "its single hairpins are rounded inside and its DO_JUMP leg reverses",
+    "ap-terrain.waypoints": "the first waypoint reverses the takeoff leg (a 170 degree corner at a "
+                            "run start): 96 m overshoot",
 }
 
 
@@ -84,9 +86,10 @@ def test_original_is_not_flyable_as_drawn(path):
 def test_smoothed_is_flyable(path):
     # flyable and still the mission: a path that cuts across the turns (a lane pattern or a
     # circuit collapsed to a line) is easy to fly and useless
+    from uavspline.pipeline import cut_across
+
     r = smoothed(path)
-    radius = r.report["limits"]["turn_radius_m"]
-    assert r.report["deviation_max_m"] <= 2 * radius, (r.report["deviation_max_m"], radius)
+    assert cut_across(r.report) is None, cut_across(r.report)
     s = flown(path, True)
     assert s.distance_p95_m <= P95_MAX_M, s.to_dict()
     assert s.roll_saturation == 0.0, s.to_dict()

@@ -447,6 +447,32 @@ def _outside_turns_report(runs) -> list:
     return rows
 
 
+#: A corner smoothed inside (not turned outside) whose curve passes further than this many
+#: turn radii from the drawn legs is "cut across": the path is no longer the mission drawn.
+CUT_ACROSS_TURN_RADII = 2.0
+
+
+def cut_across(report: dict) -> tuple[float, int] | None:
+    """The worst corner the smoothed path cuts across, from a :func:`smooth_mission` report.
+
+    Returns ``(deviation_m, seq)`` of the corner smoothed inside whose curve leaves the drawn
+    legs furthest, when that is more than :data:`CUT_ACROSS_TURN_RADII` turn radii; None when
+    every such corner stays closer. Corners of outside turns (bulbs beyond the lanes, which
+    leave the legs on purpose and pass through their waypoints) are not counted.
+
+    Examples
+    --------
+    >>> cut_across({"limits": {"turn_radius_m": 50.0}, "outside_turns": [],
+    ...             "runs": [{"corner_deviation_m": [{"seq": 3, "deviation_m": 120.0}]}]})
+    (120.0, 3)
+    """
+    radius = report["limits"]["turn_radius_m"]
+    outside = {s for t in (report.get("outside_turns") or []) for s in t["seqs"]}
+    worst = max(((c["deviation_m"], c["seq"]) for r in report["runs"] for c in r["corner_deviation_m"]
+                 if c["seq"] not in outside), default=(0.0, None))
+    return (float(worst[0]), int(worst[1])) if worst[0] > CUT_ACROSS_TURN_RADII * radius else None
+
+
 def _end_tangents(mission: Mission, split: RunSplit, frame) -> dict:
     """Run index -> (start direction, end direction) for runs ending at a waypoint flown through.
 

@@ -85,10 +85,6 @@ def _smoothed_geodetic(result):
     return np.concatenate(lats), np.concatenate(lons), np.concatenate(alts)
 
 
-#: A deviation beyond this many turn radii means turns were cut across, not rounded.
-CUT_WARNING_RADII = 2.0
-
-
 def summary_lines(result) -> list[str]:
     """The short summary printed after smoothing."""
     rep = result.report
@@ -121,10 +117,10 @@ def summary_lines(result) -> list[str]:
                        + ", ".join(f"{t['first_seq']}-{t['last_seq']}" for t in turned)
                        + f"), planned radius {max(t['radius_m'] for t in turned):.0f} m; the path leaves "
                        f"the waypoints' hull by up to {rep['outside_excursion_max_m']:.0f} m (--turns inside: never)")
-        outside_seqs = {s for t in turned for s in t["seqs"]}
-        cut = max(((c["deviation_m"], c["seq"]) for r in runs for c in r["corner_deviation_m"]
-                   if c["seq"] not in outside_seqs), default=(0.0, None))
-        if cut[0] > CUT_WARNING_RADII * radius:
+        from uavspline.pipeline import cut_across
+
+        cut = cut_across(rep)
+        if cut is not None:
             worst = cut
             # Said loudly: the file is written, but it is not the mission that was drawn.
             out.append(f"warning: the turns near seq {worst[1]} do not fit the {radius:.0f} m turn radius "
