@@ -21,6 +21,8 @@ import errno
 import math
 import os
 import select
+import socket
+import stat
 import time
 from dataclasses import dataclass
 
@@ -214,24 +216,78 @@ class Link:
 
 def open_connection(url: str, baud: int = 57600, source_system: int = DEFAULT_SOURCE_SYSTEM,
                     source_component: int = DEFAULT_SOURCE_COMPONENT):
-    """Open a pymavlink connection with clear :class:`LinkError`\\ s."""
+    """Open a pymavlink connection with clear :class:`LinkError`\\ s.
+
+    A ``udpin:``/``udp:`` listener is bound *without* ``SO_REUSEADDR`` (see
+    :func:`_open_udp_listener`): pymavlink sets it, and on Linux two UDP sockets that both set it
+    share a port silently, so a second listener would neither fail nor hear the vehicle (the
+    kernel hands each datagram to one of them). ``tcp:`` tries once (pymavlink's retries print to
+    stdout and sleep); a serial device must exist and be a character device.
+    """
     if not url:
         raise LinkError("no connection string given (e.g. udpin:0.0.0.0:14550)")
-    is_net = url.split(":", 1)[0] in ("udp", "udpin", "udpout", "udpbcast", "tcp", "tcpin")
-    if not is_net and not os.path.exists(url.split(",")[0]):
-        raise LinkError(f"serial device {url} does not exist (is the radio plugged in?)")
+    scheme = url.split(":", 1)[0]
+    is_net = scheme in ("udp", "udpin", "udpout", "udpbcast", "tcp", "tcpin")
+    if not is_net:
+        device = url.split(",")[0]
+        if not os.path.exists(device):
+            raise LinkError(f"serial device {device} does not exist (is the radio plugged in?)")
+        if not stat.S_ISCHR(os.stat(device).st_mode):
+            # pymavlink would open a regular file as a log and replay it
+            raise LinkError(f"{device} is not a serial device (a telemetry radio is e.g. "
+                            f"/dev/ttyUSB0; a network link is udpin:HOST:PORT or tcp:HOST:PORT)")
     try:
+        if scheme in ("udpin", "udp") and os.name != "nt":  # Windows: udpout binds too
+            return _open_udp_listener(url.split(":", 1)[1], source_system, source_component)
         return mavutil.mavlink_connection(url, baud=baud, source_system=source_system,
-                                          source_component=source_component, autoreconnect=False)
+                                          source_component=source_component, autoreconnect=False,
+                                          retries=0)
     except OSError as exc:
         if exc.errno == errno.EADDRINUSE:
-            raise LinkError(f"{url}: address already in use (another ground station or "
-                            f"uavspline is listening on that port)") from None
+            raise LinkError(f"{url}: port {_port_of(url)} is already in use (another ground "
+                            f"station, MAVProxy or uavspline is listening on it)") from None
         if exc.errno in (errno.ECONNREFUSED,):
-            raise LinkError(f"{url}: connection refused") from None
+            raise LinkError(f"{url}: connection refused (nothing listens on port "
+                            f"{_port_of(url)})") from None
+        if exc.errno == errno.ENOENT:
+            raise LinkError(f"serial device {url.split(',')[0]} does not exist "
+                            f"(is the radio plugged in?)") from None
         raise LinkError(f"{url}: cannot open: {exc.strerror or exc}") from None
     except Exception as exc:  # pyserial's SerialException, bad host names, ...
         raise LinkError(f"{url}: cannot open: {exc}") from None
+
+
+def _port_of(url: str) -> str:
+    return url.rsplit(":", 1)[-1]
+
+
+def _open_udp_listener(hostport: str, source_system: int, source_component: int):
+    """A pymavlink ``udpin`` link whose socket is bound exclusively (no ``SO_REUSEADDR``).
+
+    The socket is bound first, so the bind itself is the check (no window in which another
+    listener could slip in between a probe and the real bind, and none in which we would share
+    the port and take datagrams meant for the process that holds it); pymavlink's ``mavudp`` is
+    then built unbound (``input=False`` binds nothing on Linux) and given this socket as its port,
+    as the ``udpin`` server it would have been. Without ``SO_REUSEADDR`` a listener started
+    after us also fails instead of sharing our port.
+    """
+    host, sep, port_text = hostport.rpartition(":")
+    if not sep or not port_text.isdigit():
+        raise ValueError("UDP ports must be specified as host:port")
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        sock.bind((host, int(port_text)))
+        sock.setblocking(False)
+        conn = mavutil.mavudp(hostport, input=False, source_system=source_system,
+                              source_component=source_component)
+    except BaseException:
+        sock.close()
+        raise
+    conn.port.close()  # the unbound socket pymavlink made for sending
+    conn.port = sock
+    conn.fd = sock.fileno()
+    conn.udp_server = True  # answer the peers we hear from, as a udpin link does
+    return conn
 
 
 def wait_vehicle(conn, timeout_s: float = 10.0, target_system: int | None = None,
