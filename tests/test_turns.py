@@ -268,3 +268,75 @@ def test_flown_track_passes_every_lane_end(mission_path):
     assert misses["outside"].max() <= FLOWN_PASS_M, dict(zip(seqs, misses["outside"].round(1)))
     # smoothed inside the hull, the same mission misses its lane ends by far more
     assert misses["inside"].max() > 10 * FLOWN_PASS_M
+
+
+def test_do_items_at_lane_ends_stay_at_the_lane_ends():
+    """A camera switched off after each lane's end and on after each lane's start: the items
+    must run where the aircraft is at those waypoints, not somewhere in the bulb."""
+    from dataclasses import replace
+
+    from uavspline import smooth_mission
+    from uavspline.formats import read_mission
+    from uavspline.limits import Limits
+    from uavspline.mission import Mission, MissionItem
+    from uavspline.validate import validate_mission
+
+    src = read_mission(ROOT / "missions" / "survey-short-lanes.waypoints")
+    items, tagged = [], {}
+    for it in src.items:
+        items.append(replace(it, seq=len(items)))
+        if it.command == 16 and 5 <= it.seq <= 20:
+            on = 25.0 if it.seq % 2 == 0 else 0.0  # even seqs start a lane, odd ones end it
+            tagged[len(items)] = it
+            items.append(MissionItem(seq=len(items), command=206, frame=3, param1=on, param3=1.0))
+    mission = Mission(items=tuple(items), has_home=src.has_home)
+    validate_mission(mission)
+    res = smooth_mission(mission, Limits(airspeed_m_s=22.0, bank_max_deg=30.0))
+    assert len(res.report["outside_turns"]) == 8
+    R = res.report["limits"]["turn_radius_m"]
+    out = res.mission.items
+    enu = lambda it: np.array(res.frame.geodetic_to_enu([it.lat_deg], [it.lon_deg], [0.0])[:2]).ravel()
+    lead = res.report["limits"].get("guidance_lead_m", 0.0)
+    # the i-th DO_SET_CAM_TRIGG_DIST of the output is the i-th of the input
+    src_do = [j for j, it in enumerate(items) if it.command == 206]
+    out_do = [k for k, it in enumerate(out) if it.command == 206]
+    assert len(src_do) == len(out_do)
+    checked = 0
+    for j, k in zip(src_do, out_do):
+        if j not in tagged:
+            continue
+        nav = next(out[i] for i in range(k - 1, -1, -1) if out[i].command == 16)
+        d = float(np.hypot(*(enu(nav) - enu(tagged[j]))))
+        if tagged[j].seq % 2:
+            # after a lane's end: on the dense waypoint one guidance lead into the turn, which
+            # the autopilot completes (acceptance radius = lead) as it passes the lane end
+            assert abs(d - lead) <= 10.0, (tagged[j].seq, d, lead)
+        else:
+            # after a lane's start: the lane is one straight leg, so the nearest dense waypoint
+            # is at the lead-in's start (measured 84-145 m from the lane start, lead 60 m): the
+            # camera comes on during the lead-in along the lane line, not in the bulb
+            assert d <= lead + 1.5 * R, (tagged[j].seq, d, lead)
+        checked += 1
+    assert checked == 16
+
+
+def test_batched_inside_check_matches_one_group_at_a_time():
+    """The inside solutions of all candidate groups are bounded in one polygon (speed); each
+    must come out as its own polygon bounded alone."""
+    from uavspline.turns import (MAX_GROUP_TURN_DEG, MIN_CORNER_TURN_DEG, MIN_GROUP_TURN_DEG,
+                                 _candidate_groups, _inside_misses, _inside_misses_each, _turn_angles)
+
+    rng = np.random.default_rng(7)
+    heading = np.cumsum(rng.uniform(-np.radians(100), np.radians(100), 250))
+    leg = rng.uniform(100.0, 600.0, 250)
+    P = np.column_stack([np.cumsum(leg * np.cos(heading)), np.cumsum(leg * np.sin(heading))])
+    R = 49.4
+    groups = _candidate_groups(P, _turn_angles(P), 1 / R, math.radians(MIN_CORNER_TURN_DEG),
+                               math.radians(MIN_GROUP_TURN_DEG), math.radians(MAX_GROUP_TURN_DEG))
+    assert len(groups) >= 15
+    each = np.array(_inside_misses_each(P, groups, 1 / R))
+    batch = np.array(_inside_misses(P, groups, 1 / R))
+    fine = each <= R
+    assert fine.any() and (~fine).any()
+    assert np.abs(each - batch)[fine].max() <= 0.5
+    assert np.mean((each > R) == (batch > R)) >= 0.98

@@ -426,7 +426,7 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
 def _outside_turns_report(runs) -> list:
     """One row per group of corners turned outside: its seqs, the planned turn, and how far
     the smoothed curve leaves the convex hull of the run's waypoints between its ends."""
-    from uavspline.turns import hull_excursion_m
+    from uavspline.turns import convex_hull, hull_excursion_m
 
     rows = []
     for rr in runs:
@@ -434,11 +434,12 @@ def _outside_turns_report(runs) -> list:
         if p is None or not p.outside_turns:
             continue
         S = p.samples
-        curve = np.column_stack([S.east_m, S.north_m])
+        hull = convex_hull(p.points[:, :2])
         for t in p.outside_turns:
             a, b = t.first_index, t.last_index
-            sel = (S.s_m >= p.s_vertex_m[a]) & (S.s_m <= p.s_vertex_m[b])
-            exc = hull_excursion_m(p.points[:, :2], curve[sel])
+            lo, hi = np.searchsorted(S.s_m, [p.s_vertex_m[a], p.s_vertex_m[b]], side="left")
+            curve = np.column_stack([S.east_m[lo:hi + 1], S.north_m[lo:hi + 1]])
+            exc = hull_excursion_m(None, curve, hull)
             rows.append({"first_seq": rr.node_seqs[a], "last_seq": rr.node_seqs[b],
                          "seqs": list(rr.node_seqs[a:b + 1]), "words": list(t.words),
                          "radius_m": t.radius_m, "planned_length_m": t.length_m,

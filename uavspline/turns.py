@@ -54,7 +54,7 @@ import numpy as np
 from uavspline.errors import InputError
 
 __all__ = ["OutsideTurn", "TurnsResult", "plan_outside_turns", "turns_by_node", "dubins_shortest",
-           "dubins_points", "hull_excursion_m", "TURN_MODES"]
+           "dubins_points", "convex_hull", "hull_excursion_m", "TURN_MODES"]
 
 #: Accepted values of the ``turns`` switch of :func:`uavspline.smooth_mission`.
 TURN_MODES = ("outside", "inside")
@@ -96,7 +96,8 @@ class OutsideTurn:
     length_m : float
         Length of the planned path from the first to the last vertex (m).
     inside_miss_m : float
-        How far the inside solution would have missed the group's waypoints (m).
+        How far the inside solution would have missed the group's waypoints (m), at most the
+        distance to the farthest waypoint of the group and its neighbours (a collapsed turn).
     excursion_m : float
         Largest distance from the planned path to the convex hull of the run's waypoints (m).
     planned_en : ndarray (k, 2)
@@ -309,30 +310,39 @@ def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray
     return np.hypot(d[:, 0], d[:, 1])
 
 
-def hull_excursion_m(hull_points, points) -> np.ndarray:
-    """Distance (m) from each of ``points`` (k, 2) to the convex hull of ``hull_points`` (n, 2)
-    (0 inside it)."""
+def convex_hull(points):
+    """The convex hull of ``points`` (n, 2) for :func:`hull_excursion_m`: its ring of vertices
+    (k, 2) and its edge equations (None when the points are all on a line: a segment)."""
     from scipy.spatial import ConvexHull, QhullError
 
-    H = np.asarray(hull_points, dtype=float)
+    H = np.asarray(points, dtype=float)
+    try:
+        hull = ConvexHull(H)
+        return H[hull.vertices], hull.equations
+    except (QhullError, ValueError):  # fewer than 3 points, or all on a line
+        d = H - H[0]
+        far = H[int(np.argmax(np.hypot(d[:, 0], d[:, 1])))]
+        proj = d @ (far - H[0])
+        return np.array([H[int(np.argmin(proj))], H[int(np.argmax(proj))]]), None
+
+
+def hull_excursion_m(hull_points, points, hull=None) -> np.ndarray:
+    """Distance (m) from each of ``points`` (k, 2) to the convex hull of ``hull_points`` (n, 2)
+    (0 inside it). ``hull``: :func:`convex_hull` of ``hull_points``, when already known."""
+    ring, eq = hull if hull is not None else convex_hull(hull_points)
     P = np.asarray(points, dtype=float).reshape(-1, 2)
     if len(P) == 0:
         return np.zeros(0)
-    try:
-        hull = ConvexHull(H)
-        ring = H[hull.vertices]
-        inside = np.all(P @ hull.equations[:, :2].T + hull.equations[:, 2] <= 1e-9, axis=1)
-    except (QhullError, ValueError):  # fewer than 3 points, or all on a line: a segment
-        d = H - H[0]
-        far = H[int(np.argmax(np.hypot(d[:, 0], d[:, 1])))]
-        e = far - H[0]
-        proj = d @ e
-        ring = np.array([H[int(np.argmin(proj))], H[int(np.argmax(proj))]])
-        inside = np.zeros(len(P), bool)
-    dist = np.full(len(P), np.inf)
-    for i in range(len(ring)):
-        dist = np.minimum(dist, _segment_distance(P, ring[i], ring[(i + 1) % len(ring)]))
-    dist[inside] = 0.0
+    inside = (np.all(P @ eq[:, :2].T + eq[:, 2] <= 1e-9, axis=1) if eq is not None
+              else np.zeros(len(P), bool))
+    dist = np.zeros(len(P))
+    out = ~inside
+    if out.any():
+        Q = P[out]
+        best = np.full(len(Q), np.inf)
+        for i in range(len(ring)):
+            best = np.minimum(best, _segment_distance(Q, ring[i], ring[(i + 1) % len(ring)]))
+        dist[out] = best
     return dist
 
 
@@ -389,20 +399,102 @@ def _candidate_groups(P, tau, k_max, min_corner, min_total, max_total):
     return groups
 
 
-def _inside_miss(P, a, b, k_max):
-    """How far the segment method's curve of the group and its neighbours misses the group's
-    waypoints (m): the inside solution this module replaces."""
+def _inside_misses_each(P, groups, k_max):
+    """:func:`_inside_misses` one group at a time (the reference the batched one must match)."""
     from uavspline.path import subdivide_for_corners
     from uavspline.smooth import smooth_polyline
 
-    lo, hi = max(a - 1, 0), min(b + 1, len(P) - 1)
-    sub = P[lo:hi + 1]
-    poly, _ = subdivide_for_corners(sub, k_max)
-    res = smooth_polyline(poly, k_max)
-    n_span = max(16, 40 * len(poly))
-    q = res.spline(np.linspace(0.0, 1.0, n_span + 1))
-    d = np.hypot(q[None, :, 0] - P[a:b + 1, None, 0], q[None, :, 1] - P[a:b + 1, None, 1])
-    return float(d.min(axis=1).max())
+    out = []
+    for a, b in groups:
+        lo, hi = max(a - 1, 0), min(b + 1, len(P) - 1)
+        poly, _ = subdivide_for_corners(P[lo:hi + 1], k_max)
+        q = smooth_polyline(poly, k_max).spline(np.linspace(0.0, 1.0, max(16, 40 * len(poly)) + 1))
+        d = np.hypot(q[None, :, 0] - P[a:b + 1, None, 0], q[None, :, 1] - P[a:b + 1, None, 1])
+        out.append(float(d.min(axis=1).max()))
+    return out
+
+
+def _rot(h):
+    """Rotation matrix taking unit vector ``h`` to +x (row vectors: ``p @ M``)."""
+    c, s_ = h
+    return np.array([[c, -s_], [s_, c]])
+
+
+def _inside_misses(P, groups, k_max):
+    """For each group, how far the segment method's curve of the group and its two neighbours
+    (the inside solution this module replaces) misses the group's waypoints (m).
+
+    Local on purpose: on the whole run a cut turn can take its neighbours' vertices with it and
+    leave a straight line that passes near a waypoint by accident. The local polygons are
+    bounded in one call: each is rotated so its first leg points along +x and placed far along
+    x from the others, joined by straight extensions of its end legs and connectors of legs
+    ``D`` (far longer than the turn radius and the polygons) turning 90 degrees at most, so no
+    connector corner needs bounding and no piece of curve comes near another group. The curve
+    of each piece is then what its polygon alone gives (the bounding only looks at corners).
+    """
+    from uavspline.bound import bound_polyline
+    from uavspline.path import subdivide_for_corners
+    from uavspline.smooth import spline_from_polyline
+
+    if not groups:
+        return []
+    subs, caps = [], []
+    for a, b in groups:
+        lo, hi = max(a - 1, 0), min(b + 1, len(P) - 1)
+        poly, idx = subdivide_for_corners(P[lo:hi + 1], k_max)
+        h0 = _unit(poly[1] - poly[0])
+        M = _rot(h0)
+        loc = (poly - poly[0]) @ M
+        wp = (P[a:b + 1] - poly[0]) @ M
+        subs.append((loc, wp))
+        # the local curve lies in the hull of its polygon: no waypoint is further from it than
+        # from the polygon's farthest vertex (where a collapse in the batch ran into the
+        # connectors, this caps it at what the group alone would give)
+        caps.append(float(np.hypot(*(wp[:, None, :] - loc[None, :, :]).transpose(2, 0, 1)).max()))
+    extent = max(float(np.abs(loc).max()) for loc, _ in subs)
+    D = max(100.0 / k_max, 3.0 * extent)
+    rows, spans, wps = [np.array([[-D, 0.0]])], [], []
+    x0 = np.array([0.0, 0.0])
+    n_rows = 1
+    for i, (loc, wp) in enumerate(subs):
+        piece = loc + x0
+        spans.append((n_rows, n_rows + len(piece) - 1))
+        wps.append(wp + x0)
+        rows.append(piece)
+        n_rows += len(piece)
+        # out along the last leg, then turn to +x in steps of at most 90 degrees
+        h = _unit(piece[-1] - piece[-2])
+        pts = [piece[-1] + D * h]
+        ang = math.atan2(h[1], h[0])
+        steps = int(math.ceil(abs(ang) / (0.5 * math.pi) - 1e-9))
+        for j in range(1, steps + 1):
+            a_j = ang * (1.0 - j / steps)
+            pts.append(pts[-1] + D * np.array([math.cos(a_j), math.sin(a_j)]))
+        last = pts[-1]
+        if i + 1 < len(subs):
+            x0 = np.array([max(last[0] + D, x0[0] + 2.0 * extent + 5.0 * D), last[1]])
+        else:
+            pts.append(last + np.array([D, 0.0]))
+        rows.append(np.asarray(pts))
+        n_rows += len(pts)
+    batch = np.concatenate(rows)
+    origin_xy = batch[0].copy()
+    res = bound_polyline(batch - origin_xy, k_max)
+    pts = res.points + origin_xy
+    pts[0], pts[-1] = batch[0], batch[-1]
+    spline = spline_from_polyline(pts)
+    n_span = 2 * len(pts) - 2
+    orig = np.asarray(res.origin, dtype=float)
+    out = []
+    for (s0, s1), wp, cap in zip(spans, wps, caps):
+        j0 = int(np.searchsorted(orig, s0 - 0.5, side="left"))
+        j1 = int(np.searchsorted(orig, s1 + 0.5, side="right")) - 1
+        u0 = max(0.0, 2.0 * (j0 - 1) / n_span)
+        u1 = min(1.0, 2.0 * (j1 + 1) / n_span)
+        q = spline(np.linspace(u0, u1, max(16, 40 * (j1 - j0 + 3)) + 1))
+        d = np.hypot(q[None, :, 0] - wp[:, None, 0], q[None, :, 1] - wp[:, None, 1])
+        out.append(min(float(d.min(axis=1).max()), cap))
+    return out
 
 
 def _group_poses(P, a, b, e_m):
@@ -528,8 +620,7 @@ def plan_outside_turns(points, k_max: float, *, step_deg: float = STEP_DEG,
     inserts_after = {}
     turns = []
     planned = []
-    for a, b in groups:
-        miss = _inside_miss(P, a, b, k_max)
+    for (a, b), miss in zip(groups, _inside_misses(P, groups, k_max)):
         if miss <= cut_turn_radii * R:
             continue
         plan = _plan_group(P, a, b, k_max, step_rad, lead_in_turn_radii * R)
@@ -541,15 +632,18 @@ def plan_outside_turns(points, k_max: float, *, step_deg: float = STEP_DEG,
         planned.append((a, b, words, rho, length, miss, samples))
     if not planned:
         return TurnsResult(P.copy(), index, ())
-    rows = []
+    rows, count = [], 0
     for i in range(n):
-        index[i] = sum(len(r) for r in rows)
+        index[i] = count
         rows.append(P[i:i + 1])
+        count += 1
         if i in inserts_after:
             rows.append(inserts_after[i])
+            count += len(inserts_after[i])
     out = np.concatenate(rows)
+    hull = convex_hull(P)
     for a, b, words, rho, length, miss, samples in planned:
-        exc = float(hull_excursion_m(P, samples).max())
+        exc = float(hull_excursion_m(P, samples, hull).max())
         turns.append(OutsideTurn(first_index=a, last_index=b, words=words, radius_m=rho,
                                  length_m=length, inside_miss_m=miss, excursion_m=exc,
                                  planned_en=samples))
