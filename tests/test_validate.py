@@ -62,3 +62,54 @@ def test_field_widths():
         validate_mission(_m(HOME, MissionItem(seq=0, command=16, frame=300, lat_deg=-35, lon_deg=149)))
     with pytest.raises(MissionFormatError, match="autocontinue -1"):
         validate_mission(_m(HOME, MissionItem(seq=0, command=178, autocontinue=-1)))
+
+
+def _outcome(mission):
+    try:
+        validate_mission(mission)
+        return "ok"
+    except MissionFormatError as exc:
+        return str(exc)
+    except (TypeError, ValueError) as exc:
+        return type(exc).__name__
+
+
+_FIELD_VALUES = {
+    "command": [16, 16, 16, 20, 21, 22, 177, 178, 189, 201, 93, 95, 70000, -1, 20.5],
+    "frame": [0, 3, 3, 2, 6, 300],
+    "current": [0, 0, 1, 256],
+    "autocontinue": [1, 1, 0, -3],
+    "lat_deg": [-35.37, 0.0, 91.0, float("nan"), -90.0, float("inf")],
+    "lon_deg": [149.17, 0.0, -181.0, float("nan"), 180.0],
+    "alt_m": [100.0, float("nan"), -5.0],
+    "param1": [0.0, 1.0, 2.0, 2.5, 0.0, 7.0],
+    "param2": [0.0, -1.0, 3.0, -2.0, 1.5],
+}
+
+
+def test_vectorised_checks_agree_with_the_item_loop(monkeypatch):
+    """The array fast path must accept exactly what the item-by-item checks accept, and on a
+    problem the first one is reported, as the loop does."""
+    import random
+
+    import uavspline.validate as V
+
+    rng = random.Random(7)
+    for trial in range(300):
+        n = rng.randint(1, 8)
+        items = [HOME]
+        for _ in range(n):
+            fields = {name: rng.choice(vals) if rng.random() < 0.25 else vals[0]
+                      for name, vals in _FIELD_VALUES.items()}
+            items.append(MissionItem(seq=0, **fields))
+        m = _m(*items, has_home=rng.random() < 0.8)
+        if rng.random() < 0.1:  # a sequence gap
+            bad = list(m.items)
+            k = rng.randrange(len(bad))
+            bad[k] = MissionItem(**{**bad[k].__dict__, "seq": bad[k].seq + 1})
+            m = Mission(items=tuple(bad), has_home=m.has_home)
+        fast = _outcome(m)
+        with monkeypatch.context() as mp:
+            mp.setattr(V, "_jumps_if_rest_valid", lambda items: None)
+            slow = _outcome(m)
+        assert fast == slow, (trial, m)

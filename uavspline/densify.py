@@ -401,9 +401,8 @@ def _greedy(samples, phi, lim_h, lim_v, min_spacing_m, max_spacing_m):
 _CHUNK = 16384
 #: Candidates between the starts of the chains :func:`_probe_reach` follows at once.
 LANE_SPACING = 64
-#: The probes of a leg in :func:`_probe_reach`, at these fractions of its samples, in the
-#: order they are tried (the middle one decides most legs).
-PROBE_ORDER = np.array([3, 2, 4, 1, 5]) / 6.0
+#: The probes of a leg in :func:`_probe_reach`, at these fractions of its samples.
+PROBE_FRACTIONS = np.array([1, 2, 3, 4, 5]) / 6.0
 
 
 def _within(dx: np.ndarray, dy: np.ndarray, lim: float) -> np.ndarray:
@@ -412,8 +411,8 @@ def _within(dx: np.ndarray, dy: np.ndarray, lim: float) -> np.ndarray:
     q = dx * dx + dy * dy
     lim2 = lim * lim
     out = q <= lim2
-    near = np.nonzero(np.abs(q - lim2) <= 1e-9 * lim2)[0]
-    if near.size:
+    near = np.nonzero(np.abs(q - lim2) <= 1e-9 * lim2)
+    if near[0].size:
         out[near] = np.hypot(dx[near], dy[near]) <= lim
     return out
 
@@ -444,31 +443,18 @@ def _probe_reach(samples, phi, lim_h, lim_v, min_spacing_m, max_spacing_m, strid
     Ec, Nc, Ac = E[cidx], N[cidx], A[cidx]
 
     def ok_chunk(ca, cb):
-        aa = cidx[ca]
-        ea, na, za = Ec[ca], Nc[ca], Ac[ca]
-        ex, ny, az = Ec[cb] - ea, Nc[cb] - na, Ac[cb] - za
+        # the five probes of every leg at once: (legs, 5) arrays, few numpy calls
+        aa = cidx[ca][:, None]
+        ea, na, za = Ec[ca][:, None], Nc[ca][:, None], Ac[ca][:, None]
+        ex, ny, az = Ec[cb][:, None] - ea, Nc[cb][:, None] - na, Ac[cb][:, None] - za
         L2 = ex * ex + ny * ny
         inv = np.divide(1.0, L2, out=np.zeros_like(L2), where=L2 > 0)
-        span = cidx[cb] - aa
-        live = None  # legs still passing (None: all)
-        # the middle probe first: it fails most of the legs that fail; the other probes are
-        # then taken only on the legs still passing
-        for f in PROBE_ORDER:
-            if live is not None:
-                if not live.size:
-                    break
-                aa, ea, na, za, ex, ny, az, inv, span = (
-                    v[keep] for v in (aa, ea, na, za, ex, ny, az, inv, span))
-            j = aa + np.round(span * f).astype(np.int64)
-            px, py = E[j] - ea, N[j] - na
-            t = np.clip((px * ex + py * ny) * inv, 0.0, 1.0)
-            good = _within(px - t * ex, py - t * ny, lim_h)
-            good &= np.abs(A[j] - za - t * az) <= lim_v
-            keep = np.nonzero(good)[0]
-            live = keep if live is None else live[keep]
-        out = np.zeros(ca.size, bool)
-        out[live] = True
-        return out
+        j = aa + np.round((cidx[cb][:, None] - aa) * PROBE_FRACTIONS[None, :]).astype(np.int64)
+        px, py = E[j] - ea, N[j] - na
+        t = np.clip((px * ex + py * ny) * inv, 0.0, 1.0)
+        good = _within(px - t * ex, py - t * ny, lim_h)
+        good &= np.abs(A[j] - za - t * az) <= lim_v
+        return good.all(axis=1)
 
     def ok(ca, cb):
         # in chunks: temporaries that stay in cache are several times faster than ones the

@@ -382,28 +382,35 @@ def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray
     return np.hypot(d[:, 0], d[:, 1])
 
 
-def _leg_distance(p: np.ndarray, poly: np.ndarray, seg: np.ndarray) -> np.ndarray:
-    """Distance from points p (m, 2) to the segments poly[seg] -> poly[seg + 1] (seg clipped
-    to the polyline), as :func:`_segment_distance` but per component (no (m, 2) temporaries)."""
-    seg = np.clip(seg, 0, len(poly) - 2)
-    ab = poly[1:] - poly[:-1]
-    L2 = np.einsum("ij,ij->i", ab, ab)
-    if len(p) <= _CHUNK:
-        return _leg_distance_chunk(p, poly, seg, ab, L2)
-    # point by point: in chunks whose temporaries stay in cache
-    return np.concatenate([_leg_distance_chunk(p[i:i + _CHUNK], poly, seg[i:i + _CHUNK], ab, L2)
-                           for i in range(0, len(p), _CHUNK)])
+def _corner_leg_distance(p: np.ndarray, poly: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """Distance from each point p (m, 2) to the nearer of the legs poly[w-1] -> poly[w] and
+    poly[w] -> poly[w+1] (the legs around vertex w; only those that exist; 0 with none).
 
-
-def _leg_distance_chunk(p, poly, seg, ab, L2):
-    ax, ay = poly[seg, 0], poly[seg, 1]
-    bx, by, l2 = ab[seg, 0], ab[seg, 1], L2[seg]
-    apx = p[:, 0] - ax
-    apy = p[:, 1] - ay
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t = np.where(l2 > 0, (apx * bx + apy * by) / np.where(l2 > 0, l2, 1.0), 0.0)
-    np.clip(t, 0.0, 1.0, out=t)
-    return norm2(apx - t * bx, apy - t * by)
+    Squared distances per component in cache-sized chunks, the square root once at the end.
+    """
+    n = len(poly)
+    ax, ay = np.ascontiguousarray(poly[:, 0]), np.ascontiguousarray(poly[:, 1])
+    bx, by = np.diff(ax), np.diff(ay)
+    L2 = bx * bx + by * by
+    out = np.empty(len(p))
+    for i in range(0, len(p), _CHUNK):
+        px, py, wc = p[i:i + _CHUNK, 0], p[i:i + _CHUNK, 1], w[i:i + _CHUNK]
+        best = None
+        for seg, exists in ((wc - 1, wc >= 1), (wc, wc <= n - 2)):
+            seg = np.clip(seg, 0, n - 2)
+            apx, apy = px - ax[seg], py - ay[seg]
+            sx, sy = bx[seg], by[seg]
+            l2 = L2[seg]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                t = np.where(l2 > 0, (apx * sx + apy * sy) / np.where(l2 > 0, l2, 1.0), 0.0)
+            np.clip(t, 0.0, 1.0, out=t)
+            ex, ey = apx - t * sx, apy - t * sy
+            d2 = ex * ex + ey * ey
+            d2[~exists] = np.inf
+            best = d2 if best is None else np.minimum(best, d2, out=best)
+        best[~np.isfinite(best)] = 0.0
+        out[i:i + _CHUNK] = np.sqrt(best)
+    return out
 
 
 def _leg_grade(index: int, climb_rad: float, descent_rad: float) -> LegGrade:
@@ -810,12 +817,7 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
         w = np.where(uh < 0.5, 0, 1)
     # distance of each sample to the leg before its window's vertex (w-1 -> w) and after it
     # (w -> w+1); none before the first vertex, none after the last
-    d_prev = _leg_distance(c0, P, w - 1)
-    d_prev[w < 1] = np.inf
-    d_next = _leg_distance(c0, P, w)
-    d_next[w > n - 2] = np.inf
-    dev = np.minimum(d_prev, d_next)
-    dev[~np.isfinite(dev)] = 0.0
+    dev = _corner_leg_distance(c0, P, w)
     corner_dev = _group_reduce(np.maximum, dev, w, n, 0.0)
     # a waypoint the curve does not come near (a vertex the bounding removed) is a deviation
     # too, though every curve point may be close to some leg

@@ -10,8 +10,11 @@ from __future__ import annotations
 import math
 from typing import Sequence
 
+import numpy as np
+
 from uavspline.errors import MissionFormatError
-from uavspline.mission import DO_JUMP, DO_LAND_START, FRAME_MISSION, Mission, MissionItem, is_nav_command
+from uavspline.mission import (DO_JUMP, DO_LAND_START, FRAME_MISSION, NAV_LAST, Mission, MissionItem,
+                               is_nav_command)
 
 #: NAV commands whose x/y/z are not a position (their lat/lon fields are unused).
 NAV_WITHOUT_POSITION = frozenset({
@@ -90,6 +93,12 @@ def validate_mission(mission: Mission, path: str | None = None,
         line = lines[i] if lines is not None and i < len(lines) else None
         return MissionFormatError(f"item {i}: {msg}", path=path, line=line)
 
+    jumps = _jumps_if_rest_valid(items)
+    if jumps is not None:
+        # every other check passed (vectorised); the DO_JUMPs are checked one by one below
+        for i in jumps:
+            _check_jump(mission, i, items[i], err)
+        return mission
     for i, it in enumerate(items):
         if it.seq != i:
             if it.seq > i:
@@ -113,16 +122,57 @@ def validate_mission(mission: Mission, path: str | None = None,
             if not -180.0 <= lon <= 180.0:
                 raise err(i, f"longitude {lon!r} out of range [-180, 180]")
         if it.command == DO_JUMP:
-            target, repeat = float(it.param1), float(it.param2)
-            if not _is_int(target):
-                raise err(i, f"DO_JUMP target (param1) {target!r} is not an item number")
-            t = int(target)
-            if not 0 <= t < len(items):
-                raise err(i, f"DO_JUMP to missing item {t} (mission has items 0..{len(items) - 1})")
-            if t == 0 and mission.has_home:
-                raise err(i, "DO_JUMP to item 0, which is the home position")
-            if t == i:
-                raise err(i, "DO_JUMP targets itself")
-            if not (_is_int(repeat) and repeat >= -1):
-                raise err(i, f"DO_JUMP repeat count (param2) {repeat!r} is not an integer >= -1")
+            _check_jump(mission, i, it, err)
     return mission
+
+
+def _jumps_if_rest_valid(items) -> list | None:
+    """The per-item checks of :func:`validate_mission` but the DO_JUMP ones, on arrays.
+
+    Returns the indices of the DO_JUMP items when every other check passes, else None (the
+    item loop then finds and reports the first problem): tens of thousands of items are
+    checked in a few milliseconds instead of a Python loop over each.
+    """
+    n = len(items)
+    try:
+        cols = {name: np.array([getattr(it, name) for it in items], dtype=float)
+                for name in ("seq", "command", "frame", "current", "autocontinue",
+                             "lat_deg", "lon_deg", "alt_m")}
+    except (TypeError, ValueError):
+        return None
+    if not np.array_equal(cols["seq"], np.arange(n)):
+        return None
+    with np.errstate(invalid="ignore"):
+        for name, top in (("command", 65535), ("frame", 255), ("current", 255), ("autocontinue", 255)):
+            v = np.trunc(cols[name])  # int() of the loop
+            if not np.all((v >= 0) & (v <= top)):
+                return None
+        cmd, frame = cols["command"], cols["frame"]
+        lat, lon, alt = cols["lat_deg"], cols["lon_deg"], cols["alt_m"]
+        nav = np.trunc(cmd) < NAV_LAST  # is_nav_command: int(command) < NAV_LAST
+        needs = (frame != FRAME_MISSION) & np.where(
+            nav, ~np.isin(cmd, list(NAV_WITHOUT_POSITION)), np.isin(cmd, list(DO_WITH_POSITION)))
+        if not np.all(np.isfinite(lat[needs]) & np.isfinite(lon[needs]) & np.isfinite(alt[needs])):
+            return None
+        ranged = needs | (np.isin(cmd, list(DO_WITH_OPTIONAL_POSITION)) & np.isfinite(lat) & np.isfinite(lon))
+        if not np.all((lat[ranged] >= -90.0) & (lat[ranged] <= 90.0)
+                      & (lon[ranged] >= -180.0) & (lon[ranged] <= 180.0)):
+            return None
+    return np.nonzero(cmd == DO_JUMP)[0].tolist()
+
+
+def _check_jump(mission: Mission, i: int, it: MissionItem, err) -> None:
+    """The checks of one DO_JUMP item (raises ``err(i, ...)``)."""
+    items = mission.items
+    target, repeat = float(it.param1), float(it.param2)
+    if not _is_int(target):
+        raise err(i, f"DO_JUMP target (param1) {target!r} is not an item number")
+    t = int(target)
+    if not 0 <= t < len(items):
+        raise err(i, f"DO_JUMP to missing item {t} (mission has items 0..{len(items) - 1})")
+    if t == 0 and mission.has_home:
+        raise err(i, "DO_JUMP to item 0, which is the home position")
+    if t == i:
+        raise err(i, "DO_JUMP targets itself")
+    if not (_is_int(repeat) and repeat >= -1):
+        raise err(i, f"DO_JUMP repeat count (param2) {repeat!r} is not an integer >= -1")
