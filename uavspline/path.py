@@ -335,18 +335,53 @@ def u_at_s(spline, s, s_samples, u_samples, iterations: int = 30, tol_m: float =
     return u
 
 
+def _cubic_start(pp, s, ua, ub, rounds: int = 8):
+    """Starting u for x(u) = s (x: the first coordinate) between the samples ua and ub.
+
+    Inside one span x(u) is a cubic, which the Hermite cubic of its values and slopes at
+    both ends reproduces; that cubic is solved by safeguarded Newton (no spline evaluation).
+    A linear start is metres off where the parametric speed varies along a span, and the
+    inversion then takes many rounds.
+    """
+    n = ua.size
+    c0, c1 = pp.derivs(np.concatenate([ua, ub]), orders=(0, 1))
+    du = ub - ua
+    x0, x1 = c0[:n, 0], c0[n:, 0]
+    m0, m1 = c1[:n, 0] * du, c1[n:, 0] * du
+    # H(t) = x0 + m0 t + (3 (x1 - x0) - 2 m0 - m1) t^2 + (2 (x0 - x1) + m0 + m1) t^3
+    a2 = 3.0 * (x1 - x0) - 2.0 * m0 - m1
+    a3 = 2.0 * (x0 - x1) + m0 + m1
+    target = s - x0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.clip(np.where(x1 > x0, target / (x1 - x0), 0.0), 0.0, 1.0)
+        tlo, thi = np.zeros(n), np.ones(n)
+        for _ in range(rounds):
+            f = t * (m0 + t * (a2 + t * a3)) - target
+            fp = m0 + t * (2.0 * a2 + t * (3.0 * a3))
+            thi = np.where(f > 0, t, thi)
+            tlo = np.where(f <= 0, t, tlo)
+            tn = t - f / fp
+            t = np.where(np.isfinite(tn) & (tn >= tlo) & (tn <= thi), tn, 0.5 * (tlo + thi))
+    t = np.where(np.isfinite(t), t, 0.0)
+    return np.clip(ua + t * du, ua, ub)
+
+
 def _invert_monotone(spline, s, s_samples, u_samples, iterations: int = 40, tol_m: float = 1e-9):
     """u with spline(u)[0] == s for a curve non-decreasing in its first coordinate.
 
     Newton kept inside the bracket of samples around ``s`` (bisection when a step would leave
     it): near a vertical-plane corner the first coordinate's speed drops and plain Newton
-    converges slowly. Iterates only on the entries not yet within ``tol_m``.
+    converges slowly. Iterates only on the entries not yet within ``tol_m`` (or a few units
+    in the last place of s, where those are larger).
     """
     spline = _as_pieces(spline)
     s = np.atleast_1d(np.asarray(s, dtype=float))
     j = np.clip(np.searchsorted(s_samples, s, side="right") - 1, 0, len(s_samples) - 2)
     lo, hi = u_samples[j].copy(), u_samples[j + 1].copy()
-    u = np.clip(np.interp(s, s_samples, u_samples), lo, hi)
+    u = _cubic_start(spline, s, lo, hi)
+    # a few units in the last place of s: 1e-9 m is below the rounding of s beyond ~2 km,
+    # where the residual only ever reaches it by chance
+    tol = np.maximum(tol_m, 4.0 * np.spacing(np.abs(s)))
     act = np.arange(s.size)
     for _ in range(iterations):
         if act.size == 0:
@@ -355,7 +390,7 @@ def _invert_monotone(spline, s, s_samples, u_samples, iterations: int = 40, tol_
         c0, c1 = spline.derivs(ui, orders=(0, 1))
         x = c0[:, 0] - s[act]
         bad = _bracketed_newton_step(u, lo, hi, act, ui, x, c1[:, 0])
-        act = act[(np.abs(x) > tol_m) | bad]
+        act = act[(np.abs(x) > tol[act]) | bad]
     return u
 
 
