@@ -102,6 +102,26 @@ def test_known_span_and_orders():
     _close(pp(many), sp(many))
 
 
+@SETTINGS
+@given(clamped_splines(), st.lists(st.floats(0.0, 0.999), min_size=1, max_size=9))
+def test_at_fractions_is_derivs_there(case, frac):
+    """The gather-free evaluation at fixed fractions of every span: the same bits as
+    ``derivs`` at those parameters, and scipy's values."""
+    sp, _ = case
+    pp = CubicPieces(sp)
+    frac = np.array(frac)
+    lo, hi = pp.breaks[:-1], pp.breaks[1:]
+    u = (lo[:, None] + (hi - lo)[:, None] * frac[None, :]).ravel()
+    span = np.repeat(np.arange(lo.size), frac.size)
+    got = pp.derivs_at_fractions(frac, orders=(0, 1, 2))
+    want = pp.derivs(u, span=span, orders=(0, 1, 2))
+    for g, w, nu in zip(got, want, range(3)):
+        assert np.array_equal(g, w)
+        _close(g, sp(u, nu))
+    with pytest.raises(ValueError):
+        pp.derivs_at_fractions([0.5, 1.0])
+
+
 def test_outside_the_base_interval():
     t = np.r_[[0.0] * 4, 0.3, 0.5, [1.0] * 4]
     c = np.arange(6.0)

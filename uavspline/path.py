@@ -207,8 +207,7 @@ def _sample_parameters(pp: CubicPieces, tol_m: float, h_min_m: float, h_max_m: f
     breaks = pp.breaks
     lo, hi = breaks[:-1], breaks[1:]
     frac = (np.arange(_PROBES) + 0.5) / _PROBES
-    up = (lo[:, None] + (hi - lo)[:, None] * frac[None, :]).ravel()
-    d1, d2 = pp.derivs(up, span=np.repeat(np.arange(lo.size), _PROBES), orders=(1, 2))
+    d1, d2 = pp.derivs_at_fractions(frac, orders=(1, 2))
     speed, k = _speed_curvature(d1, d2)
     speed, k = speed.reshape(-1, _PROBES), k.reshape(-1, _PROBES)
     span_len = speed.mean(axis=1) * (hi - lo)
@@ -474,7 +473,8 @@ def distance_to_polyline(points: np.ndarray, poly: np.ndarray, stride: int = 8) 
     if anchors[-1] != m - 1:
         anchors = np.append(anchors, m - 1)
     k = min(4, anchors.size)
-    _, nn = cKDTree(Q[anchors]).query(P, k=k)
+    # an unbalanced tree builds in half the time and finds the same neighbours
+    _, nn = cKDTree(Q[anchors], balanced_tree=False, compact_nodes=False).query(P, k=k)
     nn = anchors[np.asarray(nn).reshape(len(P), k)]
     best = np.full(len(P), np.inf)  # squared distances
     offs = np.arange(-stride, stride + 1)

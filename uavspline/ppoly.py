@@ -135,12 +135,36 @@ class CubicPieces:
             return tuple(o[0] for o in outs)
         return tuple(o.T for o in outs)
 
-    def _eval_chunk(self, u, span, orders, outs):
-        x = u - self.x0.take(span)
+    def derivs_at_fractions(self, frac, orders=(0, 1, 2)):
+        """:meth:`derivs` at ``breaks[i] + (breaks[i+1] - breaks[i]) * frac[j]`` for every span
+        i and fraction j in [0, 1), span by span (rows i * len(frac) + j), without gathers: the
+        coefficients broadcast over the fractions. Same arithmetic, so the same bits, as
+        :meth:`derivs` at those parameters."""
+        frac = np.asarray(frac, dtype=float).ravel()
+        if not np.all((frac >= 0.0) & (frac < 1.0)):
+            raise ValueError("fractions must lie in [0, 1)")
+        x0, x1 = self.x0, self.breaks[1:]
+        outs = [np.empty((self.dim, self.n_int, frac.size)) for _ in orders]
+        for lo in range(0, self.n_int, max(1, _CHUNK // max(frac.size, 1))):
+            hi = min(self.n_int, lo + max(1, _CHUNK // max(frac.size, 1)))
+            a = x0[lo:hi, None]
+            u = a + (x1[lo:hi, None] - a) * frac[None, :]
+            self._eval_chunk(u, slice(lo, hi), orders, [o[:, lo:hi] for o in outs], x=u - a,
+                             coef=lambda p, j: self._c[p][j][lo:hi, None])
+        outs = [o.reshape(self.dim, -1) for o in outs]
+        if self._scalar:
+            return tuple(o[0] for o in outs)
+        return tuple(o.T for o in outs)
+
+    def _eval_chunk(self, u, span, orders, outs, x=None, coef=None):
+        if x is None:
+            x = u - self.x0.take(span)
+        if coef is None:
+            coef = lambda p, j: self._c[p][j].take(span)  # noqa: E731
         x3 = 3.0 * x if 1 in orders else None
         x6 = 6.0 * x if 2 in orders else None
         for j in range(self.dim):
-            c0, c1, c2, c3 = (self._c[p][j].take(span) if p >= min(orders) else None for p in range(4))
+            c0, c1, c2, c3 = (coef(p, j) if p >= min(orders) else None for p in range(4))
             for order, o in zip(orders, outs):
                 r = o[j]
                 if order == 0:  # ((c3 x + c2) x + c1) x + c0
