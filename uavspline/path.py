@@ -701,6 +701,43 @@ def with_end_tangents(points, k_max: float, start_tangent=None, end_tangent=None
     return out, index
 
 
+def _corner_deviations(c0, uh, sh, vertex_u, P):
+    """Per node, how far the curve (samples c0 at parameters uh, arc lengths sh) leaves the
+    drawn legs P; the distance of each node to the curve; the mean deviation.
+
+    See :attr:`RunPath.corner_deviation_m`, ``miss_m`` and ``deviation_mean_m``.
+    """
+    n = len(P)
+    if n >= 3:
+        mid = 0.5 * (vertex_u[:-1] + vertex_u[1:])
+        # corner window of each sample, 0..n-1: np.searchsorted(mid, uh, side="right"), counted
+        # from the other side (uh is sorted, mid short)
+        if np.all(mid[1:] >= mid[:-1]):
+            hits = np.bincount(np.searchsorted(uh, mid, side="left"), minlength=uh.size + 1)
+            w = np.cumsum(hits[:uh.size])
+        else:
+            w = np.searchsorted(mid, uh, side="right")
+    else:
+        w = np.where(uh < 0.5, 0, 1)
+    # distance of each sample to the leg before its window's vertex (w-1 -> w) and after it
+    # (w -> w+1); none before the first vertex, none after the last
+    dev = _corner_leg_distance(c0, P, w)
+    corner_dev = _group_reduce(np.maximum, dev, w, n, 0.0)
+    # a waypoint the curve does not come near (a vertex the bounding removed) is a deviation
+    # too, though every curve point may be close to some leg
+    miss = distance_to_polyline(P, c0)
+    corner_dev = np.maximum(corner_dev, miss)
+    wts = np.gradient(sh) if sh.size > 1 else np.ones(1)
+    dev_mean = float(np.sum(dev * wts) / np.sum(wts)) if np.sum(wts) > 0 else 0.0
+    return corner_dev, miss, dev_mean
+
+
+#: Runs with at least this many samples measure their corner deviations in a worker thread
+#: while the vertical plane is smoothed (numpy releases the GIL in its loops: on two cores
+#: the two overlap).
+PARALLEL_MIN_SAMPLES = 50_000
+
+
 def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: float = 1.0,
                    min_step_m: float = 0.05, max_step_m: float = 20.0,
                    seqs: Sequence[int] | None = None, smoother: Callable | None = None,
@@ -770,6 +807,13 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
     s_vertex = spread_collapsed(np.maximum.accumulate(s_vertex), pts[:, :2], L)
     s_corner = np.interp(vertex_u, uh, sh)
     lap("sample horizontal, s of waypoints")
+    # the deviation from the drawn legs needs only the horizontal samples
+    deviations = None
+    if uh.size >= PARALLEL_MIN_SAMPLES:
+        from concurrent.futures import ThreadPoolExecutor
+        pool = ThreadPoolExecutor(max_workers=1)
+        deviations = pool.submit(_corner_deviations, c0, uh, sh, vertex_u, pts[:, :2])
+        pool.shutdown(wait=False)  # the thread ends with its one task
 
     # --- vertical plane, (s, alt)
     V = None
@@ -836,30 +880,11 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
         alt_dd_1_m=np.interp(s_all, sv, add_v))
 
     lap("sample vertical, merge grids")
-    # --- deviation from the original legs, per corner
-    n = len(pts)
-    P = pts[:, :2]
-    if n >= 3:
-        mid = 0.5 * (vertex_u[:-1] + vertex_u[1:])
-        # corner window of each sample, 0..n-1: np.searchsorted(mid, uh, side="right"), counted
-        # from the other side (uh is sorted, mid short)
-        if np.all(mid[1:] >= mid[:-1]):
-            hits = np.bincount(np.searchsorted(uh, mid, side="left"), minlength=uh.size + 1)
-            w = np.cumsum(hits[:uh.size])
-        else:
-            w = np.searchsorted(mid, uh, side="right")
+    if deviations is not None:
+        corner_dev, miss, dev_mean = deviations.result()
     else:
-        w = np.where(uh < 0.5, 0, 1)
-    # distance of each sample to the leg before its window's vertex (w-1 -> w) and after it
-    # (w -> w+1); none before the first vertex, none after the last
-    dev = _corner_leg_distance(c0, P, w)
-    corner_dev = _group_reduce(np.maximum, dev, w, n, 0.0)
-    # a waypoint the curve does not come near (a vertex the bounding removed) is a deviation
-    # too, though every curve point may be close to some leg
-    miss = distance_to_polyline(P, c0)
-    corner_dev = np.maximum(corner_dev, miss)
-    wts = np.gradient(sh) if sh.size > 1 else np.ones(1)
-    dev_mean = float(np.sum(dev * wts) / np.sum(wts)) if np.sum(wts) > 0 else 0.0
+        corner_dev, miss, dev_mean = _corner_deviations(c0, uh, sh, vertex_u, pts[:, :2])
+    n = len(pts)
 
     # --- climb / descent per leg on the flown (smoothed) profile
     leg = np.clip(np.searchsorted(s_vertex, sv, side="right") - 1, 0, n - 2)
