@@ -111,3 +111,75 @@ def test_bad_arguments():
         densify(smp, 0.0)
     with pytest.raises(InputError, match="min_spacing_m"):
         densify(smp, 1.0, min_spacing_m=5.0, max_spacing_m=5.0)
+
+
+def _reach_everywhere(samples, phi, lim_h, lim_v, min_sp, max_sp, stride):
+    """Reference for _probe_reach: the reach of *every* candidate by the same bisection and
+    probes, written plainly (one candidate at a time), then the chain from the first one."""
+    s_all, E, N, A = samples.s_m, samples.east_m, samples.north_m, samples.alt_m
+    cidx = np.arange(0, s_all.size, stride)
+    if cidx[-1] != s_all.size - 1:
+        cidx = np.append(cidx, s_all.size - 1)
+    s, ph = s_all[cidx], phi[cidx]
+    m = cidx.size
+
+    def ok(a, b):
+        ia, ib = cidx[a], cidx[b]
+        ex, ny, az = E[ib] - E[ia], N[ib] - N[ia], A[ib] - A[ia]
+        L2 = ex * ex + ny * ny
+        for f in np.array([1, 2, 3, 4, 5]) / 6.0:
+            j = ia + int(np.round((ib - ia) * f))
+            px, py = E[j] - E[ia], N[j] - N[ia]
+            t = min(max((px * ex + py * ny) * (1.0 / L2) if L2 > 0 else 0.0, 0.0), 1.0)
+            if np.hypot(px - t * ex, py - t * ny) > lim_h or abs(A[j] - A[ia] - t * az) > lim_v:
+                return False
+        return True
+
+    reach = []
+    for a in range(m - 1):
+        cap = max(min(m - 1, int(np.searchsorted(s, s[a] + max_sp, side="right")) - 1), a + 1)
+        lo = max(a + 1, int(np.searchsorted(s, s[a] + min_sp, side="left")),
+                 int(np.searchsorted(ph, ph[a] + 0.4)))
+        lo = min(lo, cap)
+        hi = max(min(cap, int(np.searchsorted(ph, ph[a] + 2.5))) + 1, lo + 1)
+        while hi - lo > 1:
+            mid = (lo + hi) // 2
+            lo, hi = (mid, hi) if ok(a, mid) else (lo, mid)
+        reach.append(lo)
+    out, k = [0], 0
+    while k < m - 1:
+        k = reach[k]
+        out.append(k)
+    return cidx[np.asarray(out)]
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_probe_reach_follows_the_chain_of_every_candidates_reach(seed):
+    """Following chains only from spaced starts must give exactly the chain computed from
+    every candidate's reach (wiggly 3D paths, uneven sampling, both spacing limits active)."""
+    import uavspline.densify as D
+
+    rng = np.random.default_rng(seed)
+    m = int(rng.integers(300, 900))
+    ds = rng.exponential(rng.uniform(0.5, 4.0), m)
+    ds[rng.random(m) < 0.05] *= 40.0  # a few long gaps: the spacing limits bind there
+    s = np.concatenate([[0.0], np.cumsum(ds[:-1])])
+    heading = np.cumsum(rng.normal(0.0, 0.08, m))
+    e = np.cumsum(ds * np.cos(heading))
+    n = np.cumsum(ds * np.sin(heading))
+    alt = 100.0 + np.cumsum(rng.normal(0.0, 0.3, m))
+    k = np.abs(np.gradient(heading, s))
+    smp = _samples(s, e, n, alt, k, np.zeros(m))
+    phi = np.concatenate([[0.0], np.cumsum(0.5 * (np.sqrt(k[1:] / 8) + np.sqrt(k[:-1] / 8)) * ds[:-1])])
+    phi += s / 500.0
+    args = (smp, phi, 0.98, 0.98, float(rng.uniform(0.0, 5.0)), float(rng.uniform(30.0, 300.0)))
+    for stride in (1, 2, 3):
+        want = _reach_everywhere(*args, stride)
+        for lanes in (1, 7, 64):
+            old = D.LANE_SPACING
+            try:
+                D.LANE_SPACING = lanes
+                got = D._probe_reach(*args, stride)
+            finally:
+                D.LANE_SPACING = old
+            assert np.array_equal(got, want), (lanes, stride)

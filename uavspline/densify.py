@@ -467,12 +467,24 @@ def _probe_reach(samples, phi, lim_h, lim_v, min_spacing_m, max_spacing_m, strid
     def reach_of(a):
         """Reach of the candidates ``a`` (sorted, unique, < m - 1): bisection, all at once."""
         sa, pa = s[a], ph[a]
-        cap = np.minimum(m - 1, np.searchsorted(s, sa + max_spacing_m, side="right") - 1)
-        cap = np.maximum(cap, a + 1)
-        lo = np.maximum(a + 1, np.searchsorted(s, sa + min_spacing_m, side="left"))
-        lo = np.maximum(lo, np.searchsorted(ph, pa + 0.4))
+        lo_ph = np.searchsorted(ph, pa + 0.4)
+        hi_ph = np.searchsorted(ph, pa + 2.5)
+        # the spacing bounds by binary search only where they can bind (the density ones
+        # mostly decide; the results are those of searching everywhere): the minimum
+        # spacing where the density's lower end is closer, the maximum where the last
+        # candidate the bracket can reach (or its lower end) is further
+        lo = np.maximum(a + 1, lo_ph)
+        near = np.nonzero(s[np.minimum(lo, m - 1)] < sa + min_spacing_m)[0]
+        if near.size:
+            lo[near] = np.maximum(lo[near], np.searchsorted(s, sa[near] + min_spacing_m, side="left"))
+        top = np.minimum(hi_ph, m - 1)
+        cap = np.full(a.size, m - 1)
+        far = np.nonzero((s[top] > sa + max_spacing_m) | (lo > top))[0]
+        if far.size:
+            cap[far] = np.searchsorted(s, sa[far] + max_spacing_m, side="right") - 1
+        cap = np.maximum(np.minimum(cap, m - 1), a + 1)
         lo = np.minimum(lo, cap)
-        hi = np.minimum(cap, np.searchsorted(ph, pa + 2.5)) + 1
+        hi = np.minimum(cap, hi_ph) + 1
         hi = np.maximum(hi, lo + 1)
         act = np.nonzero(hi - lo > 1)[0]
         while act.size:
