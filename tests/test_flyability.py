@@ -36,12 +36,16 @@ P95_MAX_M = 5.0
 
 
 NOT_YET = {
-    "circuit-sharp.waypoints": "p95 5.3 m: 15 m where the takeoff leg (straight, kept as drawn) "
-                               "meets the DO_JUMP target, and at the exit after the last pass",
-    "survey-short-lanes.waypoints": "U-turns between lanes closer than 4 turn radii are cut across "
-                                    "(320 m from the legs)",
-    "CMAC-grid.waypoints": "U-turns between lanes closer than 4 turn radii are cut across (463 m)",
-    "flaps.waypoints": "the 93 m wide circuit collapses to a line at an 85 m turn radius (375 m)",
+    # U-turns too tight for the turn radius are flown as bulbs outside the lanes (uavspline.turns:
+    # lanes flown, lane ends passed, tests/test_turns.py); the bulbs count as deviation here
+    "circuit-sharp.waypoints": "deviation 478 m > 2 turn radii: the 6-7 hairpin pair is flown as an "
+                               "outside bulb (the flight itself: p95 3.7 m, no roll saturation)",
+    "survey-short-lanes.waypoints": "deviation 569 m: outside bulbs; p95 5.4 m, 66 m and roll at the "
+                                    "limit turning from the takeoff onto the first lane",
+    "CMAC-grid.waypoints": "deviation 527 m: outside bulbs; p95 6.5 m, 55 m and roll at the limit "
+                           "turning from the takeoff onto the DO_JUMP target, 38 m on the jump leg",
+    "flaps.waypoints": "deviation 567 m: outside bulbs at the south U-turns; p95 6.0 m, 38 m and roll "
+                       "at the limit where the runs meet the DO_JUMP leg (the north U-turn)",
     "Dalby-OBC2016.waypoints": "the 250 m search loop (items 9-13) collapses at an 85 m turn radius "
                                "(407 m) and its DO_JUMP leg reverses: flown as full-bank circles",
     "ap-terrain.waypoints": "the first waypoint reverses the takeoff leg (a 170 degree corner at an "

@@ -104,6 +104,8 @@ class RunPath:
     _v_s: np.ndarray
     _h_pp: Any = None
     _v_pp: Any = None
+    #: Groups of corners turned outside (:class:`uavspline.turns.OutsideTurn`), by node index.
+    outside_turns: tuple = ()
 
     def _pieces(self):
         h = self._h_pp if self._h_pp is not None else _as_pieces(self.horizontal)
@@ -566,7 +568,9 @@ def corner_room(points: np.ndarray, k_max: float, slack: float = CORNER_ROOM_SLA
     half = 0.5 * alpha
     with np.errstate(divide="ignore", invalid="ignore"):
         g = np.where(np.sin(half) > 1e-9, 4.0 * np.cos(half) / np.sin(half) ** 2, np.inf)
-    room[1:-1] = np.where(ok, slack * g / k_max, 0.0)
+    # a vertex within rounding of straight (arccos loses half the digits near pi) needs no room:
+    # a point micrometres from it would only make a degenerate leg
+    room[1:-1] = np.where(ok & (alpha < np.pi - 1e-6), slack * g / k_max, 0.0)
     return room
 
 
@@ -738,11 +742,24 @@ def _corner_deviations(c0, uh, sh, vertex_u, P):
 PARALLEL_MIN_SAMPLES = 50_000
 
 
+def _turns_step(poly: np.ndarray, node_index: np.ndarray, k_max: float, turns: str):
+    """The outside-turns stage (:mod:`uavspline.turns`) on a polygon holding the nodes at
+    ``node_index``: new polygon, position of each old vertex in it, turns (by node index)."""
+    from uavspline.turns import TURN_MODES, plan_outside_turns, turns_by_node
+
+    if turns not in TURN_MODES:
+        raise InputError(f"turns must be one of {TURN_MODES}, got {turns!r}")
+    if turns == "inside":
+        return poly, np.arange(len(poly)), ()
+    res = plan_outside_turns(poly, k_max)
+    return res.points, res.index, turns_by_node(res.turns, node_index)
+
+
 def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: float = 1.0,
                    min_step_m: float = 0.05, max_step_m: float = 20.0,
                    seqs: Sequence[int] | None = None, smoother: Callable | None = None,
                    method: str = "auto", timings: dict | None = None,
-                   start_tangent=None, end_tangent=None) -> RunPath:
+                   start_tangent=None, end_tangent=None, turns: str = "outside") -> RunPath:
     """Smooth one run in both planes and sample the 3D path.
 
     Parameters
@@ -765,6 +782,10 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
     start_tangent, end_tangent : array_like (2,), optional
         Direction the curve must have at its first / last point, when not along the first /
         last leg (a waypoint anchor the aircraft flies through: see :func:`with_end_tangents`).
+    turns : {"outside", "inside"}
+        ``"outside"``: U-turns too tight for the segment method are planned as bulbs beyond
+        the legs (:func:`uavspline.turns.plan_outside_turns`); ``"inside"``: never (the curve
+        stays in the hull of the waypoints, cutting across such turns).
 
     Raises
     ------
@@ -787,8 +808,10 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
     lap = _Laps(timings)
     # --- horizontal plane
     e_poly, e_index = with_end_tangents(pts[:, :2], k_h_1_m, start_tangent, end_tangent)
-    h_poly, h_index = subdivide_for_corners(e_poly, k_h_1_m)
-    h_index = h_index[e_index]
+    # after the end tangents: a turn next to a run end must start from the leg really flown
+    t_poly, t_index, t_turns = _turns_step(e_poly, e_index, k_h_1_m, turns)
+    h_poly, h_index = subdivide_for_corners(t_poly, k_h_1_m)
+    h_index = h_index[t_index[e_index]]
     H = smooth(h_poly, k_h_1_m, method=method)
     hp = _as_pieces(H)
     lap("smooth horizontal")
@@ -904,4 +927,4 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
     return RunPath(horizontal=H, vertical=V, points=pts, s_vertex_m=s_vertex, s_corner_m=s_corner,
                    length_m=L, corner_deviation_m=corner_dev, miss_m=miss, deviation_mean_m=dev_mean,
                    grades=grades, samples=samples, _h_u=uh, _h_s=sh, _v_u=uv, _v_s=sv,
-                   _h_pp=hp, _v_pp=vp)
+                   _h_pp=hp, _v_pp=vp, outside_turns=t_turns)
