@@ -426,7 +426,7 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
 def _outside_turns_report(runs) -> list:
     """One row per group of corners turned outside: its seqs, the planned turn, and how far
     the smoothed curve leaves the convex hull of the run's waypoints between its ends."""
-    from uavspline.turns import hull_excursion_m
+    from uavspline.turns import ConvexHullDistance
 
     rows = []
     for rr in runs:
@@ -434,11 +434,13 @@ def _outside_turns_report(runs) -> list:
         if p is None or not p.outside_turns:
             continue
         S = p.samples
-        curve = np.column_stack([S.east_m, S.north_m])
+        hull = ConvexHullDistance(p.points[:, :2])  # one hull per run, not per turn
         for t in p.outside_turns:
             a, b = t.first_index, t.last_index
-            sel = (S.s_m >= p.s_vertex_m[a]) & (S.s_m <= p.s_vertex_m[b])
-            exc = hull_excursion_m(p.points[:, :2], curve[sel])
+            # the samples with s_vertex[a] <= s <= s_vertex[b] (s is sorted)
+            i = int(np.searchsorted(S.s_m, p.s_vertex_m[a], side="left"))
+            j = int(np.searchsorted(S.s_m, p.s_vertex_m[b], side="right"))
+            exc = hull(np.column_stack([S.east_m[i:j], S.north_m[i:j]]))
             rows.append({"first_seq": rr.node_seqs[a], "last_seq": rr.node_seqs[b],
                          "seqs": list(rr.node_seqs[a:b + 1]), "words": list(t.words),
                          "radius_m": t.radius_m, "planned_length_m": t.length_m,

@@ -312,28 +312,47 @@ def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray
 def hull_excursion_m(hull_points, points) -> np.ndarray:
     """Distance (m) from each of ``points`` (k, 2) to the convex hull of ``hull_points`` (n, 2)
     (0 inside it)."""
-    from scipy.spatial import ConvexHull, QhullError
+    return ConvexHullDistance(hull_points)(points)
 
-    H = np.asarray(hull_points, dtype=float)
-    P = np.asarray(points, dtype=float).reshape(-1, 2)
-    if len(P) == 0:
-        return np.zeros(0)
-    try:
-        hull = ConvexHull(H)
-        ring = H[hull.vertices]
-        inside = np.all(P @ hull.equations[:, :2].T + hull.equations[:, 2] <= 1e-9, axis=1)
-    except (QhullError, ValueError):  # fewer than 3 points, or all on a line: a segment
-        d = H - H[0]
-        far = H[int(np.argmax(np.hypot(d[:, 0], d[:, 1])))]
-        e = far - H[0]
-        proj = d @ e
-        ring = np.array([H[int(np.argmin(proj))], H[int(np.argmax(proj))]])
-        inside = np.zeros(len(P), bool)
-    dist = np.full(len(P), np.inf)
-    for i in range(len(ring)):
-        dist = np.minimum(dist, _segment_distance(P, ring[i], ring[(i + 1) % len(ring)]))
-    dist[inside] = 0.0
-    return dist
+
+class ConvexHullDistance:
+    """:func:`hull_excursion_m` with the hull built once, for many point sets (every turn of a
+    run is measured against the hull of all its waypoints)."""
+
+    def __init__(self, hull_points):
+        from scipy.spatial import ConvexHull, QhullError
+
+        H = np.asarray(hull_points, dtype=float)
+        self._eq = None
+        try:
+            hull = ConvexHull(H)
+            self.ring = H[hull.vertices]
+            self._eq = hull.equations
+        except (QhullError, ValueError):  # fewer than 3 points, or all on a line: a segment
+            d = H - H[0]
+            far = H[int(np.argmax(np.hypot(d[:, 0], d[:, 1])))]
+            e = far - H[0]
+            proj = d @ e
+            self.ring = np.array([H[int(np.argmin(proj))], H[int(np.argmax(proj))]])
+
+    def __call__(self, points) -> np.ndarray:
+        P = np.asarray(points, dtype=float).reshape(-1, 2)
+        if len(P) == 0:
+            return np.zeros(0)
+        if self._eq is not None:
+            inside = np.all(P @ self._eq[:, :2].T + self._eq[:, 2] <= 1e-9, axis=1)
+        else:
+            inside = np.zeros(len(P), bool)
+        dist = np.zeros(len(P))
+        out = np.nonzero(~inside)[0]
+        if out.size:  # only the points outside need their distance to the boundary
+            Q = P[out]
+            d = np.full(len(Q), np.inf)
+            ring = self.ring
+            for i in range(len(ring)):
+                d = np.minimum(d, _segment_distance(Q, ring[i], ring[(i + 1) % len(ring)]))
+            dist[out] = d
+        return dist
 
 
 # --------------------------------------------------------------------------- the planner
@@ -542,14 +561,18 @@ def plan_outside_turns(points, k_max: float, *, step_deg: float = STEP_DEG,
     if not planned:
         return TurnsResult(P.copy(), index, ())
     rows = []
+    count = 0  # vertices so far (a running count: summing the rows each time is quadratic)
     for i in range(n):
-        index[i] = sum(len(r) for r in rows)
+        index[i] = count
         rows.append(P[i:i + 1])
+        count += 1
         if i in inserts_after:
             rows.append(inserts_after[i])
+            count += len(inserts_after[i])
     out = np.concatenate(rows)
+    hull = ConvexHullDistance(P)
     for a, b, words, rho, length, miss, samples in planned:
-        exc = float(hull_excursion_m(P, samples).max())
+        exc = float(hull(samples).max())
         turns.append(OutsideTurn(first_index=a, last_index=b, words=words, radius_m=rho,
                                  length_m=length, inside_miss_m=miss, excursion_m=exc,
                                  planned_en=samples))
