@@ -55,6 +55,7 @@ deviation is reported; a flyable U-turn there needs a path outside the convex hu
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -113,12 +114,23 @@ def _corner_k(p):
     return np.where(np.isnan(k), np.inf, k)
 
 
+#: Up to this many corners :func:`_triple_k` runs on Python floats: a numpy call costs about a
+#: microsecond whatever its size, and the loop's later phases fix a handful of corners each.
+_SCALAR_MAX = 12
+
+
 def _triple_k(a, v, c):
     """Peak curvature of the corners (a, v, c), arrays of shape (k, 2) each.
 
     The hot path of the loop: component-wise, no temporaries of shape (k, 2), run under the
-    caller's ``np.errstate``. Zero-length legs and NaNs come out as inf.
+    caller's ``np.errstate``. Zero-length legs and NaNs come out as inf. A few corners are
+    computed on Python floats (the same IEEE operations in the same order, so the same bits;
+    anything unusual falls back to the arrays).
     """
+    if len(a) <= _SCALAR_MAX:
+        k = _triple_k_floats(a, v, c)
+        if k is not None:
+            return k
     ax = v[:, 0] - a[:, 0]
     ay = v[:, 1] - a[:, 1]
     bx = c[:, 0] - v[:, 0]
@@ -144,6 +156,51 @@ def _triple_k(a, v, c):
     bad = ~(d > 0) | np.isnan(k) | ((s == 0) & (omc < 1.0)) | (lo == 0)
     k[bad] = np.inf
     return k
+
+
+def _triple_k_floats(a, v, c):
+    """:func:`_triple_k` on Python floats, operation for operation; None when a value needs
+    numpy's handling of special cases (a division by zero, a square root of a negative
+    number, a NaN), which then computes the whole batch."""
+    sqrt = math.sqrt
+    inf = math.inf
+    out = []
+    try:
+        for (a0, a1), (v0, v1), (c0, c1) in zip(a.tolist(), v.tolist(), c.tolist()):
+            ax = v0 - a0
+            ay = v1 - a1
+            bx = c0 - v0
+            by = c1 - v1
+            l1 = sqrt(ax * ax + ay * ay)
+            l2 = sqrt(bx * bx + by * by)
+            lo = l1 if l1 <= l2 else l2
+            if lo == 0:
+                out.append(inf)
+                continue
+            s = abs(ax * by - ay * bx) / (l1 * l2)
+            dx = ax / l1 + bx / l2
+            dy = ay / l1 + by / l2
+            omc = 0.5 * (dx * dx + dy * dy)
+            r = (l1 if l1 >= l2 else l2) / lo
+            one_r = 1.0 + r
+            rw = r * omc
+            b_ = 4.0 * (one_r - rw)
+            x = 4.0 / (sqrt(b_ * b_ + 20.0 * (one_r * one_r - 2.0 * rw)) - b_)
+            if x != x:
+                return None
+            w = x if x < 1.0 else 1.0
+            e = 2.0 - one_r * w
+            d = e * e + 2.0 * rw * w * (2.0 - w)
+            if not d > 0 or (s == 0 and omc < 1.0):
+                out.append(inf)
+                continue
+            k = 16.0 * r * sqrt(w) * s / (lo * d * sqrt(d))
+            if k != k:
+                return None
+            out.append(k)
+    except (ZeroDivisionError, ValueError, OverflowError):
+        return None
+    return np.array(out, dtype=np.float64)
 
 
 def _mix(z):

@@ -78,7 +78,6 @@ class SmoothResult:
     n_single: int = 0
     n_double: int = 0
     n_deleted: int = 0
-    pieces: Any = field(default=None, repr=False, compare=False)
     #: (n_span, bounded origin, merged input points): what the lazy measures need
     _measure_args: Any = field(default=None, repr=False, compare=False)
 
@@ -99,8 +98,13 @@ class SmoothResult:
     def length_m(self) -> float:
         return _length(self._pieces(), self._measure_args[0])
 
+    @functools.cached_property
+    def pieces(self) -> CubicPieces:
+        """``spline`` in piecewise-polynomial form (built on first access)."""
+        return CubicPieces(self.spline)
+
     def _pieces(self) -> CubicPieces:
-        return self.pieces if self.pieces is not None else CubicPieces(self.spline)
+        return self.pieces
 
     @property
     def max_curvature_1_m(self) -> float:
@@ -336,7 +340,6 @@ def smooth_polyline(points, k_max, method="auto"):
     poly[0] = raw[0]
     poly[-1] = raw[-1]
     spline = spline_from_polyline(poly)
-    pieces = CubicPieces(spline)
     n_span = 2 * len(poly) - 2
     vertex_knot = np.arange(len(poly), dtype=np.float64) * 2.0 / n_span
     # Input vertex i -> merged vertex group[i] -> bounded vertex standing for it.
@@ -357,6 +360,5 @@ def smooth_polyline(points, k_max, method="auto"):
         n_single=bounded.n_single,
         n_double=bounded.n_double,
         n_deleted=bounded.n_deleted,
-        pieces=pieces,
         _measure_args=(n_span, bounded.origin, merged),
     )

@@ -1,0 +1,56 @@
+"""The bounding loop's corner curvature on Python floats must be bit-identical to the arrays."""
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import uavspline.bound as B
+
+
+def _arrays_only(a, v, c):
+    old = B._SCALAR_MAX
+    try:
+        B._SCALAR_MAX = -1
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            return B._triple_k(a, v, c)
+    finally:
+        B._SCALAR_MAX = old
+
+
+def _corners(rng, k):
+    """Corners of every kind: random, collinear, reversals, repeated points, huge and tiny."""
+    a, v, c = (rng.normal(0, 10.0 ** rng.uniform(-3, 5), (k, 2)) for _ in range(3))
+    kind = rng.integers(0, 6, k)
+    c[kind == 1] = v[kind == 1] + 2.5 * (v[kind == 1] - a[kind == 1])      # straight on
+    c[kind == 2] = v[kind == 2] + 0.7 * (a[kind == 2] - v[kind == 2])      # exact reversal
+    a[kind == 3] = v[kind == 3]                                            # zero-length leg
+    c[kind == 4] = v[kind == 4] + 1e-12 * rng.normal(size=(int((kind == 4).sum()), 2))
+    v[kind == 5] += 1e7
+    return a, v, c
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), k=st.integers(1, 12))
+def test_floats_equal_arrays_bit_for_bit(seed, k):
+    a, v, c = _corners(np.random.default_rng(seed), k)
+    got = B._triple_k_floats(a, v, c)
+    want = _arrays_only(a, v, c)
+    if got is not None:  # None: the arrays handle it (the caller falls back)
+        assert np.array_equal(got, want)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        assert np.array_equal(B._triple_k(a, v, c), want)
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_bounding_unchanged_by_the_float_path(seed, monkeypatch):
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(3, 120))
+    p = np.cumsum(rng.normal(0, rng.uniform(5, 300), (n, 2)), axis=0)
+    for method in ("auto", "single", "double"):
+        fast = B.bound_polyline(p, 0.02, method)
+        with monkeypatch.context() as mp:
+            mp.setattr(B, "_SCALAR_MAX", -1)
+            slow = B.bound_polyline(p, 0.02, method)
+        assert np.array_equal(fast.points, slow.points)
+        assert np.array_equal(fast.corner_k, slow.corner_k)
+        assert np.array_equal(fast.origin, slow.origin)
