@@ -54,3 +54,28 @@ def test_bounding_unchanged_by_the_float_path(seed, monkeypatch):
         assert np.array_equal(fast.points, slow.points)
         assert np.array_equal(fast.corner_k, slow.corner_k)
         assert np.array_equal(fast.origin, slow.origin)
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_single_moves_floats_equal_arrays(seed):
+    """The regula falsi on floats lands on the same bits as on arrays, corner by corner."""
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(3, 14))
+    p = np.cumsum(rng.normal(0, 10.0 ** rng.uniform(-1, 4), (n + 2, 2)), axis=0)
+    if seed % 3 == 0:
+        p[2] = p[1]  # a zero-length leg
+    if seed % 4 == 1:
+        p[3] = p[2] + 0.5 * (p[1] - p[2])  # an exact reversal
+    ci = np.arange(n)
+    kt = 0.02 * rng.uniform(0.3, 1.0, n) if seed % 2 else 0.02
+    old = B._SCALAR_MAX
+    try:
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            B._SCALAR_MAX = 64
+            fast = B._single_moves(p, ci, kt)
+            B._SCALAR_MAX = -1
+            slow = B._single_moves(p, ci, kt)
+    finally:
+        B._SCALAR_MAX = old
+    assert np.array_equal(fast[0], slow[0], equal_nan=True)
+    assert np.array_equal(fast[1], slow[1], equal_nan=True)

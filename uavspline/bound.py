@@ -162,44 +162,89 @@ def _triple_k_floats(a, v, c):
     """:func:`_triple_k` on Python floats, operation for operation; None when a value needs
     numpy's handling of special cases (a division by zero, a square root of a negative
     number, a NaN), which then computes the whole batch."""
-    sqrt = math.sqrt
-    inf = math.inf
     out = []
+    for (a0, a1), (v0, v1), (c0, c1) in zip(a.tolist(), v.tolist(), c.tolist()):
+        k = _corner_k_float(a0, a1, v0, v1, c0, c1)
+        if k is None:
+            return None
+        out.append(k)
+    return np.array(out, dtype=np.float64)
+
+
+def _corner_k_float(a0, a1, v0, v1, c0, c1):
+    """One corner of :func:`_triple_k_floats` (None: leave it to the arrays)."""
+    sqrt = math.sqrt
     try:
-        for (a0, a1), (v0, v1), (c0, c1) in zip(a.tolist(), v.tolist(), c.tolist()):
-            ax = v0 - a0
-            ay = v1 - a1
-            bx = c0 - v0
-            by = c1 - v1
-            l1 = sqrt(ax * ax + ay * ay)
-            l2 = sqrt(bx * bx + by * by)
-            lo = l1 if l1 <= l2 else l2
-            if lo == 0:
-                out.append(inf)
-                continue
-            s = abs(ax * by - ay * bx) / (l1 * l2)
-            dx = ax / l1 + bx / l2
-            dy = ay / l1 + by / l2
-            omc = 0.5 * (dx * dx + dy * dy)
-            r = (l1 if l1 >= l2 else l2) / lo
-            one_r = 1.0 + r
-            rw = r * omc
-            b_ = 4.0 * (one_r - rw)
-            x = 4.0 / (sqrt(b_ * b_ + 20.0 * (one_r * one_r - 2.0 * rw)) - b_)
-            if x != x:
-                return None
-            w = x if x < 1.0 else 1.0
-            e = 2.0 - one_r * w
-            d = e * e + 2.0 * rw * w * (2.0 - w)
-            if not d > 0 or (s == 0 and omc < 1.0):
-                out.append(inf)
-                continue
-            k = 16.0 * r * sqrt(w) * s / (lo * d * sqrt(d))
-            if k != k:
-                return None
-            out.append(k)
+        ax = v0 - a0
+        ay = v1 - a1
+        bx = c0 - v0
+        by = c1 - v1
+        l1 = sqrt(ax * ax + ay * ay)
+        l2 = sqrt(bx * bx + by * by)
+        lo = l1 if l1 <= l2 else l2
+        if lo == 0:
+            return math.inf
+        s = abs(ax * by - ay * bx) / (l1 * l2)
+        dx = ax / l1 + bx / l2
+        dy = ay / l1 + by / l2
+        omc = 0.5 * (dx * dx + dy * dy)
+        r = (l1 if l1 >= l2 else l2) / lo
+        one_r = 1.0 + r
+        rw = r * omc
+        b_ = 4.0 * (one_r - rw)
+        x = 4.0 / (sqrt(b_ * b_ + 20.0 * (one_r * one_r - 2.0 * rw)) - b_)
+        if x != x:
+            return None
+        w = x if x < 1.0 else 1.0
+        e = 2.0 - one_r * w
+        d = e * e + 2.0 * rw * w * (2.0 - w)
+        if not d > 0 or (s == 0 and omc < 1.0):
+            return math.inf
+        k = 16.0 * r * sqrt(w) * s / (lo * d * sqrt(d))
     except (ZeroDivisionError, ValueError, OverflowError):
         return None
+    return None if k != k else k
+
+
+def _single_fracs_floats(a, v, c, step, f_lo0, k_target):
+    """The regula falsi of :func:`_single_moves` on Python floats, corner by corner (the same
+    operations, so the same bits); a corner whose curvature needs the arrays gets it there."""
+    out = []
+    for (a0, a1), (v0, v1), (c0, c1), (s0, s1), f_lo, kt in zip(
+            a.tolist(), v.tolist(), c.tolist(), step.tolist(), f_lo0.tolist(), k_target):
+        lo, hi = 0.0, 1.0
+        f_hi = -kt
+        side = 0
+        for it in range(_SOLVE_ITERS):
+            x = math.nan
+            if it < _SOLVE_ITERS - _BISECT_TAIL:
+                try:
+                    x = hi - f_hi * (hi - lo) / (f_hi - f_lo)
+                except ZeroDivisionError:  # numpy: inf or nan, so bisection
+                    pass
+                if not (math.isfinite(x) and x > lo and x < hi):
+                    x = 0.5 * (lo + hi)
+            else:
+                x = 0.5 * (lo + hi)
+            vx = v0 + x * s0
+            vy = v1 + x * s1
+            k = _corner_k_float(a0, a1, vx, vy, c0, c1)
+            if k is None:
+                with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+                    k = float(_triple_k(np.array([[a0, a1]]), np.array([[vx, vy]]),
+                                        np.array([[c0, c1]]))[0])
+            fx = k - kt
+            ok = fx <= 0
+            if ok and side == 1:
+                f_lo = 0.5 * f_lo
+            if not ok and side == -1:
+                f_hi = 0.5 * f_hi
+            side = 1 if ok else -1
+            if ok:
+                hi, f_hi = x, fx
+            else:
+                lo, f_lo = x, fx
+        out.append(hi)
     return np.array(out, dtype=np.float64)
 
 
@@ -270,6 +315,9 @@ def _single_moves(p, ci, k_target):
     hi = np.ones(n)
     f_lo = _triple_k(a, v, c) - k_target
     f_hi = np.full(n, -k_target)  # at l = 1 the corner is straight: k = 0
+    if n <= _SCALAR_MAX:  # a few corners: on Python floats (same bits)
+        hi = _single_fracs_floats(a, v, c, step, f_lo, np.broadcast_to(k_target, (n,)).tolist())
+        return v + hi[:, None] * step, hi
     side = np.zeros(n, dtype=np.int8)
     for it in range(_SOLVE_ITERS):
         if it < _SOLVE_ITERS - _BISECT_TAIL:
