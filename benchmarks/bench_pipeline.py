@@ -5,8 +5,9 @@ walk of plain waypoints (legs 250-600 m, turns up to ±100°, altitude steps of 
 one run each, flown at 22 m/s and 45° bank (turn radius 49 m), tolerance 1 m, no item budget
 (``max_items=0``; 10,000 corners do not fit 700 items at any tolerance). Prints the best of a
 few repeats per size, the time of every stage, the dense waypoint count next to its lower bound,
-and the 10x-size ratios (1 = time grows linearly with the waypoint count). Target: 10,000
-waypoints in under 1 s in-process.
+and the 10x-size ratios (10 = time grows linearly with the waypoint count), then the 10,000
+waypoints again with ``turns="inside"`` (no outside-turn planning). Target: 10,000 waypoints in
+under 1 s in-process.
 """
 from __future__ import annotations
 
@@ -38,13 +39,13 @@ def mission(n: int, seed: int = 0) -> Mission:
     return Mission.from_items(items)
 
 
-def run(n: int, repeat: int):
+def run(n: int, repeat: int, **kwargs):
     m = mission(n)
     limits = Limits(airspeed_m_s=22.0)
     best, best_res = float("inf"), None
     for _ in range(repeat):
         t = time.perf_counter()
-        res = smooth_mission(m, limits, tolerance_m=1.0, max_items=0)
+        res = smooth_mission(m, limits, tolerance_m=1.0, max_items=0, **kwargs)
         dt = time.perf_counter() - t
         if dt < best:
             best, best_res = dt, res
@@ -70,6 +71,13 @@ def main() -> None:
         print(f"  {a:>6} -> {b:<6} {totals[b] / totals[a]:6.2f}x")
     verdict = "PASS" if totals[10_000] < 1.0 else "MISS"
     print(f"10,000 waypoints: {totals[10_000]:.3f} s  ({verdict}: target < 1 s)")
+    # the same without outside turns (planning them smooths every candidate group on its own)
+    t_in, res_in = run(10_000, repeat=3, turns="inside")
+    rep = res_in.report
+    print(f"10,000 waypoints, --turns inside: {t_in:.3f} s  ({'PASS' if t_in < 1.0 else 'MISS'}: "
+          f"target < 1 s; {rep['dense_item_count']} dense waypoints, "
+          f"{rep['dense_item_count'] / max(rep['lower_bound_3d'], 1e-9):.2f}x the lower bound; "
+          f"outside turns cost {totals[10_000] / t_in:.2f}x)")
 
 
 if __name__ == "__main__":
