@@ -426,7 +426,7 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
 def _outside_turns_report(runs) -> list:
     """One row per group of corners turned outside: its seqs, the planned turn, and how far
     the smoothed curve leaves the convex hull of the run's waypoints between its ends."""
-    from uavspline.turns import convex_hull, hull_excursion_m
+    from uavspline.turns import ConvexHullDistance
 
     rows = []
     for rr in runs:
@@ -434,12 +434,13 @@ def _outside_turns_report(runs) -> list:
         if p is None or not p.outside_turns:
             continue
         S = p.samples
-        hull = convex_hull(p.points[:, :2])
+        hull = ConvexHullDistance(p.points[:, :2])  # one hull per run, not per turn
         for t in p.outside_turns:
             a, b = t.first_index, t.last_index
-            lo, hi = np.searchsorted(S.s_m, [p.s_vertex_m[a], p.s_vertex_m[b]], side="left")
-            curve = np.column_stack([S.east_m[lo:hi + 1], S.north_m[lo:hi + 1]])
-            exc = hull_excursion_m(None, curve, hull)
+            # the samples with s_vertex[a] <= s <= s_vertex[b] (s is sorted)
+            i = int(np.searchsorted(S.s_m, p.s_vertex_m[a], side="left"))
+            j = int(np.searchsorted(S.s_m, p.s_vertex_m[b], side="right"))
+            exc = hull(np.column_stack([S.east_m[i:j], S.north_m[i:j]]))
             rows.append({"first_seq": rr.node_seqs[a], "last_seq": rr.node_seqs[b],
                          "seqs": list(rr.node_seqs[a:b + 1]), "words": list(t.words),
                          "radius_m": t.radius_m, "planned_length_m": t.length_m,

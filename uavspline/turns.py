@@ -54,7 +54,7 @@ import numpy as np
 from uavspline.errors import InputError
 
 __all__ = ["OutsideTurn", "TurnsResult", "plan_outside_turns", "turns_by_node", "dubins_shortest",
-           "dubins_points", "convex_hull", "hull_excursion_m", "TURN_MODES"]
+           "dubins_points", "hull_excursion_m", "ConvexHullDistance", "TURN_MODES"]
 
 #: Accepted values of the ``turns`` switch of :func:`uavspline.smooth_mission`.
 TURN_MODES = ("outside", "inside")
@@ -310,40 +310,50 @@ def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray
     return np.hypot(d[:, 0], d[:, 1])
 
 
-def convex_hull(points):
-    """The convex hull of ``points`` (n, 2) for :func:`hull_excursion_m`: its ring of vertices
-    (k, 2) and its edge equations (None when the points are all on a line: a segment)."""
-    from scipy.spatial import ConvexHull, QhullError
-
-    H = np.asarray(points, dtype=float)
-    try:
-        hull = ConvexHull(H)
-        return H[hull.vertices], hull.equations
-    except (QhullError, ValueError):  # fewer than 3 points, or all on a line
-        d = H - H[0]
-        far = H[int(np.argmax(np.hypot(d[:, 0], d[:, 1])))]
-        proj = d @ (far - H[0])
-        return np.array([H[int(np.argmin(proj))], H[int(np.argmax(proj))]]), None
-
-
-def hull_excursion_m(hull_points, points, hull=None) -> np.ndarray:
+def hull_excursion_m(hull_points, points) -> np.ndarray:
     """Distance (m) from each of ``points`` (k, 2) to the convex hull of ``hull_points`` (n, 2)
-    (0 inside it). ``hull``: :func:`convex_hull` of ``hull_points``, when already known."""
-    ring, eq = hull if hull is not None else convex_hull(hull_points)
-    P = np.asarray(points, dtype=float).reshape(-1, 2)
-    if len(P) == 0:
-        return np.zeros(0)
-    inside = (np.all(P @ eq[:, :2].T + eq[:, 2] <= 1e-9, axis=1) if eq is not None
-              else np.zeros(len(P), bool))
-    dist = np.zeros(len(P))
-    out = ~inside
-    if out.any():
-        Q = P[out]
-        best = np.full(len(Q), np.inf)
-        for i in range(len(ring)):
-            best = np.minimum(best, _segment_distance(Q, ring[i], ring[(i + 1) % len(ring)]))
-        dist[out] = best
-    return dist
+    (0 inside it)."""
+    return ConvexHullDistance(hull_points)(points)
+
+
+class ConvexHullDistance:
+    """:func:`hull_excursion_m` with the hull built once, for many point sets (every turn of a
+    run is measured against the hull of all its waypoints)."""
+
+    def __init__(self, hull_points):
+        from scipy.spatial import ConvexHull, QhullError
+
+        H = np.asarray(hull_points, dtype=float)
+        self._eq = None
+        try:
+            hull = ConvexHull(H)
+            self.ring = H[hull.vertices]
+            self._eq = hull.equations
+        except (QhullError, ValueError):  # fewer than 3 points, or all on a line: a segment
+            d = H - H[0]
+            far = H[int(np.argmax(np.hypot(d[:, 0], d[:, 1])))]
+            e = far - H[0]
+            proj = d @ e
+            self.ring = np.array([H[int(np.argmin(proj))], H[int(np.argmax(proj))]])
+
+    def __call__(self, points) -> np.ndarray:
+        P = np.asarray(points, dtype=float).reshape(-1, 2)
+        if len(P) == 0:
+            return np.zeros(0)
+        if self._eq is not None:
+            inside = np.all(P @ self._eq[:, :2].T + self._eq[:, 2] <= 1e-9, axis=1)
+        else:
+            inside = np.zeros(len(P), bool)
+        dist = np.zeros(len(P))
+        out = np.nonzero(~inside)[0]
+        if out.size:  # only the points outside need their distance to the boundary
+            Q = P[out]
+            d = np.full(len(Q), np.inf)
+            ring = self.ring
+            for i in range(len(ring)):
+                d = np.minimum(d, _segment_distance(Q, ring[i], ring[(i + 1) % len(ring)]))
+            dist[out] = d
+        return dist
 
 
 # --------------------------------------------------------------------------- the planner
@@ -632,7 +642,8 @@ def plan_outside_turns(points, k_max: float, *, step_deg: float = STEP_DEG,
         planned.append((a, b, words, rho, length, miss, samples))
     if not planned:
         return TurnsResult(P.copy(), index, ())
-    rows, count = [], 0
+    rows = []
+    count = 0  # vertices so far (a running count: summing the rows each time is quadratic)
     for i in range(n):
         index[i] = count
         rows.append(P[i:i + 1])
@@ -641,9 +652,9 @@ def plan_outside_turns(points, k_max: float, *, step_deg: float = STEP_DEG,
             rows.append(inserts_after[i])
             count += len(inserts_after[i])
     out = np.concatenate(rows)
-    hull = convex_hull(P)
+    hull = ConvexHullDistance(P)
     for a, b, words, rho, length, miss, samples in planned:
-        exc = float(hull_excursion_m(P, samples, hull).max())
+        exc = float(hull(samples).max())
         turns.append(OutsideTurn(first_index=a, last_index=b, words=words, radius_m=rho,
                                  length_m=length, inside_miss_m=miss, excursion_m=exc,
                                  planned_en=samples))
