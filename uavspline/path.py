@@ -209,8 +209,7 @@ def _sample_parameters(pp: CubicPieces, tol_m: float, h_min_m: float, h_max_m: f
     breaks = pp.breaks
     lo, hi = breaks[:-1], breaks[1:]
     frac = (np.arange(_PROBES) + 0.5) / _PROBES
-    up = (lo[:, None] + (hi - lo)[:, None] * frac[None, :]).ravel()
-    d1, d2 = pp.derivs(up, span=np.repeat(np.arange(lo.size), _PROBES), orders=(1, 2))
+    d1, d2 = pp.derivs_at_fractions(frac, orders=(1, 2))
     speed, k = _speed_curvature(d1, d2)
     speed, k = speed.reshape(-1, _PROBES), k.reshape(-1, _PROBES)
     span_len = speed.mean(axis=1) * (hi - lo)
@@ -337,18 +336,53 @@ def u_at_s(spline, s, s_samples, u_samples, iterations: int = 30, tol_m: float =
     return u
 
 
+def _cubic_start(pp, s, ua, ub, rounds: int = 8):
+    """Starting u for x(u) = s (x: the first coordinate) between the samples ua and ub.
+
+    Inside one span x(u) is a cubic, which the Hermite cubic of its values and slopes at
+    both ends reproduces; that cubic is solved by safeguarded Newton (no spline evaluation).
+    A linear start is metres off where the parametric speed varies along a span, and the
+    inversion then takes many rounds.
+    """
+    n = ua.size
+    c0, c1 = pp.derivs(np.concatenate([ua, ub]), orders=(0, 1))
+    du = ub - ua
+    x0, x1 = c0[:n, 0], c0[n:, 0]
+    m0, m1 = c1[:n, 0] * du, c1[n:, 0] * du
+    # H(t) = x0 + m0 t + (3 (x1 - x0) - 2 m0 - m1) t^2 + (2 (x0 - x1) + m0 + m1) t^3
+    a2 = 3.0 * (x1 - x0) - 2.0 * m0 - m1
+    a3 = 2.0 * (x0 - x1) + m0 + m1
+    target = s - x0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.clip(np.where(x1 > x0, target / (x1 - x0), 0.0), 0.0, 1.0)
+        tlo, thi = np.zeros(n), np.ones(n)
+        for _ in range(rounds):
+            f = t * (m0 + t * (a2 + t * a3)) - target
+            fp = m0 + t * (2.0 * a2 + t * (3.0 * a3))
+            thi = np.where(f > 0, t, thi)
+            tlo = np.where(f <= 0, t, tlo)
+            tn = t - f / fp
+            t = np.where(np.isfinite(tn) & (tn >= tlo) & (tn <= thi), tn, 0.5 * (tlo + thi))
+    t = np.where(np.isfinite(t), t, 0.0)
+    return np.clip(ua + t * du, ua, ub)
+
+
 def _invert_monotone(spline, s, s_samples, u_samples, iterations: int = 40, tol_m: float = 1e-9):
     """u with spline(u)[0] == s for a curve non-decreasing in its first coordinate.
 
     Newton kept inside the bracket of samples around ``s`` (bisection when a step would leave
     it): near a vertical-plane corner the first coordinate's speed drops and plain Newton
-    converges slowly. Iterates only on the entries not yet within ``tol_m``.
+    converges slowly. Iterates only on the entries not yet within ``tol_m`` (or a few units
+    in the last place of s, where those are larger).
     """
     spline = _as_pieces(spline)
     s = np.atleast_1d(np.asarray(s, dtype=float))
     j = np.clip(np.searchsorted(s_samples, s, side="right") - 1, 0, len(s_samples) - 2)
     lo, hi = u_samples[j].copy(), u_samples[j + 1].copy()
-    u = np.clip(np.interp(s, s_samples, u_samples), lo, hi)
+    u = _cubic_start(spline, s, lo, hi)
+    # a few units in the last place of s: 1e-9 m is below the rounding of s beyond ~2 km,
+    # where the residual only ever reaches it by chance
+    tol = np.maximum(tol_m, 4.0 * np.spacing(np.abs(s)))
     act = np.arange(s.size)
     for _ in range(iterations):
         if act.size == 0:
@@ -357,7 +391,7 @@ def _invert_monotone(spline, s, s_samples, u_samples, iterations: int = 40, tol_
         c0, c1 = spline.derivs(ui, orders=(0, 1))
         x = c0[:, 0] - s[act]
         bad = _bracketed_newton_step(u, lo, hi, act, ui, x, c1[:, 0])
-        act = act[(np.abs(x) > tol_m) | bad]
+        act = act[(np.abs(x) > tol[act]) | bad]
     return u
 
 
@@ -384,28 +418,35 @@ def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray
     return np.hypot(d[:, 0], d[:, 1])
 
 
-def _leg_distance(p: np.ndarray, poly: np.ndarray, seg: np.ndarray) -> np.ndarray:
-    """Distance from points p (m, 2) to the segments poly[seg] -> poly[seg + 1] (seg clipped
-    to the polyline), as :func:`_segment_distance` but per component (no (m, 2) temporaries)."""
-    seg = np.clip(seg, 0, len(poly) - 2)
-    ab = poly[1:] - poly[:-1]
-    L2 = np.einsum("ij,ij->i", ab, ab)
-    if len(p) <= _CHUNK:
-        return _leg_distance_chunk(p, poly, seg, ab, L2)
-    # point by point: in chunks whose temporaries stay in cache
-    return np.concatenate([_leg_distance_chunk(p[i:i + _CHUNK], poly, seg[i:i + _CHUNK], ab, L2)
-                           for i in range(0, len(p), _CHUNK)])
+def _corner_leg_distance(p: np.ndarray, poly: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """Distance from each point p (m, 2) to the nearer of the legs poly[w-1] -> poly[w] and
+    poly[w] -> poly[w+1] (the legs around vertex w; only those that exist; 0 with none).
 
-
-def _leg_distance_chunk(p, poly, seg, ab, L2):
-    ax, ay = poly[seg, 0], poly[seg, 1]
-    bx, by, l2 = ab[seg, 0], ab[seg, 1], L2[seg]
-    apx = p[:, 0] - ax
-    apy = p[:, 1] - ay
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t = np.where(l2 > 0, (apx * bx + apy * by) / np.where(l2 > 0, l2, 1.0), 0.0)
-    np.clip(t, 0.0, 1.0, out=t)
-    return norm2(apx - t * bx, apy - t * by)
+    Squared distances per component in cache-sized chunks, the square root once at the end.
+    """
+    n = len(poly)
+    ax, ay = np.ascontiguousarray(poly[:, 0]), np.ascontiguousarray(poly[:, 1])
+    bx, by = np.diff(ax), np.diff(ay)
+    L2 = bx * bx + by * by
+    out = np.empty(len(p))
+    for i in range(0, len(p), _CHUNK):
+        px, py, wc = p[i:i + _CHUNK, 0], p[i:i + _CHUNK, 1], w[i:i + _CHUNK]
+        best = None
+        for seg, exists in ((wc - 1, wc >= 1), (wc, wc <= n - 2)):
+            seg = np.clip(seg, 0, n - 2)
+            apx, apy = px - ax[seg], py - ay[seg]
+            sx, sy = bx[seg], by[seg]
+            l2 = L2[seg]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                t = np.where(l2 > 0, (apx * sx + apy * sy) / np.where(l2 > 0, l2, 1.0), 0.0)
+            np.clip(t, 0.0, 1.0, out=t)
+            ex, ey = apx - t * sx, apy - t * sy
+            d2 = ex * ex + ey * ey
+            d2[~exists] = np.inf
+            best = d2 if best is None else np.minimum(best, d2, out=best)
+        best[~np.isfinite(best)] = 0.0
+        out[i:i + _CHUNK] = np.sqrt(best)
+    return out
 
 
 def _leg_grade(index: int, climb_rad: float, descent_rad: float) -> LegGrade:
@@ -434,7 +475,8 @@ def distance_to_polyline(points: np.ndarray, poly: np.ndarray, stride: int = 8) 
     if anchors[-1] != m - 1:
         anchors = np.append(anchors, m - 1)
     k = min(4, anchors.size)
-    _, nn = cKDTree(Q[anchors]).query(P, k=k)
+    # an unbalanced tree builds in half the time and finds the same neighbours
+    _, nn = cKDTree(Q[anchors], balanced_tree=False, compact_nodes=False).query(P, k=k)
     nn = anchors[np.asarray(nn).reshape(len(P), k)]
     best = np.full(len(P), np.inf)  # squared distances
     offs = np.arange(-stride, stride + 1)
@@ -663,6 +705,43 @@ def with_end_tangents(points, k_max: float, start_tangent=None, end_tangent=None
     return out, index
 
 
+def _corner_deviations(c0, uh, sh, vertex_u, P):
+    """Per node, how far the curve (samples c0 at parameters uh, arc lengths sh) leaves the
+    drawn legs P; the distance of each node to the curve; the mean deviation.
+
+    See :attr:`RunPath.corner_deviation_m`, ``miss_m`` and ``deviation_mean_m``.
+    """
+    n = len(P)
+    if n >= 3:
+        mid = 0.5 * (vertex_u[:-1] + vertex_u[1:])
+        # corner window of each sample, 0..n-1: np.searchsorted(mid, uh, side="right"), counted
+        # from the other side (uh is sorted, mid short)
+        if np.all(mid[1:] >= mid[:-1]):
+            hits = np.bincount(np.searchsorted(uh, mid, side="left"), minlength=uh.size + 1)
+            w = np.cumsum(hits[:uh.size])
+        else:
+            w = np.searchsorted(mid, uh, side="right")
+    else:
+        w = np.where(uh < 0.5, 0, 1)
+    # distance of each sample to the leg before its window's vertex (w-1 -> w) and after it
+    # (w -> w+1); none before the first vertex, none after the last
+    dev = _corner_leg_distance(c0, P, w)
+    corner_dev = _group_reduce(np.maximum, dev, w, n, 0.0)
+    # a waypoint the curve does not come near (a vertex the bounding removed) is a deviation
+    # too, though every curve point may be close to some leg
+    miss = distance_to_polyline(P, c0)
+    corner_dev = np.maximum(corner_dev, miss)
+    wts = np.gradient(sh) if sh.size > 1 else np.ones(1)
+    dev_mean = float(np.sum(dev * wts) / np.sum(wts)) if np.sum(wts) > 0 else 0.0
+    return corner_dev, miss, dev_mean
+
+
+#: Runs with at least this many samples measure their corner deviations in a worker thread
+#: while the vertical plane is smoothed (numpy releases the GIL in its loops: on two cores
+#: the two overlap).
+PARALLEL_MIN_SAMPLES = 50_000
+
+
 def _turns_step(poly: np.ndarray, node_index: np.ndarray, k_max: float, turns: str):
     """The outside-turns stage (:mod:`uavspline.turns`) on a polygon holding the nodes at
     ``node_index``: new polygon, position of each old vertex in it, turns (by node index)."""
@@ -751,6 +830,13 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
     s_vertex = spread_collapsed(np.maximum.accumulate(s_vertex), pts[:, :2], L)
     s_corner = np.interp(vertex_u, uh, sh)
     lap("sample horizontal, s of waypoints")
+    # the deviation from the drawn legs needs only the horizontal samples
+    deviations = None
+    if uh.size >= PARALLEL_MIN_SAMPLES:
+        from concurrent.futures import ThreadPoolExecutor
+        pool = ThreadPoolExecutor(max_workers=1)
+        deviations = pool.submit(_corner_deviations, c0, uh, sh, vertex_u, pts[:, :2])
+        pool.shutdown(wait=False)  # the thread ends with its one task
 
     # --- vertical plane, (s, alt)
     V = None
@@ -817,35 +903,11 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
         alt_dd_1_m=np.interp(s_all, sv, add_v))
 
     lap("sample vertical, merge grids")
-    # --- deviation from the original legs, per corner
-    n = len(pts)
-    P = pts[:, :2]
-    if n >= 3:
-        mid = 0.5 * (vertex_u[:-1] + vertex_u[1:])
-        # corner window of each sample, 0..n-1: np.searchsorted(mid, uh, side="right"), counted
-        # from the other side (uh is sorted, mid short)
-        if np.all(mid[1:] >= mid[:-1]):
-            hits = np.bincount(np.searchsorted(uh, mid, side="left"), minlength=uh.size + 1)
-            w = np.cumsum(hits[:uh.size])
-        else:
-            w = np.searchsorted(mid, uh, side="right")
+    if deviations is not None:
+        corner_dev, miss, dev_mean = deviations.result()
     else:
-        w = np.where(uh < 0.5, 0, 1)
-    # distance of each sample to the leg before its window's vertex (w-1 -> w) and after it
-    # (w -> w+1); none before the first vertex, none after the last
-    d_prev = _leg_distance(c0, P, w - 1)
-    d_prev[w < 1] = np.inf
-    d_next = _leg_distance(c0, P, w)
-    d_next[w > n - 2] = np.inf
-    dev = np.minimum(d_prev, d_next)
-    dev[~np.isfinite(dev)] = 0.0
-    corner_dev = _group_reduce(np.maximum, dev, w, n, 0.0)
-    # a waypoint the curve does not come near (a vertex the bounding removed) is a deviation
-    # too, though every curve point may be close to some leg
-    miss = distance_to_polyline(P, c0)
-    corner_dev = np.maximum(corner_dev, miss)
-    wts = np.gradient(sh) if sh.size > 1 else np.ones(1)
-    dev_mean = float(np.sum(dev * wts) / np.sum(wts)) if np.sum(wts) > 0 else 0.0
+        corner_dev, miss, dev_mean = _corner_deviations(c0, uh, sh, vertex_u, pts[:, :2])
+    n = len(pts)
 
     # --- climb / descent per leg on the flown (smoothed) profile
     leg = np.clip(np.searchsorted(s_vertex, sv, side="right") - 1, 0, n - 2)
