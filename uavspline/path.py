@@ -613,7 +613,7 @@ def spread_collapsed(s_vertex: np.ndarray, points_en: np.ndarray, length_m: floa
     return s
 
 
-def with_end_tangents(points, k_max: float, start_tangent=None, end_tangent=None):
+def with_end_tangents(points, k_max: float, start_tangent=None, end_tangent=None, turns_out=None):
     """Add a point after the first / before the last one so the curve ends along a direction.
 
     The smoothed curve leaves its first point along the first leg. To fly *through* an anchor
@@ -621,7 +621,9 @@ def with_end_tangents(points, k_max: float, start_tangent=None, end_tangent=None
     sides must meet it along one direction: the bisector of its two legs, or the direction of
     the straight leg on its other side. A point at distance d along that direction makes the
     first leg point that way; d is the corner room (:func:`corner_room`) of the turn from it
-    onto the original first leg, at most half of that leg.
+    onto the original first leg, at most half of that leg. A turn back of more than 120
+    degrees gets a bulb beyond the end instead (:func:`end_turn_polygon`), when ``turns_out``
+    is a list: ``(node, EndTurn)`` is appended to it for each (None: the corner stays).
 
     Returns the polyline and the position of each input point in it.
     """
@@ -641,26 +643,116 @@ def with_end_tangents(points, k_max: float, start_tangent=None, end_tangent=None
         if cosang > 1.0 - 1e-9:
             return None  # already along the leg
         if cosang < -0.5:
-            return None  # would have to turn back more than 120°: leave the corner
+            # turning back more than 120 degrees: a bulb beyond the end along t, as a Dubins
+            # path onto the leg (uavspline.turns), instead of a corner at the end; without
+            # ``turns_out`` (no outside turns wanted) the corner stays
+            return end_turn_polygon(end, t, nxt, k_max) if turns_out is not None else None
         turn = np.arccos(cosang)
         half = 0.5 * (np.pi - turn)
         d = CORNER_ROOM_SLACK * 4.0 * np.cos(half) / np.sin(half) ** 2 / k_max
-        return end + min(d, 0.5 * ell) * t
+        return (end + min(d, 0.5 * ell) * t)[None, :]
 
     first = aux(P[0], P[1], start_tangent) if start_tangent is not None else None
     last = aux(P[-1], P[-2], -np.asarray(end_tangent, float)) if end_tangent is not None else None
+    if isinstance(first, EndTurn):
+        if turns_out is not None:
+            turns_out.append((0, first))
+        first = first.vertices
+    if isinstance(last, EndTurn):
+        if turns_out is not None:
+            turns_out.append((n - 1, last))
+        last = last.vertices
     rows = [P[:1]]
     if first is not None:
-        rows.append(first[None, :])
+        rows.append(first)
     rows.append(P[1:-1])
     if last is not None:
-        rows.append(last[None, :])
+        rows.append(last[::-1])  # planned from the end backwards
     rows.append(P[-1:])
     out = np.concatenate(rows)
-    index = np.arange(n) + (1 if first is not None else 0)
+    index = np.arange(n) + (len(first) if first is not None else 0)
     index[0] = 0
     index[-1] = len(out) - 1
     return out, index
+
+
+def end_turn_polygon(end, t, nxt, k_max: float) -> "EndTurn | None":
+    """Vertices after ``end`` so the curve leaves it along ``t`` and joins the leg to ``nxt``.
+
+    For a turn back of more than 120 degrees (a first waypoint that reverses the takeoff
+    leg, a jump leg flown back the way it came): the shortest Dubins path from ``end`` along
+    ``t`` to ``nxt`` along the leg ``end -> nxt``, as the tangent polygon the segment method
+    rounds within the bound (the planning radius of :mod:`uavspline.turns`, raised until
+    every corner's exact peak, the corner at ``nxt`` onto the straight leg included, is below
+    ``k_max``). Returns an :class:`EndTurn` (the vertices, the Dubins word, the planning
+    radius, the planned length and path), or None when no radius keeps the polygon within the
+    bound.
+    """
+    import math
+
+    from uavspline.turns import (
+        _RADIUS_ITERATIONS,
+        RADIUS_MARGIN,
+        STEP_DEG,
+        _corner_peaks,
+        _tangent_polygon,
+        dubins_points,
+        dubins_shortest,
+    )
+
+    end = np.asarray(end, float)
+    nxt = np.asarray(nxt, float)
+    leg = nxt - end
+    ell = float(np.hypot(*leg))
+    if ell <= 0:
+        return None
+    u = leg / ell
+    step = math.radians(STEP_DEG)
+    rho = RADIUS_MARGIN * 2.0 / (k_max * math.cos(0.5 * step))
+    for _ in range(_RADIUS_ITERATIONS):
+        e = rho * math.tan(0.5 * step)
+        if 2.0 * e >= ell:
+            return None
+        s0 = end + e * t
+        s1 = nxt - e * u
+        word, segs = dubins_shortest((s0[0], s0[1], math.atan2(t[1], t[0])),
+                                     (s1[0], s1[1], math.atan2(u[1], u[0])), rho)
+        verts = np.asarray(_tangent_polygon((s0[0], s0[1], math.atan2(t[1], t[0])), segs, rho, step),
+                           dtype=float).reshape(-1, 2)
+        # the curve must also turn onto the straight beyond nxt: check with a point along it
+        local = np.vstack([end[None], verts, nxt[None], (nxt + e * u)[None]])
+        peaks = _corner_peaks(local)
+        worst = float(np.max(peaks)) if peaks.size else 0.0
+        if worst <= k_max * (1.0 - 1e-3):
+            if not len(verts):
+                return None
+            start = (s0[0], s0[1], math.atan2(t[1], t[0]))
+            samples = np.vstack([end[None], dubins_points(start, segs, rho, 0.1 * rho), nxt[None]])
+            return EndTurn(verts, word, rho, 2.0 * e + sum(L for _, L in segs), samples)
+        rho *= min(2.0, worst / k_max) * 1.005
+    return None
+
+
+@dataclass(frozen=True)
+class EndTurn:
+    """A bulb planned at a run end (:func:`end_turn_polygon`)."""
+
+    vertices: np.ndarray
+    word: str
+    radius_m: float
+    length_m: float
+    planned_en: np.ndarray
+
+
+def _end_turn_record(node: int, et: "EndTurn", n: int):
+    """An end bulb as an :class:`uavspline.turns.OutsideTurn` between the end node and its
+    neighbour (``inside_miss_m`` None: the alternative is a corner at the end, not a cut)."""
+    from uavspline.turns import OutsideTurn
+
+    a, b = (0, 1) if node == 0 else (n - 2, n - 1)
+    planned = et.planned_en if node == 0 else et.planned_en[::-1]
+    return OutsideTurn(first_index=a, last_index=b, words=(et.word,), radius_m=et.radius_m,
+                       length_m=et.length_m, inside_miss_m=None, excursion_m=0.0, planned_en=planned)
 
 
 def _turns_step(poly: np.ndarray, node_index: np.ndarray, k_max: float, turns: str):
@@ -728,9 +820,12 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
 
     lap = _Laps(timings)
     # --- horizontal plane
-    e_poly, e_index = with_end_tangents(pts[:, :2], k_h_1_m, start_tangent, end_tangent)
+    end_turns = []
+    e_poly, e_index = with_end_tangents(pts[:, :2], k_h_1_m, start_tangent, end_tangent,
+                                        turns_out=end_turns if turns != "inside" else None)
     # after the end tangents: a turn next to a run end must start from the leg really flown
     t_poly, t_index, t_turns = _turns_step(e_poly, e_index, k_h_1_m, turns)
+    t_turns = tuple(t_turns) + tuple(_end_turn_record(node, et, len(pts)) for node, et in end_turns)
     h_poly, h_index = subdivide_for_corners(t_poly, k_h_1_m)
     h_index = h_index[t_index[e_index]]
     H = smooth(h_poly, k_h_1_m, method=method)
