@@ -255,3 +255,25 @@ def test_item_payloads_of_the_transfer_match_pymavlink():
         send(seq)
         pm.mission_item_int_send(1, 1, **{**item_to_wire(items[seq]), "seq": seq}, mission_type=0)
     assert fb.frames == pa.frames
+
+
+def test_transfer_control_messages_match_pymavlink():
+    """The transfer's MISSION_COUNT / CLEAR_ALL / REQUEST_LIST / ACK frames equal pymavlink's."""
+    from types import SimpleNamespace
+
+    from uavspline.transfer import _Control
+
+    pm, pa, fm, fb = twins((200, 190))
+    fast = _Control(SimpleNamespace(mav=fm), 7, 1)
+    assert FrameWriter.for_mav(fm) is not None  # the fast path is the one under test
+    for i in range(300):  # past the 8-bit packet sequence number; counts past one byte
+        pm.mission_count_send(7, 1, i * 7, 0)
+        fast.count(i * 7)
+        pm.mission_ack_send(7, 1, i % 16, 0)
+        fast.ack(i % 16)
+        pm.mission_request_list_send(7, 1, 0)
+        fast.request_list()
+        pm.mission_clear_all_send(7, 1, 0)
+        fast.clear_all()
+    assert fb.frames == pa.frames
+    assert fm.seq == pm.seq and fm.total_bytes_sent == pm.total_bytes_sent

@@ -351,6 +351,38 @@ def _item_sender(link, items, ts: int, tc: int):
     return send_fast, prepare_fast
 
 
+class _Control:
+    """The transfer's control messages to the target (MISSION_COUNT, MISSION_CLEAR_ALL,
+    MISSION_REQUEST_LIST, MISSION_ACK), framed by :class:`uavspline.wire.FrameWriter` where it
+    can (~10 µs instead of pymavlink's ~40 µs; each one is on the critical path: the vehicle
+    waits for it), else through pymavlink's ``*_send``."""
+
+    __slots__ = ("count", "clear_all", "request_list", "ack")
+
+    def __init__(self, link, ts: int, tc: int):
+        from uavspline.wire import FrameWriter
+
+        mav = link.mav
+        tx = FrameWriter.for_mav(mav)
+        mt = MISSION_TYPE_MISSION
+        if tx is None:
+            self.count = lambda n: mav.mission_count_send(ts, tc, n, mt)
+            self.clear_all = lambda: mav.mission_clear_all_send(ts, tc, mt)
+            self.request_list = lambda: mav.mission_request_list_send(ts, tc, mt)
+            self.ack = lambda code: mav.mission_ack_send(ts, tc, code, mt)
+            return
+        to = {"target_system": ts, "target_component": tc, "mission_type": mt}
+        send = tx.send_payload
+        make_count = tx.payload_maker("MISSION_COUNT", to, "count")
+        make_ack = tx.payload_maker("MISSION_ACK", to, "type")
+        clear_all = tx.payload_maker("MISSION_CLEAR_ALL", to, "mission_type")(mt)
+        request_list = tx.payload_maker("MISSION_REQUEST_LIST", to, "mission_type")(mt)
+        self.count = lambda n: send("MISSION_COUNT", make_count(n))
+        self.clear_all = lambda: send("MISSION_CLEAR_ALL", clear_all)
+        self.request_list = lambda: send("MISSION_REQUEST_LIST", request_list)
+        self.ack = lambda code: send("MISSION_ACK", make_ack(code))
+
+
 def _request_sender(link, ts: int, tc: int):
     """``send(seq)``: MISSION_REQUEST_INT for ``seq`` (fast framing where possible)."""
     from uavspline.wire import FrameWriter
@@ -400,21 +432,25 @@ def _upload_once(link, mission: Mission, config: TransferConfig | None = None,
     cfg = config or TransferConfig()
     items = mission.items
     n = len(items)
+    t0 = time.monotonic()
     rx = _Rx(link)
     ts, tc = rx.ts, rx.tc
-    send_item, prepare_item = _item_sender(link, items, ts, tc)
-    t0 = time.monotonic()
+    ctl = _Control(link, ts, tc)
     rx.drain()
 
     def send_count():
         if n == 0:
             # Clearing: MISSION_CLEAR_ALL, as QGC and MAVSDK do. (A MISSION_COUNT of 0 is valid
             # too, but wedges MAVSDK 4.1's MissionRawServer until it is destroyed.)
-            link.mav.mission_clear_all_send(ts, tc, MISSION_TYPE_MISSION)
+            ctl.clear_all()
         else:
-            link.mav.mission_count_send(ts, tc, n, MISSION_TYPE_MISSION)
+            ctl.count(n)
 
     send_count()
+    # built while the vehicle prepares its first request (~0.5 ms for MAVSDK's server)
+    send_item, prepare_item = _item_sender(link, items, ts, tc)
+    if n:
+        prepare_item(0)
     count_sends = 1
     served: set[int] = set()
     last_req: int | None = None
@@ -452,7 +488,7 @@ def _upload_once(link, mission: Mission, config: TransferConfig | None = None,
             if t == "MISSION_COUNT":
                 # The vehicle still runs a download whose final ACK it never got (MAVSDK resends
                 # its COUNT until then and ignores our MISSION_COUNT meanwhile): close it.
-                link.mav.mission_ack_send(ts, tc, MAV_MISSION_ACCEPTED, MISSION_TYPE_MISSION)
+                ctl.ack(MAV_MISSION_ACCEPTED)
                 if last_req is None:
                     send_count()
                 continue
@@ -538,15 +574,18 @@ def _download_once(link, config: TransferConfig | None = None,
                    on_item: Callable[[MissionItem], None] | None = None) -> DownloadResult:
     cfg = config or TransferConfig()
     flavour = getattr(link, "flavour", "generic")
+    t0 = time.monotonic()
     rx = _Rx(link)
     ts, tc = rx.ts, rx.tc
-    send_request = _request_sender(link, ts, tc)
-    t0 = time.monotonic()
+    ctl = _Control(link, ts, tc)
     rx.drain()
+    send_request = None
     try:
         count_msg = None
         for attempt in range(cfg.retries + 1):
-            link.mav.mission_request_list_send(ts, tc, MISSION_TYPE_MISSION)
+            ctl.request_list()
+            if send_request is None:  # built while the vehicle answers
+                send_request = _request_sender(link, ts, tc)
             deadline = time.monotonic() + cfg.reply_timeout_s
             while count_msg is None:
                 msg = rx.get(deadline, _DOWN_TYPES)
@@ -597,7 +636,7 @@ def _download_once(link, config: TransferConfig | None = None,
                 send_request(seq + 1)
                 requested = seq + 1
             else:
-                link.mav.mission_ack_send(ts, tc, MAV_MISSION_ACCEPTED, MISSION_TYPE_MISSION)
+                ctl.ack(MAV_MISSION_ACCEPTED)
             if got.get_type() == "MISSION_ITEM":
                 floats += 1
             item = item_from_msg(got)
@@ -607,7 +646,7 @@ def _download_once(link, config: TransferConfig | None = None,
             if progress is not None:
                 progress(seq + 1, n)
         if n == 0:
-            link.mav.mission_ack_send(ts, tc, MAV_MISSION_ACCEPTED, MISSION_TYPE_MISSION)
+            ctl.ack(MAV_MISSION_ACCEPTED)
     except KeyboardInterrupt:
         _cancel(link)
         raise
