@@ -277,3 +277,32 @@ def test_transfer_control_messages_match_pymavlink():
         fast.clear_all()
     assert fb.frames == pa.frames
     assert fm.seq == pm.seq and fm.total_bytes_sent == pm.total_bytes_sent
+
+
+def test_discard_pending_drops_queued_datagrams_but_keeps_heartbeat_state():
+    """Stale mission messages are dropped undecoded; the target's heartbeat still updates the
+    vehicle state; what arrives afterwards is received as usual."""
+    conn = open_connection(f"udpin:127.0.0.1:{_free_port()}")
+    port = conn.port.getsockname()[1]
+    link = Link(conn, 1, 1, VehicleState(3, 1, 0, 0, 0), heartbeat_interval_s=3600)
+    link._last_hb = time.monotonic()
+    peer = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        enc = D.MAVLink(None, srcSystem=1, srcComponent=1)
+        f = lambda m: bytes(m.pack(enc))  # noqa: E731
+        stale = [f(enc.mission_request_int_encode(255, 190, i, 0)) for i in range(5)]
+        stale.insert(2, f(enc.heartbeat_encode(1, 3, 128 | 4, 10, 4)))  # armed, AUTO, active
+        stale.append(f(enc.mission_current_encode(3)))
+        for d in stale:
+            peer.sendto(d, ("127.0.0.1", port))
+        time.sleep(0.2)  # all queued on loopback
+        assert link.discard_pending() == len(stale)
+        assert link.state.flying_in_auto("ardupilot")  # the heartbeat was read, not dropped
+        assert conn.clients  # the peer's address was learnt
+        assert link.recv_match(blocking=True, timeout=0.05) is None  # nothing left
+        peer.sendto(f(enc.mission_request_int_encode(255, 190, 7, 0)), ("127.0.0.1", port))
+        m = link.recv_match(blocking=True, timeout=2.0)
+        assert m is not None and m.get_type() == "MISSION_REQUEST_INT" and m.seq == 7
+    finally:
+        peer.close()
+        link.close()

@@ -201,6 +201,48 @@ class Link:
                 conn.post_message(msg)
                 return msg
 
+    def discard_pending(self, limit: int = 10000) -> int:
+        """Drop the messages already queued (stale ones of an earlier transfer); return how many.
+
+        On a UDP link the datagrams are dropped undecoded (the vehicle's MISSION_CURRENT and
+        telemetry after a transfer would each cost a pass through pymavlink's parser, on the
+        critical path of the next transfer's first message), except heartbeats, which keep the
+        vehicle state fresh; the peers a ``udpin`` link answers are still noted. Other links:
+        ``recv_match(blocking=False)`` until nothing is left.
+        """
+        if self._reader is None or self.conn.mav.buf_len():
+            for i in range(limit):
+                if self.recv_match(blocking=False) is None:
+                    return i
+            return limit
+        conn = self.conn
+        sock = conn.port
+        for i in range(limit):
+            try:
+                data, addr = sock.recvfrom(mavutil.UDP_MAX_PACKET_LEN)
+            except (BlockingIOError, InterruptedError, ConnectionRefusedError):
+                return i
+            if conn.udp_server:
+                conn.clients.add(addr)
+                conn.clients_last_alive[addr] = time.time()
+            elif conn.broadcast:
+                conn.last_address = addr
+            # a MAVLink 2 frame of msgid 0 (HEARTBEAT), or anything not MAVLink 2: decode it
+            if len(data) < 10 or data[0] != 0xFD or not (data[7] | data[8] | data[9]):
+                if conn.first_byte:
+                    conn.auto_mavlink_version(data)
+                msg = conn.mav.parse_char(data)
+                if msg is not None:
+                    conn.post_message(msg)
+                    self._note_heartbeat(msg)
+        return limit
+
+    def _note_heartbeat(self, msg) -> None:
+        if (msg.get_type() == "HEARTBEAT" and msg.get_srcSystem() == self.target_system
+                and msg.get_srcComponent() == self.target_component):
+            self.state = VehicleState(msg.autopilot, msg.type, msg.base_mode, msg.custom_mode,
+                                      msg.system_status)
+
     def close(self) -> None:
         try:
             self.conn.close()

@@ -266,6 +266,10 @@ class _Rx:
 
     def drain(self) -> None:
         """Drop what is already queued (stale messages from an earlier transfer)."""
+        discard = getattr(self.link, "discard_pending", None)
+        if discard is not None:
+            discard()
+            return
         for _ in range(10000):
             if self.link.recv_match(blocking=False) is None:
                 return
