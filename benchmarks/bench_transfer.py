@@ -155,7 +155,7 @@ def main(argv=None) -> int:
     repeats = args.repeats or (3 if args.quick else 15)
     fast = TransferConfig.fast()
     print(f"loopback UDP, MAVSDK vehicle (uavspline.sim); both clients connected to it at once, "
-          f"alternating, {repeats} runs each; seconds as min / median")
+          f"alternating, {repeats} runs each; milliseconds as min / median")
     print("ours up+verify = upload + download + item-by-item compare; MAVSDK up+down = upload + "
           "download (no compare)")
     print(f"{'items':>6} {'ours up':>15} {'ours up+verify':>15} {'items/s':>8} {'MAVSDK up':>15} "
@@ -167,8 +167,9 @@ def main(argv=None) -> int:
     for n in (100, 1000):
         t = time_both(make_mission(n), fast, repeats)
         ou, ov, tu, td = mm(t["ours_up"]), mm(t["ours_upv"]), mm(t["theirs_up"]), mm(t["theirs_upd"])
-        print(f"{n:>6} {ou[0]:>7.3f}/{ou[1]:<7.3f} {ov[0]:>7.3f}/{ov[1]:<7.3f} {n / ov[1]:>8.0f} "
-              f"{tu[0]:>7.3f}/{tu[1]:<7.3f} {td[0]:>7.3f}/{td[1]:<7.3f} "
+        ms = 1e3
+        print(f"{n:>6} {ou[0] * ms:>7.2f}/{ou[1] * ms:<7.2f} {ov[0] * ms:>7.2f}/{ov[1] * ms:<7.2f} {n / ov[1]:>8.0f} "
+              f"{tu[0] * ms:>7.2f}/{tu[1] * ms:<7.2f} {td[0] * ms:>7.2f}/{td[1] * ms:<7.2f} "
               f"{ou[0] / tu[0]:>5.2f}/{ou[1] / tu[1]:<5.2f} {ov[0] / td[0]:>8.2f}/{ov[1] / td[1]:<5.2f}")
     print("ratios: ours / MAVSDK (min/min, median/median); target <= 1.0")
     if args.no_radio:
