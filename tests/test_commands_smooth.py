@@ -108,7 +108,8 @@ def test_cut_turns_are_warned_about(tmp_path, capsys):
                "--airspeed", "22"])
     text = capsys.readouterr()
     assert rc == 0 and "cuts across" not in text.out + text.err
-    assert "outside turns: 8 U-turn(s)" in text.out
+    # eight U-turns between the lanes, and the bulb onto the first lane after the climb-out
+    assert "outside turns: 9 U-turn(s)" in text.out and "(seqs 2-3, 5-6," in text.out
 
 
 def test_rounded_turns_are_not_warned_about(tmp_path, capsys):

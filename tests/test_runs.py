@@ -41,7 +41,10 @@ def test_cmac_grid_runs_end_at_the_jump_and_start_at_its_target():
 def test_dalby_runs_vtol_jump_and_speed_change():
     m = _read("Dalby-OBC2016.waypoints")
     runs, split = _runs(m)
-    assert runs == [(1, 9), (9, 13), (15, 19), (20, 34)]
+    # the first waypoint after each VTOL takeoff (1, 20) starts a run: it is flown to direct
+    # from wherever the climb ends, the takeoff's own lat/lon is ignored
+    assert runs == [(2, 9), (9, 13), (15, 19), (22, 34)]
+    assert split.anchors[2] == split.anchors[22] == "after-takeoff"
     # DO_CHANGE_SPEED 31 follows interior waypoint 30: it is carried with the run
     assert split.trailing[30] == (31,)
     # DO_CHANGE_SPEED 16 follows run start 15: it stays where it is
@@ -242,7 +245,8 @@ def test_property_runs_are_plain_waypoints_between_anchors(case):
     for p, i, q in zip(nodes, nodes[1:], nodes[2:]):
         it = m.items[i]
         eligible = (it.command == NAV_WAYPOINT and it.param1 == 0 and i not in targets and i not in pins
-                    and m.items[p].frame == it.frame == m.items[q].frame)
+                    and m.items[p].frame == it.frame == m.items[q].frame
+                    and m.items[p].command not in (22, 84))  # the first waypoint after a takeoff ends runs
         joined = not _breaks_between(m, p, i, targets) and not _breaks_between(m, i, q, targets) \
             and i not in targets
         if eligible and joined:

@@ -207,7 +207,8 @@ def test_report_names_the_turns_and_their_excursion():
     res = _smooth(ROOT / "missions" / "survey-short-lanes.waypoints")
     rows = res.report["outside_turns"]
     assert res.report["turns"] == "outside"
-    assert [(r["first_seq"], r["last_seq"]) for r in rows] == [(s, s + 1) for s in range(5, 21, 2)]
+    # the bulb onto the first lane after the climb-out (an end turn), then the eight U-turns
+    assert [(r["first_seq"], r["last_seq"]) for r in rows] == [(2, 3)] + [(s, s + 1) for s in range(5, 21, 2)]
     assert res.report["outside_excursion_max_m"] == max(r["excursion_m"] for r in rows) > 85.0
     # the excursion is measured on the curve, independently here
     run = next(r for r in res.runs if r.path is not None)
@@ -225,7 +226,7 @@ def test_cli_prints_the_outside_turns(tmp_path, capsys):
     out = tmp_path / "o.waypoints"
     assert main(["smooth", str(src), "-o", str(out), "--airspeed", "22", "--bank-max", "30"]) == 0
     text = capsys.readouterr().out
-    assert "outside turns: 8 U-turn(s)" in text and "cuts across" not in text
+    assert "outside turns: 9 U-turn(s)" in text and "cuts across" not in text
     assert main(["smooth", str(src), "-o", str(out), "--airspeed", "22", "--bank-max", "30",
                  "--turns", "inside"]) == 0
     text = capsys.readouterr().out
@@ -292,7 +293,7 @@ def test_do_items_at_lane_ends_stay_at_the_lane_ends():
     mission = Mission(items=tuple(items), has_home=src.has_home)
     validate_mission(mission)
     res = smooth_mission(mission, Limits(airspeed_m_s=22.0, bank_max_deg=30.0))
-    assert len(res.report["outside_turns"]) == 8
+    assert len(res.report["outside_turns"]) == 9  # 8 U-turns and the bulb onto the first lane
     R = res.report["limits"]["turn_radius_m"]
     out = res.mission.items
     enu = lambda it: np.array(res.frame.geodetic_to_enu([it.lat_deg], [it.lon_deg], [0.0])[:2]).ravel()

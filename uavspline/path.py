@@ -904,7 +904,8 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
                                         turns_out=end_turns if turns != "inside" else None)
     # after the end tangents: a turn next to a run end must start from the leg really flown
     t_poly, t_index, t_turns = _turns_step(e_poly, e_index, k_h_1_m, turns)
-    t_turns = tuple(t_turns) + tuple(_end_turn_record(node, et, len(pts)) for node, et in end_turns)
+    t_turns = tuple(sorted(tuple(t_turns) + tuple(_end_turn_record(node, et, len(pts)) for node, et in end_turns),
+                           key=lambda t: t.first_index))
     h_poly, h_index = subdivide_for_corners(t_poly, k_h_1_m)
     h_index = h_index[t_index[e_index]]
     H = smooth(h_poly, k_h_1_m, method=method)

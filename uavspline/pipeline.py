@@ -475,6 +475,22 @@ def cut_across(report: dict) -> tuple[float, int] | None:
     return (float(worst[0]), int(worst[1])) if worst[0] > CUT_ACROSS_TURN_RADII * radius else None
 
 
+def takeoff_origin(mission: Mission, index: int) -> int | None:
+    """Index of the item where the aircraft is when the takeoff at ``index`` starts: the last
+    positioned nav item before it (a quadplane taking off where it landed), else home (when it
+    has a position); None when neither is known. ArduPlane ignores a takeoff's own lat/lon."""
+    items = mission.items
+    j = index - 1
+    while j > 0 and not (items[j].is_nav and items[j].has_position):
+        j -= 1
+    if j > 0:
+        return j
+    home = items[0] if mission.has_home and items else None
+    if home is not None and home.has_position and (home.lat_deg, home.lon_deg) != (0.0, 0.0):
+        return 0
+    return None
+
+
 def _end_tangents(mission: Mission, split: RunSplit, frame) -> dict:
     """Run index -> (start direction, end direction) for runs ending at a waypoint flown through.
 
@@ -502,7 +518,6 @@ def _end_tangents(mission: Mission, split: RunSplit, frame) -> dict:
         arrive.setdefault(t, k)
     # a run that starts right after a takeoff is flown from where the aircraft took off (ArduPlane
     # ignores the takeoff's lat/lon): home, or the node before a quadplane's second takeoff
-    home_ok = mission.has_home and items[0].has_position and (items[0].lat_deg, items[0].lon_deg) != (0.0, 0.0)
     took_off = {}
     for run in split.runs:
         A = run.nodes[0]
@@ -510,10 +525,7 @@ def _end_tangents(mission: Mission, split: RunSplit, frame) -> dict:
         while k >= 0 and not items[k].is_nav:
             k -= 1
         if k >= 0 and items[k].command in (NAV_TAKEOFF, NAV_VTOL_TAKEOFF):
-            j = k - 1
-            while j > 0 and not (items[j].is_nav and items[j].has_position):
-                j -= 1
-            origin = j if j > 0 else (0 if home_ok else None)
+            origin = takeoff_origin(mission, k)
             if origin is not None:
                 took_off[A] = origin
     # only the run ends and their neighbours are looked at: project just those

@@ -13,6 +13,7 @@ _ANCHOR_STYLE = {
     "nav-command": ("s", "#d62728", "takeoff / land / loiter"),
     "hold-time": ("D", "#9467bd", "hold"),
     "no-autocontinue": ("D", "#9467bd", "hold"),
+    "after-takeoff": ("^", "#17becf", "first waypoint after takeoff"),
     "jump-target": ("*", "#ff7f0e", "DO_JUMP target"),
     "pinned": ("P", "#8c564b", "pinned"),
     "run-end": ("o", "#2ca02c", "run end"),

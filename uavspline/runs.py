@@ -10,6 +10,9 @@ Anchors (the path passes through them exactly, runs end there):
 - every positioned NAV item that is not a plain waypoint: takeoff, land, loiters, VTOL items,
   spline waypoints, ...;
 - waypoints with a hold time (param1 > 0) or with autocontinue = 0;
+- the first waypoint after a takeoff: the aircraft flies to it direct from wherever its
+  climb-out ends (ArduPlane ignores the takeoff's lat/lon), so the curve starts there, along
+  the climb-out (``pipeline``'s end tangents);
 - DO_JUMP targets and the items the user pins (``pins``, by seq).
 
 Breaks (no curve crosses them; the nodes on both sides become run ends):
@@ -33,11 +36,12 @@ from typing import Iterable, Sequence
 import numpy as np
 
 from uavspline.errors import InputError
-from uavspline.mission import (DO_JUMP, DO_LAND_START, FRAME_ALT_REFERENCE, NAV_WAYPOINT, Mission,
-                               MissionItem)
+from uavspline.mission import (DO_JUMP, DO_LAND_START, FRAME_ALT_REFERENCE, NAV_TAKEOFF, NAV_VTOL_TAKEOFF,
+                               NAV_WAYPOINT, Mission, MissionItem)
 
 #: Anchor reasons, as they appear in reports and plots.
-ANCHOR_REASONS = ("nav-command", "hold-time", "no-autocontinue", "jump-target", "pinned", "run-end")
+ANCHOR_REASONS = ("nav-command", "hold-time", "no-autocontinue", "after-takeoff", "jump-target", "pinned",
+                  "run-end")
 
 
 @dataclass(frozen=True)
@@ -174,6 +178,10 @@ def split_runs(mission: Mission, pins: Iterable[int] = ()) -> RunSplit:
             gap = False
             if it.command != NAV_WAYPOINT:
                 anchors[i] = "nav-command"
+            elif len(nodes) >= 2 and items[nodes[-2]].command in (NAV_TAKEOFF, NAV_VTOL_TAKEOFF):
+                # flown direct from wherever the climb-out ends (ArduPlane ignores the
+                # takeoff's lat/lon): the curve starts here, along the climb-out
+                anchors[i] = "after-takeoff"
             elif math.isfinite(it.param1) and it.param1 > 0:
                 anchors[i] = "hold-time"
             elif not it.autocontinue:
