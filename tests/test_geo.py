@@ -3,7 +3,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import example, given, settings, strategies as st
 from pyproj import Geod
 
 from uavspline import InputError, Mission, MissionItem
@@ -38,6 +38,10 @@ def test_round_trip_below_1_mm(origin, seed):
 
 @settings(max_examples=40, deadline=None)
 @given(origins, st.integers(0, 2**32 - 1))
+# Found by hypothesis: pyproj.CRS snapped lon_0 = 9.4e-9 (below 1e-8 degrees) to 0, so every
+# point sat 1.047 mm east of where its geodesic distance and azimuth put it.
+@example((0.0, 9.4e-9), 113)
+@example((-7.5e-9, 0.0), 0)
 def test_distances_within_1e4_relative_of_geodesics(origin, seed):
     lat0, lon0 = origin
     rng = np.random.default_rng(seed)
@@ -55,6 +59,20 @@ def test_distances_within_1e4_relative_of_geodesics(origin, seed):
     ok = d_true > 1.0
     rel = np.abs(d_plane[ok] - d_true[ok]) / d_true[ok]
     assert rel.max() < 1e-4
+
+
+@pytest.mark.parametrize("lat0, lon0", [(0.0, 9.4e-9), (-9.9e-9, 0.0), (3e-12, -5e-9), (45.0, 1e-9)])
+def test_origin_below_1e8_degrees_is_kept(lat0, lon0):
+    # pyproj.CRS would snap these to 0, about 1 mm away: a point 2 m from the origin must sit
+    # at its geodesic distance and azimuth to 1e-7 m, and the origin at (0, 0)
+    f = LocalFrame(lat0, lon0)
+    e, n, _ = f.geodetic_to_enu(lat0, lon0)
+    assert abs(e) < 1e-9 and abs(n) < 1e-9
+    for az in (30.0, -120.0):
+        lon, lat, _ = GEOD.fwd(lon0, lat0, az, 2.0)
+        e, n, _ = f.geodetic_to_enu(lat, lon)
+        a = math.radians(az)
+        assert math.hypot(e - 2.0 * math.sin(a), n - 2.0 * math.cos(a)) < 1e-7
 
 
 def test_across_the_antimeridian():

@@ -4,7 +4,8 @@ The horizontal plane is the ellipsoidal (WGS84) azimuthal equidistant projection
 origin: distances and bearings from the origin are exact, and any distance between two points
 within 100 km of the origin is off by less than about 4e-5 relative (the scale error grows as
 ρ²/6R²). It works at any latitude (tested to ±85°) and across the ±180° meridian, because the
-projection is centred on the origin rather than on a zone.
+projection is centred on the origin rather than on a zone. PROJ's aeqd maps a point within
+1e-10 rad of the origin in both latitude and longitude (under 0.9 mm away) to (0, 0) exactly.
 
 "Up" is not a tangent-plane height: ``u = alt_m - alt0_m``, the altitude in the mission's own
 frame shifted by the origin's altitude. :func:`frame_for_mission` uses ``alt0_m = 0`` so that
@@ -18,12 +19,11 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from pyproj import CRS, Transformer
+from pyproj import Transformer
+from pyproj.enums import TransformDirection
 
 from uavspline.errors import InputError
 from uavspline.mission import Mission, MissionItem
-
-_GEOGRAPHIC = CRS.from_proj4("+proj=longlat +datum=WGS84 +no_defs")
 
 
 def _as_array(name: str, v: Any) -> np.ndarray:
@@ -63,8 +63,7 @@ class LocalFrame:
     lat0_deg: float
     lon0_deg: float
     alt0_m: float = 0.0
-    _fwd: Transformer = field(init=False, repr=False, compare=False)
-    _inv: Transformer = field(init=False, repr=False, compare=False)
+    _pipe: Transformer = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         for name in ("lat0_deg", "lon0_deg", "alt0_m"):
@@ -76,13 +75,23 @@ class LocalFrame:
             raise InputError(f"lat0_deg = {self.lat0_deg!r} is outside [-90, 90]")
         if not -180.0 <= self.lon0_deg <= 180.0:
             raise InputError(f"lon0_deg = {self.lon0_deg!r} is outside [-180, 180]")
-        crs = CRS.from_proj4(self.projection)
-        object.__setattr__(self, "_fwd", Transformer.from_crs(_GEOGRAPHIC, crs, always_xy=True))
-        object.__setattr__(self, "_inv", Transformer.from_crs(crs, _GEOGRAPHIC, always_xy=True))
+        # A pipeline, not Transformer.from_crs(CRS.from_proj4(...)): building a CRS object
+        # snaps every angular parameter below 1e-8 degrees to 0 (seen with PROJ 9.5.1), which would
+        # silently centre the frame up to 1.1 mm away from an origin such as lon0 = 9.4e-9.
+        # The pipeline hands the origin to the aeqd operation unchanged.
+        pipe = ("+proj=pipeline +step +proj=unitconvert +xy_in=deg +xy_out=rad "
+                f"+step +proj=aeqd +lat_0={self.lat0_deg!r} +lon_0={self.lon0_deg!r} "
+                "+x_0=0 +y_0=0 +ellps=WGS84")
+        object.__setattr__(self, "_pipe", Transformer.from_pipeline(pipe))
 
     @property
     def projection(self) -> str:
-        """The PROJ string of the horizontal projection (for reports; rebuild with pyproj)."""
+        """The PROJ string of the horizontal projection (for reports; rebuild with pyproj).
+
+        Rebuilt through ``pyproj.CRS``, an origin coordinate below 1e-8 degrees becomes 0 (about
+        1 mm); ``Transformer.from_pipeline`` with ``+proj=unitconvert`` and ``+proj=aeqd`` steps,
+        as this class does, keeps it.
+        """
         return (f"+proj=aeqd +lat_0={self.lat0_deg!r} +lon_0={self.lon0_deg!r} "
                 "+x_0=0 +y_0=0 +datum=WGS84 +units=m +no_defs")
 
@@ -99,7 +108,7 @@ class LocalFrame:
         alt = _as_array("alt_m", alt_m)
         _check_lat_lon(lat, lon)
         lat, lon, alt = np.broadcast_arrays(lat, lon, alt)
-        e, n = self._fwd.transform(lon, lat, errcheck=True)
+        e, n = self._pipe.transform(lon, lat, errcheck=True, direction=TransformDirection.FORWARD)
         return np.asarray(e, dtype=float), np.asarray(n, dtype=float), alt - self.alt0_m
 
     def enu_to_geodetic(self, e_m, n_m, u_m=0.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -108,7 +117,7 @@ class LocalFrame:
         n = _as_array("n_m", n_m)
         u = _as_array("u_m", u_m)
         e, n, u = np.broadcast_arrays(e, n, u)
-        lon, lat = self._inv.transform(e, n, errcheck=True)
+        lon, lat = self._pipe.transform(e, n, errcheck=True, direction=TransformDirection.INVERSE)
         lon = (np.asarray(lon, dtype=float) + 180.0) % 360.0 - 180.0
         return np.asarray(lat, dtype=float), lon, u + self.alt0_m
 
