@@ -1,6 +1,8 @@
+import math
+
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings, strategies as st
+from hypothesis import HealthCheck, example, given, settings, strategies as st
 from scipy.spatial import ConvexHull, QhullError
 
 from oracle import curvature_scipy, max_curvature_scipy
@@ -10,12 +12,8 @@ SETTINGS = settings(max_examples=60, deadline=None,
                     suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 
 
-@st.composite
-def polylines(draw, max_points=300):
-    n = draw(st.integers(2, max_points))
-    kind = draw(st.sampled_from(["walk", "repeat", "collinear", "zigzag"]))
-    seed = draw(st.integers(0, 2**32 - 1))
-    scale = draw(st.sampled_from([0.0, 1e-3, 1.0, 50.0, 500.0, 1e5]))
+def make_polyline(n, kind, seed, scale):
+    """A test polyline of ``n`` points: ``kind`` in walk, repeat, collinear, zigzag."""
     rng = np.random.default_rng(seed)
     if kind == "walk":
         legs = rng.uniform(0, 1, n - 1) * scale
@@ -41,7 +39,50 @@ def polylines(draw, max_points=300):
     return p
 
 
+@st.composite
+def polylines(draw, max_points=300):
+    n = draw(st.integers(2, max_points))
+    kind = draw(st.sampled_from(["walk", "repeat", "collinear", "zigzag"]))
+    seed = draw(st.integers(0, 2**32 - 1))
+    scale = draw(st.sampled_from([0.0, 1e-3, 1.0, 50.0, 500.0, 1e5]))
+    return make_polyline(n, kind, seed, scale)
+
+
 k_maxes = st.floats(1e-4, 1.0)
+
+
+def _derivative_size(sp, der):
+    """max |der-th derivative| on a grid, the knots and the span midpoints.
+
+    Up to der = 3 that is the true maximum or close to it: the second derivative of a cubic
+    is piecewise linear (largest on a knot), the third piecewise constant. A grid alone can
+    land only on zeros (a zigzag's straight legs and leg midpoints) and see none of it.
+    """
+    knots = np.unique(sp.t)
+    u = np.concatenate([np.linspace(0, 1, 50), knots, 0.5 * (knots[1:] + knots[:-1])])
+    return float(np.max(np.abs(sp(u, der))))
+
+
+def c2_tolerance(sp, der, du):
+    """Largest jump of ``sp``'s ``der``-th derivative between ``u - du/2`` and ``u + du/2``
+    around a knot ``u`` (one ulp either side) that an exactly C2 spline can show in float64.
+
+    * 1e-6 of the derivative's size: the relative check.
+    * the next derivative's size times ``du``: the exact change over the two ulps.
+    * float64's resolution of the coefficients: each is known to |c|max * eps / 2 (about
+      7e-10 m at 6.5e6 m). The der-th derivative is 2**der of them (der-th differences)
+      times 3!/(3-der)! / h**der, with h the smallest knot spacing, so each side carries up
+      to 2**der * 3!/(3-der)! * |c|max * eps / h**der; the jump takes two sides and de
+      Boor's own roundings: 8x (measured on random polylines: at most 2.4x). An absolute
+      1e-6 (as before) is far below this for coordinates of 6.5e6 m on a zigzag.
+
+    A knot of multiplicity 2 (C1 only) jumps by the derivative's own size, far above all.
+    """
+    h = float(np.min(np.diff(np.unique(sp.t))))
+    fact = math.factorial(3) / math.factorial(3 - der)
+    c_max = float(np.max(np.abs(sp.c)))
+    return (1e-6 * _derivative_size(sp, der) + _derivative_size(sp, der + 1) * du
+            + 8.0 * 2**der * fact * c_max * np.finfo(float).eps / h**der)
 
 
 def _check_result(p, k_max, res):
@@ -75,16 +116,15 @@ def _check_result(p, k_max, res):
     th = np.unwrap(np.arctan2(d1[ok, 1], d1[ok, 0]))
     chord = np.hypot(*np.diff(q - q[0], axis=0).T)
     assert np.all(np.abs(np.diff(th)) <= k_max * chord * (1 + 1e-3) + 1e-7)
-    # C2 at interior knots
-    inner = np.unique(sp.t[4:-4])
-    eps = 1e-12
+    # C2 at interior knots: a cubic B-spline with simple knots is C2 exactly, so a jump
+    # across a knot is float64 rounding (c2_tolerance), or a knot of multiplicity > 1.
+    inner = np.unique(sp.t)[1:-1]
+    l_u, r_u = np.nextafter(inner, -np.inf), np.nextafter(inner, np.inf)
+    du = float(np.max(r_u - l_u, initial=0.0))
     for der in (0, 1, 2):
-        left = sp(inner - eps * 0, der)  # value continuity
-        l = sp(np.nextafter(inner, -np.inf), der)
-        r = sp(np.nextafter(inner, np.inf), der)
-        mag = max(1.0, float(np.max(np.abs(sp(np.linspace(0, 1, 50), der)))))
-        np.testing.assert_allclose(l, r, rtol=0, atol=1e-6 * mag)
-        del left
+        jump = np.abs(sp(l_u, der) - sp(r_u, der))
+        tol = c2_tolerance(sp, der, du)
+        assert np.all(jump <= tol), (der, float(jump.max()), tol)
     # convex hull of the input
     q = sp(np.linspace(0, 1, 20 * len(sp.c)))
     try:
@@ -102,6 +142,10 @@ def _check_result(p, k_max, res):
 
 @SETTINGS
 @given(polylines(), k_maxes, st.sampled_from(["auto", "single", "double"]))
+# Found by hypothesis: zigzags with coordinates of 6.4e6 and 1.4e7 m, where the old absolute
+# C2 tolerance (1e-6, the grid having missed the second derivative) was below float64's.
+@example(make_polyline(295, "zigzag", 3081979112, 1e5), 0.0005880092171377364, "single")
+@example(make_polyline(295, "zigzag", 3982117832, 1e5), 0.14963102869663827, "double")
 def test_bounded_c2_hull_ends(p, k_max, method):
     res = smooth_polyline(p, k_max, method=method)
     _check_result(p, k_max, res)
