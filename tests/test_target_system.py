@@ -9,6 +9,8 @@ port during the transfer, and every mission is checked afterwards by an independ
 """
 from __future__ import annotations
 
+import dataclasses
+
 import os
 import signal
 import subprocess
@@ -28,7 +30,10 @@ from uavspline.sim import SimVehicle, free_udp_port
 from uavspline.transfer import TransferConfig, compare_missions, download_mission, upload_mission, verify_mission
 
 REPO = Path(__file__).resolve().parents[1]
-CFG = TransferConfig.fast()
+# loopback timeouts, with retries enough to outlast a MAVSDK server's 2.5 s session hold (it
+# ignores a new transfer while it still waits for a client's last ACK); on a loaded machine the
+# default 5 x 0.3 s sometimes ran out while the other vehicle was kept busy
+CFG = dataclasses.replace(TransferConfig.fast(), retries=15)
 VEHICLES = (7, 9)
 MISSION_TYPES = {"MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_ITEM", "MISSION_REQUEST_INT",
                  "MISSION_REQUEST", "MISSION_ACK"}
