@@ -20,6 +20,7 @@ from __future__ import annotations
 import functools
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from uavspline.flysim import FlyParams, fly
@@ -100,10 +101,10 @@ def test_without_the_lead_the_turns_are_flown_wide():
     assert without.distance_p95_m > 2 * P95_MAX_M, without.to_dict()
 
 
-def test_the_turn_after_a_takeoff_is_smoothed_from_where_the_aircraft_took_off():
-    # takeoff from home (its lat/lon left 0: ArduPlane ignores it), climb-out north to the
-    # first waypoint, then a 56 degree turn there onto the next leg
-    import numpy as np
+def _after_takeoff(waypoints_en):
+    """Smooth a mission: home, a takeoff (its lat/lon left 0: ArduPlane ignores it), the
+    waypoints (east, north m), the last one a NAV_LAND; returns the result and the first run's
+    horizontal spline (scipy, from the report: an independent evaluation)."""
     from scipy.interpolate import BSpline
 
     from uavspline import smooth_mission
@@ -112,18 +113,22 @@ def test_the_turn_after_a_takeoff_is_smoothed_from_where_the_aircraft_took_off()
     from uavspline.mission import Mission, MissionItem
 
     f = LocalFrame(-35.0, 149.0)
-
-    def at(e, n, cmd=16, alt=100.0):
-        la, lo, _ = f.enu_to_geodetic(e, n)
-        return MissionItem(seq=0, command=cmd, frame=3, lat_deg=float(la), lon_deg=float(lo), alt_m=alt)
-
     items = [MissionItem(seq=0, command=16, frame=0, lat_deg=-35.0, lon_deg=149.0, alt_m=0.0),
-             MissionItem(seq=0, command=22, frame=3, param1=15.0, alt_m=60.0),
-             at(0, 1500), at(1200, 2300), at(2400, 2300), at(3000, 1000), at(3000, 0, 21, 0.0)]
-    m = Mission.from_items(items)
-    res = smooth_mission(m, Limits(airspeed_m_s=AIRSPEED, bank_max_deg=SMOOTH_BANK_DEG))
+             MissionItem(seq=0, command=22, frame=3, param1=15.0, alt_m=60.0)]
+    for k, (e, n) in enumerate(waypoints_en):
+        la, lo, _ = f.enu_to_geodetic(e, n)
+        last = k == len(waypoints_en) - 1
+        items.append(MissionItem(seq=0, command=21 if last else 16, frame=3, lat_deg=float(la),
+                                 lon_deg=float(lo), alt_m=0.0 if last else 100.0))
+    res = smooth_mission(Mission.from_items(items),
+                         Limits(airspeed_m_s=AIRSPEED, bank_max_deg=SMOOTH_BANK_DEG))
     H = res.report["runs"][0]["horizontal"]
-    sp = BSpline(np.array(H["knots"]), np.array(H["control_points"]), H["degree"])
+    return res, BSpline(np.array(H["knots"]), np.array(H["control_points"]), H["degree"])
+
+
+def test_the_turn_after_a_takeoff_is_smoothed_from_where_the_aircraft_took_off():
+    # climb-out north to the first waypoint, then a 56 degree turn there onto the next leg
+    res, sp = _after_takeoff([(0, 1500), (1200, 2300), (2400, 2300), (3000, 1000), (3000, 0)])
     d = sp(0.0, 1)
     assert np.dot(d / np.hypot(*d), [0.0, 1.0]) > 1 - 1e-9  # leaves along home -> waypoint 2
     s = score_flight(fly(res.mission, MODEL))
@@ -133,32 +138,12 @@ def test_the_turn_after_a_takeoff_is_smoothed_from_where_the_aircraft_took_off()
 def test_a_first_waypoint_that_reverses_the_climb_out_gets_a_bulb_not_a_corner():
     # climb-out north to waypoint 2, then back south-east: a 158 degree turn at a run start,
     # flown as a Dubins bulb beyond waypoint 2 (path.end_turn_polygon)
-    import numpy as np
-    from scipy.interpolate import BSpline
-
-    from uavspline import smooth_mission
-    from uavspline.geo import LocalFrame
-    from uavspline.limits import Limits
-    from uavspline.mission import Mission, MissionItem
-
-    f = LocalFrame(-35.0, 149.0)
-
-    def at(e, n, cmd=16, alt=100.0):
-        la, lo, _ = f.enu_to_geodetic(e, n)
-        return MissionItem(seq=0, command=cmd, frame=3, lat_deg=float(la), lon_deg=float(lo), alt_m=alt)
-
-    items = [MissionItem(seq=0, command=16, frame=0, lat_deg=-35.0, lon_deg=149.0, alt_m=0.0),
-             MissionItem(seq=0, command=22, frame=3, param1=15.0, alt_m=60.0),
-             at(0, 1500), at(600, 0), at(2000, -800), at(3000, 0, 21, 0.0)]
-    lim = Limits(airspeed_m_s=AIRSPEED, bank_max_deg=SMOOTH_BANK_DEG)
-    res = smooth_mission(Mission.from_items(items), lim)
-    H = res.report["runs"][0]["horizontal"]
-    sp = BSpline(np.array(H["knots"]), np.array(H["control_points"]), H["degree"])
+    res, sp = _after_takeoff([(0, 1500), (600, 0), (2000, -800), (3000, 0)])
     d = sp(0.0, 1)
     assert np.dot(d / np.hypot(*d), [0.0, 1.0]) > 1 - 1e-9  # leaves waypoint 2 northwards
     u = np.linspace(0.0, 1.0, 40001)
     d1, d2 = sp(u, 1), sp(u, 2)
     k = np.abs(d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]) / np.hypot(d1[:, 0], d1[:, 1]) ** 3
-    assert k.max() <= lim.k_h_1_m * (1 + 1e-6)
+    assert k.max() <= res.report["limits"]["k_h_1_m"] * (1 + 1e-6)
     s = score_flight(fly(res.mission, MODEL))
     assert s.distance_p95_m <= P95_MAX_M and s.roll_saturation == 0.0, s.to_dict()
