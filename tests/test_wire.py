@@ -160,14 +160,20 @@ def test_unknown_extension_bytes_are_kept_in_the_buffer():
     assert opaque_id_of(ours) == opaque_id_of(theirs) == 0xDEADBEEF
 
 
-def test_udp_link_receives_mixed_datagrams_in_order():
-    """Over a real socket: single mission frames (fast path), a datagram with three frames,
-    a MAVLink 1 frame and a corrupted one (pymavlink), all in order, nothing lost or doubled."""
+def _listening_link_and_peer():
+    """A ``udpin`` Link on a free 127.0.0.1 port (target system 1, heartbeats off), its port,
+    and a plain UDP socket to play the vehicle; the caller closes both."""
     conn = open_connection(f"udpin:127.0.0.1:{_free_port()}")
     port = conn.port.getsockname()[1]
     link = Link(conn, 1, 1, VehicleState(3, 1, 0, 0, 0), heartbeat_interval_s=3600)
     link._last_hb = time.monotonic()
-    peer = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    return link, port, socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+
+
+def test_udp_link_receives_mixed_datagrams_in_order():
+    """Over a real socket: single mission frames (fast path), a datagram with three frames,
+    a MAVLink 1 frame and a corrupted one (pymavlink), all in order, nothing lost or doubled."""
+    link, port, peer = _listening_link_and_peer()
     try:
         enc = D.MAVLink(None, srcSystem=1, srcComponent=1)
         enc1 = v10.MAVLink(None, srcSystem=1, srcComponent=1)
@@ -191,7 +197,7 @@ def test_udp_link_receives_mixed_datagrams_in_order():
         assert got == [("MISSION_REQUEST_INT", 0), ("HEARTBEAT", 1), ("MISSION_REQUEST_INT", 1),
                        ("MISSION_ACK", 13), ("MISSION_REQUEST", 2), ("MISSION_REQUEST_INT", 3)]
         assert link.recv_match(blocking=True, timeout=0.05) is None
-        assert conn.clients  # udpin: the peer's address was learnt (replies go there)
+        assert link.conn.clients  # udpin: the peer's address was learnt (replies go there)
     finally:
         peer.close()
         link.close()
@@ -282,11 +288,7 @@ def test_transfer_control_messages_match_pymavlink():
 def test_discard_pending_drops_queued_datagrams_but_keeps_heartbeat_state():
     """Stale mission messages are dropped undecoded; the target's heartbeat still updates the
     vehicle state; what arrives afterwards is received as usual."""
-    conn = open_connection(f"udpin:127.0.0.1:{_free_port()}")
-    port = conn.port.getsockname()[1]
-    link = Link(conn, 1, 1, VehicleState(3, 1, 0, 0, 0), heartbeat_interval_s=3600)
-    link._last_hb = time.monotonic()
-    peer = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    link, port, peer = _listening_link_and_peer()
     try:
         enc = D.MAVLink(None, srcSystem=1, srcComponent=1)
         f = lambda m: bytes(m.pack(enc))  # noqa: E731
@@ -298,7 +300,7 @@ def test_discard_pending_drops_queued_datagrams_but_keeps_heartbeat_state():
         time.sleep(0.2)  # all queued on loopback
         assert link.discard_pending() == len(stale)
         assert link.state.flying_in_auto("ardupilot")  # the heartbeat was read, not dropped
-        assert conn.clients  # the peer's address was learnt
+        assert link.conn.clients  # the peer's address was learnt
         assert link.recv_match(blocking=True, timeout=0.05) is None  # nothing left
         peer.sendto(f(enc.mission_request_int_encode(255, 190, 7, 0)), ("127.0.0.1", port))
         m = link.recv_match(blocking=True, timeout=2.0)

@@ -545,6 +545,24 @@ def nearest_parameters(spline, points: np.ndarray, vertex_u: np.ndarray, grid: i
 CORNER_ROOM_SLACK = 1.05
 
 
+def corner_geometry(points: np.ndarray):
+    """Each interior vertex's legs and angle: ``(la, lb, alpha, ok)``, all (n - 2,).
+
+    ``la`` / ``lb`` are the lengths of the legs before / after the vertex, ``alpha`` the angle
+    between them (pi: straight on; pi where a leg has length 0), ``ok`` where both legs have a
+    length.
+    """
+    P = np.asarray(points, dtype=float)
+    a = P[:-2] - P[1:-1]
+    b = P[2:] - P[1:-1]
+    la = np.hypot(a[:, 0], a[:, 1])
+    lb = np.hypot(b[:, 0], b[:, 1])
+    ok = (la > 0) & (lb > 0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cosang = np.where(ok, (a * b).sum(axis=1) / np.where(ok, la * lb, 1.0), -1.0)
+    return la, lb, np.arccos(np.clip(cosang, -1.0, 1.0)), ok
+
+
 def corner_room(points: np.ndarray, k_max: float, slack: float = CORNER_ROOM_SLACK) -> np.ndarray:
     """For each vertex, the leg length L* at which its corner piece peaks at ``k_max``.
 
@@ -557,14 +575,7 @@ def corner_room(points: np.ndarray, k_max: float, slack: float = CORNER_ROOM_SLA
     room = np.zeros(n)
     if n < 3:
         return room
-    a = P[:-2] - P[1:-1]
-    b = P[2:] - P[1:-1]
-    la = np.hypot(a[:, 0], a[:, 1])
-    lb = np.hypot(b[:, 0], b[:, 1])
-    ok = (la > 0) & (lb > 0)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        cosang = np.where(ok, (a * b).sum(axis=1) / np.where(ok, la * lb, 1.0), -1.0)
-    alpha = np.arccos(np.clip(cosang, -1.0, 1.0))
+    _, _, alpha, ok = corner_geometry(P)
     half = 0.5 * alpha
     with np.errstate(divide="ignore", invalid="ignore"):
         g = np.where(np.sin(half) > 1e-9, 4.0 * np.cos(half) / np.sin(half) ** 2, np.inf)

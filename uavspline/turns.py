@@ -280,18 +280,12 @@ def _tangent_polygon(start, segments, rho, step_rad):
 def _corner_peaks(poly: np.ndarray) -> np.ndarray:
     """Exact peak curvature of each interior corner of the segment method's curve of ``poly``."""
     from uavspline.corner import peak_curvature_exact
+    from uavspline.path import corner_geometry
 
     if len(poly) < 3:
         return np.zeros(0)
-    a = poly[:-2] - poly[1:-1]
-    c = poly[2:] - poly[1:-1]
-    la = np.hypot(a[:, 0], a[:, 1])
-    lc = np.hypot(c[:, 0], c[:, 1])
-    ok = (la > 0) & (lc > 0)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        cosang = np.where(ok, (a * c).sum(axis=1) / np.where(ok, la * lc, 1.0), -1.0)
-    alpha = np.arccos(np.clip(cosang, -1.0, 1.0))
-    k = np.full(len(a), np.inf)
+    la, lc, alpha, ok = corner_geometry(poly)
+    k = np.full(len(la), np.inf)
     k[ok] = peak_curvature_exact(la[ok], lc[ok] / la[ok], alpha[ok])[0]
     return k
 
