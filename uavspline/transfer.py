@@ -109,7 +109,20 @@ class TransferConfig:
     ``restarts``: when the vehicle stalls mid-transfer (no request / no item for ``retries``
     timeouts), start the whole transfer again this many times before failing. A vehicle whose
     state machine was reset by a late duplicate MISSION_COUNT / MISSION_REQUEST_LIST (MAVSDK's
-    server then ignores every request "out of sequence") recovers only this way.
+    server then ignores every further request "out of sequence") recovers only this way.
+
+    Loss recovery from measured round trips (``adaptive``, see :class:`RetryTimer`): a download
+    re-requests a lost item after ``srtt + 4 rttvar`` (at least ``min_retry_timeout_s``, at most
+    ``item_timeout_s``, doubled on each retry of the same seq) instead of a fixed
+    ``item_timeout_s``, with the same total patience per item as before. An upload re-sends
+    the item just sent, ``item_resends`` times at most, when the vehicle's next request has not
+    come within that time (never the last item: the vehicle would answer a finished upload's
+    duplicate with an error). That is harmless where it was not lost: ArduPilot answers an item
+    it did not ask for with a mid-upload INVALID_SEQUENCE (tolerated), PX4 and MAVSDK 4.1's
+    server ignore it. Only one resend per item by default because MAVSDK's server restarts its
+    own 0.5 s re-request timer on every item it receives, duplicates included. MISSION_COUNT
+    and MISSION_REQUEST_LIST keep ``reply_timeout_s``: a duplicate of either resets MAVSDK's
+    server.
     """
 
     reply_timeout_s: float = 1.5
@@ -118,11 +131,53 @@ class TransferConfig:
     final_ack_timeout_s: float = 5.0
     max_repeats: int = 10
     restarts: int = 2
+    adaptive: bool = True
+    min_retry_timeout_s: float = 0.05
+    item_resends: int = 1
 
     @classmethod
     def fast(cls) -> "TransferConfig":
         """Short timeouts for a loopback link (tests, the in-process simulator)."""
         return cls(reply_timeout_s=0.3, item_timeout_s=0.25, retries=5, final_ack_timeout_s=1.5)
+
+
+class RetryTimer:
+    """A retransmission timeout from measured round trips (Jacobson / Karels, RFC 6298).
+
+    ``sample(rtt)`` feeds a round trip whose request went out once (Karn: a round with a
+    retransmission is ambiguous and must not be sampled). :meth:`timeout` is
+    ``srtt + max(4 rttvar, granularity)`` clamped to ``[floor_s, ceiling_s]``, doubled per
+    retry (``attempt``) up to ``ceiling_s``; ``initial_s`` (clamped the same way) before the
+    first sample.
+    """
+
+    __slots__ = ("srtt", "rttvar", "initial_s", "floor_s", "ceiling_s", "granularity_s", "samples")
+
+    def __init__(self, initial_s: float, floor_s: float, ceiling_s: float, granularity_s: float = 0.001):
+        self.srtt: float | None = None
+        self.rttvar = 0.0
+        self.initial_s = float(initial_s)
+        self.floor_s = float(floor_s)
+        self.ceiling_s = max(float(ceiling_s), self.floor_s)
+        self.granularity_s = float(granularity_s)
+        self.samples = 0
+
+    def sample(self, rtt_s: float) -> None:
+        r = max(0.0, float(rtt_s))
+        if self.srtt is None:
+            self.srtt, self.rttvar = r, r / 2
+        else:
+            self.rttvar = 0.75 * self.rttvar + 0.25 * abs(self.srtt - r)
+            self.srtt = 0.875 * self.srtt + 0.125 * r
+        self.samples += 1
+
+    def timeout(self, attempt: int = 0) -> float:
+        if self.srtt is None:
+            base = self.initial_s
+        else:
+            base = self.srtt + max(4 * self.rttvar, self.granularity_s)
+        base = min(max(base, self.floor_s), self.ceiling_s)
+        return min(base * (2 ** attempt), self.ceiling_s)
 
 
 @dataclass(frozen=True)
@@ -132,6 +187,8 @@ class UploadResult:
     seconds: float
     items_sent: int  # including resends
     opaque_id: int | None = None
+    resends: int = 0  # items re-sent unasked (the vehicle's next request was late)
+    retry_timeout_s: float | None = None  # the RTT-based resend time at the end (adaptive)
 
 
 @dataclass(frozen=True)
@@ -140,6 +197,8 @@ class DownloadResult:
     seconds: float
     opaque_id: int | None = None
     float_items: int = 0  # items that came as float MISSION_ITEM (less precise)
+    re_requests: int = 0  # item requests sent again (lost request or lost item)
+    retry_timeout_s: float | None = None  # the RTT-based re-request time at the end (adaptive)
 
 
 # --- conversions --------------------------------------------------------------------------
@@ -451,6 +510,8 @@ def _upload_once(link, mission: Mission, config: TransferConfig | None = None,
             ctl.count(n)
 
     send_count()
+    monotonic = time.monotonic
+    t_count = monotonic()
     # built while the vehicle prepares its first request (~0.5 ms for MAVSDK's server)
     send_item, prepare_item = _item_sender(link, items, ts, tc)
     if n:
@@ -461,11 +522,31 @@ def _upload_once(link, mission: Mission, config: TransferConfig | None = None,
     repeats = 0
     silent = 0
     sent = 0
-    deadline = time.monotonic() + cfg.reply_timeout_s
+    # Resending the item just sent when the next request is late (see TransferConfig).
+    resend = cfg.adaptive and cfg.item_resends > 0
+    timer = RetryTimer(cfg.reply_timeout_s, min(cfg.min_retry_timeout_s, cfg.reply_timeout_s),
+                       cfg.reply_timeout_s)
+    resends = 0
+    resent_this = 0  # resends of item last_req
+    resend_at: float | None = None
+    t_item = 0.0  # when item last_req was sent
+    clean = False  # item last_req went out once, for one request: its round trip is a sample
+    deadline = t_count + cfg.reply_timeout_s
     try:
         while True:
-            msg = rx.get(deadline, _UP_TYPES)
+            msg = rx.get(deadline if resend_at is None else min(deadline, resend_at), _UP_TYPES)
             if msg is None:
+                now = monotonic()
+                if resend_at is not None and now >= resend_at and now < deadline:
+                    send_item(last_req)  # lost item, or lost request: either way harmless
+                    sent += 1
+                    resends += 1
+                    resent_this += 1
+                    clean = False
+                    resend_at = (now + timer.timeout(resent_this) if resent_this < cfg.item_resends
+                                 else None)
+                    continue
+                resend_at = None
                 if last_req is None:  # no request yet: MISSION_COUNT may be lost
                     if count_sends > cfg.retries:
                         what = "MISSION_CLEAR_ALL" if n == 0 else "MISSION_COUNT"
@@ -479,7 +560,8 @@ def _upload_once(link, mission: Mission, config: TransferConfig | None = None,
                     continue
                 if len(served) == n:
                     # Final ACK lost (or very late): report, let verification settle it.
-                    return UploadResult(n, False, time.monotonic() - t0, sent, None)
+                    return UploadResult(n, False, time.monotonic() - t0, sent, None, resends,
+                                        timer.timeout() if resend else None)
                 silent += 1
                 if silent > cfg.retries:
                     raise _Stall(
@@ -495,12 +577,14 @@ def _upload_once(link, mission: Mission, config: TransferConfig | None = None,
                 ctl.ack(MAV_MISSION_ACCEPTED)
                 if last_req is None:
                     send_count()
+                    count_sends += 1  # the COUNT -> first request round is ambiguous now
                 continue
             if t == "MISSION_ACK":
                 code = int(msg.type)
                 if code == MAV_MISSION_ACCEPTED:
                     if len(served) == n:
-                        return UploadResult(n, True, time.monotonic() - t0, sent, opaque_id_of(msg))
+                        return UploadResult(n, True, time.monotonic() - t0, sent, opaque_id_of(msg),
+                                            resends, timer.timeout() if resend else None)
                     if last_req is None:
                         continue  # a stale ACCEPTED from an earlier transfer
                     missing = min(set(range(n)) - served)
@@ -517,6 +601,13 @@ def _upload_once(link, mission: Mission, config: TransferConfig | None = None,
                 _cancel(link)
                 raise TransferError(f"protocol error: vehicle requested seq {seq} of a "
                                     f"{n}-item upload", code=None, seq=seq)
+            if resend:
+                now = monotonic()
+                if last_req is None:
+                    if count_sends == 1:
+                        timer.sample(now - t_count)
+                elif clean and seq == last_req + 1:
+                    timer.sample(now - t_item)
             if seq == last_req:
                 repeats += 1
                 if repeats > cfg.max_repeats:
@@ -525,14 +616,22 @@ def _upload_once(link, mission: Mission, config: TransferConfig | None = None,
                                         code=None, seq=seq)
             else:
                 repeats = 0
+                resent_this = 0
+            first_answer = seq not in served
             last_req = seq
             send_item(seq)
             sent += 1
             silent = 0
-            if seq not in served:
+            if first_answer:
                 served.add(seq)
                 if progress is not None:
                     progress(len(served), n)
+            if resend:
+                t_item = monotonic()
+                clean = first_answer and repeats == 0
+                # never the last item: a finished upload answers a duplicate with an error
+                resend_at = (t_item + timer.timeout(resent_this)
+                             if seq + 1 < n and resent_this < cfg.item_resends else None)
             deadline = time.monotonic() + (cfg.final_ack_timeout_s if len(served) == n
                                            else cfg.reply_timeout_s)
             if seq + 1 < n:
@@ -586,17 +685,23 @@ def _download_once(link, config: TransferConfig | None = None,
     send_request = None
     try:
         count_msg = None
+        monotonic = time.monotonic
+        timer = RetryTimer(cfg.item_timeout_s, min(cfg.min_retry_timeout_s, cfg.item_timeout_s),
+                           cfg.item_timeout_s)
         for attempt in range(cfg.retries + 1):
             ctl.request_list()
+            t_list = monotonic()
             if send_request is None:  # built while the vehicle answers
                 send_request = _request_sender(link, ts, tc)
-            deadline = time.monotonic() + cfg.reply_timeout_s
+            deadline = t_list + cfg.reply_timeout_s
             while count_msg is None:
                 msg = rx.get(deadline, _DOWN_TYPES)
                 if msg is None:
                     break
                 if msg.get_type() == "MISSION_COUNT":
                     count_msg = msg
+                    if attempt == 0:  # Karn: only an unambiguous round trip is a sample
+                        timer.sample(monotonic() - t_list)
                 elif msg.get_type() == "MISSION_ACK" and int(msg.type) != MAV_MISSION_ACCEPTED:
                     raise TransferError(f"download refused: {result_message(msg.type)}",
                                         code=int(msg.type), seq=None)
@@ -609,14 +714,27 @@ def _download_once(link, config: TransferConfig | None = None,
         opaque = opaque_id_of(count_msg)
         items: list[MissionItem] = []
         floats = 0
+        re_requests = 0
+        adaptive = cfg.adaptive
+        # Per item the same patience as fixed timeouts: (retries + 1) x item_timeout_s.
+        patience = (cfg.retries + 1) * cfg.item_timeout_s
         requested = -1  # the seq of the last MISSION_REQUEST_INT sent
+        t_req = 0.0  # when it first went out
         for seq in range(n):
             got = None
             for attempt in range(cfg.retries + 1):
                 if attempt or requested != seq:
                     send_request(seq)
+                    if requested != seq:
+                        t_req = monotonic()
+                    else:
+                        re_requests += 1
                     requested = seq
-                deadline = time.monotonic() + cfg.item_timeout_s
+                now = monotonic()
+                wait = timer.timeout(attempt) if adaptive else cfg.item_timeout_s
+                deadline = now + wait
+                if attempt == cfg.retries:  # the last try waits out the full patience
+                    deadline = max(deadline, t_req + patience)
                 while got is None:
                     msg = rx.get(deadline, _DOWN_TYPES)
                     if msg is None:
@@ -625,6 +743,8 @@ def _download_once(link, config: TransferConfig | None = None,
                     if t in ("MISSION_ITEM_INT", "MISSION_ITEM"):
                         if int(msg.seq) == seq:
                             got = msg
+                            if attempt == 0:  # sent once: an unambiguous round trip
+                                timer.sample(monotonic() - t_req)
                         # other seqs: duplicates / out of order, dropped (never duplicated)
                     elif t == "MISSION_ACK" and int(msg.type) != MAV_MISSION_ACCEPTED:
                         raise TransferError(f"download aborted by the vehicle at seq {seq}: "
@@ -638,6 +758,7 @@ def _download_once(link, config: TransferConfig | None = None,
             # arrived), but asked for before converting item seq: the vehicle works meanwhile.
             if seq + 1 < n:
                 send_request(seq + 1)
+                t_req = monotonic()
                 requested = seq + 1
             else:
                 ctl.ack(MAV_MISSION_ACCEPTED)
@@ -665,7 +786,8 @@ def _download_once(link, config: TransferConfig | None = None,
             has_home = flavour == "ardupilot"
     mission = Mission(items=tuple(items), has_home=bool(has_home and n > 0),
                       meta={"source": "vehicle", "opaque_id": opaque})
-    return DownloadResult(mission, time.monotonic() - t0, opaque, floats)
+    return DownloadResult(mission, time.monotonic() - t0, opaque, floats, re_requests,
+                          timer.timeout() if cfg.adaptive else None)
 
 
 # --- verification ---------------------------------------------------------------------------
