@@ -13,7 +13,11 @@ Prints, for 100 and 1,000 items:
 Both clients are connected to the same vehicle at once, each on its own UDP connection, and run
 alternately (A B B A ...), so that both see the same machine load; min and median of the runs.
 
-Run: ``python benchmarks/bench_transfer.py [--quick] [--repeats N] [--no-radio]``. Numbers, not asserts.
+The radio case runs each seed with the client's fixed timeouts (``adaptive=False``: the
+client before RTT-based loss recovery) and with the default (adaptive) config.
+
+Run: ``python benchmarks/bench_transfer.py [--quick] [--repeats N] [--no-radio] [--radio-runs N]``.
+Numbers, not asserts.
 """
 from __future__ import annotations
 
@@ -151,6 +155,8 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="3 repeats, radio case for 100 items only")
     ap.add_argument("--repeats", type=int, default=None, help="loopback repeats (default 15)")
     ap.add_argument("--no-radio", action="store_true", help="skip the 57600-baud radio emulation")
+    ap.add_argument("--radio-runs", type=int, default=6,
+                    help="seeded radio runs per config at 100 items (a third of them at 1,000; default 6)")
     args = ap.parse_args(argv)
     repeats = args.repeats or (3 if args.quick else 15)
     fast = TransferConfig.fast()
@@ -175,29 +181,48 @@ def main(argv=None) -> int:
     if args.no_radio:
         return 0
     print(f"\n57600-baud radio emulation: {RADIO_BYTES_PER_S:.0f} B/s each way, 5% loss both ways; "
-          f"default TransferConfig (1.5 s replies, 0.25 s item re-requests)")
+          f"default TransferConfig (1.5 s replies, 0.25 s item re-requests); {args.radio_runs} seeded runs "
+          f"per size, each config on the same seeds: 'fixed' = adaptive=False (fixed 0.25 s "
+          f"re-requests, no upload resends: the client before RTT-based recovery), 'adaptive' = the default")
     print("theory min = bytes of the busier direction / rate (full duplex); half-duplex = (up + down) / rate, "
           "also the floor of any stop-and-wait transfer")
-    print(f"{'items':>6} {'bytes up':>9} {'bytes down':>11} {'theory min s':>13} {'half-duplex s':>14} "
-          f"{'ours up+verify s':>17} {'x theory':>9}  outcome")
-    radio_cfg = TransferConfig()  # the defaults meant for a 57600 radio
+    print(f"{'items':>6} {'config':>9} {'theory s':>9} {'half-dup s':>10} {'up s (median)':>14} "
+          f"{'verify s (median)':>18} {'up+verify s: min / median / max':>32} {'x theory':>9} "
+          f"{'x half-dup':>10}  outcomes")
+    configs = (("fixed", TransferConfig(adaptive=False)), ("adaptive", TransferConfig()))
     for n in ((100,) if args.quick else (100, 1000)):
         mission = make_mission(n)
+        runs = args.radio_runs if n <= 100 else max(1, args.radio_runs // 3)
         with SimVehicle() as sim:
             b_up, b_down = bytes_on_link(sim.port, mission)
-            theory = max(b_up, b_down) / RADIO_BYTES_PER_S
-            half = (b_up + b_down) / RADIO_BYTES_PER_S
-            f = Faults(drop=0.05, bytes_per_s=RADIO_BYTES_PER_S)
-            with Relay(sim.port, f, f, seed=n) as relay, connect(relay.client_url) as link:
-                t0 = time.perf_counter()
-                try:
-                    upload_mission(link, mission, radio_cfg)
-                    verify_mission(link, mission, radio_cfg)
-                    outcome = "verified"
-                except Exception as exc:  # report, do not hide
-                    outcome = f"FAILED: {exc}"
-                dt = time.perf_counter() - t0
-        print(f"{n:>6} {b_up:>9} {b_down:>11} {theory:>13.2f} {half:>14.2f} {dt:>17.2f} {dt / theory:>9.2f}  {outcome}; x half-duplex {dt / half:.2f}")
+        theory = max(b_up, b_down) / RADIO_BYTES_PER_S
+        half = (b_up + b_down) / RADIO_BYTES_PER_S
+        for name, radio_cfg in configs:
+            ups, verifies, totals, outcomes = [], [], [], []
+            for r in range(runs):
+                with SimVehicle() as sim:
+                    f = Faults(drop=0.05, bytes_per_s=RADIO_BYTES_PER_S)
+                    with Relay(sim.port, f, f, seed=n + r) as relay, connect(relay.client_url) as link:
+                        t0 = time.perf_counter()
+                        try:
+                            upload_mission(link, mission, radio_cfg)
+                            t1 = time.perf_counter()
+                            verify_mission(link, mission, radio_cfg)
+                            outcomes.append("verified")
+                        except Exception as exc:  # report, do not hide
+                            t1 = time.perf_counter()
+                            outcomes.append(f"FAILED: {exc}")
+                        t2 = time.perf_counter()
+                ups.append(t1 - t0)
+                verifies.append(t2 - t1)
+                totals.append(t2 - t0)
+            med = statistics.median(totals)
+            ok = sum(o == "verified" for o in outcomes)
+            fails = "; ".join(o for o in outcomes if o != "verified")
+            print(f"{n:>6} {name:>9} {theory:>9.2f} {half:>10.2f} {statistics.median(ups):>14.2f} "
+                  f"{statistics.median(verifies):>18.2f} "
+                  f"{min(totals):>10.2f} / {med:>6.2f} / {max(totals):<8.2f} {med / theory:>9.2f} "
+                  f"{med / half:>10.2f}  {ok}/{runs} verified{'; ' + fails if fails else ''}")
     return 0
 
 

@@ -151,7 +151,8 @@ class RetryTimer:
     first sample.
     """
 
-    __slots__ = ("srtt", "rttvar", "initial_s", "floor_s", "ceiling_s", "granularity_s", "samples")
+    __slots__ = ("srtt", "rttvar", "initial_s", "floor_s", "ceiling_s", "granularity_s", "samples",
+                 "rto")
 
     def __init__(self, initial_s: float, floor_s: float, ceiling_s: float, granularity_s: float = 0.001):
         self.srtt: float | None = None
@@ -161,23 +162,29 @@ class RetryTimer:
         self.ceiling_s = max(float(ceiling_s), self.floor_s)
         self.granularity_s = float(granularity_s)
         self.samples = 0
+        #: :meth:`timeout` of attempt 0, kept up to date (read on every round of a transfer)
+        self.rto = min(max(self.initial_s, self.floor_s), self.ceiling_s)
 
     def sample(self, rtt_s: float) -> None:
-        r = max(0.0, float(rtt_s))
-        if self.srtt is None:
-            self.srtt, self.rttvar = r, r / 2
+        # plain comparisons, no min/max/abs calls: this runs inside the transfer loops
+        r = rtt_s if rtt_s > 0.0 else 0.0
+        srtt = self.srtt
+        if srtt is None:
+            srtt, var = r, r / 2
         else:
-            self.rttvar = 0.75 * self.rttvar + 0.25 * abs(self.srtt - r)
-            self.srtt = 0.875 * self.srtt + 0.125 * r
+            d = srtt - r
+            var = 0.75 * self.rttvar + 0.25 * (d if d >= 0.0 else -d)
+            srtt = 0.875 * srtt + 0.125 * r
+        self.srtt, self.rttvar = srtt, var
         self.samples += 1
+        k = 4 * var
+        rto = srtt + (k if k > self.granularity_s else self.granularity_s)
+        if rto < self.floor_s:
+            rto = self.floor_s
+        self.rto = rto if rto < self.ceiling_s else self.ceiling_s
 
     def timeout(self, attempt: int = 0) -> float:
-        if self.srtt is None:
-            base = self.initial_s
-        else:
-            base = self.srtt + max(4 * self.rttvar, self.granularity_s)
-        base = min(max(base, self.floor_s), self.ceiling_s)
-        return min(base * (2 ** attempt), self.ceiling_s)
+        return min(self.rto * (2 ** attempt), self.ceiling_s)
 
 
 @dataclass(frozen=True)
@@ -523,7 +530,8 @@ def _upload_once(link, mission: Mission, config: TransferConfig | None = None,
     silent = 0
     sent = 0
     # Resending the item just sent when the next request is late (see TransferConfig).
-    resend = cfg.adaptive and cfg.item_resends > 0
+    item_resends = cfg.item_resends
+    resend = cfg.adaptive and item_resends > 0
     timer = RetryTimer(cfg.reply_timeout_s, min(cfg.min_retry_timeout_s, cfg.reply_timeout_s),
                        cfg.reply_timeout_s)
     resends = 0
@@ -534,7 +542,7 @@ def _upload_once(link, mission: Mission, config: TransferConfig | None = None,
     deadline = t_count + cfg.reply_timeout_s
     try:
         while True:
-            msg = rx.get(deadline if resend_at is None else min(deadline, resend_at), _UP_TYPES)
+            msg = rx.get(deadline if resend_at is None or resend_at > deadline else resend_at, _UP_TYPES)
             if msg is None:
                 now = monotonic()
                 if resend_at is not None and now >= resend_at and now < deadline:
@@ -543,7 +551,7 @@ def _upload_once(link, mission: Mission, config: TransferConfig | None = None,
                     resends += 1
                     resent_this += 1
                     clean = False
-                    resend_at = (now + timer.timeout(resent_this) if resent_this < cfg.item_resends
+                    resend_at = (now + timer.timeout(resent_this) if resent_this < item_resends
                                  else None)
                     continue
                 resend_at = None
@@ -601,25 +609,23 @@ def _upload_once(link, mission: Mission, config: TransferConfig | None = None,
                 _cancel(link)
                 raise TransferError(f"protocol error: vehicle requested seq {seq} of a "
                                     f"{n}-item upload", code=None, seq=seq)
-            if resend:
-                now = monotonic()
-                if last_req is None:
-                    if count_sends == 1:
-                        timer.sample(now - t_count)
-                elif clean and seq == last_req + 1:
-                    timer.sample(now - t_item)
             if seq == last_req:
                 repeats += 1
                 if repeats > cfg.max_repeats:
                     _cancel(link)
                     raise TransferError(f"vehicle requested seq {seq} {repeats + 1} times in a row",
                                         code=None, seq=seq)
+                sampled = False
             else:
                 repeats = 0
                 resent_this = 0
+                # every 4th clean round (a sample costs ~1 µs of a ~30 µs loopback round)
+                sampled = clean and not seq & 3 and last_req is not None and seq == last_req + 1
             first_answer = seq not in served
+            prev_req = last_req
             last_req = seq
             send_item(seq)
+            now = monotonic()  # one timestamp a round: deadline, RTT sample, resend time
             sent += 1
             silent = 0
             if first_answer:
@@ -627,13 +633,20 @@ def _upload_once(link, mission: Mission, config: TransferConfig | None = None,
                 if progress is not None:
                     progress(len(served), n)
             if resend:
-                t_item = monotonic()
-                clean = first_answer and repeats == 0
+                # RTT sample: item sent -> next request (+ the few µs of sending this item);
+                # Karn: only when the item went out once, for one request
+                if sampled:
+                    timer.sample(now - t_item)
+                elif prev_req is None and count_sends == 1:
+                    timer.sample(now - t_count)
+                t_item = now
+                clean = first_answer
                 # never the last item: a finished upload answers a duplicate with an error
-                resend_at = (t_item + timer.timeout(resent_this)
-                             if seq + 1 < n and resent_this < cfg.item_resends else None)
-            deadline = time.monotonic() + (cfg.final_ack_timeout_s if len(served) == n
-                                           else cfg.reply_timeout_s)
+                if seq + 1 < n and resent_this < item_resends:
+                    resend_at = now + (timer.timeout(resent_this) if resent_this else timer.rto)
+                else:
+                    resend_at = None
+            deadline = now + (cfg.final_ack_timeout_s if len(served) == n else cfg.reply_timeout_s)
             if seq + 1 < n:
                 prepare_item(seq + 1)  # the likely next request, packed while the vehicle works
     except KeyboardInterrupt:
@@ -720,21 +733,28 @@ def _download_once(link, config: TransferConfig | None = None,
         patience = (cfg.retries + 1) * cfg.item_timeout_s
         requested = -1  # the seq of the last MISSION_REQUEST_INT sent
         t_req = 0.0  # when it first went out
+        item_timeout = cfg.item_timeout_s
         for seq in range(n):
             got = None
             for attempt in range(cfg.retries + 1):
                 if attempt or requested != seq:
                     send_request(seq)
+                    now = monotonic()
                     if requested != seq:
-                        t_req = monotonic()
+                        t_req = now
                     else:
                         re_requests += 1
                     requested = seq
-                now = monotonic()
-                wait = timer.timeout(attempt) if adaptive else cfg.item_timeout_s
-                deadline = now + wait
-                if attempt == cfg.retries:  # the last try waits out the full patience
-                    deadline = max(deadline, t_req + patience)
+                else:
+                    now = t_req  # asked for as soon as the previous item arrived
+                if not adaptive:
+                    deadline = now + item_timeout
+                elif attempt:
+                    deadline = now + timer.timeout(attempt)
+                    if attempt == cfg.retries:  # the last try waits out the full patience
+                        deadline = max(deadline, t_req + patience)
+                else:
+                    deadline = now + timer.rto
                 while got is None:
                     msg = rx.get(deadline, _DOWN_TYPES)
                     if msg is None:
@@ -743,8 +763,6 @@ def _download_once(link, config: TransferConfig | None = None,
                     if t in ("MISSION_ITEM_INT", "MISSION_ITEM"):
                         if int(msg.seq) == seq:
                             got = msg
-                            if attempt == 0:  # sent once: an unambiguous round trip
-                                timer.sample(monotonic() - t_req)
                         # other seqs: duplicates / out of order, dropped (never duplicated)
                     elif t == "MISSION_ACK" and int(msg.type) != MAV_MISSION_ACCEPTED:
                         raise TransferError(f"download aborted by the vehicle at seq {seq}: "
@@ -758,7 +776,10 @@ def _download_once(link, config: TransferConfig | None = None,
             # arrived), but asked for before converting item seq: the vehicle works meanwhile.
             if seq + 1 < n:
                 send_request(seq + 1)
-                t_req = monotonic()
+                now = monotonic()
+                if attempt == 0 and not seq & 3:  # requested once: an unambiguous round
+                    timer.sample(now - t_req)    # trip (+ this send's µs); every 4th item
+                t_req = now
                 requested = seq + 1
             else:
                 ctl.ack(MAV_MISSION_ACCEPTED)
