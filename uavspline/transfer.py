@@ -14,8 +14,10 @@ mission protocol and the behaviour of QGroundControl, MAVSDK and ArduPilot
   was sent abort. A vehicle silent for ``retries`` reply timeouts mid-transfer makes the client
   start over (``restarts`` times) before failing. A ``MISSION_COUNT`` from the vehicle during an
   upload (a download whose final ACK it missed) is acknowledged so it accepts our upload.
+  When the vehicle's next request is late (an RTT-based time, :class:`RetryTimer`) the item
+  just sent is re-sent once, never the last one.
 * **Download**: ``MISSION_REQUEST_LIST`` (resent on silence), ``MISSION_COUNT`` (``opaque_id``
-  kept), then ``MISSION_REQUEST_INT`` seq by seq (re-requested on silence); duplicate and
+  kept), then ``MISSION_REQUEST_INT`` seq by seq (re-requested after an RTT-based time); duplicate and
   out-of-order items are dropped; ``MISSION_ACK(ACCEPTED)`` at the end.
 * **Verify**: :func:`compare_missions` — lat/lon as int 1e7 exactly, altitude and params to float32
   precision, frames by altitude reference; with ArduPilot item 0 (home) is excluded and the fields
