@@ -114,6 +114,33 @@ def test_reassemble_places_do_items_after_the_chosen_dense_waypoint_and_remaps_j
     validate_mission(new)
 
 
+
+def test_reassemble_from_columns_numbers_dense_items_around_the_do_items_like_from_items():
+    # the columns form (template + arrays) must give the mission the items form gives, DO
+    # items between dense waypoints, before the first and after the last included
+    items = [_wp(-35.0, 149.0, 0.0, frame=0), _wp(-35.000, 149.000), _wp(-35.001, 149.000),
+             MissionItem(seq=0, command=DO_CHANGE_SPEED, param2=18.0),
+             MissionItem(seq=0, command=DO_CHANGE_SPEED, param2=19.0),
+             _wp(-35.001, 149.001), MissionItem(seq=0, command=DO_CHANGE_SPEED, param2=20.0),
+             _wp(-35.002, 149.001), MissionItem(seq=0, command=DO_CHANGE_SPEED, param2=21.0),
+             _wp(-35.002, 149.002), _wp(-35.003, 149.002)]
+    m = Mission.from_items(items)
+    split = split_runs(m)
+    assert [len(r.interior) for r in split.runs] == [4]
+    lat = -35.0005 - 1e-5 * np.arange(6)
+    lon = 149.0005 + 1e-5 * np.arange(6)
+    tmpl = MissionItem(seq=0, command=NAV_WAYPOINT, frame=3)
+    listed = [MissionItem(seq=0, command=NAV_WAYPOINT, frame=3, lat_deg=a, lon_deg=b, param2=3.0)
+              for a, b in zip(lat, lon)]
+    for attach in ([-1, 2, 2, 5], [0, 0, 3, 4], [-1, -1, -1, -1], [5, 5, 5, 5]):
+        a, oa = reassemble(m, split, [DenseRun(items=listed, attach=attach)])
+        cols = {"lat_deg": lat, "lon_deg": lon, "param2": np.full(6, 3.0)}
+        b, ob = reassemble(m, split, [DenseRun(attach=attach, template=tmpl, columns=cols)])
+        assert a == b and oa.tolist() == ob.tolist()
+        assert [it.seq for it in b.items] == list(range(len(b)))
+        validate_mission(b)
+
+
 # ------------------------------------------------------------------------------ properties
 KINDS = ["wp", "wp", "wp", "wp", "wp10", "hold", "takeoff_here", "takeoff", "land", "loiter", "rtl",
          "speed", "delay", "jump", "land_start"]

@@ -403,6 +403,11 @@ _CHUNK = 16384
 LANE_SPACING = 64
 #: The probes of a leg in :func:`_probe_reach`, at these fractions of its samples.
 PROBE_FRACTIONS = np.array([1, 2, 3, 4, 5]) / 6.0
+_MIDDLE = 2
+#: Legs per chunk of the probes (each has five probes and a dozen temporaries).
+_PROBE_CHUNK = 8192
+#: Legs of up to this many samples take their probe offsets from a table.
+_OFFSET_TABLE = 4096
 
 
 def _within(dx: np.ndarray, dy: np.ndarray, lim: float) -> np.ndarray:
@@ -442,27 +447,64 @@ def _probe_reach(samples, phi, lim_h, lim_v, min_spacing_m, max_spacing_m, strid
     m = cidx.size
     Ec, Nc, Ac = E[cidx], N[cidx], A[cidx]
 
+    # probe offsets (samples from the leg's start) for every leg of up to _OFFSET_TABLE samples:
+    # a table lookup instead of rounding per probe
+    d_max = int(min(m_all, _OFFSET_TABLE))
+    offsets = np.round(np.arange(d_max)[:, None] * PROBE_FRACTIONS[None, :]).astype(np.int64)
+
+    def probe_ok(j, ea, na, za, ex, ny, az, inv):
+        # the probe samples j of legs from (ea, na, za) along (ex, ny, az): within both limits?
+        px = E.take(j)
+        px -= ea
+        py = N.take(j)
+        py -= na
+        t = px * ex
+        t += py * ny
+        t *= inv
+        np.maximum(t, 0.0, out=t)
+        np.minimum(t, 1.0, out=t)
+        px -= t * ex
+        py -= t * ny
+        good = _within(px, py, lim_h)
+        dz = A.take(j)
+        dz -= za
+        dz -= t * az
+        np.abs(dz, out=dz)
+        good &= dz <= lim_v
+        return good
+
     def ok_chunk(ca, cb):
-        # the five probes of every leg at once: (legs, 5) arrays, few numpy calls
-        aa = cidx[ca][:, None]
-        ea, na, za = Ec[ca][:, None], Nc[ca][:, None], Ac[ca][:, None]
-        ex, ny, az = Ec[cb][:, None] - ea, Nc[cb][:, None] - na, Ac[cb][:, None] - za
+        aa = cidx.take(ca)
+        span = cidx.take(cb) - aa
+        ea, na, za = Ec.take(ca), Nc.take(ca), Ac.take(ca)
+        ex, ny, az = Ec.take(cb) - ea, Nc.take(cb) - na, Ac.take(cb) - za
         L2 = ex * ex + ny * ny
         inv = np.divide(1.0, L2, out=np.zeros_like(L2), where=L2 > 0)
-        j = aa + np.round((cidx[cb][:, None] - aa) * PROBE_FRACTIONS[None, :]).astype(np.int64)
-        px, py = E[j] - ea, N[j] - na
-        t = np.clip((px * ex + py * ny) * inv, 0.0, 1.0)
-        good = _within(px - t * ex, py - t * ny, lim_h)
-        good &= np.abs(A[j] - za - t * az) <= lim_v
-        return good.all(axis=1)
+        if span.size and int(span.max()) < d_max:
+            off = offsets[span]
+        else:
+            off = np.round(span[:, None] * PROBE_FRACTIONS[None, :]).astype(np.int64)
+        # the middle probe first, on every leg: most legs that fail fail there, and the other
+        # four probes are measured only on the legs that pass it (the verdict is the same)
+        good = probe_ok(aa + off[:, _MIDDLE], ea, na, za, ex, ny, az, inv)
+        rest = np.nonzero(good)[0]
+        if rest.size:
+            a2, off2 = aa[rest], off[rest]
+            args = [v[rest] for v in (ea, na, za, ex, ny, az, inv)]
+            g2 = np.ones(rest.size, bool)
+            for k in range(PROBE_FRACTIONS.size):
+                if k != _MIDDLE:
+                    g2 &= probe_ok(a2 + off2[:, k], *args)
+            good[rest] = g2
+        return good
 
     def ok(ca, cb):
         # in chunks: temporaries that stay in cache are several times faster than ones the
         # size of the whole run
-        if ca.size <= _CHUNK:
+        if ca.size <= _PROBE_CHUNK:
             return ok_chunk(ca, cb)
-        return np.concatenate([ok_chunk(ca[i:i + _CHUNK], cb[i:i + _CHUNK])
-                               for i in range(0, ca.size, _CHUNK)])
+        return np.concatenate([ok_chunk(ca[i:i + _PROBE_CHUNK], cb[i:i + _PROBE_CHUNK])
+                               for i in range(0, ca.size, _PROBE_CHUNK)])
 
     def reach_of(a):
         """Reach of the candidates ``a`` (sorted, unique, < m - 1): bisection, all at once."""

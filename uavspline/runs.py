@@ -248,10 +248,11 @@ class DenseRun:
             return len(next(iter(self.columns.values())))
         return len(self.items)
 
-    def make(self, first_seq: int) -> list[MissionItem]:
-        """The dense items, numbered from ``first_seq``."""
+    def make(self, first_seq: int, seqs: Sequence[int] | None = None) -> list[MissionItem]:
+        """The dense items, numbered from ``first_seq`` (or numbered ``seqs``, one each)."""
+        numbers = range(first_seq, first_seq + len(self)) if seqs is None else seqs
         if not self.columns:
-            return [_with_seq(it, first_seq + k) for k, it in enumerate(self.items)]
+            return [_with_seq(it, k) for k, it in zip(numbers, self.items)]
         # copying a template's fields is 10x faster than the dataclass constructor
         base = dict(self.template.__dict__)
         names = list(self.columns)
@@ -264,7 +265,7 @@ class DenseRun:
         was_enabled = gc.isenabled()
         gc.disable()
         try:
-            for k, values in zip(range(first_seq, first_seq + len(self)), zip(*cols)):
+            for k, values in zip(numbers, zip(*cols)):
                 d = base.copy()  # keeps the field order; existing keys keep their place
                 for name, v in zip(names, values):
                     d[name] = v
@@ -337,12 +338,22 @@ def reassemble(mission: Mission, split: RunSplit, dense: Sequence[DenseRun]) -> 
                 out.extend(d.make(len(out)))
                 origin.extend([-1] * n_dense)
                 continue
-            made = d.make(0)
-            for m, dit in enumerate(made):
-                out.append(_with_seq(dit, len(out)))
-                origin.append(-1)
-                for j in groups.get(m, ()):
+            # each dense waypoint's seq counts the trailing items emitted before it
+            before = np.zeros(n_dense, dtype=np.int64)
+            for m, js in groups.items():
+                if m + 1 < n_dense:
+                    before[m + 1] += len(js)
+            seqs = (len(out) + np.arange(n_dense) + np.cumsum(before)).tolist()
+            made = d.make(0, seqs=seqs)
+            prev = 0
+            for m in sorted(groups):
+                out.extend(made[prev:m + 1])
+                origin.extend([-1] * (m + 1 - prev))
+                prev = m + 1
+                for j in groups[m]:
                     emit_original(j)
+            out.extend(made[prev:])
+            origin.extend([-1] * (n_dense - prev))
             continue
         if i in replaced:
             continue
