@@ -293,7 +293,13 @@ def _arc_start(pp, s, sa, sb, ua, ub, rounds: int = 8, va=None, vb=None):
             thi = np.where(f > 0, t, thi)
             tlo = np.where(f <= 0, t, tlo)
             tn = t - f / fp
-            t = np.where(np.isfinite(tn) & (tn >= tlo) & (tn <= thi), tn, 0.5 * (tlo + thi))
+            t_next = np.where(np.isfinite(tn) & (tn >= tlo) & (tn <= thi), tn, 0.5 * (tlo + thi))
+            # a round that leaves every t as it was leaves the brackets too: all later
+            # rounds would repeat it, so stopping gives the same bits
+            done = np.array_equal(t_next, t)
+            t = t_next
+            if done:
+                break
     t = np.where(np.isfinite(t), t, frac)
     return np.clip(ua + t * (ub - ua), ua, ub)
 
@@ -362,7 +368,13 @@ def _cubic_start(pp, s, ua, ub, rounds: int = 8):
             thi = np.where(f > 0, t, thi)
             tlo = np.where(f <= 0, t, tlo)
             tn = t - f / fp
-            t = np.where(np.isfinite(tn) & (tn >= tlo) & (tn <= thi), tn, 0.5 * (tlo + thi))
+            t_next = np.where(np.isfinite(tn) & (tn >= tlo) & (tn <= thi), tn, 0.5 * (tlo + thi))
+            # a round that leaves every t as it was leaves the brackets too: all later
+            # rounds would repeat it, so stopping gives the same bits
+            done = np.array_equal(t_next, t)
+            t = t_next
+            if done:
+                break
     t = np.where(np.isfinite(t), t, 0.0)
     return np.clip(ua + t * du, ua, ub)
 

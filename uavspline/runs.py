@@ -30,7 +30,9 @@ from __future__ import annotations
 
 import gc
 import math
+from collections import deque
 from dataclasses import dataclass
+from itertools import repeat
 from typing import Iterable, Sequence
 
 import numpy as np
@@ -256,6 +258,8 @@ class DenseRun:
         # copying a template's fields is 10x faster than the dataclass constructor
         base = dict(self.template.__dict__)
         names = list(self.columns)
+        if sorted(names) == _DENSE_COLUMNS and all(n in base for n in names):
+            return self._make_dense(base, numbers)
         cols = [np.asarray(self.columns[n], dtype=float).tolist() for n in names]
         cls = type(self.template)
         new, set_attr = object.__new__, object.__setattr__
@@ -277,6 +281,31 @@ class DenseRun:
             if was_enabled:
                 gc.enable()
         return out
+
+
+    def _make_dense(self, base: dict, numbers) -> list[MissionItem]:
+        """:meth:`make` for the pipeline's columns (:data:`_DENSE_COLUMNS`): each item's fields
+        in one dict display (existing keys keep their place, so the field order is the
+        template's), about a third faster than setting the columns one by one."""
+        c = self.columns
+        la, lo, al, p2 = (np.asarray(c[k], dtype=float).tolist() for k in ("lat_deg", "lon_deg", "alt_m", "param2"))
+        cls = type(self.template)
+        was_enabled = gc.isenabled()
+        gc.disable()
+        try:
+            fields = [{**base, "param2": p, "lat_deg": a, "lon_deg": b, "alt_m": h, "seq": k}
+                      for k, a, b, h, p in zip(numbers, la, lo, al, p2)]
+            out = list(map(object.__new__, repeat(cls, len(fields))))
+            # each item owns its dict (no second copy)
+            deque(map(object.__setattr__, out, repeat("__dict__"), fields), maxlen=0)
+        finally:
+            if was_enabled:
+                gc.enable()
+        return out
+
+
+#: The per-item columns of the pipeline's dense waypoints (sorted).
+_DENSE_COLUMNS = ["alt_m", "lat_deg", "lon_deg", "param2"]
 
 
 def reassemble(mission: Mission, split: RunSplit, dense: Sequence[DenseRun]) -> tuple[Mission, np.ndarray]:
