@@ -256,7 +256,7 @@ def _bracketed_newton_step(u, lo, hi, act, ui, f, df):
     return bad
 
 
-def _arc_start(pp, s, sa, sb, ua, ub, rounds: int = 8, va=None, vb=None):
+def _arc_start(pp, s, sa, sb, ua, ub, rounds: int = 8, va=None, vb=None, span=None):
     """Starting u for the arc-length inversion between the samples (ua, sa) and (ub, sb).
 
     The speed over [ua, ub] is modelled by the parabola through its values at both ends and
@@ -265,7 +265,8 @@ def _arc_start(pp, s, sa, sb, ua, ub, rounds: int = 8, va=None, vb=None):
     F(t) / F(1) = (s - sa) / (sb - sa) solved by safeguarded Newton. On the long straight
     spans the parametric speed varies by an order of magnitude (unevenly spaced control
     points): a linear start is metres off there and the inversion then needs many rounds.
-    ``va``, ``vb``: the speeds at ua and ub when known.
+    ``va``, ``vb``: the speeds at ua and ub when known; ``span``: the span of each midpoint,
+    when known (with ``va`` and ``vb``).
     """
     n = ua.size
     if va is None or vb is None:
@@ -273,7 +274,7 @@ def _arc_start(pp, s, sa, sb, ua, ub, rounds: int = 8, va=None, vb=None):
         speed = norm2(d[:, 0], d[:, 1])
         v0, vm, v1 = speed[:n], speed[n:2 * n], speed[2 * n:]
     else:
-        (d,) = pp.derivs(0.5 * (ua + ub), orders=(1,))
+        (d,) = pp.derivs(0.5 * (ua + ub), span=span, orders=(1,))
         v0, vm, v1 = va, norm2(d[:, 0], d[:, 1]), vb
     # speed(t) = v0 + b t + c t^2 through t = 0, 1/2, 1; F(t) = v0 t + b t^2 / 2 + c t^3 / 3
     b = -3.0 * v0 + 4.0 * vm - v1
@@ -305,7 +306,7 @@ def _arc_start(pp, s, sa, sb, ua, ub, rounds: int = 8, va=None, vb=None):
 
 
 def u_at_s(spline, s, s_samples, u_samples, iterations: int = 30, tol_m: float = 1e-7,
-           speed_samples=None) -> np.ndarray:
+           speed_samples=None, span_samples=None) -> np.ndarray:
     """Curve parameter at arc length ``s``.
 
     Newton on the arc length measured from the sample below (5-point Gauss-Legendre, exact for
@@ -313,7 +314,9 @@ def u_at_s(spline, s, s_samples, u_samples, iterations: int = 30, tol_m: float =
     ``s`` and falling back to bisection: spans where the parametric speed drops to almost zero
     (points the bounding loop stacked) defeat a plain linear or Newton inversion. Iterates only
     on the entries not yet within ``tol_m``. ``speed_samples``: the parametric speed at the
-    samples, when known (saves evaluations).
+    samples, when known (saves evaluations). ``span_samples``: the span of ``spline`` holding
+    each sample, when no two samples straddle a break (as :func:`_sample_parameters` places
+    them): every evaluation then takes its span from there instead of looking it up.
     """
     spline = _as_pieces(spline)
     s = np.atleast_1d(np.asarray(s, dtype=float))
@@ -323,7 +326,18 @@ def u_at_s(spline, s, s_samples, u_samples, iterations: int = 30, tol_m: float =
     va = vb = None
     if speed_samples is not None:
         va, vb = speed_samples[j], speed_samples[j + 1]
-    u = _arc_start(spline, s, sa, s_samples[j + 1], lo, hi, va=va, vb=vb)
+    span_of = None
+    if span_samples is not None:
+        # every point evaluated lies in [u_samples[j], u_samples[j + 1]], inside the span of
+        # sample j; only one at the bracket's top may sit on the next span's first break
+        sj = np.asarray(span_samples)[j]
+        top = spline.breaks[np.minimum(sj + 1, spline.n_int)]
+        nxt = sj < spline.n_int - 1
+
+        def span_of(idx, pts):
+            return sj[idx] + ((pts >= top[idx]) & nxt[idx])
+    u = _arc_start(spline, s, sa, s_samples[j + 1], lo, hi, va=va, vb=vb,
+                   span=None if span_of is None else span_of(slice(None), 0.5 * (lo + hi)))
     x = 0.5 * (_GL_X + 1.0)
     w = 0.5 * _GL_W
     act = np.arange(s.size)
@@ -334,7 +348,12 @@ def u_at_s(spline, s, s_samples, u_samples, iterations: int = 30, tol_m: float =
         span = ui - uai
         q = uai[:, None] + span[:, None] * x[None, :]
         # the speed at the Gauss points and at u itself, in one evaluation
-        (d,) = spline.derivs(np.concatenate([q.ravel(), ui]), orders=(1,))
+        pts = np.concatenate([q.ravel(), ui])
+        if span_of is None:
+            (d,) = spline.derivs(pts, orders=(1,))
+        else:
+            idx = np.concatenate([np.repeat(act, x.size), act])
+            (d,) = spline.derivs(pts, span=span_of(idx, pts), orders=(1,))
         speed = norm2(d[:, 0], d[:, 1])
         f = sa[act] + span * (speed[:q.size].reshape(q.shape) * w).sum(axis=1) - s[act]
         bad = _bracketed_newton_step(u, lo, hi, act, ui, f, speed[q.size:])
@@ -1001,7 +1020,8 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
         s_extra = s_extra[np.concatenate([[True], s_extra[1:] != s_extra[:-1]])]
         j = np.minimum(np.searchsorted(sh, s_extra), sh.size - 1)
         s_extra = s_extra[sh[j] != s_extra]
-    u_extra = u_at_s(hp, s_extra, sh, uh, speed_samples=speed_h) if s_extra.size else np.empty(0)
+    u_extra = u_at_s(hp, s_extra, sh, uh, speed_samples=speed_h, span_samples=uh_span) if s_extra.size \
+        else np.empty(0)
     x0, x1, x2 = hp.derivs(u_extra) if s_extra.size else (np.empty((0, 2)),) * 3
     at_x = np.searchsorted(sh, s_extra) + np.arange(s_extra.size)  # their places in the merge
     at_h = np.ones(sh.size + s_extra.size, dtype=bool)
