@@ -40,15 +40,14 @@ P95_MAX_M = 5.0
 NOT_YET = {
     # U-turns too tight for the turn radius are flown as bulbs outside the lanes (uavspline.turns:
     # lanes flown, lane ends passed, tests/test_turns.py)
-    "circuit-sharp.waypoints": "cuts across the 8-9-10 zigzag (206 m from the legs at seq 9, 2.4 turn "
-                               "radii: single hairpins are rounded inside); flown p95 3.7 m, no "
-                               "roll saturation",
     "CMAC-grid.waypoints": "p95 5.6 m (max 10 m, no roll saturation): 4-7 m at each bulb's "
                            "reversal of curvature and on the DO_JUMP leg",
-    "flaps.waypoints": "p95 6.0 m: 38 m and roll at the limit turning from the takeoff onto the DO_JUMP "
-                       "target",
-    "Dalby-OBC2016.waypoints": "cuts across the 250 m search loop (items 9-13, 407 m at seq 12): "
-                               "its single hairpins are rounded inside and its DO_JUMP leg reverses",
+    "flaps.waypoints": "p95 6.6 m (max 11.9 m, no roll saturation: the sharp corners of the end "
+                       "tangents, 2-3 and 4-5, are turned outside): the takeoff onto the DO_JUMP target",
+    "Dalby-OBC2016.waypoints": "p95 6.3 m (max 11.7 m, no roll saturation, nothing cut across): the "
+                               "search loop (9-13, flown 5 times by its DO_JUMP) is loops of about "
+                               "twice the turn radius, flown 4-7 m outside by the model; the jump "
+                               "target 9 is met along the jump leg, a loop at each arrival",
     "ap-terrain.waypoints": "the first waypoint reverses the takeoff leg (a 170 degree corner at a "
                             "run start): 96 m overshoot",
 }

@@ -317,7 +317,9 @@ def test_every_pass_through_a_do_jump_loop_is_flown_without_a_corner():
 
 def test_an_out_and_back_too_tight_to_smooth_is_kept_as_drawn():
     from uavspline import Mission, MissionItem
-    pts = [(-35.0, 149.0), (-35.0027, 149.0), (-35.0, 149.0)]  # 300 m out and straight back
+    # 15 m out and straight back: shorter than the straight an outside turn needs beyond the
+    # far waypoint (300 m out and back now gets a bulb there: uavspline.turns, single corners)
+    pts = [(-35.0, 149.0), (-35.000135, 149.0), (-35.0, 149.0)]
     items = [MissionItem(seq=0, command=NAV_WAYPOINT, frame=0, lat_deg=-35.0, lon_deg=149.0, alt_m=500.0)]
     items += [MissionItem(seq=0, command=NAV_WAYPOINT, lat_deg=a, lon_deg=b, alt_m=100.0) for a, b in pts]
     m = Mission.from_items(items)

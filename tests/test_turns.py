@@ -175,13 +175,124 @@ def test_planner_keeps_every_waypoint_and_inserts_outside():
 
 
 @pytest.mark.parametrize("P", [
-    np.array([[0, 0], [1000, 0], [0, 60]]),                        # one hairpin
+    np.array([[0, 0], [1000, 0], [1000 - 70, 1000]]),              # a 94 degree corner
     np.array([[0, 0], [300, 0], [340, 40], [380, 0], [700, 0]]),    # a zigzag (turns cancel)
     np.array([[0, 0], [0, 1000], [1500, 1000], [1500, 0]]),         # lanes wide apart
-], ids=["hairpin", "zigzag", "wide-lanes"])
+], ids=["right-angle", "gentle-zigzag", "wide-lanes"])
 def test_no_outside_turn_where_the_inside_solution_works_or_rule_does_not_apply(P):
     res = plan_outside_turns(P.astype(float), 1 / 50.0)
     assert res.turns == () and np.array_equal(res.points, P)
+
+
+# ---------------------------------------------------------------- single corners and zigzags
+
+def _heading(deg):
+    return np.array([math.cos(math.radians(deg)), math.sin(math.radians(deg))])
+
+
+def corner_checks(P, path, k_max, corners):
+    """Oracle checks for single corners flown outside: each waypoint in ``corners`` is passed
+    along its incoming leg, beyond it the curve turns outside (ahead of the waypoint along that
+    leg), the bound holds, and the last leg is flown after the turn."""
+    R = 1.0 / k_max
+    H = path.horizontal
+    assert max_curvature_scipy(H.spline) <= k_max * (1 + 1e-6)
+    C, D = dense(H.spline)
+    tree = cKDTree(C)
+    for i in corners:
+        u_in = (P[i] - P[i - 1]) / np.hypot(*(P[i] - P[i - 1]))
+        d, j = tree.query(P[i])
+        assert d <= PASS_M, f"waypoint {i} missed by {d:.2f} m"
+        turn = math.atan2(D[j, 1], D[j, 0]) - math.atan2(u_in[1], u_in[0])
+        assert abs(math.degrees(math.remainder(turn, 2 * math.pi))) <= HEADING_DEG, f"waypoint {i}"
+        # outside: the curve goes on beyond the waypoint along the incoming leg before turning
+        ahead = (C[j:] - P[i]) @ u_in
+        assert ahead.max() > 0.5 * R, f"waypoint {i}: no turn beyond it"
+    # the last leg is flown along its line once the turns are done
+    q = P[-2] + np.linspace(0.5, 1.0, 200)[:, None] * (P[-1] - P[-2])
+    assert tree.query(q)[0].max() <= COVER_M
+    return C
+
+
+@pytest.mark.parametrize("turn_deg", [110.0, 135.0, 160.0, 178.0])
+@pytest.mark.parametrize("left", [True, False])
+def test_a_single_hairpin_is_flown_through_its_waypoint_and_outside(turn_deg, left):
+    R = 60.0
+    k = 1.0 / R
+    h_out = turn_deg if left else -turn_deg
+    P = np.array([[-3000.0, 0.0], [0.0, 0.0], tuple(3000.0 * _heading(h_out))])
+    inside = build(P, k, turns="inside")
+    assert inside.miss_m[1] > R  # what the outside turn is for
+    path = build(P, k)
+    assert [(t.first_index, t.last_index) for t in path.outside_turns] == [(1, 1)]
+    C = corner_checks(P, path, k, [1])
+    # within the expected excursion: a Dubins turn of the planning radius (about twice the
+    # turn radius, at most three) flown beyond the waypoint
+    rho = path.outside_turns[0].radius_m
+    assert 2.0 * R <= rho <= 3.0 * R
+    # (the first arc of the Dubins path starts a straight e = rho tan(11.25 deg) beyond it)
+    exc = hull_excursion_m(P, C)
+    assert R < exc.max() <= (2.0 + math.tan(math.radians(11.25))) * rho + 1.0
+    assert path.horizontal.n_deleted == 0
+
+
+def test_a_zigzag_has_an_outside_turn_at_each_corner():
+    # east, back north-west (140 degrees left) on a 300 m leg, then east again (140 right):
+    # each corner is flown through, along the leg before it, and turned beyond it
+    R = 60.0
+    k = 1.0 / R
+    p1 = np.array([0.0, 0.0])
+    p2 = p1 + 300.0 * _heading(140.0)
+    P = np.array([[-3000.0, 0.0], p1, p2, p2 + 3000.0 * _heading(0.0)])
+    inside = build(P, k, turns="inside")
+    assert inside.miss_m[1:3].max() > R
+    path = build(P, k)
+    assert [(t.first_index, t.last_index) for t in path.outside_turns] == [(1, 1), (2, 2)]
+    corner_checks(P, path, k, [1, 2])
+    assert path.horizontal.n_deleted == 0
+
+
+def test_a_hairpin_before_a_gentle_corner_leaves_that_corner_inside():
+    # a 160 degree hairpin, 1500 m on, a 40 degree corner the other way: the hairpin is turned outside, the
+    # gentle corner is rounded as usual (its window of curve starts where the turn rejoined
+    # the leg: its deviation is its own, not the hairpin's loop)
+    R = 60.0
+    k = 1.0 / R
+    p2 = 1500.0 * _heading(160.0)
+    P = np.array([[-3000.0, 0.0], [0.0, 0.0], p2, p2 + 3000.0 * _heading(120.0)])
+    path = build(P, k)
+    assert [(t.first_index, t.last_index) for t in path.outside_turns] == [(1, 1)]
+    corner_checks(P, path, k, [1])
+    C, _ = dense(path.horizontal.spline)
+    assert cKDTree(C).query(P[2])[0] <= 0.5 * R  # rounded inside, near its waypoint
+    assert path.corner_deviation_m[2] <= 0.5 * R
+    assert path.miss_m[2] <= 0.5 * R
+
+
+def test_a_hairpin_in_a_mission_is_bounded_in_the_report_and_flown_close():
+    """Through the pipeline: the report's spline (evaluated by scipy) keeps the bound and
+    passes the hairpin's waypoint, the report names the turn, nothing is cut across, and the
+    model flies it within the flyability limits."""
+    from scipy.spatial import cKDTree as Tree
+    from test_flyability import MODEL, P95_MAX_M, _after_takeoff
+
+    from oracle import curvature_scipy
+    from uavspline.flysim import fly
+    from uavspline.pipeline import cut_across
+    from uavspline.score import score_flight
+
+    # climb-out north, on to 4 km north, then back south-east (a 169 degree hairpin at seq 3)
+    res, sp = _after_takeoff([(0, 1500), (0, 4000), (500, 1500), (1500, 0)])
+    rows = res.report["outside_turns"]
+    assert [r["seqs"] for r in rows] == [[3]] and rows[0]["excursion_m"] > 85.0
+    assert cut_across(res.report) is None
+    u = np.linspace(0.0, 1.0, 200_001)
+    assert curvature_scipy(sp, u).max() <= res.report["limits"]["k_h_1_m"] * (1 + 1e-6)
+    f = res.frame
+    e, n, _ = f.geodetic_to_enu([res.original.items[3].lat_deg], [res.original.items[3].lon_deg], [0.0])
+    assert Tree(sp(u)).query([float(e[0]), float(n[0])])[0] <= PASS_M
+    s = score_flight(fly(res.mission, MODEL))
+    assert s.distance_p95_m <= P95_MAX_M and s.roll_saturation == 0.0, s.to_dict()
 
 
 def test_planner_input_errors():

@@ -808,15 +808,18 @@ def _end_turn_record(node: int, et: "EndTurn", n: int):
                        length_m=et.length_m, inside_miss_m=None, excursion_m=0.0, planned_en=planned)
 
 
-def _corner_deviations(c0, uh, sh, vertex_u, P):
+def _corner_deviations(c0, uh, sh, vertex_u, P, split_u=None):
     """Per node, how far the curve (samples c0 at parameters uh, arc lengths sh) leaves the
     drawn legs P; the distance of each node to the curve; the mean deviation.
 
+    Each node's window of curve runs from halfway between it and the previous node (in curve
+    parameter) to halfway to the next; ``split_u`` (n - 1,) may move those boundaries (the
+    outside turn of a single corner belongs to it up to where it rejoins the leg).
     See :attr:`RunPath.corner_deviation_m`, ``miss_m`` and ``deviation_mean_m``.
     """
     n = len(P)
     if n >= 3:
-        mid = 0.5 * (vertex_u[:-1] + vertex_u[1:])
+        mid = 0.5 * (vertex_u[:-1] + vertex_u[1:]) if split_u is None else split_u
         # corner window of each sample, 0..n-1: np.searchsorted(mid, uh, side="right"), counted
         # from the other side (uh is sorted, mid short)
         if np.all(mid[1:] >= mid[:-1]):
@@ -917,8 +920,8 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
     t_poly, t_index, t_turns = _turns_step(e_poly, e_index, k_h_1_m, turns)
     t_turns = tuple(sorted(tuple(t_turns) + tuple(_end_turn_record(node, et, len(pts)) for node, et in end_turns),
                            key=lambda t: t.first_index))
-    h_poly, h_index = subdivide_for_corners(t_poly, k_h_1_m)
-    h_index = h_index[t_index[e_index]]
+    h_poly, h_sub = subdivide_for_corners(t_poly, k_h_1_m)
+    h_index = h_sub[t_index[e_index]]
     H = smooth(h_poly, k_h_1_m, method=method)
     hp = _as_pieces(H)
     lap("smooth horizontal")
@@ -931,6 +934,14 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
     if not L > 1e-6 * max(poly_len, 1.0):
         raise CollapsedRun(f"the smoothed curve of a {poly_len:.0f} m run has length {L:.3g} m")
     vertex_u = np.asarray(H.vertex_u, dtype=float)[h_index]
+    # a single corner's outside turn is its own up to where it rejoins the outgoing leg
+    split_u = None
+    for t in t_turns:
+        if getattr(t, "join_index", None) is not None and 0 <= t.first_index < len(pts) - 1:
+            if split_u is None:
+                split_u = 0.5 * (vertex_u[:-1] + vertex_u[1:])
+            c = t.first_index
+            split_u[c] = min(max(float(H.vertex_u[h_sub[t.join_index]]), vertex_u[c]), vertex_u[c + 1])
     u_near = nearest_parameters(hp, pts, vertex_u)
     s_vertex = np.interp(u_near, uh, sh)
     s_vertex[0], s_vertex[-1] = 0.0, L
@@ -942,7 +953,7 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
     if uh.size >= PARALLEL_MIN_SAMPLES:
         from concurrent.futures import ThreadPoolExecutor
         pool = ThreadPoolExecutor(max_workers=1)
-        deviations = pool.submit(_corner_deviations, c0, uh, sh, vertex_u, pts[:, :2])
+        deviations = pool.submit(_corner_deviations, c0, uh, sh, vertex_u, pts[:, :2], split_u)
         pool.shutdown(wait=False)  # the thread ends with its one task
 
     # --- vertical plane, (s, alt)
@@ -1013,7 +1024,7 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
     if deviations is not None:
         corner_dev, miss, dev_mean = deviations.result()
     else:
-        corner_dev, miss, dev_mean = _corner_deviations(c0, uh, sh, vertex_u, pts[:, :2])
+        corner_dev, miss, dev_mean = _corner_deviations(c0, uh, sh, vertex_u, pts[:, :2], split_u)
     n = len(pts)
 
     # --- climb / descent per leg on the flown (smoothed) profile

@@ -437,9 +437,11 @@ def _outside_turns_report(runs) -> list:
         hull = ConvexHullDistance(p.points[:, :2])  # one hull per run, not per turn
         for t in p.outside_turns:
             a, b = t.first_index, t.last_index
-            # the samples with s_vertex[a] <= s <= s_vertex[b] (s is sorted)
+            # the samples with s_vertex[a] <= s <= s_vertex[b] (s is sorted); a single corner's
+            # turn lies between it and the next node
+            end = b if b > a else min(a + 1, len(p.s_vertex_m) - 1)
             i = int(np.searchsorted(S.s_m, p.s_vertex_m[a], side="left"))
-            j = int(np.searchsorted(S.s_m, p.s_vertex_m[b], side="right"))
+            j = int(np.searchsorted(S.s_m, p.s_vertex_m[end], side="right"))
             exc = hull(np.column_stack([S.east_m[i:j], S.north_m[i:j]]))
             rows.append({"first_seq": rr.node_seqs[a], "last_seq": rr.node_seqs[b],
                          "seqs": list(rr.node_seqs[a:b + 1]), "words": list(t.words),
@@ -470,7 +472,7 @@ def cut_across(report: dict) -> tuple[float, int] | None:
     """
     radius = report["limits"]["turn_radius_m"]
     outside = {s for t in (report.get("outside_turns") or []) for s in t["seqs"]}
-    worst = max(((c["deviation_m"], c["seq"]) for r in report["runs"] for c in r["corner_deviation_m"]
+    worst = max(((c["deviation_m"], c["seq"]) for r in report["runs"] for c in r.get("corner_deviation_m", ())
                  if c["seq"] not in outside), default=(0.0, None))
     return (float(worst[0]), int(worst[1])) if worst[0] > CUT_ACROSS_TURN_RADII * radius else None
 

@@ -38,8 +38,20 @@ It is turned outside when the segment method, run on the group and its two neigh
 leaves one of the group's waypoints more than :data:`CUT_TURN_RADII` turn radii away (it cuts
 across the turn). Each group becomes the poses: first vertex along its incoming leg, last
 vertex along its outgoing leg, vertices between along the bisector of their legs; consecutive
-poses are joined by Dubins paths. Single sharp corners, zigzags and gentle groups keep the
-inside solution.
+poses are joined by Dubins paths. Gentle groups keep the inside solution.
+
+Single sharp corners and zigzags: an interior corner in no group that turns at least
+:data:`MIN_SINGLE_TURN_DEG` (a cheap vectorised pre-filter: below it an isolated corner's inside
+solution stays within a turn radius of its waypoint) gets the same check, in the same bounding
+call, with its two neighbours. When it is cut by more than :data:`CUT_TURN_RADII` turn radii,
+the curve passes its waypoint straight along the *incoming* leg and then flies the shortest
+Dubins path onto the outgoing leg that joins it earliest (searched along the leg, leaving the
+next corner its room, or running up to the next vertex when that one is passed along this leg
+too), then follows the leg (:func:`_plan_single`). Why the incoming heading and not the
+bisector: the leg is flown up to the waypoint as drawn (what an autopilot does flying over a
+waypoint), and the turn needs no S-bend before it; a bisector pose at a near-180 degree hairpin is
+perpendicular to both legs and needs a reversal of curvature on each side. Consecutive cut
+corners turning the same way on a leg too short for both form one group (planned as above).
 
 Pure numpy: arrays in, arrays out, no I/O.
 """
@@ -70,6 +82,15 @@ MAX_GROUP_TURN_DEG = 200.0
 #: A group is turned outside when the inside solution misses one of its waypoints by more
 #: than this many turn radii.
 CUT_TURN_RADII = 1.0
+#: Single corners (and corners of zigzags) turning at least this much are candidates for an
+#: outside turn of their own (degrees): an isolated corner turning less is rounded inside
+#: within one turn radius of its waypoint even with all the room it wants (0.99 R at 100
+#: degrees, 2.1 R at 120, 9.4 R at 150), so the exact check is only run on these.
+MIN_SINGLE_TURN_DEG = 100.0
+#: Join distances tried along the leg after a single corner's turn, per planning radius.
+_JOIN_STEPS_PER_RADIUS = 8
+#: The join after a single corner is searched this many planning radii along the leg at most.
+_JOIN_MAX_RADII = 8.0
 #: Straight lead-in flown along each lane before its first waypoint, after an outside turn
 #: (turn radii): guidance coming off the turn's arc settles on the lane line over about
 #: this distance (survey planners call it the turnaround distance).
@@ -103,6 +124,11 @@ class OutsideTurn:
     planned_en : ndarray (k, 2)
         The planned path from the first to the last vertex, sampled every tenth of a radius
         or closer (m).
+    join_index : int or None
+        For a single corner's turn (``first_index == last_index``): position in the polygon
+        it was planned on (:attr:`TurnsResult.points`) of the vertex where the curve is back
+        on the outgoing leg, so the turn can be told from the next corner; None for a group
+        (its last vertex is passed along the outgoing leg).
     """
 
     first_index: int
@@ -113,6 +139,7 @@ class OutsideTurn:
     inside_miss_m: float
     excursion_m: float
     planned_en: np.ndarray = dataclasses.field(repr=False, compare=False, default=None)
+    join_index: int | None = None
 
 
 @dataclass(frozen=True)
@@ -561,6 +588,71 @@ def _plan_group(P, a, b, k_max, step_rad, lead_in_m):
     return None
 
 
+def _single_candidates(tau, groups, min_turn):
+    """Interior vertices turning at least ``min_turn`` (rad) that belong to no group: single
+    sharp corners and the corners of zigzags (vectorised; the exact check runs on these only)."""
+    mask = np.abs(tau) >= min_turn
+    mask[0] = mask[-1] = False
+    for a, b in groups:
+        mask[a:b + 1] = False
+    return np.flatnonzero(mask).tolist()
+
+
+def _plan_single(V, p, q, room_next, k_max, step_rad):
+    """An outside turn at the single corner ``p`` (previous vertex ``V``, next ``q``).
+
+    The curve passes ``p`` straight along the incoming leg and turns beyond it, along the
+    shortest Dubins path onto the outgoing leg that joins it earliest (the join ``J`` is
+    searched along the leg), then follows the leg, leaving ``room_next`` before ``q`` (the
+    room an inside corner at ``q`` needs; 0 when ``q`` is itself passed along this leg: the
+    next single corner, the first vertex of a group or the run's end). The planning radius is
+    raised as in :func:`_plan_group` until every corner's exact peak is below ``k_max``.
+
+    Returns (vertices to insert after ``p``, Dubins word, radius, planned length from ``p``,
+    planned path samples, whether the last vertex is a join before ``q``), or None when the
+    leg is too short or no radius fits.
+    """
+    leg = q - p
+    ell = float(np.hypot(*leg))
+    u_in = _unit(p - V)
+    if ell <= 0 or u_in is None:
+        return None
+    u_out = leg / ell
+    th0 = math.atan2(u_in[1], u_in[0])
+    th1 = math.atan2(u_out[1], u_out[0])
+    rho = RADIUS_MARGIN * 2.0 / (k_max * math.cos(0.5 * step_rad))
+    for _ in range(_RADIUS_ITERATIONS):
+        e = rho * math.tan(0.5 * step_rad)
+        d_max = ell - e - room_next
+        if d_max < 0:
+            return None
+        s0 = p + e * u_in
+        start = (s0[0], s0[1], th0)
+        reach = min(d_max, _JOIN_MAX_RADII * rho)
+        ds = np.linspace(0.0, reach, max(2, int(math.ceil(_JOIN_STEPS_PER_RADIUS * reach / rho)) + 1))
+        best = None
+        for d in ds:
+            J = p + d * u_out
+            word, segs = dubins_shortest(start, (J[0], J[1], th1), rho)
+            L = sum(s for _, s in segs)
+            if best is None or L < best[0] - 1e-9 * rho:
+                best = (L, float(d), word, segs)
+        L, d, word, segs = best
+        J = p + d * u_out
+        verts = _tangent_polygon(start, segs, rho, step_rad)
+        joined = d < ell - e - 1e-6 * rho
+        if joined:  # joins before q: straight on along the leg from J
+            verts.append(tuple(J + e * u_out))
+        ins = np.asarray(verts, dtype=float).reshape(-1, 2)
+        peaks = _corner_peaks(np.vstack([V[None], p[None], ins, q[None]]))
+        worst = float(np.max(peaks)) if peaks.size else 0.0
+        if worst <= k_max * (1.0 - 1e-3):
+            samples = np.vstack([p[None], dubins_points(start, segs, rho, 0.1 * rho), (J + e * u_out)[None]])
+            return ins, word, rho, 2.0 * e + L, samples, joined
+        rho *= min(2.0, worst / k_max) * 1.005
+    return None
+
+
 def plan_outside_turns(points, k_max: float, *, step_deg: float = STEP_DEG,
                        min_group_turn_deg: float = MIN_GROUP_TURN_DEG,
                        cut_turn_radii: float = CUT_TURN_RADII,
@@ -612,19 +704,23 @@ def plan_outside_turns(points, k_max: float, *, step_deg: float = STEP_DEG,
         raise InputError(f"k_max must be a positive number, got {k_max}")
     n = len(P)
     index = np.arange(n)
-    if n < 4:
+    if n < 3:
         return TurnsResult(P.copy(), index, ())
     step_rad = math.radians(step_deg)
     R = 1.0 / k_max
     tau = _turn_angles(P)
     groups = _candidate_groups(P, tau, k_max, math.radians(MIN_CORNER_TURN_DEG),
-                               math.radians(min_group_turn_deg), math.radians(MAX_GROUP_TURN_DEG))
-    if not groups:
+                               math.radians(min_group_turn_deg), math.radians(MAX_GROUP_TURN_DEG)) \
+        if n >= 4 else []
+    singles = _single_candidates(tau, groups, math.radians(MIN_SINGLE_TURN_DEG))
+    if not groups and not singles:
         return TurnsResult(P.copy(), index, ())
+    # one bounding call checks every candidate, groups and single corners alike
+    misses = _inside_misses(P, groups + [(c, c) for c in singles], k_max)
     inserts_after = {}
     turns = []
     planned = []
-    for (a, b), miss in zip(groups, _inside_misses(P, groups, k_max)):
+    for (a, b), miss in zip(groups, misses[:len(groups)]):
         if miss <= cut_turn_radii * R:
             continue
         plan = _plan_group(P, a, b, k_max, step_rad, lead_in_turn_radii * R)
@@ -633,7 +729,50 @@ def plan_outside_turns(points, k_max: float, *, step_deg: float = STEP_DEG,
         ins, words, rho, length, samples = plan
         for j, v in enumerate(ins):
             inserts_after[a + j] = v
-        planned.append((a, b, words, rho, length, miss, samples))
+        planned.append((a, b, words, rho, length, miss, samples, None))
+    # single corners after the groups: a corner's turn may run up to the next vertex when that
+    # one is passed along the same leg (a group's first vertex, the next single corner)
+    chosen = [(c, miss) for c, miss in zip(singles, misses[len(groups):]) if miss > cut_turn_radii * R]
+    if chosen:
+        from uavspline.path import corner_room
+
+        room = corner_room(P, k_max)
+        ell = np.hypot(*np.diff(P, axis=0).T)
+        # consecutive chosen corners turning the same way on a leg too short for both (a loop
+        # drawn as two sharp corners) are one turn: a group from the first along its incoming
+        # leg to the last along its outgoing leg, not a loop at each
+        runs, rest = [], []
+        for c, miss in chosen:
+            if runs and runs[-1][1] == c - 1 and tau[c] * tau[c - 1] > 0 \
+                    and room[c - 1] + room[c] >= ell[c - 1]:
+                runs[-1][1] = c
+                runs[-1][2] = max(runs[-1][2], miss)
+            else:
+                runs.append([c, c, miss])
+        for a, b, miss in runs:
+            plan = _plan_group(P, a, b, k_max, step_rad, lead_in_turn_radii * R) if b > a else None
+            if plan is None:
+                rest.extend((c, miss) for c, miss in chosen if a <= c <= b)
+                continue
+            ins, words, rho, length, samples = plan
+            for j, v in enumerate(ins):
+                inserts_after[a + j] = v
+            planned.append((a, b, words, rho, length, miss, samples, None))
+        chosen = rest
+        passed_along = {c for c, _ in chosen} | {p[0] for p in planned} | {n - 1}
+        for c, miss in chosen:
+            q = P[c + 1]
+            room_next = 0.0 if c + 1 in passed_along else \
+                min(float(room[c + 1]), 0.5 * float(np.hypot(*(q - P[c]))))
+            V = inserts_after[c - 1][-1] if len(inserts_after.get(c - 1, ())) else P[c - 1]
+            plan = _plan_single(V, P[c], q, room_next, k_max, step_rad)
+            if plan is None:
+                continue
+            ins, word, rho, length, samples, joined = plan
+            inserts_after[c] = ins
+            # the join: the last vertex inserted, or the next one when the turn runs up to it
+            planned.append((c, c, (word,), rho, length, miss, samples, len(ins) if joined else None))
+        planned.sort(key=lambda p: p[0])
     if not planned:
         return TurnsResult(P.copy(), index, ())
     rows = []
@@ -647,11 +786,13 @@ def plan_outside_turns(points, k_max: float, *, step_deg: float = STEP_DEG,
             count += len(inserts_after[i])
     out = np.concatenate(rows)
     hull = ConvexHullDistance(P)
-    for a, b, words, rho, length, miss, samples in planned:
+    for a, b, words, rho, length, miss, samples, join in planned:
         exc = float(hull(samples).max())
+        if a == b:
+            join = int(index[a] + join) if join is not None else int(index[a + 1])
         turns.append(OutsideTurn(first_index=a, last_index=b, words=words, radius_m=rho,
                                  length_m=length, inside_miss_m=miss, excursion_m=exc,
-                                 planned_en=samples))
+                                 planned_en=samples, join_index=join))
     return TurnsResult(out, index, tuple(turns))
 
 
