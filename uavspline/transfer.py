@@ -53,7 +53,7 @@ from typing import Callable
 import numpy as np
 
 from uavspline.errors import TransferError
-from uavspline.mission import Mission, MissionItem
+from uavspline.mission import FRAME_ALT_REFERENCE, Mission, MissionItem
 
 MISSION_TYPE_MISSION = 0
 
@@ -832,6 +832,16 @@ _ROW_FIELDS = operator.attrgetter("lat_deg", "lon_deg", "alt_m", "param1", "para
                                   "param4", "command", "autocontinue", "frame")
 _ROW = struct.Struct("<7d3q")
 _ROW_DTYPE = np.dtype([("f", "<f8", (7,)), ("k", "<i8", (3,))])
+# Lookup tables by frame (0..255; other frames are out of range, handled apart): local frame?
+# altitude-reference group (-1: none). Built once: np.isin and per-call tables cost ~0.3 ms,
+# a third of a 100-item verification on loopback.
+_LOCAL_LUT = np.zeros(256, dtype=bool)
+_LOCAL_LUT[sorted(LOCAL_FRAMES)] = True
+_REFS = sorted(set(FRAME_ALT_REFERENCE.values()))
+_REF_LUT = np.full(256, -1)
+for _f, _ref in FRAME_ALT_REFERENCE.items():
+    _REF_LUT[_f] = _REFS.index(_ref)
+del _f, _ref
 
 
 def _rows_surely_equal(e_items, a_items, ardupilot: bool) -> np.ndarray:
@@ -842,44 +852,37 @@ def _rows_surely_equal(e_items, a_items, ardupilot: bool) -> np.ndarray:
     frames), so a True here implies an empty list from the detailed rules; rows with
     non-finite positions, or NaN radii for ArduPilot, are always left to them.
     """
-    from uavspline.mission import FRAME_ALT_REFERENCE
-
     n = len(e_items)
     if n == 0:
         return np.zeros(0, dtype=bool)
-
-    def cols(items):
-        raw = b"".join(itertools.starmap(_ROW.pack, map(_ROW_FIELDS, items)))
-        rec = np.frombuffer(raw, dtype=_ROW_DTYPE)
-        return rec["f"], rec["k"]
-
-    try:
-        (fe, ke), (fa, ka) = cols(e_items), cols(a_items)
+    try:  # both missions in one buffer: one frombuffer, one pass of each numpy operation
+        raw = b"".join(itertools.starmap(_ROW.pack, map(_ROW_FIELDS, itertools.chain(e_items, a_items))))
     except (struct.error, TypeError):  # a field of an odd type: the detailed rules decide
         return np.zeros(n, dtype=bool)
-    local = np.array(sorted(LOCAL_FRAMES))
+    rec = np.frombuffer(raw, dtype=_ROW_DTYPE)
+    f, k = rec["f"], rec["k"]
+    frame = k[:, 2]
+    in_range = (frame >= 0) & (frame < 256)
+    idx = frame & 0xFF
     with np.errstate(invalid="ignore", over="ignore"):
-        scale_e = np.where(np.isin(ke[:, 2], local), 1e4, 1e7)
-        scale_a = np.where(np.isin(ka[:, 2], local), 1e4, 1e7)
-        xy_e = np.rint(fe[:, :2] * scale_e[:, None])  # round half even, as round()
-        xy_a = np.rint(fa[:, :2] * scale_a[:, None])
-        ok = np.isfinite(xy_e).all(axis=1) & np.isfinite(xy_a).all(axis=1) & (xy_e == xy_a).all(axis=1)
-        ok &= (ke[:, :2] == ka[:, :2]).all(axis=1)
-        refs = sorted(set(FRAME_ALT_REFERENCE.values()))
-        lut = np.full(256, -1)
-        for f, ref in FRAME_ALT_REFERENCE.items():
-            lut[f] = refs.index(ref)
-        ge, ga = lut[ke[:, 2] & 0xFF], lut[ka[:, 2] & 0xFF]
-        in_range = (ke[:, 2] >= 0) & (ke[:, 2] < 256) & (ka[:, 2] >= 0) & (ka[:, 2] < 256)
-        ok &= (ke[:, 2] == ka[:, 2]) | ((ge == ga) & (ge >= 0) & in_range)
-        ev = fe[:, 2:].copy()  # alt, param1..4
+        scale = np.where(_LOCAL_LUT[idx] & in_range, 1e4, 1e7)
+        xy = np.rint(f[:, :2] * scale[:, None])  # round half even, as round()
+        xy_e, xy_a = xy[:n], xy[n:]
+        ok = np.isfinite(xy).all(axis=1)
+        ok = ok[:n] & ok[n:] & (xy_e == xy_a).all(axis=1)
+        ok &= (k[:n, :2] == k[n:, :2]).all(axis=1)
+        g = _REF_LUT[idx]
+        ge, ga = g[:n], g[n:]
+        ok &= (frame[:n] == frame[n:]) | ((ge == ga) & (ge >= 0) & in_range[:n] & in_range[n:])
+        ev = f[:n, 2:]  # alt, param1..4
         if ardupilot:  # NAV_WAYPOINT radii compared as ArduPilot stores them
-            wp = ke[:, 0] == 16
+            ev = ev.copy()
+            wp = k[:n, 0] == 16
             radii = ev[wp][:, 2:4]
             ok[wp] &= np.isfinite(radii).all(axis=1)
             ev[wp, 2:4] = np.clip(np.trunc(np.nan_to_num(radii)), 0, 255)
         e32 = ev.astype(np.float32)
-        a32 = fa[:, 2:].astype(np.float32)
+        a32 = f[n:, 2:].astype(np.float32)
         ok &= ((e32 == a32) | (np.isnan(e32) & np.isnan(a32))).all(axis=1)
     return ok
 
@@ -906,11 +909,9 @@ def compare_missions(expected: Mission, actual: Mission, flavour: str = "generic
         diffs.append(f"item count: sent {len(e_items)}, vehicle has {len(a_items)}")
         return diffs
     ap = flavour == "ardupilot"
-    clean = _rows_surely_equal(e_items, a_items, ap)
-    for i, (e, a) in enumerate(zip(e_items, a_items)):
-        if clean[i] or (ap and i == 0):
-            continue
-        diffs.extend(_item_diffs(i, e, a, ap))
+    for i in np.flatnonzero(~_rows_surely_equal(e_items, a_items, ap)).tolist():
+        if not (ap and i == 0):
+            diffs.extend(_item_diffs(i, e_items[i], a_items[i], ap))
     return diffs
 
 
