@@ -106,6 +106,28 @@ def test_verification_catches_a_different_mission(link):
     assert "item 7: x" in str(exc.value)
 
 
+def test_verification_reports_exactly_what_compare_missions_reports(link):
+    """verify_mission packs the compare's rows while the items arrive; the outcome must be the
+    same as comparing the downloaded mission afterwards, difference for difference."""
+    from uavspline.transfer import VerificationError
+
+    sent = random_mission(40, seed=5)
+    upload_mission(link, sent, CFG)
+    got = download_mission(link, CFG).mission
+    items = list(sent.items)
+    items[3] = MissionItem(**{**items[3].__dict__, "alt_m": items[3].alt_m + 0.01})
+    items[11] = MissionItem(**{**items[11].__dict__, "frame": {3: 6, 6: 3, 10: 11}[items[11].frame]})  # same ref
+    items[20] = MissionItem(**{**items[20].__dict__, "param1": float("nan")})
+    items[39] = MissionItem(**{**items[39].__dict__, "command": items[39].command + 1})
+    expected = Mission.from_items(items, has_home=True)
+    want = compare_missions(expected, got)
+    assert [d.split(":")[0] for d in want] == ["item 3", "item 20", "item 39"]
+    with pytest.raises(VerificationError) as exc:
+        verify_mission(link, expected, CFG)
+    assert exc.value.diffs == want
+    assert verify_mission(link, sent, CFG).mission.items == got.items  # and the clean case passes
+
+
 def test_progress_callback_counts_every_item(link):
     seen = []
     mission = random_mission(50, seed=4)

@@ -844,21 +844,25 @@ for _f, _ref in FRAME_ALT_REFERENCE.items():
 del _f, _ref
 
 
-def _rows_surely_equal(e_items, a_items, ardupilot: bool) -> np.ndarray:
+def _rows_surely_equal(e_items, a_items, ardupilot: bool, raw: bytes | None = None) -> np.ndarray:
     """Vectorised pre-check of :func:`compare_missions`: True where an item pair has no
     difference under its rules; False means "let the item-by-item rules decide".
 
     Strict on purpose: every field compared (also those ArduPilot does not store, and non-NAV
     frames), so a True here implies an empty list from the detailed rules; rows with
     non-finite positions, or NaN radii for ArduPilot, are always left to them.
+
+    ``raw``: the rows already packed (``_ROW`` of every expected item, then of every actual
+    item), as :func:`verify_mission` builds them while the vehicle works.
     """
     n = len(e_items)
     if n == 0:
         return np.zeros(0, dtype=bool)
-    try:  # both missions in one buffer: one frombuffer, one pass of each numpy operation
-        raw = b"".join(itertools.starmap(_ROW.pack, map(_ROW_FIELDS, itertools.chain(e_items, a_items))))
-    except (struct.error, TypeError):  # a field of an odd type: the detailed rules decide
-        return np.zeros(n, dtype=bool)
+    if raw is None or len(raw) != 2 * n * _ROW.size:
+        try:  # both missions in one buffer: one frombuffer, one pass of each numpy operation
+            raw = b"".join(itertools.starmap(_ROW.pack, map(_ROW_FIELDS, itertools.chain(e_items, a_items))))
+        except (struct.error, TypeError):  # a field of an odd type: the detailed rules decide
+            return np.zeros(n, dtype=bool)
     rec = np.frombuffer(raw, dtype=_ROW_DTYPE)
     f, k = rec["f"], rec["k"]
     frame = k[:, 2]
@@ -908,8 +912,14 @@ def compare_missions(expected: Mission, actual: Mission, flavour: str = "generic
     if len(e_items) != len(a_items):
         diffs.append(f"item count: sent {len(e_items)}, vehicle has {len(a_items)}")
         return diffs
+    return _compare(e_items, a_items, flavour)
+
+
+def _compare(e_items: list, a_items: list, flavour: str, raw: bytes | None = None) -> list[str]:
+    """:func:`compare_missions` for two item lists of equal length (``raw``: prebuilt rows)."""
+    diffs: list[str] = []
     ap = flavour == "ardupilot"
-    for i in np.flatnonzero(~_rows_surely_equal(e_items, a_items, ap)).tolist():
+    for i in np.flatnonzero(~_rows_surely_equal(e_items, a_items, ap, raw)).tolist():
         if not (ap and i == 0):
             diffs.extend(_item_diffs(i, e_items[i], a_items[i], ap))
     return diffs
@@ -946,8 +956,38 @@ def verify_mission(link, expected: Mission, config: TransferConfig | None = None
         differences).
     """
     flavour = getattr(link, "flavour", "generic")
-    res = download_mission(link, config, progress, has_home=expected.has_home)
-    diffs = compare_missions(expected, res.mission, flavour)
+    cfg = config or TransferConfig()
+    e_items = list(expected.items)
+    n_e = len(e_items)
+    rows_e: list[bytes] = []
+    rows_a: list[bytes] = []
+    pack, fields = _ROW.pack, _ROW_FIELDS
+    bad = []
+
+    def on_item(item: MissionItem) -> None:
+        # The compare's rows, packed as each item arrives: the next item is already asked
+        # for, so this runs while the vehicle works instead of after the last item.
+        if item.seq == 0:  # (re)started download
+            rows_e.clear()
+            rows_a.clear()
+        i = len(rows_a)
+        try:
+            rows_a.append(pack(*fields(item)))
+            if i < n_e:
+                rows_e.append(pack(*fields(e_items[i])))
+        except (struct.error, TypeError):  # an odd field type: compare_missions packs and decides
+            bad.append(i)
+            rows_a.append(b"")
+
+    res = _with_restarts(lambda: _download_once(link, cfg, progress, expected.has_home, on_item), cfg)
+    a_items = list(res.mission.items)
+    if flavour == "ardupilot" and not e_items and len(a_items) == 1 or len(e_items) != len(a_items):
+        diffs = compare_missions(expected, res.mission, flavour)
+    else:
+        raw = None
+        if not bad and len(rows_e) == n_e and len(rows_a) == n_e:
+            raw = b"".join(rows_e) + b"".join(rows_a)
+        diffs = _compare(e_items, a_items, flavour, raw)
     if diffs:
         more = f" (+{len(diffs) - 3} more)" if len(diffs) > 3 else ""
         raise VerificationError("verification failed: " + "; ".join(diffs[:3]) + more,
