@@ -308,3 +308,37 @@ def test_discard_pending_drops_queued_datagrams_but_keeps_heartbeat_state():
     finally:
         peer.close()
         link.close()
+
+
+def test_cached_control_messages_follow_a_change_of_signing():
+    """transfer reuses a link's control-message framers between transfers; turning signing
+    on afterwards must give signed frames (pymavlink's path), not the cached unsigned ones."""
+    import io
+
+    from pymavlink.dialects.v20 import common as mavlink2
+
+    from uavspline.transfer import _control_for
+
+    buf = io.BytesIO()
+    mav = mavlink2.MAVLink(buf, srcSystem=255, srcComponent=190)
+
+    class _L:
+        pass
+
+    link = _L()
+    link.mav = mav
+    first = _control_for(link, 1, 1)
+    assert _control_for(link, 1, 1) is first  # reused
+    first.count(5)
+    unsigned = buf.getvalue()
+    assert unsigned[0] == 0xFD and unsigned[2] & 0x01 == 0  # incompat flags: not signed
+    mav.signing.secret_key = bytes(range(32))
+    mav.signing.sign_outgoing = True
+    buf.seek(0)
+    buf.truncate()
+    ctl = _control_for(link, 1, 1)
+    assert ctl is not first
+    ctl.count(5)
+    signed = buf.getvalue()
+    assert signed[0] == 0xFD and signed[2] & 0x01 == 1 and len(signed) == len(unsigned) + 13
+    assert _control_for(link, 2, 1) is not ctl  # another target, other framers

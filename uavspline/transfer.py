@@ -46,6 +46,7 @@ import itertools
 import operator
 import struct
 import time
+import weakref
 from dataclasses import dataclass, field
 from dataclasses import fields as dataclass_fields
 from typing import Callable
@@ -455,6 +456,30 @@ class _Control:
         self.ack = lambda code: send("MISSION_ACK", make_ack(code))
 
 
+#: _Control objects by MAVLink object, then by (target, the sending state they were built for):
+#: building one costs ~40 µs (four payload makers), on the critical path of every transfer
+#: (the vehicle waits for MISSION_COUNT / MISSION_REQUEST_LIST); a link reuses its own.
+_CONTROLS: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
+
+
+def _control_for(link, ts: int, tc: int) -> _Control:
+    mav = link.mav
+    signing = getattr(mav, "signing", None)
+    key = (ts, tc, id(getattr(mav, "file", None)), getattr(signing, "sign_outgoing", None),
+           id(getattr(mav, "send_callback", None)), getattr(mav, "WIRE_PROTOCOL_VERSION", None),
+           getattr(mav, "srcSystem", None), getattr(mav, "srcComponent", None))
+    try:
+        per_mav = _CONTROLS.setdefault(mav, {})
+    except TypeError:  # not weak-referenceable: build one each time
+        return _Control(link, ts, tc)
+    ctl = per_mav.get(key)
+    if ctl is None:
+        if len(per_mav) > 8:
+            per_mav.clear()
+        ctl = per_mav[key] = _Control(link, ts, tc)
+    return ctl
+
+
 def _request_sender(link, ts: int, tc: int):
     """``send(seq)``: MISSION_REQUEST_INT for ``seq`` (fast framing where possible)."""
     from uavspline.wire import FrameWriter
@@ -507,7 +532,7 @@ def _upload_once(link, mission: Mission, config: TransferConfig | None = None,
     t0 = time.monotonic()
     rx = _Rx(link)
     ts, tc = rx.ts, rx.tc
-    ctl = _Control(link, ts, tc)
+    ctl = _control_for(link, ts, tc)
     rx.drain()
 
     def send_count():
@@ -617,12 +642,9 @@ def _upload_once(link, mission: Mission, config: TransferConfig | None = None,
                     _cancel(link)
                     raise TransferError(f"vehicle requested seq {seq} {repeats + 1} times in a row",
                                         code=None, seq=seq)
-                sampled = False
             else:
                 repeats = 0
                 resent_this = 0
-                # every 4th clean round (a sample costs ~1 µs of a ~30 µs loopback round)
-                sampled = clean and not seq & 3 and last_req is not None and seq == last_req + 1
             first_answer = seq not in served
             prev_req = last_req
             last_req = seq
@@ -635,12 +657,15 @@ def _upload_once(link, mission: Mission, config: TransferConfig | None = None,
                 if progress is not None:
                     progress(len(served), n)
             if resend:
-                # RTT sample: item sent -> next request (+ the few µs of sending this item);
-                # Karn: only when the item went out once, for one request
-                if sampled:
-                    timer.sample(now - t_item)
-                elif prev_req is None and count_sends == 1:
-                    timer.sample(now - t_count)
+                # RTT sample every 8th round (a sample costs ~1 µs of a ~30 µs loopback round):
+                # item sent -> next request (+ the few µs of sending this item); Karn: only when
+                # the item went out once, for one request (``clean``), and this is the next seq
+                if not seq & 7:
+                    if prev_req is None:
+                        if count_sends == 1:
+                            timer.sample(now - t_count)
+                    elif clean and seq == prev_req + 1:
+                        timer.sample(now - t_item)
                 t_item = now
                 clean = first_answer
                 # never the last item: a finished upload answers a duplicate with an error
@@ -695,7 +720,7 @@ def _download_once(link, config: TransferConfig | None = None,
     t0 = time.monotonic()
     rx = _Rx(link)
     ts, tc = rx.ts, rx.tc
-    ctl = _Control(link, ts, tc)
+    ctl = _control_for(link, ts, tc)
     rx.drain()
     send_request = None
     try:
@@ -779,8 +804,8 @@ def _download_once(link, config: TransferConfig | None = None,
             if seq + 1 < n:
                 send_request(seq + 1)
                 now = monotonic()
-                if attempt == 0 and not seq & 3:  # requested once: an unambiguous round
-                    timer.sample(now - t_req)    # trip (+ this send's µs); every 4th item
+                if not seq & 7 and attempt == 0:  # requested once: an unambiguous round
+                    timer.sample(now - t_req)    # trip (+ this send's µs); every 8th item
                 t_req = now
                 requested = seq + 1
             else:
