@@ -845,7 +845,7 @@ def _corner_deviations(c0, uh, sh, vertex_u, P):
 PARALLEL_MIN_SAMPLES = 50_000
 
 
-def _turns_step(poly: np.ndarray, node_index: np.ndarray, k_max: float, turns: str):
+def _turns_step(poly: np.ndarray, node_index: np.ndarray, k_max: float, turns: str, fixed=None):
     """The outside-turns stage (:mod:`uavspline.turns`) on a polygon holding the nodes at
     ``node_index``: new polygon, position of each old vertex in it, turns (by node index)."""
     from uavspline.turns import TURN_MODES, plan_outside_turns, turns_by_node
@@ -854,7 +854,7 @@ def _turns_step(poly: np.ndarray, node_index: np.ndarray, k_max: float, turns: s
         raise InputError(f"turns must be one of {TURN_MODES}, got {turns!r}")
     if turns == "inside":
         return poly, np.arange(len(poly)), ()
-    res = plan_outside_turns(poly, k_max)
+    res = plan_outside_turns(poly, k_max, fixed=fixed)
     return res.points, res.index, turns_by_node(res.turns, node_index)
 
 
@@ -914,7 +914,11 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
     e_poly, e_index = with_end_tangents(pts[:, :2], k_h_1_m, start_tangent, end_tangent,
                                         turns_out=end_turns if turns != "inside" else None)
     # after the end tangents: a turn next to a run end must start from the leg really flown
-    t_poly, t_index, t_turns = _turns_step(e_poly, e_index, k_h_1_m, turns)
+    fixed = np.zeros(len(e_poly), dtype=bool)
+    for node, _ in end_turns:  # the bulb's vertices lie between the end node and its neighbour
+        lo, hi = (e_index[0], e_index[1]) if node == 0 else (e_index[-2], e_index[-1])
+        fixed[lo + 1:hi] = True
+    t_poly, t_index, t_turns = _turns_step(e_poly, e_index, k_h_1_m, turns, fixed)
     t_turns = tuple(sorted(tuple(t_turns) + tuple(_end_turn_record(node, et, len(pts)) for node, et in end_turns),
                            key=lambda t: t.first_index))
     h_poly, h_index = subdivide_for_corners(t_poly, k_h_1_m)

@@ -564,7 +564,7 @@ def _plan_group(P, a, b, k_max, step_rad, lead_in_m):
 def plan_outside_turns(points, k_max: float, *, step_deg: float = STEP_DEG,
                        min_group_turn_deg: float = MIN_GROUP_TURN_DEG,
                        cut_turn_radii: float = CUT_TURN_RADII,
-                       lead_in_turn_radii: float = LEAD_IN_TURN_RADII) -> TurnsResult:
+                       lead_in_turn_radii: float = LEAD_IN_TURN_RADII, fixed=None) -> TurnsResult:
     """Insert outside (bulb) turns where the segment method would cut across a tight group.
 
     Parameters
@@ -617,6 +617,9 @@ def plan_outside_turns(points, k_max: float, *, step_deg: float = STEP_DEG,
     step_rad = math.radians(step_deg)
     R = 1.0 / k_max
     tau = _turn_angles(P)
+    if fixed is not None:
+        # vertices of a turn planned already (an end bulb): flyable as they are, not corners
+        tau = np.where(np.asarray(fixed, dtype=bool), 0.0, tau)
     groups = _candidate_groups(P, tau, k_max, math.radians(MIN_CORNER_TURN_DEG),
                                math.radians(min_group_turn_deg), math.radians(MAX_GROUP_TURN_DEG))
     if not groups:
