@@ -43,8 +43,6 @@ NOT_YET = {
     "circuit-sharp.waypoints": "cuts across the 8-9-10 zigzag (206 m from the legs at seq 9, 2.4 turn "
                                "radii: single hairpins are rounded inside); flown p95 3.7 m, no "
                                "roll saturation",
-    "CMAC-grid.waypoints": "p95 5.6 m (max 10 m, no roll saturation): 4-7 m at each bulb's "
-                           "reversal of curvature and on the DO_JUMP leg",
     "flaps.waypoints": "p95 6.0 m: 38 m and roll at the limit turning from the takeoff onto the DO_JUMP "
                        "target",
     "Dalby-OBC2016.waypoints": "cuts across the 250 m search loop (items 9-13, 407 m at seq 12): "

@@ -151,3 +151,15 @@ def test_a_waypoint_the_curve_skips_counts_as_deviation():
     tip_miss = np.hypot(*(C - pts[2, :2]).T).min()
     assert p.miss_m[2] == pytest.approx(tip_miss, abs=0.05)
     assert p.corner_deviation_m[2] >= tip_miss - 0.05
+
+
+def test_spread_collapsed_keeps_lanes_between_long_bulbs():
+    # three 400 m lanes joined by 45 m connectors flown as 2.5 km bulbs: the curve is 4.8 times
+    # the polyline, and each lane is as long on it as drawn (not a collapsed leg)
+    pts = np.array([[0, 0], [0, 400], [45, 400], [45, 0], [90, 0], [90, 400]], dtype=float)
+    s = np.array([0.0, 400.0, 2900.0, 3300.0, 5800.0, 6200.0])
+    assert np.array_equal(spread_collapsed(s, pts, 6200.0), s)
+    # a lane that really collapsed (its two ends at one place on the curve) is still spread
+    s_bad = np.array([0.0, 400.0, 2900.0, 2900.0, 5800.0, 6200.0])
+    out = spread_collapsed(s_bad, pts, 6200.0)
+    assert out[3] - out[2] > 100.0 and np.all(np.diff(out) > 0)

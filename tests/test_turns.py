@@ -341,3 +341,116 @@ def test_batched_inside_check_matches_one_group_at_a_time():
     assert fine.any() and (~fine).any()
     assert np.abs(each - batch)[fine].max() <= 0.5
     assert np.mean((each > R) == (batch > R)) >= 0.98
+
+
+# ---------------------------------------------------------------- the shape of a bulb
+
+def signed_curvature(spline, n):
+    u = np.linspace(0.0, 1.0, n)
+    d1, d2 = spline(u, 1), spline(u, 2)
+    speed = np.hypot(d1[:, 0], d1[:, 1])
+    k = (d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]) / speed ** 3
+    s = np.concatenate([[0.0], np.cumsum(0.5 * (speed[1:] + speed[:-1]) * np.diff(u))])
+    return s, k
+
+
+def reversal_gaps(spline, k_max, n=200_001, floor=0.05):
+    """Arc length between consecutive stretches of opposite turn (|curvature| above
+    ``floor * k_max``) along the curve, by dense scipy sampling."""
+    s, k = signed_curvature(spline, n)
+    sign = np.where(k > floor * k_max, 1, np.where(k < -floor * k_max, -1, 0))
+    i = np.flatnonzero(sign)
+    flip = sign[i[1:]] != sign[i[:-1]]
+    return s[i[1:]][flip] - s[i[:-1]][flip]
+
+
+@settings(max_examples=12, deadline=None)
+@given(spacing_R=st.floats(0.2, 1.6), heading=st.floats(0.0, 2 * math.pi), left=st.booleans(),
+       R=st.floats(40.0, 150.0))
+def test_a_bulb_flies_straight_between_its_opposite_arcs(spacing_R, heading, left, R):
+    # RLR / LRL bulbs reverse their curvature twice: each reversal gets a straight of
+    # REVERSAL_STRAIGHT_TURN_RADII so the guidance can roll from one bank to the other
+    from uavspline.turns import REVERSAL_STRAIGHT_TURN_RADII
+
+    k = 1.0 / R
+    P = serpentine(R, spacing_R, 8.0, heading, 3, left)
+    path = build(P, k)
+    assert len(path.outside_turns) == 2
+    assert all(len(t.words) == 1 and t.words[0] in ("RSLSR", "LSRSL") for t in path.outside_turns)
+    lane_checks(P, path, k)
+    gaps = reversal_gaps(path.horizontal.spline, k)
+    # two reversals per bulb, then the lane between the bulbs; nothing shorter than the straight
+    assert len(gaps) == 5
+    assert gaps.min() >= 0.95 * REVERSAL_STRAIGHT_TURN_RADII * R, gaps / R
+
+
+def test_without_the_straights_a_bulb_reverses_at_once():
+    # the same pattern with the straights switched off reverses its curvature within a few
+    # metres (what the straights are for)
+    R = 60.0
+    P = serpentine(R, 0.8, 8.0, 0.3, 3, True)
+    res = plan_outside_turns(P, 1 / R, reversal_straight_turn_radii=0.0)
+    assert [t.words for t in res.turns] == [("RLR",), ("LRL",)]
+    from uavspline.smooth import smooth_polyline
+    from uavspline.path import subdivide_for_corners
+
+    poly, _ = subdivide_for_corners(res.points, 1 / R)
+    gaps = reversal_gaps(smooth_polyline(poly, 1 / R).spline, 1 / R)
+    assert gaps.min() < 0.1 * R
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.floats(-3.0, 3.0), st.floats(-3.0, 3.0), st.floats(-math.pi, math.pi),
+       st.floats(-math.pi, math.pi), st.floats(0.0, 3.0), st.floats(5.0, 200.0))
+def test_reversal_straights_reach_the_end_pose_and_turn_as_the_ccc_path(x1, y1, th0, th1, X, radius):
+    from uavspline.turns import with_reversal_straights
+
+    start, end = (0.0, 0.0, th0), (x1 * radius, y1 * radius, th1)
+    word, segs = dubins_shortest(start, end, radius)
+    alt = with_reversal_straights(start, end, radius, word, segs, X * radius)
+    if word not in ("RLR", "LRL") or X == 0.0:
+        assert alt is None
+        return
+    if alt is None:  # no variant without a loop: the CCC path stays
+        return
+    kinds = "".join(kd for kd, _ in alt)
+    assert kinds == word[0] + "S" + word[1] + "S" + word[2]
+    x, y, th = fly_segments(start, alt, radius, steps=200)
+    assert math.hypot(x - end[0], y - end[1]) <= 1e-6 * radius
+    assert abs(math.remainder(th - th1, 2 * math.pi)) <= 1e-9
+    # the same signed turn as the CCC path (no loop added), at least one straight as asked
+    turn = lambda ss: sum({"L": L, "R": -L, "S": 0.0}[kd] for kd, L in ss) / radius
+    assert turn(alt) == pytest.approx(turn(segs), abs=1e-6)
+    straights = [L for kd, L in alt if kd == "S"]
+    assert max(straights) == pytest.approx(X * radius, rel=1e-6)
+    assert min(straights) >= 0.0
+
+
+def test_dubins_words_can_be_restricted():
+    w, segs = dubins_shortest((0, 0, 0), (0, 20, math.pi), 10.0, words=("RSR", "LSL", "RLR"))
+    assert w in ("RSR", "LSL", "RLR")
+    x, y, th = fly_segments((0, 0, 0), segs, 10.0, steps=400)
+    assert math.hypot(x, y - 20) <= 1e-6
+    w, segs = dubins_shortest((0, 0, 0), (0, 20, math.pi), 10.0, words=("RSR",))
+    assert w == "RSR" and sum(L for _, L in segs) > math.pi * 10.0  # longer than the best
+    with pytest.raises(InputError):  # poses 100 radii apart: no CCC path exists
+        dubins_shortest((0, 0, 0), (1000, 0, 0), 10.0, words=("RLR", "LRL"))
+
+
+def test_an_end_bulb_is_not_merged_into_the_next_u_turn():
+    # a run that must leave its first waypoint southwards (the DO_JUMP leg arriving there)
+    # and fly its first lane north: a bulb at the start, then the U-turn onto the second lane;
+    # the bulb's vertices turn the same way as the U-turn and were once taken for corners of it
+    R = 50.0
+    P = np.array([[0.0, 0.0], [0.0, 600.0], [60.0, 600.0], [60.0, 0.0]])
+    path = build(P, 1 / R, start_tangent=(0.0, -1.0))
+    assert [(t.first_index, t.last_index) for t in path.outside_turns] == [(0, 1), (1, 2)]
+    assert all(len(t.words) == 1 for t in path.outside_turns)
+    C, D = dense(path.horizontal.spline)
+    tree = cKDTree(C)
+    for i in (1, 2):  # the U-turn's lane ends are flown along their lanes
+        d, j = tree.query(P[i])
+        lane = P[1] - P[0] if i == 1 else P[3] - P[2]
+        turn = math.atan2(D[j, 1], D[j, 0]) - math.atan2(lane[1], lane[0])
+        assert d <= PASS_M and abs(math.degrees(math.remainder(turn, 2 * math.pi))) <= HEADING_DEG
+    assert max_curvature_scipy(path.horizontal.spline) <= (1 / R) * (1 + 1e-6)

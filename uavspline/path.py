@@ -626,7 +626,8 @@ def subdivide_for_corners(points, k_max: float) -> tuple[np.ndarray, np.ndarray]
 
 
 #: A leg whose along-track length on the curve is below this fraction of its share of the
-#: curve (leg length / polyline length · curve length) is "collapsed" (see spread_collapsed).
+#: curve (leg length / polyline length · curve length, at most the leg length) is "collapsed"
+#: (see spread_collapsed).
 COLLAPSED_LEG_FRACTION = 0.25
 
 
@@ -644,7 +645,9 @@ def spread_collapsed(s_vertex: np.ndarray, points_en: np.ndarray, length_m: floa
     total = leg.sum()
     if s.size < 3 or total <= 0:
         return s
-    share = leg / total * length_m
+    # a leg's share of the curve, but never more than the leg: where outside turns make the
+    # curve several times the polyline, a straight lane is as long on the curve as drawn
+    share = np.minimum(leg / total * length_m, leg)
     bad = (np.diff(s) < COLLAPSED_LEG_FRACTION * share) & (leg > 0)
     i = 0
     n_legs = bad.size
@@ -746,11 +749,12 @@ def end_turn_polygon(end, t, nxt, k_max: float) -> "EndTurn | None":
     from uavspline.turns import (
         _RADIUS_ITERATIONS,
         RADIUS_MARGIN,
+        REVERSAL_STRAIGHT_TURN_RADII,
         STEP_DEG,
         _corner_peaks,
         _tangent_polygon,
         dubins_points,
-        dubins_shortest,
+        planned_dubins,
     )
 
     end = np.asarray(end, float)
@@ -768,8 +772,9 @@ def end_turn_polygon(end, t, nxt, k_max: float) -> "EndTurn | None":
             return None
         s0 = end + e * t
         s1 = nxt - e * u
-        word, segs = dubins_shortest((s0[0], s0[1], math.atan2(t[1], t[0])),
-                                     (s1[0], s1[1], math.atan2(u[1], u[0])), rho)
+        word, segs = planned_dubins((s0[0], s0[1], math.atan2(t[1], t[0])),
+                                    (s1[0], s1[1], math.atan2(u[1], u[0])), rho,
+                                    REVERSAL_STRAIGHT_TURN_RADII / k_max)
         verts = np.asarray(_tangent_polygon((s0[0], s0[1], math.atan2(t[1], t[0])), segs, rho, step),
                            dtype=float).reshape(-1, 2)
         # the curve must also turn onto the straight beyond nxt: check with a point along it

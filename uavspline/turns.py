@@ -54,7 +54,8 @@ import numpy as np
 from uavspline.errors import InputError
 
 __all__ = ["OutsideTurn", "TurnsResult", "plan_outside_turns", "turns_by_node", "dubins_shortest",
-           "dubins_points", "hull_excursion_m", "ConvexHullDistance", "TURN_MODES"]
+           "dubins_points", "planned_dubins", "with_reversal_straights", "hull_excursion_m",
+           "ConvexHullDistance", "TURN_MODES"]
 
 #: Accepted values of the ``turns`` switch of :func:`uavspline.smooth_mission`.
 TURN_MODES = ("outside", "inside")
@@ -74,6 +75,12 @@ CUT_TURN_RADII = 1.0
 #: (turn radii): guidance coming off the turn's arc settles on the lane line over about
 #: this distance (survey planners call it the turnaround distance).
 LEAD_IN_TURN_RADII = 1.0
+#: Straight flown between the opposite arcs of a bulb (turn radii; see
+#: :func:`with_reversal_straights`): the guidance settles from one bank to the other there.
+#: Measured with the flight model (22 m/s, 30 deg, ArduPlane defaults, R = 85.5 m), p95 of
+#: CMAC-grid / survey-short-lanes for 0, 1, 2, 3 radii: 4.8 / 4.9, 4.1 / 4.0, 3.5 / 3.4,
+#: 3.3 / 3.2 m; 2 radii add 4 % to their length.
+REVERSAL_STRAIGHT_TURN_RADII = 2.0
 #: Margin on the planning radius over the exact-peak requirement.
 RADIUS_MARGIN = 1.02
 _RADIUS_ITERATIONS = 8
@@ -189,7 +196,7 @@ def _words(d, a, b):
     return out
 
 
-def dubins_shortest(start, end, radius_m: float):
+def dubins_shortest(start, end, radius_m: float, words=None):
     """The shortest Dubins path between two poses.
 
     Parameters
@@ -198,6 +205,8 @@ def dubins_shortest(start, end, radius_m: float):
         Poses; heading counter-clockwise from the x (east) axis.
     radius_m : float
         Turn radius of the arcs (m), > 0.
+    words : iterable of str, optional
+        The words to choose from (default: all six).
 
     Returns
     -------
@@ -225,7 +234,10 @@ def dubins_shortest(start, end, radius_m: float):
     phi = math.atan2(dy, dx) if d > 0 else 0.0
     a, b = _mod2pi(th0 - phi), _mod2pi(th1 - phi)
     best = None
+    allowed = None if words is None else frozenset(words)
     for word, tpq in _words(d, a, b).items():
+        if allowed is not None and word not in allowed:
+            continue
         segs = tuple((k, v * rho) for k, v in zip(word, tpq))
         x, y, th = x0, y0, th0
         for k, L in segs:
@@ -236,6 +248,9 @@ def dubins_shortest(start, end, radius_m: float):
         total = sum(L for _, L in segs)
         if best is None or total < best[0] - 1e-9 * rho:
             best = (total, word, segs)
+    if best is None and allowed is not None:
+        raise InputError(f"no Dubins path of the words {sorted(allowed)} from {start} to {end} "
+                         f"with radius {rho}")
     if best is None:  # cannot happen for a valid pair of poses; the checks above are the arbiter
         raise InputError(f"no Dubins path found from {start} to {end} with radius {rho}")
     return best[1], best[2]
@@ -251,6 +266,90 @@ def dubins_points(start, segments, radius_m: float, step_m: float) -> np.ndarray
             pts.append(_advance(x, y, th, kind, L * i / n, radius_m)[:2])
         x, y, th = _advance(x, y, th, kind, L, radius_m)
     return np.asarray(pts, dtype=float)
+
+
+def _centre(x, y, th, kind, rho):
+    """Centre of the circle of radius ``rho`` an arc of ``kind`` ('L'/'R') from a pose turns on."""
+    sgn = 1.0 if kind == "L" else -1.0
+    return np.array([x - sgn * rho * math.sin(th), y + sgn * rho * math.cos(th)])
+
+
+def with_reversal_straights(start, end, radius_m: float, word: str, segments, straight_m: float):
+    """A CCC Dubins path (RLR, LRL) with a straight of ``straight_m`` between its arcs.
+
+    On an RLR or LRL path the curvature reverses twice with no straight between: the aircraft
+    rolls from one bank to the other at once, and the guidance, which steers towards a leg
+    ahead, lags there. This path keeps the two outer circles and moves the middle one out until
+    the internal tangents between it and each outer circle are ``straight_m`` long (centres
+    ``sqrt(4 rho^2 + straight_m^2)`` apart), on the side of the CCC path's middle circle: five
+    segments, e.g. R S L S R. Where that would make an outer arc wrap around (an asymmetric
+    path whose first or last arc is short), only the other reversal gets its straight. Returns
+    the segments, or None when ``word`` is not CCC or no variant turns as much as the CCC path
+    (one that turns more adds a loop).
+    """
+    if word not in ("RLR", "LRL") or straight_m <= 0:
+        return None
+    rho = float(radius_m)
+    x0, y0, th0 = (float(v) for v in start)
+    x1, y1, th1 = (float(v) for v in end)
+    outer, mid_kind = word[0], word[1]
+    c1 = _centre(x0, y0, th0, outer, rho)
+    c2 = _centre(x1, y1, th1, outer, rho)
+    xm, ym, thm = _advance(x0, y0, th0, outer, segments[0][1], rho)
+    c3_ccc = _centre(xm, ym, thm, mid_kind, rho)
+
+    def turn(ss):
+        return sum((L if k == "L" else -L if k == "R" else 0.0) for k, L in ss) / rho
+
+    want = turn(segments)
+    w_vec = c2 - c1
+    w = float(np.hypot(*w_vec))
+    if w <= 1e-9 * rho:
+        return None
+    ex = w_vec / w
+    ey = np.array([-ex[1], ex[0]])
+    D = math.sqrt(4.0 * rho * rho + straight_m * straight_m)
+    touch = 2.0 * rho * (1.0 + 1e-12)  # tangent circles: a straight of (almost) zero
+    for d1, d2 in ((D, D), (touch, D), (D, touch)):
+        # c3 at distance d1 from c1 and d2 from c2, on the side of the CCC middle circle
+        x = (d1 * d1 - d2 * d2 + w * w) / (2.0 * w)
+        h2 = d1 * d1 - x * x
+        if h2 < 0:
+            continue
+        h = math.sqrt(h2)
+        cands = [c1 + x * ex + h * ey, c1 + x * ex - h * ey]
+        c3 = min(cands, key=lambda c: float(np.hypot(*(c - c3_ccc))))
+        # a pose on the middle circle between its two tangent points: the far side from the
+        # outer circles
+        v = _unit(c3 - 0.5 * (c1 + c2))
+        if v is None:
+            continue
+        pm = c3 + rho * v
+        thm = math.atan2(v[1], v[0]) + (0.5 * math.pi if mid_kind == "L" else -0.5 * math.pi)
+        pose_m = (float(pm[0]), float(pm[1]), thm)
+        try:
+            _, first = dubins_shortest(start, pose_m, rho, words=(outer + "S" + mid_kind,))
+            _, second = dubins_shortest(pose_m, end, rho, words=(mid_kind + "S" + outer,))
+        except InputError:
+            continue
+        segs = (first[0], first[1], (mid_kind, first[2][1] + second[0][1]), second[1], second[2])
+        if abs(turn(segs) - want) <= 1e-6:
+            return segs
+    return None
+
+
+def planned_dubins(start, end, radius_m: float, straight_m: float = 0.0):
+    """The Dubins path a bulb flies between two poses: the shortest one, with straights of
+    ``straight_m`` between its opposite arcs where it is CCC (:func:`with_reversal_straights`).
+
+    Returns ``(word, segments)`` like :func:`dubins_shortest`; the word has five letters where
+    the straights were added (e.g. ``"RSLSR"``).
+    """
+    word, segs = dubins_shortest(start, end, radius_m)
+    alt = with_reversal_straights(start, end, radius_m, word, segs, straight_m)
+    if alt is not None:
+        return "".join(k for k, _ in alt), alt
+    return word, segs
 
 
 def _tangent_polygon(start, segments, rho, step_rad):
@@ -520,7 +619,7 @@ def _group_poses(P, a, b, e_m):
     return poses
 
 
-def _plan_group(P, a, b, k_max, step_rad, lead_in_m):
+def _plan_group(P, a, b, k_max, step_rad, lead_in_m, straight_m=0.0):
     """Vertices to insert after each original vertex a..b-1, and the planned path."""
     R = 1.0 / k_max
     rho = RADIUS_MARGIN * 2.0 * R / math.cos(0.5 * step_rad)
@@ -542,7 +641,8 @@ def _plan_group(P, a, b, k_max, step_rad, lead_in_m):
             s0 = p0 + ea * h0
             s1 = p1 - eb * h1
             start = (s0[0], s0[1], math.atan2(h0[1], h0[0]))
-            word, segs = dubins_shortest(start, (s1[0], s1[1], math.atan2(h1[1], h1[0])), rho)
+            end = (s1[0], s1[1], math.atan2(h1[1], h1[0]))
+            word, segs = planned_dubins(start, end, rho, straight_m)
             verts = _tangent_polygon(start, segs, rho, step_rad)
             inserts.append(np.asarray(verts, dtype=float).reshape(-1, 2))
             words.append(word)
@@ -564,7 +664,8 @@ def _plan_group(P, a, b, k_max, step_rad, lead_in_m):
 def plan_outside_turns(points, k_max: float, *, step_deg: float = STEP_DEG,
                        min_group_turn_deg: float = MIN_GROUP_TURN_DEG,
                        cut_turn_radii: float = CUT_TURN_RADII,
-                       lead_in_turn_radii: float = LEAD_IN_TURN_RADII, fixed=None) -> TurnsResult:
+                       lead_in_turn_radii: float = LEAD_IN_TURN_RADII,
+                       reversal_straight_turn_radii: float = None, fixed=None) -> TurnsResult:
     """Insert outside (bulb) turns where the segment method would cut across a tight group.
 
     Parameters
@@ -630,7 +731,10 @@ def plan_outside_turns(points, k_max: float, *, step_deg: float = STEP_DEG,
     for (a, b), miss in zip(groups, _inside_misses(P, groups, k_max)):
         if miss <= cut_turn_radii * R:
             continue
-        plan = _plan_group(P, a, b, k_max, step_rad, lead_in_turn_radii * R)
+        if reversal_straight_turn_radii is None:
+            reversal_straight_turn_radii = REVERSAL_STRAIGHT_TURN_RADII
+        plan = _plan_group(P, a, b, k_max, step_rad, lead_in_turn_radii * R,
+                           reversal_straight_turn_radii * R)
         if plan is None:
             continue
         ins, words, rho, length, samples = plan
