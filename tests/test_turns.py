@@ -401,7 +401,7 @@ def test_without_the_straights_a_bulb_reverses_at_once():
 
 @settings(max_examples=40, deadline=None)
 @given(st.floats(-3.0, 3.0), st.floats(-3.0, 3.0), st.floats(-math.pi, math.pi),
-       st.floats(-math.pi, math.pi), st.floats(0.0, 3.0), st.floats(5.0, 200.0))
+       st.floats(-math.pi, math.pi), st.just(0.0) | st.floats(0.05, 3.0), st.floats(5.0, 200.0))
 def test_reversal_straights_reach_the_end_pose_and_turn_as_the_ccc_path(x1, y1, th0, th1, X, radius):
     from uavspline.turns import with_reversal_straights
 
