@@ -256,7 +256,7 @@ def _bracketed_newton_step(u, lo, hi, act, ui, f, df):
     return bad
 
 
-def _arc_start(pp, s, sa, sb, ua, ub, rounds: int = 8, va=None, vb=None):
+def _arc_start(pp, s, sa, sb, ua, ub, rounds: int = 8, va=None, vb=None, span=None):
     """Starting u for the arc-length inversion between the samples (ua, sa) and (ub, sb).
 
     The speed over [ua, ub] is modelled by the parabola through its values at both ends and
@@ -265,7 +265,8 @@ def _arc_start(pp, s, sa, sb, ua, ub, rounds: int = 8, va=None, vb=None):
     F(t) / F(1) = (s - sa) / (sb - sa) solved by safeguarded Newton. On the long straight
     spans the parametric speed varies by an order of magnitude (unevenly spaced control
     points): a linear start is metres off there and the inversion then needs many rounds.
-    ``va``, ``vb``: the speeds at ua and ub when known.
+    ``va``, ``vb``: the speeds at ua and ub when known; ``span``: the span of each midpoint,
+    when known (with ``va`` and ``vb``).
     """
     n = ua.size
     if va is None or vb is None:
@@ -273,7 +274,7 @@ def _arc_start(pp, s, sa, sb, ua, ub, rounds: int = 8, va=None, vb=None):
         speed = norm2(d[:, 0], d[:, 1])
         v0, vm, v1 = speed[:n], speed[n:2 * n], speed[2 * n:]
     else:
-        (d,) = pp.derivs(0.5 * (ua + ub), orders=(1,))
+        (d,) = pp.derivs(0.5 * (ua + ub), span=span, orders=(1,))
         v0, vm, v1 = va, norm2(d[:, 0], d[:, 1]), vb
     # speed(t) = v0 + b t + c t^2 through t = 0, 1/2, 1; F(t) = v0 t + b t^2 / 2 + c t^3 / 3
     b = -3.0 * v0 + 4.0 * vm - v1
@@ -293,13 +294,19 @@ def _arc_start(pp, s, sa, sb, ua, ub, rounds: int = 8, va=None, vb=None):
             thi = np.where(f > 0, t, thi)
             tlo = np.where(f <= 0, t, tlo)
             tn = t - f / fp
-            t = np.where(np.isfinite(tn) & (tn >= tlo) & (tn <= thi), tn, 0.5 * (tlo + thi))
+            t_next = np.where(np.isfinite(tn) & (tn >= tlo) & (tn <= thi), tn, 0.5 * (tlo + thi))
+            # a round that leaves every t as it was leaves the brackets too: all later
+            # rounds would repeat it, so stopping gives the same bits
+            done = np.array_equal(t_next, t)
+            t = t_next
+            if done:
+                break
     t = np.where(np.isfinite(t), t, frac)
     return np.clip(ua + t * (ub - ua), ua, ub)
 
 
 def u_at_s(spline, s, s_samples, u_samples, iterations: int = 30, tol_m: float = 1e-7,
-           speed_samples=None) -> np.ndarray:
+           speed_samples=None, span_samples=None) -> np.ndarray:
     """Curve parameter at arc length ``s``.
 
     Newton on the arc length measured from the sample below (5-point Gauss-Legendre, exact for
@@ -307,7 +314,9 @@ def u_at_s(spline, s, s_samples, u_samples, iterations: int = 30, tol_m: float =
     ``s`` and falling back to bisection: spans where the parametric speed drops to almost zero
     (points the bounding loop stacked) defeat a plain linear or Newton inversion. Iterates only
     on the entries not yet within ``tol_m``. ``speed_samples``: the parametric speed at the
-    samples, when known (saves evaluations).
+    samples, when known (saves evaluations). ``span_samples``: the span of ``spline`` holding
+    each sample, when no two samples straddle a break (as :func:`_sample_parameters` places
+    them): every evaluation then takes its span from there instead of looking it up.
     """
     spline = _as_pieces(spline)
     s = np.atleast_1d(np.asarray(s, dtype=float))
@@ -317,7 +326,18 @@ def u_at_s(spline, s, s_samples, u_samples, iterations: int = 30, tol_m: float =
     va = vb = None
     if speed_samples is not None:
         va, vb = speed_samples[j], speed_samples[j + 1]
-    u = _arc_start(spline, s, sa, s_samples[j + 1], lo, hi, va=va, vb=vb)
+    span_of = None
+    if span_samples is not None:
+        # every point evaluated lies in [u_samples[j], u_samples[j + 1]], inside the span of
+        # sample j; only one at the bracket's top may sit on the next span's first break
+        sj = np.asarray(span_samples)[j]
+        top = spline.breaks[np.minimum(sj + 1, spline.n_int)]
+        nxt = sj < spline.n_int - 1
+
+        def span_of(idx, pts):
+            return sj[idx] + ((pts >= top[idx]) & nxt[idx])
+    u = _arc_start(spline, s, sa, s_samples[j + 1], lo, hi, va=va, vb=vb,
+                   span=None if span_of is None else span_of(slice(None), 0.5 * (lo + hi)))
     x = 0.5 * (_GL_X + 1.0)
     w = 0.5 * _GL_W
     act = np.arange(s.size)
@@ -328,7 +348,12 @@ def u_at_s(spline, s, s_samples, u_samples, iterations: int = 30, tol_m: float =
         span = ui - uai
         q = uai[:, None] + span[:, None] * x[None, :]
         # the speed at the Gauss points and at u itself, in one evaluation
-        (d,) = spline.derivs(np.concatenate([q.ravel(), ui]), orders=(1,))
+        pts = np.concatenate([q.ravel(), ui])
+        if span_of is None:
+            (d,) = spline.derivs(pts, orders=(1,))
+        else:
+            idx = np.concatenate([np.repeat(act, x.size), act])
+            (d,) = spline.derivs(pts, span=span_of(idx, pts), orders=(1,))
         speed = norm2(d[:, 0], d[:, 1])
         f = sa[act] + span * (speed[:q.size].reshape(q.shape) * w).sum(axis=1) - s[act]
         bad = _bracketed_newton_step(u, lo, hi, act, ui, f, speed[q.size:])
@@ -362,7 +387,13 @@ def _cubic_start(pp, s, ua, ub, rounds: int = 8):
             thi = np.where(f > 0, t, thi)
             tlo = np.where(f <= 0, t, tlo)
             tn = t - f / fp
-            t = np.where(np.isfinite(tn) & (tn >= tlo) & (tn <= thi), tn, 0.5 * (tlo + thi))
+            t_next = np.where(np.isfinite(tn) & (tn >= tlo) & (tn <= thi), tn, 0.5 * (tlo + thi))
+            # a round that leaves every t as it was leaves the brackets too: all later
+            # rounds would repeat it, so stopping gives the same bits
+            done = np.array_equal(t_next, t)
+            t = t_next
+            if done:
+                break
     t = np.where(np.isfinite(t), t, 0.0)
     return np.clip(ua + t * du, ua, ub)
 
@@ -813,15 +844,18 @@ def _end_turn_record(node: int, et: "EndTurn", n: int):
                        length_m=et.length_m, inside_miss_m=None, excursion_m=0.0, planned_en=planned)
 
 
-def _corner_deviations(c0, uh, sh, vertex_u, P):
+def _corner_deviations(c0, uh, sh, vertex_u, P, split_u=None):
     """Per node, how far the curve (samples c0 at parameters uh, arc lengths sh) leaves the
     drawn legs P; the distance of each node to the curve; the mean deviation.
 
+    Each node's window of curve runs from halfway between it and the previous node (in curve
+    parameter) to halfway to the next; ``split_u`` (n - 1,) may move those boundaries (the
+    outside turn of a single corner belongs to it up to where it rejoins the leg).
     See :attr:`RunPath.corner_deviation_m`, ``miss_m`` and ``deviation_mean_m``.
     """
     n = len(P)
     if n >= 3:
-        mid = 0.5 * (vertex_u[:-1] + vertex_u[1:])
+        mid = 0.5 * (vertex_u[:-1] + vertex_u[1:]) if split_u is None else split_u
         # corner window of each sample, 0..n-1: np.searchsorted(mid, uh, side="right"), counted
         # from the other side (uh is sorted, mid short)
         if np.all(mid[1:] >= mid[:-1]):
@@ -926,8 +960,8 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
     t_poly, t_index, t_turns = _turns_step(e_poly, e_index, k_h_1_m, turns, fixed)
     t_turns = tuple(sorted(tuple(t_turns) + tuple(_end_turn_record(node, et, len(pts)) for node, et in end_turns),
                            key=lambda t: t.first_index))
-    h_poly, h_index = subdivide_for_corners(t_poly, k_h_1_m)
-    h_index = h_index[t_index[e_index]]
+    h_poly, h_sub = subdivide_for_corners(t_poly, k_h_1_m)
+    h_index = h_sub[t_index[e_index]]
     H = smooth(h_poly, k_h_1_m, method=method)
     hp = _as_pieces(H)
     lap("smooth horizontal")
@@ -940,6 +974,14 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
     if not L > 1e-6 * max(poly_len, 1.0):
         raise CollapsedRun(f"the smoothed curve of a {poly_len:.0f} m run has length {L:.3g} m")
     vertex_u = np.asarray(H.vertex_u, dtype=float)[h_index]
+    # a single corner's outside turn is its own up to where it rejoins the outgoing leg
+    split_u = None
+    for t in t_turns:
+        if getattr(t, "join_index", None) is not None and 0 <= t.first_index < len(pts) - 1:
+            if split_u is None:
+                split_u = 0.5 * (vertex_u[:-1] + vertex_u[1:])
+            c = t.first_index
+            split_u[c] = min(max(float(H.vertex_u[h_sub[t.join_index]]), vertex_u[c]), vertex_u[c + 1])
     u_near = nearest_parameters(hp, pts, vertex_u)
     s_vertex = np.interp(u_near, uh, sh)
     s_vertex[0], s_vertex[-1] = 0.0, L
@@ -951,7 +993,7 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
     if uh.size >= PARALLEL_MIN_SAMPLES:
         from concurrent.futures import ThreadPoolExecutor
         pool = ThreadPoolExecutor(max_workers=1)
-        deviations = pool.submit(_corner_deviations, c0, uh, sh, vertex_u, pts[:, :2])
+        deviations = pool.submit(_corner_deviations, c0, uh, sh, vertex_u, pts[:, :2], split_u)
         pool.shutdown(wait=False)  # the thread ends with its one task
 
     # --- vertical plane, (s, alt)
@@ -998,7 +1040,8 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
         s_extra = s_extra[np.concatenate([[True], s_extra[1:] != s_extra[:-1]])]
         j = np.minimum(np.searchsorted(sh, s_extra), sh.size - 1)
         s_extra = s_extra[sh[j] != s_extra]
-    u_extra = u_at_s(hp, s_extra, sh, uh, speed_samples=speed_h) if s_extra.size else np.empty(0)
+    u_extra = u_at_s(hp, s_extra, sh, uh, speed_samples=speed_h, span_samples=uh_span) if s_extra.size \
+        else np.empty(0)
     x0, x1, x2 = hp.derivs(u_extra) if s_extra.size else (np.empty((0, 2)),) * 3
     at_x = np.searchsorted(sh, s_extra) + np.arange(s_extra.size)  # their places in the merge
     at_h = np.ones(sh.size + s_extra.size, dtype=bool)
@@ -1022,7 +1065,7 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
     if deviations is not None:
         corner_dev, miss, dev_mean = deviations.result()
     else:
-        corner_dev, miss, dev_mean = _corner_deviations(c0, uh, sh, vertex_u, pts[:, :2])
+        corner_dev, miss, dev_mean = _corner_deviations(c0, uh, sh, vertex_u, pts[:, :2], split_u)
     n = len(pts)
 
     # --- climb / descent per leg on the flown (smoothed) profile

@@ -30,7 +30,9 @@ from __future__ import annotations
 
 import gc
 import math
+from collections import deque
 from dataclasses import dataclass
+from itertools import repeat
 from typing import Iterable, Sequence
 
 import numpy as np
@@ -248,13 +250,16 @@ class DenseRun:
             return len(next(iter(self.columns.values())))
         return len(self.items)
 
-    def make(self, first_seq: int) -> list[MissionItem]:
-        """The dense items, numbered from ``first_seq``."""
+    def make(self, first_seq: int, seqs: Sequence[int] | None = None) -> list[MissionItem]:
+        """The dense items, numbered from ``first_seq`` (or numbered ``seqs``, one each)."""
+        numbers = range(first_seq, first_seq + len(self)) if seqs is None else seqs
         if not self.columns:
-            return [_with_seq(it, first_seq + k) for k, it in enumerate(self.items)]
+            return [_with_seq(it, k) for k, it in zip(numbers, self.items)]
         # copying a template's fields is 10x faster than the dataclass constructor
         base = dict(self.template.__dict__)
         names = list(self.columns)
+        if sorted(names) == _DENSE_COLUMNS and all(n in base for n in names):
+            return self._make_dense(base, numbers)
         cols = [np.asarray(self.columns[n], dtype=float).tolist() for n in names]
         cls = type(self.template)
         new, set_attr = object.__new__, object.__setattr__
@@ -264,7 +269,7 @@ class DenseRun:
         was_enabled = gc.isenabled()
         gc.disable()
         try:
-            for k, values in zip(range(first_seq, first_seq + len(self)), zip(*cols)):
+            for k, values in zip(numbers, zip(*cols)):
                 d = base.copy()  # keeps the field order; existing keys keep their place
                 for name, v in zip(names, values):
                     d[name] = v
@@ -276,6 +281,31 @@ class DenseRun:
             if was_enabled:
                 gc.enable()
         return out
+
+
+    def _make_dense(self, base: dict, numbers) -> list[MissionItem]:
+        """:meth:`make` for the pipeline's columns (:data:`_DENSE_COLUMNS`): each item's fields
+        in one dict display (existing keys keep their place, so the field order is the
+        template's), about a third faster than setting the columns one by one."""
+        c = self.columns
+        la, lo, al, p2 = (np.asarray(c[k], dtype=float).tolist() for k in ("lat_deg", "lon_deg", "alt_m", "param2"))
+        cls = type(self.template)
+        was_enabled = gc.isenabled()
+        gc.disable()
+        try:
+            fields = [{**base, "param2": p, "lat_deg": a, "lon_deg": b, "alt_m": h, "seq": k}
+                      for k, a, b, h, p in zip(numbers, la, lo, al, p2)]
+            out = list(map(object.__new__, repeat(cls, len(fields))))
+            # each item owns its dict (no second copy)
+            deque(map(object.__setattr__, out, repeat("__dict__"), fields), maxlen=0)
+        finally:
+            if was_enabled:
+                gc.enable()
+        return out
+
+
+#: The per-item columns of the pipeline's dense waypoints (sorted).
+_DENSE_COLUMNS = ["alt_m", "lat_deg", "lon_deg", "param2"]
 
 
 def reassemble(mission: Mission, split: RunSplit, dense: Sequence[DenseRun]) -> tuple[Mission, np.ndarray]:
@@ -337,12 +367,22 @@ def reassemble(mission: Mission, split: RunSplit, dense: Sequence[DenseRun]) -> 
                 out.extend(d.make(len(out)))
                 origin.extend([-1] * n_dense)
                 continue
-            made = d.make(0)
-            for m, dit in enumerate(made):
-                out.append(_with_seq(dit, len(out)))
-                origin.append(-1)
-                for j in groups.get(m, ()):
+            # each dense waypoint's seq counts the trailing items emitted before it
+            before = np.zeros(n_dense, dtype=np.int64)
+            for m, js in groups.items():
+                if m + 1 < n_dense:
+                    before[m + 1] += len(js)
+            seqs = (len(out) + np.arange(n_dense) + np.cumsum(before)).tolist()
+            made = d.make(0, seqs=seqs)
+            prev = 0
+            for m in sorted(groups):
+                out.extend(made[prev:m + 1])
+                origin.extend([-1] * (m + 1 - prev))
+                prev = m + 1
+                for j in groups[m]:
                     emit_original(j)
+            out.extend(made[prev:])
+            origin.extend([-1] * (n_dense - prev))
             continue
         if i in replaced:
             continue
