@@ -162,19 +162,46 @@ def test_upload_resends_a_lost_item_before_the_vehicle_re_requests_it(sim):
     assert compare_missions(m, held(sim)) == []
 
 
-def test_upload_resend_after_a_lost_request_is_a_harmless_duplicate(sim):
+def test_upload_after_a_lost_request_sends_the_awaited_item_without_the_vehicle_asking_again(sim):
     m = mission(N, -35.33)
     tap = Tap(lambda d, msgid, seq: d == "down" and msgid == MSG_REQUEST_INT and seq == 4)
     with Relay(sim.port, hook=tap) as relay, connect(relay.client_url) as link:
         res = upload_mission(link, m, UP)
     assert tap.dropped == [("down", MSG_REQUEST_INT, 4)]
     assert res.acked
-    # item 3 went out twice (our one resend: the vehicle had it and waited for item 4) ...
-    assert tap.count("up", MSG_ITEM_INT, 3) == 2
-    # ... the vehicle asked again for 4 itself, and stored every item once, in order
-    assert tap.count("down", MSG_REQUEST_INT, 4) == 2
+    # item 3 went out twice (the resend: the vehicle had it, a harmless duplicate) and item 4
+    # once, unasked as far as we know: it was what the vehicle waited for ...
+    assert tap.count("up", MSG_ITEM_INT, 3) == 2 and tap.count("up", MSG_ITEM_INT, 4) == 1
+    # ... so it never had to ask for 4 again, and stored every item once, in order
+    assert tap.count("down", MSG_REQUEST_INT, 4) == 1
     got = held(sim)
     assert len(got) == N and compare_missions(m, got) == []
+
+
+def test_upload_without_resend_next_leaves_a_lost_request_to_the_vehicle(sim):
+    m = mission(N, -35.36)
+    tap = Tap(lambda d, msgid, seq: d == "down" and msgid == MSG_REQUEST_INT and seq == 4)
+    cfg = TransferConfig(reply_timeout_s=0.5, retries=8, final_ack_timeout_s=1.0, item_resend_next=False)
+    with Relay(sim.port, hook=tap) as relay, connect(relay.client_url) as link:
+        res = upload_mission(link, m, cfg)
+    assert res.acked
+    assert tap.count("up", MSG_ITEM_INT, 3) == 2  # the resend alone: a duplicate the vehicle ignores
+    assert tap.count("down", MSG_REQUEST_INT, 4) == 2  # the vehicle asked again itself
+    got = held(sim)
+    assert len(got) == N and compare_missions(m, got) == []
+
+
+def test_upload_never_sends_the_last_item_unasked(sim):
+    m = mission(N, -35.37)
+    tap = Tap(lambda d, msgid, seq: d == "down" and msgid == MSG_REQUEST_INT and seq == N - 1)
+    with Relay(sim.port, hook=tap) as relay, connect(relay.client_url) as link:
+        res = upload_mission(link, m, UP)
+    assert tap.dropped == [("down", MSG_REQUEST_INT, N - 1)]
+    assert res.acked
+    assert tap.count("up", MSG_ITEM_INT, N - 2) == 2  # resent (the vehicle ignores it) ...
+    assert tap.count("up", MSG_ITEM_INT, N - 1) == 1  # ... but the last item only when asked
+    assert tap.count("down", MSG_REQUEST_INT, N - 1) == 2
+    assert compare_missions(m, held(sim)) == []
 
 
 def test_upload_never_resends_the_last_item_while_waiting_for_a_lost_final_ack(sim):

@@ -15,7 +15,7 @@ mission protocol and the behaviour of QGroundControl, MAVSDK and ArduPilot
   start over (``restarts`` times) before failing. A ``MISSION_COUNT`` from the vehicle during an
   upload (a download whose final ACK it missed) is acknowledged so it accepts our upload.
   When the vehicle's next request is late (an RTT-based time, :class:`RetryTimer`) the item
-  just sent is re-sent once, never the last one.
+  just sent is re-sent once, with the next one (never the last item).
 * **Download**: ``MISSION_REQUEST_LIST`` (resent on silence), ``MISSION_COUNT`` (``opaque_id``
   kept), then ``MISSION_REQUEST_INT`` seq by seq (re-requested after an RTT-based time); duplicate and
   out-of-order items are dropped; ``MISSION_ACK(ACCEPTED)`` at the end.
@@ -123,7 +123,14 @@ class TransferConfig:
     duplicate with an error). That is harmless where it was not lost: ArduPilot answers an item
     it did not ask for with a mid-upload INVALID_SEQUENCE (tolerated), PX4 and MAVSDK 4.1's
     server ignore it. Only one resend per item by default because MAVSDK's server restarts its
-    own 0.5 s re-request timer on every item it receives, duplicates included. MISSION_COUNT
+    own 0.5 s re-request timer on every item it receives, duplicates included.
+    ``item_resend_next``: with that resend, also send the next item (never the last one). The
+    vehicle has always asked for it by the time it arrives — its request was lost, or our item
+    was and the resent one, received first, made it ask — so a lost request costs a round trip
+    instead of the vehicle's re-request timer (0.5 s MAVSDK, 1 s ArduPilot); if both our item
+    and its resend were lost the next one is ahead of what the vehicle expects, and ArduPilot
+    answers INVALID_SEQUENCE (tolerated), PX4 and MAVSDK 4.1's server ignore it (checked).
+    MISSION_COUNT
     and MISSION_REQUEST_LIST keep ``reply_timeout_s``: a duplicate of either resets MAVSDK's
     server.
     """
@@ -137,6 +144,7 @@ class TransferConfig:
     adaptive: bool = True
     min_retry_timeout_s: float = 0.05
     item_resends: int = 1
+    item_resend_next: bool = True
 
     @classmethod
     def fast(cls) -> "TransferConfig":
@@ -559,6 +567,7 @@ def _upload_once(link, mission: Mission, config: TransferConfig | None = None,
     # Resending the item just sent when the next request is late (see TransferConfig).
     item_resends = cfg.item_resends
     resend = cfg.adaptive and item_resends > 0
+    resend_next = resend and cfg.item_resend_next
     timer = RetryTimer(cfg.reply_timeout_s, min(cfg.min_retry_timeout_s, cfg.reply_timeout_s),
                        cfg.reply_timeout_s)
     resends = 0
@@ -576,6 +585,19 @@ def _upload_once(link, mission: Mission, config: TransferConfig | None = None,
                     send_item(last_req)  # lost item, or lost request: either way harmless
                     sent += 1
                     resends += 1
+                    nxt = last_req + 1
+                    if resend_next and nxt < n - 1:
+                        # ... and the next one: if the vehicle's request for it was lost, it is
+                        # waiting for exactly this item; if our item was lost, it has asked for
+                        # it by the time this arrives (it takes the resent one first). Never the
+                        # last item (see above).
+                        send_item(nxt)
+                        sent += 1
+                        resends += 1
+                        if nxt not in served:
+                            served.add(nxt)
+                            if progress is not None:
+                                progress(len(served), n)
                     resent_this += 1
                     clean = False
                     resend_at = (now + timer.timeout(resent_this) if resent_this < item_resends
