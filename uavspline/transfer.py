@@ -679,10 +679,11 @@ def _upload_once(link, mission: Mission, config: TransferConfig | None = None,
                 if progress is not None:
                     progress(len(served), n)
             if resend:
-                # RTT sample every 8th round (a sample costs ~1 µs of a ~30 µs loopback round):
-                # item sent -> next request (+ the few µs of sending this item); Karn: only when
-                # the item went out once, for one request (``clean``), and this is the next seq
-                if not seq & 7:
+                # RTT sample on the first 8 rounds, then every 8th (a sample costs ~1 µs of a
+                # ~30 µs loopback round): item sent -> next request (+ the few µs of sending
+                # this item); Karn: only when the item went out once, for one request
+                # (``clean``), and this is the next seq
+                if seq < 8 or not seq & 7:
                     if prev_req is None:
                         if count_sends == 1:
                             timer.sample(now - t_count)
@@ -826,8 +827,8 @@ def _download_once(link, config: TransferConfig | None = None,
             if seq + 1 < n:
                 send_request(seq + 1)
                 now = monotonic()
-                if not seq & 7 and attempt == 0:  # requested once: an unambiguous round
-                    timer.sample(now - t_req)    # trip (+ this send's µs); every 8th item
+                if attempt == 0 and (seq < 8 or not seq & 7):  # requested once: unambiguous
+                    timer.sample(now - t_req)  # (+ this send's µs); the first 8, then every 8th
                 t_req = now
                 requested = seq + 1
             else:
