@@ -410,10 +410,12 @@ def _candidate_groups(P, tau, k_max, min_corner, min_total, max_total):
     room = corner_room(P, k_max)
     corner = np.abs(tau) >= min_corner
     corner[0] = corner[-1] = False
-    legs = [i for i in range(1, n - 2)
-            if corner[i] and corner[i + 1] and np.sign(tau[i]) == np.sign(tau[i + 1])
-            and room[i] + room[i + 1] >= ell[i]]
-    legs.sort(key=lambda i: (ell[i], i))
+    # legs i (1 <= i <= n - 3) joining two same-way corners that cannot hold both rooms,
+    # shortest first (ties in order)
+    i = np.arange(1, max(n - 2, 1))
+    short = corner[i] & corner[i + 1] & (np.sign(tau[i]) == np.sign(tau[i + 1])) & (room[i] + room[i + 1] >= ell[i])
+    i = i[short]
+    legs = i[np.lexsort((i, ell[i]))].tolist()
     first = np.arange(n)  # group of each vertex, as [first, last] ranges
     last = np.arange(n)
     for i in legs:
@@ -423,10 +425,11 @@ def _candidate_groups(P, tau, k_max, min_corner, min_total, max_total):
         first[a:b + 1] = a
         last[a:b + 1] = b
     groups = []
-    for a in np.unique(first):
-        b = last[a]
-        if b > a and abs(tau[a:b + 1].sum()) >= min_total:
-            groups.append((int(a), int(b)))
+    starts = np.unique(first)
+    for a in starts[last[starts] > starts].tolist():  # vertices alone are no group
+        b = int(last[a])
+        if abs(tau[a:b + 1].sum()) >= min_total:
+            groups.append((a, b))
     return groups
 
 
@@ -470,9 +473,7 @@ def _inside_misses(P, groups, k_max):
     if not groups:
         return []
     subs, caps = [], []
-    for a, b in groups:
-        lo, hi = max(a - 1, 0), min(b + 1, len(P) - 1)
-        poly, idx = subdivide_for_corners(P[lo:hi + 1], k_max)
+    for (a, b), poly in zip(groups, _local_polygons(P, groups, k_max)):
         h0 = _unit(poly[1] - poly[0])
         M = _rot(h0)
         loc = (poly - poly[0]) @ M
@@ -516,16 +517,55 @@ def _inside_misses(P, groups, k_max):
     spline = spline_from_polyline(pts)
     n_span = 2 * len(pts) - 2
     orig = np.asarray(res.origin, dtype=float)
+    s0, s1 = np.array(spans, dtype=float).reshape(-1, 2).T
+    j0 = np.searchsorted(orig, s0 - 0.5, side="left").tolist()
+    j1 = (np.searchsorted(orig, s1 + 0.5, side="right") - 1).tolist()
+    # every group's curve samples in one evaluation (scipy evaluates point by point: the
+    # same values as one call per group)
+    grids = [np.linspace(max(0.0, 2.0 * (a - 1) / n_span), min(1.0, 2.0 * (b + 1) / n_span),
+                         max(16, 40 * (b - a + 3)) + 1) for a, b in zip(j0, j1)]
+    q_all = spline(np.concatenate(grids))
     out = []
-    for (s0, s1), wp, cap in zip(spans, wps, caps):
-        j0 = int(np.searchsorted(orig, s0 - 0.5, side="left"))
-        j1 = int(np.searchsorted(orig, s1 + 0.5, side="right")) - 1
-        u0 = max(0.0, 2.0 * (j0 - 1) / n_span)
-        u1 = min(1.0, 2.0 * (j1 + 1) / n_span)
-        q = spline(np.linspace(u0, u1, max(16, 40 * (j1 - j0 + 3)) + 1))
+    start = 0
+    for grid, wp, cap in zip(grids, wps, caps):
+        q = q_all[start:start + grid.size]
+        start += grid.size
         d = np.hypot(q[None, :, 0] - wp[:, None, 0], q[None, :, 1] - wp[:, None, 1])
         out.append(min(float(d.min(axis=1).max()), cap))
     return out
+
+
+def _local_polygons(P, groups, k_max):
+    """``subdivide_for_corners(P[lo:hi + 1], k_max)[0]`` for every group (lo, hi: the vertices
+    before its first and after its last), all at once: the interior vertices' rooms are those
+    of the whole polygon (the same three points give the same bits) and each piece's two ends
+    get none, as in a call per piece."""
+    from uavspline.path import corner_room
+
+    n = len(P)
+    lo = np.array([max(a - 1, 0) for a, _ in groups], dtype=np.int64)
+    hi = np.array([min(b + 1, n - 1) for _, b in groups], dtype=np.int64)
+    room = corner_room(P, k_max)
+    n_legs = hi - lo
+    # the legs of every piece, one after the other (global leg g runs from P[g] to P[g + 1])
+    g = np.repeat(lo - np.concatenate([[0], np.cumsum(n_legs)[:-1]]), n_legs) + np.arange(int(n_legs.sum()))
+    d = P[g + 1] - P[g]
+    ell = np.hypot(d[:, 0], d[:, 1])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u = np.where(ell[:, None] > 0, d / np.where(ell > 0, ell, 1.0)[:, None], 0.0)
+    da = np.where(g == np.repeat(lo, n_legs), 0.0, room[g])  # a piece's first vertex is an end
+    db = np.where(g + 1 == np.repeat(hi, n_legs), 0.0, room[g + 1])  # and so is its last
+    # from here as in subdivide_for_corners
+    fits = np.isfinite(da) & np.isfinite(db) & (da + db < ell * (1.0 - 1e-6))
+    use_a = fits & (da > 0)
+    use_b = fits & (db > 0)
+    A = P[g] + np.where(np.isfinite(da), da, 0.0)[:, None] * u
+    B = P[g + 1] - np.where(np.isfinite(db), db, 0.0)[:, None] * u
+    mask = np.stack([np.ones(g.size, bool), use_a, use_b], axis=1)
+    rows = np.stack([P[g], A, B], axis=1)[mask]
+    ends = np.cumsum(np.add.reduceat(mask.sum(axis=1), np.concatenate([[0], np.cumsum(n_legs)[:-1]])))
+    starts = np.concatenate([[0], ends[:-1]])
+    return [np.concatenate([rows[a:b], P[h:h + 1]]) for a, b, h in zip(starts.tolist(), ends.tolist(), hi.tolist())]
 
 
 def _group_poses(P, a, b, e_m):
