@@ -525,14 +525,21 @@ def _inside_misses(P, groups, k_max):
     grids = [np.linspace(max(0.0, 2.0 * (a - 1) / n_span), min(1.0, 2.0 * (b + 1) / n_span),
                          max(16, 40 * (b - a + 3)) + 1) for a, b in zip(j0, j1)]
     q_all = spline(np.concatenate(grids))
-    out = []
-    start = 0
-    for grid, wp, cap in zip(grids, wps, caps):
-        q = q_all[start:start + grid.size]
-        start += grid.size
-        d = np.hypot(q[None, :, 0] - wp[:, None, 0], q[None, :, 1] - wp[:, None, 1])
-        out.append(min(float(d.min(axis=1).max()), cap))
-    return out
+    # each waypoint's distance to the samples of its own group's curve, all groups at once:
+    # the (waypoint, sample) pairs of every group one after the other
+    n_q = np.array([grid.size for grid in grids], dtype=np.int64)
+    n_wp = np.array([len(wp) for wp in wps], dtype=np.int64)
+    q_start = np.concatenate([[0], np.cumsum(n_q)[:-1]])
+    W = np.concatenate(wps)
+    w_nq = np.repeat(n_q, n_wp)  # samples per waypoint
+    first = np.repeat(np.repeat(q_start, n_wp), w_nq)
+    within = np.arange(int(w_nq.sum())) - np.repeat(np.concatenate([[0], np.cumsum(w_nq)[:-1]]), w_nq)
+    q = q_all[first + within]
+    w = np.repeat(W, w_nq, axis=0)
+    d = np.hypot(q[:, 0] - w[:, 0], q[:, 1] - w[:, 1])
+    nearest = np.minimum.reduceat(d, np.concatenate([[0], np.cumsum(w_nq)[:-1]]))
+    worst = np.maximum.reduceat(nearest, np.concatenate([[0], np.cumsum(n_wp)[:-1]]))
+    return [min(float(v), cap) for v, cap in zip(worst, caps)]
 
 
 def _local_polygons(P, groups, k_max):
@@ -815,15 +822,17 @@ def plan_outside_turns(points, k_max: float, *, step_deg: float = STEP_DEG,
         planned.sort(key=lambda p: p[0])
     if not planned:
         return TurnsResult(P.copy(), index, ())
-    rows = []
-    count = 0  # vertices so far (a running count: summing the rows each time is quadratic)
-    for i in range(n):
-        index[i] = count
-        rows.append(P[i:i + 1])
-        count += 1
-        if i in inserts_after:
-            rows.append(inserts_after[i])
-            count += len(inserts_after[i])
+    # the original vertices in runs between the insertions (one slice per turn, not a row per
+    # vertex); each vertex moves on by the vertices inserted before it
+    after = sorted(inserts_after)
+    added = np.zeros(n, dtype=np.int64)
+    added[after] = [len(inserts_after[i]) for i in after]
+    index = np.arange(n) + np.concatenate([[0], np.cumsum(added)[:-1]])
+    rows, prev = [], 0
+    for i in after:
+        rows += [P[prev:i + 1], inserts_after[i]]
+        prev = i + 1
+    rows.append(P[prev:])
     out = np.concatenate(rows)
     hull = ConvexHullDistance(P)
     for a, b, words, rho, length, miss, samples, join in planned:
