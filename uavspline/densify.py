@@ -408,6 +408,9 @@ _MIDDLE = 2
 _PROBE_CHUNK = 8192
 #: Legs of up to this many samples take their probe offsets from a table.
 _OFFSET_TABLE = 4096
+#: From this many candidates on, :func:`_probe_reach` follows the chains of the two halves of
+#: the run in two threads.
+PARALLEL_MIN_CANDIDATES = 100_000
 
 
 def _within(dx: np.ndarray, dy: np.ndarray, lim: float) -> np.ndarray:
@@ -539,14 +542,39 @@ def _probe_reach(samples, phi, lim_h, lim_v, min_spacing_m, max_spacing_m, strid
 
     reach = np.full(m, -1, dtype=np.int64)
     reach[m - 1] = m - 1
-    pos = np.unique(np.concatenate([[0], np.arange(0, m - 1, max(1, LANE_SPACING))]))
-    pos = pos[pos < m - 1]
-    while pos.size:
-        r = reach_of(pos)
-        reach[pos] = r
-        # a chain stops where it arrives at a known reach (it has joined another one there);
-        # two arriving at the same candidate go on as one
-        pos = np.unique(r[reach[r] < 0])
+
+    def follow(pos, end=m):
+        """Follow the chains from ``pos`` until each arrives at a known reach (it has joined
+        another chain there; two arriving at the same candidate go on as one) or at a
+        candidate >= ``end``; returns those last ones, reaches not known."""
+        pos = pos[pos < m - 1]
+        beyond = []
+        while pos.size:
+            r = reach_of(pos)
+            reach[pos] = r
+            pos = np.unique(r[reach[r] < 0])
+            if end < m:
+                beyond.append(pos[pos >= end])
+                pos = pos[pos < end]
+        return np.unique(np.concatenate(beyond)) if beyond else pos
+
+    starts = np.unique(np.concatenate([[0], np.arange(0, m - 1, max(1, LANE_SPACING))]))
+    if m >= PARALLEL_MIN_CANDIDATES:
+        # the chains of the two halves in two threads (numpy releases the GIL in its loops:
+        # on two cores they overlap). The first half's chains stop at the second half, whose
+        # chains its thread follows; each thread writes only its own half of ``reach``, and
+        # a reach does not depend on who computes it, so the placement is the same. Chains
+        # left at the border are followed on after both are done.
+        from concurrent.futures import ThreadPoolExecutor
+
+        half = m // 2
+        with ThreadPoolExecutor(max_workers=1) as pool:
+            upper = pool.submit(follow, starts[starts >= half])
+            left = follow(starts[starts < half], end=half)
+            upper.result()
+        follow(left[reach[left] < 0])
+    else:
+        follow(starts)
     nxt = reach.tolist()
     out = [0]
     k = 0

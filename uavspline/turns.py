@@ -472,17 +472,19 @@ def _inside_misses(P, groups, k_max):
 
     if not groups:
         return []
-    subs, caps = [], []
-    for (a, b), poly in zip(groups, _local_polygons(P, groups, k_max)):
-        h0 = _unit(poly[1] - poly[0])
+    subs = []
+    polys = _local_polygons(P, groups, k_max)
+    first_leg = np.array([poly[1] - poly[0] for poly in polys])
+    heading = first_leg / np.hypot(first_leg[:, 0], first_leg[:, 1])[:, None]  # _unit of each
+    for (a, b), poly, h0 in zip(groups, polys, heading):
         M = _rot(h0)
         loc = (poly - poly[0]) @ M
         wp = (P[a:b + 1] - poly[0]) @ M
         subs.append((loc, wp))
-        # the local curve lies in the hull of its polygon: no waypoint is further from it than
-        # from the polygon's farthest vertex (where a collapse in the batch ran into the
-        # connectors, this caps it at what the group alone would give)
-        caps.append(float(np.hypot(*(wp[:, None, :] - loc[None, :, :]).transpose(2, 0, 1)).max()))
+    # the local curve lies in the hull of its polygon: no waypoint is further from it than
+    # from the polygon's farthest vertex (where a collapse in the batch ran into the
+    # connectors, this caps it at what the group alone would give)
+    caps = _farthest([wp for _, wp in subs], [loc for loc, _ in subs]).tolist()
     extent = max(float(np.abs(loc).max()) for loc, _ in subs)
     D = max(100.0 / k_max, 3.0 * extent)
     rows, spans, wps = [np.array([[-D, 0.0]])], [], []
@@ -494,20 +496,25 @@ def _inside_misses(P, groups, k_max):
         wps.append(wp + x0)
         rows.append(piece)
         n_rows += len(piece)
-        # out along the last leg, then turn to +x in steps of at most 90 degrees
-        h = _unit(piece[-1] - piece[-2])
-        pts = [piece[-1] + D * h]
-        ang = math.atan2(h[1], h[0])
+        # out along the last leg, then turn to +x in steps of at most 90 degrees (on Python
+        # floats: the same IEEE arithmetic as on numpy scalars, without their overhead)
+        (px, py), (qx, qy) = piece[-2:].tolist()
+        dx, dy = qx - px, qy - py
+        ell = float(np.hypot(dx, dy))
+        hx, hy = dx / ell, dy / ell
+        pts = [(qx + D * hx, qy + D * hy)]
+        ang = math.atan2(hy, hx)
         steps = int(math.ceil(abs(ang) / (0.5 * math.pi) - 1e-9))
         for j in range(1, steps + 1):
             a_j = ang * (1.0 - j / steps)
-            pts.append(pts[-1] + D * np.array([math.cos(a_j), math.sin(a_j)]))
-        last = pts[-1]
+            x, y = pts[-1]
+            pts.append((x + D * math.cos(a_j), y + D * math.sin(a_j)))
+        lx, ly = pts[-1]
         if i + 1 < len(subs):
-            x0 = np.array([max(last[0] + D, x0[0] + 2.0 * extent + 5.0 * D), last[1]])
+            x0 = np.array([max(lx + D, float(x0[0]) + 2.0 * extent + 5.0 * D), ly])
         else:
-            pts.append(last + np.array([D, 0.0]))
-        rows.append(np.asarray(pts))
+            pts.append((lx + D, ly + 0.0))
+        rows.append(np.array(pts, dtype=float))
         n_rows += len(pts)
     batch = np.concatenate(rows)
     origin_xy = batch[0].copy()
@@ -525,21 +532,27 @@ def _inside_misses(P, groups, k_max):
     grids = [np.linspace(max(0.0, 2.0 * (a - 1) / n_span), min(1.0, 2.0 * (b + 1) / n_span),
                          max(16, 40 * (b - a + 3)) + 1) for a, b in zip(j0, j1)]
     q_all = spline(np.concatenate(grids))
-    # each waypoint's distance to the samples of its own group's curve, all groups at once:
-    # the (waypoint, sample) pairs of every group one after the other
-    n_q = np.array([grid.size for grid in grids], dtype=np.int64)
-    n_wp = np.array([len(wp) for wp in wps], dtype=np.int64)
-    q_start = np.concatenate([[0], np.cumsum(n_q)[:-1]])
-    W = np.concatenate(wps)
-    w_nq = np.repeat(n_q, n_wp)  # samples per waypoint
-    first = np.repeat(np.repeat(q_start, n_wp), w_nq)
-    within = np.arange(int(w_nq.sum())) - np.repeat(np.concatenate([[0], np.cumsum(w_nq)[:-1]]), w_nq)
-    q = q_all[first + within]
-    w = np.repeat(W, w_nq, axis=0)
-    d = np.hypot(q[:, 0] - w[:, 0], q[:, 1] - w[:, 1])
-    nearest = np.minimum.reduceat(d, np.concatenate([[0], np.cumsum(w_nq)[:-1]]))
-    worst = np.maximum.reduceat(nearest, np.concatenate([[0], np.cumsum(n_wp)[:-1]]))
-    return [min(float(v), cap) for v, cap in zip(worst, caps)]
+    ends = np.cumsum([grid.size for grid in grids])
+    curves = np.split(q_all, ends[:-1])
+    worst = _farthest(wps, curves, nearest=True)
+    return [min(v, cap) for v, cap in zip(worst.tolist(), caps)]
+
+
+def _farthest(points, others, nearest=False):
+    """Per group k: the largest distance from ``points[k]`` (m_k, 2) to ``others[k]`` (q_k, 2)
+    (``nearest``: to the nearest of ``others[k]``, then the largest over ``points[k]``), all
+    groups in one pass over their (point, other) pairs."""
+    n_o = np.array([len(o) for o in others], dtype=np.int64)
+    n_p = np.array([len(p) for p in points], dtype=np.int64)
+    per_point = np.repeat(n_o, n_p)  # pairs of each point
+    o_first = np.repeat(np.repeat(np.concatenate([[0], np.cumsum(n_o)[:-1]]), n_p), per_point)
+    pair_start = np.concatenate([[0], np.cumsum(per_point)[:-1]])
+    within = np.arange(int(per_point.sum())) - np.repeat(pair_start, per_point)
+    o = np.concatenate(others)[o_first + within]
+    p = np.repeat(np.concatenate(points), per_point, axis=0)
+    d = np.hypot(o[:, 0] - p[:, 0], o[:, 1] - p[:, 1])
+    per_p = (np.minimum if nearest else np.maximum).reduceat(d, pair_start)
+    return np.maximum.reduceat(per_p, np.concatenate([[0], np.cumsum(n_p)[:-1]]))
 
 
 def _local_polygons(P, groups, k_max):
