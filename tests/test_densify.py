@@ -176,10 +176,12 @@ def test_probe_reach_follows_the_chain_of_every_candidates_reach(seed):
     for stride in (1, 2, 3):
         want = _reach_everywhere(*args, stride)
         for lanes in (1, 7, 64):
-            old = D.LANE_SPACING
-            try:
-                D.LANE_SPACING = lanes
-                got = D._probe_reach(*args, stride)
-            finally:
-                D.LANE_SPACING = old
-            assert np.array_equal(got, want), (lanes, stride)
+            for threads in (False, True):  # the two halves' chains in two threads, or not
+                old, old_par = D.LANE_SPACING, D.PARALLEL_MIN_CANDIDATES
+                try:
+                    D.LANE_SPACING = lanes
+                    D.PARALLEL_MIN_CANDIDATES = 2 if threads else 10 ** 12
+                    got = D._probe_reach(*args, stride)
+                finally:
+                    D.LANE_SPACING, D.PARALLEL_MIN_CANDIDATES = old, old_par
+                assert np.array_equal(got, want), (lanes, stride, threads)
