@@ -487,6 +487,19 @@ def _leg_grade(index: int, climb_rad: float, descent_rad: float) -> LegGrade:
     return g
 
 
+def _leg_grades(climb_rad: list, descent_rad: list) -> tuple:
+    """The LegGrade of every leg (as :func:`_leg_grade`), their fields made in one
+    comprehension and the objects in one ``map``."""
+    from collections import deque
+    from itertools import repeat
+
+    fields = [{"index": i, "climb_rad": c, "descent_rad": d}
+              for i, c, d in zip(range(len(climb_rad)), climb_rad, descent_rad)]
+    out = list(map(object.__new__, repeat(LegGrade, len(fields))))
+    deque(map(object.__setattr__, out, repeat("__dict__"), fields), maxlen=0)
+    return tuple(out)
+
+
 def distance_to_polyline(points: np.ndarray, poly: np.ndarray, stride: int = 8) -> np.ndarray:
     """Distance from each of ``points`` (n, 2) to the polyline through ``poly`` (m, 2).
 
@@ -1071,7 +1084,7 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
     descent = np.where(np.isfinite(descent), descent, drawn)
     climb_rad = np.arctan(np.maximum(climb, 0.0)).tolist()
     descent_rad = np.arctan(np.maximum(-descent, 0.0)).tolist()
-    grades = tuple(_leg_grade(i, c, d) for i, c, d in zip(range(n - 1), climb_rad, descent_rad))
+    grades = _leg_grades(climb_rad, descent_rad)
 
     lap("deviation and grades")
     return RunPath(horizontal=H, vertical=V, points=pts, s_vertex_m=s_vertex, s_corner_m=s_corner,

@@ -589,16 +589,26 @@ def _end_tangents(mission: Mission, split: RunSplit, frame) -> dict:
 
 def _grades(mission: Mission, split: RunSplit, built, lim) -> tuple[list, list]:
     """Legs whose climb or descent exceeds the limits: messages and report rows."""
+    from operator import attrgetter
+
     items = mission.items
     in_run = {}
+    within = set()  # legs inside runs whose smoothed grades are within the limits
     for run, seqs, pts, path in built:
         if path is None:
             continue
-        for g in path.grades:
-            in_run[(run.nodes[g.index], run.nodes[g.index + 1])] = (g.climb_rad, g.descent_rad)
+        grades = list(map(attrgetter("index", "climb_rad", "descent_rad"), path.grades))
+        g = np.array(grades, dtype=float).reshape(-1, 3)
+        ok = ~((g[:, 1] > lim["climb_rad"] + 1e-9) | (g[:, 2] > lim["sink_rad"] + 1e-9))
+        nodes = run.nodes
+        keys = [(nodes[i], nodes[i + 1]) for i, _, _ in grades]
+        within.update(k for k, good in zip(keys, ok.tolist()) if good)
+        in_run.update((k, (c, d)) for k, (_, c, d), good in zip(keys, grades, ok.tolist()) if not good)
     frame = None
     rows, msgs = [], []
     for a, b in split.legs:
+        if (a, b) in within:
+            continue  # neither a row nor a message (the checks below would find nothing)
         if items[b].command in (NAV_VTOL_LAND, NAV_VTOL_TAKEOFF) or items[a].command == NAV_VTOL_LAND:
             continue  # flown vertically as a multicopter: no fixed-wing grade
         if (a, b) in in_run:
