@@ -1044,9 +1044,6 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
         s_extra = s_extra[np.concatenate([[True], s_extra[1:] != s_extra[:-1]])]
         j = np.minimum(np.searchsorted(sh, s_extra), sh.size - 1)
         s_extra = s_extra[sh[j] != s_extra]
-    u_extra = u_at_s(hp, s_extra, sh, uh, speed_samples=speed_h, span_samples=uh_span) if s_extra.size \
-        else np.empty(0)
-    x0, x1, x2 = hp.derivs(u_extra) if s_extra.size else (np.empty((0, 2)),) * 3
     at_x = np.searchsorted(sh, s_extra) + np.arange(s_extra.size)  # their places in the merge
     at_h = np.ones(sh.size + s_extra.size, dtype=bool)
     at_h[at_x] = False
@@ -1057,13 +1054,26 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
         out[at_x] = x_values
         return out
 
-    s_all = merged(sh, s_extra)
+    def vertical_columns():
+        # the merged distances and the vertical curve's values there: they need no horizontal
+        # point, so on long runs a worker thread makes them while the extra points are found
+        s_all = merged(sh, s_extra)
+        return s_all, [np.interp(s_all, sv, v) for v in (v0[:, 1], kv, slope_v, add_v)]
+
+    columns = None
+    if uh.size >= PARALLEL_MIN_SAMPLES:
+        from concurrent.futures import ThreadPoolExecutor
+        pool = ThreadPoolExecutor(max_workers=1)
+        columns = pool.submit(vertical_columns)
+        pool.shutdown(wait=False)
+    u_extra = u_at_s(hp, s_extra, sh, uh, speed_samples=speed_h, span_samples=uh_span) if s_extra.size \
+        else np.empty(0)
+    x0, x1, x2 = hp.derivs(u_extra) if s_extra.size else (np.empty((0, 2)),) * 3
     k_all = merged(kh, _curvature(x1, x2))
-    samples = PathSamples(
-        s_m=s_all, east_m=merged(c0[:, 0], x0[:, 0]), north_m=merged(c0[:, 1], x0[:, 1]),
-        alt_m=np.interp(s_all, sv, v0[:, 1]), k_h_1_m=k_all,
-        k_v_1_m=np.interp(s_all, sv, kv), slope=np.interp(s_all, sv, slope_v),
-        alt_dd_1_m=np.interp(s_all, sv, add_v))
+    east, north = merged(c0[:, 0], x0[:, 0]), merged(c0[:, 1], x0[:, 1])
+    s_all, (alt_all, kv_all, slope_all, add_all) = columns.result() if columns is not None else vertical_columns()
+    samples = PathSamples(s_m=s_all, east_m=east, north_m=north, alt_m=alt_all, k_h_1_m=k_all,
+                          k_v_1_m=kv_all, slope=slope_all, alt_dd_1_m=add_all)
 
     lap("sample vertical, merge grids")
     if deviations is not None:

@@ -368,14 +368,22 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
     lead_acc = float(np.clip(round(lead_m), 1, ACCEPTANCE_MAX_M)) if lead_m > 0 else None
     dense_runs = []
     run_results = []
-    for (run, seqs, pts, path), d in zip(built, dens):
+    # a dense waypoint's latitude and longitude depend only on its east/north (its sample's):
+    # for long runs they are projected in a worker thread (PROJ releases the GIL) while the
+    # altitudes are found on the vertical curve
+    projected = _project_in_background(built, dens, frame)
+    for r_i, ((run, seqs, pts, path), d) in enumerate(zip(built, dens)):
         if path is None:
             dense_runs.append(DenseRun(items=[items[i] for i in run.interior],
                                        attach=list(range(len(run.interior)))))
             run_results.append(RunResult(run, seqs[0], seqs[-1], seqs, None, None, np.empty((0, 3))))
             continue
         enu = path.at_samples(d.indices[1:-1]) if d.count else np.empty((0, 3))
-        lat, lon, alt = frame.enu_to_geodetic(enu[:, 0], enu[:, 1], enu[:, 2]) if d.count else ([], [], [])
+        if r_i in projected and np.all(np.isfinite(enu[:, 2])):
+            lat, lon, _ = projected[r_i].result()
+            alt = enu[:, 2] + frame.alt0_m  # as enu_to_geodetic makes it
+        else:
+            lat, lon, alt = frame.enu_to_geodetic(enu[:, 0], enu[:, 1], enu[:, 2]) if d.count else ([], [], [])
         ends = np.vstack([pts[:1, :2], enu[:, :2], pts[-1:, :2]])
         if not d.count:
             acc = np.empty(0)
@@ -421,6 +429,28 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
     return SmoothMissionResult(mission=new, original=mission, runs=tuple(final_runs), split=split, frame=frame,
                                tolerance_m=tol_h * factor, warnings=tuple(warnings), report=report,
                                timings_s=timings)
+
+
+#: Runs with at least this many dense waypoints project them in a worker thread.
+PARALLEL_PROJECT_MIN = 5000
+
+
+def _project_in_background(built, dens, frame) -> dict:
+    """Run index -> future of ``frame.enu_to_geodetic`` of its dense waypoints' east/north,
+    for the runs with at least :data:`PARALLEL_PROJECT_MIN` of them (empty: none)."""
+    jobs = [(r_i, path, d) for r_i, ((_, _, _, path), d) in enumerate(zip(built, dens))
+            if path is not None and d is not None and d.count >= PARALLEL_PROJECT_MIN]
+    if not jobs:
+        return {}
+    from concurrent.futures import ThreadPoolExecutor
+
+    pool = ThreadPoolExecutor(max_workers=1)
+    out = {}
+    for r_i, path, d in jobs:
+        idx = d.indices[1:-1]
+        out[r_i] = pool.submit(frame.enu_to_geodetic, path.samples.east_m[idx], path.samples.north_m[idx])
+    pool.shutdown(wait=False)  # the thread ends with its last job
+    return out
 
 
 def _outside_turns_report(runs) -> list:
