@@ -151,3 +151,23 @@ def test_a_waypoint_the_curve_skips_counts_as_deviation():
     tip_miss = np.hypot(*(C - pts[2, :2]).T).min()
     assert p.miss_m[2] == pytest.approx(tip_miss, abs=0.05)
     assert p.corner_deviation_m[2] >= tip_miss - 0.05
+
+
+def test_sampling_in_two_threads_gives_the_same_samples(monkeypatch):
+    """Long runs sample and evaluate the horizontal curve in two halves, one per thread: the
+    samples (parameters, spans, positions, derivatives) must be those of one pass."""
+    import uavspline.path as P
+    from uavspline import smooth_polyline
+
+    rng = np.random.default_rng(5)
+    heading = np.cumsum(rng.uniform(-1.5, 1.5, 60))
+    pts = np.column_stack([np.cumsum(300 * np.cos(heading)), np.cumsum(300 * np.sin(heading))])
+    pp = P._as_pieces(smooth_polyline(pts, 1 / 50).spline)
+    runs = {}
+    for threads in (False, True):
+        monkeypatch.setattr(P, "PARALLEL_MIN_POINTS", 1 if threads else 10 ** 12)
+        u, span = P._sample_parameters(pp, 1.0, 0.1, 100.0)
+        runs[threads] = (u, span) + P._derivs_in_halves(pp, u, span)
+    assert runs[True][0].size > 1000
+    for a, b in zip(runs[False], runs[True]):
+        assert np.array_equal(a, b) and a.strides == b.strides

@@ -118,6 +118,11 @@ def test_at_fractions_is_derivs_there(case, frac):
     for g, w, nu in zip(got, want, range(3)):
         assert np.array_equal(g, w)
         _close(g, sp(u, nu))
+    # a range of spans gives those spans' rows, the same bits
+    a, b = pp.n_int // 3, max(pp.n_int // 3 + 1, pp.n_int - 1)
+    part = pp.derivs_at_fractions(frac, orders=(0, 1, 2), spans=(a, b))
+    for p_, g in zip(part, got):
+        assert np.array_equal(p_, g[a * frac.size:b * frac.size])
     with pytest.raises(ValueError):
         pp.derivs_at_fractions([0.5, 1.0])
 

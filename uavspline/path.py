@@ -209,11 +209,16 @@ def _sample_parameters(pp: CubicPieces, tol_m: float, h_min_m: float, h_max_m: f
     breaks = pp.breaks
     lo, hi = breaks[:-1], breaks[1:]
     frac = (np.arange(_PROBES) + 0.5) / _PROBES
-    d1, d2 = pp.derivs_at_fractions(frac, orders=(1, 2))
-    speed, k = _speed_curvature(d1, d2)
-    speed, k = speed.reshape(-1, _PROBES), k.reshape(-1, _PROBES)
-    span_len = speed.mean(axis=1) * (hi - lo)
-    k_span = k.max(axis=1)
+
+    def probe(spans):
+        # each span's length and peak curvature from its probes
+        d1, d2 = pp.derivs_at_fractions(frac, orders=(1, 2), spans=spans)
+        speed, k = _speed_curvature(d1, d2)
+        speed, k = speed.reshape(-1, _PROBES), k.reshape(-1, _PROBES)
+        a, b = spans
+        return speed.mean(axis=1) * (hi[a:b] - lo[a:b]), k.max(axis=1)
+
+    span_len, k_span = (np.concatenate(v) for v in zip(*_in_halves(probe, lo.size, _PROBES * lo.size)))
     with np.errstate(divide="ignore"):
         h = SAMPLE_FACTOR * np.sqrt(tol_m / np.maximum(k_span, 1e-300))
     h = np.clip(h, h_min_m, h_max_m)
@@ -225,6 +230,35 @@ def _sample_parameters(pp: CubicPieces, tol_m: float, h_min_m: float, h_max_m: f
     j = np.arange(total) - start[span_id]
     u = lo[span_id] + (hi - lo)[span_id] * (j / n_span[span_id])
     return np.concatenate([u, [breaks[-1]]]), np.concatenate([span_id, [lo.size - 1]])
+
+
+#: Work of at least this many points is done in two halves, one in a worker thread (numpy
+#: releases the GIL in its loops: on two cores the halves overlap).
+PARALLEL_MIN_POINTS = 200_000
+
+
+def _in_halves(fn, n: int, points: int) -> list:
+    """``[fn((0, n))]``, or ``[fn((0, h)), fn((h, n))]`` with the second half in a worker
+    thread when the work has at least :data:`PARALLEL_MIN_POINTS` ``points``. ``fn`` must
+    give each item the same result whatever range it is computed in."""
+    if points < PARALLEL_MIN_POINTS or n < 2:
+        return [fn((0, n))]
+    from concurrent.futures import ThreadPoolExecutor
+
+    h = n // 2
+    with ThreadPoolExecutor(max_workers=1) as pool:
+        upper = pool.submit(fn, (h, n))
+        lower = fn((0, h))
+        return [lower, upper.result()]
+
+
+def _derivs_in_halves(pp: CubicPieces, u: np.ndarray, span: np.ndarray, orders=(0, 1, 2)) -> tuple:
+    """``pp.derivs(u, span=span, orders=orders)`` (same layout: views of (d, k) arrays), the two
+    halves of a long ``u`` in two threads (:func:`_in_halves`)."""
+    parts = _in_halves(lambda r: pp.derivs(u[r[0]:r[1]], span=span[r[0]:r[1]], orders=orders), u.size, u.size)
+    if len(parts) == 1:
+        return parts[0]
+    return tuple(np.concatenate([a.T, b.T], axis=1).T for a, b in zip(*parts))
 
 
 def arc_length(points: np.ndarray, k: np.ndarray) -> np.ndarray:
@@ -970,7 +1004,7 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
     hp = _as_pieces(H)
     lap("smooth horizontal")
     uh, uh_span = _sample_parameters(hp, sample_tol_m, min_step_m, max_step_m)
-    c0, c1, c2 = hp.derivs(uh, span=uh_span)
+    c0, c1, c2 = _derivs_in_halves(hp, uh, uh_span)
     speed_h, kh = _speed_curvature(c1, c2)
     sh = arc_length(c0, kh)
     L = float(sh[-1])

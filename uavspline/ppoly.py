@@ -135,21 +135,23 @@ class CubicPieces:
             return tuple(o[0] for o in outs)
         return tuple(o.T for o in outs)
 
-    def derivs_at_fractions(self, frac, orders=(0, 1, 2)):
+    def derivs_at_fractions(self, frac, orders=(0, 1, 2), spans=None):
         """:meth:`derivs` at ``breaks[i] + (breaks[i+1] - breaks[i]) * frac[j]`` for every span
         i and fraction j in [0, 1), span by span (rows i * len(frac) + j), without gathers: the
         coefficients broadcast over the fractions. Same arithmetic, so the same bits, as
-        :meth:`derivs` at those parameters."""
+        :meth:`derivs` at those parameters. ``spans``: ``(first, stop)``, only those spans."""
         frac = np.asarray(frac, dtype=float).ravel()
         if not np.all((frac >= 0.0) & (frac < 1.0)):
             raise ValueError("fractions must lie in [0, 1)")
+        first, stop = (0, self.n_int) if spans is None else spans
         x0, x1 = self.x0, self.breaks[1:]
-        outs = [np.empty((self.dim, self.n_int, frac.size)) for _ in orders]
-        for lo in range(0, self.n_int, max(1, _CHUNK // max(frac.size, 1))):
-            hi = min(self.n_int, lo + max(1, _CHUNK // max(frac.size, 1)))
+        outs = [np.empty((self.dim, stop - first, frac.size)) for _ in orders]
+        step = max(1, _CHUNK // max(frac.size, 1))
+        for lo in range(first, stop, step):
+            hi = min(stop, lo + step)
             a = x0[lo:hi, None]
             u = a + (x1[lo:hi, None] - a) * frac[None, :]
-            self._eval_chunk(u, slice(lo, hi), orders, [o[:, lo:hi] for o in outs], x=u - a,
+            self._eval_chunk(u, slice(lo, hi), orders, [o[:, lo - first:hi - first] for o in outs], x=u - a,
                              coef=lambda p, j: self._c[p][j][lo:hi, None])
         outs = [o.reshape(self.dim, -1) for o in outs]
         if self._scalar:
