@@ -704,7 +704,8 @@ def subdivide_for_corners(points, k_max: float) -> tuple[np.ndarray, np.ndarray]
 
 
 #: A leg whose along-track length on the curve is below this fraction of its share of the
-#: curve (leg length / polyline length · curve length) is "collapsed" (see spread_collapsed).
+#: curve (leg length / polyline length · curve length, at most the leg length) is "collapsed"
+#: (see spread_collapsed).
 COLLAPSED_LEG_FRACTION = 0.25
 
 
@@ -722,7 +723,9 @@ def spread_collapsed(s_vertex: np.ndarray, points_en: np.ndarray, length_m: floa
     total = leg.sum()
     if s.size < 3 or total <= 0:
         return s
-    share = leg / total * length_m
+    # a leg's share of the curve, but never more than the leg: where outside turns make the
+    # curve several times the polyline, a straight lane is as long on the curve as drawn
+    share = np.minimum(leg / total * length_m, leg)
     bad = (np.diff(s) < COLLAPSED_LEG_FRACTION * share) & (leg > 0)
     i = 0
     n_legs = bad.size
@@ -824,11 +827,12 @@ def end_turn_polygon(end, t, nxt, k_max: float) -> "EndTurn | None":
     from uavspline.turns import (
         _RADIUS_ITERATIONS,
         RADIUS_MARGIN,
+        REVERSAL_STRAIGHT_TURN_RADII,
         STEP_DEG,
         _corner_peaks,
         _tangent_polygon,
         dubins_points,
-        dubins_shortest,
+        planned_dubins,
     )
 
     end = np.asarray(end, float)
@@ -846,8 +850,9 @@ def end_turn_polygon(end, t, nxt, k_max: float) -> "EndTurn | None":
             return None
         s0 = end + e * t
         s1 = nxt - e * u
-        word, segs = dubins_shortest((s0[0], s0[1], math.atan2(t[1], t[0])),
-                                     (s1[0], s1[1], math.atan2(u[1], u[0])), rho)
+        word, segs = planned_dubins((s0[0], s0[1], math.atan2(t[1], t[0])),
+                                    (s1[0], s1[1], math.atan2(u[1], u[0])), rho,
+                                    REVERSAL_STRAIGHT_TURN_RADII / k_max)
         verts = np.asarray(_tangent_polygon((s0[0], s0[1], math.atan2(t[1], t[0])), segs, rho, step),
                            dtype=float).reshape(-1, 2)
         # the curve must also turn onto the straight beyond nxt: check with a point along it
@@ -926,7 +931,7 @@ def _corner_deviations(c0, uh, sh, vertex_u, P, split_u=None):
 PARALLEL_MIN_SAMPLES = 50_000
 
 
-def _turns_step(poly: np.ndarray, node_index: np.ndarray, k_max: float, turns: str):
+def _turns_step(poly: np.ndarray, node_index: np.ndarray, k_max: float, turns: str, fixed=None):
     """The outside-turns stage (:mod:`uavspline.turns`) on a polygon holding the nodes at
     ``node_index``: new polygon, position of each old vertex in it, turns (by node index)."""
     from uavspline.turns import TURN_MODES, plan_outside_turns, turns_by_node
@@ -935,7 +940,7 @@ def _turns_step(poly: np.ndarray, node_index: np.ndarray, k_max: float, turns: s
         raise InputError(f"turns must be one of {TURN_MODES}, got {turns!r}")
     if turns == "inside":
         return poly, np.arange(len(poly)), ()
-    res = plan_outside_turns(poly, k_max)
+    res = plan_outside_turns(poly, k_max, fixed=fixed)
     return res.points, res.index, turns_by_node(res.turns, node_index)
 
 
@@ -995,7 +1000,11 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
     e_poly, e_index = with_end_tangents(pts[:, :2], k_h_1_m, start_tangent, end_tangent,
                                         turns_out=end_turns if turns != "inside" else None)
     # after the end tangents: a turn next to a run end must start from the leg really flown
-    t_poly, t_index, t_turns = _turns_step(e_poly, e_index, k_h_1_m, turns)
+    fixed = np.zeros(len(e_poly), dtype=bool)
+    for node, _ in end_turns:  # the bulb's vertices lie between the end node and its neighbour
+        lo, hi = (e_index[0], e_index[1]) if node == 0 else (e_index[-2], e_index[-1])
+        fixed[lo + 1:hi] = True
+    t_poly, t_index, t_turns = _turns_step(e_poly, e_index, k_h_1_m, turns, fixed)
     t_turns = tuple(sorted(tuple(t_turns) + tuple(_end_turn_record(node, et, len(pts)) for node, et in end_turns),
                            key=lambda t: t.first_index))
     h_poly, h_sub = subdivide_for_corners(t_poly, k_h_1_m)
