@@ -708,44 +708,102 @@ def _group_poses(P, a, b, e_m):
 
 def _plan_group(P, a, b, k_max, step_rad, lead_in_m, straight_m=0.0):
     """Vertices to insert after each original vertex a..b-1, and the planned path."""
+    return _plan_groups(P, [(a, b)], k_max, step_rad, lead_in_m, straight_m)[0]
+
+
+def _plan_groups(P, groups, k_max, step_rad, lead_in_m, straight_m=0.0):
+    """:func:`_plan_group` of each group (a, b), their radius iterations in lockstep: the
+    exact corner peaks of every group's trial polygon in one call per round
+    (:func:`_corner_peaks_many`, the same values as a call per polygon)."""
     R = 1.0 / k_max
-    rho = RADIUS_MARGIN * 2.0 * R / math.cos(0.5 * step_rad)
-    lo, hi = max(a - 1, 0), min(b + 1, len(P) - 1)
+    out = [None] * len(groups)
+    rho = {g: RADIUS_MARGIN * 2.0 * R / math.cos(0.5 * step_rad) for g in range(len(groups))}
     for _ in range(_RADIUS_ITERATIONS):
-        e = rho * math.tan(0.5 * step_rad)
-        # the extensions take at most a third of the lane before and half the lane after
-        # (the lead-in matters more than the run-out)
-        e_in = min(e, float(np.hypot(*(P[a] - P[a - 1]))) / 3.0)
-        e_out = min(e + lead_in_m, float(np.hypot(*(P[b + 1] - P[b]))) / 2.0)
-        poses = _group_poses(P, a, b, e)
-        if poses is None:
-            return None
-        inserts, words, length, samples = [], [], 0.0, []
-        for j in range(len(poses) - 1):
-            (p0, h0), (p1, h1) = poses[j], poses[j + 1]
-            ea = e_in if j == 0 else e
-            eb = e_out if j == len(poses) - 2 else e
-            s0 = p0 + ea * h0
-            s1 = p1 - eb * h1
-            start = (s0[0], s0[1], math.atan2(h0[1], h0[0]))
-            end = (s1[0], s1[1], math.atan2(h1[1], h1[0]))
-            word, segs = planned_dubins(start, end, rho, straight_m)
-            verts = _tangent_polygon(start, segs, rho, step_rad)
-            inserts.append(np.asarray(verts, dtype=float).reshape(-1, 2))
-            words.append(word)
-            length += ea + eb + sum(L for _, L in segs)
-            samples.append(np.vstack([p0[None], dubins_points(start, segs, rho, 0.1 * rho), p1[None]]))
-        local = [P[lo:a + 1]]
-        for j, ins in enumerate(inserts):
-            local.append(ins)
-            local.append(P[a + j + 1:a + j + 2])
-        local.append(P[b + 1:hi + 1])
-        peaks = _corner_peaks(np.concatenate(local))
-        worst = float(np.max(peaks)) if peaks.size else 0.0
-        if worst <= k_max * (1.0 - 1e-3):
-            return inserts, tuple(words), rho, length, np.concatenate(samples)
-        rho *= min(2.0, worst / k_max) * 1.005
-    return None
+        trials = {}
+        for g, r in rho.items():
+            trial = _group_trial(P, *groups[g], r, step_rad, lead_in_m, straight_m)
+            if trial is not None:
+                trials[g] = trial
+        if not trials:
+            break
+        rho = {}
+        worst_of = _corner_peaks_many([t[-1] for t in trials.values()])
+        for (g, (inserts, words, r, length, paths, _)), worst in zip(trials.items(), worst_of):
+            if worst <= k_max * (1.0 - 1e-3):
+                # the planned path sampled only for the radius kept
+                samples = [np.vstack([p0[None], dubins_points(start, segs, r, 0.1 * r), p1[None]])
+                           for p0, start, segs, p1 in paths]
+                out[g] = (inserts, tuple(words), r, length, np.concatenate(samples))
+            else:
+                rho[g] = r * (min(2.0, worst / k_max) * 1.005)  # as rho *= ... did
+        if not rho:
+            break
+    return out
+
+
+def _group_trial(P, a, b, rho, step_rad, lead_in_m, straight_m):
+    """One radius of :func:`_plan_groups`: the inserted vertices, words, radius, planned length,
+    Dubins pieces and the local polygon whose corner peaks decide; None without poses."""
+    lo, hi = max(a - 1, 0), min(b + 1, len(P) - 1)
+    e = rho * math.tan(0.5 * step_rad)
+    # the extensions take at most a third of the lane before and half the lane after
+    # (the lead-in matters more than the run-out)
+    e_in = min(e, float(np.hypot(*(P[a] - P[a - 1]))) / 3.0)
+    e_out = min(e + lead_in_m, float(np.hypot(*(P[b + 1] - P[b]))) / 2.0)
+    poses = _group_poses(P, a, b, e)
+    if poses is None:
+        return None
+    inserts, words, length, paths = [], [], 0.0, []
+    for j in range(len(poses) - 1):
+        (p0, h0), (p1, h1) = poses[j], poses[j + 1]
+        ea = e_in if j == 0 else e
+        eb = e_out if j == len(poses) - 2 else e
+        s0 = p0 + ea * h0
+        s1 = p1 - eb * h1
+        start = (s0[0], s0[1], math.atan2(h0[1], h0[0]))
+        end = (s1[0], s1[1], math.atan2(h1[1], h1[0]))
+        word, segs = planned_dubins(start, end, rho, straight_m)
+        verts = _tangent_polygon(start, segs, rho, step_rad)
+        inserts.append(np.asarray(verts, dtype=float).reshape(-1, 2))
+        words.append(word)
+        length += ea + eb + sum(L for _, L in segs)
+        paths.append((p0, start, segs, p1))
+    local = [P[lo:a + 1]]
+    for j, ins in enumerate(inserts):
+        local.append(ins)
+        local.append(P[a + j + 1:a + j + 2])
+    local.append(P[b + 1:hi + 1])
+    return inserts, words, rho, length, paths, np.concatenate(local)
+
+
+def _corner_peaks_many(polys) -> list:
+    """The largest :func:`_corner_peaks` of each polygon (0 without corners), all polygons'
+    corners in one call (elementwise arithmetic: the same values as one call per polygon)."""
+    from uavspline.corner import peak_curvature_exact
+
+    sizes = np.array([len(p) for p in polys], dtype=np.int64)
+    Q = np.concatenate(polys)
+    starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+    n_corner = np.maximum(sizes - 2, 0)
+    # the interior vertices of every polygon, and their neighbours (as corner_geometry)
+    v = np.repeat(starts + 1, n_corner) + (np.arange(int(n_corner.sum()))
+                                          - np.repeat(np.concatenate([[0], np.cumsum(n_corner)[:-1]]), n_corner))
+    a = Q[v - 1] - Q[v]
+    b = Q[v + 1] - Q[v]
+    la = np.hypot(a[:, 0], a[:, 1])
+    lb = np.hypot(b[:, 0], b[:, 1])
+    ok = (la > 0) & (lb > 0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cosang = np.where(ok, (a * b).sum(axis=1) / np.where(ok, la * lb, 1.0), -1.0)
+    alpha = np.arccos(np.clip(cosang, -1.0, 1.0))
+    k = np.full(la.size, np.inf)
+    k[ok] = peak_curvature_exact(la[ok], lb[ok] / la[ok], alpha[ok])[0]
+    out = []
+    first = 0
+    for c in n_corner.tolist():
+        out.append(float(np.max(k[first:first + c])) if c else 0.0)
+        first += c
+    return out
 
 
 def _single_candidates(tau, groups, min_turn):
@@ -892,10 +950,9 @@ def plan_outside_turns(points, k_max: float, *, step_deg: float = STEP_DEG,
     if reversal_straight_turn_radii is None:
         reversal_straight_turn_radii = REVERSAL_STRAIGHT_TURN_RADII
     straight_m = reversal_straight_turn_radii * R
-    for (a, b), miss in zip(groups, misses[:len(groups)]):
-        if miss <= cut_turn_radii * R:
-            continue
-        plan = _plan_group(P, a, b, k_max, step_rad, lead_in_turn_radii * R, straight_m)
+    cut = [(a, b, miss) for (a, b), miss in zip(groups, misses[:len(groups)]) if miss > cut_turn_radii * R]
+    plans = _plan_groups(P, [(a, b) for a, b, _ in cut], k_max, step_rad, lead_in_turn_radii * R, straight_m)
+    for (a, b, miss), plan in zip(cut, plans):
         if plan is None:
             continue
         ins, words, rho, length, samples = plan
