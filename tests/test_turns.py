@@ -565,3 +565,20 @@ def test_an_end_bulb_is_not_merged_into_the_next_u_turn():
         turn = math.atan2(D[j, 1], D[j, 0]) - math.atan2(lane[1], lane[0])
         assert d <= PASS_M and abs(math.degrees(math.remainder(turn, 2 * math.pi))) <= HEADING_DEG
     assert max_curvature_scipy(path.horizontal.spline) <= (1 / R) * (1 + 1e-6)
+
+
+def test_a_single_corner_bulb_flies_straight_between_its_opposite_arcs():
+    # a 160 degree hairpin whose outgoing leg (200 m) leaves no room to join it with a
+    # straight: its turn is CCC, flown with the straights between the arcs
+    from uavspline.turns import REVERSAL_STRAIGHT_TURN_RADII
+
+    R = 60.0
+    p1 = np.array([0.0, 0.0])
+    p2 = p1 + 200.0 * _heading(160.0)
+    P = np.array([[-3000.0, 0.0], p1, p2, p2 + 3000.0 * _heading(90.0)])
+    path = build(P, 1 / R)
+    assert [(t.first_index, t.last_index, t.words) for t in path.outside_turns] == [(1, 1, ("LSRSL",))]
+    corner_checks(P, path, 1 / R, [1])
+    gaps = reversal_gaps(path.horizontal.spline, 1 / R)
+    # the turn's two reversals come first along the curve (the first leg is straight)
+    assert gaps[:2].min() >= 0.95 * REVERSAL_STRAIGHT_TURN_RADII * R, gaps / R

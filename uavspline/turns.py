@@ -310,7 +310,8 @@ def with_reversal_straights(start, end, radius_m: float, word: str, segments, st
     the internal tangents between it and each outer circle are ``straight_m`` long (centres
     ``sqrt(4 rho^2 + straight_m^2)`` apart), on the side of the CCC path's middle circle: five
     segments, e.g. R S L S R. Where that would make an outer arc wrap around (an asymmetric
-    path whose first or last arc is short), only the other reversal gets its straight. Returns
+    path whose first or last arc is short), that reversal gets the longest of 3/4, 1/2, 1/4 or
+    none of the straight that does not, the other one all of it. Returns
     the segments, or None when ``word`` is not CCC or no variant turns as much as the CCC path
     (one that turns more adds a loop).
     """
@@ -335,9 +336,14 @@ def with_reversal_straights(start, end, radius_m: float, word: str, segments, st
         return None
     ex = w_vec / w
     ey = np.array([-ex[1], ex[0]])
-    D = math.sqrt(4.0 * rho * rho + straight_m * straight_m)
-    touch = 2.0 * rho * (1.0 + 1e-12)  # tangent circles: a straight of (almost) zero
-    for d1, d2 in ((D, D), (touch, D), (D, touch)):
+    def apart(x):  # centre distance for internal tangents of length x (x = 0: (almost) touching)
+        return math.sqrt(4.0 * rho * rho + x * x) if x > 0 else 2.0 * rho * (1.0 + 1e-12)
+
+    D = apart(straight_m)
+    # both straights, else the longest of a few shorter ones on the side that would wrap
+    variants = [(D, D)] + [v for f in (0.75, 0.5, 0.25, 0.0)
+                           for v in ((apart(f * straight_m), D), (D, apart(f * straight_m)))]
+    for d1, d2 in variants:
         # c3 at distance d1 from c1 and d2 from c2, on the side of the CCC middle circle
         x = (d1 * d1 - d2 * d2 + w * w) / (2.0 * w)
         h2 = d1 * d1 - x * x
@@ -698,7 +704,7 @@ def _single_candidates(tau, groups, min_turn):
     return np.flatnonzero(mask).tolist()
 
 
-def _plan_single(V, p, q, room_next, k_max, step_rad):
+def _plan_single(V, p, q, room_next, k_max, step_rad, straight_m=0.0):
     """An outside turn at the single corner ``p`` (previous vertex ``V``, next ``q``).
 
     The curve passes ``p`` straight along the incoming leg and turns beyond it, along the
@@ -733,7 +739,7 @@ def _plan_single(V, p, q, room_next, k_max, step_rad):
         best = None
         for d in ds:
             J = p + d * u_out
-            word, segs = dubins_shortest(start, (J[0], J[1], th1), rho)
+            word, segs = planned_dubins(start, (J[0], J[1], th1), rho, straight_m)
             L = sum(s for _, s in segs)
             if best is None or L < best[0] - 1e-9 * rho:
                 best = (L, float(d), word, segs)
@@ -877,7 +883,7 @@ def plan_outside_turns(points, k_max: float, *, step_deg: float = STEP_DEG,
             room_next = 0.0 if c + 1 in passed_along else \
                 min(float(room[c + 1]), 0.5 * float(np.hypot(*(q - P[c]))))
             V = inserts_after[c - 1][-1] if len(inserts_after.get(c - 1, ())) else P[c - 1]
-            plan = _plan_single(V, P[c], q, room_next, k_max, step_rad)
+            plan = _plan_single(V, P[c], q, room_next, k_max, step_rad, straight_m)
             if plan is None:
                 continue
             ins, word, rho, length, samples, joined = plan
