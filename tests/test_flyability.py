@@ -44,10 +44,11 @@ NOT_YET = {
                            "reversal of curvature and on the DO_JUMP leg",
     "flaps.waypoints": "p95 6.6 m (max 11.9 m, no roll saturation: the sharp corners of the end "
                        "tangents, 2-3 and 4-5, are turned outside): the takeoff onto the DO_JUMP target",
-    "Dalby-OBC2016.waypoints": "p95 6.3 m (max 11.7 m, no roll saturation, nothing cut across): the "
+    "Dalby-OBC2016.waypoints": "p95 6.5 m (max 11.6 m, no roll saturation, nothing cut across): the "
                                "search loop (9-13, flown 5 times by its DO_JUMP) is loops of about "
-                               "twice the turn radius, flown 4-7 m outside by the model; the jump "
-                               "target 9 is met along the jump leg, a loop at each arrival",
+                               "twice the turn radius, flown 4-8 m off at their reversals of "
+                               "curvature; the jump target 9 is met along the jump leg, a loop at "
+                               "each arrival",
     "ap-terrain.waypoints": "the first waypoint reverses the takeoff leg (a 170 degree corner at a "
                             "run start): 96 m overshoot",
 }

@@ -190,6 +190,16 @@ def _heading(deg):
     return np.array([math.cos(math.radians(deg)), math.sin(math.radians(deg))])
 
 
+def passes_along(tree, D, p, direction):
+    """Whether the curve (samples in ``tree``, derivatives D) passes within PASS_M of ``p``
+    heading along ``direction`` within HEADING_DEG (a turn may pass its waypoint twice: a
+    teardrop back through it)."""
+    near = tree.query_ball_point(p, PASS_M)
+    h = math.atan2(direction[1], direction[0])
+    return any(abs(math.degrees(math.remainder(math.atan2(D[j, 1], D[j, 0]) - h, 2 * math.pi)))
+               <= HEADING_DEG for j in near)
+
+
 def corner_checks(P, path, k_max, corners):
     """Oracle checks for single corners flown outside: each waypoint in ``corners`` is passed
     along its incoming leg, beyond it the curve turns outside (ahead of the waypoint along that
@@ -201,10 +211,9 @@ def corner_checks(P, path, k_max, corners):
     tree = cKDTree(C)
     for i in corners:
         u_in = (P[i] - P[i - 1]) / np.hypot(*(P[i] - P[i - 1]))
-        d, j = tree.query(P[i])
-        assert d <= PASS_M, f"waypoint {i} missed by {d:.2f} m"
-        turn = math.atan2(D[j, 1], D[j, 0]) - math.atan2(u_in[1], u_in[0])
-        assert abs(math.degrees(math.remainder(turn, 2 * math.pi))) <= HEADING_DEG, f"waypoint {i}"
+        assert tree.query(P[i])[0] <= PASS_M, f"waypoint {i} missed"
+        assert passes_along(tree, D, P[i], u_in), f"waypoint {i} not passed along its incoming leg"
+        j = min(tree.query_ball_point(P[i], PASS_M))  # the first pass
         # outside: the curve goes on beyond the waypoint along the incoming leg before turning
         ahead = (C[j:] - P[i]) @ u_in
         assert ahead.max() > 0.5 * R, f"waypoint {i}: no turn beyond it"
@@ -250,6 +259,32 @@ def test_a_zigzag_has_an_outside_turn_at_each_corner():
     assert [(t.first_index, t.last_index) for t in path.outside_turns] == [(1, 1), (2, 2)]
     corner_checks(P, path, k, [1, 2])
     assert path.horizontal.n_deleted == 0
+
+
+@settings(max_examples=20, deadline=None)
+@given(R=st.floats(40.0, 150.0), turn=st.floats(100.0, 179.5), left=st.booleans(),
+       l_in=st.floats(3.0, 40.0), l_out=st.floats(3.0, 40.0), heading=st.floats(-180.0, 180.0),
+       then=st.one_of(st.none(), st.tuples(st.floats(-179.0, 179.0), st.floats(3.0, 40.0))))
+def test_single_corner_turns_keep_the_bound_and_pass_their_waypoints(R, turn, left, l_in, l_out,
+                                                                      heading, then):
+    # a sharp corner with legs of 3-40 turn radii, maybe followed by any other corner
+    k = 1.0 / R
+    h1 = heading + (turn if left else -turn)
+    P = [-l_in * R * _heading(heading), np.zeros(2), l_out * R * _heading(h1)]
+    if then is not None:
+        P.append(P[-1] + then[1] * R * _heading(h1 + then[0]))
+    P = np.array(P)
+    path = build(P, k)
+    H = path.horizontal
+    assert max_curvature_scipy(H.spline) <= k * (1 + 1e-6)
+    assert H.n_deleted == 0  # the planned polygon needs no bounding
+    C, D = dense(H.spline, 100_001)
+    tree = cKDTree(C)
+    singles = [t.first_index for t in path.outside_turns if t.first_index == t.last_index]
+    for i in singles:
+        assert passes_along(tree, D, P[i], P[i] - P[i - 1]), f"waypoint {i}"
+    # from 110 degrees on an isolated corner is cut by over a turn radius: turned outside
+    assert turn < 110.0 or any(t.first_index == 1 for t in path.outside_turns)
 
 
 def test_a_hairpin_before_a_gentle_corner_leaves_that_corner_inside():

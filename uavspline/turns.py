@@ -91,6 +91,8 @@ MIN_SINGLE_TURN_DEG = 100.0
 _JOIN_STEPS_PER_RADIUS = 8
 #: The join after a single corner is searched this many planning radii along the leg at most.
 _JOIN_MAX_RADII = 8.0
+#: Vertices of a single corner's turn that turn less than this are dropped (radians).
+_SLIVER_RAD = math.radians(1.0)
 #: Straight lead-in flown along each lane before its first waypoint, after an outside turn
 #: (turn radii): guidance coming off the turn's arc settles on the lane line over about
 #: this distance (survey planners call it the turnaround distance).
@@ -641,6 +643,13 @@ def _plan_single(V, p, q, room_next, k_max, step_rad):
         J = p + d * u_out
         verts = _tangent_polygon(start, segs, rho, step_rad)
         joined = d < ell - e - 1e-6 * rho
+        # a vertex of a sliver of arc (a Dubins arc of a degree or so) is dropped: its tiny
+        # corner room would put a subdivision point right next to it, a corner with a leg of
+        # centimetres that the bounding then has to delete
+        if len(verts) > 1:
+            chain = np.vstack([p[None], np.asarray(verts, dtype=float), (J + e * u_out)[None]])
+            slight = np.abs(_turn_angles(chain)[1:-1]) < _SLIVER_RAD
+            verts = [v for v, s in zip(verts, slight) if not s]
         if joined:  # joins before q: straight on along the leg from J
             verts.append(tuple(J + e * u_out))
         ins = np.asarray(verts, dtype=float).reshape(-1, 2)
