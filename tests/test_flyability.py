@@ -40,8 +40,6 @@ P95_MAX_M = 5.0
 NOT_YET = {
     # U-turns too tight for the turn radius are flown as bulbs outside the lanes (uavspline.turns:
     # lanes flown, lane ends passed, tests/test_turns.py)
-    "flaps.waypoints": "p95 6.1 m (max 11.9 m, no roll saturation: the sharp corners of the end "
-                       "tangents, 2-3 and 4-5, are turned outside): the takeoff onto the DO_JUMP target",
     "ap-terrain.waypoints": "the first waypoint reverses the takeoff leg (a 170 degree corner at a "
                             "run start): 96 m overshoot",
 }

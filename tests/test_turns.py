@@ -104,7 +104,8 @@ def test_dubins_path_reaches_the_end_pose(x1, y1, th0, th1, radius):
     x, y, th = fly_segments((0.0, 0.0, th0), segs, radius, steps=200)
     assert math.hypot(x - x1, y - y1) <= 1e-6 * max(radius, 1.0) + 1e-6
     assert abs(math.remainder(th - th1, 2 * math.pi)) <= 1e-9
-    assert sum(L for _, L in segs) >= math.hypot(x1, y1) - 1e-9
+    # (no shorter than the distance, to the accuracy the end pose is met with)
+    assert sum(L for _, L in segs) >= math.hypot(x1, y1) - 1e-6 * max(radius, 1.0)
     assert all(L >= 0 for _, L in segs) and len(word) == 3
 
 

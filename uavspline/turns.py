@@ -700,7 +700,7 @@ def _single_candidates(tau, groups, min_turn):
     return np.flatnonzero(mask).tolist()
 
 
-def _plan_single(V, p, q, room_next, k_max, step_rad):
+def _plan_single(V, p, q, room_next, k_max, step_rad, straight_m=0.0):
     """An outside turn at the single corner ``p`` (previous vertex ``V``, next ``q``).
 
     The curve passes ``p`` straight along the incoming leg and turns beyond it, along the
@@ -708,7 +708,9 @@ def _plan_single(V, p, q, room_next, k_max, step_rad):
     searched along the leg), then follows the leg, leaving ``room_next`` before ``q`` (the
     room an inside corner at ``q`` needs; 0 when ``q`` is itself passed along this leg: the
     next single corner, the first vertex of a group or the run's end). The planning radius is
-    raised as in :func:`_plan_group` until every corner's exact peak is below ``k_max``.
+    raised as in :func:`_plan_group` until every corner's exact peak is below ``k_max``; a
+    CCC path (RLR, LRL) is flown with ``straight_m`` between its opposite arcs
+    (:func:`planned_dubins`), as a group's bulb.
 
     Returns (vertices to insert after ``p``, Dubins word, radius, planned length from ``p``,
     planned path samples, whether the last vertex is a join before ``q``), or None when the
@@ -741,6 +743,10 @@ def _plan_single(V, p, q, room_next, k_max, step_rad):
                 best = (L, float(d), word, segs)
         L, d, word, segs = best
         J = p + d * u_out
+        # the join is chosen on the shortest paths; the one flown has straights between its
+        # opposite arcs where it is CCC (as a group's bulb)
+        word, segs = planned_dubins(start, (J[0], J[1], th1), rho, straight_m)
+        L = sum(s for _, s in segs)
         verts = _tangent_polygon(start, segs, rho, step_rad)
         joined = d < ell - e - 1e-6 * rho
         # a vertex of a sliver of arc (a Dubins arc of a degree or so) is dropped: its tiny
@@ -886,7 +892,7 @@ def plan_outside_turns(points, k_max: float, *, step_deg: float = STEP_DEG,
             room_next = 0.0 if c + 1 in passed_along else \
                 min(float(room[c + 1]), 0.5 * float(np.hypot(*(q - P[c]))))
             V = inserts_after[c - 1][-1] if len(inserts_after.get(c - 1, ())) else P[c - 1]
-            plan = _plan_single(V, P[c], q, room_next, k_max, step_rad)
+            plan = _plan_single(V, P[c], q, room_next, k_max, step_rad, straight_m)
             if plan is None:
                 continue
             ins, word, rho, length, samples, joined = plan
