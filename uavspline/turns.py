@@ -517,10 +517,12 @@ def _candidate_groups(P, tau, k_max, min_corner, min_total, max_total):
     room = corner_room(P, k_max)
     corner = np.abs(tau) >= min_corner
     corner[0] = corner[-1] = False
-    legs = [i for i in range(1, n - 2)
-            if corner[i] and corner[i + 1] and np.sign(tau[i]) == np.sign(tau[i + 1])
-            and room[i] + room[i + 1] >= ell[i]]
-    legs.sort(key=lambda i: (ell[i], i))
+    # legs i (1 <= i <= n - 3) joining two same-way corners that cannot hold both rooms,
+    # shortest first (ties in order)
+    i = np.arange(1, max(n - 2, 1))
+    short = corner[i] & corner[i + 1] & (np.sign(tau[i]) == np.sign(tau[i + 1])) & (room[i] + room[i + 1] >= ell[i])
+    i = i[short]
+    legs = i[np.lexsort((i, ell[i]))].tolist()
     first = np.arange(n)  # group of each vertex, as [first, last] ranges
     last = np.arange(n)
     for i in legs:
@@ -530,10 +532,11 @@ def _candidate_groups(P, tau, k_max, min_corner, min_total, max_total):
         first[a:b + 1] = a
         last[a:b + 1] = b
     groups = []
-    for a in np.unique(first):
-        b = last[a]
-        if b > a and abs(tau[a:b + 1].sum()) >= min_total:
-            groups.append((int(a), int(b)))
+    starts = np.unique(first)
+    for a in starts[last[starts] > starts].tolist():  # vertices alone are no group
+        b = int(last[a])
+        if abs(tau[a:b + 1].sum()) >= min_total:
+            groups.append((a, b))
     return groups
 
 
@@ -576,19 +579,19 @@ def _inside_misses(P, groups, k_max):
 
     if not groups:
         return []
-    subs, caps = [], []
-    for a, b in groups:
-        lo, hi = max(a - 1, 0), min(b + 1, len(P) - 1)
-        poly, idx = subdivide_for_corners(P[lo:hi + 1], k_max)
-        h0 = _unit(poly[1] - poly[0])
+    subs = []
+    polys = _local_polygons(P, groups, k_max)
+    first_leg = np.array([poly[1] - poly[0] for poly in polys])
+    heading = first_leg / np.hypot(first_leg[:, 0], first_leg[:, 1])[:, None]  # _unit of each
+    for (a, b), poly, h0 in zip(groups, polys, heading):
         M = _rot(h0)
         loc = (poly - poly[0]) @ M
         wp = (P[a:b + 1] - poly[0]) @ M
         subs.append((loc, wp))
-        # the local curve lies in the hull of its polygon: no waypoint is further from it than
-        # from the polygon's farthest vertex (where a collapse in the batch ran into the
-        # connectors, this caps it at what the group alone would give)
-        caps.append(float(np.hypot(*(wp[:, None, :] - loc[None, :, :]).transpose(2, 0, 1)).max()))
+    # the local curve lies in the hull of its polygon: no waypoint is further from it than
+    # from the polygon's farthest vertex (where a collapse in the batch ran into the
+    # connectors, this caps it at what the group alone would give)
+    caps = _farthest([wp for _, wp in subs], [loc for loc, _ in subs]).tolist()
     extent = max(float(np.abs(loc).max()) for loc, _ in subs)
     D = max(100.0 / k_max, 3.0 * extent)
     rows, spans, wps = [np.array([[-D, 0.0]])], [], []
@@ -600,20 +603,25 @@ def _inside_misses(P, groups, k_max):
         wps.append(wp + x0)
         rows.append(piece)
         n_rows += len(piece)
-        # out along the last leg, then turn to +x in steps of at most 90 degrees
-        h = _unit(piece[-1] - piece[-2])
-        pts = [piece[-1] + D * h]
-        ang = math.atan2(h[1], h[0])
+        # out along the last leg, then turn to +x in steps of at most 90 degrees (on Python
+        # floats: the same IEEE arithmetic as on numpy scalars, without their overhead)
+        (px, py), (qx, qy) = piece[-2:].tolist()
+        dx, dy = qx - px, qy - py
+        ell = float(np.hypot(dx, dy))
+        hx, hy = dx / ell, dy / ell
+        pts = [(qx + D * hx, qy + D * hy)]
+        ang = math.atan2(hy, hx)
         steps = int(math.ceil(abs(ang) / (0.5 * math.pi) - 1e-9))
         for j in range(1, steps + 1):
             a_j = ang * (1.0 - j / steps)
-            pts.append(pts[-1] + D * np.array([math.cos(a_j), math.sin(a_j)]))
-        last = pts[-1]
+            x, y = pts[-1]
+            pts.append((x + D * math.cos(a_j), y + D * math.sin(a_j)))
+        lx, ly = pts[-1]
         if i + 1 < len(subs):
-            x0 = np.array([max(last[0] + D, x0[0] + 2.0 * extent + 5.0 * D), last[1]])
+            x0 = np.array([max(lx + D, float(x0[0]) + 2.0 * extent + 5.0 * D), ly])
         else:
-            pts.append(last + np.array([D, 0.0]))
-        rows.append(np.asarray(pts))
+            pts.append((lx + D, ly + 0.0))
+        rows.append(np.array(pts, dtype=float))
         n_rows += len(pts)
     batch = np.concatenate(rows)
     origin_xy = batch[0].copy()
@@ -623,16 +631,68 @@ def _inside_misses(P, groups, k_max):
     spline = spline_from_polyline(pts)
     n_span = 2 * len(pts) - 2
     orig = np.asarray(res.origin, dtype=float)
-    out = []
-    for (s0, s1), wp, cap in zip(spans, wps, caps):
-        j0 = int(np.searchsorted(orig, s0 - 0.5, side="left"))
-        j1 = int(np.searchsorted(orig, s1 + 0.5, side="right")) - 1
-        u0 = max(0.0, 2.0 * (j0 - 1) / n_span)
-        u1 = min(1.0, 2.0 * (j1 + 1) / n_span)
-        q = spline(np.linspace(u0, u1, max(16, 40 * (j1 - j0 + 3)) + 1))
-        d = np.hypot(q[None, :, 0] - wp[:, None, 0], q[None, :, 1] - wp[:, None, 1])
-        out.append(min(float(d.min(axis=1).max()), cap))
-    return out
+    s0, s1 = np.array(spans, dtype=float).reshape(-1, 2).T
+    j0 = np.searchsorted(orig, s0 - 0.5, side="left").tolist()
+    j1 = (np.searchsorted(orig, s1 + 0.5, side="right") - 1).tolist()
+    # every group's curve samples in one evaluation (scipy evaluates point by point: the
+    # same values as one call per group)
+    grids = [np.linspace(max(0.0, 2.0 * (a - 1) / n_span), min(1.0, 2.0 * (b + 1) / n_span),
+                         max(16, 40 * (b - a + 3)) + 1) for a, b in zip(j0, j1)]
+    q_all = spline(np.concatenate(grids))
+    ends = np.cumsum([grid.size for grid in grids])
+    curves = np.split(q_all, ends[:-1])
+    worst = _farthest(wps, curves, nearest=True)
+    return [min(v, cap) for v, cap in zip(worst.tolist(), caps)]
+
+
+def _farthest(points, others, nearest=False):
+    """Per group k: the largest distance from ``points[k]`` (m_k, 2) to ``others[k]`` (q_k, 2)
+    (``nearest``: to the nearest of ``others[k]``, then the largest over ``points[k]``), all
+    groups in one pass over their (point, other) pairs."""
+    n_o = np.array([len(o) for o in others], dtype=np.int64)
+    n_p = np.array([len(p) for p in points], dtype=np.int64)
+    per_point = np.repeat(n_o, n_p)  # pairs of each point
+    o_first = np.repeat(np.repeat(np.concatenate([[0], np.cumsum(n_o)[:-1]]), n_p), per_point)
+    pair_start = np.concatenate([[0], np.cumsum(per_point)[:-1]])
+    within = np.arange(int(per_point.sum())) - np.repeat(pair_start, per_point)
+    o = np.concatenate(others)[o_first + within]
+    p = np.repeat(np.concatenate(points), per_point, axis=0)
+    d = np.hypot(o[:, 0] - p[:, 0], o[:, 1] - p[:, 1])
+    per_p = (np.minimum if nearest else np.maximum).reduceat(d, pair_start)
+    return np.maximum.reduceat(per_p, np.concatenate([[0], np.cumsum(n_p)[:-1]]))
+
+
+def _local_polygons(P, groups, k_max):
+    """``subdivide_for_corners(P[lo:hi + 1], k_max)[0]`` for every group (lo, hi: the vertices
+    before its first and after its last), all at once: the interior vertices' rooms are those
+    of the whole polygon (the same three points give the same bits) and each piece's two ends
+    get none, as in a call per piece."""
+    from uavspline.path import corner_room
+
+    n = len(P)
+    lo = np.array([max(a - 1, 0) for a, _ in groups], dtype=np.int64)
+    hi = np.array([min(b + 1, n - 1) for _, b in groups], dtype=np.int64)
+    room = corner_room(P, k_max)
+    n_legs = hi - lo
+    # the legs of every piece, one after the other (global leg g runs from P[g] to P[g + 1])
+    g = np.repeat(lo - np.concatenate([[0], np.cumsum(n_legs)[:-1]]), n_legs) + np.arange(int(n_legs.sum()))
+    d = P[g + 1] - P[g]
+    ell = np.hypot(d[:, 0], d[:, 1])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u = np.where(ell[:, None] > 0, d / np.where(ell > 0, ell, 1.0)[:, None], 0.0)
+    da = np.where(g == np.repeat(lo, n_legs), 0.0, room[g])  # a piece's first vertex is an end
+    db = np.where(g + 1 == np.repeat(hi, n_legs), 0.0, room[g + 1])  # and so is its last
+    # from here as in subdivide_for_corners
+    fits = np.isfinite(da) & np.isfinite(db) & (da + db < ell * (1.0 - 1e-6))
+    use_a = fits & (da > 0)
+    use_b = fits & (db > 0)
+    A = P[g] + np.where(np.isfinite(da), da, 0.0)[:, None] * u
+    B = P[g + 1] - np.where(np.isfinite(db), db, 0.0)[:, None] * u
+    mask = np.stack([np.ones(g.size, bool), use_a, use_b], axis=1)
+    rows = np.stack([P[g], A, B], axis=1)[mask]
+    ends = np.cumsum(np.add.reduceat(mask.sum(axis=1), np.concatenate([[0], np.cumsum(n_legs)[:-1]])))
+    starts = np.concatenate([[0], ends[:-1]])
+    return [np.concatenate([rows[a:b], P[h:h + 1]]) for a, b, h in zip(starts.tolist(), ends.tolist(), hi.tolist())]
 
 
 def _group_poses(P, a, b, e_m):
@@ -656,44 +716,102 @@ def _group_poses(P, a, b, e_m):
 
 def _plan_group(P, a, b, k_max, step_rad, lead_in_m, straight_m=0.0):
     """Vertices to insert after each original vertex a..b-1, and the planned path."""
+    return _plan_groups(P, [(a, b)], k_max, step_rad, lead_in_m, straight_m)[0]
+
+
+def _plan_groups(P, groups, k_max, step_rad, lead_in_m, straight_m=0.0):
+    """:func:`_plan_group` of each group (a, b), their radius iterations in lockstep: the
+    exact corner peaks of every group's trial polygon in one call per round
+    (:func:`_corner_peaks_many`, the same values as a call per polygon)."""
     R = 1.0 / k_max
-    rho = RADIUS_MARGIN * 2.0 * R / math.cos(0.5 * step_rad)
-    lo, hi = max(a - 1, 0), min(b + 1, len(P) - 1)
+    out = [None] * len(groups)
+    rho = {g: RADIUS_MARGIN * 2.0 * R / math.cos(0.5 * step_rad) for g in range(len(groups))}
     for _ in range(_RADIUS_ITERATIONS):
-        e = rho * math.tan(0.5 * step_rad)
-        # the extensions take at most a third of the lane before and half the lane after
-        # (the lead-in matters more than the run-out)
-        e_in = min(e, float(np.hypot(*(P[a] - P[a - 1]))) / 3.0)
-        e_out = min(e + lead_in_m, float(np.hypot(*(P[b + 1] - P[b]))) / 2.0)
-        poses = _group_poses(P, a, b, e)
-        if poses is None:
-            return None
-        inserts, words, length, samples = [], [], 0.0, []
-        for j in range(len(poses) - 1):
-            (p0, h0), (p1, h1) = poses[j], poses[j + 1]
-            ea = e_in if j == 0 else e
-            eb = e_out if j == len(poses) - 2 else e
-            s0 = p0 + ea * h0
-            s1 = p1 - eb * h1
-            start = (s0[0], s0[1], math.atan2(h0[1], h0[0]))
-            end = (s1[0], s1[1], math.atan2(h1[1], h1[0]))
-            word, segs = planned_dubins(start, end, rho, straight_m)
-            verts = _tangent_polygon(start, segs, rho, step_rad)
-            inserts.append(np.asarray(verts, dtype=float).reshape(-1, 2))
-            words.append(word)
-            length += ea + eb + sum(L for _, L in segs)
-            samples.append(np.vstack([p0[None], dubins_points(start, segs, rho, 0.1 * rho), p1[None]]))
-        local = [P[lo:a + 1]]
-        for j, ins in enumerate(inserts):
-            local.append(ins)
-            local.append(P[a + j + 1:a + j + 2])
-        local.append(P[b + 1:hi + 1])
-        peaks = _corner_peaks(np.concatenate(local))
-        worst = float(np.max(peaks)) if peaks.size else 0.0
-        if worst <= k_max * (1.0 - 1e-3):
-            return inserts, tuple(words), rho, length, np.concatenate(samples)
-        rho *= min(2.0, worst / k_max) * 1.005
-    return None
+        trials = {}
+        for g, r in rho.items():
+            trial = _group_trial(P, *groups[g], r, step_rad, lead_in_m, straight_m)
+            if trial is not None:
+                trials[g] = trial
+        if not trials:
+            break
+        rho = {}
+        worst_of = _corner_peaks_many([t[-1] for t in trials.values()])
+        for (g, (inserts, words, r, length, paths, _)), worst in zip(trials.items(), worst_of):
+            if worst <= k_max * (1.0 - 1e-3):
+                # the planned path sampled only for the radius kept
+                samples = [np.vstack([p0[None], dubins_points(start, segs, r, 0.1 * r), p1[None]])
+                           for p0, start, segs, p1 in paths]
+                out[g] = (inserts, tuple(words), r, length, np.concatenate(samples))
+            else:
+                rho[g] = r * (min(2.0, worst / k_max) * 1.005)  # as rho *= ... did
+        if not rho:
+            break
+    return out
+
+
+def _group_trial(P, a, b, rho, step_rad, lead_in_m, straight_m):
+    """One radius of :func:`_plan_groups`: the inserted vertices, words, radius, planned length,
+    Dubins pieces and the local polygon whose corner peaks decide; None without poses."""
+    lo, hi = max(a - 1, 0), min(b + 1, len(P) - 1)
+    e = rho * math.tan(0.5 * step_rad)
+    # the extensions take at most a third of the lane before and half the lane after
+    # (the lead-in matters more than the run-out)
+    e_in = min(e, float(np.hypot(*(P[a] - P[a - 1]))) / 3.0)
+    e_out = min(e + lead_in_m, float(np.hypot(*(P[b + 1] - P[b]))) / 2.0)
+    poses = _group_poses(P, a, b, e)
+    if poses is None:
+        return None
+    inserts, words, length, paths = [], [], 0.0, []
+    for j in range(len(poses) - 1):
+        (p0, h0), (p1, h1) = poses[j], poses[j + 1]
+        ea = e_in if j == 0 else e
+        eb = e_out if j == len(poses) - 2 else e
+        s0 = p0 + ea * h0
+        s1 = p1 - eb * h1
+        start = (s0[0], s0[1], math.atan2(h0[1], h0[0]))
+        end = (s1[0], s1[1], math.atan2(h1[1], h1[0]))
+        word, segs = planned_dubins(start, end, rho, straight_m)
+        verts = _tangent_polygon(start, segs, rho, step_rad)
+        inserts.append(np.asarray(verts, dtype=float).reshape(-1, 2))
+        words.append(word)
+        length += ea + eb + sum(L for _, L in segs)
+        paths.append((p0, start, segs, p1))
+    local = [P[lo:a + 1]]
+    for j, ins in enumerate(inserts):
+        local.append(ins)
+        local.append(P[a + j + 1:a + j + 2])
+    local.append(P[b + 1:hi + 1])
+    return inserts, words, rho, length, paths, np.concatenate(local)
+
+
+def _corner_peaks_many(polys) -> list:
+    """The largest :func:`_corner_peaks` of each polygon (0 without corners), all polygons'
+    corners in one call (elementwise arithmetic: the same values as one call per polygon)."""
+    from uavspline.corner import peak_curvature_exact
+
+    sizes = np.array([len(p) for p in polys], dtype=np.int64)
+    Q = np.concatenate(polys)
+    starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+    n_corner = np.maximum(sizes - 2, 0)
+    # the interior vertices of every polygon, and their neighbours (as corner_geometry)
+    v = np.repeat(starts + 1, n_corner) + (np.arange(int(n_corner.sum()))
+                                          - np.repeat(np.concatenate([[0], np.cumsum(n_corner)[:-1]]), n_corner))
+    a = Q[v - 1] - Q[v]
+    b = Q[v + 1] - Q[v]
+    la = np.hypot(a[:, 0], a[:, 1])
+    lb = np.hypot(b[:, 0], b[:, 1])
+    ok = (la > 0) & (lb > 0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cosang = np.where(ok, (a * b).sum(axis=1) / np.where(ok, la * lb, 1.0), -1.0)
+    alpha = np.arccos(np.clip(cosang, -1.0, 1.0))
+    k = np.full(la.size, np.inf)
+    k[ok] = peak_curvature_exact(la[ok], lb[ok] / la[ok], alpha[ok])[0]
+    out = []
+    first = 0
+    for c in n_corner.tolist():
+        out.append(float(np.max(k[first:first + c])) if c else 0.0)
+        first += c
+    return out
 
 
 def _single_candidates(tau, groups, min_turn):
@@ -853,10 +971,9 @@ def plan_outside_turns(points, k_max: float, *, step_deg: float = STEP_DEG,
     if reversal_straight_turn_radii is None:
         reversal_straight_turn_radii = REVERSAL_STRAIGHT_TURN_RADII
     straight_m = reversal_straight_turn_radii * R
-    for (a, b), miss in zip(groups, misses[:len(groups)]):
-        if miss <= cut_turn_radii * R:
-            continue
-        plan = _plan_group(P, a, b, k_max, step_rad, lead_in_turn_radii * R, straight_m)
+    cut = [(a, b, miss) for (a, b), miss in zip(groups, misses[:len(groups)]) if miss > cut_turn_radii * R]
+    plans = _plan_groups(P, [(a, b) for a, b, _ in cut], k_max, step_rad, lead_in_turn_radii * R, straight_m)
+    for (a, b, miss), plan in zip(cut, plans):
         if plan is None:
             continue
         ins, words, rho, length, samples = plan
@@ -908,15 +1025,17 @@ def plan_outside_turns(points, k_max: float, *, step_deg: float = STEP_DEG,
         planned.sort(key=lambda p: p[0])
     if not planned:
         return TurnsResult(P.copy(), index, ())
-    rows = []
-    count = 0  # vertices so far (a running count: summing the rows each time is quadratic)
-    for i in range(n):
-        index[i] = count
-        rows.append(P[i:i + 1])
-        count += 1
-        if i in inserts_after:
-            rows.append(inserts_after[i])
-            count += len(inserts_after[i])
+    # the original vertices in runs between the insertions (one slice per turn, not a row per
+    # vertex); each vertex moves on by the vertices inserted before it
+    after = sorted(inserts_after)
+    added = np.zeros(n, dtype=np.int64)
+    added[after] = [len(inserts_after[i]) for i in after]
+    index = np.arange(n) + np.concatenate([[0], np.cumsum(added)[:-1]])
+    rows, prev = [], 0
+    for i in after:
+        rows += [P[prev:i + 1], inserts_after[i]]
+        prev = i + 1
+    rows.append(P[prev:])
     out = np.concatenate(rows)
     hull = ConvexHullDistance(P)
     for a, b, words, rho, length, miss, samples, join in planned:
