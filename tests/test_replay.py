@@ -108,7 +108,9 @@ def test_invalid_sequence_tolerated():
     mission = recorded_upload(lambda t: 13 in t.interim_acks).mission
     # ordered replay: the vehicle's side exactly as recorded, INVALID_SEQUENCE included
     link = ReplayLink(exchanges()[6], time_scale=FAST, mode="ordered")
-    up = upload_mission(link, mission, CFG)
+    # no RTT-based resends here: the recorded 1 s re-request, scaled by FAST, is 50 ms, the
+    # resend time's floor, so a resend would race it and add sends the recording does not have
+    up = upload_mission(link, mission, replace(CFG, item_resends=0))
     acks = [int(m.type) for m in link.delivered if m.get_type() == "MISSION_ACK"]
     assert acks == [13, 0] and up.acked
     # the one place the client differs from the recorded ground side is flagged
