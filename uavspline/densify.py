@@ -406,6 +406,9 @@ PROBE_FRACTIONS = np.array([1, 2, 3, 4, 5]) / 6.0
 _MIDDLE = 2
 #: Legs per chunk of the probes (each has five probes and a dozen temporaries).
 _PROBE_CHUNK = 8192
+#: From this many legs on, the probes are decided middle-first (below, the extra numpy calls
+#: of the two passes cost more than the probes they save).
+_MIDDLE_FIRST_MIN = 2048
 #: Legs of up to this many samples take their probe offsets from a table.
 _OFFSET_TABLE = 4096
 #: From this many candidates on, :func:`_probe_reach` follows the chains of the two halves of
@@ -487,6 +490,11 @@ def _probe_reach(samples, phi, lim_h, lim_v, min_spacing_m, max_spacing_m, strid
             off = offsets[span]
         else:
             off = np.round(span[:, None] * PROBE_FRACTIONS[None, :]).astype(np.int64)
+        if ca.size < _MIDDLE_FIRST_MIN:
+            # few legs: all five probes at once, (legs, 5) arrays (fewer numpy calls)
+            good = probe_ok(aa[:, None] + off, ea[:, None], na[:, None], za[:, None], ex[:, None],
+                            ny[:, None], az[:, None], inv[:, None])
+            return good.all(axis=1)
         # the middle probe first, on every leg: most legs that fail fail there, and the other
         # four probes are measured only on the legs that pass it (the verdict is the same)
         good = probe_ok(aa + off[:, _MIDDLE], ea, na, za, ex, ny, az, inv)
