@@ -8,6 +8,13 @@ few repeats per size, the time of every stage, the dense waypoint count next to 
 and the 10x-size ratios (10 = time grows linearly with the waypoint count), then the 10,000
 waypoints again with ``turns="inside"`` (no outside-turn planning). Target: 10,000 waypoints in
 under 1 s in-process.
+
+Measured on the shared 2-core machine under a load of 2-3 from other sessions (best of 3 runs,
+alternating with the code before the second speed-up, commit 79bf7c2; README "Benchmark"
+has the per-stage table): 100 waypoints 125 -> 101 ms, 1,000 220 -> 154 ms, 10,000
+2.59 -> 1.04 s (outside turns; ``--turns inside`` 0.95 -> 0.80 s), scaling per 10x the
+waypoints x1.5 and x6.8 (was x1.8 and x11.8). Stage times are wall times; several stages of
+a long run use a second thread.
 """
 from __future__ import annotations
 
