@@ -582,3 +582,33 @@ def test_a_single_corner_bulb_flies_straight_between_its_opposite_arcs():
     gaps = reversal_gaps(path.horizontal.spline, 1 / R)
     # the turn's two reversals come first along the curve (the first leg is straight)
     assert gaps[:2].min() >= 0.95 * REVERSAL_STRAIGHT_TURN_RADII * R, gaps / R
+
+
+@pytest.mark.parametrize("mission_path", FLIGHT_MISSIONS[:2], ids=[p.name for p in FLIGHT_MISSIONS[:2]])
+def test_survey_bulbs_in_the_report_are_bounded_and_straight_between_reversals(mission_path):
+    """The report's horizontal spline (rebuilt with scipy from its knots and control points) of
+    the two survey grids: within the bound, and every reversal of its curvature is at least the
+    planned straight long, except in the end bulbs (their first arc may be too short for it:
+    at most two reversals each)."""
+    if not mission_path.exists():
+        pytest.skip(f"{mission_path} not available")
+    from scipy.interpolate import BSpline
+
+    from uavspline.turns import REVERSAL_STRAIGHT_TURN_RADII
+
+    res = _smooth(mission_path)
+    k = res.report["limits"]["k_h_1_m"]
+    rows = res.report["outside_turns"]
+    u_turns = [r for r in rows if r["inside_miss_m"] is not None]
+    end_bulbs = len(rows) - len(u_turns)
+    assert len(u_turns) >= 6 and sum(len(r["words"][0]) == 5 for r in u_turns) >= 5
+    short = 0
+    for run in res.report["runs"]:
+        H = run.get("horizontal")
+        if not H:
+            continue
+        sp = BSpline(np.array(H["knots"]), np.array(H["control_points"]), H["degree"])
+        assert max_curvature_scipy(sp) <= k * (1 + 1e-6)
+        gaps = reversal_gaps(sp, k, n=400_001)
+        short += int(np.sum(gaps < 0.95 * REVERSAL_STRAIGHT_TURN_RADII / k))
+    assert short <= 2 * end_bulbs
