@@ -209,11 +209,16 @@ def _sample_parameters(pp: CubicPieces, tol_m: float, h_min_m: float, h_max_m: f
     breaks = pp.breaks
     lo, hi = breaks[:-1], breaks[1:]
     frac = (np.arange(_PROBES) + 0.5) / _PROBES
-    d1, d2 = pp.derivs_at_fractions(frac, orders=(1, 2))
-    speed, k = _speed_curvature(d1, d2)
-    speed, k = speed.reshape(-1, _PROBES), k.reshape(-1, _PROBES)
-    span_len = speed.mean(axis=1) * (hi - lo)
-    k_span = k.max(axis=1)
+
+    def probe(spans):
+        # each span's length and peak curvature from its probes
+        d1, d2 = pp.derivs_at_fractions(frac, orders=(1, 2), spans=spans)
+        speed, k = _speed_curvature(d1, d2)
+        speed, k = speed.reshape(-1, _PROBES), k.reshape(-1, _PROBES)
+        a, b = spans
+        return speed.mean(axis=1) * (hi[a:b] - lo[a:b]), k.max(axis=1)
+
+    span_len, k_span = (np.concatenate(v) for v in zip(*_in_halves(probe, lo.size, _PROBES * lo.size)))
     with np.errstate(divide="ignore"):
         h = SAMPLE_FACTOR * np.sqrt(tol_m / np.maximum(k_span, 1e-300))
     h = np.clip(h, h_min_m, h_max_m)
@@ -225,6 +230,35 @@ def _sample_parameters(pp: CubicPieces, tol_m: float, h_min_m: float, h_max_m: f
     j = np.arange(total) - start[span_id]
     u = lo[span_id] + (hi - lo)[span_id] * (j / n_span[span_id])
     return np.concatenate([u, [breaks[-1]]]), np.concatenate([span_id, [lo.size - 1]])
+
+
+#: Work of at least this many points is done in two halves, one in a worker thread (numpy
+#: releases the GIL in its loops: on two cores the halves overlap).
+PARALLEL_MIN_POINTS = 200_000
+
+
+def _in_halves(fn, n: int, points: int) -> list:
+    """``[fn((0, n))]``, or ``[fn((0, h)), fn((h, n))]`` with the second half in a worker
+    thread when the work has at least :data:`PARALLEL_MIN_POINTS` ``points``. ``fn`` must
+    give each item the same result whatever range it is computed in."""
+    if points < PARALLEL_MIN_POINTS or n < 2:
+        return [fn((0, n))]
+    from concurrent.futures import ThreadPoolExecutor
+
+    h = n // 2
+    with ThreadPoolExecutor(max_workers=1) as pool:
+        upper = pool.submit(fn, (h, n))
+        lower = fn((0, h))
+        return [lower, upper.result()]
+
+
+def _derivs_in_halves(pp: CubicPieces, u: np.ndarray, span: np.ndarray, orders=(0, 1, 2)) -> tuple:
+    """``pp.derivs(u, span=span, orders=orders)`` (same layout: views of (d, k) arrays), the two
+    halves of a long ``u`` in two threads (:func:`_in_halves`)."""
+    parts = _in_halves(lambda r: pp.derivs(u[r[0]:r[1]], span=span[r[0]:r[1]], orders=orders), u.size, u.size)
+    if len(parts) == 1:
+        return parts[0]
+    return tuple(np.concatenate([a.T, b.T], axis=1).T for a, b in zip(*parts))
 
 
 def arc_length(points: np.ndarray, k: np.ndarray) -> np.ndarray:
@@ -485,6 +519,19 @@ def _leg_grade(index: int, climb_rad: float, descent_rad: float) -> LegGrade:
     g = object.__new__(LegGrade)
     g.__dict__.update(index=index, climb_rad=climb_rad, descent_rad=descent_rad)
     return g
+
+
+def _leg_grades(climb_rad: list, descent_rad: list) -> tuple:
+    """The LegGrade of every leg (as :func:`_leg_grade`), their fields made in one
+    comprehension and the objects in one ``map``."""
+    from collections import deque
+    from itertools import repeat
+
+    fields = [{"index": i, "climb_rad": c, "descent_rad": d}
+              for i, c, d in zip(range(len(climb_rad)), climb_rad, descent_rad)]
+    out = list(map(object.__new__, repeat(LegGrade, len(fields))))
+    deque(map(object.__setattr__, out, repeat("__dict__"), fields), maxlen=0)
+    return tuple(out)
 
 
 def distance_to_polyline(points: np.ndarray, poly: np.ndarray, stride: int = 8) -> np.ndarray:
@@ -966,7 +1013,7 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
     hp = _as_pieces(H)
     lap("smooth horizontal")
     uh, uh_span = _sample_parameters(hp, sample_tol_m, min_step_m, max_step_m)
-    c0, c1, c2 = hp.derivs(uh, span=uh_span)
+    c0, c1, c2 = _derivs_in_halves(hp, uh, uh_span)
     speed_h, kh = _speed_curvature(c1, c2)
     sh = arc_length(c0, kh)
     L = float(sh[-1])
@@ -1040,9 +1087,6 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
         s_extra = s_extra[np.concatenate([[True], s_extra[1:] != s_extra[:-1]])]
         j = np.minimum(np.searchsorted(sh, s_extra), sh.size - 1)
         s_extra = s_extra[sh[j] != s_extra]
-    u_extra = u_at_s(hp, s_extra, sh, uh, speed_samples=speed_h, span_samples=uh_span) if s_extra.size \
-        else np.empty(0)
-    x0, x1, x2 = hp.derivs(u_extra) if s_extra.size else (np.empty((0, 2)),) * 3
     at_x = np.searchsorted(sh, s_extra) + np.arange(s_extra.size)  # their places in the merge
     at_h = np.ones(sh.size + s_extra.size, dtype=bool)
     at_h[at_x] = False
@@ -1053,13 +1097,26 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
         out[at_x] = x_values
         return out
 
-    s_all = merged(sh, s_extra)
+    def vertical_columns():
+        # the merged distances and the vertical curve's values there: they need no horizontal
+        # point, so on long runs a worker thread makes them while the extra points are found
+        s_all = merged(sh, s_extra)
+        return s_all, [np.interp(s_all, sv, v) for v in (v0[:, 1], kv, slope_v, add_v)]
+
+    columns = None
+    if uh.size >= PARALLEL_MIN_SAMPLES:
+        from concurrent.futures import ThreadPoolExecutor
+        pool = ThreadPoolExecutor(max_workers=1)
+        columns = pool.submit(vertical_columns)
+        pool.shutdown(wait=False)
+    u_extra = u_at_s(hp, s_extra, sh, uh, speed_samples=speed_h, span_samples=uh_span) if s_extra.size \
+        else np.empty(0)
+    x0, x1, x2 = hp.derivs(u_extra) if s_extra.size else (np.empty((0, 2)),) * 3
     k_all = merged(kh, _curvature(x1, x2))
-    samples = PathSamples(
-        s_m=s_all, east_m=merged(c0[:, 0], x0[:, 0]), north_m=merged(c0[:, 1], x0[:, 1]),
-        alt_m=np.interp(s_all, sv, v0[:, 1]), k_h_1_m=k_all,
-        k_v_1_m=np.interp(s_all, sv, kv), slope=np.interp(s_all, sv, slope_v),
-        alt_dd_1_m=np.interp(s_all, sv, add_v))
+    east, north = merged(c0[:, 0], x0[:, 0]), merged(c0[:, 1], x0[:, 1])
+    s_all, (alt_all, kv_all, slope_all, add_all) = columns.result() if columns is not None else vertical_columns()
+    samples = PathSamples(s_m=s_all, east_m=east, north_m=north, alt_m=alt_all, k_h_1_m=k_all,
+                          k_v_1_m=kv_all, slope=slope_all, alt_dd_1_m=add_all)
 
     lap("sample vertical, merge grids")
     if deviations is not None:
@@ -1080,7 +1137,7 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
     descent = np.where(np.isfinite(descent), descent, drawn)
     climb_rad = np.arctan(np.maximum(climb, 0.0)).tolist()
     descent_rad = np.arctan(np.maximum(-descent, 0.0)).tolist()
-    grades = tuple(_leg_grade(i, c, d) for i, c, d in zip(range(n - 1), climb_rad, descent_rad))
+    grades = _leg_grades(climb_rad, descent_rad)
 
     lap("deviation and grades")
     return RunPath(horizontal=H, vertical=V, points=pts, s_vertex_m=s_vertex, s_corner_m=s_corner,
