@@ -92,6 +92,8 @@ MIN_SINGLE_TURN_DEG = 100.0
 _JOIN_STEPS_PER_RADIUS = 8
 #: The join after a single corner is searched this many planning radii along the leg at most.
 _JOIN_MAX_RADII = 8.0
+#: Vertices of a single corner's turn that turn less than this are dropped (radians).
+_SLIVER_RAD = math.radians(1.0)
 #: Straight lead-in flown along each lane before its first waypoint, after an outside turn
 #: (turn radii): guidance coming off the turn's arc settles on the lane line over about
 #: this distance (survey planners call it the turnaround distance).
@@ -830,7 +832,9 @@ def _plan_single(V, p, q, room_next, k_max, step_rad, straight_m=0.0):
     searched along the leg), then follows the leg, leaving ``room_next`` before ``q`` (the
     room an inside corner at ``q`` needs; 0 when ``q`` is itself passed along this leg: the
     next single corner, the first vertex of a group or the run's end). The planning radius is
-    raised as in :func:`_plan_group` until every corner's exact peak is below ``k_max``.
+    raised as in :func:`_plan_group` until every corner's exact peak is below ``k_max``; a
+    CCC path (RLR, LRL) is flown with ``straight_m`` between its opposite arcs
+    (:func:`planned_dubins`), as a group's bulb.
 
     Returns (vertices to insert after ``p``, Dubins word, radius, planned length from ``p``,
     planned path samples, whether the last vertex is a join before ``q``), or None when the
@@ -857,14 +861,25 @@ def _plan_single(V, p, q, room_next, k_max, step_rad, straight_m=0.0):
         best = None
         for d in ds:
             J = p + d * u_out
-            word, segs = planned_dubins(start, (J[0], J[1], th1), rho, straight_m)
+            word, segs = dubins_shortest(start, (J[0], J[1], th1), rho)
             L = sum(s for _, s in segs)
             if best is None or L < best[0] - 1e-9 * rho:
                 best = (L, float(d), word, segs)
         L, d, word, segs = best
         J = p + d * u_out
+        # the join is chosen on the shortest paths; the one flown has straights between its
+        # opposite arcs where it is CCC (as a group's bulb)
+        word, segs = planned_dubins(start, (J[0], J[1], th1), rho, straight_m)
+        L = sum(s for _, s in segs)
         verts = _tangent_polygon(start, segs, rho, step_rad)
         joined = d < ell - e - 1e-6 * rho
+        # a vertex of a sliver of arc (a Dubins arc of a degree or so) is dropped: its tiny
+        # corner room would put a subdivision point right next to it, a corner with a leg of
+        # centimetres that the bounding then has to delete
+        if len(verts) > 1:
+            chain = np.vstack([p[None], np.asarray(verts, dtype=float), (J + e * u_out)[None]])
+            slight = np.abs(_turn_angles(chain)[1:-1]) < _SLIVER_RAD
+            verts = [v for v, s in zip(verts, slight) if not s]
         if joined:  # joins before q: straight on along the leg from J
             verts.append(tuple(J + e * u_out))
         ins = np.asarray(verts, dtype=float).reshape(-1, 2)
