@@ -666,7 +666,8 @@ def spread_collapsed(s_vertex: np.ndarray, points_en: np.ndarray, length_m: floa
     return s
 
 
-def with_end_tangents(points, k_max: float, start_tangent=None, end_tangent=None, turns_out=None):
+def with_end_tangents(points, k_max: float, start_tangent=None, end_tangent=None, turns_out=None,
+                      start_straight_m: float = 0.0):
     """Add a point after the first / before the last one so the curve ends along a direction.
 
     The smoothed curve leaves its first point along the first leg. To fly *through* an anchor
@@ -678,6 +679,11 @@ def with_end_tangents(points, k_max: float, start_tangent=None, end_tangent=None
     degrees gets a bulb beyond the end instead (:func:`end_turn_polygon`), when ``turns_out``
     is a list: ``(node, EndTurn)`` is appended to it for each (None: the corner stays).
 
+    A single leg (two points) with both directions given is a curve from pose to pose: the
+    Dubins path of :func:`pose_turn_polygon`, after ``start_straight_m`` flown straight along
+    the start direction (a takeoff's climb-out), when ``turns_out`` is a list; otherwise, or
+    when no such polygon fits the bound, a point at each end as above.
+
     Returns the polyline and the position of each input point in it.
     """
     P = np.asarray(points, dtype=float)
@@ -685,6 +691,11 @@ def with_end_tangents(points, k_max: float, start_tangent=None, end_tangent=None
     index = np.arange(n)
     if n < 2:
         return P, index
+    if n == 2 and start_tangent is not None and end_tangent is not None and turns_out is not None:
+        pt = pose_turn_polygon(P[0], start_tangent, P[1], end_tangent, k_max, straight_m=start_straight_m)
+        if pt is not None:
+            turns_out.append((0, pt))
+            return np.concatenate([P[:1], pt.vertices, P[1:]]), np.array([0, len(pt.vertices) + 1])
     def aux(end, nxt, t):
         t = np.asarray(t, dtype=float)
         t = t / np.hypot(*t)
@@ -741,6 +752,32 @@ def end_turn_polygon(end, t, nxt, k_max: float) -> "EndTurn | None":
     radius, the planned length and path), or None when no radius keeps the polygon within the
     bound.
     """
+    end = np.asarray(end, float)
+    nxt = np.asarray(nxt, float)
+    leg = nxt - end
+    ell = float(np.hypot(*leg))
+    if ell <= 0:
+        return None
+    return pose_turn_polygon(end, t, nxt, leg / ell, k_max)
+
+
+def pose_turn_polygon(p0, t0, p1, t1, k_max: float, straight_m: float = 0.0,
+                      max_length_m: float | None = None) -> "EndTurn | None":
+    """Vertices between ``p0`` and ``p1`` so the curve leaves ``p0`` along ``t0`` and arrives
+    at ``p1`` along ``t1``.
+
+    The shortest Dubins path from ``p0 + straight_m * t0`` (a straight flown first: the
+    climb-out of a takeoff) to ``p1``, as the tangent polygon the segment method rounds
+    within the bound: the planning radius of :mod:`uavspline.turns`, raised until every
+    corner's exact peak is below ``k_max``, the corners onto the straights through ``p0``
+    along ``t0`` and through ``p1`` along ``t1`` included (the runs on both sides go on
+    along them). The polygon's first leg lies along ``t0`` and its last along ``t1``, so the
+    curve has exactly those tangents at its ends.
+
+    Returns an :class:`EndTurn`, or None when no radius keeps the polygon within the bound,
+    the path needs no vertex (``p1`` straight ahead along ``t0 == t1``), or it would be
+    longer than ``max_length_m``.
+    """
     import math
 
     from uavspline.turns import (
@@ -753,35 +790,38 @@ def end_turn_polygon(end, t, nxt, k_max: float) -> "EndTurn | None":
         dubins_shortest,
     )
 
-    end = np.asarray(end, float)
-    nxt = np.asarray(nxt, float)
-    leg = nxt - end
-    ell = float(np.hypot(*leg))
-    if ell <= 0:
+    p0 = np.asarray(p0, float)
+    p1 = np.asarray(p1, float)
+    t0 = np.asarray(t0, float) / float(np.hypot(*t0))
+    t1 = np.asarray(t1, float) / float(np.hypot(*t1))
+    dist = float(np.hypot(*(p1 - p0)))
+    if not dist > 0:
         return None
-    u = leg / ell
+    h0, h1 = math.atan2(t0[1], t0[0]), math.atan2(t1[1], t1[0])
     step = math.radians(STEP_DEG)
     rho = RADIUS_MARGIN * 2.0 / (k_max * math.cos(0.5 * step))
     for _ in range(_RADIUS_ITERATIONS):
         e = rho * math.tan(0.5 * step)
-        if 2.0 * e >= ell:
+        s0 = p0 + (straight_m + e) * t0
+        s1 = p1 - e * t1
+        if 2.0 * e >= dist:
+            return None  # the ends are closer than the room the first and last vertex need
+        word, segs = dubins_shortest((s0[0], s0[1], h0), (s1[0], s1[1], h1), rho)
+        length = 2.0 * e + straight_m + sum(L for _, L in segs)
+        if max_length_m is not None and length > max_length_m:
             return None
-        s0 = end + e * t
-        s1 = nxt - e * u
-        word, segs = dubins_shortest((s0[0], s0[1], math.atan2(t[1], t[0])),
-                                     (s1[0], s1[1], math.atan2(u[1], u[0])), rho)
-        verts = np.asarray(_tangent_polygon((s0[0], s0[1], math.atan2(t[1], t[0])), segs, rho, step),
+        verts = np.asarray(_tangent_polygon((s0[0], s0[1], h0), segs, rho, step),
                            dtype=float).reshape(-1, 2)
-        # the curve must also turn onto the straight beyond nxt: check with a point along it
-        local = np.vstack([end[None], verts, nxt[None], (nxt + e * u)[None]])
+        # the curve must also turn off the straight before p0 and onto the one beyond p1
+        local = np.vstack([(p0 - e * t0)[None], p0[None], verts, p1[None], (p1 + e * t1)[None]])
         peaks = _corner_peaks(local)
         worst = float(np.max(peaks)) if peaks.size else 0.0
         if worst <= k_max * (1.0 - 1e-3):
             if not len(verts):
                 return None
-            start = (s0[0], s0[1], math.atan2(t[1], t[0]))
-            samples = np.vstack([end[None], dubins_points(start, segs, rho, 0.1 * rho), nxt[None]])
-            return EndTurn(verts, word, rho, 2.0 * e + sum(L for _, L in segs), samples)
+            start = (s0[0], s0[1], h0)
+            samples = np.vstack([p0[None], dubins_points(start, segs, rho, 0.1 * rho), p1[None]])
+            return EndTurn(verts, word, rho, length, samples)
         rho *= min(2.0, worst / k_max) * 1.005
     return None
 
@@ -862,7 +902,8 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
                    min_step_m: float = 0.05, max_step_m: float = 20.0,
                    seqs: Sequence[int] | None = None, smoother: Callable | None = None,
                    method: str = "auto", timings: dict | None = None,
-                   start_tangent=None, end_tangent=None, turns: str = "outside") -> RunPath:
+                   start_tangent=None, end_tangent=None, turns: str = "outside",
+                   start_straight_m: float = 0.0) -> RunPath:
     """Smooth one run in both planes and sample the 3D path.
 
     Parameters
@@ -889,6 +930,9 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
         ``"outside"``: U-turns too tight for the segment method are planned as bulbs beyond
         the legs (:func:`uavspline.turns.plan_outside_turns`); ``"inside"``: never (the curve
         stays in the hull of the waypoints, cutting across such turns).
+    start_straight_m : float
+        For a single leg with both tangents: distance flown straight along ``start_tangent``
+        before the curve may turn (the climb-out of a takeoff; :func:`with_end_tangents`).
 
     Raises
     ------
@@ -912,7 +956,8 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
     # --- horizontal plane
     end_turns = []
     e_poly, e_index = with_end_tangents(pts[:, :2], k_h_1_m, start_tangent, end_tangent,
-                                        turns_out=end_turns if turns != "inside" else None)
+                                        turns_out=end_turns if turns != "inside" else None,
+                                        start_straight_m=start_straight_m)
     # after the end tangents: a turn next to a run end must start from the leg really flown
     t_poly, t_index, t_turns = _turns_step(e_poly, e_index, k_h_1_m, turns)
     t_turns = tuple(sorted(tuple(t_turns) + tuple(_end_turn_record(node, et, len(pts)) for node, et in end_turns),

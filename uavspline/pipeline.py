@@ -12,7 +12,7 @@ from __future__ import annotations
 import functools
 import gc
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Iterable, Sequence
 
 import numpy as np
@@ -22,7 +22,7 @@ from uavspline.errors import InfeasibleError, InputError
 from uavspline.mission import (DO_JUMP, NAV_TAKEOFF, NAV_VTOL_LAND, NAV_VTOL_TAKEOFF, NAV_WAYPOINT, Mission,
                                MissionItem)
 from uavspline.path import CollapsedRun, RunPath, build_run_path
-from uavspline.runs import DenseRun, Run, RunSplit, jump_legs, reassemble, split_runs
+from uavspline.runs import DenseRun, Run, RunSplit, jump_legs, reassemble, split_runs, with_leg_runs
 
 #: ArduPlane runs its mission update at 10 Hz and completes at most one waypoint per update;
 #: legs shorter than a few updates' worth of flight make it fall behind the mission.
@@ -265,12 +265,22 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
     frame = frame_for_mission(mission) if split.runs or split.legs else None
     lap("validate, split into runs")
 
-    # --- geometry per run
+    # --- legs between two anchors that must be flown as a curve, then geometry per run
+    climb_outs = {}
+    if split.legs and turns != "inside":
+        legs, climb_outs = _tangent_legs(mission, split, frame, lim["climb_rad"])
+        split = with_leg_runs(split, legs, mission)
     tangents = _end_tangents(mission, split, frame) if split.runs else {}
     built = []
     collapsed = []
     for r_i, run in enumerate(split.runs):
         nodes = [items[i] for i in run.nodes]
+        straight = 0.0
+        if run.nodes[0] in climb_outs:
+            # a takeoff's leg starts where the aircraft takes off (ArduPlane ignores the
+            # takeoff's lat/lon), at the takeoff's altitude, and climbs out straight
+            origin, straight = climb_outs[run.nodes[0]]
+            nodes[0] = replace(nodes[0], lat_deg=items[origin].lat_deg, lon_deg=items[origin].lon_deg)
         e, n, _ = frame.geodetic_to_enu([it.lat_deg for it in nodes], [it.lon_deg for it in nodes],
                                         [0.0] * len(nodes))
         alt = [it.alt_m for it in nodes]
@@ -286,11 +296,14 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
             continue
         lap("project")
         t0, t1 = tangents.get(r_i, (None, None))
+        if run.nodes[0] in climb_outs and t0 is None:
+            d = pts[1, :2] - pts[0, :2]
+            t0 = d / float(np.hypot(*d))
         try:
             path = build_run_path(pts, lim["k_h_1_m"], lim["k_v_1_m"], sample_tol_m=min(tol_h, tol_v),
                                   min_step_m=max(0.02, min_spacing_m / 10.0),
                                   max_step_m=min(100.0, max_spacing_m / 8.0), seqs=seqs, timings=timings,
-                                  start_tangent=t0, end_tangent=t1, turns=turns)
+                                  start_tangent=t0, end_tangent=t1, turns=turns, start_straight_m=straight)
         except CollapsedRun:
             collapsed.append(seqs)
             built.append((run, seqs, pts, None))
@@ -489,6 +502,107 @@ def takeoff_origin(mission: Mission, index: int) -> int | None:
     if home is not None and home.has_position and (home.lat_deg, home.lon_deg) != (0.0, 0.0):
         return 0
     return None
+
+
+#: A leg between two anchors is flown as a curve when the direction an end must be met along
+#: differs from the leg's by more than this (degrees).
+LEG_TANGENT_MIN_DEG = 1.0
+
+
+def climb_out_m(mission: Mission, index: int, origin: int, climb_rad: float) -> float:
+    """Distance a NAV_TAKEOFF at ``index`` climbs straight from ``origin`` (an item index, from
+    :func:`takeoff_origin`) before it is done: its altitude above the origin at the climb
+    angle ``climb_rad``. ArduPlane holds the launch heading until the takeoff altitude."""
+    items = mission.items
+    to, at = items[index], items[origin]
+    if origin == 0 and mission.has_home:
+        # home's altitude is AMSL; relative and terrain frames count from it
+        gain = to.alt_m - at.alt_m if to.frame in (0, 5) else to.alt_m
+    else:
+        gain = to.alt_m - at.alt_m if to.frame == at.frame else to.alt_m
+    return max(0.0, float(gain)) / math.tan(climb_rad) if climb_rad > 0 else 0.0
+
+
+def _tangent_legs(mission: Mission, split: RunSplit, frame, climb_rad: float):
+    """Legs between two anchors (no run covers them) whose ends are flown along directions
+    other than the leg's, so the straight leg would make a corner there.
+
+    A leg's end must be met along a direction of its own when it is a DO_JUMP's target or
+    source (the jump leg, see :func:`_end_tangents`) or the first waypoint after a takeoff
+    (the climb-out); the leg from a NAV_TAKEOFF starts at the takeoff's origin along the
+    climb-out (the direction to the leg's end) and must arrive at a jump target or source
+    along the jump leg. Returns the legs ``[(a, b), ...]`` and, for the takeoff legs among
+    them, ``{a: (origin index, climb-out distance m)}``.
+    """
+    items = mission.items
+    covered = {(a, b) for r in split.runs for a, b in zip(r.nodes[:-1], r.nodes[1:])}
+    free = [(a, b) for a, b in split.legs if (a, b) not in covered]
+    if not free:
+        return [], {}
+    node_set = {i for leg in split.legs for i in leg}
+    depart, arrive = {}, {}
+    for k, t in jump_legs(mission, node_set):
+        depart.setdefault(k, t)
+        arrive.setdefault(t, k)
+    wanted = set()
+    for a, b in free:
+        wanted.update((a, b))
+        for d in (depart, arrive):
+            for key in (a, b):
+                if key in d:
+                    wanted.add(d[key])
+    origins = {}
+    for a, b in free:
+        k = a - 1
+        while k >= 0 and not items[k].is_nav:
+            k -= 1
+        if k >= 0 and items[k].command in (NAV_TAKEOFF, NAV_VTOL_TAKEOFF):
+            o = takeoff_origin(mission, k)
+            if o is not None:
+                origins[a] = ("after", o)
+        if items[a].command == NAV_TAKEOFF:
+            o = takeoff_origin(mission, a)
+            if o is not None:
+                origins[a] = ("takeoff", o)
+        if a in origins:
+            wanted.add(origins[a][1])
+    wanted = sorted(wanted)
+    e, n, _ = frame.geodetic_to_enu([items[i].lat_deg for i in wanted], [items[i].lon_deg for i in wanted],
+                                    [0.0] * len(wanted))
+    pos = {i: np.array([x, y]) for i, x, y in zip(wanted, e, n)}
+
+    def unit(p, q):
+        d = pos[q] - pos[p]
+        L = float(np.hypot(*d))
+        return d / L if L > 0 else None
+
+    def differs(u, v):
+        return u is not None and v is not None and \
+            float(np.dot(u, v)) < math.cos(math.radians(LEG_TANGENT_MIN_DEG))
+
+    legs, climb = [], {}
+    for a, b in free:
+        end = None
+        if items[b].command == NAV_WAYPOINT and JUMP_TANGENTS:
+            end = unit(b, depart[b]) if b in depart else unit(arrive[b], b) if b in arrive else None
+        if items[a].command == NAV_TAKEOFF:
+            if a in origins and differs(unit(origins[a][1], b), end):
+                o = origins[a][1]
+                legs.append((a, b))
+                climb[a] = (o, climb_out_m(mission, a, o, climb_rad))
+            continue
+        start = None
+        if items[a].command == NAV_WAYPOINT:
+            if JUMP_TANGENTS and a in arrive:
+                start = unit(arrive[a], a)
+            elif JUMP_TANGENTS and a in depart:
+                start = unit(a, depart[a])
+            elif a in origins and origins[a][0] == "after":
+                start = unit(origins[a][1], a)
+        leg = unit(a, b)
+        if differs(start, leg) or differs(end, leg):
+            legs.append((a, b))
+    return legs, climb
 
 
 def _end_tangents(mission: Mission, split: RunSplit, frame) -> dict:

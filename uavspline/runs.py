@@ -219,6 +219,27 @@ def split_runs(mission: Mission, pins: Iterable[int] = ()) -> RunSplit:
     return RunSplit(runs=tuple(runs), anchors=anchors, trailing=trailing, legs=legs)
 
 
+def with_leg_runs(split: RunSplit, legs: Iterable[tuple[int, int]], mission: Mission) -> RunSplit:
+    """``split`` with each of ``legs`` (pairs of consecutive nodes in ``split.legs`` that no run
+    covers) added as a run of two nodes, in mission order.
+
+    A run of two nodes has no interior: its dense waypoints are inserted between its ends
+    (:func:`reassemble`). The pipeline makes one where an end of the leg must be met along a
+    direction other than the leg's (a DO_JUMP's target or source, the climb-out of a takeoff).
+    """
+    known = set(split.legs)
+    covered = {(a, b) for r in split.runs for a, b in zip(r.nodes[:-1], r.nodes[1:])}
+    extra = []
+    for a, b in legs:
+        if (a, b) not in known or (a, b) in covered:
+            raise InputError(f"with_leg_runs: ({a}, {b}) is not a leg outside the runs")
+        extra.append(Run(nodes=(a, b), frame=mission.items[b].frame))
+    if not extra:
+        return split
+    runs = tuple(sorted(split.runs + tuple(extra), key=lambda r: r.nodes[0]))
+    return RunSplit(runs=runs, anchors=split.anchors, trailing=split.trailing, legs=split.legs)
+
+
 @dataclass(frozen=True)
 class DenseRun:
     """Replacement for one run's interior: the dense waypoints and where DO items go.
@@ -303,7 +324,9 @@ def reassemble(mission: Mission, split: RunSplit, dense: Sequence[DenseRun]) -> 
     block_at: dict[int, int] = {}
     replaced: set[int] = set()
     for r, run in enumerate(split.runs):
-        block_at[run.interior[0]] = r
+        # a single leg's dense waypoints go right before its last node: the DO items after
+        # its first node still run when the aircraft leaves it
+        block_at[run.interior[0] if run.interior else run.nodes[-1]] = r
         for node in run.interior:
             replaced.add(node)
             replaced.update(split.trailing.get(node, ()))
@@ -336,6 +359,8 @@ def reassemble(mission: Mission, split: RunSplit, dense: Sequence[DenseRun]) -> 
             if not groups:
                 out.extend(d.make(len(out)))
                 origin.extend([-1] * n_dense)
+                if not run.interior:
+                    emit_original(i)  # the leg's last node, after its dense waypoints
                 continue
             made = d.make(0)
             for m, dit in enumerate(made):
