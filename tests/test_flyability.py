@@ -45,12 +45,12 @@ NOT_YET = {
                                "roll saturation",
     "CMAC-grid.waypoints": "p95 5.6 m (max 10 m, no roll saturation): 4-7 m at each bulb's "
                            "reversal of curvature and on the DO_JUMP leg",
-    "flaps.waypoints": "p95 6.0 m: 38 m and roll at the limit turning from the takeoff onto the DO_JUMP "
-                       "target",
+    "flaps.waypoints": "p95 5.2 m (max 11 m, no roll saturation): the leg from the takeoff now joins the "
+                       "circuit at the DO_JUMP target without a corner (a loop: the climb-out leaves no room "
+                       "to turn), but every lap turns ~85 degrees at seq 2 and seq 5 off and onto the 100 m "
+                       "DO_JUMP leg (the circuit's top U-turn: the runs cannot leave along the jump leg)",
     "Dalby-OBC2016.waypoints": "cuts across the 250 m search loop (items 9-13, 407 m at seq 12): "
                                "its single hairpins are rounded inside and its DO_JUMP leg reverses",
-    "ap-terrain.waypoints": "the first waypoint reverses the takeoff leg (a 170 degree corner at a "
-                            "run start): 96 m overshoot",
 }
 
 

@@ -271,9 +271,13 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
         legs, climb_outs = _tangent_legs(mission, split, frame, lim["climb_rad"])
         split = with_leg_runs(split, legs, mission)
     tangents = _end_tangents(mission, split, frame) if split.runs else {}
-    built = []
+    built = [None] * len(split.runs)
     collapsed = []
-    for r_i, run in enumerate(split.runs):
+    # runs of two nodes (legs between anchors) last: they join their neighbours' curves along
+    # the directions those really have at the shared node
+    order = sorted(range(len(split.runs)), key=lambda r: len(split.runs[r].nodes) == 2)
+    for r_i in order:
+        run = split.runs[r_i]
         nodes = [items[i] for i in run.nodes]
         straight = 0.0
         if run.nodes[0] in climb_outs:
@@ -292,10 +296,12 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
         seqs = tuple(it.seq for it in nodes)
         extent = float(np.max(np.hypot(pts[:, 0] - pts[0, 0], pts[:, 1] - pts[0, 1])))
         if extent < 1e-3:  # every node on one spot: nothing to smooth, keep as drawn
-            built.append((run, seqs, pts, None))
+            built[r_i] = (run, seqs, pts, None)
             continue
         lap("project")
         t0, t1 = tangents.get(r_i, (None, None))
+        if len(run.nodes) == 2:
+            t0, t1 = _joined_tangents(split, built, r_i, t0, t1)
         if run.nodes[0] in climb_outs and t0 is None:
             d = pts[1, :2] - pts[0, :2]
             t0 = d / float(np.hypot(*d))
@@ -306,11 +312,12 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
                                   start_tangent=t0, end_tangent=t1, turns=turns, start_straight_m=straight)
         except CollapsedRun:
             collapsed.append(seqs)
-            built.append((run, seqs, pts, None))
+            built[r_i] = (run, seqs, pts, None)
             lap.t = lap._now()
             continue
         lap.t = lap._now()
-        built.append((run, seqs, pts, path))
+        built[r_i] = (run, seqs, pts, path)
+    collapsed.sort()
 
     # --- deviation limit
     if max_deviation_m is not None:
@@ -603,6 +610,26 @@ def _tangent_legs(mission: Mission, split: RunSplit, frame, climb_rad: float):
         if differs(start, leg) or differs(end, leg):
             legs.append((a, b))
     return legs, climb
+
+
+def _joined_tangents(split: RunSplit, built, r_i: int, t0, t1):
+    """End directions of the two-node run ``r_i``: where another run's curve (already in
+    ``built``) ends at its first node or starts at its last one, the direction that curve
+    really has there (a run's curve may not meet its nominal end direction: the bounding
+    widens a turn that has no room), so the two join without a corner; else ``t0``, ``t1``."""
+    run = split.runs[r_i]
+    a, b = run.nodes
+    for k, other in enumerate(split.runs):
+        if k == r_i or built[k] is None or built[k][3] is None:
+            continue
+        sp = built[k][3].horizontal.spline
+        if other.nodes[-1] == a:
+            d = np.asarray(sp(1.0, 1), dtype=float)
+            t0 = d / float(np.hypot(*d))
+        if other.nodes[0] == b:
+            d = np.asarray(sp(0.0, 1), dtype=float)
+            t1 = d / float(np.hypot(*d))
+    return t0, t1
 
 
 def _end_tangents(mission: Mission, split: RunSplit, frame) -> dict:
