@@ -151,3 +151,50 @@ def test_a_waypoint_the_curve_skips_counts_as_deviation():
     tip_miss = np.hypot(*(C - pts[2, :2]).T).min()
     assert p.miss_m[2] == pytest.approx(tip_miss, abs=0.05)
     assert p.corner_deviation_m[2] >= tip_miss - 0.05
+
+
+def _pose_curve(p0, t0, p1, t1, k_max, straight_m=0.0):
+    from uavspline import smooth_polyline
+    from uavspline.path import pose_turn_polygon
+
+    pt = pose_turn_polygon(p0, t0, p1, t1, k_max, straight_m=straight_m)
+    assert pt is not None
+    poly = np.vstack([p0, pt.vertices, p1])
+    return pt, smooth_polyline(poly, k_max)
+
+
+@pytest.mark.parametrize("t1_deg, straight_m", [(200.0, 0.0), (90.0, 0.0), (-60.0, 0.0), (200.0, 300.0),
+                                                (20.0, 150.0)])
+def test_a_single_leg_flown_from_pose_to_pose(t1_deg, straight_m):
+    # a leg of 800 m east, left heading north-east and arrived at along t1: the curve starts and
+    # ends on the two points along those directions, within the bound (scipy, dense sampling)
+    k_max = 1 / 85.5
+    p0, p1 = np.array([0.0, 0.0]), np.array([800.0, 0.0])
+    t0 = np.array([np.cos(np.radians(45.0)), np.sin(np.radians(45.0))])
+    t1 = np.array([np.cos(np.radians(t1_deg)), np.sin(np.radians(t1_deg))])
+    pt, res = _pose_curve(p0, t0, p1, t1, k_max, straight_m)
+    sp = res.spline
+    assert np.allclose(sp(0.0), p0, atol=1e-9) and np.allclose(sp(1.0), p1, atol=1e-9)
+    for u, t in ((0.0, t0), (1.0, t1)):
+        d = sp(u, 1)
+        assert np.dot(d / np.hypot(*d), t) > 1 - 1e-9
+    u = np.linspace(0.0, 1.0, 40001)
+    k = _oracle_curvature(sp, u)
+    assert k.max() <= k_max * (1 + 1e-6)
+    # the climb-out: the curve does not leave the straight before straight_m
+    pts = sp(u)
+    along = pts @ t0
+    across = np.abs(pts @ np.array([-t0[1], t0[0]]))
+    first = along <= straight_m
+    first &= np.cumsum(~first) == 0  # up to the first point beyond it
+    assert across[first].max(initial=0.0) < 1e-6 * max(straight_m, 1.0)
+    # and the planned (Dubins) path is close to the smoothed one: within a tenth of its radius
+    from uavspline.path import distance_to_polyline
+    assert distance_to_polyline(pt.planned_en, pts).max() < 0.1 * pt.radius_m
+
+
+def test_pose_to_pose_needs_room():
+    from uavspline.path import pose_turn_polygon
+
+    # two points 10 m apart: less than the room of the polygon's first and last vertex
+    assert pose_turn_polygon([0.0, 0.0], [0.0, 1.0], [10.0, 0.0], [0.0, -1.0], 1 / 85.5) is None

@@ -326,3 +326,66 @@ def test_an_out_and_back_too_tight_to_smooth_is_kept_as_drawn():
     assert any("left as drawn" in w for w in res.warnings)
     with pytest.raises(InfeasibleError, match="left as drawn"):
         uavspline.smooth_mission(m, Limits(airspeed_m_s=22.0), max_items=0, strict=True)
+
+
+def _spline(run):
+    H = run["horizontal"]
+    return BSpline(np.array(H["knots"]), np.array(H["control_points"]), H["degree"])
+
+
+@pytest.mark.parametrize("takeoff_en", [None, (0.0, 150.0)], ids=["takeoff-0/0", "takeoff-placed"])
+def test_the_leg_from_a_takeoff_to_a_jump_target_joins_the_circuit_without_a_corner(takeoff_en):
+    # home, a takeoff, then the circuit T=3 -> 4 -> 5 -> S=6 flown three times (DO_JUMP to T):
+    # the leg from the takeoff (a run of two nodes) climbs out straight towards T, then turns
+    # to arrive at T along the direction the circuit's curve leaves T
+    from uavspline import LocalFrame, Mission, MissionItem
+    from uavspline.mission import NAV_LAND, NAV_TAKEOFF
+    from uavspline.pipeline import climb_out_m
+    f0 = LocalFrame(-35.363262, 149.165237)
+    lim = Limits(airspeed_m_s=22.0, bank_max_deg=30.0)
+
+    def wp(e, n, cmd=NAV_WAYPOINT, alt=100.0):
+        la, lo, _ = f0.enu_to_geodetic([e], [n], 0.0)
+        return MissionItem(seq=0, command=cmd, frame=3, lat_deg=float(la[0]), lon_deg=float(lo[0]), alt_m=alt)
+
+    items = [MissionItem(seq=0, command=NAV_WAYPOINT, frame=0, lat_deg=-35.363262, lon_deg=149.165237,
+                         alt_m=584.0),
+             MissionItem(seq=0, command=NAV_TAKEOFF, frame=3, param1=15.0, alt_m=40.0) if takeoff_en is None
+             else wp(*takeoff_en, NAV_TAKEOFF, 40.0),
+             wp(-1200.0, 900.0), wp(-1200.0, -1200.0), wp(1200.0, -1200.0), wp(1200.0, 900.0),
+             MissionItem(seq=0, command=DO_JUMP, frame=0, param1=2.0, param2=2.0),
+             wp(0.0, 400.0, NAV_LAND, 0.0)]
+    m = Mission.from_items(items)
+    res = uavspline.smooth_mission(m, lim)
+    runs = res.report["runs"]
+    leg = next(r for r in runs if r["node_seqs"] == [1, 2])
+    circuit = next(r for r in runs if r["first_seq"] == 2)
+    sp, nxt = _spline(leg), _spline(circuit)
+    e, n, _ = res.frame.geodetic_to_enu(m.items[2].lat_deg, m.items[2].lon_deg, 0.0)
+    T = np.array([float(e), float(n)])
+    # from home (ArduPlane ignores the takeoff's lat/lon) along home -> T, to T exactly
+    assert np.allclose(sp(0.0), [0.0, 0.0], atol=1e-6) and np.allclose(sp(1.0), T, atol=1e-6)
+    d0 = sp(0.0, 1)
+    assert np.dot(d0 / np.hypot(*d0), T / np.hypot(*T)) > 1 - 1e-9
+    # tangent-continuous with the circuit at T (not the jump leg's direction: the circuit's
+    # curve leaves T as it can)
+    d1, d2 = sp(1.0, 1), nxt(0.0, 1)
+    assert np.dot(d1 / np.hypot(*d1), d2 / np.hypot(*d2)) > 1 - 1e-9
+    # within the bound (scipy, dense sampling) and straight over the climb-out
+    u = _params(sp.t)
+    assert _curvature(sp, u).max() <= lim.k_h_1_m * (1 + 1e-6)
+    climb = climb_out_m(m, 1, 0, math.radians(res.report["limits"]["climb_deg"]))
+    assert climb > 100.0
+    pts = sp(u)
+    t0 = T / np.hypot(*T)
+    on = pts @ t0 <= climb
+    on &= np.cumsum(~on) == 0
+    assert np.abs(pts[on] @ np.array([-t0[1], t0[0]])).max() < 1e-6
+    # the dense waypoints sit between the takeoff and T; the jump still targets T
+    out = res.mission.items
+    t_out = next(i for i, it in enumerate(out) if it.seq > 1 and it.lat_deg == m.items[2].lat_deg)
+    assert out[1].command == NAV_TAKEOFF and t_out > 2
+    assert all(it.command == NAV_WAYPOINT for it in out[2:t_out])
+    jump = next(it for it in out if it.command == DO_JUMP)
+    assert int(jump.param1) == t_out and jump.param2 == 2.0
+    uavspline.validate_mission(res.mission)

@@ -821,6 +821,10 @@ def pose_turn_polygon(p0, t0, p1, t1, k_max: float, straight_m: float = 0.0,
                 return None
             start = (s0[0], s0[1], h0)
             samples = np.vstack([p0[None], dubins_points(start, segs, rho, 0.1 * rho), p1[None]])
+            if straight_m > 0:
+                # a vertex where the straight ends keeps the curve on it up to there (the
+                # segment method rounds a corner over half of each leg)
+                verts = np.vstack([(p0 + straight_m * t0)[None], verts])
             return EndTurn(verts, word, rho, length, samples)
         rho *= min(2.0, worst / k_max) * 1.005
     return None

@@ -19,8 +19,8 @@ import numpy as np
 
 from uavspline.densify import DensifyResult, densify
 from uavspline.errors import InfeasibleError, InputError
-from uavspline.mission import (DO_JUMP, NAV_TAKEOFF, NAV_VTOL_LAND, NAV_VTOL_TAKEOFF, NAV_WAYPOINT, Mission,
-                               MissionItem)
+from uavspline.mission import (DO_JUMP, DO_LAND_START, NAV_TAKEOFF, NAV_VTOL_LAND, NAV_VTOL_TAKEOFF,
+                               NAV_WAYPOINT, Mission, MissionItem)
 from uavspline.path import CollapsedRun, RunPath, build_run_path
 from uavspline.runs import DenseRun, Run, RunSplit, jump_legs, reassemble, split_runs, with_leg_runs
 
@@ -544,9 +544,19 @@ def _tangent_legs(mission: Mission, split: RunSplit, frame, climb_rad: float):
     items = mission.items
     covered = {(a, b) for r in split.runs for a, b in zip(r.nodes[:-1], r.nodes[1:])}
     free = [(a, b) for a, b in split.legs if (a, b) not in covered]
+    node_set = {i for leg in split.legs for i in leg} | {i for r in split.runs for i in r.nodes}
+    # a takeoff without a position (0/0: ArduPlane ignores it anyway) is no node: its leg runs
+    # from the origin to the next nav item, when only DO items lie between
+    for k, it in enumerate(items):
+        if it.command != NAV_TAKEOFF or k in node_set:
+            continue
+        b = k + 1
+        while b < len(items) and not items[b].is_nav and items[b].command not in (DO_JUMP, DO_LAND_START):
+            b += 1
+        if b < len(items) and b in node_set:
+            free.append((k, b))
     if not free:
         return [], {}
-    node_set = {i for leg in split.legs for i in leg}
     depart, arrive = {}, {}
     for k, t in jump_legs(mission, node_set):
         depart.setdefault(k, t)

@@ -226,12 +226,16 @@ def with_leg_runs(split: RunSplit, legs: Iterable[tuple[int, int]], mission: Mis
     A run of two nodes has no interior: its dense waypoints are inserted between its ends
     (:func:`reassemble`). The pipeline makes one where an end of the leg must be met along a
     direction other than the leg's (a DO_JUMP's target or source, the climb-out of a takeoff).
+    A takeoff and the nav item after it (only DO items between) make a leg even when the
+    takeoff has no position: it is flown from where the aircraft takes off.
     """
     known = set(split.legs)
     covered = {(a, b) for r in split.runs for a, b in zip(r.nodes[:-1], r.nodes[1:])}
     extra = []
     for a, b in legs:
-        if (a, b) not in known or (a, b) in covered:
+        takeoff = 0 <= a < b < len(mission.items) and mission.items[a].command in (NAV_TAKEOFF, NAV_VTOL_TAKEOFF) \
+            and all(not it.is_nav for it in mission.items[a + 1:b])
+        if ((a, b) not in known and not takeoff) or (a, b) in covered:
             raise InputError(f"with_leg_runs: ({a}, {b}) is not a leg outside the runs")
         extra.append(Run(nodes=(a, b), frame=mission.items[b].frame))
     if not extra:
