@@ -147,3 +147,35 @@ def test_a_first_waypoint_that_reverses_the_climb_out_gets_a_bulb_not_a_corner()
     assert k.max() <= res.report["limits"]["k_h_1_m"] * (1 + 1e-6)
     s = score_flight(fly(res.mission, MODEL))
     assert s.distance_p95_m <= P95_MAX_M and s.roll_saturation == 0.0, s.to_dict()
+
+
+def test_a_two_waypoint_leg_that_reverses_the_climb_out_gets_a_bulb():
+    # climb-out north to waypoint 2, then straight to the landing south-east: a leg between two
+    # anchors (no waypoint in between) reversing the climb-out by 158 degrees; kept as drawn it
+    # is a corner the aircraft overshoots by a turn diameter, here it is a Dubins bulb
+    from uavspline.mission import NAV_WAYPOINT
+
+    res, sp = _after_takeoff([(0, 1500), (600, 0)])
+    run = res.report["runs"][0]
+    assert run["node_seqs"] == [2, 3]
+    assert [t["seqs"] for t in res.report["outside_turns"]] == [[2, 3]]
+    items = res.original.items
+    ends = [np.array(res.frame.geodetic_to_enu(items[i].lat_deg, items[i].lon_deg, 0.0)[:2], dtype=float)
+            for i in (2, 3)]
+    assert np.allclose(sp(0.0), ends[0], atol=1e-6) and np.allclose(sp(1.0), ends[1], atol=1e-6)
+    d0, d1 = sp(0.0, 1), sp(1.0, 1)
+    assert np.dot(d0 / np.hypot(*d0), [0.0, 1.0]) > 1 - 1e-9  # leaves waypoint 2 along the climb-out
+    leg = (ends[1] - ends[0]) / np.hypot(*(ends[1] - ends[0]))
+    assert np.dot(d1 / np.hypot(*d1), leg) > 1 - 1e-9  # and lands along the leg
+    u = np.linspace(0.0, 1.0, 40001)
+    d1, d2 = sp(u, 1), sp(u, 2)
+    k = np.abs(d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]) / np.hypot(d1[:, 0], d1[:, 1]) ** 3
+    assert k.max() <= res.report["limits"]["k_h_1_m"] * (1 + 1e-6)
+    # the dense waypoints are flown between waypoint 2 and the landing
+    cmds = [it.command for it in res.mission.items]
+    assert cmds[:3] == [16, 22, 16] and cmds[-1] == 21 and len(cmds) > 5
+    assert all(c == NAV_WAYPOINT for c in cmds[3:-1])
+    s = score_flight(fly(res.mission, MODEL))
+    assert s.distance_max_m <= P95_MAX_M and s.roll_saturation == 0.0, s.to_dict()
+    drawn = score_flight(fly(res.original, MODEL))
+    assert drawn.distance_max_m > 4 * P95_MAX_M or drawn.roll_saturation > 0, drawn.to_dict()

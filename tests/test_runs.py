@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 from uavspline.errors import InputError
 from uavspline.mission import (DO_CHANGE_SPEED, DO_JUMP, DO_LAND_START, NAV_LAND, NAV_LOITER_TURNS,
                                NAV_RETURN_TO_LAUNCH, NAV_TAKEOFF, NAV_WAYPOINT, Mission, MissionItem)
-from uavspline.runs import DenseRun, reassemble, split_runs
+from uavspline.runs import DenseRun, reassemble, split_runs, with_leg_runs
 from uavspline.validate import validate_mission
 
 REAL = Path(__file__).resolve().parents[1].parent / "shared" / "missions-real"
@@ -111,6 +111,36 @@ def test_reassemble_places_do_items_after_the_chosen_dense_waypoint_and_remaps_j
     cmds = [it.command for it in new.items]
     assert cmds == [16, 22, 16, 16, 16, DO_CHANGE_SPEED, 16, 16, 16, DO_JUMP]
     assert new.items[-1].param1 == 2.0 and origin[2] == 2
+    validate_mission(new)
+
+
+def test_a_leg_run_inserts_its_dense_waypoints_before_its_last_node():
+    # home, takeoff at 0/0, A, DO_CHANGE_SPEED, B (pinned), C, D, DO_JUMP -> B: the leg from the
+    # takeoff to A and the leg A -> B become runs of two nodes; their dense waypoints go right
+    # before A and B, after the DO items of the node before (which still run when it is left)
+    items = [_wp(-35.0, 149.0, 0.0, frame=0),
+             MissionItem(seq=0, command=NAV_TAKEOFF, alt_m=30.0),
+             _wp(-35.000, 149.000),
+             MissionItem(seq=0, command=DO_CHANGE_SPEED, param2=18.0),
+             _wp(-35.001, 149.000), _wp(-35.001, 149.001), _wp(-35.002, 149.001),
+             MissionItem(seq=0, command=DO_JUMP, param1=4.0, param2=-1.0)]
+    m = Mission.from_items(items)
+    split = split_runs(m, pins=[4])
+    assert [r.nodes for r in split.runs] == [(4, 5, 6)]
+    with pytest.raises(InputError, match="not a leg"):
+        with_leg_runs(split, [(4, 5)], m)  # inside a run
+    with pytest.raises(InputError, match="not a leg"):
+        with_leg_runs(split, [(2, 5)], m)  # not consecutive
+    both = with_leg_runs(split, [(2, 4), (1, 2)], m)
+    assert [r.nodes for r in both.runs] == [(1, 2), (2, 4), (4, 5, 6)]
+    a = [_wp(-35.0, 149.0005 + 1e-5 * k) for k in range(2)]
+    b = [_wp(-35.0005, 149.0 + 1e-5 * k) for k in range(3)]
+    c = [_wp(-35.0015, 149.001)]
+    new, origin = reassemble(m, both, [DenseRun(items=a), DenseRun(items=b), DenseRun(items=c, attach=[0])])
+    cmds = [it.command for it in new.items]
+    assert cmds == [16, 22, 16, 16, 16, DO_CHANGE_SPEED, 16, 16, 16, 16, 16, 16, DO_JUMP]
+    assert origin.tolist() == [0, 1, -1, -1, 2, 3, -1, -1, -1, 4, -1, 6, 7]
+    assert new.items[-1].param1 == 9.0  # the jump still targets B
     validate_mission(new)
 
 
