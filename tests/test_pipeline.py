@@ -77,6 +77,9 @@ def _oracle(report, mission_out, m_in):
         # the chain of points the aircraft flies: run start, dense waypoints, run end
         seq_of = {it.seq: it for it in m_in.items}
         chain = [seq_of[run["first_seq"]]] + [items[k] for k in run["dense_seqs"]] + [seq_of[run["last_seq"]]]
+        # the leg from a takeoff starts where the aircraft takes off, at the takeoff's altitude
+        where = seq_of[run["start_seq"]]
+        chain[0] = dataclasses.replace(chain[0], lat_deg=where.lat_deg, lon_deg=where.lon_deg)
         assert all(items[k].command == NAV_WAYPOINT for k in run["dense_seqs"])
         assert len(run["dense_seqs"]) == run["dense_count"]
         e, n = to_local.transform([it.lon_deg for it in chain], [it.lat_deg for it in chain])

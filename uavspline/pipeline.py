@@ -64,6 +64,10 @@ class RunResult:
         Dense waypoints in local east, north and altitude.
     dense_seqs : tuple of int
         Output seq of the dense waypoints.
+    start_seq : int or None
+        Input seq of the item whose position the curve starts at, when not the first node's:
+        the leg from a takeoff starts where the aircraft takes off (home, or where a quadplane
+        landed), not at the takeoff's own lat/lon.
     """
 
     run: Run
@@ -74,6 +78,7 @@ class RunResult:
     dense: DensifyResult | None
     dense_enu: np.ndarray
     dense_seqs: tuple = ()
+    start_seq: int | None = None
 
 
 @dataclass(frozen=True)
@@ -417,7 +422,8 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
         else:
             attach = np.full(len(sc), -1)
         dense_runs.append(DenseRun(attach=attach.tolist(), template=template, columns=columns))
-        run_results.append(RunResult(run, seqs[0], seqs[-1], seqs, path, d, enu))
+        start = items[climb_outs[run.nodes[0]][0]].seq if run.nodes[0] in climb_outs else None
+        run_results.append(RunResult(run, seqs[0], seqs[-1], seqs, path, d, enu, start_seq=start))
     new, origin = reassemble(mission, split, dense_runs)
     # output seqs of each run's dense waypoints, in order
     dense_out = np.nonzero(origin < 0)[0]
@@ -426,7 +432,7 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
     for rr in run_results:
         k = 0 if rr.dense is None else rr.dense.count
         final_runs.append(RunResult(rr.run, rr.first_seq, rr.last_seq, rr.node_seqs, rr.path, rr.dense,
-                                    rr.dense_enu, tuple(dense_out[pos:pos + k].tolist())))
+                                    rr.dense_enu, tuple(dense_out[pos:pos + k].tolist()), rr.start_seq))
         pos += k
     # not validated again here: every writer and uploader validates what it sends, and the tests
     # check that what smooth_mission returns passes
@@ -782,7 +788,8 @@ def _report(mission, new, split, runs, frame, lim, tol_h, tol_v, factor, max_ite
     bound, bound3, dense_total = 0.0, 0.0, 0
     for rr in runs:
         row = {"first_seq": rr.first_seq, "last_seq": rr.last_seq, "node_seqs": list(rr.node_seqs),
-               "frame": rr.run.frame, "dense_seqs": list(rr.dense_seqs)}
+               "frame": rr.run.frame, "dense_seqs": list(rr.dense_seqs),
+               "start_seq": rr.first_seq if rr.start_seq is None else rr.start_seq}
         if rr.path is None:
             row["smoothed"] = False
             run_rows.append(row)
