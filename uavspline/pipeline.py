@@ -467,7 +467,9 @@ def _outside_turns_report(runs) -> list:
             i = int(np.searchsorted(S.s_m, p.s_vertex_m[a], side="left"))
             j = int(np.searchsorted(S.s_m, p.s_vertex_m[b], side="right"))
             exc = hull(np.column_stack([S.east_m[i:j], S.north_m[i:j]]))
-            rows.append({"first_seq": rr.node_seqs[a], "last_seq": rr.node_seqs[b],
+            # a turn on the leg from a takeoff starts where the aircraft takes off
+            first = rr.start_seq if (a == 0 and rr.start_seq is not None) else rr.node_seqs[a]
+            rows.append({"first_seq": first, "last_seq": rr.node_seqs[b],
                          "seqs": list(rr.node_seqs[a:b + 1]), "words": list(t.words),
                          "radius_m": t.radius_m, "planned_length_m": t.length_m,
                          "inside_miss_m": t.inside_miss_m,
