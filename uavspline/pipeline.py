@@ -635,17 +635,18 @@ def _joined_tangents(split: RunSplit, built, r_i: int, t0, t1):
     ``built``) ends at its first node or starts at its last one, the direction that curve
     really has there (a run's curve may not meet its nominal end direction: the bounding
     widens a turn that has no room), so the two join without a corner; else ``t0``, ``t1``."""
-    run = split.runs[r_i]
-    a, b = run.nodes
-    for k, other in enumerate(split.runs):
-        if k == r_i or built[k] is None or built[k][3] is None:
+    a, b = split.runs[r_i].nodes
+    # the neighbours are the runs just before and after it (runs are in mission order)
+    for k, node, u in ((r_i - 1, a, 1.0), (r_i + 1, b, 0.0)):
+        if not 0 <= k < len(split.runs) or built[k] is None or built[k][3] is None:
             continue
-        sp = built[k][3].horizontal.spline
-        if other.nodes[-1] == a:
-            d = np.asarray(sp(1.0, 1), dtype=float)
+        other = split.runs[k]
+        if (other.nodes[-1] if u == 1.0 else other.nodes[0]) != node:
+            continue
+        d = np.asarray(built[k][3].horizontal.spline(u, 1), dtype=float)
+        if u == 1.0:
             t0 = d / float(np.hypot(*d))
-        if other.nodes[0] == b:
-            d = np.asarray(sp(0.0, 1), dtype=float)
+        else:
             t1 = d / float(np.hypot(*d))
     return t0, t1
 
