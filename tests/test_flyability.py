@@ -40,17 +40,17 @@ P95_MAX_M = 5.0
 NOT_YET = {
     # U-turns too tight for the turn radius are flown as bulbs outside the lanes (uavspline.turns:
     # lanes flown, lane ends passed, tests/test_turns.py)
-    "circuit-sharp.waypoints": "cuts across the 8-9-10 zigzag (206 m from the legs at seq 9, 2.4 turn "
-                               "radii: single hairpins are rounded inside); flown p95 3.7 m, no "
-                               "roll saturation",
     "CMAC-grid.waypoints": "p95 5.6 m (max 10 m, no roll saturation): 4-7 m at each bulb's "
                            "reversal of curvature and on the DO_JUMP leg",
-    "flaps.waypoints": "p95 5.2 m (max 11 m, no roll saturation): the leg from the takeoff now joins the "
-                       "circuit at the DO_JUMP target without a corner (a loop: the climb-out leaves no room "
-                       "to turn), but every lap turns ~85 degrees at seq 2 and seq 5 off and onto the 100 m "
-                       "DO_JUMP leg (the circuit's top U-turn: the runs cannot leave along the jump leg)",
-    "Dalby-OBC2016.waypoints": "cuts across the 250 m search loop (items 9-13, 407 m at seq 12): "
-                               "its single hairpins are rounded inside and its DO_JUMP leg reverses",
+    "flaps.waypoints": "p95 6.5 m (max 10.7 m, no roll saturation, nothing cut across): the leg from the "
+                       "takeoff joins the circuit at the DO_JUMP target along the circuit's own direction (a "
+                       "loop north of it: after the 130 m climb-out the 60 degree turn has no room), and the "
+                       "end tangents' corners 2-3 and 4-5 are turned outside; the model flies the long "
+                       "bulbs (about twice the turn radius) 4-6 m outside",
+    "Dalby-OBC2016.waypoints": "p95 6.3 m (max 11.7 m, no roll saturation, nothing cut across): the "
+                               "search loop (9-13, flown 5 times by its DO_JUMP) is loops of about "
+                               "twice the turn radius, flown 4-7 m outside by the model; the jump "
+                               "target 9 is met along the jump leg, a loop at each arrival",
 }
 
 
