@@ -40,17 +40,11 @@ P95_MAX_M = 5.0
 NOT_YET = {
     # U-turns too tight for the turn radius are flown as bulbs outside the lanes (uavspline.turns:
     # lanes flown, lane ends passed, tests/test_turns.py)
-    "CMAC-grid.waypoints": "p95 5.6 m (max 10 m, no roll saturation): 4-7 m at each bulb's "
-                           "reversal of curvature and on the DO_JUMP leg",
     "flaps.waypoints": "p95 6.5 m (max 10.7 m, no roll saturation, nothing cut across): the leg from the "
                        "takeoff joins the circuit at the DO_JUMP target along the circuit's own direction (a "
                        "loop north of it: after the 130 m climb-out the 60 degree turn has no room), and the "
                        "end tangents' corners 2-3 and 4-5 are turned outside; the model flies the long "
                        "bulbs (about twice the turn radius) 4-6 m outside",
-    "Dalby-OBC2016.waypoints": "p95 6.3 m (max 11.7 m, no roll saturation, nothing cut across): the "
-                               "search loop (9-13, flown 5 times by its DO_JUMP) is loops of about "
-                               "twice the turn radius, flown 4-7 m outside by the model; the jump "
-                               "target 9 is met along the jump leg, a loop at each arrival",
 }
 
 
