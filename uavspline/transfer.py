@@ -46,6 +46,7 @@ import itertools
 import operator
 import struct
 import time
+import weakref
 from dataclasses import dataclass, field
 from dataclasses import fields as dataclass_fields
 from typing import Callable
@@ -53,7 +54,7 @@ from typing import Callable
 import numpy as np
 
 from uavspline.errors import TransferError
-from uavspline.mission import Mission, MissionItem
+from uavspline.mission import FRAME_ALT_REFERENCE, Mission, MissionItem
 
 MISSION_TYPE_MISSION = 0
 
@@ -455,6 +456,30 @@ class _Control:
         self.ack = lambda code: send("MISSION_ACK", make_ack(code))
 
 
+#: _Control objects by MAVLink object, then by (target, the sending state they were built for):
+#: building one costs ~40 µs (four payload makers), on the critical path of every transfer
+#: (the vehicle waits for MISSION_COUNT / MISSION_REQUEST_LIST); a link reuses its own.
+_CONTROLS: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
+
+
+def _control_for(link, ts: int, tc: int) -> _Control:
+    mav = link.mav
+    signing = getattr(mav, "signing", None)
+    key = (ts, tc, id(getattr(mav, "file", None)), getattr(signing, "sign_outgoing", None),
+           id(getattr(mav, "send_callback", None)), getattr(mav, "WIRE_PROTOCOL_VERSION", None),
+           getattr(mav, "srcSystem", None), getattr(mav, "srcComponent", None))
+    try:
+        per_mav = _CONTROLS.setdefault(mav, {})
+    except TypeError:  # not weak-referenceable: build one each time
+        return _Control(link, ts, tc)
+    ctl = per_mav.get(key)
+    if ctl is None:
+        if len(per_mav) > 8:
+            per_mav.clear()
+        ctl = per_mav[key] = _Control(link, ts, tc)
+    return ctl
+
+
 def _request_sender(link, ts: int, tc: int):
     """``send(seq)``: MISSION_REQUEST_INT for ``seq`` (fast framing where possible)."""
     from uavspline.wire import FrameWriter
@@ -507,7 +532,7 @@ def _upload_once(link, mission: Mission, config: TransferConfig | None = None,
     t0 = time.monotonic()
     rx = _Rx(link)
     ts, tc = rx.ts, rx.tc
-    ctl = _Control(link, ts, tc)
+    ctl = _control_for(link, ts, tc)
     rx.drain()
 
     def send_count():
@@ -617,12 +642,9 @@ def _upload_once(link, mission: Mission, config: TransferConfig | None = None,
                     _cancel(link)
                     raise TransferError(f"vehicle requested seq {seq} {repeats + 1} times in a row",
                                         code=None, seq=seq)
-                sampled = False
             else:
                 repeats = 0
                 resent_this = 0
-                # every 4th clean round (a sample costs ~1 µs of a ~30 µs loopback round)
-                sampled = clean and not seq & 3 and last_req is not None and seq == last_req + 1
             first_answer = seq not in served
             prev_req = last_req
             last_req = seq
@@ -635,12 +657,15 @@ def _upload_once(link, mission: Mission, config: TransferConfig | None = None,
                 if progress is not None:
                     progress(len(served), n)
             if resend:
-                # RTT sample: item sent -> next request (+ the few µs of sending this item);
-                # Karn: only when the item went out once, for one request
-                if sampled:
-                    timer.sample(now - t_item)
-                elif prev_req is None and count_sends == 1:
-                    timer.sample(now - t_count)
+                # RTT sample every 8th round (a sample costs ~1 µs of a ~30 µs loopback round):
+                # item sent -> next request (+ the few µs of sending this item); Karn: only when
+                # the item went out once, for one request (``clean``), and this is the next seq
+                if not seq & 7:
+                    if prev_req is None:
+                        if count_sends == 1:
+                            timer.sample(now - t_count)
+                    elif clean and seq == prev_req + 1:
+                        timer.sample(now - t_item)
                 t_item = now
                 clean = first_answer
                 # never the last item: a finished upload answers a duplicate with an error
@@ -695,7 +720,7 @@ def _download_once(link, config: TransferConfig | None = None,
     t0 = time.monotonic()
     rx = _Rx(link)
     ts, tc = rx.ts, rx.tc
-    ctl = _Control(link, ts, tc)
+    ctl = _control_for(link, ts, tc)
     rx.drain()
     send_request = None
     try:
@@ -779,8 +804,8 @@ def _download_once(link, config: TransferConfig | None = None,
             if seq + 1 < n:
                 send_request(seq + 1)
                 now = monotonic()
-                if attempt == 0 and not seq & 3:  # requested once: an unambiguous round
-                    timer.sample(now - t_req)    # trip (+ this send's µs); every 4th item
+                if not seq & 7 and attempt == 0:  # requested once: an unambiguous round
+                    timer.sample(now - t_req)    # trip (+ this send's µs); every 8th item
                 t_req = now
                 requested = seq + 1
             else:
@@ -832,54 +857,61 @@ _ROW_FIELDS = operator.attrgetter("lat_deg", "lon_deg", "alt_m", "param1", "para
                                   "param4", "command", "autocontinue", "frame")
 _ROW = struct.Struct("<7d3q")
 _ROW_DTYPE = np.dtype([("f", "<f8", (7,)), ("k", "<i8", (3,))])
+# Lookup tables by frame (0..255; other frames are out of range, handled apart): local frame?
+# altitude-reference group (-1: none). Built once: np.isin and per-call tables cost ~0.3 ms,
+# a third of a 100-item verification on loopback.
+_LOCAL_LUT = np.zeros(256, dtype=bool)
+_LOCAL_LUT[sorted(LOCAL_FRAMES)] = True
+_REFS = sorted(set(FRAME_ALT_REFERENCE.values()))
+_REF_LUT = np.full(256, -1)
+for _f, _ref in FRAME_ALT_REFERENCE.items():
+    _REF_LUT[_f] = _REFS.index(_ref)
+del _f, _ref
 
 
-def _rows_surely_equal(e_items, a_items, ardupilot: bool) -> np.ndarray:
+def _rows_surely_equal(e_items, a_items, ardupilot: bool, raw: bytes | None = None) -> np.ndarray:
     """Vectorised pre-check of :func:`compare_missions`: True where an item pair has no
     difference under its rules; False means "let the item-by-item rules decide".
 
     Strict on purpose: every field compared (also those ArduPilot does not store, and non-NAV
     frames), so a True here implies an empty list from the detailed rules; rows with
     non-finite positions, or NaN radii for ArduPilot, are always left to them.
-    """
-    from uavspline.mission import FRAME_ALT_REFERENCE
 
+    ``raw``: the rows already packed (``_ROW`` of every expected item, then of every actual
+    item), as :func:`verify_mission` builds them while the vehicle works.
+    """
     n = len(e_items)
     if n == 0:
         return np.zeros(0, dtype=bool)
-
-    def cols(items):
-        raw = b"".join(itertools.starmap(_ROW.pack, map(_ROW_FIELDS, items)))
-        rec = np.frombuffer(raw, dtype=_ROW_DTYPE)
-        return rec["f"], rec["k"]
-
-    try:
-        (fe, ke), (fa, ka) = cols(e_items), cols(a_items)
-    except (struct.error, TypeError):  # a field of an odd type: the detailed rules decide
-        return np.zeros(n, dtype=bool)
-    local = np.array(sorted(LOCAL_FRAMES))
+    if raw is None or len(raw) != 2 * n * _ROW.size:
+        try:  # both missions in one buffer: one frombuffer, one pass of each numpy operation
+            raw = b"".join(itertools.starmap(_ROW.pack, map(_ROW_FIELDS, itertools.chain(e_items, a_items))))
+        except (struct.error, TypeError):  # a field of an odd type: the detailed rules decide
+            return np.zeros(n, dtype=bool)
+    rec = np.frombuffer(raw, dtype=_ROW_DTYPE)
+    f, k = rec["f"], rec["k"]
+    frame = k[:, 2]
+    in_range = (frame >= 0) & (frame < 256)
+    idx = frame & 0xFF
     with np.errstate(invalid="ignore", over="ignore"):
-        scale_e = np.where(np.isin(ke[:, 2], local), 1e4, 1e7)
-        scale_a = np.where(np.isin(ka[:, 2], local), 1e4, 1e7)
-        xy_e = np.rint(fe[:, :2] * scale_e[:, None])  # round half even, as round()
-        xy_a = np.rint(fa[:, :2] * scale_a[:, None])
-        ok = np.isfinite(xy_e).all(axis=1) & np.isfinite(xy_a).all(axis=1) & (xy_e == xy_a).all(axis=1)
-        ok &= (ke[:, :2] == ka[:, :2]).all(axis=1)
-        refs = sorted(set(FRAME_ALT_REFERENCE.values()))
-        lut = np.full(256, -1)
-        for f, ref in FRAME_ALT_REFERENCE.items():
-            lut[f] = refs.index(ref)
-        ge, ga = lut[ke[:, 2] & 0xFF], lut[ka[:, 2] & 0xFF]
-        in_range = (ke[:, 2] >= 0) & (ke[:, 2] < 256) & (ka[:, 2] >= 0) & (ka[:, 2] < 256)
-        ok &= (ke[:, 2] == ka[:, 2]) | ((ge == ga) & (ge >= 0) & in_range)
-        ev = fe[:, 2:].copy()  # alt, param1..4
+        scale = np.where(_LOCAL_LUT[idx] & in_range, 1e4, 1e7)
+        xy = np.rint(f[:, :2] * scale[:, None])  # round half even, as round()
+        xy_e, xy_a = xy[:n], xy[n:]
+        ok = np.isfinite(xy).all(axis=1)
+        ok = ok[:n] & ok[n:] & (xy_e == xy_a).all(axis=1)
+        ok &= (k[:n, :2] == k[n:, :2]).all(axis=1)
+        g = _REF_LUT[idx]
+        ge, ga = g[:n], g[n:]
+        ok &= (frame[:n] == frame[n:]) | ((ge == ga) & (ge >= 0) & in_range[:n] & in_range[n:])
+        ev = f[:n, 2:]  # alt, param1..4
         if ardupilot:  # NAV_WAYPOINT radii compared as ArduPilot stores them
-            wp = ke[:, 0] == 16
+            ev = ev.copy()
+            wp = k[:n, 0] == 16
             radii = ev[wp][:, 2:4]
             ok[wp] &= np.isfinite(radii).all(axis=1)
             ev[wp, 2:4] = np.clip(np.trunc(np.nan_to_num(radii)), 0, 255)
         e32 = ev.astype(np.float32)
-        a32 = fa[:, 2:].astype(np.float32)
+        a32 = f[n:, 2:].astype(np.float32)
         ok &= ((e32 == a32) | (np.isnan(e32) & np.isnan(a32))).all(axis=1)
     return ok
 
@@ -905,12 +937,16 @@ def compare_missions(expected: Mission, actual: Mission, flavour: str = "generic
     if len(e_items) != len(a_items):
         diffs.append(f"item count: sent {len(e_items)}, vehicle has {len(a_items)}")
         return diffs
+    return _compare(e_items, a_items, flavour)
+
+
+def _compare(e_items: list, a_items: list, flavour: str, raw: bytes | None = None) -> list[str]:
+    """:func:`compare_missions` for two item lists of equal length (``raw``: prebuilt rows)."""
+    diffs: list[str] = []
     ap = flavour == "ardupilot"
-    clean = _rows_surely_equal(e_items, a_items, ap)
-    for i, (e, a) in enumerate(zip(e_items, a_items)):
-        if clean[i] or (ap and i == 0):
-            continue
-        diffs.extend(_item_diffs(i, e, a, ap))
+    for i in np.flatnonzero(~_rows_surely_equal(e_items, a_items, ap, raw)).tolist():
+        if not (ap and i == 0):
+            diffs.extend(_item_diffs(i, e_items[i], a_items[i], ap))
     return diffs
 
 
@@ -945,8 +981,38 @@ def verify_mission(link, expected: Mission, config: TransferConfig | None = None
         differences).
     """
     flavour = getattr(link, "flavour", "generic")
-    res = download_mission(link, config, progress, has_home=expected.has_home)
-    diffs = compare_missions(expected, res.mission, flavour)
+    cfg = config or TransferConfig()
+    e_items = list(expected.items)
+    n_e = len(e_items)
+    rows_e: list[bytes] = []
+    rows_a: list[bytes] = []
+    pack, fields = _ROW.pack, _ROW_FIELDS
+    bad = []
+
+    def on_item(item: MissionItem) -> None:
+        # The compare's rows, packed as each item arrives: the next item is already asked
+        # for, so this runs while the vehicle works instead of after the last item.
+        if item.seq == 0:  # (re)started download
+            rows_e.clear()
+            rows_a.clear()
+        i = len(rows_a)
+        try:
+            rows_a.append(pack(*fields(item)))
+            if i < n_e:
+                rows_e.append(pack(*fields(e_items[i])))
+        except (struct.error, TypeError):  # an odd field type: compare_missions packs and decides
+            bad.append(i)
+            rows_a.append(b"")
+
+    res = _with_restarts(lambda: _download_once(link, cfg, progress, expected.has_home, on_item), cfg)
+    a_items = list(res.mission.items)
+    if flavour == "ardupilot" and not e_items and len(a_items) == 1 or len(e_items) != len(a_items):
+        diffs = compare_missions(expected, res.mission, flavour)
+    else:
+        raw = None
+        if not bad and len(rows_e) == n_e and len(rows_a) == n_e:
+            raw = b"".join(rows_e) + b"".join(rows_a)
+        diffs = _compare(e_items, a_items, flavour, raw)
     if diffs:
         more = f" (+{len(diffs) - 3} more)" if len(diffs) > 3 else ""
         raise VerificationError("verification failed: " + "; ".join(diffs[:3]) + more,
