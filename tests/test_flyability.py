@@ -40,7 +40,7 @@ P95_MAX_M = 5.0
 NOT_YET = {
     # U-turns too tight for the turn radius are flown as bulbs outside the lanes (uavspline.turns:
     # lanes flown, lane ends passed, tests/test_turns.py)
-    "flaps.waypoints": "p95 6.1 m (max 10.1 m, no roll saturation, nothing cut across): the leg from the "
+    "flaps.waypoints": "p95 5.5 m (max 8.4 m, no roll saturation, nothing cut across): the leg from the "
                        "takeoff joins the circuit at the DO_JUMP target along the circuit's own direction (a "
                        "loop north of it: after the 130 m climb-out the 60 degree turn has no room), and the "
                        "end tangents' corners 2-3 and 4-5 are turned outside; the model flies the long "
