@@ -90,6 +90,8 @@ CUT_TURN_RADII = 1.0
 MIN_SINGLE_TURN_DEG = 100.0
 #: Join distances tried along the leg after a single corner's turn, per planning radius.
 _JOIN_STEPS_PER_RADIUS = 8
+#: ... after a first pass at this many per planning radius.
+_JOIN_COARSE_PER_RADIUS = 2
 #: The join after a single corner is searched this many planning radii along the leg at most.
 _JOIN_MAX_RADII = 8.0
 #: Vertices of a single corner's turn that turn less than this are dropped (radians).
@@ -857,14 +859,24 @@ def _plan_single(V, p, q, room_next, k_max, step_rad, straight_m=0.0):
         s0 = p + e * u_in
         start = (s0[0], s0[1], th0)
         reach = min(d_max, _JOIN_MAX_RADII * rho)
-        ds = np.linspace(0.0, reach, max(2, int(math.ceil(_JOIN_STEPS_PER_RADIUS * reach / rho)) + 1))
         best = None
-        for d in ds:
-            J = p + d * u_out
-            word, segs = dubins_shortest(start, (J[0], J[1], th1), rho)
-            L = sum(s for _, s in segs)
-            if best is None or L < best[0] - 1e-9 * rho:
-                best = (L, float(d), word, segs)
+
+        def search(ds, best):
+            for d in ds:
+                J = p + d * u_out
+                word, segs = dubins_shortest(start, (J[0], J[1], th1), rho)
+                L = sum(s for _, s in segs)
+                if best is None or L < best[0] - 1e-9 * rho:
+                    best = (L, float(d), word, segs)
+            return best
+
+        # coarse (half a radius), then fine around the best (the Python work is per Dubins path)
+        coarse = max(2, int(math.ceil(_JOIN_COARSE_PER_RADIUS * reach / rho)) + 1)
+        best = search(np.linspace(0.0, reach, coarse), best)
+        h = reach / (coarse - 1)
+        fine = np.linspace(max(0.0, best[1] - h), min(reach, best[1] + h),
+                           2 * int(_JOIN_STEPS_PER_RADIUS / _JOIN_COARSE_PER_RADIUS) + 1)
+        best = search(fine, best)
         L, d, word, segs = best
         J = p + d * u_out
         # the join is chosen on the shortest paths; the one flown has straights between its
