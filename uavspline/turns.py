@@ -269,7 +269,7 @@ def dubins_shortest(start, end, radius_m: float, words=None):
     for word, tpq in _words(d, a, b).items():
         if allowed is not None and word not in allowed:
             continue
-        segs = tuple((k, v * rho) for k, v in zip(word, tpq))
+        segs = tuple((k, max(0.0, v * rho)) for k, v in zip(word, tpq))  # no -1e-323 (denormal headings)
         x, y, th = x0, y0, th0
         for k, L in segs:
             x, y, th = _advance(x, y, th, k, L, rho)
