@@ -12,17 +12,17 @@ from __future__ import annotations
 import functools
 import gc
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Iterable, Sequence
 
 import numpy as np
 
 from uavspline.densify import DensifyResult, densify
 from uavspline.errors import InfeasibleError, InputError
-from uavspline.mission import (DO_JUMP, NAV_TAKEOFF, NAV_VTOL_LAND, NAV_VTOL_TAKEOFF, NAV_WAYPOINT, Mission,
-                               MissionItem)
+from uavspline.mission import (DO_JUMP, DO_LAND_START, NAV_TAKEOFF, NAV_VTOL_LAND, NAV_VTOL_TAKEOFF,
+                               NAV_WAYPOINT, Mission, MissionItem)
 from uavspline.path import CollapsedRun, RunPath, build_run_path
-from uavspline.runs import DenseRun, Run, RunSplit, jump_legs, reassemble, split_runs
+from uavspline.runs import DenseRun, Run, RunSplit, jump_legs, reassemble, split_runs, with_leg_runs
 
 #: ArduPlane runs its mission update at 10 Hz and completes at most one waypoint per update;
 #: legs shorter than a few updates' worth of flight make it fall behind the mission.
@@ -64,6 +64,10 @@ class RunResult:
         Dense waypoints in local east, north and altitude.
     dense_seqs : tuple of int
         Output seq of the dense waypoints.
+    start_seq : int or None
+        Input seq of the item whose position the curve starts at, when not the first node's:
+        the leg from a takeoff starts where the aircraft takes off (home, or where a quadplane
+        landed), not at the takeoff's own lat/lon.
     """
 
     run: Run
@@ -74,6 +78,7 @@ class RunResult:
     dense: DensifyResult | None
     dense_enu: np.ndarray
     dense_seqs: tuple = ()
+    start_seq: int | None = None
 
 
 @dataclass(frozen=True)
@@ -265,12 +270,26 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
     frame = frame_for_mission(mission) if split.runs or split.legs else None
     lap("validate, split into runs")
 
-    # --- geometry per run
+    # --- legs between two anchors that must be flown as a curve, then geometry per run
+    climb_outs = {}
+    if split.legs and turns != "inside":
+        legs, climb_outs = _tangent_legs(mission, split, frame, lim["climb_rad"])
+        split = with_leg_runs(split, legs, mission)
     tangents = _end_tangents(mission, split, frame) if split.runs else {}
-    built = []
+    built = [None] * len(split.runs)
     collapsed = []
-    for r_i, run in enumerate(split.runs):
+    # runs of two nodes (legs between anchors) last: they join their neighbours' curves along
+    # the directions those really have at the shared node
+    order = sorted(range(len(split.runs)), key=lambda r: len(split.runs[r].nodes) == 2)
+    for r_i in order:
+        run = split.runs[r_i]
         nodes = [items[i] for i in run.nodes]
+        straight = 0.0
+        if run.nodes[0] in climb_outs:
+            # a takeoff's leg starts where the aircraft takes off (ArduPlane ignores the
+            # takeoff's lat/lon), at the takeoff's altitude, and climbs out straight
+            origin, straight = climb_outs[run.nodes[0]]
+            nodes[0] = replace(nodes[0], lat_deg=items[origin].lat_deg, lon_deg=items[origin].lon_deg)
         e, n, _ = frame.geodetic_to_enu([it.lat_deg for it in nodes], [it.lon_deg for it in nodes],
                                         [0.0] * len(nodes))
         alt = [it.alt_m for it in nodes]
@@ -282,22 +301,28 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
         seqs = tuple(it.seq for it in nodes)
         extent = float(np.max(np.hypot(pts[:, 0] - pts[0, 0], pts[:, 1] - pts[0, 1])))
         if extent < 1e-3:  # every node on one spot: nothing to smooth, keep as drawn
-            built.append((run, seqs, pts, None))
+            built[r_i] = (run, seqs, pts, None)
             continue
         lap("project")
         t0, t1 = tangents.get(r_i, (None, None))
+        if len(run.nodes) == 2:
+            t0, t1 = _joined_tangents(split, built, r_i, t0, t1)
+        if run.nodes[0] in climb_outs and t0 is None:
+            d = pts[1, :2] - pts[0, :2]
+            t0 = d / float(np.hypot(*d))
         try:
             path = build_run_path(pts, lim["k_h_1_m"], lim["k_v_1_m"], sample_tol_m=min(tol_h, tol_v),
                                   min_step_m=max(0.02, min_spacing_m / 10.0),
                                   max_step_m=min(100.0, max_spacing_m / 8.0), seqs=seqs, timings=timings,
-                                  start_tangent=t0, end_tangent=t1, turns=turns)
+                                  start_tangent=t0, end_tangent=t1, turns=turns, start_straight_m=straight)
         except CollapsedRun:
             collapsed.append(seqs)
-            built.append((run, seqs, pts, None))
+            built[r_i] = (run, seqs, pts, None)
             lap.t = lap._now()
             continue
         lap.t = lap._now()
-        built.append((run, seqs, pts, path))
+        built[r_i] = (run, seqs, pts, path)
+    collapsed.sort()
 
     # --- deviation limit
     if max_deviation_m is not None:
@@ -405,7 +430,8 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
         else:
             attach = np.full(len(sc), -1)
         dense_runs.append(DenseRun(attach=attach.tolist(), template=template, columns=columns))
-        run_results.append(RunResult(run, seqs[0], seqs[-1], seqs, path, d, enu))
+        start = items[climb_outs[run.nodes[0]][0]].seq if run.nodes[0] in climb_outs else None
+        run_results.append(RunResult(run, seqs[0], seqs[-1], seqs, path, d, enu, start_seq=start))
     new, origin = reassemble(mission, split, dense_runs)
     # output seqs of each run's dense waypoints, in order
     dense_out = np.nonzero(origin < 0)[0]
@@ -414,7 +440,7 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
     for rr in run_results:
         k = 0 if rr.dense is None else rr.dense.count
         final_runs.append(RunResult(rr.run, rr.first_seq, rr.last_seq, rr.node_seqs, rr.path, rr.dense,
-                                    rr.dense_enu, tuple(dense_out[pos:pos + k].tolist())))
+                                    rr.dense_enu, tuple(dense_out[pos:pos + k].tolist()), rr.start_seq))
         pos += k
     # not validated again here: every writer and uploader validates what it sends, and the tests
     # check that what smooth_mission returns passes
@@ -473,7 +499,9 @@ def _outside_turns_report(runs) -> list:
             i = int(np.searchsorted(S.s_m, p.s_vertex_m[a], side="left"))
             j = int(np.searchsorted(S.s_m, p.s_vertex_m[end], side="right"))
             exc = hull(np.column_stack([S.east_m[i:j], S.north_m[i:j]]))
-            rows.append({"first_seq": rr.node_seqs[a], "last_seq": rr.node_seqs[b],
+            # a turn on the leg from a takeoff starts where the aircraft takes off
+            first = rr.start_seq if (a == 0 and rr.start_seq is not None) else rr.node_seqs[a]
+            rows.append({"first_seq": first, "last_seq": rr.node_seqs[b],
                          "seqs": list(rr.node_seqs[a:b + 1]), "words": list(t.words),
                          "radius_m": t.radius_m, "planned_length_m": t.length_m,
                          "inside_miss_m": t.inside_miss_m,
@@ -521,6 +549,138 @@ def takeoff_origin(mission: Mission, index: int) -> int | None:
     if home is not None and home.has_position and (home.lat_deg, home.lon_deg) != (0.0, 0.0):
         return 0
     return None
+
+
+#: A leg between two anchors is flown as a curve when the direction an end must be met along
+#: differs from the leg's by more than this (degrees).
+LEG_TANGENT_MIN_DEG = 1.0
+
+
+def climb_out_m(mission: Mission, index: int, origin: int, climb_rad: float) -> float:
+    """Distance a NAV_TAKEOFF at ``index`` climbs straight from ``origin`` (an item index, from
+    :func:`takeoff_origin`) before it is done: its altitude above the origin at the climb
+    angle ``climb_rad``. ArduPlane holds the launch heading until the takeoff altitude."""
+    items = mission.items
+    to, at = items[index], items[origin]
+    if origin == 0 and mission.has_home:
+        # home's altitude is AMSL; relative and terrain frames count from it
+        gain = to.alt_m - at.alt_m if to.frame in (0, 5) else to.alt_m
+    else:
+        gain = to.alt_m - at.alt_m if to.frame == at.frame else to.alt_m
+    return max(0.0, float(gain)) / math.tan(climb_rad) if climb_rad > 0 else 0.0
+
+
+def _tangent_legs(mission: Mission, split: RunSplit, frame, climb_rad: float):
+    """Legs between two anchors (no run covers them) whose ends are flown along directions
+    other than the leg's, so the straight leg would make a corner there.
+
+    A leg's end must be met along a direction of its own when it is a DO_JUMP's target or
+    source (the jump leg, see :func:`_end_tangents`) or the first waypoint after a takeoff
+    (the climb-out); the leg from a NAV_TAKEOFF starts at the takeoff's origin along the
+    climb-out (the direction to the leg's end) and must arrive at a jump target or source
+    along the jump leg. Returns the legs ``[(a, b), ...]`` and, for the takeoff legs among
+    them, ``{a: (origin index, climb-out distance m)}``.
+    """
+    items = mission.items
+    covered = {(a, b) for r in split.runs for a, b in zip(r.nodes[:-1], r.nodes[1:])}
+    free = [(a, b) for a, b in split.legs if (a, b) not in covered]
+    node_set = {i for leg in split.legs for i in leg} | {i for r in split.runs for i in r.nodes}
+    # a takeoff without a position (0/0: ArduPlane ignores it anyway) is no node: its leg runs
+    # from the origin to the next nav item, when only DO items lie between
+    for k, it in enumerate(items):
+        if it.command != NAV_TAKEOFF or k in node_set:
+            continue
+        b = k + 1
+        while b < len(items) and not items[b].is_nav and items[b].command not in (DO_JUMP, DO_LAND_START):
+            b += 1
+        if b < len(items) and b in node_set:
+            free.append((k, b))
+    if not free:
+        return [], {}
+    depart, arrive = {}, {}
+    for k, t in jump_legs(mission, node_set):
+        depart.setdefault(k, t)
+        arrive.setdefault(t, k)
+    wanted = set()
+    for a, b in free:
+        wanted.update((a, b))
+        for d in (depart, arrive):
+            for key in (a, b):
+                if key in d:
+                    wanted.add(d[key])
+    origins = {}
+    for a, b in free:
+        k = a - 1
+        while k >= 0 and not items[k].is_nav:
+            k -= 1
+        if k >= 0 and items[k].command in (NAV_TAKEOFF, NAV_VTOL_TAKEOFF):
+            o = takeoff_origin(mission, k)
+            if o is not None:
+                origins[a] = ("after", o)
+        if items[a].command == NAV_TAKEOFF:
+            o = takeoff_origin(mission, a)
+            if o is not None:
+                origins[a] = ("takeoff", o)
+        if a in origins:
+            wanted.add(origins[a][1])
+    wanted = sorted(wanted)
+    e, n, _ = frame.geodetic_to_enu([items[i].lat_deg for i in wanted], [items[i].lon_deg for i in wanted],
+                                    [0.0] * len(wanted))
+    pos = {i: np.array([x, y]) for i, x, y in zip(wanted, e, n)}
+
+    def unit(p, q):
+        d = pos[q] - pos[p]
+        L = float(np.hypot(*d))
+        return d / L if L > 0 else None
+
+    def differs(u, v):
+        return u is not None and v is not None and \
+            float(np.dot(u, v)) < math.cos(math.radians(LEG_TANGENT_MIN_DEG))
+
+    legs, climb = [], {}
+    for a, b in free:
+        end = None
+        if items[b].command == NAV_WAYPOINT and JUMP_TANGENTS:
+            end = unit(b, depart[b]) if b in depart else unit(arrive[b], b) if b in arrive else None
+        if items[a].command == NAV_TAKEOFF:
+            if a in origins and differs(unit(origins[a][1], b), end):
+                o = origins[a][1]
+                legs.append((a, b))
+                climb[a] = (o, climb_out_m(mission, a, o, climb_rad))
+            continue
+        start = None
+        if items[a].command == NAV_WAYPOINT:
+            if JUMP_TANGENTS and a in arrive:
+                start = unit(arrive[a], a)
+            elif JUMP_TANGENTS and a in depart:
+                start = unit(a, depart[a])
+            elif a in origins and origins[a][0] == "after":
+                start = unit(origins[a][1], a)
+        leg = unit(a, b)
+        if differs(start, leg) or differs(end, leg):
+            legs.append((a, b))
+    return legs, climb
+
+
+def _joined_tangents(split: RunSplit, built, r_i: int, t0, t1):
+    """End directions of the two-node run ``r_i``: where another run's curve (already in
+    ``built``) ends at its first node or starts at its last one, the direction that curve
+    really has there (a run's curve may not meet its nominal end direction: the bounding
+    widens a turn that has no room), so the two join without a corner; else ``t0``, ``t1``."""
+    a, b = split.runs[r_i].nodes
+    # the neighbours are the runs just before and after it (runs are in mission order)
+    for k, node, u in ((r_i - 1, a, 1.0), (r_i + 1, b, 0.0)):
+        if not 0 <= k < len(split.runs) or built[k] is None or built[k][3] is None:
+            continue
+        other = split.runs[k]
+        if (other.nodes[-1] if u == 1.0 else other.nodes[0]) != node:
+            continue
+        d = np.asarray(built[k][3].horizontal.spline(u, 1), dtype=float)
+        if u == 1.0:
+            t0 = d / float(np.hypot(*d))
+        else:
+            t1 = d / float(np.hypot(*d))
+    return t0, t1
 
 
 def _end_tangents(mission: Mission, split: RunSplit, frame) -> dict:
@@ -673,7 +833,8 @@ def _report(mission, new, split, runs, frame, lim, tol_h, tol_v, factor, max_ite
     bound, bound3, dense_total = 0.0, 0.0, 0
     for rr in runs:
         row = {"first_seq": rr.first_seq, "last_seq": rr.last_seq, "node_seqs": list(rr.node_seqs),
-               "frame": rr.run.frame, "dense_seqs": list(rr.dense_seqs)}
+               "frame": rr.run.frame, "dense_seqs": list(rr.dense_seqs),
+               "start_seq": rr.first_seq if rr.start_seq is None else rr.start_seq}
         if rr.path is None:
             row["smoothed"] = False
             run_rows.append(row)
