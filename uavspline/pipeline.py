@@ -570,6 +570,23 @@ def climb_out_m(mission: Mission, index: int, origin: int, climb_rad: float) -> 
     return max(0.0, float(gain)) / math.tan(climb_rad) if climb_rad > 0 else 0.0
 
 
+def _positions_en(items, indices, frame) -> dict:
+    """East/north (m) of the items at ``indices``, projected in one call, by item index."""
+    idx = sorted(indices)
+    e, n, _ = frame.geodetic_to_enu([items[i].lat_deg for i in idx], [items[i].lon_deg for i in idx],
+                                    [0.0] * len(idx))
+    return {i: np.array([x, y]) for i, x, y in zip(idx, e, n)}
+
+
+def _unit_between(pos: dict):
+    """``unit(a, b)``: the unit vector from item a to item b, None where they coincide."""
+    def unit(a, b):
+        d = pos[b] - pos[a]
+        L = float(np.hypot(*d))
+        return d / L if L > 0 else None
+    return unit
+
+
 def _tangent_legs(mission: Mission, split: RunSplit, frame, climb_rad: float):
     """Legs between two anchors (no run covers them) whose ends are flown along directions
     other than the leg's, so the straight leg would make a corner there.
@@ -623,15 +640,7 @@ def _tangent_legs(mission: Mission, split: RunSplit, frame, climb_rad: float):
                 origins[a] = ("takeoff", o)
         if a in origins:
             wanted.add(origins[a][1])
-    wanted = sorted(wanted)
-    e, n, _ = frame.geodetic_to_enu([items[i].lat_deg for i in wanted], [items[i].lon_deg for i in wanted],
-                                    [0.0] * len(wanted))
-    pos = {i: np.array([x, y]) for i, x, y in zip(wanted, e, n)}
-
-    def unit(p, q):
-        d = pos[q] - pos[p]
-        L = float(np.hypot(*d))
-        return d / L if L > 0 else None
+    unit = _unit_between(_positions_en(items, wanted, frame))
 
     def differs(u, v):
         return u is not None and v is not None and \
@@ -729,15 +738,7 @@ def _end_tangents(mission: Mission, split: RunSplit, frame) -> dict:
                        (arrive, B)):
             if key in d:
                 nodes.add(d[key])
-    nodes = sorted(nodes)
-    e, n, _ = frame.geodetic_to_enu([items[i].lat_deg for i in nodes], [items[i].lon_deg for i in nodes],
-                                    [0.0] * len(nodes))
-    pos = {i: np.array([x, y]) for i, x, y in zip(nodes, e, n)}
-
-    def unit(a, b):
-        d = pos[b] - pos[a]
-        L = float(np.hypot(*d))
-        return d / L if L > 0 else None
+    unit = _unit_between(_positions_en(items, nodes, frame))
 
     def bisector(u, v):
         if u is None or v is None:
