@@ -290,6 +290,31 @@ def _bracketed_newton_step(u, lo, hi, act, ui, f, df):
     return bad
 
 
+def _safeguarded_cubic_root(f_coef, fp_coef, target, t, rounds: int):
+    """t in [0, 1] with t (p1 + t (p2 + t p3)) = target, elementwise, by Newton kept inside
+    the bracket it shrinks (bisection where a step leaves it); ``fp_coef`` (q1, q2, q3) is the
+    derivative q1 + t (q2 + t q3), passed in the caller's own form so the bits do not change."""
+    p1, p2, p3 = f_coef
+    q1, q2, q3 = fp_coef
+    n = t.size
+    tlo, thi = np.zeros(n), np.ones(n)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        for _ in range(rounds):
+            f = t * (p1 + t * (p2 + t * p3)) - target
+            fp = q1 + t * (q2 + t * q3)
+            thi = np.where(f > 0, t, thi)
+            tlo = np.where(f <= 0, t, tlo)
+            tn = t - f / fp
+            t_next = np.where(np.isfinite(tn) & (tn >= tlo) & (tn <= thi), tn, 0.5 * (tlo + thi))
+            # a round that leaves every t as it was leaves the brackets too: all later
+            # rounds would repeat it, so stopping gives the same bits
+            done = np.array_equal(t_next, t)
+            t = t_next
+            if done:
+                break
+    return t
+
+
 def _arc_start(pp, s, sa, sb, ua, ub, rounds: int = 8, va=None, vb=None, span=None):
     """Starting u for the arc-length inversion between the samples (ua, sa) and (ub, sb).
 
@@ -318,23 +343,7 @@ def _arc_start(pp, s, sa, sb, ua, ub, rounds: int = 8, va=None, vb=None, span=No
     with np.errstate(divide="ignore", invalid="ignore"):
         frac = np.where(ds > 0, (s - sa) / ds, 0.0)
     frac = np.clip(frac, 0.0, 1.0)
-    target = frac * total
-    t = frac.copy()
-    tlo, thi = np.zeros(n), np.ones(n)
-    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        for _ in range(rounds):
-            f = t * (v0 + t * (0.5 * b + t * (c / 3.0))) - target
-            fp = v0 + t * (b + t * c)
-            thi = np.where(f > 0, t, thi)
-            tlo = np.where(f <= 0, t, tlo)
-            tn = t - f / fp
-            t_next = np.where(np.isfinite(tn) & (tn >= tlo) & (tn <= thi), tn, 0.5 * (tlo + thi))
-            # a round that leaves every t as it was leaves the brackets too: all later
-            # rounds would repeat it, so stopping gives the same bits
-            done = np.array_equal(t_next, t)
-            t = t_next
-            if done:
-                break
+    t = _safeguarded_cubic_root((v0, 0.5 * b, c / 3.0), (v0, b, c), frac * total, frac.copy(), rounds)
     t = np.where(np.isfinite(t), t, frac)
     return np.clip(ua + t * (ub - ua), ua, ub)
 
@@ -414,20 +423,7 @@ def _cubic_start(pp, s, ua, ub, rounds: int = 8):
     target = s - x0
     with np.errstate(divide="ignore", invalid="ignore"):
         t = np.clip(np.where(x1 > x0, target / (x1 - x0), 0.0), 0.0, 1.0)
-        tlo, thi = np.zeros(n), np.ones(n)
-        for _ in range(rounds):
-            f = t * (m0 + t * (a2 + t * a3)) - target
-            fp = m0 + t * (2.0 * a2 + t * (3.0 * a3))
-            thi = np.where(f > 0, t, thi)
-            tlo = np.where(f <= 0, t, tlo)
-            tn = t - f / fp
-            t_next = np.where(np.isfinite(tn) & (tn >= tlo) & (tn <= thi), tn, 0.5 * (tlo + thi))
-            # a round that leaves every t as it was leaves the brackets too: all later
-            # rounds would repeat it, so stopping gives the same bits
-            done = np.array_equal(t_next, t)
-            t = t_next
-            if done:
-                break
+    t = _safeguarded_cubic_root((m0, a2, a3), (m0, 2.0 * a2, 3.0 * a3), target, t, rounds)
     t = np.where(np.isfinite(t), t, 0.0)
     return np.clip(ua + t * du, ua, ub)
 

@@ -556,6 +556,18 @@ def takeoff_origin(mission: Mission, index: int) -> int | None:
 LEG_TANGENT_MIN_DEG = 1.0
 
 
+def _origin_after_takeoff(mission: Mission, index: int) -> int | None:
+    """Where the aircraft took off (:func:`takeoff_origin`) when the nav item before ``index``
+    is a takeoff; else None."""
+    items = mission.items
+    k = index - 1
+    while k >= 0 and not items[k].is_nav:
+        k -= 1
+    if k >= 0 and items[k].command in (NAV_TAKEOFF, NAV_VTOL_TAKEOFF):
+        return takeoff_origin(mission, k)
+    return None
+
+
 def climb_out_m(mission: Mission, index: int, origin: int, climb_rad: float) -> float:
     """Distance a NAV_TAKEOFF at ``index`` climbs straight from ``origin`` (an item index, from
     :func:`takeoff_origin`) before it is done: its altitude above the origin at the climb
@@ -627,13 +639,9 @@ def _tangent_legs(mission: Mission, split: RunSplit, frame, climb_rad: float):
                     wanted.add(d[key])
     origins = {}
     for a, b in free:
-        k = a - 1
-        while k >= 0 and not items[k].is_nav:
-            k -= 1
-        if k >= 0 and items[k].command in (NAV_TAKEOFF, NAV_VTOL_TAKEOFF):
-            o = takeoff_origin(mission, k)
-            if o is not None:
-                origins[a] = ("after", o)
+        o = _origin_after_takeoff(mission, a)
+        if o is not None:
+            origins[a] = ("after", o)
         if items[a].command == NAV_TAKEOFF:
             o = takeoff_origin(mission, a)
             if o is not None:
@@ -722,13 +730,9 @@ def _end_tangents(mission: Mission, split: RunSplit, frame) -> dict:
     took_off = {}
     for run in split.runs:
         A = run.nodes[0]
-        k = A - 1
-        while k >= 0 and not items[k].is_nav:
-            k -= 1
-        if k >= 0 and items[k].command in (NAV_TAKEOFF, NAV_VTOL_TAKEOFF):
-            origin = takeoff_origin(mission, k)
-            if origin is not None:
-                took_off[A] = origin
+        origin = _origin_after_takeoff(mission, A)
+        if origin is not None:
+            took_off[A] = origin
     # only the run ends and their neighbours are looked at: project just those
     nodes = set()
     for run in split.runs:
