@@ -14,7 +14,9 @@ Both clients are connected to the same vehicle at once, each on its own UDP conn
 alternately (A B B A ...), so that both see the same machine load; min and median of the runs.
 
 The radio case runs each seed with the client's fixed timeouts (``adaptive=False``: the
-client before RTT-based loss recovery) and with the default (adaptive) config.
+client before RTT-based loss recovery), with the default (adaptive) config, and with the default
+config but one download request at a time (``download_window=1``: the client before windowed
+downloads).
 
 Run: ``python benchmarks/bench_transfer.py [--quick] [--repeats N] [--no-radio] [--radio-runs N]``.
 Numbers, not asserts.
@@ -183,13 +185,15 @@ def main(argv=None) -> int:
     print(f"\n57600-baud radio emulation: {RADIO_BYTES_PER_S:.0f} B/s each way, 5% loss both ways; "
           f"default TransferConfig (1.5 s replies, 0.25 s item re-requests); {args.radio_runs} seeded runs "
           f"per size, each config on the same seeds: 'fixed' = adaptive=False (fixed 0.25 s "
-          f"re-requests, no upload resends: the client before RTT-based recovery), 'adaptive' = the default")
+          f"re-requests, no upload resends: the client before RTT-based recovery), 'adaptive' = the default, "
+          f"'window 1' = the default with one download request at a time (the client before windowed downloads)")
     print("theory min = bytes of the busier direction / rate (full duplex); half-duplex = (up + down) / rate, "
           "also the floor of any stop-and-wait transfer")
     print(f"{'items':>6} {'config':>9} {'theory s':>9} {'half-dup s':>10} {'up s (median)':>14} "
           f"{'verify s (median)':>18} {'up+verify s: min / median / max':>32} {'x theory':>9} "
           f"{'x half-dup':>10}  outcomes")
-    configs = (("fixed", TransferConfig(adaptive=False)), ("adaptive", TransferConfig()))
+    configs = (("fixed", TransferConfig(adaptive=False)), ("adaptive", TransferConfig()),
+               ("window 1", TransferConfig(download_window=1)))
     for n in ((100,) if args.quick else (100, 1000)):
         mission = make_mission(n)
         runs = args.radio_runs if n <= 100 else max(1, args.radio_runs // 3)

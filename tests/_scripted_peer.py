@@ -19,6 +19,8 @@ final_ack_delay seconds before the final ACK
 no_final_ack    True: never send the final ACK
 download_ack    code: answer MISSION_REQUEST_LIST with this ACK instead of a count
 stray           True: also send requests from system 7, and a fence request, before each real one
+download_strict True: serve a download as PX4's handle_mission_request_both does: only the next
+                seq or the one before it; any other seq ends the download with MAV_MISSION_ERROR
 """
 from __future__ import annotations
 
@@ -43,6 +45,9 @@ class ScriptedVehicle:
         self.counts_received = 0
         self.items_received = []  # seqs in arrival order
         self.acks_received = []
+        self.download_requests = []  # seqs of MISSION_REQUEST_INT received, in order
+        self.request_lists = 0
+        self._expected = None  # download_strict: the next seq it serves (None: no download)
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, daemon=True)
 
@@ -146,8 +151,20 @@ class ScriptedVehicle:
                 if "download_ack" in s:
                     self._ack(s["download_ack"])
                     continue
+                self.request_lists += 1
+                self._expected = 0
                 self.conn.mav.mission_count_send(255, 190, len(self.items), 0)
             elif t == "MISSION_REQUEST_INT" and msg.seq < len(self.items):
+                self.download_requests.append(msg.seq)
+                if s.get("download_strict"):
+                    if self._expected is None:
+                        continue  # no download going on: ignored, as PX4 in its idle state
+                    if msg.seq == self._expected:
+                        self._expected += 1
+                    elif msg.seq != self._expected - 1:
+                        self._expected = None
+                        self._ack(1)  # MAV_MISSION_ERROR: "Unexpected waypoint index, aborting"
+                        continue
                 d = dict(self.items[msg.seq])
                 for k in ("mavpackettype", "target_system", "target_component"):
                     d.pop(k, None)

@@ -116,8 +116,9 @@ def test_download_re_requests_a_lost_item_after_the_measured_round_trip_not_the_
     with connect(sim.client_url) as link:
         assert upload_mission(link, m, PATIENT).acked
     tap = Tap(lambda d, msgid, seq: d == "down" and msgid == MSG_ITEM_INT and seq == 5)
-    # 50 ms each way: a 0.1 s round trip, well under the configured 1 s re-request time
-    cfg = TransferConfig(reply_timeout_s=1.5, item_timeout_s=1.0)
+    # 50 ms each way: a 0.1 s round trip, well under the configured 1 s re-request time.
+    # One request at a time (a window sees the gap sooner: tests/test_download_window.py)
+    cfg = TransferConfig(reply_timeout_s=1.5, item_timeout_s=1.0, download_window=1)
     with Relay(sim.port, Faults(delay_s=0.05), Faults(delay_s=0.05), hook=tap) as relay, \
             connect(relay.client_url) as link:
         res = download_mission(link, cfg)
@@ -138,7 +139,7 @@ def test_download_with_adaptive_off_keeps_the_fixed_item_timeout(sim):
     with connect(sim.client_url) as link:
         assert upload_mission(link, m, PATIENT).acked
     tap = Tap(lambda d, msgid, seq: d == "down" and msgid == MSG_ITEM_INT and seq == 5)
-    cfg = TransferConfig(reply_timeout_s=1.5, item_timeout_s=0.6, adaptive=False)
+    cfg = TransferConfig(reply_timeout_s=1.5, item_timeout_s=0.6, adaptive=False, download_window=1)
     with Relay(sim.port, hook=tap) as relay, connect(relay.client_url) as link:
         res = download_mission(link, cfg)
         linger()

@@ -133,6 +133,12 @@ class TransferConfig:
     MISSION_COUNT
     and MISSION_REQUEST_LIST keep ``reply_timeout_s``: a duplicate of either resets MAVSDK's
     server.
+
+    ``download_window``: at most this many MISSION_REQUEST_INT in flight during a download
+    (1: one request at a time, the client before windowed downloads). Used only with the
+    vehicles whose source shows it is safe (:data:`DOWNLOAD_WINDOW_MODES`: ArduPilot and the
+    MAVSDK vehicle, not PX4); the window adapts to loss (halved on a loss, grown by one per
+    window of items received in order); see :func:`_fetch_windowed`.
     """
 
     reply_timeout_s: float = 1.5
@@ -145,6 +151,7 @@ class TransferConfig:
     min_retry_timeout_s: float = 0.05
     item_resends: int = 1
     item_resend_next: bool = True
+    download_window: int = 8
 
     @classmethod
     def fast(cls) -> "TransferConfig":
@@ -217,6 +224,7 @@ class DownloadResult:
     float_items: int = 0  # items that came as float MISSION_ITEM (less precise)
     re_requests: int = 0  # item requests sent again (lost request or lost item)
     retry_timeout_s: float | None = None  # the RTT-based re-request time at the end (adaptive)
+    window: int = 1  # most requests in flight at once (1: one at a time)
 
 
 # --- conversions --------------------------------------------------------------------------
@@ -731,15 +739,202 @@ def download_mission(link, config: TransferConfig | None = None,
         error ACK from the vehicle.
     """
     cfg = config or TransferConfig()
-    return _with_restarts(lambda: _download_once(link, cfg, progress, has_home), cfg)
+    return _download(link, cfg, progress, has_home)
+
+
+#: The flavours whose mission server may get several MISSION_REQUEST_INT in flight, and how a
+#: lost item is asked for again: ``"selective"`` (that seq alone) or ``"go-back"`` (every seq
+#: from the lowest missing one, in order). Other flavours (PX4) get one request at a time.
+#: Why, from the servers' source (see :func:`_fetch_windowed`):
+#:
+#: * ArduPilot (``libraries/GCS_MAVLink/MissionItemProtocol.cpp``,
+#:   ``MissionItemProtocol::handle_mission_request_int``, reached from
+#:   ``GCS_MAVLINK::handle_mission_request_int`` in ``GCS_Common.cpp``) keeps no download
+#:   state at all: every request is answered on its own from storage
+#:   (``MissionItemProtocol_Waypoints::get_item``: ``read_cmd_from_storage(seq)``); only a
+#:   seq >= the item count gets MAV_MISSION_ERROR (with a MISSION_COUNT), never sent by us, and
+#:   an upload in progress gets DENIED whatever the window. Several requests in flight are
+#:   several independent answers; a lost one is asked for alone.
+#: * MAVSDK's server, which the simulated vehicle is (``src/mavsdk/core/
+#:   mavlink_mission_transfer_server.cpp``, ``SendOutgoingMission::process_mission_request_int``)
+#:   keeps ``_next_sequence``, the seq after the last item it sent: a request for exactly it is
+#:   answered (and resets ``_retries_done``), one *ahead* of it is ignored ("sequence
+#:   incorrect"), one *behind* it is answered and moves ``_next_sequence`` back to just after
+#:   it (at most ``retries`` = 5 such re-sends in a row, then the server gives the download up).
+#:   No error ACK in any case. So requests in order are all answered, in order; after a loss the
+#:   client must ask again from the lowest missing seq *in order*, even for items it holds
+#:   (go-back-N), which always answers and walks the server's pointer forward again. It
+#:   announces MAV_AUTOPILOT_GENERIC (checked: ``autopilot=0`` in its heartbeat), flavour
+#:   ``"generic"``. An unknown generic vehicle that rejects a windowed request with an error ACK
+#:   or goes silent is served again from the start one request at a time (:func:`_download`).
+#: * PX4 (``src/modules/mavlink/mavlink_mission.cpp``,
+#:   ``MavlinkMissionManager::handle_mission_request_both``) accepts only ``_transfer_seq`` (the
+#:   next) or ``_transfer_seq - 1`` (again); any other seq switches it to idle with
+#:   MAV_MISSION_ERROR: one lost request in a window would abort the download. Not listed.
+DOWNLOAD_WINDOW_MODES: dict[str, str] = {"ardupilot": "selective", "generic": "go-back"}
+
+
+def download_window(config: TransferConfig, flavour: str) -> int:
+    """Requests in flight a download of this flavour may use: ``config.download_window`` where
+    :data:`DOWNLOAD_WINDOW_MODES` allows it, else 1."""
+    return max(1, int(config.download_window)) if flavour in DOWNLOAD_WINDOW_MODES else 1
+
+
+class _WindowRefused(_Stall):
+    """An error ACK during a windowed download (a vehicle that does not take several requests in
+    flight): the download starts again at once with one request at a time."""
+
+
+def _download(link, cfg: TransferConfig, progress, has_home, on_item=None) -> DownloadResult:
+    """:func:`_download_once` with restarts; after a refused window or a stall of a windowed
+    download, every further attempt asks for one item at a time."""
+    window = download_window(cfg, getattr(link, "flavour", "generic"))
+
+    def once() -> DownloadResult:
+        nonlocal window
+        try:
+            return _download_once(link, cfg, progress, has_home, on_item, window)
+        except _WindowRefused:
+            window = 1
+            return _download_once(link, cfg, progress, has_home, on_item, 1)
+        except _Stall:
+            window = 1
+            raise
+    return _with_restarts(once, cfg)
+
+
+def _fetch_windowed(rx, send_request, ack, n: int, cfg: TransferConfig, timer: RetryTimer,
+                    window: int, selective: bool, deliver) -> tuple[int, int]:
+    """The item phase of a download with up to ``window`` MISSION_REQUEST_INT in flight.
+
+    Requests go out in seq order while fewer than ``cwnd`` items from the lowest missing one
+    (``base``) are outstanding; items are kept by seq (duplicates and out-of-order ones never
+    taken twice) and handed to ``deliver`` in seq order. Loss (see :data:`DOWNLOAD_WINDOW_MODES`
+    for the servers' rules): an item above ``base`` while ``base`` is missing means ``base`` was
+    lost (loopback and radio links do not reorder), so it is asked for again at once, once per
+    ``base``; no progress on ``base`` for the RTT-based time (as the one-at-a-time loop: doubled
+    per attempt, ``retries`` attempts, the last one waits out the full patience) asks again too.
+    ``selective``: ``base`` alone. Otherwise (go-back-N, MAVSDK) every seq from ``base`` in order,
+    or from just after the last item received if that is lower: MAVSDK's pointer then sits there
+    (a late duplicate request moved it back, or a request of the walk was lost) and a request
+    ahead of it would be ignored. Each loss halves ``cwnd`` (not below 1); each item received in
+    order grows it by ``1/cwnd`` (one per window of items), up to ``window``: on a lossy radio the
+    window settles where the link's bandwidth-delay product is covered without making every loss
+    cost a window of re-requests. Karn: only items requested once are RTT samples.
+
+    Returns (re_requests, largest number of requests in flight).
+    """
+    monotonic = time.monotonic
+    got: list = [None] * n
+    sends = [0] * n  # requests sent per seq
+    t_sent = [0.0] * n  # when seq was last requested
+    t_first = [0.0] * n  # ... and first requested
+    base = nxt = done = 0
+    cwnd = float(window)
+    most = 1
+    attempt = 0  # re-requests of base without progress
+    recover = -1  # base already asked for again because a later item came
+    last_rx = -1  # seq of the last item received (new or duplicate)
+    re_requests = 0
+    adaptive = cfg.adaptive
+    patience = (cfg.retries + 1) * cfg.item_timeout_s
+    item_types = ("MISSION_ITEM_INT", "MISSION_ITEM")
+
+    def request(seq: int) -> None:
+        nonlocal re_requests
+        send_request(seq)
+        now = monotonic()
+        k = sends[seq]
+        if k:
+            re_requests += 1
+        else:
+            t_first[seq] = now
+        sends[seq] = k + 1
+        t_sent[seq] = now
+
+    while True:
+        limit = base + int(cwnd)
+        if limit > n:
+            limit = n
+        while nxt < limit:
+            if not (selective and got[nxt] is not None):
+                request(nxt)
+            nxt += 1
+        if nxt - base > most:
+            most = nxt - base
+        while done < base:  # after the requests: the vehicle works meanwhile
+            deliver(got[done])
+            done += 1
+        if base == n:
+            return re_requests, most
+        if not adaptive:
+            deadline = t_sent[base] + cfg.item_timeout_s
+        elif attempt:
+            deadline = t_sent[base] + timer.timeout(attempt)
+            if attempt == cfg.retries:  # the last try waits out the full patience
+                deadline = max(deadline, t_first[base] + patience)
+        else:
+            deadline = t_sent[base] + timer.rto
+        msg = rx.get(deadline, _DOWN_TYPES)
+        if msg is None:
+            if monotonic() < deadline:
+                continue
+            attempt += 1
+            if attempt > cfg.retries:
+                raise _Stall(f"item {base} of {n} not received after {cfg.retries + 1} "
+                             f"requests", code=None, seq=base)
+            cwnd = max(1.0, cwnd / 2)
+            recover = base
+            if selective:
+                request(base)
+            else:
+                nxt = min(base, last_rx + 1)
+            continue
+        t = msg.get_type()
+        if t in item_types:
+            s = int(msg.seq)
+            if s < 0 or s >= n:
+                continue
+            last_rx = s
+            if got[s] is not None:
+                continue  # a duplicate, or an answer to a go-back request
+            got[s] = msg
+            if s == base:
+                if sends[s] == 1 and adaptive and (s < 8 or not s & 7):
+                    timer.sample(monotonic() - t_sent[s])  # requested once: unambiguous
+                old = base
+                base += 1
+                while base < n and got[base] is not None:
+                    base += 1
+                attempt = 0
+                if cwnd < window:
+                    cwnd = min(float(window), cwnd + (base - old) / cwnd)
+                if base == n:
+                    ack(MAV_MISSION_ACCEPTED)
+            else:
+                if sends[s] == 1 and adaptive and (s < 8 or not s & 7):
+                    timer.sample(monotonic() - t_sent[s])
+                if s > base and recover != base:
+                    recover = base  # base was lost (request or item): ask again now, once
+                    cwnd = max(1.0, cwnd / 2)
+                    if selective:
+                        request(base)
+                    else:
+                        nxt = base
+        elif t == "MISSION_ACK" and int(msg.type) != MAV_MISSION_ACCEPTED:
+            raise _WindowRefused(f"download aborted by the vehicle at seq {base}: "
+                                 f"{result_message(msg.type)}", code=int(msg.type), seq=base)
 
 
 def _download_once(link, config: TransferConfig | None = None,
                    progress: Callable[[int, int], None] | None = None,
                    has_home: bool | None = None,
-                   on_item: Callable[[MissionItem], None] | None = None) -> DownloadResult:
+                   on_item: Callable[[MissionItem], None] | None = None,
+                   window: int | None = None) -> DownloadResult:
     cfg = config or TransferConfig()
     flavour = getattr(link, "flavour", "generic")
+    if window is None:
+        window = download_window(cfg, flavour)
     t0 = time.monotonic()
     rx = _Rx(link)
     ts, tc = rx.ts, rx.tc
@@ -784,7 +979,24 @@ def _download_once(link, config: TransferConfig | None = None,
         requested = -1  # the seq of the last MISSION_REQUEST_INT sent
         t_req = 0.0  # when it first went out
         item_timeout = cfg.item_timeout_s
-        for seq in range(n):
+        used = 1
+        windowed = window > 1 and n > 1
+        if windowed:
+            def deliver(msg) -> None:
+                nonlocal floats
+                if msg.get_type() == "MISSION_ITEM":
+                    floats += 1
+                item = item_from_msg(msg)
+                items.append(item)
+                if on_item is not None:
+                    on_item(item)
+                if progress is not None:
+                    progress(len(items), n)
+
+            re_requests, used = _fetch_windowed(rx, send_request, ctl.ack, n, cfg, timer, window,
+                                                DOWNLOAD_WINDOW_MODES.get(flavour) == "selective",
+                                                deliver)
+        for seq in range(0 if windowed else n):
             got = None
             for attempt in range(cfg.retries + 1):
                 if attempt or requested != seq:
@@ -858,7 +1070,7 @@ def _download_once(link, config: TransferConfig | None = None,
     mission = Mission(items=tuple(items), has_home=bool(has_home and n > 0),
                       meta={"source": "vehicle", "opaque_id": opaque})
     return DownloadResult(mission, time.monotonic() - t0, opaque, floats, re_requests,
-                          timer.timeout() if cfg.adaptive else None)
+                          timer.timeout() if cfg.adaptive else None, used)
 
 
 # --- verification ---------------------------------------------------------------------------
@@ -1027,7 +1239,7 @@ def verify_mission(link, expected: Mission, config: TransferConfig | None = None
             bad.append(i)
             rows_a.append(b"")
 
-    res = _with_restarts(lambda: _download_once(link, cfg, progress, expected.has_home, on_item), cfg)
+    res = _download(link, cfg, progress, expected.has_home, on_item)
     a_items = list(res.mission.items)
     if flavour == "ardupilot" and not e_items and len(a_items) == 1 or len(e_items) != len(a_items):
         diffs = compare_missions(expected, res.mission, flavour)
