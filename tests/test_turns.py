@@ -655,3 +655,150 @@ def test_survey_bulbs_in_the_report_are_bounded_and_straight_between_reversals(m
         gaps = reversal_gaps(sp, k, n=400_001)
         short += int(np.sum(gaps < 0.95 * REVERSAL_STRAIGHT_TURN_RADII / k))
     assert short <= 2 * end_bulbs
+
+
+# ------------------------------------------------- the vectorised inside check, against its loop
+
+def _inside_misses_loop(P, groups, k_max):
+    """The batched inside check as a loop over the groups (the code before it was
+    vectorised, verbatim but for the polygons, made one by one here)."""
+    from uavspline.bound import bound_polyline
+    from uavspline.path import subdivide_for_corners
+    from uavspline.smooth import spline_from_polyline
+
+    if not groups:
+        return []
+    subs = []
+    polys = [subdivide_for_corners(P[max(a - 1, 0):min(b + 1, len(P) - 1) + 1], k_max)[0]
+             for a, b in groups]
+    first_leg = np.array([poly[1] - poly[0] for poly in polys])
+    heading = first_leg / np.hypot(first_leg[:, 0], first_leg[:, 1])[:, None]  # _unit of each
+    for (a, b), poly, h0 in zip(groups, polys, heading):
+        M = np.array([[h0[0], -h0[1]], [h0[1], h0[0]]])
+        loc = (poly - poly[0]) @ M
+        wp = (P[a:b + 1] - poly[0]) @ M
+        subs.append((loc, wp))
+    # the local curve lies in the hull of its polygon: no waypoint is further from it than
+    # from the polygon's farthest vertex (where a collapse in the batch ran into the
+    # connectors, this caps it at what the group alone would give)
+    caps = _farthest_loop([wp for _, wp in subs], [loc for loc, _ in subs]).tolist()
+    extent = max(float(np.abs(loc).max()) for loc, _ in subs)
+    D = max(100.0 / k_max, 3.0 * extent)
+    rows, spans, wps = [np.array([[-D, 0.0]])], [], []
+    x0 = np.array([0.0, 0.0])
+    n_rows = 1
+    for i, (loc, wp) in enumerate(subs):
+        piece = loc + x0
+        spans.append((n_rows, n_rows + len(piece) - 1))
+        wps.append(wp + x0)
+        rows.append(piece)
+        n_rows += len(piece)
+        # out along the last leg, then turn to +x in steps of at most 90 degrees (on Python
+        # floats: the same IEEE arithmetic as on numpy scalars, without their overhead)
+        (px, py), (qx, qy) = piece[-2:].tolist()
+        dx, dy = qx - px, qy - py
+        ell = float(np.hypot(dx, dy))
+        hx, hy = dx / ell, dy / ell
+        pts = [(qx + D * hx, qy + D * hy)]
+        ang = math.atan2(hy, hx)
+        steps = int(math.ceil(abs(ang) / (0.5 * math.pi) - 1e-9))
+        for j in range(1, steps + 1):
+            a_j = ang * (1.0 - j / steps)
+            x, y = pts[-1]
+            pts.append((x + D * math.cos(a_j), y + D * math.sin(a_j)))
+        lx, ly = pts[-1]
+        if i + 1 < len(subs):
+            x0 = np.array([max(lx + D, float(x0[0]) + 2.0 * extent + 5.0 * D), ly])
+        else:
+            pts.append((lx + D, ly + 0.0))
+        rows.append(np.array(pts, dtype=float))
+        n_rows += len(pts)
+    batch = np.concatenate(rows)
+    origin_xy = batch[0].copy()
+    res = bound_polyline(batch - origin_xy, k_max)
+    pts = res.points + origin_xy
+    pts[0], pts[-1] = batch[0], batch[-1]
+    spline = spline_from_polyline(pts)
+    n_span = 2 * len(pts) - 2
+    orig = np.asarray(res.origin, dtype=float)
+    s0, s1 = np.array(spans, dtype=float).reshape(-1, 2).T
+    j0 = np.searchsorted(orig, s0 - 0.5, side="left").tolist()
+    j1 = (np.searchsorted(orig, s1 + 0.5, side="right") - 1).tolist()
+    # every group's curve samples in one evaluation (scipy evaluates point by point: the
+    # same values as one call per group)
+    grids = [np.linspace(max(0.0, 2.0 * (a - 1) / n_span), min(1.0, 2.0 * (b + 1) / n_span),
+                         max(16, 40 * (b - a + 3)) + 1) for a, b in zip(j0, j1)]
+    q_all = spline(np.concatenate(grids))
+    ends = np.cumsum([grid.size for grid in grids])
+    curves = np.split(q_all, ends[:-1])
+    worst = _farthest_loop(wps, curves, nearest=True)
+    return [min(v, cap) for v, cap in zip(worst.tolist(), caps)]
+
+
+def _farthest_loop(points, others, nearest=False):
+    """Per group k: the largest distance from ``points[k]`` (m_k, 2) to ``others[k]`` (q_k, 2)
+    (``nearest``: to the nearest of ``others[k]``, then the largest over ``points[k]``), all
+    groups in one pass over their (point, other) pairs."""
+    n_o = np.array([len(o) for o in others], dtype=np.int64)
+    n_p = np.array([len(p) for p in points], dtype=np.int64)
+    per_point = np.repeat(n_o, n_p)  # pairs of each point
+    o_first = np.repeat(np.repeat(np.concatenate([[0], np.cumsum(n_o)[:-1]]), n_p), per_point)
+    pair_start = np.concatenate([[0], np.cumsum(per_point)[:-1]])
+    within = np.arange(int(per_point.sum())) - np.repeat(pair_start, per_point)
+    o = np.concatenate(others)[o_first + within]
+    p = np.repeat(np.concatenate(points), per_point, axis=0)
+    d = np.hypot(o[:, 0] - p[:, 0], o[:, 1] - p[:, 1])
+    per_p = (np.minimum if nearest else np.maximum).reduceat(d, pair_start)
+    return np.maximum.reduceat(per_p, np.concatenate([[0], np.cumsum(n_p)[:-1]]))
+
+
+def _odd_polygon(rng, n):
+    """A random run: sharp corners, U-turns on short legs, zigzags and straight stretches."""
+    turn = rng.choice([0.0, 0.3, 1.2, 1.7, 2.4, 2.9, -0.3, -1.2, -1.7, -2.4, -2.9], n) + rng.normal(0, 0.05, n)
+    heading = np.cumsum(turn)
+    leg = np.where(rng.random(n) < 0.4, rng.uniform(10.0, 120.0, n), rng.uniform(120.0, 900.0, n))
+    return np.column_stack([np.cumsum(leg * np.cos(heading)), np.cumsum(leg * np.sin(heading))])
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), n=st.integers(4, 160), radius=st.sampled_from([20.0, 49.4, 85.5, 150.0]))
+def test_vectorised_inside_check_is_the_loop_bit_for_bit(seed, n, radius):
+    """``_inside_misses`` works on all groups at once; the misses (which decide every outside
+    turn) must be exactly those of the loop it replaced, groups and single corners alike."""
+    from uavspline.turns import (MAX_GROUP_TURN_DEG, MIN_CORNER_TURN_DEG, MIN_GROUP_TURN_DEG,
+                                 MIN_SINGLE_TURN_DEG, _candidate_groups, _inside_misses,
+                                 _single_candidates, _turn_angles)
+
+    rng = np.random.default_rng(seed)
+    P = _odd_polygon(rng, n)
+    k = 1.0 / radius
+    tau = _turn_angles(P)
+    groups = _candidate_groups(P, tau, k, math.radians(MIN_CORNER_TURN_DEG),
+                               math.radians(MIN_GROUP_TURN_DEG), math.radians(MAX_GROUP_TURN_DEG))
+    singles = _single_candidates(tau, groups, math.radians(MIN_SINGLE_TURN_DEG))
+    cand = groups + [(c, c) for c in singles]
+    if not cand:
+        assert _inside_misses(P, cand, k) == []
+        return
+    want = _inside_misses_loop(P, cand, k)
+    got = _inside_misses(P, cand, k)
+    assert np.array_equal(np.array(got), np.array(want), equal_nan=True), (got, want)
+
+
+def test_vectorised_inside_check_on_the_benchmark_walk():
+    """The same on a long random walk (hundreds of groups of every size in one batch)."""
+    from uavspline.turns import (MAX_GROUP_TURN_DEG, MIN_CORNER_TURN_DEG, MIN_GROUP_TURN_DEG,
+                                 MIN_SINGLE_TURN_DEG, _candidate_groups, _inside_misses,
+                                 _single_candidates, _turn_angles)
+
+    rng = np.random.default_rng(0)
+    heading = np.cumsum(rng.uniform(-np.radians(150), np.radians(150), 1500))
+    leg = rng.uniform(60.0, 600.0, 1500)
+    P = np.column_stack([np.cumsum(leg * np.cos(heading)), np.cumsum(leg * np.sin(heading))])
+    k = 1 / 49.4
+    tau = _turn_angles(P)
+    groups = _candidate_groups(P, tau, k, math.radians(MIN_CORNER_TURN_DEG),
+                               math.radians(MIN_GROUP_TURN_DEG), math.radians(MAX_GROUP_TURN_DEG))
+    cand = groups + [(c, c) for c in _single_candidates(tau, groups, math.radians(MIN_SINGLE_TURN_DEG))]
+    assert len(groups) > 50 and len(cand) > len(groups)
+    assert _inside_misses(P, cand, k) == _inside_misses_loop(P, cand, k)

@@ -574,42 +574,51 @@ def _inside_misses(P, groups, k_max):
     ``D`` (far longer than the turn radius and the polygons) turning 90 degrees at most, so no
     connector corner needs bounding and no piece of curve comes near another group. The curve
     of each piece is then what its polygon alone gives (the bounding only looks at corners).
+
+    Every per-group step works on all groups at once (flat arrays, one numpy call per group
+    size), but the placement along x, a recurrence on a few Python floats per group; the
+    values are those of a loop over the groups, bit for bit (checked in tests/test_turns.py).
     """
     from uavspline.bound import bound_polyline
-    from uavspline.path import subdivide_for_corners
     from uavspline.smooth import spline_from_polyline
 
     if not groups:
         return []
-    subs = []
-    polys = _local_polygons(P, groups, k_max)
-    first_leg = np.array([poly[1] - poly[0] for poly in polys])
+    Q, n_q = _local_polygons(P, groups, k_max)
+    q0 = np.concatenate([[0], np.cumsum(n_q)[:-1]])  # first row of each polygon in Q
+    first_leg = Q[q0 + 1] - Q[q0]
     heading = first_leg / np.hypot(first_leg[:, 0], first_leg[:, 1])[:, None]  # _unit of each
-    for (a, b), poly, h0 in zip(groups, polys, heading):
-        M = _rot(h0)
-        loc = (poly - poly[0]) @ M
-        wp = (P[a:b + 1] - poly[0]) @ M
-        subs.append((loc, wp))
+    M = np.empty((len(groups), 2, 2))  # _rot of each heading
+    M[:, 0, 0] = M[:, 1, 1] = heading[:, 0]
+    M[:, 0, 1] = -heading[:, 1]
+    M[:, 1, 0] = heading[:, 1]
+    a = np.array([g[0] for g in groups], dtype=np.int64)
+    n_w = np.array([g[1] for g in groups], dtype=np.int64) - a + 1
+    w0 = np.concatenate([[0], np.cumsum(n_w)[:-1]])
+    W = P[_ranges(a, n_w)]  # the groups' waypoints, one group after the other
+    g_of_q = np.repeat(np.arange(len(groups)), n_q)
+    g_of_w = np.repeat(np.arange(len(groups)), n_w)
+    loc = _rotate_each(Q - Q[q0][g_of_q], n_q, q0, M)
+    wp = _rotate_each(W - Q[q0][g_of_w], n_w, w0, M)
     # the local curve lies in the hull of its polygon: no waypoint is further from it than
     # from the polygon's farthest vertex (where a collapse in the batch ran into the
     # connectors, this caps it at what the group alone would give)
-    caps = _farthest([wp for _, wp in subs], [loc for loc, _ in subs]).tolist()
-    extent = max(float(np.abs(loc).max()) for loc, _ in subs)
+    caps = _farthest_flat(wp, n_w, loc, n_q).tolist()
+    extent = float(np.abs(loc).max())
     D = max(100.0 / k_max, 3.0 * extent)
-    rows, spans, wps = [np.array([[-D, 0.0]])], [], []
-    x0 = np.array([0.0, 0.0])
-    n_rows = 1
-    for i, (loc, wp) in enumerate(subs):
-        piece = loc + x0
-        spans.append((n_rows, n_rows + len(piece) - 1))
-        wps.append(wp + x0)
-        rows.append(piece)
-        n_rows += len(piece)
-        # out along the last leg, then turn to +x in steps of at most 90 degrees (on Python
-        # floats: the same IEEE arithmetic as on numpy scalars, without their overhead)
-        (px, py), (qx, qy) = piece[-2:].tolist()
+    # place the pieces one after the other (on Python floats: the same IEEE arithmetic as
+    # on numpy scalars, without their overhead)
+    tail = np.concatenate([loc[q0 + n_q - 2], loc[q0 + n_q - 1]], axis=1).tolist()
+    offsets, connectors, n_conn = [], [[-D, 0.0]], [1]
+    x0x, x0y = 0.0, 0.0
+    hypot = np.hypot
+    last = len(groups) - 1
+    for i, (lpx, lpy, lqx, lqy) in enumerate(tail):
+        offsets.append((x0x, x0y))
+        # out along the last leg, then turn to +x in steps of at most 90 degrees
+        px, py, qx, qy = lpx + x0x, lpy + x0y, lqx + x0x, lqy + x0y
         dx, dy = qx - px, qy - py
-        ell = float(np.hypot(dx, dy))
+        ell = float(hypot(dx, dy))
         hx, hy = dx / ell, dy / ell
         pts = [(qx + D * hx, qy + D * hy)]
         ang = math.atan2(hy, hx)
@@ -619,13 +628,25 @@ def _inside_misses(P, groups, k_max):
             x, y = pts[-1]
             pts.append((x + D * math.cos(a_j), y + D * math.sin(a_j)))
         lx, ly = pts[-1]
-        if i + 1 < len(subs):
-            x0 = np.array([max(lx + D, float(x0[0]) + 2.0 * extent + 5.0 * D), ly])
+        if i < last:
+            x0x, x0y = max(lx + D, x0x + 2.0 * extent + 5.0 * D), ly
         else:
             pts.append((lx + D, ly + 0.0))
-        rows.append(np.array(pts, dtype=float))
-        n_rows += len(pts)
-    batch = np.concatenate(rows)
+        connectors += pts
+        n_conn.append(len(pts))
+    offsets = np.array(offsets)
+    pieces = loc + offsets[g_of_q]
+    wps = wp + offsets[g_of_w]
+    # the batch: the start, then each piece followed by its connector
+    n_conn = np.array(n_conn, dtype=np.int64)
+    blocks = np.empty(2 * len(groups) + 1, dtype=np.int64)
+    blocks[0::2] = n_conn
+    blocks[1::2] = n_q
+    is_piece = np.repeat(np.arange(blocks.size) % 2 == 1, blocks)
+    batch = np.empty((int(blocks.sum()), 2))
+    batch[is_piece] = pieces
+    batch[~is_piece] = connectors
+    piece_start = np.cumsum(blocks)[0::2][:-1]  # row of each piece's first vertex
     origin_xy = batch[0].copy()
     res = bound_polyline(batch - origin_xy, k_max)
     pts = res.points + origin_xy
@@ -633,42 +654,75 @@ def _inside_misses(P, groups, k_max):
     spline = spline_from_polyline(pts)
     n_span = 2 * len(pts) - 2
     orig = np.asarray(res.origin, dtype=float)
-    s0, s1 = np.array(spans, dtype=float).reshape(-1, 2).T
-    j0 = np.searchsorted(orig, s0 - 0.5, side="left").tolist()
-    j1 = (np.searchsorted(orig, s1 + 0.5, side="right") - 1).tolist()
+    s0 = piece_start.astype(float)
+    s1 = (piece_start + n_q - 1).astype(float)
+    j0 = np.searchsorted(orig, s0 - 0.5, side="left")
+    j1 = np.searchsorted(orig, s1 + 0.5, side="right") - 1
     # every group's curve samples in one evaluation (scipy evaluates point by point: the
-    # same values as one call per group)
-    grids = [np.linspace(max(0.0, 2.0 * (a - 1) / n_span), min(1.0, 2.0 * (b + 1) / n_span),
-                         max(16, 40 * (b - a + 3)) + 1) for a, b in zip(j0, j1)]
-    q_all = spline(np.concatenate(grids))
-    ends = np.cumsum([grid.size for grid in grids])
-    curves = np.split(q_all, ends[:-1])
-    worst = _farthest(wps, curves, nearest=True)
+    # same values as one call per group), on the grids np.linspace would make
+    lo = np.maximum(0.0, 2.0 * (j0 - 1) / n_span)
+    hi = np.minimum(1.0, 2.0 * (j1 + 1) / n_span)
+    n_u = np.maximum(16, 40 * (j1 - j0 + 3)) + 1
+    curves = spline(_linspaces(lo, hi, n_u))
+    worst = _farthest_flat(wps, n_w, curves, n_u, nearest=True)
     return [min(v, cap) for v, cap in zip(worst.tolist(), caps)]
 
 
-def _farthest(points, others, nearest=False):
-    """Per group k: the largest distance from ``points[k]`` (m_k, 2) to ``others[k]`` (q_k, 2)
-    (``nearest``: to the nearest of ``others[k]``, then the largest over ``points[k]``), all
-    groups in one pass over their (point, other) pairs."""
-    n_o = np.array([len(o) for o in others], dtype=np.int64)
-    n_p = np.array([len(p) for p in points], dtype=np.int64)
-    per_point = np.repeat(n_o, n_p)  # pairs of each point
-    o_first = np.repeat(np.repeat(np.concatenate([[0], np.cumsum(n_o)[:-1]]), n_p), per_point)
-    pair_start = np.concatenate([[0], np.cumsum(per_point)[:-1]])
-    within = np.arange(int(per_point.sum())) - np.repeat(pair_start, per_point)
-    o = np.concatenate(others)[o_first + within]
-    p = np.repeat(np.concatenate(points), per_point, axis=0)
-    d = np.hypot(o[:, 0] - p[:, 0], o[:, 1] - p[:, 1])
-    per_p = (np.minimum if nearest else np.maximum).reduceat(d, pair_start)
-    return np.maximum.reduceat(per_p, np.concatenate([[0], np.cumsum(n_p)[:-1]]))
+def _ranges(first, count):
+    """Concatenated ``arange(first[k], first[k] + count[k])`` of every k."""
+    start = np.concatenate([[0], np.cumsum(count)[:-1]])
+    return np.repeat(first - start, count) + np.arange(int(np.sum(count)))
+
+
+def _rotate_each(X, sizes, starts, M):
+    """``X[rows of k] @ M[k]`` for each block k of ``sizes`` rows of ``X`` (n, 2): one stacked
+    matmul per block size (the same BLAS call per block as a matmul each, so the same bits)."""
+    out = np.empty_like(X)
+    for s in np.unique(sizes).tolist():
+        k = np.flatnonzero(sizes == s)
+        rows = starts[k][:, None] + np.arange(s)
+        out[rows] = X[rows] @ M[k]
+    return out
+
+
+def _linspaces(lo, hi, num):
+    """Concatenated ``np.linspace(lo[k], hi[k], num[k])`` of every k, the same operations
+    (``arange * step + start``, the last value set to the end; num >= 2)."""
+    div = (num - 1).astype(float)
+    step = (hi - lo) / div
+    i = (np.arange(int(num.sum())) - np.repeat(np.concatenate([[0], np.cumsum(num)[:-1]]), num)).astype(float)
+    k = np.repeat(np.arange(len(num)), num)
+    zero = step[k] == 0  # numpy's denormal case: y / div * delta
+    y = np.where(zero, i / div[k] * (hi - lo)[k], i * step[k]) + lo[k]
+    y[np.cumsum(num) - 1] = hi
+    return y
+
+
+def _farthest_flat(points, n_p, others, n_o, nearest=False):
+    """Per group k: the largest distance from its ``n_p[k]`` rows of ``points`` to its
+    ``n_o[k]`` rows of ``others`` (``nearest``: to the nearest of them, then the largest over
+    its points); the blocks are consecutive. One (group, point, other) array per block shape."""
+    p0 = np.concatenate([[0], np.cumsum(n_p)[:-1]])
+    o0 = np.concatenate([[0], np.cumsum(n_o)[:-1]])
+    out = np.empty(len(n_p))
+    shapes = n_p * (int(n_o.max()) + 1) + n_o
+    for key in np.unique(shapes).tolist():
+        k = np.flatnonzero(shapes == key)
+        sp, so = int(n_p[k[0]]), int(n_o[k[0]])
+        p = points[p0[k][:, None] + np.arange(sp)]  # (groups, sp, 2)
+        o = others[o0[k][:, None] + np.arange(so)]  # (groups, so, 2)
+        d = np.hypot(o[:, None, :, 0] - p[:, :, None, 0], o[:, None, :, 1] - p[:, :, None, 1])
+        per_p = d.min(axis=2) if nearest else d.max(axis=2)
+        out[k] = per_p.max(axis=1)
+    return out
 
 
 def _local_polygons(P, groups, k_max):
     """``subdivide_for_corners(P[lo:hi + 1], k_max)[0]`` for every group (lo, hi: the vertices
     before its first and after its last), all at once: the interior vertices' rooms are those
     of the whole polygon (the same three points give the same bits) and each piece's two ends
-    get none, as in a call per piece."""
+    get none, as in a call per piece. Returns the pieces one after the other in one array
+    (m, 2), and the number of rows of each."""
     from uavspline.path import corner_room
 
     n = len(P)
@@ -694,7 +748,13 @@ def _local_polygons(P, groups, k_max):
     rows = np.stack([P[g], A, B], axis=1)[mask]
     ends = np.cumsum(np.add.reduceat(mask.sum(axis=1), np.concatenate([[0], np.cumsum(n_legs)[:-1]])))
     starts = np.concatenate([[0], ends[:-1]])
-    return [np.concatenate([rows[a:b], P[h:h + 1]]) for a, b, h in zip(starts.tolist(), ends.tolist(), hi.tolist())]
+    sizes = ends - starts + 1  # each piece's rows, then its last vertex
+    out = np.empty((int(sizes.sum()), 2))
+    last = np.zeros(len(out), dtype=bool)
+    last[np.cumsum(sizes) - 1] = True
+    out[last] = P[hi]
+    out[~last] = rows
+    return out, sizes
 
 
 def _group_poses(P, a, b, e_m):
