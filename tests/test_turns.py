@@ -802,3 +802,42 @@ def test_vectorised_inside_check_on_the_benchmark_walk():
     cand = groups + [(c, c) for c in _single_candidates(tau, groups, math.radians(MIN_SINGLE_TURN_DEG))]
     assert len(groups) > 50 and len(cand) > len(groups)
     assert _inside_misses(P, cand, k) == _inside_misses_loop(P, cand, k)
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), nearest=st.booleans(), special=st.booleans())
+def test_farthest_flat_is_the_pairwise_loop(seed, nearest, special):
+    """The distances behind the inside check, against a loop over every (point, other) pair:
+    equal bits, with near ties (others on a circle around a point), repeated points, tiny and
+    huge coordinates and, with ``special``, infinities and NaNs."""
+    from uavspline.turns import _farthest_flat
+
+    rng = np.random.default_rng(seed)
+    G = int(rng.integers(1, 30))
+    n_p = rng.integers(1, 6, G)
+    n_o = rng.integers(1, 40, G)
+    scale = 10.0 ** rng.uniform(-160, 150, G)
+    pts = np.concatenate([rng.normal(size=(k, 2)) * s for k, s in zip(n_p, scale)])
+    others = []
+    for k, s, p in zip(n_o, scale, np.split(pts, np.cumsum(n_p)[:-1])):
+        o = rng.normal(size=(k, 2)) * s
+        ring = rng.random(k) < 0.5  # on a circle around the group's first point: near ties
+        ang = rng.uniform(0, 2 * np.pi, k)
+        o[ring] = p[0] + s * np.column_stack([np.cos(ang), np.sin(ang)])[ring]
+        o[rng.random(k) < 0.1] = p[0]  # on the point itself
+        others.append(o)
+    others = np.concatenate(others)
+    if special:
+        flat = others.reshape(-1)
+        flat[rng.integers(0, flat.size, 3)] = rng.choice([np.inf, -np.inf, np.nan], 3)
+    want = []
+    for g in range(G):
+        P = pts[int(n_p[:g].sum()):int(n_p[:g + 1].sum())]
+        O = others[int(n_o[:g].sum()):int(n_o[:g + 1].sum())]
+        per = []
+        for p in P:
+            d = [np.hypot(o[0] - p[0], o[1] - p[1]) for o in O]
+            per.append(np.min(d) if nearest else np.max(d))
+        want.append(np.max(per))
+    got = _farthest_flat(pts, n_p, others, n_o, nearest=nearest)
+    assert np.array_equal(got, np.array(want), equal_nan=True)

@@ -701,20 +701,47 @@ def _linspaces(lo, hi, num):
 def _farthest_flat(points, n_p, others, n_o, nearest=False):
     """Per group k: the largest distance from its ``n_p[k]`` rows of ``points`` to its
     ``n_o[k]`` rows of ``others`` (``nearest``: to the nearest of them, then the largest over
-    its points); the blocks are consecutive. One (group, point, other) array per block shape."""
+    its points); the blocks are consecutive, every one holds at least one row. One pass over
+    all the groups' others per point rank (the groups' first points, their second, ...)."""
+    n_p = np.asarray(n_p, dtype=np.int64)
+    n_o = np.asarray(n_o, dtype=np.int64)
     p0 = np.concatenate([[0], np.cumsum(n_p)[:-1]])
-    o0 = np.concatenate([[0], np.cumsum(n_o)[:-1]])
     out = np.empty(len(n_p))
-    shapes = n_p * (int(n_o.max()) + 1) + n_o
-    for key in np.unique(shapes).tolist():
-        k = np.flatnonzero(shapes == key)
-        sp, so = int(n_p[k[0]]), int(n_o[k[0]])
-        p = points[p0[k][:, None] + np.arange(sp)]  # (groups, sp, 2)
-        o = others[o0[k][:, None] + np.arange(so)]  # (groups, so, 2)
-        d = np.hypot(o[:, None, :, 0] - p[:, :, None, 0], o[:, None, :, 1] - p[:, :, None, 1])
-        per_p = d.min(axis=2) if nearest else d.max(axis=2)
-        out[k] = per_p.max(axis=1)
+    for j in range(int(n_p.max())):
+        has = n_p > j
+        gs = np.flatnonzero(has)
+        o = others if has.all() else others[np.repeat(has, n_o)]
+        counts = n_o[gs]
+        starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+        p = points[p0[gs] + j]
+        dx = o[:, 0] - np.repeat(p[:, 0], counts)
+        dy = o[:, 1] - np.repeat(p[:, 1], counts)
+        per = _nearest_hypot(dx, dy, starts, counts) if nearest else np.maximum.reduceat(np.hypot(dx, dy), starts)
+        out[gs] = per if j == 0 else np.maximum(out[gs], per)
     return out
+
+
+#: Relative margin on squared distances that covers their rounding and hypot's (both a few
+#: units in the last place: 1e-12 is a thousand times more).
+_D2_MARGIN = 1e-12
+
+
+def _nearest_hypot(dx, dy, starts, counts):
+    """``np.minimum.reduceat(np.hypot(dx, dy), starts)`` (segments of ``counts`` >= 1), the
+    same bits, with hypot (slow) evaluated only where it can be the minimum: where the squared
+    distance is within :data:`_D2_MARGIN` of the segment's smallest one (a hypot no larger
+    than the minimum's has a square no larger than the smallest square, up to rounding far
+    below the margin)."""
+    d2 = dx * dx + dy * dy
+    if not np.all(np.isfinite(d2)):
+        return np.minimum.reduceat(np.hypot(dx, dy), starts)
+    m2 = np.minimum.reduceat(d2, starts)
+    # the absolute term covers squares that underflow
+    cand = np.flatnonzero(d2 <= np.repeat(m2 * (1.0 + _D2_MARGIN) + 1e-300, counts))
+    h = np.hypot(dx[cand], dy[cand])
+    seg = np.searchsorted(starts, cand, side="right") - 1  # every segment has a candidate
+    first = np.flatnonzero(np.concatenate([[True], seg[1:] != seg[:-1]]))
+    return np.minimum.reduceat(h, first)
 
 
 def _local_polygons(P, groups, k_max):
