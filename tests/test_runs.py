@@ -1,5 +1,6 @@
 """Runs and reassembly: real missions (expected runs worked out by hand from the rules) and
 hypothesis properties (every non-waypoint item survives in order, DO_JUMPs keep their target)."""
+import math
 from pathlib import Path
 
 import numpy as np
@@ -9,8 +10,10 @@ from hypothesis import strategies as st
 
 from uavspline.errors import InputError
 from uavspline.mission import (DO_CHANGE_SPEED, DO_JUMP, DO_LAND_START, NAV_LAND, NAV_LOITER_TURNS,
-                               NAV_RETURN_TO_LAUNCH, NAV_TAKEOFF, NAV_WAYPOINT, Mission, MissionItem)
-from uavspline.runs import DenseRun, reassemble, split_runs, with_leg_runs
+                               NAV_RETURN_TO_LAUNCH, NAV_TAKEOFF, NAV_VTOL_TAKEOFF, NAV_WAYPOINT, Mission,
+                               MissionItem)
+from uavspline.runs import (DenseRun, Run, RunSplit, _is_positioned, jump_targets, reassemble, split_runs,
+                            with_leg_runs)
 from uavspline.validate import validate_mission
 
 REAL = Path(__file__).resolve().parents[1].parent / "shared" / "missions-real"
@@ -308,3 +311,150 @@ def test_property_runs_are_plain_waypoints_between_anchors(case):
         if eligible and joined:
             assert i in interior_all, (i, split)
     assert np.all(np.diff([r.nodes[0] for r in split.runs]) > 0) if len(split.runs) > 1 else True
+
+
+# ------------------------------------------------------ the vectorised split, against its loop
+
+def _jump_targets_loop(mission: Mission) -> set[int]:
+    """:func:`jump_targets` before it read the command column (verbatim)."""
+    n = len(mission.items)
+    out = set()
+    for it in mission.items:
+        if it.command == DO_JUMP and math.isfinite(it.param1):
+            t = int(round(it.param1))
+            if 0 <= t < n:
+                out.add(t)
+    return out
+
+
+def _split_runs_loop(mission, pins=()):
+    """The run split as a loop over the items (the code before it was vectorised, verbatim)."""
+    items = mission.items
+    n = len(items)
+    pins = {int(p) for p in pins}
+    for p in sorted(pins):
+        if not 0 <= p < n:
+            raise InputError(f"--pin {p}: the mission has no item with that seq (0..{n - 1})")
+        if not _is_positioned(items[p]) or (mission.has_home and p == 0):
+            raise InputError(f"--pin {p}: item {p} (command {items[p].command}) is not a positioned "
+                             f"navigation item")
+    targets = _jump_targets_loop(mission)
+    first = 1 if mission.has_home else 0
+
+    # Walk the items: nodes are positioned NAV items; "gap" marks that no curve may join the
+    # previous node to the next one.
+    nodes: list[int] = []
+    gap_before: list[bool] = []
+    gap = True
+    anchors: dict[int, str] = {}
+    for i in range(first, n):
+        it = items[i]
+        if i in targets and not _is_positioned(it):
+            gap = True  # a jump arrives between two nodes
+        if it.is_nav:
+            if not _is_positioned(it):
+                gap = True
+                continue
+            if nodes and items[nodes[-1]].frame != it.frame:
+                gap = True
+            nodes.append(i)
+            gap_before.append(gap)
+            gap = False
+            if it.command != NAV_WAYPOINT:
+                anchors[i] = "nav-command"
+            elif len(nodes) >= 2 and items[nodes[-2]].command in (NAV_TAKEOFF, NAV_VTOL_TAKEOFF):
+                # flown direct from wherever the climb-out ends (ArduPlane ignores the
+                # takeoff's lat/lon): the curve starts here, along the climb-out
+                anchors[i] = "after-takeoff"
+            elif math.isfinite(it.param1) and it.param1 > 0:
+                anchors[i] = "hold-time"
+            elif not it.autocontinue:
+                anchors[i] = "no-autocontinue"
+            elif i in targets:
+                anchors[i] = "jump-target"
+            elif i in pins:
+                anchors[i] = "pinned"
+        elif it.command in (DO_JUMP, DO_LAND_START):
+            gap = True
+
+    # Segments: consecutive nodes without a gap; their ends are fixed.
+    runs: list[Run] = []
+    legs = tuple((nodes[k - 1], nodes[k]) for k in range(1, len(nodes)) if not gap_before[k])
+    trailing: dict[int, tuple[int, ...]] = {}
+    seg_start = 0
+    for k in range(len(nodes) + 1):
+        if k == len(nodes) or (k > 0 and gap_before[k]):
+            seg = nodes[seg_start:k]
+            if seg:
+                anchors.setdefault(seg[0], "run-end")
+                anchors.setdefault(seg[-1], "run-end")
+                # split the segment at its anchors
+                cur = [seg[0]]
+                for idx in seg[1:]:
+                    cur.append(idx)
+                    if idx in anchors:
+                        if len(cur) >= 3:
+                            runs.append(Run(nodes=tuple(cur), frame=items[cur[0]].frame))
+                        cur = [idx]
+            seg_start = k
+    for run in runs:
+        for a, b in zip(run.nodes[1:-1], run.nodes[2:]):  # interior nodes and their successors
+            trailing[a] = tuple(range(a + 1, b))
+    return RunSplit(runs=tuple(runs), anchors=anchors, trailing=trailing, legs=legs)
+
+
+@st.composite
+def odd_missions(draw):
+    """:func:`missions` with odd items mixed in: waypoints at lat = lon = 0 ("here"), in other
+    frames (AMSL, relative int, MISSION), without autocontinue, with NaN in param1 (PX4's
+    unused), VTOL takeoffs, NAV_DELAY (a NAV item without a position)."""
+    m, pins = draw(missions())
+    items = list(m.items)
+    first = 1 if m.has_home else 0
+    for i in range(first, len(items)):
+        it = items[i]
+        if it.command != NAV_WAYPOINT or i in pins:
+            continue
+        change = draw(st.sampled_from(["none", "none", "none", "zero", "frame0", "frame6", "frame2",
+                                       "noauto", "nan", "vtol", "delay"]))
+        if change == "zero":
+            it = MissionItem(seq=i, command=NAV_WAYPOINT, alt_m=50.0)
+        elif change in ("frame0", "frame6", "frame2"):
+            it = MissionItem(seq=i, command=NAV_WAYPOINT, frame=int(change[5:]), lat_deg=it.lat_deg,
+                             lon_deg=it.lon_deg, alt_m=it.alt_m)
+        elif change == "noauto":
+            it = MissionItem(seq=i, command=NAV_WAYPOINT, lat_deg=it.lat_deg, lon_deg=it.lon_deg,
+                             alt_m=it.alt_m, autocontinue=0)
+        elif change == "nan":
+            it = MissionItem(seq=i, command=NAV_WAYPOINT, param1=float("nan"), lat_deg=it.lat_deg,
+                             lon_deg=it.lon_deg, alt_m=it.alt_m)
+        elif change == "vtol":
+            it = MissionItem(seq=i, command=84, lat_deg=it.lat_deg, lon_deg=it.lon_deg, alt_m=it.alt_m)
+        elif change == "delay":
+            it = MissionItem(seq=i, command=93, param1=5.0)
+        items[i] = it
+    return Mission(items=tuple(items), has_home=m.has_home), pins
+
+
+@settings(max_examples=300, deadline=None)
+@given(odd_missions())
+def test_vectorised_split_is_the_loop(case):
+    """split_runs reads item columns instead of looping over the items: the same runs, anchors
+    (reasons and their order), trailing items and legs as the loop it replaced."""
+    m, pins = case
+    want = _split_runs_loop(m, pins)
+    got = split_runs(m, pins)
+    assert got == want
+    assert list(got.anchors.items()) == list(want.anchors.items())
+    assert list(got.trailing.items()) == list(want.trailing.items())
+    assert all(type(r.frame) is type(w.frame) for r, w in zip(got.runs, want.runs))
+    assert all(type(i) is int for r in got.runs for i in r.nodes)
+    assert all(type(i) is int for leg in got.legs for i in leg)
+    assert jump_targets(m) == _jump_targets_loop(m)
+
+
+def test_vectorised_split_on_real_missions():
+    for name in ("CMAC-grid.waypoints", "Dalby-OBC2016.waypoints", "flaps.waypoints", "ap-terrain.waypoints"):
+        m = _read(name)
+        want, got = _split_runs_loop(m), split_runs(m)
+        assert got == want and list(got.anchors.items()) == list(want.anchors.items())

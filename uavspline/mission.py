@@ -12,7 +12,10 @@ where the aircraft stands) and are never treated as a point on the map.
 from __future__ import annotations
 
 from dataclasses import dataclass, field, fields, replace
+from operator import attrgetter
 from typing import Any, Iterable, Mapping
+
+import numpy as np
 
 # MAV_CMD numbers used by the pipeline (common.xml).
 NAV_WAYPOINT = 16
@@ -134,3 +137,35 @@ class Mission:
         """Build a mission, renumbering ``seq`` to 0..n-1 in the given order."""
         items = tuple(it.with_seq(i) for i, it in enumerate(items))
         return cls(items=items, has_home=has_home, meta=dict(meta or {}))
+
+
+#: (items, {field name: column}) of the last items :func:`item_column` read.
+_last_columns: tuple | None = None
+
+
+def item_column(items: tuple, name: str) -> np.ndarray:
+    """Field ``name`` of every item as a read-only float64 array.
+
+    Validation and the run split both read a few fields of every item of a mission; for tens
+    of thousands of items reading them once, not per use, matters. The columns of the last
+    ``items`` tuple asked for are kept (a tuple of frozen items cannot change; it is held,
+    so its identity stays its own); any other sequence is read every time.
+
+    Raises
+    ------
+    TypeError, ValueError
+        A value that is not a number.
+    """
+    global _last_columns
+    if not isinstance(items, tuple):
+        return np.fromiter(map(attrgetter(name), items), dtype=np.float64, count=len(items))
+    last = _last_columns
+    if last is None or last[0] is not items:
+        last = (items, {})
+        _last_columns = last
+    col = last[1].get(name)
+    if col is None:
+        col = np.fromiter(map(attrgetter(name), items), dtype=np.float64, count=len(items))
+        col.setflags(write=False)
+        last[1][name] = col
+    return col

@@ -38,8 +38,8 @@ from typing import Iterable, Sequence
 import numpy as np
 
 from uavspline.errors import InputError
-from uavspline.mission import (DO_JUMP, DO_LAND_START, FRAME_ALT_REFERENCE, NAV_TAKEOFF, NAV_VTOL_TAKEOFF,
-                               NAV_WAYPOINT, Mission, MissionItem)
+from uavspline.mission import (DO_JUMP, DO_LAND_START, FRAME_ALT_REFERENCE, FRAME_MISSION, NAV_LAST, NAV_TAKEOFF,
+                               NAV_VTOL_TAKEOFF, NAV_WAYPOINT, Mission, MissionItem, item_column)
 
 #: Anchor reasons, as they appear in reports and plots.
 ANCHOR_REASONS = ("nav-command", "hold-time", "no-autocontinue", "after-takeoff", "jump-target", "pinned",
@@ -96,12 +96,24 @@ def _is_positioned(item: MissionItem) -> bool:
         math.isfinite(item.lat_deg) and math.isfinite(item.lon_deg) and math.isfinite(item.alt_m)
 
 
+def _positioned_mask(items) -> np.ndarray:
+    """:func:`_is_positioned` of every item, on the item columns."""
+    cmd, frame = item_column(items, "command"), item_column(items, "frame")
+    lat, lon, alt = item_column(items, "lat_deg"), item_column(items, "lon_deg"), item_column(items, "alt_m")
+    nav = np.trunc(cmd) < NAV_LAST  # is_nav_command: int(command) < NAV_LAST
+    return (nav & ~((lat == 0.0) & (lon == 0.0)) & (frame != FRAME_MISSION)
+            & np.isin(frame, list(FRAME_ALT_REFERENCE))
+            & np.isfinite(lat) & np.isfinite(lon) & np.isfinite(alt))
+
+
 def jump_targets(mission: Mission) -> set[int]:
     """Item indices that some DO_JUMP points at (param1 = target seq)."""
-    n = len(mission.items)
+    items = mission.items
+    n = len(items)
     out = set()
-    for it in mission.items:
-        if it.command == DO_JUMP and math.isfinite(it.param1):
+    for j in np.flatnonzero(item_column(items, "command") == DO_JUMP).tolist():
+        it = items[j]
+        if math.isfinite(it.param1):
             t = int(round(it.param1))
             if 0 <= t < n:
                 out.add(t)
@@ -159,65 +171,51 @@ def split_runs(mission: Mission, pins: Iterable[int] = ()) -> RunSplit:
     targets = jump_targets(mission)
     first = 1 if mission.has_home else 0
 
-    # Walk the items: nodes are positioned NAV items; "gap" marks that no curve may join the
-    # previous node to the next one.
-    nodes: list[int] = []
-    gap_before: list[bool] = []
-    gap = True
-    anchors: dict[int, str] = {}
-    for i in range(first, n):
-        it = items[i]
-        if i in targets and not _is_positioned(it):
-            gap = True  # a jump arrives between two nodes
-        if it.is_nav:
-            if not _is_positioned(it):
-                gap = True
-                continue
-            if nodes and items[nodes[-1]].frame != it.frame:
-                gap = True
-            nodes.append(i)
-            gap_before.append(gap)
-            gap = False
-            if it.command != NAV_WAYPOINT:
-                anchors[i] = "nav-command"
-            elif len(nodes) >= 2 and items[nodes[-2]].command in (NAV_TAKEOFF, NAV_VTOL_TAKEOFF):
-                # flown direct from wherever the climb-out ends (ArduPlane ignores the
-                # takeoff's lat/lon): the curve starts here, along the climb-out
-                anchors[i] = "after-takeoff"
-            elif math.isfinite(it.param1) and it.param1 > 0:
-                anchors[i] = "hold-time"
-            elif not it.autocontinue:
-                anchors[i] = "no-autocontinue"
-            elif i in targets:
-                anchors[i] = "jump-target"
-            elif i in pins:
-                anchors[i] = "pinned"
-        elif it.command in (DO_JUMP, DO_LAND_START):
-            gap = True
+    # Nodes are positioned NAV items; a break (a NAV item without a position, a DO_JUMP or
+    # DO_LAND_START, a jump target that is no node) between two nodes, or a frame change,
+    # means that no curve may join them. All on the item columns, no loop over the items.
+    cmd, frame = item_column(items, "command"), item_column(items, "frame")
+    nav = np.trunc(cmd) < NAV_LAST
+    positioned = _positioned_mask(items)
+    target = np.zeros(n, dtype=bool)
+    target[sorted(targets)] = True
+    breaks = (~positioned & (nav | target)) | (~nav & ((cmd == DO_JUMP) | (cmd == DO_LAND_START)))
+    breaks[:first] = False
+    node = np.flatnonzero(positioned)
+    node = node[node >= first]
+    before = np.cumsum(breaks)  # breaks up to and including each item
+    gap = np.ones(len(node), dtype=bool)  # gap_before of each node (the first has one)
+    gap[1:] = (before[node[1:] - 1] > before[node[:-1]]) | (frame[node[1:]] != frame[node[:-1]])
+    nodes: list[int] = node.tolist()
 
-    # Segments: consecutive nodes without a gap; their ends are fixed.
-    runs: list[Run] = []
-    legs = tuple((nodes[k - 1], nodes[k]) for k in range(1, len(nodes)) if not gap_before[k])
+    # Anchors, in node order, the first reason that applies.
+    p1, auto = item_column(items, "param1")[node], item_column(items, "autocontinue")[node]
+    prev_takeoff = np.zeros(len(node), dtype=bool)
+    prev_takeoff[1:] = np.isin(cmd[node[:-1]], (NAV_TAKEOFF, NAV_VTOL_TAKEOFF))
+    pinned = np.isin(node, sorted(pins))
+    reasons = (cmd[node] != NAV_WAYPOINT, prev_takeoff, np.isfinite(p1) & (p1 > 0), auto == 0,
+               target[node], pinned)
+    names = ("nav-command", "after-takeoff", "hold-time", "no-autocontinue", "jump-target", "pinned")
+    code = np.select(reasons, list(range(len(names))), -1)
+    anchors: dict[int, str] = {i: names[c] for i, c in zip(node[code >= 0].tolist(), code[code >= 0].tolist())}
+
+    # Segments: consecutive nodes without a gap; their ends are fixed. Runs: between
+    # consecutive anchors of a segment, with at least one node between them.
+    k_first = np.flatnonzero(gap)
+    k_last = np.concatenate([k_first[1:] - 1, [len(node) - 1]]) if len(node) else k_first
+    for a, b in zip(k_first.tolist(), k_last.tolist()):
+        anchors.setdefault(nodes[a], "run-end")
+        anchors.setdefault(nodes[b], "run-end")
+    legs = tuple(zip(node[:-1][~gap[1:]].tolist(), node[1:][~gap[1:]].tolist()))
+    ak = np.searchsorted(node, sorted(anchors))  # node positions of the anchors (all nodes), in order
+    seg = np.cumsum(gap)
+    span = (np.diff(ak) >= 2) & (seg[ak[1:]] == seg[ak[:-1]]) if len(ak) else np.zeros(0, dtype=bool)
+    runs: list[Run] = [Run(nodes=tuple(nodes[a:b + 1]), frame=items[nodes[a]].frame)
+                       for a, b in zip(ak[:-1][span].tolist(), ak[1:][span].tolist())]
     trailing: dict[int, tuple[int, ...]] = {}
-    seg_start = 0
-    for k in range(len(nodes) + 1):
-        if k == len(nodes) or (k > 0 and gap_before[k]):
-            seg = nodes[seg_start:k]
-            if seg:
-                anchors.setdefault(seg[0], "run-end")
-                anchors.setdefault(seg[-1], "run-end")
-                # split the segment at its anchors
-                cur = [seg[0]]
-                for idx in seg[1:]:
-                    cur.append(idx)
-                    if idx in anchors:
-                        if len(cur) >= 3:
-                            runs.append(Run(nodes=tuple(cur), frame=items[cur[0]].frame))
-                        cur = [idx]
-            seg_start = k
-    for run in runs:
-        for a, b in zip(run.nodes[1:-1], run.nodes[2:]):  # interior nodes and their successors
-            trailing[a] = tuple(range(a + 1, b))
+    for run in runs:  # interior nodes: the items after each up to its successor
+        trailing.update(zip(run.nodes[1:-1], map(tuple, map(range, [a + 1 for a in run.nodes[1:-1]],
+                                                                run.nodes[2:]))))
     return RunSplit(runs=tuple(runs), anchors=anchors, trailing=trailing, legs=legs)
 
 

@@ -14,7 +14,7 @@ import numpy as np
 
 from uavspline.errors import MissionFormatError
 from uavspline.mission import (DO_JUMP, DO_LAND_START, FRAME_MISSION, NAV_LAST, Mission, MissionItem,
-                               is_nav_command)
+                               is_nav_command, item_column)
 
 #: NAV commands whose x/y/z are not a position (their lat/lon fields are unused).
 NAV_WITHOUT_POSITION = frozenset({
@@ -135,7 +135,7 @@ def _jumps_if_rest_valid(items) -> list | None:
     """
     n = len(items)
     try:
-        cols = {name: np.array([getattr(it, name) for it in items], dtype=float)
+        cols = {name: item_column(items, name)
                 for name in ("seq", "command", "frame", "current", "autocontinue",
                              "lat_deg", "lon_deg", "alt_m")}
     except (TypeError, ValueError):
