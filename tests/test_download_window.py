@@ -233,6 +233,7 @@ def test_a_vehicle_that_aborts_on_an_unexpected_seq_is_served_again_one_at_a_tim
         with Relay(v.port, hook=tap) as relay, connect(relay.client_url) as link:
             link.flavour = "generic"
             res = download_mission(link, CFG, has_home=False)
+            linger()  # the peer records our final ACK
     assert compare_missions(m, res.mission) == []
     assert v.acks_received[-1] == 0  # the second download ended accepted
     assert v.request_lists == 2 and res.window == 1
@@ -246,6 +247,7 @@ def test_ardupilot_stateless_answers_let_a_lost_item_be_asked_for_alone():
         with Relay(v.port, hook=tap) as relay, connect(relay.client_url) as link:
             assert link.flavour == "ardupilot"
             res = download_mission(link, CFG)
+            linger()
     assert compare_missions(m, res.mission, "ardupilot") == []
     assert tap.most_in_flight() >= 2
     assert tap.count("up", MSG_REQUEST_INT, 5) == 2
