@@ -69,7 +69,9 @@ def test_529_item_upload_answers_mission_request_with_item_int_and_download():
     answered = {m.get_type() for m in link.sent if m.get_type().startswith("MISSION_ITEM")}
     assert asked == {"MISSION_REQUEST"}      # ArduPilot asks with the deprecated message
     assert answered == {"MISSION_ITEM_INT"}  # the client answers with the INT form
-    down = download_mission(link, CFG).mission
+    # The recording is of one request at a time, each answered after its own recorded delay:
+    # several requests in flight would get their answers out of order (no real link reorders)
+    down = download_mission(link, replace(CFG, download_window=1)).mission
     assert len(down) == 529
     assert [(i.command, i.lat_deg, i.lon_deg) for i in down.items[1:]] == \
         [(i.command, i.lat_deg, i.lon_deg) for i in mission.items[1:]]
