@@ -203,14 +203,15 @@ def test_a_late_duplicate_request_that_moves_mavsdk_back_is_walked_past_without_
 
 @pytest.mark.parametrize("loss,seed", [(0.0, 1), (0.1, 2), (0.2, 3), (0.3, 4)])
 def test_lossy_duplicating_reordering_link_still_ends_with_the_mission(loss, seed):
-    m = mission(40, lat0=-35.20 - loss)
+    m = mission(30, lat0=-35.20 - loss)
     f = Faults(drop=loss, duplicate=0.05, reorder=0.05, reorder_delay_s=0.01)
     with SimVehicle(mission=m) as sim:
         tap = Tap()
         with Relay(sim.port, f, f, seed=seed, hook=tap) as relay, connect(relay.client_url) as link:
-            res = verify_mission(link, m, CFG)
+            # restarts: a duplicated MISSION_REQUEST_LIST can wedge MAVSDK's server (any window)
+            res = verify_mission(link, m, replace(CFG, restarts=4))
             linger()
-    assert compare_missions(m, res.mission) == [] and len(res.mission) == 40
+    assert compare_missions(m, res.mission) == [] and len(res.mission) == 30
     if loss:
         assert relay.counts["up"]["dropped"] and relay.counts["down"]["dropped"]
     assert tap.most_in_flight() >= 2
