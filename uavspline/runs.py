@@ -308,16 +308,26 @@ class DenseRun:
 
     def _make_dense(self, base: dict, numbers) -> list[MissionItem]:
         """:meth:`make` for the pipeline's columns (:data:`_DENSE_COLUMNS`): each item's fields
-        in one dict display (existing keys keep their place, so the field order is the
-        template's), about a third faster than setting the columns one by one."""
+        a copy of the template's dict (a copy keeps the field order and is made in one piece,
+        where a dict display inserts key by key and grows) with its own values set in it,
+        unrolled: a third faster than ``{**base, ...}``."""
         c = self.columns
         la, lo, al, p2 = (np.asarray(c[k], dtype=float).tolist() for k in ("lat_deg", "lon_deg", "alt_m", "param2"))
         cls = type(self.template)
+        copy = base.copy
         was_enabled = gc.isenabled()
         gc.disable()
         try:
-            fields = [{**base, "param2": p, "lat_deg": a, "lon_deg": b, "alt_m": h, "seq": k}
-                      for k, a, b, h, p in zip(numbers, la, lo, al, p2)]
+            fields = []
+            append = fields.append
+            for k, a, b, h, p in zip(numbers, la, lo, al, p2):
+                d = copy()
+                d["param2"] = p
+                d["lat_deg"] = a
+                d["lon_deg"] = b
+                d["alt_m"] = h
+                d["seq"] = k
+                append(d)
             out = list(map(object.__new__, repeat(cls, len(fields))))
             # each item owns its dict (no second copy)
             deque(map(object.__setattr__, out, repeat("__dict__"), fields), maxlen=0)
