@@ -115,8 +115,12 @@ def _corner_k(p):
 
 
 #: Up to this many corners :func:`_triple_k` runs on Python floats: a numpy call costs about a
-#: microsecond whatever its size, and the loop's later phases fix a handful of corners each.
-_SCALAR_MAX = 12
+#: microsecond whatever its size, and the loop's later phases fix a handful of corners each
+#: (measured: the floats win up to about 30 corners).
+_SCALAR_MAX = 24
+#: Up to this many corners :func:`_single_moves` runs its regula falsi on Python floats (its
+#: 12 iterations on arrays cost about 1.3 ms whatever the count, the floats 25 us a corner).
+_SINGLE_SCALAR_MAX = 48
 
 
 def _triple_k(a, v, c):
@@ -315,7 +319,7 @@ def _single_moves(p, ci, k_target):
     hi = np.ones(n)
     f_lo = _triple_k(a, v, c) - k_target
     f_hi = np.full(n, -k_target)  # at l = 1 the corner is straight: k = 0
-    if n <= _SCALAR_MAX:  # a few corners: on Python floats (same bits)
+    if n <= _SINGLE_SCALAR_MAX:  # a few corners: on Python floats (same bits)
         hi = _single_fracs_floats(a, v, c, step, f_lo, np.broadcast_to(k_target, (n,)).tolist())
         return v + hi[:, None] * step, hi
     side = np.zeros(n, dtype=np.int8)
