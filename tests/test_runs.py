@@ -12,8 +12,8 @@ from uavspline.errors import InputError
 from uavspline.mission import (DO_CHANGE_SPEED, DO_JUMP, DO_LAND_START, NAV_LAND, NAV_LOITER_TURNS,
                                NAV_RETURN_TO_LAUNCH, NAV_TAKEOFF, NAV_VTOL_TAKEOFF, NAV_WAYPOINT, Mission,
                                MissionItem)
-from uavspline.runs import (DenseRun, Run, RunSplit, _is_positioned, jump_targets, reassemble, split_runs,
-                            with_leg_runs)
+from uavspline.runs import (DenseRun, Run, RunSplit, _is_positioned, jump_legs, jump_targets, reassemble,
+                            split_runs, with_leg_runs)
 from uavspline.validate import validate_mission
 
 REAL = Path(__file__).resolve().parents[1].parent / "shared" / "missions-real"
@@ -458,3 +458,33 @@ def test_vectorised_split_on_real_missions():
         m = _read(name)
         want, got = _split_runs_loop(m), split_runs(m)
         assert got == want and list(got.anchors.items()) == list(want.anchors.items())
+
+
+def _jump_legs_loop(mission, nodes):
+    """:func:`jump_legs` before it read the command column (verbatim)."""
+    items = mission.items
+    node_set = set(nodes)
+    out = []
+    for j, it in enumerate(items):
+        if it.command != DO_JUMP or not math.isfinite(it.param1):
+            continue
+        k = j - 1
+        while k >= 0 and not items[k].is_nav:
+            k -= 1
+        t = int(round(it.param1))
+        while 0 <= t < len(items) and not items[t].is_nav:
+            t += 1
+        if k in node_set and t in node_set and t != k and (k, t) not in out:
+            out.append((k, t))
+    return out
+
+
+@settings(max_examples=200, deadline=None)
+@given(odd_missions())
+def test_jump_legs_is_the_loop(case):
+    m, pins = case
+    split = split_runs(m, pins)
+    nodes = {i for leg in split.legs for i in leg} | {i for r in split.runs for i in r.nodes}
+    assert jump_legs(m, nodes) == _jump_legs_loop(m, nodes)
+    everything = range(len(m.items))
+    assert jump_legs(m, everything) == _jump_legs_loop(m, everything)

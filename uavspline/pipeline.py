@@ -12,7 +12,8 @@ from __future__ import annotations
 import functools
 import gc
 import math
-from dataclasses import dataclass, field, replace
+from itertools import chain
+from dataclasses import dataclass, field
 from typing import Any, Iterable, Sequence
 
 import numpy as np
@@ -20,7 +21,7 @@ import numpy as np
 from uavspline.densify import DensifyResult, densify
 from uavspline.errors import InfeasibleError, InputError
 from uavspline.mission import (DO_JUMP, DO_LAND_START, NAV_TAKEOFF, NAV_VTOL_LAND, NAV_VTOL_TAKEOFF,
-                               NAV_WAYPOINT, Mission, MissionItem)
+                               NAV_WAYPOINT, Mission, MissionItem, item_column)
 from uavspline.path import CollapsedRun, RunPath, build_run_path
 from uavspline.runs import DenseRun, Run, RunSplit, jump_legs, reassemble, split_runs, with_leg_runs
 
@@ -283,22 +284,22 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
     order = sorted(range(len(split.runs)), key=lambda r: len(split.runs[r].nodes) == 2)
     for r_i in order:
         run = split.runs[r_i]
-        nodes = [items[i] for i in run.nodes]
+        # the nodes' fields from the item columns (read once for validation), copied
+        at = np.asarray(run.nodes)
+        lat, lon, alt = (item_column(items, name)[at] for name in ("lat_deg", "lon_deg", "alt_m"))
         straight = 0.0
         if run.nodes[0] in climb_outs:
             # a takeoff's leg starts where the aircraft takes off (ArduPlane ignores the
             # takeoff's lat/lon), at the takeoff's altitude, and climbs out straight
             origin, straight = climb_outs[run.nodes[0]]
-            nodes[0] = replace(nodes[0], lat_deg=items[origin].lat_deg, lon_deg=items[origin].lon_deg)
-        e, n, _ = frame.geodetic_to_enu([it.lat_deg for it in nodes], [it.lon_deg for it in nodes],
-                                        [0.0] * len(nodes))
-        alt = [it.alt_m for it in nodes]
-        if nodes[-1].command == NAV_VTOL_LAND:
+            lat[0], lon[0] = items[origin].lat_deg, items[origin].lon_deg
+        e, n, _ = frame.geodetic_to_enu(lat, lon, np.zeros(len(at)))
+        if items[run.nodes[-1]].command == NAV_VTOL_LAND:
             # a VTOL landing flies to its point at the altitude it has, then descends vertically:
             # the fixed-wing profile ends level, not at the ground
             alt[-1] = alt[-2]
         pts = np.column_stack([e, n, alt])
-        seqs = tuple(it.seq for it in nodes)
+        seqs = tuple(items[i].seq for i in run.nodes)
         extent = float(np.max(np.hypot(pts[:, 0] - pts[0, 0], pts[:, 1] - pts[0, 1])))
         if extent < 1e-3:  # every node on one spot: nothing to smooth, keep as drawn
             built[r_i] = (run, seqs, pts, None)
@@ -599,6 +600,21 @@ def _unit_between(pos: dict):
     return unit
 
 
+def _run_successors(split: RunSplit) -> dict:
+    """Node -> the node after it in its run (a leg ``(a, b)`` lies in a run iff
+    ``after.get(a) == b``: nodes are in at most one run but as an end, and a run's last node
+    has no successor in it)."""
+    after = {}
+    for r in split.runs:
+        after.update(zip(r.nodes[:-1], r.nodes[1:]))
+    return after
+
+
+def _node_set(split: RunSplit) -> set:
+    """Every node of a leg or a run."""
+    return set(chain.from_iterable(split.legs)).union(*(r.nodes for r in split.runs))
+
+
 def _tangent_legs(mission: Mission, split: RunSplit, frame, climb_rad: float):
     """Legs between two anchors (no run covers them) whose ends are flown along directions
     other than the leg's, so the straight leg would make a corner there.
@@ -611,9 +627,9 @@ def _tangent_legs(mission: Mission, split: RunSplit, frame, climb_rad: float):
     them, ``{a: (origin index, climb-out distance m)}``.
     """
     items = mission.items
-    covered = {(a, b) for r in split.runs for a, b in zip(r.nodes[:-1], r.nodes[1:])}
-    free = [(a, b) for a, b in split.legs if (a, b) not in covered]
-    node_set = {i for leg in split.legs for i in leg} | {i for r in split.runs for i in r.nodes}
+    after = _run_successors(split)
+    free = [leg for leg in split.legs if after.get(leg[0]) != leg[1]]  # legs no run covers
+    node_set = _node_set(split)
     # a takeoff without a position (0/0: ArduPlane ignores it anyway) is no node: its leg runs
     # from the origin to the next nav item, when only DO items lie between
     for k, it in enumerate(items):
@@ -716,10 +732,10 @@ def _end_tangents(mission: Mission, split: RunSplit, frame) -> dict:
     items = mission.items
     if not split.runs:
         return {}
-    succ = {a: b for a, b in split.legs}
+    succ = dict(split.legs)
     pred = {b: a for a, b in split.legs}
-    in_run = {(a, b) for r in split.runs for a, b in zip(r.nodes[:-1], r.nodes[1:])}
-    node_set = {i for leg in split.legs for i in leg} | {i for r in split.runs for i in r.nodes}
+    after = _run_successors(split)
+    node_set = _node_set(split)
     # DO_JUMP: the node it leaves from (the nav item right before it) and the node it arrives at
     depart, arrive = {}, {}
     for k, t in jump_legs(mission, node_set):
@@ -767,7 +783,7 @@ def _end_tangents(mission: Mission, split: RunSplit, frame) -> dict:
                 t0 = unit(took_off[A], A)
             elif A in pred:
                 p = pred[A]
-                t0 = bisector(unit(p, A), unit(A, second)) if (p, A) in in_run else unit(p, A)
+                t0 = bisector(unit(p, A), unit(A, second)) if after.get(p) == A else unit(p, A)
         if items[B].command == NAV_WAYPOINT:
             if B in depart and JUMP_TANGENTS:
                 t1 = unit(B, depart[B])
@@ -776,7 +792,7 @@ def _end_tangents(mission: Mission, split: RunSplit, frame) -> dict:
                 t1 = unit(arrive[B], B)
             elif B in succ:
                 q = succ[B]
-                t1 = bisector(unit(before_last, B), unit(B, q)) if (B, q) in in_run else unit(B, q)
+                t1 = bisector(unit(before_last, B), unit(B, q)) if after.get(B) == q else unit(B, q)
         if t0 is not None or t1 is not None:
             out[r_i] = (t0, t1)
     return out

@@ -32,7 +32,7 @@ import gc
 import math
 from collections import deque
 from dataclasses import dataclass
-from itertools import repeat
+from itertools import chain, repeat
 from typing import Iterable, Sequence
 
 import numpy as np
@@ -124,10 +124,11 @@ def jump_legs(mission: Mission, nodes: Iterable[int]) -> list[tuple[int, int]]:
     """(from, to) node pairs the aircraft flies because of a DO_JUMP: from the NAV item right
     before the jump to the first NAV item at or after its target (both in ``nodes``)."""
     items = mission.items
-    node_set = set(nodes)
+    node_set = nodes if isinstance(nodes, (set, frozenset)) else set(nodes)
     out = []
-    for j, it in enumerate(items):
-        if it.command != DO_JUMP or not math.isfinite(it.param1):
+    for j in np.flatnonzero(item_column(items, "command") == DO_JUMP).tolist():
+        it = items[j]
+        if not math.isfinite(it.param1):
             continue
         k = j - 1
         while k >= 0 and not items[k].is_nav:
@@ -230,7 +231,7 @@ def with_leg_runs(split: RunSplit, legs: Iterable[tuple[int, int]], mission: Mis
     takeoff has no position: it is flown from where the aircraft takes off.
     """
     known = set(split.legs)
-    covered = {(a, b) for r in split.runs for a, b in zip(r.nodes[:-1], r.nodes[1:])}
+    covered = set(chain.from_iterable(zip(r.nodes[:-1], r.nodes[1:]) for r in split.runs))
     extra = []
     for a, b in legs:
         takeoff = 0 <= a < b < len(mission.items) and mission.items[a].command in (NAV_TAKEOFF, NAV_VTOL_TAKEOFF) \
