@@ -185,3 +185,96 @@ def test_probe_reach_follows_the_chain_of_every_candidates_reach(seed):
                 finally:
                     D.LANE_SPACING, D.PARALLEL_MIN_CANDIDATES = old, old_par
                 assert np.array_equal(got, want), (lanes, stride, threads)
+
+
+def _wiggly_samples(rng, m):
+    ds = rng.exponential(rng.uniform(0.5, 4.0), m)
+    ds[rng.random(m) < 0.05] = 0.0  # repeated distances (zero-length steps)
+    s = np.concatenate([[0.0], np.cumsum(ds[:-1])])
+    heading = np.cumsum(rng.normal(0.0, 0.08, m))
+    e = np.cumsum(ds * np.cos(heading))
+    n = np.cumsum(ds * np.sin(heading))
+    alt = 100.0 + np.cumsum(rng.normal(0.0, 0.3, m))
+    k = rng.normal(0.0, 0.01, m)  # negative curvatures are clipped to 0 by the density
+    add = rng.normal(0.0, 0.02, m)
+    return _samples(s, e, n, alt, k, add)
+
+
+@pytest.mark.parametrize("chunk", [1, 7, 1000, 16384])
+def test_integrated_density_has_the_bits_of_the_whole_array_trapezoids(chunk, monkeypatch):
+    """The chunked integration (running sums carried across chunks) against the plain
+    whole-array formulas it replaces, to the bit."""
+    import uavspline.densify as D
+
+    monkeypatch.setattr(D, "_CHUNK", chunk)
+    rng = np.random.default_rng(chunk)
+    for m in (2, 3, 50, 2345):
+        smp = _wiggly_samples(rng, m)
+        tol_h, tol_v, floor, lo, hi = 0.7, 1.3, 1 / 900.0, 1 / 900.0, 1 / 3.0
+
+        def trapz(y):
+            return np.concatenate([[0.0], np.cumsum(0.5 * (y[1:] + y[:-1]) * np.diff(smp.s_m))])
+
+        rho_h = np.sqrt(np.maximum(smp.k_h_1_m, 0.0) / (8.0 * tol_h))
+        rho_hv = np.maximum(rho_h, np.sqrt(np.abs(smp.alt_dd_1_m) / (8.0 * tol_v)))
+        want_phi = trapz(np.clip(rho_hv * D.DENSITY_MARGIN, lo, hi))
+        want = (trapz(rho_h)[-1], trapz(rho_hv)[-1], trapz(np.maximum(rho_hv, floor))[-1])
+        phi, *bounds = D._integrated_density(smp, tol_h, tol_v, floor, lo, hi)
+        assert np.array_equal(phi, want_phi)
+        assert tuple(bounds) == tuple(float(w) for w in want)
+
+
+@pytest.mark.parametrize("chunk", [1, 5, 64, 16384])
+def test_leg_deviations_have_the_bits_of_the_whole_array_measure(chunk, monkeypatch):
+    """Legs measured in groups (and the root taken of each leg's largest square) against the
+    whole-array measure, to the bit, and against a plain per-leg loop (np.hypot) to rounding;
+    also the separate legs of :func:`_pair_deviations`."""
+    import uavspline.densify as D
+
+    monkeypatch.setattr(D, "_CHUNK", chunk)
+    rng = np.random.default_rng(100 + chunk)
+    smp = _wiggly_samples(rng, 700)
+    E, N, A = smp.east_m, smp.north_m, smp.alt_m
+
+    def whole(a, b, counts, j):
+        ea, na, aa = E[a], N[a], A[a]
+        abx, aby, abz = E[b] - ea, N[b] - na, A[b] - aa
+        L2 = abx * abx + aby * aby
+        inv = np.divide(1.0, L2, out=np.zeros_like(L2), where=L2 > 0)
+        rep = lambda v: np.repeat(v, counts)  # noqa: E731
+        apx, apy = E[j] - rep(ea), N[j] - rep(na)
+        t = np.clip((apx * rep(abx) + apy * rep(aby)) * rep(inv), 0.0, 1.0)
+        ex, ey = apx - t * rep(abx), apy - t * rep(aby)
+        dh = np.sqrt(ex * ex + ey * ey)
+        dv = np.abs(A[j] - rep(aa) - t * rep(abz))
+        starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+        ne = counts > 0
+        out_h, out_v = np.zeros(a.size), np.zeros(a.size)
+        out_h[ne] = np.maximum.reduceat(dh, starts[ne])
+        out_v[ne] = np.maximum.reduceat(dv, starts[ne])
+        return out_h, out_v
+
+    for _ in range(5):
+        idx = np.unique(np.concatenate([[0, 699], rng.integers(0, 700, rng.integers(1, 60))]))
+        counts = np.diff(idx)
+        counts[-1] += 1
+        j = np.arange(idx[0], idx[-1] + 1)
+        got = D.leg_deviations(smp, idx)
+        want = whole(idx[:-1], idx[1:], counts, j)
+        assert np.array_equal(got[0], want[0]) and np.array_equal(got[1], want[1])
+        for k, (a, b) in enumerate(zip(idx[:-1], idx[1:])):
+            # a leg's samples: from its start up to the next leg's (the last leg: its end too)
+            e = b + 1 if k == len(idx) - 2 else b
+            p = np.column_stack([E[a:e], N[a:e]]) - [E[a], N[a]]
+            d = np.array([E[b] - E[a], N[b] - N[a]])
+            t = np.clip(p @ d / (d @ d), 0, 1) if d @ d > 0 else np.zeros(len(p))
+            assert got[0][k] == pytest.approx(np.max(np.hypot(*(p - t[:, None] * d).T)), abs=1e-9)
+            assert got[1][k] == pytest.approx(np.max(np.abs(A[a:e] - A[a] - t * (A[b] - A[a]))), abs=1e-9)
+        # separate (overlapping) legs, as the split rounds measure them
+        a = np.sort(rng.integers(0, 690, 20))
+        b = np.minimum(a + rng.integers(1, 40, 20), 699)
+        counts = b - a + (b == 699)
+        j = np.concatenate([np.arange(x, x + c) for x, c in zip(a, counts)])
+        got = D._pair_deviations(smp, a, b, 699)
+        want = whole(a, b, counts, j)
+        assert np.array_equal(got[0], want[0]) and np.array_equal(got[1], want[1])

@@ -89,6 +89,47 @@ def _cumtrapz(y: np.ndarray, x: np.ndarray) -> np.ndarray:
     return np.concatenate([[0.0], np.cumsum(0.5 * (y[1:] + y[:-1]) * np.diff(x))])
 
 
+def _density(samples, tol_h: float, tol_v: float, rho_lo: float, rho_hi: float, sl=slice(None)):
+    """The waypoint density at the samples ``sl`` (see the module docstring): ``(rho, rho_h,
+    rho_hv)``, the density placed (with the margin, clipped to the spacing limits), the
+    horizontal one and the larger of the horizontal and vertical ones."""
+    rho_h = np.sqrt(np.maximum(samples.k_h_1_m[sl], 0.0) / (8.0 * tol_h))
+    rho_v = np.sqrt(np.abs(samples.alt_dd_1_m[sl]) / (8.0 * tol_v))
+    rho_hv = np.maximum(rho_h, rho_v)
+    return np.clip(rho_hv * DENSITY_MARGIN, rho_lo, rho_hi), rho_h, rho_hv
+
+
+def _integrated_density(samples, tol_h, tol_v, floor, rho_lo, rho_hi):
+    """``phi``, the integral of the density over s (:func:`_cumtrapz` of ``rho``), and the
+    three lower bounds (the integrals of ``rho_h``, ``rho_hv`` and ``max(rho_hv, floor)``).
+
+    In cache-sized chunks of samples (each overlapping the next by one): the running sums are
+    carried from chunk to chunk as the first term's predecessor, which is exactly the
+    addition a whole-array ``np.cumsum`` makes there, so every value has the same bits.
+    """
+    s = samples.s_m
+    m = s.size
+    phi = np.empty(m)
+    phi[0] = 0.0
+    carry = [None, None, None, None]  # running sums of phi and the three bounds
+    for i0 in range(0, m - 1, _CHUNK):
+        i1 = min(m - 1, i0 + _CHUNK)  # terms i0 .. i1 - 1, between samples i0 .. i1
+        sl = slice(i0, i1 + 1)
+        rho, rho_h, rho_hv = _density(samples, tol_h, tol_v, rho_lo, rho_hi, sl)
+        dx = np.diff(s[sl])
+        for q, y in enumerate((rho, rho_h, rho_hv, np.maximum(rho_hv, floor))):
+            terms = y[1:] + y[:-1]
+            terms *= 0.5
+            terms *= dx
+            if carry[q] is not None:
+                terms[0] += carry[q]
+            out = phi[i0 + 1:i1 + 1] if q == 0 else terms
+            np.cumsum(terms, out=out)
+            carry[q] = out[-1]
+    bounds = [0.0 if c is None else float(c) for c in carry[1:]]
+    return (phi, *bounds)
+
+
 def leg_deviations(samples, indices: np.ndarray):
     """Horizontal and vertical deviation of each leg between chosen samples.
 
@@ -108,30 +149,63 @@ def leg_deviations(samples, indices: np.ndarray):
 
 def _span_deviations(samples, a, b, counts, Ej, Nj, Aj):
     """Deviations of the legs a[k] -> b[k] over the samples ``Ej, Nj, Aj``: the ``counts[k]``
-    samples from a[k] on, legs one after the other (see :func:`leg_deviations`)."""
+    samples from a[k] on, legs one after the other (see :func:`leg_deviations`).
+
+    Legs in groups of about :data:`_CHUNK` samples (temporaries that stay in cache); the
+    square root only of each leg's largest squared distance (the root is monotone, so that is
+    the largest distance, to the bit).
+    """
     n_legs = a.size
     E, N, A = samples.east_m, samples.north_m, samples.alt_m
     ea, na, aa = E[a], N[a], A[a]
     abx, aby, abz = E[b] - ea, N[b] - na, A[b] - aa
     L2 = abx * abx + aby * aby
     inv = np.divide(1.0, L2, out=np.zeros_like(L2), where=L2 > 0)
-    rep = lambda v: np.repeat(v, counts)
-    apx, apy = Ej - rep(ea), Nj - rep(na)
-    bx, by = rep(abx), rep(aby)
-    t = (apx * bx + apy * by) * rep(inv)
-    np.clip(t, 0.0, 1.0, out=t)
-    ex, ey = apx - t * bx, apy - t * by
-    ex *= ex
-    ey *= ey
-    ex += ey
-    dh = np.sqrt(ex, out=ex)  # np.hypot is several times slower; no overflow at these sizes
-    dv = np.abs(Aj - rep(aa) - t * rep(abz))
-    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
-    nonempty = counts > 0
     dev_h = np.zeros(n_legs)
     dev_v = np.zeros(n_legs)
-    dev_h[nonempty] = np.maximum.reduceat(dh, starts[nonempty])
-    dev_v[nonempty] = np.maximum.reduceat(dv, starts[nonempty])
+    if n_legs == 0:
+        return dev_h, dev_v
+    ends = np.cumsum(counts)
+    total = int(ends[-1])
+    # first leg of each group: the one holding every _CHUNK-th sample (a longer leg alone)
+    cuts = np.searchsorted(ends, np.arange(_CHUNK, total, _CHUNK), side="right")
+    bounds = np.unique(np.concatenate([[0], np.minimum(cuts, n_legs), [n_legs]])).tolist()
+    for l0, l1 in zip(bounds[:-1], bounds[1:]):
+        cnt = counts[l0:l1]
+        j0, j1 = int(ends[l0] - counts[l0]), int(ends[l1 - 1])
+        if j1 == j0:
+            continue
+
+        def rep(v):
+            return np.repeat(v[l0:l1], cnt)
+
+        apx = Ej[j0:j1] - rep(ea)
+        apy = Nj[j0:j1] - rep(na)
+        bx, by = rep(abx), rep(aby)
+        t = apx * bx
+        t += apy * by
+        t *= rep(inv)
+        np.clip(t, 0.0, 1.0, out=t)
+        bx *= t
+        apx -= bx
+        by *= t
+        apy -= by
+        apx *= apx
+        apy *= apy
+        apx += apy  # squared horizontal distance (np.hypot is several times slower)
+        dv = Aj[j0:j1] - rep(aa)
+        t *= rep(abz)
+        dv -= t
+        np.abs(dv, out=dv)
+        starts = ends[l0:l1] - cnt - j0
+        nonempty = cnt > 0
+        if nonempty.all():
+            dev_h[l0:l1] = np.maximum.reduceat(apx, starts)
+            dev_v[l0:l1] = np.maximum.reduceat(dv, starts)
+        else:
+            dev_h[l0:l1][nonempty] = np.maximum.reduceat(apx, starts[nonempty])
+            dev_v[l0:l1][nonempty] = np.maximum.reduceat(dv, starts[nonempty])
+    np.sqrt(dev_h, out=dev_h)
     return dev_h, dev_v
 
 
@@ -180,18 +254,12 @@ def densify(samples, tolerance_h_m: float, tolerance_v_m: float | None = None, *
     if m < 2 or s[-1] <= 0:
         return DensifyResult(np.array([0, m - 1]), np.empty(0), 0, 0.0, 0.0, 0.0, 0.0, 0.0,
                              float(s[-1] if m else 0.0), float(s[-1] if m else 0.0), tol_h, tol_v, True)
-    rho_h = np.sqrt(np.maximum(samples.k_h_1_m, 0.0) / (8.0 * tol_h))
-    rho_v = np.sqrt(np.abs(samples.alt_dd_1_m) / (8.0 * tol_v))
-    rho_hv = np.maximum(rho_h, rho_v)
-    bound_h = float(_cumtrapz(rho_h, s)[-1])
-    bound_3d = float(_cumtrapz(rho_hv, s)[-1])
     floor = 1.0 / max_spacing_m if np.isfinite(max_spacing_m) else 0.0
-    bound_sp = float(_cumtrapz(np.maximum(rho_hv, floor), s)[-1])
-    rho = rho_hv * DENSITY_MARGIN
     lim_h = tol_h * (1.0 - MEASURE_MARGIN)
     lim_v = tol_v * (1.0 - MEASURE_MARGIN)
     rho_lo = 1.0 / max_spacing_m if np.isfinite(max_spacing_m) else 0.0
     rho_hi = 1.0 / min_spacing_m if min_spacing_m > 0 else np.inf
+    phi, bound_h, bound_3d, bound_sp = _integrated_density(samples, tol_h, tol_v, floor, rho_lo, rho_hi)
 
     def place_at(phi):
         n_legs = max(1, int(np.ceil(phi[-1] - 1e-9)))
@@ -204,8 +272,6 @@ def densify(samples, tolerance_h_m: float, tolerance_v_m: float | None = None, *
         phi = _cumtrapz(rho, s)
         return phi, place_at(phi)
 
-    rho = np.clip(rho, rho_lo, rho_hi)
-    phi = _cumtrapz(rho, s)
     if phi[-1] <= GREEDY_MAX_WAYPOINTS:
         idx, met = _greedy(samples, phi, lim_h, lim_v, min_spacing_m, max_spacing_m)
         return _result(samples, idx, met, bound_h, bound_3d, bound_sp, tol_h, tol_v, lim_h, lim_v,
@@ -213,6 +279,7 @@ def densify(samples, tolerance_h_m: float, tolerance_v_m: float | None = None, *
     if PROBE_REACH:
         idx = _probe_reach(samples, phi, lim_h, lim_v, min_spacing_m, max_spacing_m, PROBE_STRIDE)
     else:
+        rho = _density(samples, tol_h, tol_v, rho_lo, rho_hi)[0]
         idx = place_at(phi)
     # Equidistribute the error: a leg's deviation grows as its length squared, so scaling the
     # density on a leg by sqrt(dev/limit) makes its deviation about the limit. A few rounds
@@ -416,6 +483,18 @@ _OFFSET_TABLE = 4096
 PARALLEL_MIN_CANDIDATES = 100_000
 
 
+def _rows(*columns) -> np.ndarray:
+    """Up to four columns (m,) side by side as rows of 4 doubles (m, 4), 32-byte aligned so no
+    row straddles a cache line; the fourth column of three is never read (left unset)."""
+    m = columns[0].size
+    buf = np.empty(4 * m + 4)
+    start = (-buf.ctypes.data % 32) // 8
+    rows = buf[start:start + 4 * m].reshape(m, 4)
+    for i, c in enumerate(columns):
+        rows[:, i] = c
+    return rows
+
+
 def _within(dx: np.ndarray, dy: np.ndarray, lim: float) -> np.ndarray:
     """``np.hypot(dx, dy) <= lim``, decided on the squares (np.hypot is several times slower)
     and with np.hypot itself only where the squares are too close to the limit to tell."""
@@ -444,14 +523,20 @@ def _probe_reach(samples, phi, lim_h, lim_v, min_spacing_m, max_spacing_m, strid
     the chain plus a few per start, not those of every candidate, and the chain followed
     from the first sample is exactly the one of the full computation.
     """
-    s_all, E, N, A = samples.s_m, samples.east_m, samples.north_m, samples.alt_m
+    s_all = samples.s_m
     m_all = s_all.size
-    cidx = np.arange(0, m_all, stride)
-    if cidx[-1] != m_all - 1:
-        cidx = np.append(cidx, m_all - 1)
-    s, ph = s_all[cidx], phi[cidx]
-    m = cidx.size
-    Ec, Nc, Ac = E[cidx], N[cidx], A[cidx]
+    # candidate c is sample min(c * stride, m_all - 1): every stride-th and the last
+    last_in = (m_all - 1) % stride == 0
+    s, ph = s_all[::stride], phi[::stride]
+    if not last_in:
+        s, ph = np.append(s, s_all[-1]), np.append(ph, phi[-1])
+    m = s.size
+    # a probe reads east, north and altitude of one sample from one cache line (the probes
+    # of thousands of chains are spread over the whole run: every read is a cache miss)
+    rows = _rows(samples.east_m, samples.north_m, samples.alt_m)
+
+    def sample_of(c):
+        return np.minimum(c * stride, m_all - 1)
 
     # probe offsets (samples from the leg's start) for every leg of up to _OFFSET_TABLE samples:
     # a table lookup instead of rounding per probe
@@ -460,10 +545,9 @@ def _probe_reach(samples, phi, lim_h, lim_v, min_spacing_m, max_spacing_m, strid
 
     def probe_ok(j, ea, na, za, ex, ny, az, inv):
         # the probe samples j of legs from (ea, na, za) along (ex, ny, az): within both limits?
-        px = E.take(j)
-        px -= ea
-        py = N.take(j)
-        py -= na
+        g = rows.take(j, axis=0)
+        px = g[..., 0] - ea
+        py = g[..., 1] - na
         t = px * ex
         t += py * ny
         t *= inv
@@ -472,18 +556,18 @@ def _probe_reach(samples, phi, lim_h, lim_v, min_spacing_m, max_spacing_m, strid
         px -= t * ex
         py -= t * ny
         good = _within(px, py, lim_h)
-        dz = A.take(j)
-        dz -= za
+        dz = g[..., 2] - za
         dz -= t * az
         np.abs(dz, out=dz)
         good &= dz <= lim_v
         return good
 
     def ok_chunk(ca, cb):
-        aa = cidx.take(ca)
-        span = cidx.take(cb) - aa
-        ea, na, za = Ec.take(ca), Nc.take(ca), Ac.take(ca)
-        ex, ny, az = Ec.take(cb) - ea, Nc.take(cb) - na, Ac.take(cb) - za
+        aa, bb = sample_of(ca), sample_of(cb)
+        span = bb - aa
+        ga, gb = rows.take(aa, axis=0), rows.take(bb, axis=0)
+        ea, na, za = ga[:, 0], ga[:, 1], ga[:, 2]
+        ex, ny, az = gb[:, 0] - ea, gb[:, 1] - na, gb[:, 2] - za
         L2 = ex * ex + ny * ny
         inv = np.divide(1.0, L2, out=np.zeros_like(L2), where=L2 > 0)
         if span.size and int(span.max()) < d_max:
@@ -583,10 +667,12 @@ def _probe_reach(samples, phi, lim_h, lim_v, min_spacing_m, max_spacing_m, strid
         follow(left[reach[left] < 0])
     else:
         follow(starts)
-    nxt = reach.tolist()
+    # the chain from the first candidate (a memoryview reads single entries as Python ints
+    # without converting the whole array)
+    nxt = memoryview(reach)
     out = [0]
     k = 0
     while k < m - 1:
         k = nxt[k]
         out.append(k)
-    return cidx[np.asarray(out, dtype=np.int64)]
+    return sample_of(np.asarray(out, dtype=np.int64))
