@@ -230,3 +230,43 @@ def test_spread_collapsed_keeps_lanes_between_long_bulbs():
     s_bad = np.array([0.0, 400.0, 2900.0, 2900.0, 5800.0, 6200.0])
     out = spread_collapsed(s_bad, pts, 6200.0)
     assert out[3] - out[2] > 100.0 and np.all(np.diff(out) > 0)
+
+
+def test_cubic_root_iterates_each_entry_only_until_it_settles():
+    """The safeguarded Newton solver drops the entries whose t keeps its bits (later rounds
+    would repeat them): the same bits as the plain loop over every entry until none moves."""
+    from uavspline.path import _safeguarded_cubic_root
+
+    def plain(f_coef, fp_coef, target, t, rounds):
+        p1, p2, p3 = f_coef
+        q1, q2, q3 = fp_coef
+        tlo, thi = np.zeros(t.size), np.ones(t.size)
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            for _ in range(rounds):
+                f = t * (p1 + t * (p2 + t * p3)) - target
+                fp = q1 + t * (q2 + t * q3)
+                thi = np.where(f > 0, t, thi)
+                tlo = np.where(f <= 0, t, tlo)
+                tn = t - f / fp
+                t_next = np.where(np.isfinite(tn) & (tn >= tlo) & (tn <= thi), tn, 0.5 * (tlo + thi))
+                done = np.array_equal(t_next, t)
+                t = t_next
+                if done:
+                    break
+        return t
+
+    rng = np.random.default_rng(7)
+    for n in (1, 5, 300, 5000):
+        for rounds in (1, 3, 8, 40):
+            # increasing cubics F(t) = v0 t + b t^2 / 2 + c t^3 / 3 (as the arc-length start
+            # builds them), some with a speed that almost vanishes, and a few NaN entries
+            v0, v1 = rng.uniform(0.0, 5.0, n), rng.uniform(0.0, 5.0, n)
+            vm = 0.5 * (v0 + v1) * rng.uniform(0.0, 1.5, n)
+            b, c = -3 * v0 + 4 * vm - v1, 2 * v0 - 4 * vm + 2 * v1
+            frac = rng.uniform(0.0, 1.0, n)
+            frac[rng.random(n) < 0.05] = np.nan
+            total = v0 + 0.5 * b + c / 3.0
+            args = ((v0, 0.5 * b, c / 3.0), (v0, b, c), frac * total)
+            got = _safeguarded_cubic_root(*args, frac.copy(), rounds)
+            want = plain(*args, frac.copy(), rounds)
+            assert np.array_equal(got.view(np.int64), want.view(np.int64)), (n, rounds)

@@ -145,3 +145,31 @@ def test_rejects_other_degrees():
         CubicPieces(BSpline(t, np.arange(4.0), 2))
     with pytest.raises(ValueError):
         CubicPieces(spline_from_polyline([[0, 0], [1, 0]])).derivs(np.array([0.5]), orders=(4,))
+
+
+@SETTINGS
+@given(clamped_splines(), st.integers(1, 7))
+def test_first_derivative_rows_is_derivs_with_the_span_given(case, per_row):
+    """Coefficients gathered per row instead of per point: the same bits as ``derivs`` with
+    each point's span (the row's, or the next one's on its right break), also at the curve's
+    right end and outside the base interval (NaN without extrapolation)."""
+    sp, rng = case
+    pp = CubicPieces(sp)
+    rows = 50
+    span = rng.integers(0, pp.n_int, rows)
+    lo, hi = pp.breaks[span], pp.breaks[span + 1]
+    u = lo[:, None] + (hi - lo)[:, None] * rng.uniform(0.0, 1.0, (rows, per_row))
+    pick = rng.random((rows, per_row))
+    u = np.where(pick < 0.15, hi[:, None], u)            # on the row's right break
+    u = np.where((pick >= 0.15) & (pick < 0.2), lo[:, None], u)  # on its left break
+    u[0, 0] = pp.b
+    u[-1, -1] = pp.a - 1.0  # outside
+    got = pp.first_derivative_rows(u, span)
+    point_span = span[:, None] + ((u >= pp.breaks[np.minimum(span + 1, pp.n_int)][:, None])
+                                  & (span < pp.n_int - 1)[:, None])
+    (want,) = pp.derivs(u.ravel(), span=point_span.ravel(), orders=(1,))
+    want = np.asarray(want).reshape(rows * per_row, -1)
+    assert len(got) == want.shape[1]
+    for j, g in enumerate(got):
+        assert g.shape == u.shape
+        assert np.array_equal(g.ravel(), want[:, j], equal_nan=True)

@@ -294,13 +294,16 @@ def _safeguarded_cubic_root(f_coef, fp_coef, target, t, rounds: int):
     """t in [0, 1] with t (p1 + t (p2 + t p3)) = target, elementwise, by Newton kept inside
     the bracket it shrinks (bisection where a step leaves it); ``fp_coef`` (q1, q2, q3) is the
     derivative q1 + t (q2 + t q3), passed in the caller's own form so the bits do not change."""
-    p1, p2, p3 = f_coef
-    q1, q2, q3 = fp_coef
     n = t.size
+    coefs = [np.broadcast_to(np.asarray(v, dtype=float), (n,)) for v in (*f_coef, *fp_coef, target)]
+    out = np.array(t, dtype=float)
+    act = None  # the entries still iterated (None: all)
     tlo, thi = np.zeros(n), np.ones(n)
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         for _ in range(rounds):
-            f = t * (p1 + t * (p2 + t * p3)) - target
+            p1, p2, p3, q1, q2, q3, tg = coefs
+            t = out if act is None else out[act]
+            f = t * (p1 + t * (p2 + t * p3)) - tg
             fp = q1 + t * (q2 + t * q3)
             thi = np.where(f > 0, t, thi)
             tlo = np.where(f <= 0, t, tlo)
@@ -309,13 +312,25 @@ def _safeguarded_cubic_root(f_coef, fp_coef, target, t, rounds: int):
             # a round that leaves every t as it was leaves the brackets too: all later
             # rounds would repeat it, so stopping gives the same bits
             done = np.array_equal(t_next, t)
-            t = t_next
+            if act is None:
+                out = t_next
+            else:
+                out[act] = t_next
             if done:
                 break
-    return t
+            # likewise for each entry: one whose t keeps its bits is done (the rounds after
+            # would repeat it); the others go on alone once they are few
+            moving = t_next.view(np.int64) != t.view(np.int64)
+            k = int(np.count_nonzero(moving))
+            if k <= n // 2 and k < t.size:
+                keep = np.nonzero(moving)[0]
+                act = keep if act is None else act[keep]
+                coefs = [v[keep] for v in coefs]
+                tlo, thi = tlo[keep], thi[keep]
+    return out
 
 
-def _arc_start(pp, s, sa, sb, ua, ub, rounds: int = 8, va=None, vb=None, span=None):
+def _arc_start(pp, s, sa, sb, ua, ub, rounds: int = 8, va=None, vb=None, span=None, vm=None):
     """Starting u for the arc-length inversion between the samples (ua, sa) and (ub, sb).
 
     The speed over [ua, ub] is modelled by the parabola through its values at both ends and
@@ -325,16 +340,19 @@ def _arc_start(pp, s, sa, sb, ua, ub, rounds: int = 8, va=None, vb=None, span=No
     spans the parametric speed varies by an order of magnitude (unevenly spaced control
     points): a linear start is metres off there and the inversion then needs many rounds.
     ``va``, ``vb``: the speeds at ua and ub when known; ``span``: the span of each midpoint,
-    when known (with ``va`` and ``vb``).
+    when known (with ``va`` and ``vb``); ``vm``: the speed at the midpoints, when known (with
+    ``va`` and ``vb``).
     """
     n = ua.size
     if va is None or vb is None:
         (d,) = pp.derivs(np.concatenate([ua, 0.5 * (ua + ub), ub]), orders=(1,))
         speed = norm2(d[:, 0], d[:, 1])
         v0, vm, v1 = speed[:n], speed[n:2 * n], speed[2 * n:]
-    else:
+    elif vm is None:
         (d,) = pp.derivs(0.5 * (ua + ub), span=span, orders=(1,))
         v0, vm, v1 = va, norm2(d[:, 0], d[:, 1]), vb
+    else:
+        v0, v1 = va, vb
     # speed(t) = v0 + b t + c t^2 through t = 0, 1/2, 1; F(t) = v0 t + b t^2 / 2 + c t^3 / 3
     b = -3.0 * v0 + 4.0 * vm - v1
     c = 2.0 * v0 - 4.0 * vm + 2.0 * v1
@@ -349,7 +367,7 @@ def _arc_start(pp, s, sa, sb, ua, ub, rounds: int = 8, va=None, vb=None, span=No
 
 
 def u_at_s(spline, s, s_samples, u_samples, iterations: int = 30, tol_m: float = 1e-7,
-           speed_samples=None, span_samples=None) -> np.ndarray:
+           speed_samples=None, span_samples=None, below=None) -> np.ndarray:
     """Curve parameter at arc length ``s``.
 
     Newton on the arc length measured from the sample below (5-point Gauss-Legendre, exact for
@@ -360,27 +378,31 @@ def u_at_s(spline, s, s_samples, u_samples, iterations: int = 30, tol_m: float =
     samples, when known (saves evaluations). ``span_samples``: the span of ``spline`` holding
     each sample, when no two samples straddle a break (as :func:`_sample_parameters` places
     them): every evaluation then takes its span from there instead of looking it up.
+    ``below``: ``np.searchsorted(s_samples, s, side="right") - 1`` when the caller has it.
     """
     spline = _as_pieces(spline)
     s = np.atleast_1d(np.asarray(s, dtype=float))
-    j = np.clip(np.searchsorted(s_samples, s, side="right") - 1, 0, len(s_samples) - 2)
+    if below is None:
+        below = np.searchsorted(s_samples, s, side="right") - 1
+    j = np.clip(below, 0, len(s_samples) - 2)
     ua, sa = u_samples[j], s_samples[j]
     lo, hi = ua.copy(), u_samples[j + 1].copy()
     va = vb = None
     if speed_samples is not None:
         va, vb = speed_samples[j], speed_samples[j + 1]
-    span_of = None
+    speed_rows = None
     if span_samples is not None:
         # every point evaluated lies in [u_samples[j], u_samples[j + 1]], inside the span of
-        # sample j; only one at the bracket's top may sit on the next span's first break
+        # sample j (or on the next span's first break, at the bracket's top): the polynomial
+        # coefficients are gathered once per entry, not once per point
         sj = np.asarray(span_samples)[j]
-        top = spline.breaks[np.minimum(sj + 1, spline.n_int)]
-        nxt = sj < spline.n_int - 1
 
-        def span_of(idx, pts):
-            return sj[idx] + ((pts >= top[idx]) & nxt[idx])
-    u = _arc_start(spline, s, sa, s_samples[j + 1], lo, hi, va=va, vb=vb,
-                   span=None if span_of is None else span_of(slice(None), 0.5 * (lo + hi)))
+        def speed_rows(idx, pts):
+            return norm2(*spline.first_derivative_rows(pts, sj[idx]))
+    vm = None
+    if speed_rows is not None and va is not None:
+        vm = speed_rows(slice(None), (0.5 * (lo + hi))[:, None])[:, 0]
+    u = _arc_start(spline, s, sa, s_samples[j + 1], lo, hi, va=va, vb=vb, vm=vm)
     x = 0.5 * (_GL_X + 1.0)
     w = 0.5 * _GL_W
     act = np.arange(s.size)
@@ -391,15 +413,18 @@ def u_at_s(spline, s, s_samples, u_samples, iterations: int = 30, tol_m: float =
         span = ui - uai
         q = uai[:, None] + span[:, None] * x[None, :]
         # the speed at the Gauss points and at u itself, in one evaluation
-        pts = np.concatenate([q.ravel(), ui])
-        if span_of is None:
+        if speed_rows is None:
+            pts = np.concatenate([q.ravel(), ui])
             (d,) = spline.derivs(pts, orders=(1,))
+            speed = norm2(d[:, 0], d[:, 1])
+            speed_q, speed_u = speed[:q.size].reshape(q.shape), speed[q.size:]
         else:
-            idx = np.concatenate([np.repeat(act, x.size), act])
-            (d,) = spline.derivs(pts, span=span_of(idx, pts), orders=(1,))
-        speed = norm2(d[:, 0], d[:, 1])
-        f = sa[act] + span * (speed[:q.size].reshape(q.shape) * w).sum(axis=1) - s[act]
-        bad = _bracketed_newton_step(u, lo, hi, act, ui, f, speed[q.size:])
+            speed = speed_rows(act, np.concatenate([q, ui[:, None]], axis=1))
+            speed_q, speed_u = speed[:, :x.size], speed[:, x.size]
+        # (the weighted speeds: a fresh C-ordered (k, 5) array either way, so its row sums
+        # are added in the same order)
+        f = sa[act] + span * (speed_q * w).sum(axis=1) - s[act]
+        bad = _bracketed_newton_step(u, lo, hi, act, ui, f, speed_u)
         act = act[(np.abs(f) > tol_m) | bad]
     return u
 
@@ -1129,11 +1154,15 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
     # need a horizontal point (found by arc length)
     # (both grids are sorted: set difference and merge by binary search, not by sorting)
     s_extra = sv[(sv > 0) & (sv < L)]
+    j = np.zeros(0, dtype=np.intp)
     if s_extra.size:
         s_extra = s_extra[np.concatenate([[True], s_extra[1:] != s_extra[:-1]])]
-        j = np.minimum(np.searchsorted(sh, s_extra), sh.size - 1)
-        s_extra = s_extra[sh[j] != s_extra]
-    at_x = np.searchsorted(sh, s_extra) + np.arange(s_extra.size)  # their places in the merge
+        j = np.searchsorted(sh, s_extra)
+        fresh = sh[np.minimum(j, sh.size - 1)] != s_extra
+        s_extra, j = s_extra[fresh], j[fresh]
+    # (no extra distance is one of sh: the first sample at or after it is after it, and its
+    # place among the samples is the same from either side)
+    at_x = j + np.arange(s_extra.size)  # their places in the merge
     at_h = np.ones(sh.size + s_extra.size, dtype=bool)
     at_h[at_x] = False
 
@@ -1155,8 +1184,8 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
         pool = ThreadPoolExecutor(max_workers=1)
         columns = pool.submit(vertical_columns)
         pool.shutdown(wait=False)
-    u_extra = u_at_s(hp, s_extra, sh, uh, speed_samples=speed_h, span_samples=uh_span) if s_extra.size \
-        else np.empty(0)
+    u_extra = u_at_s(hp, s_extra, sh, uh, speed_samples=speed_h, span_samples=uh_span, below=j - 1) \
+        if s_extra.size else np.empty(0)
     x0, x1, x2 = hp.derivs(u_extra) if s_extra.size else (np.empty((0, 2)),) * 3
     k_all = merged(kh, _curvature(x1, x2))
     east, north = merged(c0[:, 0], x0[:, 0]), merged(c0[:, 1], x0[:, 1])

@@ -158,6 +158,40 @@ class CubicPieces:
             return tuple(o[0] for o in outs)
         return tuple(o.T for o in outs)
 
+    def first_derivative_rows(self, u, span):
+        """First derivative at the points ``u`` (k, p), row r in the span ``span[r]`` or on its
+        right break (there the next span's, as :meth:`derivs` looks it up): one array (k, p) per
+        coordinate. The coefficients are gathered once per row, not per point; the arithmetic
+        is that of :meth:`derivs` (``orders=(1,)``, with the span given), so are the bits."""
+        u = np.asarray(u, dtype=float)
+        sp = np.asarray(span)
+        x = u - self.x0.take(sp)[:, None]
+        x3 = 3.0 * x
+        outs = []
+        for j in range(self.dim):
+            c1, c2, c3 = (self._c[p][j].take(sp)[:, None] for p in (1, 2, 3))
+            r = np.multiply(c3, x3)  # (3 c3 x + 2 c2) x + c1, as in _eval_chunk
+            r += 2.0 * c2
+            r *= x
+            r += c1
+            outs.append(r)
+        # the rare points that need another polynomial or value: on the next span's first
+        # break, at the curve's right end, outside the base interval without extrapolation
+        nxt = self.breaks[np.minimum(sp + 1, self.n_int)][:, None]
+        other = (u >= nxt) & (sp < self.n_int - 1)[:, None]
+        special = other | (u == self.b)
+        if not self.extrapolate:
+            with np.errstate(invalid="ignore"):
+                special |= ~((u >= self.a) & (u <= self.b))
+        if special.any():
+            rows = np.nonzero(special)
+            fixed = self.derivs(u[rows], span=np.broadcast_to(sp[:, None], u.shape)[rows] + other[rows],
+                                orders=(1,))[0]
+            fixed = fixed.reshape(-1, self.dim)
+            for j, o in enumerate(outs):
+                o[rows] = fixed[:, j]
+        return tuple(outs)
+
     def _eval_chunk(self, u, span, orders, outs, x=None, coef=None):
         if x is None:
             x = u - self.x0.take(span)
