@@ -32,7 +32,7 @@ import gc
 import math
 from collections import deque
 from dataclasses import dataclass
-from itertools import repeat
+from itertools import chain, repeat
 from typing import Iterable, Sequence
 
 import numpy as np
@@ -124,10 +124,11 @@ def jump_legs(mission: Mission, nodes: Iterable[int]) -> list[tuple[int, int]]:
     """(from, to) node pairs the aircraft flies because of a DO_JUMP: from the NAV item right
     before the jump to the first NAV item at or after its target (both in ``nodes``)."""
     items = mission.items
-    node_set = set(nodes)
+    node_set = nodes if isinstance(nodes, (set, frozenset)) else set(nodes)
     out = []
-    for j, it in enumerate(items):
-        if it.command != DO_JUMP or not math.isfinite(it.param1):
+    for j in np.flatnonzero(item_column(items, "command") == DO_JUMP).tolist():
+        it = items[j]
+        if not math.isfinite(it.param1):
             continue
         k = j - 1
         while k >= 0 and not items[k].is_nav:
@@ -230,7 +231,7 @@ def with_leg_runs(split: RunSplit, legs: Iterable[tuple[int, int]], mission: Mis
     takeoff has no position: it is flown from where the aircraft takes off.
     """
     known = set(split.legs)
-    covered = {(a, b) for r in split.runs for a, b in zip(r.nodes[:-1], r.nodes[1:])}
+    covered = set(chain.from_iterable(zip(r.nodes[:-1], r.nodes[1:]) for r in split.runs))
     extra = []
     for a, b in legs:
         takeoff = 0 <= a < b < len(mission.items) and mission.items[a].command in (NAV_TAKEOFF, NAV_VTOL_TAKEOFF) \
@@ -308,16 +309,26 @@ class DenseRun:
 
     def _make_dense(self, base: dict, numbers) -> list[MissionItem]:
         """:meth:`make` for the pipeline's columns (:data:`_DENSE_COLUMNS`): each item's fields
-        in one dict display (existing keys keep their place, so the field order is the
-        template's), about a third faster than setting the columns one by one."""
+        a copy of the template's dict (a copy keeps the field order and is made in one piece,
+        where a dict display inserts key by key and grows) with its own values set in it,
+        unrolled: a third faster than ``{**base, ...}``."""
         c = self.columns
         la, lo, al, p2 = (np.asarray(c[k], dtype=float).tolist() for k in ("lat_deg", "lon_deg", "alt_m", "param2"))
         cls = type(self.template)
+        copy = base.copy
         was_enabled = gc.isenabled()
         gc.disable()
         try:
-            fields = [{**base, "param2": p, "lat_deg": a, "lon_deg": b, "alt_m": h, "seq": k}
-                      for k, a, b, h, p in zip(numbers, la, lo, al, p2)]
+            fields = []
+            append = fields.append
+            for k, a, b, h, p in zip(numbers, la, lo, al, p2):
+                d = copy()
+                d["param2"] = p
+                d["lat_deg"] = a
+                d["lon_deg"] = b
+                d["alt_m"] = h
+                d["seq"] = k
+                append(d)
             out = list(map(object.__new__, repeat(cls, len(fields))))
             # each item owns its dict (no second copy)
             deque(map(object.__setattr__, out, repeat("__dict__"), fields), maxlen=0)
