@@ -342,3 +342,97 @@ def test_cached_control_messages_follow_a_change_of_signing():
     signed = buf.getvalue()
     assert signed[0] == 0xFD and signed[2] & 0x01 == 1 and len(signed) == len(unsigned) + 13
     assert _control_for(link, 2, 1) is not ctl  # another target, other framers
+
+
+request_fields = st.fixed_dictionaries(dict(target_system=u8, target_component=u8, seq=u16, mission_type=u8))
+
+
+@settings(max_examples=200, deadline=None)
+@given(fields=request_fields, seq=u8, src=st.tuples(u8, u8))
+def test_unpacked_request_fields_equal_pymavlink_decode(fields, seq, src):
+    """The upload's raw read of a MISSION_REQUEST_INT (FrameReader.unpacker) gives the fields
+    pymavlink decodes, trailing-zero truncation included (seq 0, mission_type 0...)."""
+    enc = D.MAVLink(None, srcSystem=src[0], srcComponent=src[1])
+    enc.seq = seq
+    frame = bytes(enc.mission_request_int_encode(**fields).pack(enc))
+    mav = D.MAVLink(None)
+    unpack, names = FrameReader.for_mav(mav).unpacker("MISSION_REQUEST_INT")
+    values = unpack(frame)
+    theirs = D.MAVLink(None).decode(bytearray(frame))
+    assert values is not None and dict(zip(names, values)) == fields_of(theirs) == fields
+    assert mav.total_packets_received == 1 and mav.total_bytes_received == len(frame)
+
+
+def test_unpacker_leaves_everything_else_to_decode():
+    """What the raw read must not take: bad CRC, another message, two frames, a truncated or
+    MAVLink 1 frame, a signed one, a reader that checks signatures."""
+    enc = D.MAVLink(None, srcSystem=1, srcComponent=1)
+    good = bytes(enc.mission_request_int_encode(255, 190, 5, 0).pack(enc))
+    unpack, _names = FrameReader.for_mav(D.MAVLink(None)).unpacker("MISSION_REQUEST_INT")
+    assert unpack(good) is not None
+    assert unpack(good[:-1] + bytes([good[-1] ^ 0xFF])) is None
+    assert unpack(bytes(enc.mission_request_encode(255, 190, 5, 0).pack(enc))) is None  # float request
+    assert unpack(bytes(enc.mission_ack_encode(255, 190, 0, 0).pack(enc))) is None
+    assert unpack(good + good) is None and unpack(good[:-3]) is None
+    enc1 = v10.MAVLink(None, srcSystem=1, srcComponent=1)
+    assert unpack(bytes(enc1.mission_request_int_encode(255, 190, 5).pack(enc1))) is None
+    signer = D.MAVLink(None, srcSystem=1, srcComponent=1)
+    signer.signing.secret_key, signer.signing.sign_outgoing = bytes(32), True
+    signer.signing.link_id, signer.signing.timestamp = 1, 1
+    assert unpack(bytes(signer.mission_request_int_encode(255, 190, 5, 0).pack(signer))) is None
+    checking = D.MAVLink(None)
+    checking.signing.secret_key = bytes(32)
+    assert FrameReader.for_mav(checking).unpacker("MISSION_REQUEST_INT")[0](good) is None
+
+
+def test_upload_receiver_takes_the_same_messages_in_the_same_order_as_recv_match():
+    """The upload loop's receiver (raw MISSION_REQUEST_INT frames, transfer._Rx.up_getter) over
+    a real socket: a datagram of several frames, MAVLink 1, a bad CRC, another vehicle's
+    request, one for another ground station, a fence request — the same messages come out, in
+    order, as through recv_match and _Rx.get, and the heartbeat still updates the state."""
+    from uavspline.transfer import _UP_TYPES, _Rx, _up_value
+
+    enc = D.MAVLink(None, srcSystem=1, srcComponent=1)
+    other = D.MAVLink(None, srcSystem=2, srcComponent=1)
+    enc1 = v10.MAVLink(None, srcSystem=1, srcComponent=1)
+    f = lambda m, e=enc: bytes(m.pack(e))  # noqa: E731
+    datagrams = [
+        f(enc.mission_request_int_encode(255, 190, 0, 0)),
+        f(other.mission_request_int_encode(255, 190, 50, 0), other),  # another vehicle
+        f(enc.heartbeat_encode(1, 3, 128 | 4, 10, 4)) + f(enc.mission_request_int_encode(255, 190, 1, 0))
+        + f(enc.mission_ack_encode(255, 190, 13, 0)),
+        f(enc.mission_request_int_encode(254, 190, 51, 0)),  # another ground station
+        f(enc.mission_request_int_encode(255, 190, 52, 1)),  # a fence request
+        f(enc1.mission_request_encode(255, 190, 2), enc1),
+        f(enc.mission_request_int_encode(255, 190, 99, 0))[:-1] + b"\x00",  # bad CRC
+        f(enc.mission_request_int_encode(0, 0, 3, 0)),  # broadcast target: ours too
+        f(enc.mission_count_encode(255, 190, 7, 0)),
+    ]
+    expected = [("MISSION_REQUEST_INT", 0), ("MISSION_REQUEST_INT", 1), ("MISSION_ACK", 13),
+                ("MISSION_REQUEST", 2), ("MISSION_REQUEST_INT", 3), ("MISSION_COUNT", None)]
+    results = {}
+    for how in ("raw", "recv_match"):
+        link, port, peer = _listening_link_and_peer()
+        try:
+            for d in datagrams:
+                peer.sendto(d, ("127.0.0.1", port))
+            rx = _Rx(link)
+            if how == "raw":
+                assert link.raw_ok
+                get = rx.up_getter()
+            else:
+                def get(deadline, rx=rx):
+                    msg = rx.get(deadline, _UP_TYPES)
+                    return (None, None, None) if msg is None else _up_value(msg)
+            got = []
+            while len(got) < len(expected):
+                t, val, _msg = get(time.monotonic() + 2.0)
+                assert t is not None, got
+                got.append((t, val))
+            assert get(time.monotonic() + 0.05)[0] is None
+            assert link.state.flying_in_auto("ardupilot")  # the heartbeat in the middle was read
+            results[how] = got
+        finally:
+            peer.close()
+            link.close()
+    assert results["raw"] == results["recv_match"] == expected

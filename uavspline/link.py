@@ -154,6 +154,84 @@ class Link:
                                       msg.system_status)
         return msg
 
+    @property
+    def frame_reader(self):
+        """The link's :class:`uavspline.wire.FrameReader` (UDP links), else None."""
+        return self._reader
+
+    @property
+    def raw_ok(self) -> bool:
+        """True when :meth:`frame_receiver` can hand over undecoded frames (a UDP link, nothing
+        buffered in pymavlink's parser)."""
+        return self._reader is not None and self.conn.mav.buf_len() == 0
+
+    def frame_receiver(self, raw_ids: frozenset):
+        """``recv(deadline)``: :meth:`recv_match` for the transfer loops on a UDP link
+        (:attr:`raw_ok`), up to ``deadline`` (``time.monotonic()``), or None.
+
+        A datagram that is exactly one unsigned MAVLink 2 frame of a message id in ``raw_ids``
+        comes back as its bytes, undecoded: the caller checks its CRC and reads its fields
+        (:meth:`uavspline.wire.FrameReader.unpacker`), and hands it to
+        :meth:`decode_datagram` if it does not take it after all. Any other datagram is
+        handled as :meth:`recv_match` handles it and comes back as the message. Keeps our
+        heartbeat going and the vehicle state fresh, as recv_match does. One function a
+        message, the socket's methods bound once: the upload's every round goes through it.
+        """
+        conn = self.conn
+        sock = conn.port
+        if self._poller is None:
+            self._poller = select.poll()
+            self._poller.register(sock, select.POLLIN)
+        poll, recvfrom = self._poller.poll, sock.recvfrom
+        monotonic, ceil, wall = time.monotonic, math.ceil, time.time
+        size = mavutil.UDP_MAX_PACKET_LEN
+        decode, note = self.decode_datagram, self._note_heartbeat
+        buf_len = conn.mav.buf_len
+        # pymavlink's parser holds bytes (the rest of a datagram of several frames): its
+        # messages come first, through recv_match, as they would without this receiver
+        buffered = [buf_len() > 0]
+
+        def recv(deadline: float):
+            now = monotonic()
+            if buffered[0]:
+                msg = self.recv_match(blocking=True, timeout=max(0.0, deadline - now))
+                buffered[0] = buf_len() > 0
+                return msg
+            if now - self._last_hb >= self.heartbeat_interval_s:
+                try:
+                    self.send_heartbeat()
+                except OSError:
+                    pass  # an unreachable peer is reported by the transfer's timeouts
+            while True:
+                left = deadline - now
+                if left <= 0:
+                    return None
+                # wait first: after a request, the answer is rarely there yet
+                if poll(ceil(left * 1000)):
+                    try:
+                        data, addr = recvfrom(size)
+                    except (BlockingIOError, InterruptedError, ConnectionRefusedError):
+                        data = None
+                    if data is not None:
+                        if conn.udp_server:
+                            conn.clients.add(addr)
+                            conn.clients_last_alive[addr] = wall()
+                        elif conn.broadcast:
+                            conn.last_address = addr
+                        n = len(data)
+                        if (n >= 12 and data[0] == 0xFD and data[2] == 0 and n == data[1] + 12
+                                and (data[7] | (data[8] << 8) | (data[9] << 16)) in raw_ids):
+                            return data
+                        msg = decode(data)
+                        buffered[0] = buf_len() > 0
+                        if msg is not None:
+                            note(msg)
+                            return msg
+                        if buffered[0]:
+                            return recv(deadline)
+                now = monotonic()
+        return recv
+
     def _recv_datagram(self, blocking: bool, timeout: float | None):
         """``recv_match`` for a UDP link, one datagram at a time, without pymavlink's layers.
 
@@ -191,15 +269,25 @@ class Link:
                 conn.clients_last_alive[addr] = time.time()
             elif conn.broadcast:
                 conn.last_address = addr
-            msg = self._reader.decode(data)
+            msg = self.decode_datagram(data)
             if msg is not None:
                 return msg
-            if conn.first_byte:
-                conn.auto_mavlink_version(data)
-            msg = conn.mav.parse_char(data)
-            if msg is not None:
-                conn.post_message(msg)
-                return msg
+
+    def decode_datagram(self, data: bytes):
+        """The message in a datagram of this UDP link (None if it holds none), decoded and
+        noted as :meth:`recv_match` would (:mod:`uavspline.wire` for a mission message, else
+        pymavlink's parser and ``post_message``); also for a frame :meth:`frame_receiver`
+        handed over that the caller does not take after all (bad CRC, another vehicle's...)."""
+        msg = self._reader.decode(data)
+        if msg is not None:
+            return msg
+        conn = self.conn
+        if conn.first_byte:
+            conn.auto_mavlink_version(data)
+        msg = conn.mav.parse_char(data)
+        if msg is not None:
+            conn.post_message(msg)
+        return msg
 
     def discard_pending(self, limit: int = 10000) -> int:
         """Drop the messages already queued (stale ones of an earlier transfer); return how many.

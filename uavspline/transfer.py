@@ -376,6 +376,78 @@ class _Rx:
                 continue
             return msg
 
+    def up_getter(self) -> Callable[[float], tuple]:
+        """``get(deadline)`` for the upload loop: ``(type, value, msg)`` of the next message
+        :meth:`get` would return for :data:`_UP_TYPES` — ``value`` is the seq of a request,
+        the result code of an ACK, None for a COUNT — or ``(None, None, None)`` at the deadline.
+
+        On a UDP link (``link.raw_ok``) a MISSION_REQUEST_INT, the one message of every
+        round, is read from the raw frame (:meth:`uavspline.link.Link.frame_receiver`,
+        :meth:`uavspline.wire.FrameReader.unpacker`: CRC, source, target and mission type
+        checked as :meth:`get` checks them) without building a message object; every other
+        datagram, and a frame that fails a check, takes :meth:`get`'s path.
+        """
+        get, link = self.get, self.link
+        reader = getattr(link, "frame_reader", None)
+        if reader is None or not getattr(link, "raw_ok", False):
+            def get_slow(deadline: float) -> tuple:
+                msg = get(deadline, _UP_TYPES)
+                return (None, None, None) if msg is None else _up_value(msg)
+            return get_slow
+        unpack, names = reader.unpacker("MISSION_REQUEST_INT")
+        i_seq, i_ts, i_tc, i_mt = (names.index(f) for f in ("seq", "target_system", "target_component",
+                                                            "mission_type"))
+        recv = link.frame_receiver(frozenset({reader.specs["MISSION_REQUEST_INT"].msgid}))
+        decode = link.decode_datagram
+        ts, tc, me, my_comp = self.ts, self.tc, self.me, self.my_comp
+        accept = self._accept
+
+        def get_fast(deadline: float) -> tuple:
+            while True:
+                msg = recv(deadline)
+                if msg is None:
+                    return None, None, None
+                if type(msg) is bytes:
+                    if msg[5] == ts and msg[6] == tc:
+                        v = unpack(msg)
+                        if v is not None:
+                            target = v[i_ts]
+                            if ((target == 0 or target == me)
+                                    and (not my_comp or v[i_tc] == 0 or v[i_tc] == my_comp)
+                                    and v[i_mt] == MISSION_TYPE_MISSION):
+                                return "MISSION_REQUEST_INT", v[i_seq], msg
+                            continue  # another ground station's / a fence or rally request
+                    msg = decode(msg)  # another vehicle's, or a bad CRC: as recv_match would
+                    if msg is None:
+                        continue
+                if accept(msg, _UP_TYPES):
+                    return _up_value(msg)
+        return get_fast
+
+    def _accept(self, msg, types: frozenset) -> bool:
+        """:meth:`get`'s filter: a message of ``types`` from the target, addressed to us."""
+        try:
+            if msg.get_type() not in types:
+                return False
+            if msg.get_srcSystem() != self.ts or msg.get_srcComponent() != self.tc:
+                return False
+            if getattr(msg, "target_system", 0) not in (0, self.me):
+                return False
+            if self.my_comp and getattr(msg, "target_component", 0) not in (0, self.my_comp):
+                return False
+            return _mission_type(msg) == MISSION_TYPE_MISSION
+        except Exception:  # a malformed stray message must never crash a transfer
+            return False
+
+
+def _up_value(msg) -> tuple:
+    t = msg.get_type()
+    if t == "MISSION_ACK":
+        return t, int(msg.type), msg
+    if t == "MISSION_COUNT":
+        return t, None, msg
+    return t, int(msg.seq), msg
+
 
 _UP_TYPES = frozenset({"MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK", "MISSION_COUNT"})
 _DOWN_TYPES = frozenset({"MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_ITEM", "MISSION_ACK"})
@@ -421,6 +493,8 @@ def _item_sender(link, items, ts: int, tc: int):
     pack = tx.tuple_packer("MISSION_ITEM_INT", _WIRE_ITEM_NAMES,
                            {"target_system": ts, "target_component": tc, "mission_type": MISSION_TYPE_MISSION})
 
+    send_frame = tx.sender("MISSION_ITEM_INT")
+
     def prepare_fast(seq: int) -> bytes:
         p = cache.get(seq)
         if p is None:
@@ -428,7 +502,8 @@ def _item_sender(link, items, ts: int, tc: int):
         return p
 
     def send_fast(seq: int) -> None:
-        tx.send_payload("MISSION_ITEM_INT", prepare_fast(seq))
+        p = cache.get(seq)
+        send_frame(p if p is not None else prepare_fast(seq))
     return send_fast, prepare_fast
 
 
@@ -554,6 +629,7 @@ def _upload_once(link, mission: Mission, config: TransferConfig | None = None,
     send_count()
     monotonic = time.monotonic
     t_count = monotonic()
+    get = rx.up_getter()
     # built while the vehicle prepares its first request (~0.5 ms for MAVSDK's server)
     send_item, prepare_item = _item_sender(link, items, ts, tc)
     if n:
@@ -578,8 +654,8 @@ def _upload_once(link, mission: Mission, config: TransferConfig | None = None,
     deadline = t_count + cfg.reply_timeout_s
     try:
         while True:
-            msg = rx.get(deadline if resend_at is None or resend_at > deadline else resend_at, _UP_TYPES)
-            if msg is None:
+            t, val, msg = get(deadline if resend_at is None or resend_at > deadline else resend_at)
+            if t is None:
                 now = monotonic()
                 if resend_at is not None and now >= resend_at and now < deadline:
                     send_item(last_req)  # lost item, or lost request: either way harmless
@@ -627,7 +703,6 @@ def _upload_once(link, mission: Mission, config: TransferConfig | None = None,
                         f"({len(served)}/{n} items sent)", code=None, seq=last_req)
                 deadline = time.monotonic() + cfg.reply_timeout_s
                 continue
-            t = msg.get_type()
             if t == "MISSION_COUNT":
                 # The vehicle still runs a download whose final ACK it never got (MAVSDK resends
                 # its COUNT until then and ignores our MISSION_COUNT meanwhile): close it.
@@ -637,7 +712,7 @@ def _upload_once(link, mission: Mission, config: TransferConfig | None = None,
                     count_sends += 1  # the COUNT -> first request round is ambiguous now
                 continue
             if t == "MISSION_ACK":
-                code = int(msg.type)
+                code = val
                 if code == MAV_MISSION_ACCEPTED:
                     if len(served) == n:
                         return UploadResult(n, True, time.monotonic() - t0, sent, opaque_id_of(msg),
@@ -653,7 +728,7 @@ def _upload_once(link, mission: Mission, config: TransferConfig | None = None,
                 where = "on MISSION_COUNT" if last_req is None else f"at seq {last_req}"
                 raise TransferError(f"upload rejected {where}: {result_message(code)}",
                                     code=code, seq=last_req)
-            seq = int(msg.seq)
+            seq = val
             if seq < 0 or seq >= n:
                 _cancel(link)
                 raise TransferError(f"protocol error: vehicle requested seq {seq} of a "

@@ -164,6 +164,24 @@ class FrameWriter:
         mav.total_packets_sent += 1
         mav.total_bytes_sent += len(buf)
 
+    def sender(self, name: str):
+        """``send(payload)``: :meth:`send_payload` for message ``name``, with the message's
+        constants bound once (the upload sends one item a round through it)."""
+        spec = self.specs[name]
+        mav = self.mav
+        lo, hi = spec.msgid & 0xFFFF, spec.msgid >> 16
+        extra = spec.extra
+        pack_body, pack_crc = _BODY.pack, _CRC.pack
+
+        def send(payload: bytes) -> None:
+            body = pack_body(len(payload), 0, 0, mav.seq, mav.srcSystem, mav.srcComponent, lo, hi) + payload
+            buf = b"\xfd" + body + pack_crc(_crc16(extra, _crc16(body, 0xFFFF)))
+            mav.file.write(buf)
+            mav.seq = (mav.seq + 1) % 256
+            mav.total_packets_sent += 1
+            mav.total_bytes_sent += len(buf)
+        return send
+
     def send(self, name: str, fields: dict) -> None:
         self.send_payload(name, self.payload(name, fields))
 
@@ -173,6 +191,7 @@ class FrameReader:
 
     def __init__(self, mav, specs: dict[str, _Spec], header_cls):
         self.mav = mav
+        self.specs = specs
         self.by_id = {s.msgid: s for s in specs.values()}
         self.header_cls = header_cls
 
@@ -185,6 +204,38 @@ class FrameReader:
         if specs is None:
             return None
         return cls(mav, specs, mod.MAVLink_header)
+
+    def unpacker(self, name: str):
+        """``(unpack(data), wire_names)``: ``unpack`` gives the field values (in the order of
+        ``wire_names``) of a datagram that :meth:`decode` would decode as message ``name``,
+        without building the message object, and None for anything else (another message,
+        a bad CRC, MAVLink 1, signing, several frames...), which then goes to :meth:`decode`.
+        For the upload's one message a round (MISSION_REQUEST_INT): ~2 µs instead of ~8."""
+        spec = self.specs[name]
+        msgid, size, extra, unpack = spec.msgid, spec.size, spec.extra, spec.unpacker.unpack
+        lo, mid, hi = msgid & 0xFF, (msgid >> 8) & 0xFF, msgid >> 16
+        mav = self.mav
+
+        def unpack_frame(data: bytes):
+            n = len(data)
+            if (n < 12 or data[0] != MAGIC_V2 or data[2] != 0 or n != data[1] + 12
+                    or data[7] != lo or data[8] != mid or data[9] != hi):
+                return None
+            if mav.signing.secret_key is not None or mav.callback is not None:
+                return None  # pymavlink checks signatures / calls its hooks
+            if _crc16(extra, _crc16(data[1:n - 2], 0xFFFF)) != data[n - 2] | (data[n - 1] << 8):
+                return None
+            mlen = data[1]
+            if mlen == size:
+                values = unpack(data[10:n - 2])
+            elif mlen < size:
+                values = unpack(data[10:n - 2] + bytes(size - mlen))
+            else:
+                values = unpack(data[10:10 + size])
+            mav.total_packets_received += 1
+            mav.total_bytes_received += n
+            return values
+        return unpack_frame, spec.wire_names
 
     def decode(self, data: bytes):
         """The message in ``data``, or None when pymavlink's parser must handle it."""
