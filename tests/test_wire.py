@@ -385,7 +385,8 @@ def test_unpacker_leaves_everything_else_to_decode():
     assert FrameReader.for_mav(checking).unpacker("MISSION_REQUEST_INT")[0](good) is None
 
 
-def test_upload_receiver_takes_the_same_messages_in_the_same_order_as_recv_match():
+@pytest.mark.parametrize("rcvtimeo", [True, False])
+def test_upload_receiver_takes_the_same_messages_in_the_same_order_as_recv_match(rcvtimeo):
     """The upload loop's receiver (raw MISSION_REQUEST_INT frames, transfer._Rx.up_getter) over
     a real socket: a datagram of several frames, MAVLink 1, a bad CRC, another vehicle's
     request, one for another ground station, a fence request — the same messages come out, in
@@ -413,13 +414,15 @@ def test_upload_receiver_takes_the_same_messages_in_the_same_order_as_recv_match
     results = {}
     for how in ("raw", "recv_match"):
         link, port, peer = _listening_link_and_peer()
+        link.use_rcvtimeo = rcvtimeo  # blocking recvfrom bounded by SO_RCVTIMEO, or poll
         try:
             for d in datagrams:
                 peer.sendto(d, ("127.0.0.1", port))
             rx = _Rx(link)
+            release = None
             if how == "raw":
                 assert link.raw_ok
-                get = rx.up_getter()
+                get, release = rx.up_getter()
             else:
                 def get(deadline, rx=rx):
                     msg = rx.get(deadline, _UP_TYPES)
@@ -432,7 +435,39 @@ def test_upload_receiver_takes_the_same_messages_in_the_same_order_as_recv_match
             assert get(time.monotonic() + 0.05)[0] is None
             assert link.state.flying_in_auto("ardupilot")  # the heartbeat in the middle was read
             results[how] = got
+            if release is not None:
+                release()
+                assert link.conn.port.gettimeout() == 0.0  # non-blocking again, as pymavlink wants
         finally:
             peer.close()
             link.close()
     assert results["raw"] == results["recv_match"] == expected
+
+
+@pytest.mark.parametrize("rcvtimeo", [True, False])
+def test_frame_receiver_keeps_its_deadline_and_leaves_the_socket_as_it_found_it(rcvtimeo):
+    """Nothing arrives: None at the deadline (SO_RCVTIMEO runs late by scheduler ticks, so the
+    last stretch is waited in poll), and after release() the socket is non-blocking again with
+    no receive timeout left on it; a datagram sent meanwhile is still received."""
+    link, port, peer = _listening_link_and_peer()
+    link.use_rcvtimeo = rcvtimeo
+    try:
+        sock = link.conn.port
+        recv, release = link.frame_receiver(frozenset({51}))
+        for wait in (0.005, 0.05, 0.2):
+            t0 = time.monotonic()
+            assert recv(t0 + wait) is None
+            late = time.monotonic() - (t0 + wait)
+            assert 0 <= late < 0.1  # poll's ms granularity plus a loaded machine's scheduling
+        enc = D.MAVLink(None, srcSystem=1, srcComponent=1)
+        frame = bytes(enc.mission_request_int_encode(255, 190, 4, 0).pack(enc))
+        peer.sendto(frame, ("127.0.0.1", port))
+        assert recv(time.monotonic() + 2.0) == frame  # raw: id 51 asked for
+        release()
+        assert sock.gettimeout() == 0.0
+        assert sock.getsockopt(socket.SOL_SOCKET, socket.SO_RCVTIMEO, 16) == bytes(16)
+        with pytest.raises(BlockingIOError):
+            sock.recvfrom(300)
+    finally:
+        peer.close()
+        link.close()

@@ -23,6 +23,8 @@ import os
 import select
 import socket
 import stat
+import struct
+import sys
 import time
 from dataclasses import dataclass
 
@@ -88,6 +90,16 @@ class VehicleState:
         return self.armed and self.system_status == MAV_STATE_ACTIVE and self.in_auto(flavour)
 
 
+#: :meth:`Link.frame_receiver`: waits longer than this are a blocking ``recvfrom`` bounded by
+#: ``SO_RCVTIMEO``, set this much short of the deadline (the kernel's timeout runs late by
+#: up to ~10 ms: scheduler ticks); shorter ones, and the rest, wait in ``poll``.
+RCVTIMEO_MIN_S = 0.03
+RCVTIMEO_MARGIN_S = 0.015
+# struct timeval {time_t tv_sec; suseconds_t tv_usec;}: two C longs on Linux (only there)
+_RCVTIMEO = (struct.Struct("ll") if sys.platform.startswith("linux") and hasattr(socket, "SO_RCVTIMEO")
+             else None)
+
+
 class Link:
     """A pymavlink connection aimed at one autopilot.
 
@@ -104,6 +116,9 @@ class Link:
     heartbeat_interval_s : float
         We send our own GCS heartbeat at most this often while receiving.
     """
+
+    #: :meth:`frame_receiver` waits in a blocking recvfrom (Linux); False: always in poll
+    use_rcvtimeo = True
 
     def __init__(self, conn, target_system: int, target_component: int, state: VehicleState,
                  url: str = "", heartbeat_interval_s: float = 1.0):
@@ -166,16 +181,24 @@ class Link:
         return self._reader is not None and self.conn.mav.buf_len() == 0
 
     def frame_receiver(self, raw_ids: frozenset):
-        """``recv(deadline)``: :meth:`recv_match` for the transfer loops on a UDP link
-        (:attr:`raw_ok`), up to ``deadline`` (``time.monotonic()``), or None.
+        """``(recv, release)`` for the transfer loops on a UDP link (:attr:`raw_ok`):
+        ``recv(deadline)`` is :meth:`recv_match` up to ``deadline`` (``time.monotonic()``),
+        None when it passed; ``release()`` must be called when the transfer is over.
 
         A datagram that is exactly one unsigned MAVLink 2 frame of a message id in ``raw_ids``
         comes back as its bytes, undecoded: the caller checks its CRC and reads its fields
         (:meth:`uavspline.wire.FrameReader.unpacker`), and hands it to
         :meth:`decode_datagram` if it does not take it after all. Any other datagram is
         handled as :meth:`recv_match` handles it and comes back as the message. Keeps our
-        heartbeat going and the vehicle state fresh, as recv_match does. One function a
-        message, the socket's methods bound once: the upload's every round goes through it.
+        heartbeat going and the vehicle state fresh, as recv_match does.
+
+        One function a message, and on Linux one system call a message: the socket is made
+        blocking (until ``release``) and a wait of more than :data:`RCVTIMEO_MIN_S` is a
+        blocking ``recvfrom`` bounded by ``SO_RCVTIMEO`` — instead of ``poll`` then
+        ``recvfrom``, ~2-3 µs of the ~40 µs a loopback upload round takes. That timeout
+        counts in scheduler ticks and ends up to ~10 ms late, so it is set
+        :data:`RCVTIMEO_MARGIN_S` short of the deadline and the last stretch waits in ``poll``
+        (ms-precise) as before.
         """
         conn = self.conn
         sock = conn.port
@@ -190,11 +213,25 @@ class Link:
         # pymavlink's parser holds bytes (the rest of a datagram of several frames): its
         # messages come first, through recv_match, as they would without this receiver
         buffered = [buf_len() > 0]
+        timeo = self.use_rcvtimeo and _RCVTIMEO is not None
+        prev_timeout = sock.gettimeout()
+        if timeo:
+            sock.settimeout(None)  # a blocking descriptor: recvfrom waits, SO_RCVTIMEO bounds it
+        set_timeo = sock.setsockopt
+        cur = [0.0]  # the SO_RCVTIMEO in force (0: none set yet)
+        dontwait = getattr(socket, "MSG_DONTWAIT", 0)
+        margin, lowest = RCVTIMEO_MARGIN_S, RCVTIMEO_MIN_S
 
         def recv(deadline: float):
             now = monotonic()
             if buffered[0]:
-                msg = self.recv_match(blocking=True, timeout=max(0.0, deadline - now))
+                if timeo:
+                    sock.settimeout(prev_timeout)  # pymavlink's reads must not block
+                try:
+                    msg = self.recv_match(blocking=True, timeout=max(0.0, deadline - now))
+                finally:
+                    if timeo:
+                        sock.settimeout(None)
                 buffered[0] = buf_len() > 0
                 return msg
             if now - self._last_hb >= self.heartbeat_interval_s:
@@ -206,31 +243,51 @@ class Link:
                 left = deadline - now
                 if left <= 0:
                     return None
-                # wait first: after a request, the answer is rarely there yet
-                if poll(ceil(left * 1000)):
+                data = None
+                if timeo and left > lowest:
+                    want = left - margin
+                    c = cur[0]
+                    if not (want * 0.5 <= c <= want):  # reset only when far off: ~once a transfer
+                        c = cur[0] = want
+                        us = ceil(c * 1e6)
+                        set_timeo(socket.SOL_SOCKET, socket.SO_RCVTIMEO,
+                                  _RCVTIMEO.pack(us // 1000000, us % 1000000))
                     try:
                         data, addr = recvfrom(size)
                     except (BlockingIOError, InterruptedError, ConnectionRefusedError):
-                        data = None
-                    if data is not None:
-                        if conn.udp_server:
-                            conn.clients.add(addr)
-                            conn.clients_last_alive[addr] = wall()
-                        elif conn.broadcast:
-                            conn.last_address = addr
-                        n = len(data)
-                        if (n >= 12 and data[0] == 0xFD and data[2] == 0 and n == data[1] + 12
-                                and (data[7] | (data[8] << 8) | (data[9] << 16)) in raw_ids):
-                            return data
-                        msg = decode(data)
-                        buffered[0] = buf_len() > 0
-                        if msg is not None:
-                            note(msg)
-                            return msg
-                        if buffered[0]:
-                            return recv(deadline)
+                        pass
+                elif poll(ceil(left * 1000)):  # wait first: the answer is rarely there yet
+                    try:
+                        data, addr = recvfrom(size, dontwait)
+                    except (BlockingIOError, InterruptedError, ConnectionRefusedError):
+                        pass
+                if data is not None:
+                    if conn.udp_server:
+                        conn.clients.add(addr)
+                        conn.clients_last_alive[addr] = wall()
+                    elif conn.broadcast:
+                        conn.last_address = addr
+                    n = len(data)
+                    if (n >= 12 and data[0] == 0xFD and data[2] == 0 and n == data[1] + 12
+                            and (data[7] | (data[8] << 8) | (data[9] << 16)) in raw_ids):
+                        return data
+                    msg = decode(data)
+                    buffered[0] = buf_len() > 0
+                    if msg is not None:
+                        note(msg)
+                        return msg
+                    if buffered[0]:
+                        return recv(deadline)
                 now = monotonic()
-        return recv
+
+        def release() -> None:
+            if timeo:
+                try:
+                    set_timeo(socket.SOL_SOCKET, socket.SO_RCVTIMEO, _RCVTIMEO.pack(0, 0))
+                    sock.settimeout(prev_timeout)
+                except OSError:  # closed meanwhile
+                    pass
+        return recv, release
 
     def _recv_datagram(self, blocking: bool, timeout: float | None):
         """``recv_match`` for a UDP link, one datagram at a time, without pymavlink's layers.

@@ -70,6 +70,40 @@ class SimStats:
     last_count: int
 
 
+def _subscribe_mission_count(server, on_count) -> None:
+    """Call ``on_count(n)`` after every mission uploaded to ``server`` (a MissionRawServer).
+
+    The binding's ``subscribe_incoming_mission`` converts the whole mission into Python
+    objects before calling back: ~0.3 ms of Python at 100 items, 2-4 ms at 1,000, run by
+    MAVSDK's callback thread right after it sent the final ACK, holding the GIL that this
+    process's clients (uavspline's transfer loops, the tests, the benchmark) need at that very
+    moment. Only the item count is kept, read from the C struct; the plan is freed as the
+    binding frees it. Falls back to the binding's subscription if its internals differ.
+    """
+    import ctypes
+    import sys
+
+    mod = sys.modules.get(type(server).__module__)
+    lib = getattr(server, "_lib", None)
+    subs = getattr(server, "_subscriptions", None)
+    cb_type = getattr(mod, "IncomingMissionCallback", None)
+    if lib is None or not isinstance(subs, dict) or cb_type is None or not hasattr(server, "_require_handle"):
+        server.subscribe_incoming_mission(lambda result, plan, _u: on_count(len(plan.mission_items)))
+        return
+
+    def c_callback(result, c_data, _user):
+        try:
+            count = int(c_data.mission_items_size)
+            lib.mavsdk_mission_raw_server_mission_plan_destroy(ctypes.byref(c_data))
+            on_count(count)
+        except Exception:  # a callback must never raise into MAVSDK's thread
+            pass
+
+    cb = cb_type(c_callback)
+    handle = lib.mavsdk_mission_raw_server_subscribe_incoming_mission(server._require_handle(), cb, None)
+    subs[handle] = (cb, lib.mavsdk_mission_raw_server_unsubscribe_incoming_mission)
+
+
 class SimVehicle:
     """A MAVSDK autopilot on ``udpin://HOST:PORT``.
 
@@ -122,10 +156,10 @@ class SimVehicle:
         with self._lock:
             return SimStats(self._received, self._last_count)
 
-    def _on_mission(self, result, plan, _user) -> None:
+    def _on_mission(self, count: int) -> None:
         with self._lock:
             self._received += 1
-            self._last_count = len(plan.mission_items)
+            self._last_count = int(count)
 
     def start(self) -> "SimVehicle":
         try:
@@ -149,7 +183,7 @@ class SimVehicle:
         try:
             component = self._mavsdk.server_component()
             self._mission_server = MissionRawServer(component)
-            self._mission_server.subscribe_incoming_mission(self._on_mission)
+            _subscribe_mission_count(self._mission_server, self._on_mission)
             self._param_server = ParamServer(component)
             for name, value in self.params.items():
                 self._param_server.provide_param_float(str(name), float(value))

@@ -376,10 +376,11 @@ class _Rx:
                 continue
             return msg
 
-    def up_getter(self) -> Callable[[float], tuple]:
-        """``get(deadline)`` for the upload loop: ``(type, value, msg)`` of the next message
-        :meth:`get` would return for :data:`_UP_TYPES` — ``value`` is the seq of a request,
-        the result code of an ACK, None for a COUNT — or ``(None, None, None)`` at the deadline.
+    def up_getter(self) -> tuple[Callable[[float], tuple], Callable[[], None]]:
+        """``(get, release)`` for the upload loop: ``get(deadline)`` gives ``(type, value, msg)``
+        of the next message :meth:`get` would return for :data:`_UP_TYPES` — ``value`` is the
+        seq of a request, the result code of an ACK, None for a COUNT — or
+        ``(None, None, None)`` at the deadline; ``release()`` when the upload is over.
 
         On a UDP link (``link.raw_ok``) a MISSION_REQUEST_INT, the one message of every
         round, is read from the raw frame (:meth:`uavspline.link.Link.frame_receiver`,
@@ -393,11 +394,11 @@ class _Rx:
             def get_slow(deadline: float) -> tuple:
                 msg = get(deadline, _UP_TYPES)
                 return (None, None, None) if msg is None else _up_value(msg)
-            return get_slow
+            return get_slow, lambda: None
         unpack, names = reader.unpacker("MISSION_REQUEST_INT")
         i_seq, i_ts, i_tc, i_mt = (names.index(f) for f in ("seq", "target_system", "target_component",
                                                             "mission_type"))
-        recv = link.frame_receiver(frozenset({reader.specs["MISSION_REQUEST_INT"].msgid}))
+        recv, release = link.frame_receiver(frozenset({reader.specs["MISSION_REQUEST_INT"].msgid}))
         decode = link.decode_datagram
         ts, tc, me, my_comp = self.ts, self.tc, self.me, self.my_comp
         accept = self._accept
@@ -422,7 +423,7 @@ class _Rx:
                         continue
                 if accept(msg, _UP_TYPES):
                     return _up_value(msg)
-        return get_fast
+        return get_fast, release
 
     def _accept(self, msg, types: frozenset) -> bool:
         """:meth:`get`'s filter: a message of ``types`` from the target, addressed to us."""
@@ -629,7 +630,6 @@ def _upload_once(link, mission: Mission, config: TransferConfig | None = None,
     send_count()
     monotonic = time.monotonic
     t_count = monotonic()
-    get = rx.up_getter()
     # built while the vehicle prepares its first request (~0.5 ms for MAVSDK's server)
     send_item, prepare_item = _item_sender(link, items, ts, tc)
     if n:
@@ -652,6 +652,7 @@ def _upload_once(link, mission: Mission, config: TransferConfig | None = None,
     t_item = 0.0  # when item last_req was sent
     clean = False  # item last_req went out once, for one request: its round trip is a sample
     deadline = t_count + cfg.reply_timeout_s
+    get, release = rx.up_getter()
     try:
         while True:
             t, val, msg = get(deadline if resend_at is None or resend_at > deadline else resend_at)
@@ -781,6 +782,8 @@ def _upload_once(link, mission: Mission, config: TransferConfig | None = None,
         if exc.code is None:
             _cancel(link)
         raise
+    finally:
+        release()
 
 
 # --- download -------------------------------------------------------------------------------
