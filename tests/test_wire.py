@@ -471,3 +471,34 @@ def test_frame_receiver_keeps_its_deadline_and_leaves_the_socket_as_it_found_it(
     finally:
         peer.close()
         link.close()
+
+
+mission_items = st.builds(
+    lambda frame, command, current, autocontinue, params, lat, lon, alt: __import__(
+        "uavspline.mission", fromlist=["MissionItem"]).MissionItem(
+        seq=0, command=command, frame=frame, current=current, autocontinue=autocontinue,
+        param1=params[0], param2=params[1], param3=params[2], param4=params[3],
+        lat_deg=lat, lon_deg=lon, alt_m=alt),
+    frame=st.sampled_from([0, 1, 2, 3, 4, 6, 7, 8, 9, 10, 11, 20, 21]), command=u16,
+    current=st.sampled_from([0, 1, True, False]), autocontinue=st.sampled_from([0, 1, True]),
+    params=st.tuples(*[st.one_of(f32, st.integers(-1000, 1000)) for _ in range(4)]),
+    lat=st.floats(-90, 90), lon=st.floats(-180, 180), alt=st.one_of(f32, st.integers(-500, 5000)))
+
+
+@settings(max_examples=300, deadline=None)
+@given(items=st.lists(mission_items, min_size=1, max_size=6))
+def test_upload_item_frames_equal_pymavlink_for_any_item(items):
+    """The upload's direct item packer (transfer._direct_item_packer) against pymavlink's
+    mission_item_int_send of item_to_wire: ints and bools where floats are expected, local
+    frames (x/y scaled 1e4), NaN and float32 extremes, every frame byte-identical."""
+    from types import SimpleNamespace
+
+    from uavspline.transfer import _item_sender, item_to_wire
+
+    items = tuple(items)
+    pm, pa, fm, fb = twins()
+    send, _prepare = _item_sender(SimpleNamespace(mav=fm), items, 1, 1)
+    for seq in list(range(len(items))) + [0]:  # a resend reuses the packed item
+        send(seq)
+        pm.mission_item_int_send(1, 1, **{**item_to_wire(items[seq]), "seq": seq}, mission_type=0)
+    assert fb.frames == pa.frames

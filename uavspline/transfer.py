@@ -247,6 +247,35 @@ def _wire_tuple(it: MissionItem, seq: int) -> tuple:
             int(round(it.lat_deg * s)), int(round(it.lon_deg * s)), float(it.alt_m))
 
 
+#: MISSION_ITEM_INT's fields in wire order (MAVLink 2 common.xml: the 4-byte fields first,
+#: then the 2-byte, then the 1-byte ones) as :func:`_direct_item_packer` packs them; used only
+#: when the installed dialect's generated class has exactly this order.
+_ITEM_INT_WIRE_ORDER = ("param1", "param2", "param3", "param4", "x", "y", "z", "seq", "command",
+                        "target_system", "target_component", "frame", "current", "autocontinue",
+                        "mission_type")
+
+
+def _direct_item_packer(spec, ts: int, tc: int, mission_type: int):
+    """``pack(item, seq)``: the MISSION_ITEM_INT payload of ``item`` as seq ``seq`` — the same
+    bytes as the tuple packer of :func:`_wire_tuple` (tested), without the intermediate tuple,
+    its reordering and the star call (~1 µs of the ~3 µs an item takes; once per item, on
+    the critical path of a loopback upload). None when the dialect's field order differs."""
+    if spec.wire_names != _ITEM_INT_WIRE_ORDER:
+        return None
+    struct_pack = spec.unpacker.pack
+    local = LOCAL_FRAMES
+
+    def pack(it: MissionItem, seq: int) -> bytes:
+        frame = int(it.frame)
+        s = 1e4 if frame in local else 1e7
+        raw = struct_pack(float(it.param1), float(it.param2), float(it.param3), float(it.param4),
+                          int(round(it.lat_deg * s)), int(round(it.lon_deg * s)), float(it.alt_m),
+                          seq, int(it.command), ts, tc, frame, int(it.current), int(it.autocontinue),
+                          mission_type)
+        return raw.rstrip(b"\0") or raw[:1]
+    return pack
+
+
 _ITEM_FIELDS = tuple(f.name for f in dataclass_fields(MissionItem))
 # A frozen dataclass's __init__ sets each field through object.__setattr__ (~6 µs an item);
 # filling __dict__ gives the identical object, as long as the class has no __post_init__
@@ -395,7 +424,7 @@ class _Rx:
                 msg = get(deadline, _UP_TYPES)
                 return (None, None, None) if msg is None else _up_value(msg)
             return get_slow, lambda: None
-        unpack, names = reader.unpacker("MISSION_REQUEST_INT")
+        unpack, names = reader.unpacker("MISSION_REQUEST_INT", framed=True)  # checked by recv
         i_seq, i_ts, i_tc, i_mt = (names.index(f) for f in ("seq", "target_system", "target_component",
                                                             "mission_type"))
         recv, release = link.frame_receiver(frozenset({reader.specs["MISSION_REQUEST_INT"].msgid}))
@@ -491,19 +520,25 @@ def _item_sender(link, items, ts: int, tc: int):
             link.mav.mission_item_int_send(ts, tc, **prepare(seq), mission_type=MISSION_TYPE_MISSION)
         return send, prepare
 
-    pack = tx.tuple_packer("MISSION_ITEM_INT", _WIRE_ITEM_NAMES,
-                           {"target_system": ts, "target_component": tc, "mission_type": MISSION_TYPE_MISSION})
+    pack = _direct_item_packer(tx.specs["MISSION_ITEM_INT"], ts, tc, MISSION_TYPE_MISSION)
+    if pack is None:
+        tuple_pack = tx.tuple_packer("MISSION_ITEM_INT", _WIRE_ITEM_NAMES,
+                                     {"target_system": ts, "target_component": tc,
+                                      "mission_type": MISSION_TYPE_MISSION})
 
+        def pack(it: MissionItem, seq: int) -> bytes:
+            return tuple_pack(_wire_tuple(it, seq))
     send_frame = tx.sender("MISSION_ITEM_INT")
+    packed: list = [None] * len(items)
 
     def prepare_fast(seq: int) -> bytes:
-        p = cache.get(seq)
+        p = packed[seq]
         if p is None:
-            p = cache[seq] = pack(_wire_tuple(items[seq], seq))
+            p = packed[seq] = pack(items[seq], seq)
         return p
 
     def send_fast(seq: int) -> None:
-        p = cache.get(seq)
+        p = packed[seq]
         send_frame(p if p is not None else prepare_fast(seq))
     return send_fast, prepare_fast
 

@@ -205,33 +205,37 @@ class FrameReader:
             return None
         return cls(mav, specs, mod.MAVLink_header)
 
-    def unpacker(self, name: str):
+    def unpacker(self, name: str, framed: bool = False):
         """``(unpack(data), wire_names)``: ``unpack`` gives the field values (in the order of
         ``wire_names``) of a datagram that :meth:`decode` would decode as message ``name``,
         without building the message object, and None for anything else (another message,
         a bad CRC, MAVLink 1, signing, several frames...), which then goes to :meth:`decode`.
-        For the upload's one message a round (MISSION_REQUEST_INT): ~2 µs instead of ~8."""
+        For the upload's one message a round (MISSION_REQUEST_INT): ~2 µs instead of ~8.
+
+        ``framed``: the caller has already checked that ``data`` is exactly one unsigned
+        MAVLink 2 frame of this message (:meth:`uavspline.link.Link.frame_receiver` does);
+        only the CRC, signing and hooks are checked then.
+        """
         spec = self.specs[name]
         msgid, size, extra, unpack = spec.msgid, spec.size, spec.extra, spec.unpacker.unpack
         lo, mid, hi = msgid & 0xFF, (msgid >> 8) & 0xFF, msgid >> 16
+        pads = [bytes(size - k) for k in range(size + 1)]  # MAVLink 2 trailing-zero truncation
         mav = self.mav
 
         def unpack_frame(data: bytes):
             n = len(data)
-            if (n < 12 or data[0] != MAGIC_V2 or data[2] != 0 or n != data[1] + 12
-                    or data[7] != lo or data[8] != mid or data[9] != hi):
+            if not framed and (n < 12 or data[0] != MAGIC_V2 or data[2] != 0 or n != data[1] + 12
+                               or data[7] != lo or data[8] != mid or data[9] != hi):
                 return None
             if mav.signing.secret_key is not None or mav.callback is not None:
                 return None  # pymavlink checks signatures / calls its hooks
             if _crc16(extra, _crc16(data[1:n - 2], 0xFFFF)) != data[n - 2] | (data[n - 1] << 8):
                 return None
             mlen = data[1]
-            if mlen == size:
-                values = unpack(data[10:n - 2])
-            elif mlen < size:
-                values = unpack(data[10:n - 2] + bytes(size - mlen))
+            if mlen <= size:
+                values = unpack(data[10:n - 2] + pads[mlen])
             else:
-                values = unpack(data[10:10 + size])
+                values = unpack(data[10:10 + size])  # extensions this dialect does not know
             mav.total_packets_received += 1
             mav.total_bytes_received += n
             return values
