@@ -255,6 +255,35 @@ def _wire_tuple(it: MissionItem, seq: int) -> tuple:
             int(round(it.lat_deg * s)), int(round(it.lon_deg * s)), float(it.alt_m))
 
 
+#: MISSION_ITEM_INT's fields in wire order (MAVLink 2 common.xml: the 4-byte fields first,
+#: then the 2-byte, then the 1-byte ones) as :func:`_direct_item_packer` packs them; used only
+#: when the installed dialect's generated class has exactly this order.
+_ITEM_INT_WIRE_ORDER = ("param1", "param2", "param3", "param4", "x", "y", "z", "seq", "command",
+                        "target_system", "target_component", "frame", "current", "autocontinue",
+                        "mission_type")
+
+
+def _direct_item_packer(spec, ts: int, tc: int, mission_type: int):
+    """``pack(item, seq)``: the MISSION_ITEM_INT payload of ``item`` as seq ``seq`` — the same
+    bytes as the tuple packer of :func:`_wire_tuple` (tested), without the intermediate tuple,
+    its reordering and the star call (~1 µs of the ~3 µs an item takes; once per item, on
+    the critical path of a loopback upload). None when the dialect's field order differs."""
+    if spec.wire_names != _ITEM_INT_WIRE_ORDER:
+        return None
+    struct_pack = spec.unpacker.pack
+    local = LOCAL_FRAMES
+
+    def pack(it: MissionItem, seq: int) -> bytes:
+        frame = int(it.frame)
+        s = 1e4 if frame in local else 1e7
+        raw = struct_pack(float(it.param1), float(it.param2), float(it.param3), float(it.param4),
+                          int(round(it.lat_deg * s)), int(round(it.lon_deg * s)), float(it.alt_m),
+                          seq, int(it.command), ts, tc, frame, int(it.current), int(it.autocontinue),
+                          mission_type)
+        return raw.rstrip(b"\0") or raw[:1]
+    return pack
+
+
 _ITEM_FIELDS = tuple(f.name for f in dataclass_fields(MissionItem))
 # A frozen dataclass's __init__ sets each field through object.__setattr__ (~6 µs an item);
 # filling __dict__ gives the identical object, as long as the class has no __post_init__
@@ -384,6 +413,79 @@ class _Rx:
                 continue
             return msg
 
+    def up_getter(self) -> tuple[Callable[[float], tuple], Callable[[], None]]:
+        """``(get, release)`` for the upload loop: ``get(deadline)`` gives ``(type, value, msg)``
+        of the next message :meth:`get` would return for :data:`_UP_TYPES` — ``value`` is the
+        seq of a request, the result code of an ACK, None for a COUNT — or
+        ``(None, None, None)`` at the deadline; ``release()`` when the upload is over.
+
+        On a UDP link (``link.raw_ok``) a MISSION_REQUEST_INT, the one message of every
+        round, is read from the raw frame (:meth:`uavspline.link.Link.frame_receiver`,
+        :meth:`uavspline.wire.FrameReader.unpacker`: CRC, source, target and mission type
+        checked as :meth:`get` checks them) without building a message object; every other
+        datagram, and a frame that fails a check, takes :meth:`get`'s path.
+        """
+        get, link = self.get, self.link
+        reader = getattr(link, "frame_reader", None)
+        if reader is None or not getattr(link, "raw_ok", False):
+            def get_slow(deadline: float) -> tuple:
+                msg = get(deadline, _UP_TYPES)
+                return (None, None, None) if msg is None else _up_value(msg)
+            return get_slow, lambda: None
+        unpack, names = reader.unpacker("MISSION_REQUEST_INT", framed=True)  # checked by recv
+        i_seq, i_ts, i_tc, i_mt = (names.index(f) for f in ("seq", "target_system", "target_component",
+                                                            "mission_type"))
+        recv, release = link.frame_receiver(frozenset({reader.specs["MISSION_REQUEST_INT"].msgid}))
+        decode = link.decode_datagram
+        ts, tc, me, my_comp = self.ts, self.tc, self.me, self.my_comp
+        accept = self._accept
+
+        def get_fast(deadline: float) -> tuple:
+            while True:
+                msg = recv(deadline)
+                if msg is None:
+                    return None, None, None
+                if type(msg) is bytes:
+                    if msg[5] == ts and msg[6] == tc:
+                        v = unpack(msg)
+                        if v is not None:
+                            target = v[i_ts]
+                            if ((target == 0 or target == me)
+                                    and (not my_comp or v[i_tc] == 0 or v[i_tc] == my_comp)
+                                    and v[i_mt] == MISSION_TYPE_MISSION):
+                                return "MISSION_REQUEST_INT", v[i_seq], msg
+                            continue  # another ground station's / a fence or rally request
+                    msg = decode(msg)  # another vehicle's, or a bad CRC: as recv_match would
+                    if msg is None:
+                        continue
+                if accept(msg, _UP_TYPES):
+                    return _up_value(msg)
+        return get_fast, release
+
+    def _accept(self, msg, types: frozenset) -> bool:
+        """:meth:`get`'s filter: a message of ``types`` from the target, addressed to us."""
+        try:
+            if msg.get_type() not in types:
+                return False
+            if msg.get_srcSystem() != self.ts or msg.get_srcComponent() != self.tc:
+                return False
+            if getattr(msg, "target_system", 0) not in (0, self.me):
+                return False
+            if self.my_comp and getattr(msg, "target_component", 0) not in (0, self.my_comp):
+                return False
+            return _mission_type(msg) == MISSION_TYPE_MISSION
+        except Exception:  # a malformed stray message must never crash a transfer
+            return False
+
+
+def _up_value(msg) -> tuple:
+    t = msg.get_type()
+    if t == "MISSION_ACK":
+        return t, int(msg.type), msg
+    if t == "MISSION_COUNT":
+        return t, None, msg
+    return t, int(msg.seq), msg
+
 
 _UP_TYPES = frozenset({"MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK", "MISSION_COUNT"})
 _DOWN_TYPES = frozenset({"MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_ITEM", "MISSION_ACK"})
@@ -426,17 +528,26 @@ def _item_sender(link, items, ts: int, tc: int):
             link.mav.mission_item_int_send(ts, tc, **prepare(seq), mission_type=MISSION_TYPE_MISSION)
         return send, prepare
 
-    pack = tx.tuple_packer("MISSION_ITEM_INT", _WIRE_ITEM_NAMES,
-                           {"target_system": ts, "target_component": tc, "mission_type": MISSION_TYPE_MISSION})
+    pack = _direct_item_packer(tx.specs["MISSION_ITEM_INT"], ts, tc, MISSION_TYPE_MISSION)
+    if pack is None:
+        tuple_pack = tx.tuple_packer("MISSION_ITEM_INT", _WIRE_ITEM_NAMES,
+                                     {"target_system": ts, "target_component": tc,
+                                      "mission_type": MISSION_TYPE_MISSION})
+
+        def pack(it: MissionItem, seq: int) -> bytes:
+            return tuple_pack(_wire_tuple(it, seq))
+    send_frame = tx.sender("MISSION_ITEM_INT")
+    packed: list = [None] * len(items)
 
     def prepare_fast(seq: int) -> bytes:
-        p = cache.get(seq)
+        p = packed[seq]
         if p is None:
-            p = cache[seq] = pack(_wire_tuple(items[seq], seq))
+            p = packed[seq] = pack(items[seq], seq)
         return p
 
     def send_fast(seq: int) -> None:
-        tx.send_payload("MISSION_ITEM_INT", prepare_fast(seq))
+        p = packed[seq]
+        send_frame(p if p is not None else prepare_fast(seq))
     return send_fast, prepare_fast
 
 
@@ -584,10 +695,11 @@ def _upload_once(link, mission: Mission, config: TransferConfig | None = None,
     t_item = 0.0  # when item last_req was sent
     clean = False  # item last_req went out once, for one request: its round trip is a sample
     deadline = t_count + cfg.reply_timeout_s
+    get, release = rx.up_getter()
     try:
         while True:
-            msg = rx.get(deadline if resend_at is None or resend_at > deadline else resend_at, _UP_TYPES)
-            if msg is None:
+            t, val, msg = get(deadline if resend_at is None or resend_at > deadline else resend_at)
+            if t is None:
                 now = monotonic()
                 if resend_at is not None and now >= resend_at and now < deadline:
                     send_item(last_req)  # lost item, or lost request: either way harmless
@@ -635,7 +747,6 @@ def _upload_once(link, mission: Mission, config: TransferConfig | None = None,
                         f"({len(served)}/{n} items sent)", code=None, seq=last_req)
                 deadline = time.monotonic() + cfg.reply_timeout_s
                 continue
-            t = msg.get_type()
             if t == "MISSION_COUNT":
                 # The vehicle still runs a download whose final ACK it never got (MAVSDK resends
                 # its COUNT until then and ignores our MISSION_COUNT meanwhile): close it.
@@ -645,7 +756,7 @@ def _upload_once(link, mission: Mission, config: TransferConfig | None = None,
                     count_sends += 1  # the COUNT -> first request round is ambiguous now
                 continue
             if t == "MISSION_ACK":
-                code = int(msg.type)
+                code = val
                 if code == MAV_MISSION_ACCEPTED:
                     if len(served) == n:
                         return UploadResult(n, True, time.monotonic() - t0, sent, opaque_id_of(msg),
@@ -661,7 +772,7 @@ def _upload_once(link, mission: Mission, config: TransferConfig | None = None,
                 where = "on MISSION_COUNT" if last_req is None else f"at seq {last_req}"
                 raise TransferError(f"upload rejected {where}: {result_message(code)}",
                                     code=code, seq=last_req)
-            seq = int(msg.seq)
+            seq = val
             if seq < 0 or seq >= n:
                 _cancel(link)
                 raise TransferError(f"protocol error: vehicle requested seq {seq} of a "
@@ -714,6 +825,8 @@ def _upload_once(link, mission: Mission, config: TransferConfig | None = None,
         if exc.code is None:
             _cancel(link)
         raise
+    finally:
+        release()
 
 
 # --- download -------------------------------------------------------------------------------
