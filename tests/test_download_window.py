@@ -253,3 +253,45 @@ def test_ardupilot_stateless_answers_let_a_lost_item_be_asked_for_alone():
     assert tap.most_in_flight() >= 2
     assert tap.count("up", MSG_REQUEST_INT, 5) == 2
     assert tap.count("up", MSG_REQUEST_INT) == 31  # only the lost one again (selective)
+
+
+# --- the raw item path ------------------------------------------------------------------------
+
+def test_items_read_from_raw_frames_are_the_items_pymavlink_messages_give():
+    """The windowed download reads MISSION_ITEM_INT from the frame's bytes (no message object);
+    the items must be the ones item_from_msg makes of the decoded message, field for field."""
+    import os
+
+    os.environ.setdefault("MAVLINK20", "1")
+    from pymavlink import mavutil
+
+    from uavspline.transfer import _item_maker, item_from_msg
+    from uavspline.wire import FrameReader
+
+    class Sink:
+        def __init__(self):
+            self.frames = []
+
+        def write(self, b):
+            self.frames.append(bytes(b))
+
+    sink = Sink()
+    tx = mavutil.mavlink.MAVLink(sink, srcSystem=1, srcComponent=1)
+    rx = mavutil.mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
+    reader = FrameReader.for_mav(rx)
+    unpack, names = reader.unpacker("MISSION_ITEM_INT")
+    make = _item_maker(names)
+    cases = [(5, 3, 16, 0, 1, 0.0, 0.0, 0.0, 0.0, -353632620, 1491652370, 584.0),
+             (0, 0, 16, 1, 1, 1.5, -2.25, 3e-8, float("nan"), 0, 0, -0.0),
+             (65535, 1, 22, 0, 0, 1e30, -1e-30, 7.0, 0.0, 12345, -67890, 1e4),  # local frame: 1e4
+             (7, 10, 178, 0, 1, 0.0, 25.0, -1.0, 0.0, 2**31 - 1, -2**31, 0.0)]
+    for seq, frame, cmd, cur, ac, p1, p2, p3, p4, x, y, z in cases:
+        tx.mission_item_int_send(255, 190, seq, frame, cmd, cur, ac, p1, p2, p3, p4, x, y, z, 0)
+        data = sink.frames[-1]
+        want = item_from_msg(reader.decode(data))
+        got = make(unpack(data))
+        assert type(got) is type(want)
+        for f in ("seq", "command", "frame", "current", "param1", "param2", "param3", "param4",
+                  "lat_deg", "lon_deg", "alt_m", "autocontinue"):
+            a, b = getattr(got, f), getattr(want, f)
+            assert (a == b or (a != a and b != b)) and type(a) is type(b), f

@@ -310,6 +310,27 @@ def item_from_msg(msg) -> MissionItem:
     return it
 
 
+def _item_maker(wire_names: tuple):
+    """``make(values)``: the :class:`~uavspline.mission.MissionItem` of a MISSION_ITEM_INT's field
+    values in ``wire_names`` order, the same as :func:`item_from_msg` of its message."""
+    i = {n: wire_names.index(n) for n in ("seq", "command", "frame", "current", "param1", "param2",
+                                          "param3", "param4", "x", "y", "z", "autocontinue")}
+    i_seq, i_cmd, i_frame, i_cur, i_p1, i_p2, i_p3, i_p4, i_x, i_y, i_z, i_ac = i.values()
+    local, fast, fields, new = LOCAL_FRAMES, _FAST_ITEM, _ITEM_FIELDS, object.__new__
+
+    def make(v: tuple) -> MissionItem:
+        frame = v[i_frame]
+        s = 1e4 if frame in local else 1e7
+        values = (v[i_seq], v[i_cmd], frame, v[i_cur], v[i_p1], v[i_p2], v[i_p3], v[i_p4],
+                  v[i_x] / s, v[i_y] / s, v[i_z], v[i_ac])
+        if not fast:
+            return MissionItem(*values)
+        it = new(MissionItem)
+        it.__dict__.update(zip(fields, values))
+        return it
+    return make
+
+
 def opaque_id_of(msg) -> int | None:
     """The MAVLink 2 ``opaque_id`` extension of MISSION_COUNT / MISSION_ACK, or None if absent.
 
@@ -461,6 +482,52 @@ class _Rx:
                 if accept(msg, _UP_TYPES):
                     return _up_value(msg)
         return get_fast, release
+
+    def down_getter(self) -> tuple[Callable[[float], object], Callable[[], None], Callable | None]:
+        """``(get, release, make_item)`` for the item phase of a download: ``get(deadline)``
+        gives the next message :meth:`get` would return for :data:`_DOWN_TYPES`, None at the
+        deadline; ``release()`` when the download is over.
+
+        On a UDP link (``link.raw_ok``) a MISSION_ITEM_INT, the one message of every item, comes
+        back as ``(seq, values)``, the tuple of its field values (CRC, source, target and mission type checked as
+        :meth:`get` checks them; :meth:`uavspline.wire.FrameReader.unpacker`) without building
+        a message object, and ``make_item(values)`` turns it into the same
+        :class:`~uavspline.mission.MissionItem` as :func:`item_from_msg` (tested); elsewhere
+        ``make_item`` is None and every item is a message.
+        """
+        get, link = self.get, self.link
+        reader = getattr(link, "frame_reader", None)
+        if reader is None or not getattr(link, "raw_ok", False):
+            return (lambda deadline: get(deadline, _DOWN_TYPES)), (lambda: None), None
+        unpack, names = reader.unpacker("MISSION_ITEM_INT", framed=True)  # checked by recv
+        i_seq, i_ts, i_tc, i_mt = (names.index(f) for f in ("seq", "target_system", "target_component",
+                                                            "mission_type"))
+        recv, release = link.frame_receiver(frozenset({reader.specs["MISSION_ITEM_INT"].msgid}))
+        decode = link.decode_datagram
+        ts, tc, me, my_comp = self.ts, self.tc, self.me, self.my_comp
+        accept = self._accept
+
+        def get_fast(deadline: float):
+            while True:
+                msg = recv(deadline)
+                if msg is None:
+                    return None
+                if type(msg) is bytes:
+                    if msg[5] == ts and msg[6] == tc:
+                        v = unpack(msg)
+                        if v is not None:
+                            target = v[i_ts]
+                            if ((target == 0 or target == me)
+                                    and (not my_comp or v[i_tc] == 0 or v[i_tc] == my_comp)
+                                    and v[i_mt] == MISSION_TYPE_MISSION):
+                                return v[i_seq], v
+                            continue  # another ground station's / a fence or rally item
+                    msg = decode(msg)  # another vehicle's, or a bad CRC: as recv_match would
+                    if msg is None:
+                        continue
+                if accept(msg, _DOWN_TYPES):
+                    return msg
+        return get_fast, release, _item_maker(names)
 
     def _accept(self, msg, types: frozenset) -> bool:
         """:meth:`get`'s filter: a message of ``types`` from the target, addressed to us."""
@@ -916,7 +983,7 @@ def _download(link, cfg: TransferConfig, progress, has_home, on_item=None) -> Do
     return _with_restarts(once, cfg)
 
 
-def _fetch_windowed(rx, send_request, ack, n: int, cfg: TransferConfig, timer: RetryTimer,
+def _fetch_windowed(get, send_request, ack, n: int, cfg: TransferConfig, timer: RetryTimer,
                     window: int, selective: bool, deliver) -> tuple[int, int]:
     """The item phase of a download with up to ``window`` MISSION_REQUEST_INT in flight.
 
@@ -934,6 +1001,9 @@ def _fetch_windowed(rx, send_request, ack, n: int, cfg: TransferConfig, timer: R
     order grows it by ``1/cwnd`` (one per window of items), up to ``window``: on a lossy radio the
     window settles where the link's bandwidth-delay product is covered without making every loss
     cost a window of re-requests. Karn: only items requested once are RTT samples.
+
+    ``get(deadline)``: the next message (:meth:`_Rx.down_getter`), a MISSION_ITEM_INT possibly as
+    ``(seq, values)``; ``deliver`` gets what ``get`` gave for each item.
 
     Returns (re_requests, largest number of requests in flight).
     """
@@ -988,7 +1058,7 @@ def _fetch_windowed(rx, send_request, ack, n: int, cfg: TransferConfig, timer: R
                 deadline = max(deadline, t_first[base] + patience)
         else:
             deadline = t_sent[base] + timer.rto
-        msg = rx.get(deadline, _DOWN_TYPES)
+        msg = get(deadline)
         if msg is None:
             if monotonic() < deadline:
                 continue
@@ -1003,9 +1073,13 @@ def _fetch_windowed(rx, send_request, ack, n: int, cfg: TransferConfig, timer: R
             else:
                 nxt = min(base, last_rx + 1)
             continue
-        t = msg.get_type()
+        if type(msg) is tuple:
+            s = msg[0]
+            t = "MISSION_ITEM_INT"
+        else:
+            t = msg.get_type()
+            s = int(msg.seq) if t in item_types else -1
         if t in item_types:
-            s = int(msg.seq)
             if s < 0 or s >= n:
                 continue
             last_rx = s
@@ -1095,20 +1169,27 @@ def _download_once(link, config: TransferConfig | None = None,
         used = 1
         windowed = window > 1 and n > 1
         if windowed:
+            get, release, make_item = rx.down_getter()
+
             def deliver(msg) -> None:
                 nonlocal floats
-                if msg.get_type() == "MISSION_ITEM":
-                    floats += 1
-                item = item_from_msg(msg)
+                if type(msg) is tuple:
+                    item = make_item(msg[1])
+                else:
+                    if msg.get_type() == "MISSION_ITEM":
+                        floats += 1
+                    item = item_from_msg(msg)
                 items.append(item)
                 if on_item is not None:
                     on_item(item)
                 if progress is not None:
                     progress(len(items), n)
-
-            re_requests, used = _fetch_windowed(rx, send_request, ctl.ack, n, cfg, timer, window,
-                                                DOWNLOAD_WINDOW_MODES.get(flavour) == "selective",
-                                                deliver)
+            try:
+                re_requests, used = _fetch_windowed(get, send_request, ctl.ack, n, cfg, timer, window,
+                                                    DOWNLOAD_WINDOW_MODES.get(flavour) == "selective",
+                                                    deliver)
+            finally:
+                release()
         for seq in range(0 if windowed else n):
             got = None
             for attempt in range(cfg.retries + 1):
