@@ -841,3 +841,33 @@ def test_farthest_flat_is_the_pairwise_loop(seed, nearest, special):
         want.append(np.max(per))
     got = _farthest_flat(pts, n_p, others, n_o, nearest=nearest)
     assert np.array_equal(got, np.array(want), equal_nan=True)
+
+
+def _dubins_points_loop(start, segments, radius_m, step_m):
+    """dubins_points as it was: one _advance call a point."""
+    from uavspline.turns import _advance
+
+    x, y, th = (float(v) for v in start)
+    pts = [(x, y)]
+    for kind, L in segments:
+        n = max(1, int(math.ceil(L / step_m)))
+        for i in range(1, n + 1):
+            pts.append(_advance(x, y, th, kind, L * i / n, radius_m)[:2])
+        x, y, th = _advance(x, y, th, kind, L, radius_m)
+    return np.asarray(pts, dtype=float)
+
+
+@settings(max_examples=200, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), n_seg=st.integers(1, 6))
+def test_dubins_points_written_out_is_the_advance_loop(seed, n_seg):
+    from uavspline.turns import dubins_points
+
+    rng = np.random.default_rng(seed)
+    rho = float(10.0 ** rng.uniform(-1, 3))
+    start = (float(rng.normal() * 1e4), float(rng.normal() * 1e4), float(rng.uniform(-10, 10)))
+    segs = [(str(rng.choice(["L", "R", "S"])), float(rng.choice([0.0, rng.uniform(0, 20 * rho)])))
+            for _ in range(n_seg)]
+    step = float(rho * rng.choice([0.1, 0.37, 2.0]))
+    assert np.array_equal(dubins_points(start, segs, rho, step), _dubins_points_loop(start, segs, rho, step))
+    word, segs = dubins_shortest(start, (start[0] + 3 * rho, start[1] - rho, start[2] + 2.0), rho)
+    assert np.array_equal(dubins_points(start, segs, rho, 0.1 * rho), _dubins_points_loop(start, segs, rho, 0.1 * rho))

@@ -288,15 +288,34 @@ def dubins_shortest(start, end, radius_m: float, words=None):
 
 
 def dubins_points(start, segments, radius_m: float, step_m: float) -> np.ndarray:
-    """Points (k, 2) along a Dubins path every ``step_m`` metres or less, ends included."""
+    """Points (k, 2) along a Dubins path every ``step_m`` metres or less, ends included.
+
+    Each point is :func:`_advance` from the segment's start, its arithmetic written out with
+    the start's sine and cosine taken once per segment (the same operations, so the same
+    bits), into one flat list (an array of pairs is twice as slow to convert).
+    """
     x, y, th = (float(v) for v in start)
-    pts = [(x, y)]
+    rho = radius_m
+    sin, cos = math.sin, math.cos
+    flat = [x, y]
+    add = flat.extend
     for kind, L in segments:
         n = max(1, int(math.ceil(L / step_m)))
-        for i in range(1, n + 1):
-            pts.append(_advance(x, y, th, kind, L * i / n, radius_m)[:2])
-        x, y, th = _advance(x, y, th, kind, L, radius_m)
-    return np.asarray(pts, dtype=float)
+        st, ct = sin(th), cos(th)
+        if kind == "S":
+            for i in range(1, n + 1):
+                length = L * i / n
+                add((x + length * ct, y + length * st))
+        elif kind == "L":
+            for i in range(1, n + 1):
+                phi = L * i / n / rho
+                add((x + rho * (sin(th + phi) - st), y - rho * (cos(th + phi) - ct)))
+        else:
+            for i in range(1, n + 1):
+                phi = L * i / n / rho
+                add((x - rho * (sin(th - phi) - st), y + rho * (cos(th - phi) - ct)))
+        x, y, th = _advance(x, y, th, kind, L, rho)
+    return np.array(flat, dtype=float).reshape(-1, 2)
 
 
 def _centre(x, y, th, kind, rho):
