@@ -871,3 +871,49 @@ def test_dubins_points_written_out_is_the_advance_loop(seed, n_seg):
     assert np.array_equal(dubins_points(start, segs, rho, step), _dubins_points_loop(start, segs, rho, step))
     word, segs = dubins_shortest(start, (start[0] + 3 * rho, start[1] - rho, start[2] + 2.0), rho)
     assert np.array_equal(dubins_points(start, segs, rho, 0.1 * rho), _dubins_points_loop(start, segs, rho, 0.1 * rho))
+
+
+def _candidate_groups_arrays(P, tau, k_max, min_corner, min_total, max_total):
+    """_candidate_groups as it was (numpy arrays indexed one at a time; the sums again)."""
+    from uavspline.path import corner_room
+
+    n = len(P)
+    ell = np.hypot(*np.diff(P, axis=0).T)
+    room = corner_room(P, k_max)
+    corner = np.abs(tau) >= min_corner
+    corner[0] = corner[-1] = False
+    # legs i (1 <= i <= n - 3) joining two same-way corners that cannot hold both rooms,
+    # shortest first (ties in order)
+    i = np.arange(1, max(n - 2, 1))
+    short = corner[i] & corner[i + 1] & (np.sign(tau[i]) == np.sign(tau[i + 1])) & (room[i] + room[i + 1] >= ell[i])
+    i = i[short]
+    legs = i[np.lexsort((i, ell[i]))].tolist()
+    first = np.arange(n)  # group of each vertex, as [first, last] ranges
+    last = np.arange(n)
+    for i in legs:
+        a, b = first[i], last[i + 1]
+        if abs(tau[a:b + 1].sum()) > max_total:
+            continue
+        first[a:b + 1] = a
+        last[a:b + 1] = b
+    groups = []
+    starts = np.unique(first)
+    for a in starts[last[starts] > starts].tolist():  # vertices alone are no group
+        b = int(last[a])
+        if abs(tau[a:b + 1].sum()) >= min_total:
+            groups.append((a, b))
+    return groups
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), n=st.integers(3, 300), radius=st.sampled_from([20.0, 49.4, 85.5, 150.0]),
+       min_total=st.sampled_from([90.0, 120.0, 160.0]), max_total=st.sampled_from([150.0, 200.0, 300.0]))
+def test_candidate_groups_on_lists_is_the_array_loop(seed, n, radius, min_total, max_total):
+    from uavspline.turns import _candidate_groups, _turn_angles
+
+    P = _odd_polygon(np.random.default_rng(seed), n)
+    tau = _turn_angles(P)
+    args = (P, tau, 1 / radius, math.radians(5.0), math.radians(min_total), math.radians(max_total))
+    got = _candidate_groups(*args)
+    assert got == _candidate_groups_arrays(*args)
+    assert all(type(v) is int for g in got for v in g)

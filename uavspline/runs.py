@@ -32,7 +32,7 @@ import gc
 import math
 from collections import deque
 from dataclasses import dataclass
-from itertools import chain, repeat
+from itertools import chain, compress, repeat
 from typing import Iterable, Sequence
 
 import numpy as np
@@ -370,9 +370,8 @@ def reassemble(mission: Mission, split: RunSplit, dense: Sequence[DenseRun]) -> 
         # a single leg's dense waypoints go right before its last node: the DO items after
         # its first node still run when the aircraft leaves it
         block_at[run.interior[0] if run.interior else run.nodes[-1]] = r
-        for node in run.interior:
-            replaced.add(node)
-            replaced.update(split.trailing.get(node, ()))
+        replaced.update(run.interior)
+        replaced.update(chain.from_iterable(map(split.trailing.get, run.interior, repeat(()))))
         if len(dense[r].attach) != len(run.interior):
             raise InputError(f"reassemble: run {r} has {len(run.interior)} interior nodes but "
                              f"{len(dense[r].attach)} attach positions")
@@ -383,7 +382,11 @@ def reassemble(mission: Mission, split: RunSplit, dense: Sequence[DenseRun]) -> 
         out.append(_with_seq(items[j], len(out)))
         origin.append(j)
 
-    for i, it in enumerate(items):
+    # only the items kept and the blocks' places are visited (a long run replaces most items)
+    visit = np.ones(len(items), dtype=bool)
+    visit[list(replaced)] = False
+    visit[list(block_at)] = True
+    for i in np.flatnonzero(visit).tolist():
         if i in block_at:
             r = block_at[i]
             run, d = split.runs[r], dense[r]
@@ -394,9 +397,9 @@ def reassemble(mission: Mission, split: RunSplit, dense: Sequence[DenseRun]) -> 
             n_dense = len(d)
             # group the trailing items by the dense waypoint they follow (-1: before the first)
             groups: dict[int, list[int]] = {}
-            for k, a in enumerate(attach.tolist()):
-                if pending[k]:
-                    groups.setdefault(min(a, n_dense - 1), []).extend(pending[k])
+            at = attach.tolist()
+            for k in compress(range(len(pending)), pending):  # the nodes with trailing items
+                groups.setdefault(min(at[k], n_dense - 1), []).extend(pending[k])
             for j in groups.pop(-1, []):
                 emit_original(j)
             if not groups:
@@ -421,8 +424,6 @@ def reassemble(mission: Mission, split: RunSplit, dense: Sequence[DenseRun]) -> 
                     emit_original(j)
             out.extend(made[prev:])
             origin.extend([-1] * (n_dense - prev))
-            continue
-        if i in replaced:
             continue
         emit_original(i)
     origin_arr = np.asarray(origin, dtype=int)

@@ -544,21 +544,20 @@ def _candidate_groups(P, tau, k_max, min_corner, min_total, max_total):
     short = corner[i] & corner[i + 1] & (np.sign(tau[i]) == np.sign(tau[i + 1])) & (room[i] + room[i + 1] >= ell[i])
     i = i[short]
     legs = i[np.lexsort((i, ell[i]))].tolist()
-    first = np.arange(n)  # group of each vertex, as [first, last] ranges
-    last = np.arange(n)
+    first = list(range(n))  # group of each vertex, as [first, last] ranges (lists: the loop
+    last = list(range(n))   # indexes them one at a time)
+    total = {}  # |turn| of every range a merge made (each final group is one of them)
     for i in legs:
         a, b = first[i], last[i + 1]
-        if abs(tau[a:b + 1].sum()) > max_total:
+        turn = abs(tau[a:b + 1].sum())
+        if turn > max_total:
             continue
-        first[a:b + 1] = a
-        last[a:b + 1] = b
-    groups = []
-    starts = np.unique(first)
-    for a in starts[last[starts] > starts].tolist():  # vertices alone are no group
-        b = int(last[a])
-        if abs(tau[a:b + 1].sum()) >= min_total:
-            groups.append((a, b))
-    return groups
+        first[a:b + 1] = [a] * (b + 1 - a)
+        last[a:b + 1] = [b] * (b + 1 - a)
+        total[(a, b)] = turn
+    # the ranges still current are the groups (vertices alone are none), in order
+    return [(a, b) for (a, b), turn in sorted(total.items())
+            if first[a] == a and last[a] == b and turn >= min_total]
 
 
 def _inside_misses_each(P, groups, k_max):
