@@ -133,6 +133,12 @@ class TransferConfig:
     MISSION_COUNT
     and MISSION_REQUEST_LIST keep ``reply_timeout_s``: a duplicate of either resets MAVSDK's
     server.
+
+    ``download_window``: at most this many MISSION_REQUEST_INT in flight during a download
+    (1: one request at a time, the client before windowed downloads). Used only with the
+    vehicles whose source shows it is safe (:data:`DOWNLOAD_WINDOW_MODES`: ArduPilot and the
+    MAVSDK vehicle, not PX4); the window adapts to loss (halved on a loss, grown by one per
+    window of items received in order); see :func:`_fetch_windowed`.
     """
 
     reply_timeout_s: float = 1.5
@@ -145,6 +151,7 @@ class TransferConfig:
     min_retry_timeout_s: float = 0.05
     item_resends: int = 1
     item_resend_next: bool = True
+    download_window: int = 8
 
     @classmethod
     def fast(cls) -> "TransferConfig":
@@ -217,6 +224,7 @@ class DownloadResult:
     float_items: int = 0  # items that came as float MISSION_ITEM (less precise)
     re_requests: int = 0  # item requests sent again (lost request or lost item)
     retry_timeout_s: float | None = None  # the RTT-based re-request time at the end (adaptive)
+    window: int = 1  # most requests in flight at once (1: one at a time)
 
 
 # --- conversions --------------------------------------------------------------------------
@@ -245,6 +253,35 @@ def _wire_tuple(it: MissionItem, seq: int) -> tuple:
     return (seq, int(it.frame), int(it.command), int(it.current), int(it.autocontinue),
             float(it.param1), float(it.param2), float(it.param3), float(it.param4),
             int(round(it.lat_deg * s)), int(round(it.lon_deg * s)), float(it.alt_m))
+
+
+#: MISSION_ITEM_INT's fields in wire order (MAVLink 2 common.xml: the 4-byte fields first,
+#: then the 2-byte, then the 1-byte ones) as :func:`_direct_item_packer` packs them; used only
+#: when the installed dialect's generated class has exactly this order.
+_ITEM_INT_WIRE_ORDER = ("param1", "param2", "param3", "param4", "x", "y", "z", "seq", "command",
+                        "target_system", "target_component", "frame", "current", "autocontinue",
+                        "mission_type")
+
+
+def _direct_item_packer(spec, ts: int, tc: int, mission_type: int):
+    """``pack(item, seq)``: the MISSION_ITEM_INT payload of ``item`` as seq ``seq`` — the same
+    bytes as the tuple packer of :func:`_wire_tuple` (tested), without the intermediate tuple,
+    its reordering and the star call (~1 µs of the ~3 µs an item takes; once per item, on
+    the critical path of a loopback upload). None when the dialect's field order differs."""
+    if spec.wire_names != _ITEM_INT_WIRE_ORDER:
+        return None
+    struct_pack = spec.unpacker.pack
+    local = LOCAL_FRAMES
+
+    def pack(it: MissionItem, seq: int) -> bytes:
+        frame = int(it.frame)
+        s = 1e4 if frame in local else 1e7
+        raw = struct_pack(float(it.param1), float(it.param2), float(it.param3), float(it.param4),
+                          int(round(it.lat_deg * s)), int(round(it.lon_deg * s)), float(it.alt_m),
+                          seq, int(it.command), ts, tc, frame, int(it.current), int(it.autocontinue),
+                          mission_type)
+        return raw.rstrip(b"\0") or raw[:1]
+    return pack
 
 
 _ITEM_FIELDS = tuple(f.name for f in dataclass_fields(MissionItem))
@@ -376,6 +413,79 @@ class _Rx:
                 continue
             return msg
 
+    def up_getter(self) -> tuple[Callable[[float], tuple], Callable[[], None]]:
+        """``(get, release)`` for the upload loop: ``get(deadline)`` gives ``(type, value, msg)``
+        of the next message :meth:`get` would return for :data:`_UP_TYPES` — ``value`` is the
+        seq of a request, the result code of an ACK, None for a COUNT — or
+        ``(None, None, None)`` at the deadline; ``release()`` when the upload is over.
+
+        On a UDP link (``link.raw_ok``) a MISSION_REQUEST_INT, the one message of every
+        round, is read from the raw frame (:meth:`uavspline.link.Link.frame_receiver`,
+        :meth:`uavspline.wire.FrameReader.unpacker`: CRC, source, target and mission type
+        checked as :meth:`get` checks them) without building a message object; every other
+        datagram, and a frame that fails a check, takes :meth:`get`'s path.
+        """
+        get, link = self.get, self.link
+        reader = getattr(link, "frame_reader", None)
+        if reader is None or not getattr(link, "raw_ok", False):
+            def get_slow(deadline: float) -> tuple:
+                msg = get(deadline, _UP_TYPES)
+                return (None, None, None) if msg is None else _up_value(msg)
+            return get_slow, lambda: None
+        unpack, names = reader.unpacker("MISSION_REQUEST_INT", framed=True)  # checked by recv
+        i_seq, i_ts, i_tc, i_mt = (names.index(f) for f in ("seq", "target_system", "target_component",
+                                                            "mission_type"))
+        recv, release = link.frame_receiver(frozenset({reader.specs["MISSION_REQUEST_INT"].msgid}))
+        decode = link.decode_datagram
+        ts, tc, me, my_comp = self.ts, self.tc, self.me, self.my_comp
+        accept = self._accept
+
+        def get_fast(deadline: float) -> tuple:
+            while True:
+                msg = recv(deadline)
+                if msg is None:
+                    return None, None, None
+                if type(msg) is bytes:
+                    if msg[5] == ts and msg[6] == tc:
+                        v = unpack(msg)
+                        if v is not None:
+                            target = v[i_ts]
+                            if ((target == 0 or target == me)
+                                    and (not my_comp or v[i_tc] == 0 or v[i_tc] == my_comp)
+                                    and v[i_mt] == MISSION_TYPE_MISSION):
+                                return "MISSION_REQUEST_INT", v[i_seq], msg
+                            continue  # another ground station's / a fence or rally request
+                    msg = decode(msg)  # another vehicle's, or a bad CRC: as recv_match would
+                    if msg is None:
+                        continue
+                if accept(msg, _UP_TYPES):
+                    return _up_value(msg)
+        return get_fast, release
+
+    def _accept(self, msg, types: frozenset) -> bool:
+        """:meth:`get`'s filter: a message of ``types`` from the target, addressed to us."""
+        try:
+            if msg.get_type() not in types:
+                return False
+            if msg.get_srcSystem() != self.ts or msg.get_srcComponent() != self.tc:
+                return False
+            if getattr(msg, "target_system", 0) not in (0, self.me):
+                return False
+            if self.my_comp and getattr(msg, "target_component", 0) not in (0, self.my_comp):
+                return False
+            return _mission_type(msg) == MISSION_TYPE_MISSION
+        except Exception:  # a malformed stray message must never crash a transfer
+            return False
+
+
+def _up_value(msg) -> tuple:
+    t = msg.get_type()
+    if t == "MISSION_ACK":
+        return t, int(msg.type), msg
+    if t == "MISSION_COUNT":
+        return t, None, msg
+    return t, int(msg.seq), msg
+
 
 _UP_TYPES = frozenset({"MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK", "MISSION_COUNT"})
 _DOWN_TYPES = frozenset({"MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_ITEM", "MISSION_ACK"})
@@ -418,17 +528,26 @@ def _item_sender(link, items, ts: int, tc: int):
             link.mav.mission_item_int_send(ts, tc, **prepare(seq), mission_type=MISSION_TYPE_MISSION)
         return send, prepare
 
-    pack = tx.tuple_packer("MISSION_ITEM_INT", _WIRE_ITEM_NAMES,
-                           {"target_system": ts, "target_component": tc, "mission_type": MISSION_TYPE_MISSION})
+    pack = _direct_item_packer(tx.specs["MISSION_ITEM_INT"], ts, tc, MISSION_TYPE_MISSION)
+    if pack is None:
+        tuple_pack = tx.tuple_packer("MISSION_ITEM_INT", _WIRE_ITEM_NAMES,
+                                     {"target_system": ts, "target_component": tc,
+                                      "mission_type": MISSION_TYPE_MISSION})
+
+        def pack(it: MissionItem, seq: int) -> bytes:
+            return tuple_pack(_wire_tuple(it, seq))
+    send_frame = tx.sender("MISSION_ITEM_INT")
+    packed: list = [None] * len(items)
 
     def prepare_fast(seq: int) -> bytes:
-        p = cache.get(seq)
+        p = packed[seq]
         if p is None:
-            p = cache[seq] = pack(_wire_tuple(items[seq], seq))
+            p = packed[seq] = pack(items[seq], seq)
         return p
 
     def send_fast(seq: int) -> None:
-        tx.send_payload("MISSION_ITEM_INT", prepare_fast(seq))
+        p = packed[seq]
+        send_frame(p if p is not None else prepare_fast(seq))
     return send_fast, prepare_fast
 
 
@@ -576,10 +695,11 @@ def _upload_once(link, mission: Mission, config: TransferConfig | None = None,
     t_item = 0.0  # when item last_req was sent
     clean = False  # item last_req went out once, for one request: its round trip is a sample
     deadline = t_count + cfg.reply_timeout_s
+    get, release = rx.up_getter()
     try:
         while True:
-            msg = rx.get(deadline if resend_at is None or resend_at > deadline else resend_at, _UP_TYPES)
-            if msg is None:
+            t, val, msg = get(deadline if resend_at is None or resend_at > deadline else resend_at)
+            if t is None:
                 now = monotonic()
                 if resend_at is not None and now >= resend_at and now < deadline:
                     send_item(last_req)  # lost item, or lost request: either way harmless
@@ -627,7 +747,6 @@ def _upload_once(link, mission: Mission, config: TransferConfig | None = None,
                         f"({len(served)}/{n} items sent)", code=None, seq=last_req)
                 deadline = time.monotonic() + cfg.reply_timeout_s
                 continue
-            t = msg.get_type()
             if t == "MISSION_COUNT":
                 # The vehicle still runs a download whose final ACK it never got (MAVSDK resends
                 # its COUNT until then and ignores our MISSION_COUNT meanwhile): close it.
@@ -637,7 +756,7 @@ def _upload_once(link, mission: Mission, config: TransferConfig | None = None,
                     count_sends += 1  # the COUNT -> first request round is ambiguous now
                 continue
             if t == "MISSION_ACK":
-                code = int(msg.type)
+                code = val
                 if code == MAV_MISSION_ACCEPTED:
                     if len(served) == n:
                         return UploadResult(n, True, time.monotonic() - t0, sent, opaque_id_of(msg),
@@ -653,7 +772,7 @@ def _upload_once(link, mission: Mission, config: TransferConfig | None = None,
                 where = "on MISSION_COUNT" if last_req is None else f"at seq {last_req}"
                 raise TransferError(f"upload rejected {where}: {result_message(code)}",
                                     code=code, seq=last_req)
-            seq = int(msg.seq)
+            seq = val
             if seq < 0 or seq >= n:
                 _cancel(link)
                 raise TransferError(f"protocol error: vehicle requested seq {seq} of a "
@@ -706,6 +825,8 @@ def _upload_once(link, mission: Mission, config: TransferConfig | None = None,
         if exc.code is None:
             _cancel(link)
         raise
+    finally:
+        release()
 
 
 # --- download -------------------------------------------------------------------------------
@@ -731,15 +852,202 @@ def download_mission(link, config: TransferConfig | None = None,
         error ACK from the vehicle.
     """
     cfg = config or TransferConfig()
-    return _with_restarts(lambda: _download_once(link, cfg, progress, has_home), cfg)
+    return _download(link, cfg, progress, has_home)
+
+
+#: The flavours whose mission server may get several MISSION_REQUEST_INT in flight, and how a
+#: lost item is asked for again: ``"selective"`` (that seq alone) or ``"go-back"`` (every seq
+#: from the lowest missing one, in order). Other flavours (PX4) get one request at a time.
+#: Why, from the servers' source (see :func:`_fetch_windowed`):
+#:
+#: * ArduPilot (``libraries/GCS_MAVLink/MissionItemProtocol.cpp``,
+#:   ``MissionItemProtocol::handle_mission_request_int``, reached from
+#:   ``GCS_MAVLINK::handle_mission_request_int`` in ``GCS_Common.cpp``) keeps no download
+#:   state at all: every request is answered on its own from storage
+#:   (``MissionItemProtocol_Waypoints::get_item``: ``read_cmd_from_storage(seq)``); only a
+#:   seq >= the item count gets MAV_MISSION_ERROR (with a MISSION_COUNT), never sent by us, and
+#:   an upload in progress gets DENIED whatever the window. Several requests in flight are
+#:   several independent answers; a lost one is asked for alone.
+#: * MAVSDK's server, which the simulated vehicle is (``src/mavsdk/core/
+#:   mavlink_mission_transfer_server.cpp``, ``SendOutgoingMission::process_mission_request_int``)
+#:   keeps ``_next_sequence``, the seq after the last item it sent: a request for exactly it is
+#:   answered (and resets ``_retries_done``), one *ahead* of it is ignored ("sequence
+#:   incorrect"), one *behind* it is answered and moves ``_next_sequence`` back to just after
+#:   it (at most ``retries`` = 5 such re-sends in a row, then the server gives the download up).
+#:   No error ACK in any case. So requests in order are all answered, in order; after a loss the
+#:   client must ask again from the lowest missing seq *in order*, even for items it holds
+#:   (go-back-N), which always answers and walks the server's pointer forward again. It
+#:   announces MAV_AUTOPILOT_GENERIC (checked: ``autopilot=0`` in its heartbeat), flavour
+#:   ``"generic"``. An unknown generic vehicle that rejects a windowed request with an error ACK
+#:   or goes silent is served again from the start one request at a time (:func:`_download`).
+#: * PX4 (``src/modules/mavlink/mavlink_mission.cpp``,
+#:   ``MavlinkMissionManager::handle_mission_request_both``) accepts only ``_transfer_seq`` (the
+#:   next) or ``_transfer_seq - 1`` (again); any other seq switches it to idle with
+#:   MAV_MISSION_ERROR: one lost request in a window would abort the download. Not listed.
+DOWNLOAD_WINDOW_MODES: dict[str, str] = {"ardupilot": "selective", "generic": "go-back"}
+
+
+def download_window(config: TransferConfig, flavour: str) -> int:
+    """Requests in flight a download of this flavour may use: ``config.download_window`` where
+    :data:`DOWNLOAD_WINDOW_MODES` allows it, else 1."""
+    return max(1, int(config.download_window)) if flavour in DOWNLOAD_WINDOW_MODES else 1
+
+
+class _WindowRefused(_Stall):
+    """An error ACK during a windowed download (a vehicle that does not take several requests in
+    flight): the download starts again at once with one request at a time."""
+
+
+def _download(link, cfg: TransferConfig, progress, has_home, on_item=None) -> DownloadResult:
+    """:func:`_download_once` with restarts; after a refused window or a stall of a windowed
+    download, every further attempt asks for one item at a time."""
+    window = download_window(cfg, getattr(link, "flavour", "generic"))
+
+    def once() -> DownloadResult:
+        nonlocal window
+        try:
+            return _download_once(link, cfg, progress, has_home, on_item, window)
+        except _WindowRefused:
+            window = 1
+            return _download_once(link, cfg, progress, has_home, on_item, 1)
+        except _Stall:
+            window = 1
+            raise
+    return _with_restarts(once, cfg)
+
+
+def _fetch_windowed(rx, send_request, ack, n: int, cfg: TransferConfig, timer: RetryTimer,
+                    window: int, selective: bool, deliver) -> tuple[int, int]:
+    """The item phase of a download with up to ``window`` MISSION_REQUEST_INT in flight.
+
+    Requests go out in seq order while fewer than ``cwnd`` items from the lowest missing one
+    (``base``) are outstanding; items are kept by seq (duplicates and out-of-order ones never
+    taken twice) and handed to ``deliver`` in seq order. Loss (see :data:`DOWNLOAD_WINDOW_MODES`
+    for the servers' rules): an item above ``base`` while ``base`` is missing means ``base`` was
+    lost (loopback and radio links do not reorder), so it is asked for again at once, once per
+    ``base``; no progress on ``base`` for the RTT-based time (as the one-at-a-time loop: doubled
+    per attempt, ``retries`` attempts, the last one waits out the full patience) asks again too.
+    ``selective``: ``base`` alone. Otherwise (go-back-N, MAVSDK) every seq from ``base`` in order,
+    or from just after the last item received if that is lower: MAVSDK's pointer then sits there
+    (a late duplicate request moved it back, or a request of the walk was lost) and a request
+    ahead of it would be ignored. Each loss halves ``cwnd`` (not below 1); each item received in
+    order grows it by ``1/cwnd`` (one per window of items), up to ``window``: on a lossy radio the
+    window settles where the link's bandwidth-delay product is covered without making every loss
+    cost a window of re-requests. Karn: only items requested once are RTT samples.
+
+    Returns (re_requests, largest number of requests in flight).
+    """
+    monotonic = time.monotonic
+    got: list = [None] * n
+    sends = [0] * n  # requests sent per seq
+    t_sent = [0.0] * n  # when seq was last requested
+    t_first = [0.0] * n  # ... and first requested
+    base = nxt = done = 0
+    cwnd = float(window)
+    most = 1
+    attempt = 0  # re-requests of base without progress
+    recover = -1  # base already asked for again because a later item came
+    last_rx = -1  # seq of the last item received (new or duplicate)
+    re_requests = 0
+    adaptive = cfg.adaptive
+    patience = (cfg.retries + 1) * cfg.item_timeout_s
+    item_types = ("MISSION_ITEM_INT", "MISSION_ITEM")
+
+    def request(seq: int) -> None:
+        nonlocal re_requests
+        send_request(seq)
+        now = monotonic()
+        k = sends[seq]
+        if k:
+            re_requests += 1
+        else:
+            t_first[seq] = now
+        sends[seq] = k + 1
+        t_sent[seq] = now
+
+    while True:
+        limit = base + int(cwnd)
+        if limit > n:
+            limit = n
+        while nxt < limit:
+            if not (selective and got[nxt] is not None):
+                request(nxt)
+            nxt += 1
+        if nxt - base > most:
+            most = nxt - base
+        while done < base:  # after the requests: the vehicle works meanwhile
+            deliver(got[done])
+            done += 1
+        if base == n:
+            return re_requests, most
+        if not adaptive:
+            deadline = t_sent[base] + cfg.item_timeout_s
+        elif attempt:
+            deadline = t_sent[base] + timer.timeout(attempt)
+            if attempt == cfg.retries:  # the last try waits out the full patience
+                deadline = max(deadline, t_first[base] + patience)
+        else:
+            deadline = t_sent[base] + timer.rto
+        msg = rx.get(deadline, _DOWN_TYPES)
+        if msg is None:
+            if monotonic() < deadline:
+                continue
+            attempt += 1
+            if attempt > cfg.retries:
+                raise _Stall(f"item {base} of {n} not received after {cfg.retries + 1} "
+                             f"requests", code=None, seq=base)
+            cwnd = max(1.0, cwnd / 2)
+            recover = base
+            if selective:
+                request(base)
+            else:
+                nxt = min(base, last_rx + 1)
+            continue
+        t = msg.get_type()
+        if t in item_types:
+            s = int(msg.seq)
+            if s < 0 or s >= n:
+                continue
+            last_rx = s
+            if got[s] is not None:
+                continue  # a duplicate, or an answer to a go-back request
+            got[s] = msg
+            if s == base:
+                if sends[s] == 1 and adaptive and (s < 8 or not s & 7):
+                    timer.sample(monotonic() - t_sent[s])  # requested once: unambiguous
+                old = base
+                base += 1
+                while base < n and got[base] is not None:
+                    base += 1
+                attempt = 0
+                if cwnd < window:
+                    cwnd = min(float(window), cwnd + (base - old) / cwnd)
+                if base == n:
+                    ack(MAV_MISSION_ACCEPTED)
+            else:
+                if sends[s] == 1 and adaptive and (s < 8 or not s & 7):
+                    timer.sample(monotonic() - t_sent[s])
+                if s > base and recover != base:
+                    recover = base  # base was lost (request or item): ask again now, once
+                    cwnd = max(1.0, cwnd / 2)
+                    if selective:
+                        request(base)
+                    else:
+                        nxt = base
+        elif t == "MISSION_ACK" and int(msg.type) != MAV_MISSION_ACCEPTED:
+            raise _WindowRefused(f"download aborted by the vehicle at seq {base}: "
+                                 f"{result_message(msg.type)}", code=int(msg.type), seq=base)
 
 
 def _download_once(link, config: TransferConfig | None = None,
                    progress: Callable[[int, int], None] | None = None,
                    has_home: bool | None = None,
-                   on_item: Callable[[MissionItem], None] | None = None) -> DownloadResult:
+                   on_item: Callable[[MissionItem], None] | None = None,
+                   window: int | None = None) -> DownloadResult:
     cfg = config or TransferConfig()
     flavour = getattr(link, "flavour", "generic")
+    if window is None:
+        window = download_window(cfg, flavour)
     t0 = time.monotonic()
     rx = _Rx(link)
     ts, tc = rx.ts, rx.tc
@@ -784,7 +1092,24 @@ def _download_once(link, config: TransferConfig | None = None,
         requested = -1  # the seq of the last MISSION_REQUEST_INT sent
         t_req = 0.0  # when it first went out
         item_timeout = cfg.item_timeout_s
-        for seq in range(n):
+        used = 1
+        windowed = window > 1 and n > 1
+        if windowed:
+            def deliver(msg) -> None:
+                nonlocal floats
+                if msg.get_type() == "MISSION_ITEM":
+                    floats += 1
+                item = item_from_msg(msg)
+                items.append(item)
+                if on_item is not None:
+                    on_item(item)
+                if progress is not None:
+                    progress(len(items), n)
+
+            re_requests, used = _fetch_windowed(rx, send_request, ctl.ack, n, cfg, timer, window,
+                                                DOWNLOAD_WINDOW_MODES.get(flavour) == "selective",
+                                                deliver)
+        for seq in range(0 if windowed else n):
             got = None
             for attempt in range(cfg.retries + 1):
                 if attempt or requested != seq:
@@ -858,7 +1183,7 @@ def _download_once(link, config: TransferConfig | None = None,
     mission = Mission(items=tuple(items), has_home=bool(has_home and n > 0),
                       meta={"source": "vehicle", "opaque_id": opaque})
     return DownloadResult(mission, time.monotonic() - t0, opaque, floats, re_requests,
-                          timer.timeout() if cfg.adaptive else None)
+                          timer.timeout() if cfg.adaptive else None, used)
 
 
 # --- verification ---------------------------------------------------------------------------
@@ -1027,7 +1352,7 @@ def verify_mission(link, expected: Mission, config: TransferConfig | None = None
             bad.append(i)
             rows_a.append(b"")
 
-    res = _with_restarts(lambda: _download_once(link, cfg, progress, expected.has_home, on_item), cfg)
+    res = _download(link, cfg, progress, expected.has_home, on_item)
     a_items = list(res.mission.items)
     if flavour == "ardupilot" and not e_items and len(a_items) == 1 or len(e_items) != len(a_items):
         diffs = compare_missions(expected, res.mission, flavour)
