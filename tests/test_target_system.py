@@ -34,6 +34,7 @@ REPO = Path(__file__).resolve().parents[1]
 # ignores a new transfer while it still waits for a client's last ACK); on a loaded machine the
 # default 5 x 0.3 s sometimes ran out while the other vehicle was kept busy
 CFG = dataclasses.replace(TransferConfig.fast(), retries=15)
+BUSY_CFG = dataclasses.replace(CFG, download_window=1)
 VEHICLES = (7, 9)
 MISSION_TYPES = {"MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_ITEM", "MISSION_REQUEST_INT",
                  "MISSION_REQUEST", "MISSION_ACK"}
@@ -103,7 +104,9 @@ class Busy:
             with connect(f"udpout:127.0.0.1:{self.port}", heartbeat_timeout_s=5) as ln:
                 while not self.stop_event.is_set():
                     try:
-                        download_mission(ln, CFG)
+                        # one request at a time: a download lasts longer than the pause
+                        # between two, so the other vehicle's traffic overlaps our transfer
+                        download_mission(ln, BUSY_CFG)
                         self.downloads += 1
                         self.first_done.set()
                     except Exception as exc:  # reported by the test
@@ -128,18 +131,23 @@ class Busy:
 
 
 def count_foreign(link, other: int) -> list[int]:
-    """Wrap ``link.recv_match``: count mission messages from system ``other`` addressed to us."""
+    """Wrap ``link.recv_match`` and ``link.decode_datagram`` (the transfer loops read UDP frames
+    through :meth:`~uavspline.link.Link.frame_receiver`, which decodes every frame they do not
+    take with it): count mission messages from system ``other`` addressed to us (a message may
+    count twice: only "none" or "some" matters)."""
     box = [0]
-    real = link.recv_match
 
-    def recording(*a, **kw):
-        msg = real(*a, **kw)
+    def note(msg):
         if (msg is not None and msg.get_srcSystem() == other and msg.get_type() in MISSION_TYPES
                 and getattr(msg, "target_system", None) == link.source_system):
             box[0] += 1
         return msg
 
-    link.recv_match = recording
+    real = link.recv_match
+    link.recv_match = lambda *a, **kw: note(real(*a, **kw))
+    decode = getattr(link, "decode_datagram", None)
+    if decode is not None:
+        link.decode_datagram = lambda data: note(decode(data))
     return box
 
 
