@@ -17,7 +17,8 @@ from scipy.spatial import cKDTree
 from oracle import max_curvature_scipy
 from uavspline.errors import InputError
 from uavspline.path import build_run_path
-from uavspline.turns import dubins_shortest, hull_excursion_m, plan_outside_turns
+from uavspline.turns import _TWO_PI, dubins_shortest, hull_excursion_m, plan_outside_turns
+from uavspline.turns import _advance as _advance_, _mod2pi as _mod2pi_, _words as _words_
 
 ROOT = Path(__file__).resolve().parent.parent
 SHARED = ROOT.parent / "shared" / "missions-real"
@@ -917,3 +918,58 @@ def test_candidate_groups_on_lists_is_the_array_loop(seed, n, radius, min_total,
     got = _candidate_groups(*args)
     assert got == _candidate_groups_arrays(*args)
     assert all(type(v) is int for g in got for v in g)
+
+
+def _dubins_shortest_genexpr(start, end, radius_m: float, words=None):
+    """dubins_shortest as it was (generator expressions, a loop over the segments)."""
+    x0, y0, th0 = (float(v) for v in start)
+    x1, y1, th1 = (float(v) for v in end)
+    rho = float(radius_m)
+    if not (math.isfinite(rho) and rho > 0):
+        raise InputError(f"radius_m must be a positive number, got {radius_m}")
+    dx, dy = (x1 - x0) / rho, (y1 - y0) / rho
+    d = math.hypot(dx, dy)
+    phi = math.atan2(dy, dx) if d > 0 else 0.0
+    a, b = _mod2pi_(th0 - phi), _mod2pi_(th1 - phi)
+    best = None
+    allowed = None if words is None else frozenset(words)
+    for word, tpq in _words_(d, a, b).items():
+        if allowed is not None and word not in allowed:
+            continue
+        segs = tuple((k, max(0.0, v * rho)) for k, v in zip(word, tpq))  # no -1e-323 (denormal headings)
+        x, y, th = x0, y0, th0
+        for k, L in segs:
+            x, y, th = _advance_(x, y, th, k, L, rho)
+        err = math.hypot(x - x1, y - y1) + rho * abs(math.remainder(th - th1, _TWO_PI))
+        if err > 1e-6 * rho:
+            continue
+        total = sum(L for _, L in segs)
+        if best is None or total < best[0] - 1e-9 * rho:
+            best = (total, word, segs)
+    if best is None and allowed is not None:
+        raise InputError(f"no Dubins path of the words {sorted(allowed)} from {start} to {end} "
+                         f"with radius {rho}")
+    if best is None:  # cannot happen for a valid pair of poses; the checks above are the arbiter
+        raise InputError(f"no Dubins path found from {start} to {end} with radius {rho}")
+    return best[1], best[2]
+
+
+@settings(max_examples=300, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), restrict=st.booleans())
+def test_dubins_shortest_unrolled_is_the_genexpr_version(seed, restrict):
+    rng = np.random.default_rng(seed)
+    rho = float(10.0 ** rng.uniform(-1, 3))
+    start = (float(rng.normal() * 500), float(rng.normal() * 500), float(rng.uniform(-7, 7)))
+    if rng.random() < 0.2:
+        end = (start[0], start[1], start[2] + float(rng.choice([0.0, math.pi, 1e-12])))
+    else:
+        end = (float(start[0] + rng.normal() * 10.0 ** rng.uniform(-2, 3)),
+               float(start[1] + rng.normal() * 10.0 ** rng.uniform(-2, 3)), float(rng.uniform(-7, 7)))
+    words = tuple(rng.choice(["LSL", "RSR", "LSR", "RSL", "RLR", "LRL"], 2, replace=False)) if restrict else None
+    try:
+        want = _dubins_shortest_genexpr(start, end, rho, words)
+    except InputError as e:
+        with pytest.raises(InputError, match=str(e)[:20]):
+            dubins_shortest(start, end, rho, words)
+        return
+    assert dubins_shortest(start, end, rho, words) == want

@@ -255,8 +255,8 @@ def dubins_shortest(start, end, radius_m: float, words=None):
     >>> w, [round(L, 6) for _, L in seg]
     ('LSL', [31.415927, 0.0, 0.0])
     """
-    x0, y0, th0 = (float(v) for v in start)
-    x1, y1, th1 = (float(v) for v in end)
+    x0, y0, th0 = map(float, start)
+    x1, y1, th1 = map(float, end)
     rho = float(radius_m)
     if not (math.isfinite(rho) and rho > 0):
         raise InputError(f"radius_m must be a positive number, got {radius_m}")
@@ -266,17 +266,19 @@ def dubins_shortest(start, end, radius_m: float, words=None):
     a, b = _mod2pi(th0 - phi), _mod2pi(th1 - phi)
     best = None
     allowed = None if words is None else frozenset(words)
-    for word, tpq in _words(d, a, b).items():
+    for word, (t, p, q) in _words(d, a, b).items():
         if allowed is not None and word not in allowed:
             continue
-        segs = tuple((k, max(0.0, v * rho)) for k, v in zip(word, tpq))  # no -1e-323 (denormal headings)
-        x, y, th = x0, y0, th0
-        for k, L in segs:
-            x, y, th = _advance(x, y, th, k, L, rho)
+        k0, k1, k2 = word
+        L0, L1, L2 = max(0.0, t * rho), max(0.0, p * rho), max(0.0, q * rho)  # no -1e-323 (denormal headings)
+        x, y, th = _advance(x0, y0, th0, k0, L0, rho)
+        x, y, th = _advance(x, y, th, k1, L1, rho)
+        x, y, th = _advance(x, y, th, k2, L2, rho)
         err = math.hypot(x - x1, y - y1) + rho * abs(math.remainder(th - th1, _TWO_PI))
         if err > 1e-6 * rho:
             continue
-        total = sum(L for _, L in segs)
+        segs = ((k0, L0), (k1, L1), (k2, L2))
+        total = sum((L0, L1, L2))
         if best is None or total < best[0] - 1e-9 * rho:
             best = (total, word, segs)
     if best is None and allowed is not None:
@@ -802,7 +804,7 @@ def _local_polygons(P, groups, k_max):
     return out, sizes
 
 
-def _group_poses(P, a, b, e_m):
+def _group_poses(P, a, b):
     """Poses (point, unit heading) of the group's vertices: first along its incoming leg,
     last along its outgoing leg, the others along the bisector of their legs."""
     poses = []
@@ -833,10 +835,13 @@ def _plan_groups(P, groups, k_max, step_rad, lead_in_m, straight_m=0.0):
     R = 1.0 / k_max
     out = [None] * len(groups)
     rho = {g: RADIUS_MARGIN * 2.0 * R / math.cos(0.5 * step_rad) for g in range(len(groups))}
+    poses = {}  # each group's poses do not depend on the radius
     for _ in range(_RADIUS_ITERATIONS):
         trials = {}
         for g, r in rho.items():
-            trial = _group_trial(P, *groups[g], r, step_rad, lead_in_m, straight_m)
+            if g not in poses:
+                poses[g] = _group_poses(P, *groups[g])
+            trial = _group_trial(P, *groups[g], r, step_rad, lead_in_m, straight_m, poses=poses[g])
             if trial is not None:
                 trials[g] = trial
         if not trials:
@@ -856,16 +861,18 @@ def _plan_groups(P, groups, k_max, step_rad, lead_in_m, straight_m=0.0):
     return out
 
 
-def _group_trial(P, a, b, rho, step_rad, lead_in_m, straight_m):
+def _group_trial(P, a, b, rho, step_rad, lead_in_m, straight_m, poses=None):
     """One radius of :func:`_plan_groups`: the inserted vertices, words, radius, planned length,
-    Dubins pieces and the local polygon whose corner peaks decide; None without poses."""
+    Dubins pieces and the local polygon whose corner peaks decide; None without poses
+    (``poses``: the group's :func:`_group_poses`, when known)."""
     lo, hi = max(a - 1, 0), min(b + 1, len(P) - 1)
     e = rho * math.tan(0.5 * step_rad)
     # the extensions take at most a third of the lane before and half the lane after
     # (the lead-in matters more than the run-out)
     e_in = min(e, float(np.hypot(*(P[a] - P[a - 1]))) / 3.0)
     e_out = min(e + lead_in_m, float(np.hypot(*(P[b + 1] - P[b]))) / 2.0)
-    poses = _group_poses(P, a, b, e)
+    if poses is None:
+        poses = _group_poses(P, a, b)
     if poses is None:
         return None
     inserts, words, length, paths = [], [], 0.0, []
