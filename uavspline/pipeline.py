@@ -870,8 +870,9 @@ def _report(mission, new, split, runs, frame, lim, tol_h, tol_v, factor, max_ite
             "s_vertex_m": p.s_vertex_m.tolist(),
             "length_m": p.length_m, "polyline_length_m": poly,
             "deviation_max_m": float(corner_dev.max()), "deviation_mean_m": p.deviation_mean_m,
-            "corner_deviation_m": [{"seq": s, "deviation_m": float(v), "miss_m": float(w)}
-                                   for s, v, w in zip(rr.node_seqs, corner_dev, p.miss_m)],
+            "corner_deviation_m": [{"seq": s, "deviation_m": v, "miss_m": w} for s, v, w in
+                                   zip(rr.node_seqs, np.asarray(corner_dev, dtype=float).tolist(),
+                                       np.asarray(p.miss_m, dtype=float).tolist())],
             "dense_count": d.count, "lower_bound": d.lower_bound, "lower_bound_3d": d.lower_bound_3d,
             "lower_bound_spacing": d.lower_bound_spacing,
             "dense_deviation_h_max_m": d.deviation_h_max_m, "dense_deviation_v_max_m": d.deviation_v_max_m,
