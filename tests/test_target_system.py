@@ -128,18 +128,23 @@ class Busy:
 
 
 def count_foreign(link, other: int) -> list[int]:
-    """Wrap ``link.recv_match``: count mission messages from system ``other`` addressed to us."""
+    """Wrap ``link.recv_match`` and ``link.decode_datagram`` (the transfer loops' raw-frame
+    path decodes every datagram it does not take through it, another vehicle's included):
+    count mission messages from system ``other`` addressed to us."""
     box = [0]
-    real = link.recv_match
 
-    def recording(*a, **kw):
-        msg = real(*a, **kw)
-        if (msg is not None and msg.get_srcSystem() == other and msg.get_type() in MISSION_TYPES
-                and getattr(msg, "target_system", None) == link.source_system):
-            box[0] += 1
-        return msg
+    def counting(real):
+        def recording(*a, **kw):
+            msg = real(*a, **kw)
+            if (msg is not None and msg.get_srcSystem() == other and msg.get_type() in MISSION_TYPES
+                    and getattr(msg, "target_system", None) == link.source_system):
+                box[0] += 1
+            return msg
+        return recording
 
-    link.recv_match = recording
+    link.recv_match = counting(link.recv_match)
+    if hasattr(link, "decode_datagram"):
+        link.decode_datagram = counting(link.decode_datagram)
     return box
 
 
