@@ -151,7 +151,7 @@ class TransferConfig:
     min_retry_timeout_s: float = 0.05
     item_resends: int = 1
     item_resend_next: bool = True
-    download_window: int = 8
+    download_window: int = 32
 
     @classmethod
     def fast(cls) -> "TransferConfig":
@@ -983,6 +983,11 @@ def _download(link, cfg: TransferConfig, progress, has_home, on_item=None) -> Do
     return _with_restarts(once, cfg)
 
 
+#: Requests a windowed download starts with (then one more per item received in order, up to
+#: ``download_window``, until the first loss; see :func:`_fetch_windowed`).
+INITIAL_WINDOW = 4
+
+
 def _fetch_windowed(get, send_request, ack, n: int, cfg: TransferConfig, timer: RetryTimer,
                     window: int, selective: bool, deliver) -> tuple[int, int]:
     """The item phase of a download with up to ``window`` MISSION_REQUEST_INT in flight.
@@ -997,10 +1002,12 @@ def _fetch_windowed(get, send_request, ack, n: int, cfg: TransferConfig, timer: 
     ``selective``: ``base`` alone. Otherwise (go-back-N, MAVSDK) every seq from ``base`` in order,
     or from just after the last item received if that is lower: MAVSDK's pointer then sits there
     (a late duplicate request moved it back, or a request of the walk was lost) and a request
-    ahead of it would be ignored. Each loss halves ``cwnd`` (not below 1); each item received in
-    order grows it by ``1/cwnd`` (one per window of items), up to ``window``: on a lossy radio the
-    window settles where the link's bandwidth-delay product is covered without making every loss
-    cost a window of re-requests. Karn: only items requested once are RTT samples.
+    ahead of it would be ignored. ``cwnd`` starts at :data:`INITIAL_WINDOW` and grows by one per
+    item received in order (slow start) up to ``window`` until the first loss; each loss halves it
+    (not below 1), and from then each item received in order grows it by ``1/cwnd`` (one per window
+    of items): on loopback it reaches ``window`` within a few dozen items, on a lossy radio it
+    settles where the link's bandwidth-delay product is covered without making every loss cost a
+    long queue of re-requests. Karn: only items requested once are RTT samples.
 
     ``get(deadline)``: the next message (:meth:`_Rx.down_getter`), a MISSION_ITEM_INT possibly as
     ``(seq, values)``; ``deliver`` gets what ``get`` gave for each item.
@@ -1013,7 +1020,8 @@ def _fetch_windowed(get, send_request, ack, n: int, cfg: TransferConfig, timer: 
     t_sent = [0.0] * n  # when seq was last requested
     t_first = [0.0] * n  # ... and first requested
     base = nxt = done = 0
-    cwnd = float(window)
+    cwnd = float(min(window, INITIAL_WINDOW))
+    slow_start = True  # +1 per item received in order until the first loss, then +1/cwnd
     most = 1
     attempt = 0  # re-requests of base without progress
     recover = -1  # base already asked for again because a later item came
@@ -1067,6 +1075,7 @@ def _fetch_windowed(get, send_request, ack, n: int, cfg: TransferConfig, timer: 
                 raise _Stall(f"item {base} of {n} not received after {cfg.retries + 1} "
                              f"requests", code=None, seq=base)
             cwnd = max(1.0, cwnd / 2)
+            slow_start = False
             recover = base
             if selective:
                 request(base)
@@ -1095,7 +1104,7 @@ def _fetch_windowed(get, send_request, ack, n: int, cfg: TransferConfig, timer: 
                     base += 1
                 attempt = 0
                 if cwnd < window:
-                    cwnd = min(float(window), cwnd + (base - old) / cwnd)
+                    cwnd = min(float(window), cwnd + (base - old) / (1.0 if slow_start else cwnd))
                 if base == n:
                     ack(MAV_MISSION_ACCEPTED)
             else:
@@ -1104,6 +1113,7 @@ def _fetch_windowed(get, send_request, ack, n: int, cfg: TransferConfig, timer: 
                 if s > base and recover != base:
                     recover = base  # base was lost (request or item): ask again now, once
                     cwnd = max(1.0, cwnd / 2)
+                    slow_start = False
                     if selective:
                         request(base)
                     else:
