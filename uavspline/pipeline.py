@@ -12,8 +12,8 @@ from __future__ import annotations
 import functools
 import gc
 import math
-from itertools import chain
 from dataclasses import dataclass, field
+from itertools import chain
 from typing import Any, Iterable, Sequence
 
 import numpy as np

@@ -524,7 +524,7 @@ def _turn_angles(P: np.ndarray) -> np.ndarray:
     return tau
 
 
-def _candidate_groups(P, tau, k_max, min_corner, min_total, max_total):
+def _candidate_groups(P, tau, k_max, min_corner, min_total, max_total, room=None):
     """Groups (first, last vertex) of consecutive same-way corners joined by short legs.
 
     A leg is short when it cannot hold the corner rooms of its two corners
@@ -537,7 +537,7 @@ def _candidate_groups(P, tau, k_max, min_corner, min_total, max_total):
 
     n = len(P)
     ell = np.hypot(*np.diff(P, axis=0).T)
-    room = corner_room(P, k_max)
+    room = corner_room(P, k_max) if room is None else room
     corner = np.abs(tau) >= min_corner
     corner[0] = corner[-1] = False
     # legs i (1 <= i <= n - 3) joining two same-way corners that cannot hold both rooms,
@@ -583,7 +583,7 @@ def _rot(h):
     return np.array([[c, -s_], [s_, c]])
 
 
-def _inside_misses(P, groups, k_max):
+def _inside_misses(P, groups, k_max, room=None):
     """For each group, how far the segment method's curve of the group and its two neighbours
     (the inside solution this module replaces) misses the group's waypoints (m).
 
@@ -604,7 +604,7 @@ def _inside_misses(P, groups, k_max):
 
     if not groups:
         return []
-    Q, n_q = _local_polygons(P, groups, k_max)
+    Q, n_q = _local_polygons(P, groups, k_max, room)
     q0 = np.concatenate([[0], np.cumsum(n_q)[:-1]])  # first row of each polygon in Q
     first_leg = Q[q0 + 1] - Q[q0]
     heading = first_leg / np.hypot(first_leg[:, 0], first_leg[:, 1])[:, None]  # _unit of each
@@ -764,7 +764,7 @@ def _nearest_hypot(dx, dy, starts, counts):
     return np.minimum.reduceat(h, first)
 
 
-def _local_polygons(P, groups, k_max):
+def _local_polygons(P, groups, k_max, room=None):
     """``subdivide_for_corners(P[lo:hi + 1], k_max)[0]`` for every group (lo, hi: the vertices
     before its first and after its last), all at once: the interior vertices' rooms are those
     of the whole polygon (the same three points give the same bits) and each piece's two ends
@@ -775,7 +775,7 @@ def _local_polygons(P, groups, k_max):
     n = len(P)
     lo = np.array([max(a - 1, 0) for a, _ in groups], dtype=np.int64)
     hi = np.array([min(b + 1, n - 1) for _, b in groups], dtype=np.int64)
-    room = corner_room(P, k_max)
+    room = corner_room(P, k_max) if room is None else room
     n_legs = hi - lo
     # the legs of every piece, one after the other (global leg g runs from P[g] to P[g + 1])
     g = np.repeat(lo - np.concatenate([[0], np.cumsum(n_legs)[:-1]]), n_legs) + np.arange(int(n_legs.sum()))
@@ -1081,14 +1081,17 @@ def plan_outside_turns(points, k_max: float, *, step_deg: float = STEP_DEG,
     if fixed is not None:
         # vertices of a turn planned already (an end bulb): flyable as they are, not corners
         tau = np.where(np.asarray(fixed, dtype=bool), 0.0, tau)
+    from uavspline.path import corner_room
+
+    room = corner_room(P, k_max)  # of every vertex, for all the steps below
     groups = _candidate_groups(P, tau, k_max, math.radians(MIN_CORNER_TURN_DEG),
-                               math.radians(min_group_turn_deg), math.radians(MAX_GROUP_TURN_DEG)) \
+                               math.radians(min_group_turn_deg), math.radians(MAX_GROUP_TURN_DEG), room) \
         if n >= 4 else []
     singles = _single_candidates(tau, groups, math.radians(MIN_SINGLE_TURN_DEG))
     if not groups and not singles:
         return TurnsResult(P.copy(), index, ())
     # one bounding call checks every candidate, groups and single corners alike
-    misses = _inside_misses(P, groups + [(c, c) for c in singles], k_max)
+    misses = _inside_misses(P, groups + [(c, c) for c in singles], k_max, room)
     inserts_after = {}
     turns = []
     planned = []
@@ -1108,9 +1111,6 @@ def plan_outside_turns(points, k_max: float, *, step_deg: float = STEP_DEG,
     # one is passed along the same leg (a group's first vertex, the next single corner)
     chosen = [(c, miss) for c, miss in zip(singles, misses[len(groups):]) if miss > cut_turn_radii * R]
     if chosen:
-        from uavspline.path import corner_room
-
-        room = corner_room(P, k_max)
         ell = np.hypot(*np.diff(P, axis=0).T)
         # consecutive chosen corners turning the same way on a leg too short for both (a loop
         # drawn as two sharp corners) are one turn: a group from the first along its incoming
