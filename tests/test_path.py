@@ -270,3 +270,75 @@ def test_cubic_root_iterates_each_entry_only_until_it_settles():
             got = _safeguarded_cubic_root(*args, frac.copy(), rounds)
             want = plain(*args, frac.copy(), rounds)
             assert np.array_equal(got.view(np.int64), want.view(np.int64)), (n, rounds)
+
+
+def _old_distance_to_polyline(P, Q, stride):
+    """The per-candidate measure :func:`distance_to_polyline` replaced (its four candidates'
+    windows one by one), for a bitwise comparison."""
+    from scipy.spatial import cKDTree
+
+    m = len(Q)
+    if m == 1:
+        return np.hypot(*(P - Q[0]).T)
+    anchors = np.arange(0, m, stride)
+    if anchors[-1] != m - 1:
+        anchors = np.append(anchors, m - 1)
+    k = min(4, anchors.size)
+    _, nn = cKDTree(Q[anchors], balanced_tree=False, compact_nodes=False).query(P, k=k)
+    nn = anchors[np.asarray(nn).reshape(len(P), k)]
+    offs = np.arange(-stride, stride + 1)
+    dx, dy = np.diff(Q[:, 0]), np.diff(Q[:, 1])
+    L2 = dx * dx + dy * dy
+    inv = np.divide(1.0, L2, out=np.zeros_like(L2), where=L2 > 0)
+    best = np.full(len(P), np.inf)
+    for c in range(k):
+        a = np.clip(nn[:, c][:, None] + offs[None, :], 0, m - 2)
+        apx, apy = P[:, 0][:, None] - Q[a, 0], P[:, 1][:, None] - Q[a, 1]
+        t = np.clip((apx * dx[a] + apy * dy[a]) * inv[a], 0.0, 1.0)
+        ex, ey = apx - t * dx[a], apy - t * dy[a]
+        best = np.minimum(best, (ex * ex + ey * ey).min(axis=1))
+    return np.sqrt(best)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_distance_to_polyline_measures_merged_windows_to_the_bit(seed):
+    """Candidates whose windows leave no gap are measured on their union at once: the same
+    bits as window by window (wiggly polylines that fold back, repeated vertices, points near
+    the ends, every stride)."""
+    from uavspline.path import distance_to_polyline
+
+    rng = np.random.default_rng(seed)
+    m = int(rng.integers(1, 4000))
+    Q = np.cumsum(rng.normal(0.0, 1.0, (m, 2)), axis=0)
+    Q[rng.random(m) < 0.05] = Q[0]
+    P = np.vstack([Q[[0, -1]], rng.normal(Q.mean(axis=0), 15.0, (int(rng.integers(1, 2000)), 2))])
+    for stride in (1, 2, 8):
+        got = distance_to_polyline(P, Q, stride)
+        assert np.array_equal(got, _old_distance_to_polyline(P, Q, stride))
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_corner_leg_distance_to_the_bit(seed):
+    """The corner legs' distance with prefix/suffix ranges for the missing legs (sorted
+    windows) or masks (unsorted), and zero-length legs: the same bits as the plain formula."""
+    from uavspline.path import _corner_leg_distance
+
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(2, 30))
+    poly = rng.normal(0.0, 50.0, (n, 2))
+    poly[rng.random(n) < 0.2] = poly[0]  # zero-length legs
+    p = rng.normal(0.0, 50.0, (int(rng.integers(1, 40000)), 2))
+    for w in (np.sort(rng.integers(0, n, len(p))), rng.integers(0, n, len(p))):
+        want = np.full(len(p), np.inf)
+        for seg, exists in ((w - 1, w >= 1), (w, w <= n - 2)):
+            seg = np.clip(seg, 0, n - 2)
+            a, b = poly[seg], poly[seg + 1] - poly[seg]
+            ap = p - a
+            l2 = b[:, 0] * b[:, 0] + b[:, 1] * b[:, 1]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                t = np.where(l2 > 0, (ap[:, 0] * b[:, 0] + ap[:, 1] * b[:, 1]) / np.where(l2 > 0, l2, 1.0), 0.0)
+            t = np.clip(t, 0.0, 1.0)
+            ex, ey = ap[:, 0] - t * b[:, 0], ap[:, 1] - t * b[:, 1]
+            want = np.minimum(want, np.where(exists, ex * ex + ey * ey, np.inf))
+        want[~np.isfinite(want)] = 0.0
+        assert np.array_equal(_corner_leg_distance(p, poly, w), np.sqrt(want))

@@ -507,28 +507,54 @@ def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray
 def _corner_leg_distance(p: np.ndarray, poly: np.ndarray, w: np.ndarray) -> np.ndarray:
     """Distance from each point p (m, 2) to the nearer of the legs poly[w-1] -> poly[w] and
     poly[w] -> poly[w+1] (the legs around vertex w; only those that exist; 0 with none).
+    ``poly`` has at least two vertices.
 
     Squared distances per component in cache-sized chunks, the square root once at the end.
+    Where ``w`` is non-decreasing (the corner windows follow each other along the curve) the
+    points without a leg before (w = 0) or after (w = n - 1) their vertex are a prefix and a
+    suffix, not masks.
     """
     n = len(poly)
     ax, ay = np.ascontiguousarray(poly[:, 0]), np.ascontiguousarray(poly[:, 1])
     bx, by = np.diff(ax), np.diff(ay)
     L2 = bx * bx + by * by
+    # t = (ap . b) / |b|^2 on legs with a length, 0 on the others
+    has_length = L2 > 0
+    l2_safe = np.where(has_length, L2, 1.0)
+    degenerate = not bool(np.all(has_length))
+    sorted_w = bool(np.all(w[1:] >= w[:-1]))
+    if sorted_w:
+        first_before = int(np.searchsorted(w, 1, side="left"))
+        last_after = int(np.searchsorted(w, n - 2, side="right"))
     out = np.empty(len(p))
     for i in range(0, len(p), _CHUNK):
         px, py, wc = p[i:i + _CHUNK, 0], p[i:i + _CHUNK, 1], w[i:i + _CHUNK]
         best = None
-        for seg, exists in ((wc - 1, wc >= 1), (wc, wc <= n - 2)):
-            seg = np.clip(seg, 0, n - 2)
-            apx, apy = px - ax[seg], py - ay[seg]
-            sx, sy = bx[seg], by[seg]
-            l2 = L2[seg]
-            with np.errstate(divide="ignore", invalid="ignore"):
-                t = np.where(l2 > 0, (apx * sx + apy * sy) / np.where(l2 > 0, l2, 1.0), 0.0)
+        for before in (True, False):
+            seg = np.maximum(wc - 1, 0) if before else np.minimum(wc, n - 2)
+            apx, apy = px - ax.take(seg), py - ay.take(seg)
+            sx, sy = bx.take(seg), by.take(seg)
+            t = apx * sx
+            t += apy * sy
+            t /= l2_safe.take(seg)
+            if degenerate:
+                t[~has_length.take(seg)] = 0.0
             np.clip(t, 0.0, 1.0, out=t)
-            ex, ey = apx - t * sx, apy - t * sy
-            d2 = ex * ex + ey * ey
-            d2[~exists] = np.inf
+            sx *= t
+            apx -= sx
+            sy *= t
+            apy -= sy
+            apx *= apx
+            apy *= apy
+            d2 = apx
+            d2 += apy
+            # the points whose vertex has no such leg
+            if not sorted_w:
+                d2[(wc < 1) if before else (wc > n - 2)] = np.inf
+            elif before and first_before > i:
+                d2[:first_before - i] = np.inf
+            elif not before and last_after < i + len(wc):
+                d2[max(last_after - i, 0):] = np.inf
             best = d2 if best is None else np.minimum(best, d2, out=best)
         best[~np.isfinite(best)] = 0.0
         out[i:i + _CHUNK] = np.sqrt(best)
@@ -578,25 +604,42 @@ def distance_to_polyline(points: np.ndarray, poly: np.ndarray, stride: int = 8) 
     _, nn = cKDTree(Q[anchors], balanced_tree=False, compact_nodes=False).query(P, k=k)
     nn = anchors[np.asarray(nn).reshape(len(P), k)]
     best = np.full(len(P), np.inf)  # squared distances
-    offs = np.arange(-stride, stride + 1)
     Qx, Qy = np.ascontiguousarray(Q[:, 0]), np.ascontiguousarray(Q[:, 1])
     dx, dy = np.diff(Qx), np.diff(Qy)
     L2 = dx * dx + dy * dy
     inv = np.divide(1.0, L2, out=np.zeros_like(L2), where=L2 > 0)
-    # in chunks of points: the (points x segments) temporaries then stay in cache
-    step = max(1, 16384 // offs.size)
-    for lo in range(0, len(P), step):
-        px, py = P[lo:lo + step, 0][:, None], P[lo:lo + step, 1][:, None]
-        nc = nn[lo:lo + step]
-        bc = best[lo:lo + step]
-        for c in range(k):
-            a = np.clip(nc[:, c][:, None] + offs[None, :], 0, m - 2)  # segment a -> a+1
-            apx, apy = px - Qx[a], py - Qy[a]
+
+    def nearest_squared(rows, windows):
+        # min over the segments a -> a+1 of windows[r] (an index array per row) of the squared
+        # distance from P[rows[r]]; in chunks of rows, so the temporaries stay in cache
+        step = max(1, 16384 // windows.shape[1])
+        for lo in range(0, rows.size, step):
+            r = rows[lo:lo + step]
+            a = windows[lo:lo + step]
+            apx, apy = P[r, 0][:, None] - Qx[a], P[r, 1][:, None] - Qy[a]
             bx, by = dx[a], dy[a]
             t = (apx * bx + apy * by) * inv[a]
             np.clip(t, 0.0, 1.0, out=t)
             ex, ey = apx - t * bx, apy - t * by
-            np.minimum(bc, (ex * ex + ey * ey).min(axis=1), out=bc)
+            best[r] = np.minimum(best[r], (ex * ex + ey * ey).min(axis=1))
+
+    # the windows of a point's candidates mostly overlap (neighbouring anchors): where they
+    # leave no gap, their union is measured once; the minimum over the same set of segments
+    # is the same number
+    cs = np.sort(nn, axis=1)
+    width = (k + 1) * stride + 1
+    one = (cs[:, -1] - cs[:, 0] <= (k - 1) * stride) & \
+        np.all(np.diff(cs, axis=1) <= 2 * stride + 1, axis=1)
+    rows = np.nonzero(one)[0]
+    if rows.size:
+        # [first - stride, last + stride]: windows longer than that repeat its last segment
+        span = cs[rows, :1] - stride + np.arange(width)[None, :]
+        nearest_squared(rows, np.clip(np.minimum(span, cs[rows, -1:] + stride), 0, m - 2))
+    rows = np.nonzero(~one)[0]
+    if rows.size:
+        offs = np.arange(-stride, stride + 1)
+        for c in range(k):  # segment a -> a+1
+            nearest_squared(rows, np.clip(nn[rows, c][:, None] + offs[None, :], 0, m - 2))
     return np.sqrt(best)
 
 
@@ -1165,9 +1208,10 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
     at_x = j + np.arange(s_extra.size)  # their places in the merge
     at_h = np.ones(sh.size + s_extra.size, dtype=bool)
     at_h[at_x] = False
+    at_h = np.flatnonzero(at_h)  # (an index array assigns faster than a mask)
 
     def merged(h_values, x_values):
-        out = np.empty(at_h.size)
+        out = np.empty(sh.size + s_extra.size)
         out[at_h] = h_values
         out[at_x] = x_values
         return out
