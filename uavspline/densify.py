@@ -479,8 +479,11 @@ _MIDDLE_FIRST_MIN = 2048
 #: Legs of up to this many samples take their probe offsets from a table.
 _OFFSET_TABLE = 4096
 #: From this many candidates on, :func:`_probe_reach` follows the chains of the two halves of
-#: the run in two threads.
-PARALLEL_MIN_CANDIDATES = 100_000
+#: the run in two threads. Each thread makes as many numpy calls as one thread alone would (on
+#: arrays half as long), so only the loops inside numpy overlap: at 10,000 waypoints (300,000
+#: candidates) the two threads took 25 % more CPU and no less wall time than one on the
+#: shared 2-core machine (densify 250 -> 190 ms both ways, alternating runs).
+PARALLEL_MIN_CANDIDATES = 1_000_000
 
 
 def _rows(*columns) -> np.ndarray:
