@@ -342,3 +342,32 @@ def test_corner_leg_distance_to_the_bit(seed):
             want = np.minimum(want, np.where(exists, ex * ex + ey * ey, np.inf))
         want[~np.isfinite(want)] = 0.0
         assert np.array_equal(_corner_leg_distance(p, poly, w), np.sqrt(want))
+
+
+@pytest.mark.parametrize("chunk", [1, 3, 64, 16384])
+def test_chunked_arc_length_and_sample_spread_have_the_bits_of_the_whole_array(chunk, monkeypatch):
+    """Arc length and the evenly spread sample parameters, computed in chunks (running sum
+    carried), against the whole-array formulas they replace."""
+    import uavspline.path as P
+
+    monkeypatch.setattr(P, "_CHUNK", chunk)
+    rng = np.random.default_rng(chunk)
+    for m in (1, 2, 3, 200, 3001):
+        pts = np.cumsum(rng.normal(0.0, 3.0, (m, 2)), axis=0)
+        k = np.abs(rng.normal(0.0, 0.02, m))
+        d = np.diff(pts, axis=0)
+        c = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1])
+        want = np.concatenate([[0.0], np.cumsum(c * (1.0 + (0.5 * (k[:-1] + k[1:]) * c) ** 2 / 24.0))])
+        assert np.array_equal(P.arc_length(pts, k), want)
+    for n in (1, 2, 40):
+        breaks = np.sort(rng.uniform(0.0, 1.0, n + 1))
+        lo, hi = breaks[:-1], breaks[1:]
+        n_span = rng.integers(1, 30, n)
+        n_span[rng.random(n) < 0.1] = 200  # a span longer than the chunks
+        span_id = np.repeat(np.arange(n), n_span)
+        start = np.concatenate([[0], np.cumsum(n_span)[:-1]])
+        j = np.arange(int(n_span.sum())) - start[span_id]
+        want_u = lo[span_id] + (hi - lo)[span_id] * (j / n_span[span_id])
+        u, sid = P._spread_in_spans(lo, hi, n_span)
+        assert np.array_equal(u, np.concatenate([want_u, [hi[-1]]]))
+        assert np.array_equal(sid, np.concatenate([span_id, [n - 1]]))

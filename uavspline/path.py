@@ -224,12 +224,32 @@ def _sample_parameters(pp: CubicPieces, tol_m: float, h_min_m: float, h_max_m: f
     h = np.clip(h, h_min_m, h_max_m)
     n_span = np.maximum(1, np.ceil(span_len / h).astype(np.int64))
     n_span = np.minimum(n_span, 200_000)
-    total = int(n_span.sum())
-    span_id = np.repeat(np.arange(lo.size), n_span)
-    start = np.concatenate([[0], np.cumsum(n_span)[:-1]])
-    j = np.arange(total) - start[span_id]
-    u = lo[span_id] + (hi - lo)[span_id] * (j / n_span[span_id])
-    return np.concatenate([u, [breaks[-1]]]), np.concatenate([span_id, [lo.size - 1]])
+    return _spread_in_spans(lo, hi, n_span)
+
+
+def _spread_in_spans(lo: np.ndarray, hi: np.ndarray, n_span: np.ndarray):
+    """``n_span[i]`` parameters evenly spaced from ``lo[i]`` (included) towards ``hi[i]`` in
+    every span i, then ``hi[-1]``; and the span of each. In cache-sized chunks of spans (the
+    same arithmetic per sample as over the whole array: ``lo + (hi - lo) * (j / n)``)."""
+    ends = np.cumsum(n_span)
+    total = int(ends[-1]) if ends.size else 0
+    u = np.empty(total + 1)
+    span_id = np.empty(total + 1, dtype=np.intp)
+    u[total], span_id[total] = hi[-1], lo.size - 1
+    width = hi - lo
+    cuts = np.searchsorted(ends, np.arange(_CHUNK, total, _CHUNK), side="right")
+    bounds = np.unique(np.concatenate([[0], np.minimum(cuts, lo.size), [lo.size]])).tolist()
+    for a, b in zip(bounds[:-1], bounds[1:]):
+        cnt = n_span[a:b]
+        j0, j1 = int(ends[a] - cnt[0]), int(ends[b - 1])
+        sid = np.repeat(np.arange(a, b), cnt)
+        span_id[j0:j1] = sid
+        j = np.arange(j1 - j0) - np.repeat(ends[a:b] - cnt - j0, cnt)  # index inside the span
+        uc = u[j0:j1]
+        np.divide(j, np.repeat(cnt, cnt), out=uc)
+        uc *= np.repeat(width[a:b], cnt)
+        uc += np.repeat(lo[a:b], cnt)
+    return u, span_id
 
 
 #: Work of at least this many points is done in two halves, one in a worker thread (numpy
@@ -265,11 +285,29 @@ def arc_length(points: np.ndarray, k: np.ndarray) -> np.ndarray:
     """Cumulative arc length through samples (m, 2), chords corrected by curvature.
 
     A chord c of an arc with curvature k is shorter than the arc by about k²c³/24.
+    In cache-sized chunks (overlapping by one sample), the running sum carried into each
+    chunk's first step: the additions of one whole-array ``np.cumsum``, so the same bits.
     """
-    c = norm2(np.diff(points[:, 0]), np.diff(points[:, 1]))
-    km = 0.5 * (k[:-1] + k[1:])
-    ds = c * (1.0 + (km * c) ** 2 / 24.0)
-    return np.concatenate([[0.0], np.cumsum(ds)])
+    m = len(points)
+    out = np.empty(m)
+    if m == 0:
+        return out
+    out[0] = 0.0
+    x, y = points[:, 0], points[:, 1]
+    for i0 in range(0, m - 1, _CHUNK):
+        i1 = min(m - 1, i0 + _CHUNK)  # steps i0 .. i1 - 1
+        c = norm2(np.diff(x[i0:i1 + 1]), np.diff(y[i0:i1 + 1]))
+        km = k[i0:i1] + k[i0 + 1:i1 + 1]
+        km *= 0.5
+        km *= c
+        km **= 2
+        km /= 24.0
+        km += 1.0
+        km *= c  # ds = c (1 + (km c)² / 24)
+        if i0:
+            km[0] += out[i0]
+        np.cumsum(km, out=out[i0 + 1:i1 + 1])
+    return out
 
 
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(5)
