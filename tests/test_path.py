@@ -371,3 +371,21 @@ def test_chunked_arc_length_and_sample_spread_have_the_bits_of_the_whole_array(c
         u, sid = P._spread_in_spans(lo, hi, n_span)
         assert np.array_equal(u, np.concatenate([want_u, [hi[-1]]]))
         assert np.array_equal(sid, np.concatenate([span_id, [n - 1]]))
+
+
+def test_speed_curvature_in_place_has_the_bits_of_the_plain_formula():
+    """Speed and curvature written in place, zeroed only where the speed (nearly) vanishes
+    or is not a number: the same bits as the plain formula."""
+    from uavspline.path import _speed_curvature
+
+    rng = np.random.default_rng(11)
+    for n, chunk in ((0, 16384), (1, 16384), (50, 7), (40000, 16384)):
+        d1, d2 = rng.normal(0, 3, (2, n)).T, rng.normal(0, 3, (2, n)).T
+        if n > 3:
+            d1[1], d1[2], d1[3, 0] = 0.0, 1e-13, np.nan
+        speed, k = _speed_curvature(d1, d2, chunk)
+        cross = d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]
+        sp = np.sqrt(d1[:, 0] * d1[:, 0] + d1[:, 1] * d1[:, 1])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            want_k = np.where(sp > 1e-12, np.abs(cross) / sp ** 3, 0.0)
+        assert np.array_equal(speed, sp, equal_nan=True) and np.array_equal(k, want_k)

@@ -185,12 +185,19 @@ def _speed_curvature(d1: np.ndarray, d2: np.ndarray, chunk: int = _CHUNK):
     speed, k = np.empty(n), np.empty(n)
     for i in range(0, n, chunk):  # in chunks whose temporaries stay in cache
         a, b = d1[i:i + chunk], d2[i:i + chunk]
-        cross = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
-        sp = norm2(a[:, 0], a[:, 1])
+        cross = a[:, 0] * b[:, 1]
+        cross -= a[:, 1] * b[:, 0]
+        np.abs(cross, out=cross)
+        sp = speed[i:i + chunk]  # norm2, written in place
+        np.multiply(a[:, 0], a[:, 0], out=sp)
+        sp += a[:, 1] * a[:, 1]
+        np.sqrt(sp, out=sp)
+        kk = k[i:i + chunk]
         with np.errstate(divide="ignore", invalid="ignore"):
-            kk = np.abs(cross) / sp ** 3
-        speed[i:i + chunk] = sp
-        k[i:i + chunk] = np.where(sp > 1e-12, kk, 0.0)
+            np.divide(cross, sp ** 3, out=kk)
+        slow = ~(sp > 1e-12)
+        if slow.any():
+            kk[slow] = 0.0
     return speed, k
 
 
