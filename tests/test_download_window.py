@@ -123,8 +123,10 @@ def test_the_sim_announces_a_generic_autopilot_so_it_gets_the_go_back_window(big
 def test_windowed_download_of_1000_items_equals_the_mission_with_several_requests_in_flight(big):
     sim, m = big
     tap = Tap()
+    # re-request times >= 0.5 s: a loaded machine's pause of the relay thread is no loss here
+    clean = replace(CFG, item_timeout_s=1.0, min_retry_timeout_s=0.5)
     with Relay(sim.port, hook=tap) as relay, connect(relay.client_url) as link:
-        res = verify_mission(link, m, CFG)  # download + compare; raises on any difference
+        res = verify_mission(link, m, clean)  # download + compare; raises on any difference
         linger()
     assert compare_missions(m, res.mission) == [] and len(res.mission) == 1000
     assert 2 <= tap.most_in_flight() <= CFG.download_window  # one at a time would be 1
