@@ -51,8 +51,11 @@ def run(n: int, repeat: int, **kwargs):
     limits = Limits(airspeed_m_s=22.0)
     best, best_res = float("inf"), None
     for _ in range(repeat):
+        # a new items tuple each time: mission.item_column caches the columns of the last tuple
+        # it read, and a real run reads a mission once
+        fresh = Mission.from_items(list(m.items))
         t = time.perf_counter()
-        res = smooth_mission(m, limits, tolerance_m=1.0, max_items=0, **kwargs)
+        res = smooth_mission(fresh, limits, tolerance_m=1.0, max_items=0, **kwargs)
         dt = time.perf_counter() - t
         if dt < best:
             best, best_res = dt, res
