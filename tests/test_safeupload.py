@@ -210,3 +210,110 @@ def test_ctrl_c_mid_upload_restores_the_original(tmp_path):
         held = download_mission(link, TransferConfig.fast()).mission
     assert outcome.status == "restored" and "Ctrl-C" in outcome.error, outcome
     assert compare_missions(OLD, held) == []
+
+
+MSG_REQUEST_INT = 51
+
+
+class LoseLastItem:
+    """A relay hook: after the first vehicle request for the last seq of an ``n``-item upload
+    (once ``armed()``), drop that item and the vehicle's re-requests for it for ``window_s``
+    (longer than LOSSY's final_ack_timeout_s, shorter than MAVSDK's 2.5 s session), so the
+    upload ends without its final ACK while the vehicle's receive session is still open; and
+    drop the first ``counts_after`` MISSION_COUNTs the vehicle sends after that (stretching
+    the verification download)."""
+
+    def __init__(self, n, window_s=1.3, armed=lambda: True, counts_after=0):
+        self.n, self.window_s, self.armed, self.counts_after = n, window_s, armed, counts_after
+        self.t0 = None
+        self.dropped = 0
+        self.counts_dropped = 0
+
+    def __call__(self, direction, msgid, relay, data=b""):
+        last = self.n - 1
+        now = time.monotonic()
+        if direction == "down" and msgid == MSG_REQUEST_INT and int.from_bytes(data[10:12], "little") == last:
+            if self.t0 is None and self.armed():
+                self.t0 = now
+                return False  # this first request reaches the client: it sends every item
+        if self.t0 is None:
+            return False
+        if now - self.t0 < self.window_s and (
+                (direction == "up" and msgid == MSG_ITEM_INT and item_seq(data) == last)
+                or (direction == "down" and msgid == MSG_REQUEST_INT
+                    and int.from_bytes(data[10:12], "little") == last)):
+            self.dropped += 1
+            return True
+        if (direction == "down" and msgid == MSG_COUNT and self.counts_dropped < self.counts_after
+                and now - self.t0 > 0.9):
+            self.counts_dropped += 1
+            return True
+        return False
+
+
+def assert_never_silently_wrong(outcome, held, new):
+    """Verified means the vehicle truly holds it (checked after its session surely ended)."""
+    if outcome.status == "verified":
+        assert compare_missions(new, held) == [], (outcome, len(held))
+    else:
+        assert outcome.status == "restored" and compare_missions(OLD, held) == [], (outcome, len(held))
+
+
+def wait_out_vehicle_session():
+    time.sleep(3.0)  # > MAVSDK's 2.5 s receive session: what it holds now, it keeps
+
+
+def test_unacked_upload_of_the_held_mission_is_not_verified_while_the_vehicle_session_is_open(tmp_path):
+    """Re-uploading the mission the vehicle holds (what a restore does), last item and its
+    re-requests lost for longer than final_ack_timeout_s: the old client verified at once,
+    MAVSDK served its previous (identical) mission, then kept the 7 items it had received."""
+    hook = LoseLastItem(len(OLD))
+    with SimVehicle(mission=OLD) as sim, Relay(sim.port, hook=hook) as relay:
+        with connect(relay.client_url) as link:
+            outcome = safe_upload(link, OLD, tmp_path / "backup.waypoints", LOSSY)
+        wait_out_vehicle_session()
+        relay.blackout()
+        held = vehicle_holds(sim)
+    assert hook.dropped >= 2  # the item and at least one re-request: the final ACK never came in time
+    assert_never_silently_wrong(outcome, held, OLD)
+
+
+def test_restore_whose_last_item_is_lost_never_ends_verified_but_wrong(tmp_path):
+    """The flow of the flaky lossy test, made deterministic: the new upload fails (every
+    MISSION_COUNT lost: vehicle unchanged), the restore's last item and its re-requests are
+    lost for 1.3 s."""
+    counts = []
+
+    def hook(direction, msgid, relay, data=b""):
+        if direction == "up" and msgid == MSG_COUNT:
+            counts.append(1)
+            if len(counts) <= LOSSY.retries + 1:
+                return True  # the new upload: no reply to MISSION_COUNT
+        return last(direction, msgid, relay, data)
+
+    last = LoseLastItem(len(OLD), armed=lambda: len(counts) > LOSSY.retries + 1)
+    with SimVehicle(mission=OLD) as sim, Relay(sim.port, hook=hook) as relay:
+        with connect(relay.client_url) as link:
+            outcome = safe_upload(link, NEW, tmp_path / "backup.waypoints", LOSSY)
+        wait_out_vehicle_session()
+        relay.blackout()
+        held = vehicle_holds(sim)
+    assert last.dropped >= 2 and outcome.status != "unknown", outcome
+    assert outcome.status == "restored" and compare_missions(OLD, held) == [], (outcome, len(held))
+
+
+def test_vehicle_request_during_verification_makes_it_inconclusive(tmp_path):
+    """No settle wait (session_settle_s=0): the vehicle's re-request arrives during the
+    verification download, so it is inconclusive, not a pass on a mission MAVSDK may drop."""
+    from dataclasses import replace
+
+    hook = LoseLastItem(len(OLD))
+    with SimVehicle(mission=OLD) as sim, Relay(sim.port, hook=hook) as relay:
+        with connect(relay.client_url) as link:
+            outcome = safe_upload(link, OLD, tmp_path / "backup.waypoints", replace(LOSSY, session_settle_s=0.0))
+        wait_out_vehicle_session()
+        relay.blackout()
+        held = vehicle_holds(sim)
+    assert hook.dropped >= 2
+    assert outcome.status != "verified" and "inconclusive" in (outcome.error or ""), outcome
+    assert_never_silently_wrong(outcome, held, OLD)

@@ -40,6 +40,7 @@ from uavspline.mission import Mission
 from uavspline.transfer import (
     TransferConfig,
     download_mission,
+    settle_upload_session,
     upload_mission,
     verify_mission,
 )
@@ -132,7 +133,9 @@ def restore(link, backup: Mission, config: TransferConfig, attempts: int = 3,
         # MISSION_COUNT meanwhile and goes on requesting the old seqs): wait until it is quiet.
         wait_until_quiet(link, quiet_s=max(1.2, 2 * config.reply_timeout_s))
         try:
-            upload_mission(link, backup, config)
+            res = upload_mission(link, backup, config)
+            if not res.acked:  # never verify while the vehicle's session may be open
+                settle_upload_session(link, backup, config)
             verify_mission(link, backup, config)
             return None
         except TransferError as exc:
@@ -226,7 +229,10 @@ def safe_upload(link, mission: Mission, backup_path: str | os.PathLike | None,
         if res.acked:
             _say(log, f"upload: {res.count} items accepted in {res.seconds:.2f} s")
         else:
-            _say(log, "upload: all items sent but the final ACK never came; verification settles it")
+            _say(log, "upload: all items sent but the final ACK never came; serving the vehicle "
+                      "until its upload session is over, then verification settles it")
+            if settle_upload_session(link, mission, cfg):
+                _say(log, "upload: the final ACK came late (accepted)")
         if verify or not res.acked:
             b, cb = bar("verify", len(mission))
             try:

@@ -139,6 +139,12 @@ class TransferConfig:
     vehicles whose source shows it is safe (:data:`DOWNLOAD_WINDOW_MODES`: ArduPilot and the
     MAVSDK vehicle, not PX4); the window adapts to loss (halved on a loss, grown by one per
     window of items received in order); see :func:`_fetch_windowed`.
+
+    ``session_settle_s``: after an upload that ended without its final ACK, how long the
+    vehicle must have been silent on mission requests (each one answered, each one restarting
+    the time) before its mission is downloaded for verification; None: the vehicle's own
+    upload-session timeout plus a margin, by flavour (:data:`UPLOAD_SESSION_TIMEOUTS_S`,
+    :func:`settle_upload_session`). Not used when the final ACK came (no wait added there).
     """
 
     reply_timeout_s: float = 1.5
@@ -152,6 +158,7 @@ class TransferConfig:
     item_resends: int = 1
     item_resend_next: bool = True
     download_window: int = 8
+    session_settle_s: float | None = None
 
     @classmethod
     def fast(cls) -> "TransferConfig":
@@ -398,6 +405,8 @@ class _Rx:
         self.tc = int(link.target_component)
         self.me = int(getattr(link, "source_system", None) or link.mav.srcSystem)
         self.my_comp = int(getattr(link.mav, "srcComponent", 0) or 0)
+        # sees every message a transfer loop passes over (verify_mission: a vehicle request)
+        self.watch = _WATCHERS.get(id(link))
 
     def drain(self) -> None:
         """Drop what is already queued (stale messages from an earlier transfer)."""
@@ -412,6 +421,7 @@ class _Rx:
     def get(self, deadline: float, types: frozenset):
         recv, ts, tc, me, my_comp = self.link.recv_match, self.ts, self.tc, self.me, self.my_comp
         monotonic = time.monotonic
+        watch = self.watch
         while True:
             left = deadline - monotonic()
             if left <= 0:
@@ -421,6 +431,8 @@ class _Rx:
                 continue
             try:
                 if msg.get_type() not in types:
+                    if watch is not None:
+                        watch(msg)
                     continue
                 if msg.get_srcSystem() != ts or msg.get_srcComponent() != tc:
                     continue  # another vehicle / component: not ours to answer
@@ -533,6 +545,8 @@ class _Rx:
         """:meth:`get`'s filter: a message of ``types`` from the target, addressed to us."""
         try:
             if msg.get_type() not in types:
+                if self.watch is not None:
+                    self.watch(msg)
                 return False
             if msg.get_srcSystem() != self.ts or msg.get_srcComponent() != self.tc:
                 return False
@@ -553,6 +567,10 @@ def _up_value(msg) -> tuple:
         return t, None, msg
     return t, int(msg.seq), msg
 
+
+#: id(link) -> a callable that :class:`_Rx` hands every message its transfer loop passes over
+#: (set by :func:`verify_mission` for the time of its download).
+_WATCHERS: dict[int, Callable] = {}
 
 _UP_TYPES = frozenset({"MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK", "MISSION_COUNT"})
 _DOWN_TYPES = frozenset({"MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_ITEM", "MISSION_ACK"})
@@ -894,6 +912,82 @@ def _upload_once(link, mission: Mission, config: TransferConfig | None = None,
         raise
     finally:
         release()
+
+
+#: How long each vehicle keeps an upload session open after the last item it received
+#: (seconds), re-requesting meanwhile; after that it drops the session — and may keep what it
+#: got. From the source and a measurement:
+#:
+#: * MAVSDK 4.1's server, the simulated vehicle (``src/mavsdk/core/
+#:   mavlink_mission_transfer_server.cpp``, ``ReceiveIncomingMission::process_timeout`` /
+#:   ``request_item``): re-requests every ``timeout_s`` (0.5 s, MAVSDK's default) and gives up
+#:   after ``retries`` = 5 requests without an item: 2.5 s. Measured through the relay with the
+#:   last item always dropped: 5 requests 0.50 s apart, then ``callback_and_reset(Timeout)``
+#:   with the items received so far — and ``MissionRawServer`` KEEPS those (11 of 12 items
+#:   held afterwards). Meanwhile it still serves downloads from its previous mission.
+#: * ArduPilot (``libraries/GCS_MAVLink/MissionItemProtocol.cpp``,
+#:   ``MissionItemProtocol::update``; ``upload_timeout_ms = 8000`` in ``MissionItemProtocol.h``):
+#:   re-requests every 1 s, cancels 8 s after the last item received (answers downloads with
+#:   DENIED meanwhile).
+#: * PX4 (``src/modules/mavlink/mavlink_mission.cpp``, ``MavlinkMissionManager::send``):
+#:   re-requests every ``MAVLINK_MISSION_RETRY_TIMEOUT_DEFAULT`` (250-500 ms), aborts after
+#:   ``MAVLINK_MISSION_PROTOCOL_TIMEOUT_DEFAULT`` = 5 s without a message.
+#: ``"generic"`` is the MAVSDK vehicle's flavour (it announces MAV_AUTOPILOT_GENERIC).
+UPLOAD_SESSION_TIMEOUTS_S: dict[str, float] = {"generic": 2.5, "px4": 5.0, "ardupilot": 8.0}
+#: added to those: scheduling jitter, a request in flight
+SESSION_SETTLE_MARGIN_S = 0.5
+
+
+def session_settle_time(config: TransferConfig, flavour: str) -> float:
+    """``config.session_settle_s``, or the flavour's upload-session timeout plus a margin
+    (an unknown flavour: the longest, ArduPilot's)."""
+    if config.session_settle_s is not None:
+        return max(0.0, float(config.session_settle_s))
+    base = UPLOAD_SESSION_TIMEOUTS_S.get(flavour, max(UPLOAD_SESSION_TIMEOUTS_S.values()))
+    return base + SESSION_SETTLE_MARGIN_S
+
+
+def settle_upload_session(link, mission: Mission, config: TransferConfig | None = None) -> bool:
+    """After an upload that ended without its final ACK: keep serving the vehicle until its
+    upload session is surely over, so a verification download sees what it will keep.
+
+    Every MISSION_REQUEST(_INT) from the vehicle is answered with that item of ``mission`` and
+    restarts the wait; the wait ends when the vehicle was silent for
+    :func:`session_settle_time` (longer than its own session timeout after the last item we
+    sent: :data:`UPLOAD_SESSION_TIMEOUTS_S`), or when its final ACK arrives. Why: MAVSDK's
+    server, still in its receive session, serves downloads from its *previous* mission — the
+    same one when a restore re-uploads it — and then keeps the partial upload when the session
+    times out: a verification run meanwhile passes on a mission the vehicle is about to drop.
+
+    Returns
+    -------
+    bool
+        True when the vehicle's ACCEPTED final ACK came during the wait.
+    """
+    cfg = config or TransferConfig()
+    settle = session_settle_time(cfg, getattr(link, "flavour", "generic"))
+    items = mission.items
+    n = len(items)
+    rx = _Rx(link)
+    send_item, _ = _item_sender(link, items, rx.ts, rx.tc)
+    monotonic = time.monotonic
+    t0 = monotonic()
+    hard = t0 + 4 * settle + n * cfg.reply_timeout_s  # the vehicle asks for each item a bounded number of times
+    quiet_until = t0 + settle
+    while True:
+        msg = rx.get(min(quiet_until, hard), _UP_TYPES)
+        if msg is None:
+            return False
+        t, val, _ = _up_value(msg)
+        if t == "MISSION_ACK":
+            if val == MAV_MISSION_ACCEPTED:
+                return True
+            if val in (MAV_MISSION_OPERATION_CANCELLED,):
+                return False  # the vehicle closed the session itself
+            continue
+        if t in ("MISSION_REQUEST_INT", "MISSION_REQUEST") and 0 <= val < n:
+            send_item(val)
+            quiet_until = monotonic() + settle
 
 
 # --- download -------------------------------------------------------------------------------
@@ -1408,6 +1502,10 @@ def verify_mission(link, expected: Mission, config: TransferConfig | None = None
     TransferError
         The download failed, or the vehicle's mission differs (message lists the first
         differences).
+    VerificationInconclusive
+        A MISSION_REQUEST(_INT) from the vehicle came during the download: its upload session
+        is still open and what it served may not be what it keeps (MAVSDK serves its previous
+        mission meanwhile: :func:`settle_upload_session`). Never a pass.
     """
     flavour = getattr(link, "flavour", "generic")
     cfg = config or TransferConfig()
@@ -1433,7 +1531,24 @@ def verify_mission(link, expected: Mission, config: TransferConfig | None = None
             bad.append(i)
             rows_a.append(b"")
 
-    res = _download(link, cfg, progress, expected.has_home, on_item)
+    requests: list[int] = []  # the vehicle's MISSION_REQUEST(_INT) seen during the download
+    ts, tc = int(link.target_system), int(link.target_component)
+
+    def watch(msg) -> None:
+        if (msg.get_type() in ("MISSION_REQUEST_INT", "MISSION_REQUEST")
+                and msg.get_srcSystem() == ts and msg.get_srcComponent() == tc
+                and _mission_type(msg) == MISSION_TYPE_MISSION):
+            requests.append(int(msg.seq))
+
+    _WATCHERS[id(link)] = watch
+    try:
+        res = _download(link, cfg, progress, expected.has_home, on_item)
+    finally:
+        _WATCHERS.pop(id(link), None)
+    if requests:
+        raise VerificationInconclusive(
+            f"verification inconclusive: the vehicle requested item {requests[-1]} during the "
+            f"download, so it still runs an upload session and may replace what it served")
     a_items = list(res.mission.items)
     if flavour == "ardupilot" and not e_items and len(a_items) == 1 or len(e_items) != len(a_items):
         diffs = compare_missions(expected, res.mission, flavour)
@@ -1455,3 +1570,10 @@ class VerificationError(TransferError):
     def __init__(self, message: str, diffs: list[str] | None = None):
         super().__init__(message, code=None, seq=None)
         self.diffs = list(diffs or [])
+
+
+class VerificationInconclusive(TransferError):
+    """The vehicle was still in an upload session during the verification download."""
+
+    def __init__(self, message: str):
+        super().__init__(message, code=None, seq=None)
