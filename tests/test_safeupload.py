@@ -223,8 +223,9 @@ class LoseLastItem:
     drop the first ``counts_after`` MISSION_COUNTs the vehicle sends after that (stretching
     the verification download)."""
 
-    def __init__(self, n, window_s=1.3, armed=lambda: True, counts_after=0):
+    def __init__(self, n, window_s=1.3, armed=lambda: True, counts_after=0, requests=True):
         self.n, self.window_s, self.armed, self.counts_after = n, window_s, armed, counts_after
+        self.requests = requests  # False: drop only our items, the vehicle's re-requests pass
         self.t0 = None
         self.dropped = 0
         self.counts_dropped = 0
@@ -240,7 +241,7 @@ class LoseLastItem:
             return False
         if now - self.t0 < self.window_s and (
                 (direction == "up" and msgid == MSG_ITEM_INT and item_seq(data) == last)
-                or (direction == "down" and msgid == MSG_REQUEST_INT
+                or (self.requests and direction == "down" and msgid == MSG_REQUEST_INT
                     and int.from_bytes(data[10:12], "little") == last)):
             self.dropped += 1
             return True
@@ -317,3 +318,17 @@ def test_vehicle_request_during_verification_makes_it_inconclusive(tmp_path):
     assert hook.dropped >= 2
     assert outcome.status != "verified" and "inconclusive" in (outcome.error or ""), outcome
     assert_never_silently_wrong(outcome, held, OLD)
+
+
+def test_final_ack_wait_answers_the_vehicle_re_requests_and_each_extends_it():
+    """The last item lost for 1.3 s (> final_ack_timeout_s = 1.0 s), the vehicle's re-requests
+    (every 0.5 s) getting through: each is answered and extends the wait, so the upload ends
+    with its final ACK instead of giving up at 1.0 s."""
+    hook = LoseLastItem(len(NEW), requests=False)
+    with SimVehicle(mission=OLD) as sim, Relay(sim.port, hook=hook) as relay:
+        with connect(relay.client_url) as link:
+            res = upload_mission(link, NEW, LOSSY)
+        relay.blackout()
+        held = vehicle_holds(sim)
+    assert hook.dropped >= 2 and res.acked and res.seconds > LOSSY.final_ack_timeout_s, (res, hook.dropped)
+    assert compare_missions(NEW, held) == []

@@ -208,14 +208,15 @@ class SimVehicle:
     def _preload(self, mission: Mission) -> None:
         """Upload ``mission`` through a private loopback connection and verify it."""
         from uavspline.link import connect
-        from uavspline.transfer import TransferConfig, upload_mission, verify_mission
+        from uavspline.transfer import TransferConfig, settle_upload_session, upload_mission, verify_mission
 
         port = free_udp_port()
         handle = self._mavsdk.add_any_connection_with_handle(f"udpin://127.0.0.1:{port}")
         try:
             with connect(f"udpout:127.0.0.1:{port}", source_system=254, heartbeat_timeout_s=5) as link:
                 cfg = TransferConfig.fast()
-                upload_mission(link, mission, cfg)
+                if not upload_mission(link, mission, cfg).acked:
+                    settle_upload_session(link, mission, cfg)  # verify only once it is closed
                 verify_mission(link, mission, cfg)
                 # Let MAVSDK take our final download ACK before the connection goes; a server
                 # left waiting for it ignores every other client for its 2.5 s session timeout.

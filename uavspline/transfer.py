@@ -982,9 +982,9 @@ def settle_upload_session(link, mission: Mission, config: TransferConfig | None 
         if t == "MISSION_ACK":
             if val == MAV_MISSION_ACCEPTED:
                 return True
-            if val in (MAV_MISSION_OPERATION_CANCELLED,):
-                return False  # the vehicle closed the session itself
-            continue
+            if val in (MAV_MISSION_INVALID_SEQUENCE, MAV_MISSION_DENIED):
+                continue  # ArduPilot's answer to a duplicate item: the session goes on
+            return False  # the vehicle closed the session itself (cancelled, error)
         if t in ("MISSION_REQUEST_INT", "MISSION_REQUEST") and 0 <= val < n:
             send_item(val)
             quiet_until = monotonic() + settle
