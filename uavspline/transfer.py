@@ -458,42 +458,22 @@ class _Rx:
         checked as :meth:`get` checks them) without building a message object; every other
         datagram, and a frame that fails a check, takes :meth:`get`'s path.
         """
-        get, link = self.get, self.link
-        reader = getattr(link, "frame_reader", None)
-        if reader is None or not getattr(link, "raw_ok", False):
+        get = self.get
+        if not self._raw_ok():
             def get_slow(deadline: float) -> tuple:
                 msg = get(deadline, _UP_TYPES)
                 return (None, None, None) if msg is None else _up_value(msg)
             return get_slow, lambda: None
-        unpack, names = reader.unpacker("MISSION_REQUEST_INT", framed=True)  # checked by recv
-        i_seq, i_ts, i_tc, i_mt = (names.index(f) for f in ("seq", "target_system", "target_component",
-                                                            "mission_type"))
-        recv, release = link.frame_receiver(frozenset({reader.specs["MISSION_REQUEST_INT"].msgid}))
-        decode = link.decode_datagram
-        ts, tc, me, my_comp = self.ts, self.tc, self.me, self.my_comp
-        accept = self._accept
+        fast, release, names = self._raw_getter("MISSION_REQUEST_INT", _UP_TYPES)
+        i_seq = names.index("seq")
 
-        def get_fast(deadline: float) -> tuple:
-            while True:
-                msg = recv(deadline)
-                if msg is None:
-                    return None, None, None
-                if type(msg) is bytes:
-                    if msg[5] == ts and msg[6] == tc:
-                        v = unpack(msg)
-                        if v is not None:
-                            target = v[i_ts]
-                            if ((target == 0 or target == me)
-                                    and (not my_comp or v[i_tc] == 0 or v[i_tc] == my_comp)
-                                    and v[i_mt] == MISSION_TYPE_MISSION):
-                                return "MISSION_REQUEST_INT", v[i_seq], msg
-                            continue  # another ground station's / a fence or rally request
-                    msg = decode(msg)  # another vehicle's, or a bad CRC: as recv_match would
-                    if msg is None:
-                        continue
-                if accept(msg, _UP_TYPES):
-                    return _up_value(msg)
-        return get_fast, release
+        def get_up(deadline: float) -> tuple:
+            got = fast(deadline)
+            if got is None:
+                return None, None, None
+            v, msg = got
+            return _up_value(msg) if v is None else ("MISSION_REQUEST_INT", v[i_seq], msg)
+        return get_up, release
 
     def down_getter(self) -> tuple[Callable[[float], object], Callable[[], None], Callable | None]:
         """``(get, release, make_item)`` for the item phase of a download: ``get(deadline)``
@@ -507,14 +487,36 @@ class _Rx:
         :class:`~uavspline.mission.MissionItem` as :func:`item_from_msg` (tested); elsewhere
         ``make_item`` is None and every item is a message.
         """
-        get, link = self.get, self.link
-        reader = getattr(link, "frame_reader", None)
-        if reader is None or not getattr(link, "raw_ok", False):
+        get = self.get
+        if not self._raw_ok():
             return (lambda deadline: get(deadline, _DOWN_TYPES)), (lambda: None), None
-        unpack, names = reader.unpacker("MISSION_ITEM_INT", framed=True)  # checked by recv
-        i_seq, i_ts, i_tc, i_mt = (names.index(f) for f in ("seq", "target_system", "target_component",
-                                                            "mission_type"))
-        recv, release = link.frame_receiver(frozenset({reader.specs["MISSION_ITEM_INT"].msgid}))
+        fast, release, names = self._raw_getter("MISSION_ITEM_INT", _DOWN_TYPES)
+        i_seq = names.index("seq")
+
+        def get_down(deadline: float):
+            got = fast(deadline)
+            if got is None:
+                return None
+            v, msg = got
+            return msg if v is None else (v[i_seq], v)
+        return get_down, release, _item_maker(names)
+
+    def _raw_ok(self) -> bool:
+        return getattr(self.link, "frame_reader", None) is not None and getattr(self.link, "raw_ok", False)
+
+    def _raw_getter(self, name: str, types: frozenset) -> tuple[Callable, Callable[[], None], tuple]:
+        """``(get, release, names)`` reading message ``name`` from raw UDP frames.
+
+        ``get(deadline)`` gives ``(values, frame)`` for a frame of ``name`` from the target,
+        addressed to us, of the mission type (CRC, source, target and mission type checked as
+        :meth:`get` checks them), ``(None, msg)`` for any other message :meth:`get` would return
+        for ``types``, and None at the deadline. ``names`` are the fields of ``values``.
+        """
+        link = self.link
+        reader = link.frame_reader
+        unpack, names = reader.unpacker(name, framed=True)  # checked by recv
+        i_ts, i_tc, i_mt = (names.index(f) for f in ("target_system", "target_component", "mission_type"))
+        recv, release = link.frame_receiver(frozenset({reader.specs[name].msgid}))
         decode = link.decode_datagram
         ts, tc, me, my_comp = self.ts, self.tc, self.me, self.my_comp
         accept = self._accept
@@ -532,14 +534,14 @@ class _Rx:
                             if ((target == 0 or target == me)
                                     and (not my_comp or v[i_tc] == 0 or v[i_tc] == my_comp)
                                     and v[i_mt] == MISSION_TYPE_MISSION):
-                                return v[i_seq], v
-                            continue  # another ground station's / a fence or rally item
+                                return v, msg
+                            continue  # another ground station's / a fence or rally message
                     msg = decode(msg)  # another vehicle's, or a bad CRC: as recv_match would
                     if msg is None:
                         continue
-                if accept(msg, _DOWN_TYPES):
-                    return msg
-        return get_fast, release, _item_maker(names)
+                if accept(msg, types):
+                    return None, msg
+        return get_fast, release, names
 
     def _accept(self, msg, types: frozenset) -> bool:
         """:meth:`get`'s filter: a message of ``types`` from the target, addressed to us."""
