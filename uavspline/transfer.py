@@ -1274,22 +1274,24 @@ def _download_once(link, config: TransferConfig | None = None,
         item_timeout = cfg.item_timeout_s
         used = 1
         windowed = window > 1 and n > 1
+        make_item = None
+
+        def deliver(msg) -> None:
+            """Keep the next item: a raw ``(seq, values)`` of the windowed loop, or a message."""
+            nonlocal floats
+            if type(msg) is tuple:
+                item = make_item(msg[1])
+            else:
+                if msg.get_type() == "MISSION_ITEM":
+                    floats += 1
+                item = item_from_msg(msg)
+            items.append(item)
+            if on_item is not None:
+                on_item(item)
+            if progress is not None:
+                progress(len(items), n)
         if windowed:
             get, release, make_item = rx.down_getter()
-
-            def deliver(msg) -> None:
-                nonlocal floats
-                if type(msg) is tuple:
-                    item = make_item(msg[1])
-                else:
-                    if msg.get_type() == "MISSION_ITEM":
-                        floats += 1
-                    item = item_from_msg(msg)
-                items.append(item)
-                if on_item is not None:
-                    on_item(item)
-                if progress is not None:
-                    progress(len(items), n)
             try:
                 re_requests, used = _fetch_windowed(get, send_request, ctl.ack, n, cfg, timer, window,
                                                     DOWNLOAD_WINDOW_MODES.get(flavour) == "selective",
@@ -1345,14 +1347,7 @@ def _download_once(link, config: TransferConfig | None = None,
                 requested = seq + 1
             else:
                 ctl.ack(MAV_MISSION_ACCEPTED)
-            if got.get_type() == "MISSION_ITEM":
-                floats += 1
-            item = item_from_msg(got)
-            items.append(item)
-            if on_item is not None:
-                on_item(item)
-            if progress is not None:
-                progress(seq + 1, n)
+            deliver(got)
         if n == 0:
             ctl.ack(MAV_MISSION_ACCEPTED)
     except KeyboardInterrupt:
