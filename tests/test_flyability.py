@@ -90,7 +90,7 @@ def test_without_the_lead_the_turns_are_flown_wide():
     assert without.distance_p95_m > 2 * P95_MAX_M, without.to_dict()
 
 
-def _after_takeoff(waypoints_en):
+def _after_takeoff(waypoints_en, **kw):
     """Smooth a mission: home, a takeoff (its lat/lon left 0: ArduPlane ignores it), the
     waypoints (east, north m), the last one a NAV_LAND; returns the result and the first run's
     horizontal spline (scipy, from the report: an independent evaluation)."""
@@ -110,7 +110,7 @@ def _after_takeoff(waypoints_en):
         items.append(MissionItem(seq=0, command=21 if last else 16, frame=3, lat_deg=float(la),
                                  lon_deg=float(lo), alt_m=0.0 if last else 100.0))
     res = smooth_mission(Mission.from_items(items),
-                         Limits(airspeed_m_s=AIRSPEED, bank_max_deg=SMOOTH_BANK_DEG))
+                         Limits(airspeed_m_s=AIRSPEED, bank_max_deg=SMOOTH_BANK_DEG), **kw)
     H = res.report["runs"][0]["horizontal"]
     return res, BSpline(np.array(H["knots"]), np.array(H["control_points"]), H["degree"])
 

@@ -77,6 +77,9 @@ def densify_polyline(Q, step_m):
 
 
 def build(P, k_max, **kw):
+    # these tests are about the segment method's outside turns (the fidelity turns, the default,
+    # have their own tests in tests/test_turnplan.py)
+    kw.setdefault("turns", "outside")
     pts = np.column_stack([P, np.full(len(P), 100.0)])
     return build_run_path(pts, k_max, K_V, **kw)
 
@@ -326,7 +329,7 @@ def test_a_hairpin_in_a_mission_is_bounded_in_the_report_and_flown_close():
     from uavspline.score import score_flight
 
     # climb-out north, on to 4 km north, then back south-east (a 169 degree hairpin at seq 3)
-    res, sp = _after_takeoff([(0, 1500), (0, 4000), (500, 1500), (1500, 0)])
+    res, sp = _after_takeoff([(0, 1500), (0, 4000), (500, 1500), (1500, 0)], turns="outside")
     rows = res.report["outside_turns"]
     assert [r["seqs"] for r in rows] == [[3]] and rows[0]["excursion_m"] > 85.0
     assert cut_across(res.report) is None
@@ -379,7 +382,7 @@ def test_cli_prints_the_outside_turns(tmp_path, capsys):
 
     src = ROOT / "missions" / "survey-short-lanes.waypoints"
     out = tmp_path / "o.waypoints"
-    assert main(["smooth", str(src), "-o", str(out), "--airspeed", "22", "--bank-max", "30"]) == 0
+    assert main(["smooth", str(src), "-o", str(out), "--airspeed", "22", "--bank-max", "30", "--turns", "outside"]) == 0
     text = capsys.readouterr().out
     assert "outside turns: 9 U-turn(s)" in text and "cuts across" not in text
     assert main(["smooth", str(src), "-o", str(out), "--airspeed", "22", "--bank-max", "30",
@@ -447,7 +450,7 @@ def test_do_items_at_lane_ends_stay_at_the_lane_ends():
             items.append(MissionItem(seq=len(items), command=206, frame=3, param1=on, param3=1.0))
     mission = Mission(items=tuple(items), has_home=src.has_home)
     validate_mission(mission)
-    res = smooth_mission(mission, Limits(airspeed_m_s=22.0, bank_max_deg=30.0))
+    res = smooth_mission(mission, Limits(airspeed_m_s=22.0, bank_max_deg=30.0), turns="outside")
     assert len(res.report["outside_turns"]) == 9  # 8 U-turns and the bulb onto the first lane
     R = res.report["limits"]["turn_radius_m"]
     out = res.mission.items

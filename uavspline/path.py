@@ -1098,12 +1098,67 @@ def _turns_step(poly: np.ndarray, node_index: np.ndarray, k_max: float, turns: s
     return res.points, res.index, turns_by_node(res.turns, node_index)
 
 
+def _segment_horizontal(P2, k_h_1_m, start_tangent, end_tangent, turns, start_straight_m, smooth, method):
+    """The horizontal curve by the segment method (``turns`` "outside" or "inside"): the
+    smoothing result, the outside turns (by node), the subdivision index of the turns' polygon
+    and the position of each node in the smoothed polygon."""
+    pts = P2
+    end_turns = []
+    e_poly, e_index = with_end_tangents(pts, k_h_1_m, start_tangent, end_tangent,
+                                        turns_out=end_turns if turns != "inside" else None,
+                                        start_straight_m=start_straight_m)
+    # after the end tangents: a turn next to a run end must start from the leg really flown
+    fixed = np.zeros(len(e_poly), dtype=bool)
+    for node, _ in end_turns:  # the bulb's vertices lie between the end node and its neighbour
+        lo, hi = (e_index[0], e_index[1]) if node == 0 else (e_index[-2], e_index[-1])
+        fixed[lo + 1:hi] = True
+    t_poly, t_index, t_turns = _turns_step(e_poly, e_index, k_h_1_m, turns, fixed)
+    t_turns = tuple(sorted(tuple(t_turns) + tuple(_end_turn_record(node, et, len(pts)) for node, et in end_turns),
+                           key=lambda t: t.first_index))
+    h_poly, h_sub = subdivide_for_corners(t_poly, k_h_1_m)
+    h_index = h_sub[t_index[e_index]]
+    H = smooth(h_poly, k_h_1_m, method=method)
+    return H, t_turns, h_sub, h_index
+
+
+def _fidelity_horizontal(P2, k_h_1_m, start_tangent, end_tangent, pass_m, start_straight_m):
+    """The horizontal curve of turns chosen for fidelity (:mod:`uavspline.turnplan`): the
+    B-spline laid on the plan (:func:`uavspline.arcs.spline_on_plan`) and no outside-turn
+    records."""
+    from uavspline.arcs import spline_on_plan
+    from uavspline.turnplan import plan_run
+
+    P2 = np.asarray(P2, dtype=float)
+    # repeated nodes are one node of the plan (they share its place along the curve)
+    step = np.hypot(*np.diff(P2, axis=0).T)
+    extent = float(np.max(np.abs(P2 - P2[0]))) if len(P2) else 0.0
+    new = np.concatenate([[True], step > 1e-9 * max(extent, 1.0)])
+    group = np.cumsum(new) - 1
+    U = P2[new]
+    U[-1] = P2[-1]
+    pm = None
+    if pass_m is not None:
+        pm = np.full(len(U), np.inf)
+        np.minimum.at(pm, group, np.asarray(pass_m, dtype=float))
+    plan = plan_run(U, k_h_1_m, start_tangent=start_tangent, end_tangent=end_tangent, pass_m=pm,
+                    start_straight_m=start_straight_m)
+    H = spline_on_plan(plan, k_h_1_m)
+    if len(U) != len(P2):
+        import dataclasses
+        vu = np.asarray(H.vertex_u)[group]
+        vu[0], vu[-1] = 0.0, 1.0
+        pieces = H.pieces
+        H = dataclasses.replace(H, vertex_u=vu)
+        H.__dict__["pieces"] = pieces
+    return H, ()
+
+
 def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: float = 1.0,
                    min_step_m: float = 0.05, max_step_m: float = 20.0,
                    seqs: Sequence[int] | None = None, smoother: Callable | None = None,
                    method: str = "auto", timings: dict | None = None,
-                   start_tangent=None, end_tangent=None, turns: str = "outside",
-                   start_straight_m: float = 0.0) -> RunPath:
+                   start_tangent=None, end_tangent=None, turns: str = "fidelity",
+                   start_straight_m: float = 0.0, pass_m=None) -> RunPath:
     """Smooth one run in both planes and sample the 3D path.
 
     Parameters
@@ -1154,21 +1209,16 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
 
     lap = _Laps(timings)
     # --- horizontal plane
-    end_turns = []
-    e_poly, e_index = with_end_tangents(pts[:, :2], k_h_1_m, start_tangent, end_tangent,
-                                        turns_out=end_turns if turns != "inside" else None,
-                                        start_straight_m=start_straight_m)
-    # after the end tangents: a turn next to a run end must start from the leg really flown
-    fixed = np.zeros(len(e_poly), dtype=bool)
-    for node, _ in end_turns:  # the bulb's vertices lie between the end node and its neighbour
-        lo, hi = (e_index[0], e_index[1]) if node == 0 else (e_index[-2], e_index[-1])
-        fixed[lo + 1:hi] = True
-    t_poly, t_index, t_turns = _turns_step(e_poly, e_index, k_h_1_m, turns, fixed)
-    t_turns = tuple(sorted(tuple(t_turns) + tuple(_end_turn_record(node, et, len(pts)) for node, et in end_turns),
-                           key=lambda t: t.first_index))
-    h_poly, h_sub = subdivide_for_corners(t_poly, k_h_1_m)
-    h_index = h_sub[t_index[e_index]]
-    H = smooth(h_poly, k_h_1_m, method=method)
+    if turns == "fidelity":
+        if len(pts) and float(np.max(np.hypot(*(pts[:, :2] - pts[0, :2]).T))) <= 0:
+            raise CollapsedRun("every node of the run is on one spot")
+        H, t_turns = _fidelity_horizontal(pts[:, :2], k_h_1_m, start_tangent, end_tangent, pass_m,
+                                          start_straight_m)
+        h_sub = np.arange(len(pts))
+        h_index = h_sub
+    else:
+        H, t_turns, h_sub, h_index = _segment_horizontal(pts[:, :2], k_h_1_m, start_tangent, end_tangent,
+                                                         turns, start_straight_m, smooth, method)
     hp = _as_pieces(H)
     lap("smooth horizontal")
     uh, uh_span = _sample_parameters(hp, sample_tol_m, min_step_m, max_step_m)

@@ -190,7 +190,7 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
                    strict: bool = False, *, tolerance_v_m: float | None = None,
                    min_spacing_m: float | None = None,
                    max_spacing_m: float = DEFAULT_MAX_SPACING_M,
-                   lead: bool = True, turns: str = "outside") -> SmoothMissionResult:
+                   lead: bool = True, turns: str = "fidelity") -> SmoothMissionResult:
     """Make a mission flyable: smooth every run of plain waypoints and densify it.
 
     Parameters
@@ -274,9 +274,9 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
     # --- legs between two anchors that must be flown as a curve, then geometry per run
     climb_outs = {}
     if split.legs and turns != "inside":
-        legs, climb_outs = _tangent_legs(mission, split, frame, lim["climb_rad"])
+        legs, climb_outs = _tangent_legs(mission, split, frame, lim["climb_rad"], entry=turns == "fidelity")
         split = with_leg_runs(split, legs, mission)
-    tangents = _end_tangents(mission, split, frame) if split.runs else {}
+    tangents = _end_tangents(mission, split, frame, entry=turns == "fidelity") if split.runs else {}
     built = [None] * len(split.runs)
     collapsed = []
     # runs of two nodes (legs between anchors) last: they join their neighbours' curves along
@@ -531,8 +531,11 @@ def cut_across(report: dict) -> tuple[float, int] | None:
     """
     radius = report["limits"]["turn_radius_m"]
     outside = {s for t in (report.get("outside_turns") or []) for s in t["seqs"]}
-    worst = max(((c["deviation_m"], c["seq"]) for r in report["runs"] for c in r.get("corner_deviation_m", ())
-                 if c["seq"] not in outside), default=(0.0, None))
+    # the fidelity turns leave the legs on purpose (beyond a corner, around a racetrack) and
+    # pass every waypoint: there a corner is cut when its waypoint is missed
+    key = "miss_m" if report.get("turns") == "fidelity" else "deviation_m"
+    worst = max(((c.get(key, c["deviation_m"]), c["seq"]) for r in report["runs"]
+                 for c in r.get("corner_deviation_m", ()) if c["seq"] not in outside), default=(0.0, None))
     return (float(worst[0]), int(worst[1])) if worst[0] > CUT_ACROSS_TURN_RADII * radius else None
 
 
@@ -615,7 +618,7 @@ def _node_set(split: RunSplit) -> set:
     return set(chain.from_iterable(split.legs)).union(*(r.nodes for r in split.runs))
 
 
-def _tangent_legs(mission: Mission, split: RunSplit, frame, climb_rad: float):
+def _tangent_legs(mission: Mission, split: RunSplit, frame, climb_rad: float, entry: bool = False):
     """Legs between two anchors (no run covers them) whose ends are flown along directions
     other than the leg's, so the straight leg would make a corner there.
 
@@ -625,6 +628,9 @@ def _tangent_legs(mission: Mission, split: RunSplit, frame, climb_rad: float):
     climb-out (the direction to the leg's end) and must arrive at a jump target or source
     along the jump leg. Returns the legs ``[(a, b), ...]`` and, for the takeoff legs among
     them, ``{a: (origin index, climb-out distance m)}``.
+
+    ``entry`` (the fidelity turns): the first waypoint after a takeoff is met along the leg
+    that follows it, so the turn onto that leg is made on the takeoff leg, before it.
     """
     items = mission.items
     after = _run_successors(split)
@@ -646,7 +652,12 @@ def _tangent_legs(mission: Mission, split: RunSplit, frame, climb_rad: float):
     for k, t in jump_legs(mission, node_set):
         depart.setdefault(k, t)
         arrive.setdefault(t, k)
-    wanted = set()
+    onward = {}  # the node after b, for the leg that follows a takeoff leg's end
+    if entry:
+        succ = dict(split.legs)
+        onward = {b: after.get(b, succ.get(b)) for _, b in free}
+        onward = {b: c for b, c in onward.items() if c is not None}
+    wanted = set(onward.values())
     for a, b in free:
         wanted.update((a, b))
         for d in (depart, arrive):
@@ -675,6 +686,9 @@ def _tangent_legs(mission: Mission, split: RunSplit, frame, climb_rad: float):
         end = None
         if items[b].command == NAV_WAYPOINT and JUMP_TANGENTS:
             end = unit(b, depart[b]) if b in depart else unit(arrive[b], b) if b in arrive else None
+        if end is None and entry and items[b].command == NAV_WAYPOINT and b in onward \
+                and items[a].command == NAV_TAKEOFF:
+            end = unit(b, onward[b])
         if items[a].command == NAV_TAKEOFF:
             if a in origins and differs(unit(origins[a][1], b), end):
                 o = origins[a][1]
@@ -716,7 +730,7 @@ def _joined_tangents(split: RunSplit, built, r_i: int, t0, t1):
     return t0, t1
 
 
-def _end_tangents(mission: Mission, split: RunSplit, frame) -> dict:
+def _end_tangents(mission: Mission, split: RunSplit, frame, entry: bool = False) -> dict:
     """Run index -> (start direction, end direction) for runs ending at a waypoint flown through.
 
     A run ends at an anchor; when the anchor is a plain NAV_WAYPOINT the aircraft flies
@@ -780,7 +794,9 @@ def _end_tangents(mission: Mission, split: RunSplit, frame) -> dict:
                 # the exit after the last pass leaves the jump's source along the jump leg
                 t0 = unit(A, depart[A])
             elif A in took_off:
-                t0 = unit(took_off[A], A)
+                # after a takeoff: along the leg from where the aircraft took off, or (entry)
+                # along its own first leg, the takeoff leg's curve having turned onto it
+                t0 = None if entry else unit(took_off[A], A)
             elif A in pred:
                 p = pred[A]
                 t0 = bisector(unit(p, A), unit(A, second)) if after.get(p) == A else unit(p, A)

@@ -70,7 +70,7 @@ __all__ = ["OutsideTurn", "TurnsResult", "plan_outside_turns", "turns_by_node", 
            "ConvexHullDistance", "TURN_MODES"]
 
 #: Accepted values of the ``turns`` switch of :func:`uavspline.smooth_mission`.
-TURN_MODES = ("outside", "inside")
+TURN_MODES = ("fidelity", "outside", "inside")
 #: Largest turn between two vertices of a planned arc's polygon (degrees).
 STEP_DEG = 22.5
 #: Interior vertices turning less than this are not corners (degrees).

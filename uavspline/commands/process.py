@@ -61,7 +61,7 @@ def smooth_step(mission, limits, args, max_items):
         return smooth_mission(mission, limits, tolerance_m=args.tolerance, max_items=max_items,
                               pins=args.pin, max_deviation_m=args.max_deviation, strict=args.strict,
                               lead=getattr(args, "lead", True),
-                              turns=getattr(args, "turns", "outside"))
+                              turns=getattr(args, "turns", "fidelity"))
     except ImportError as exc:  # a partial build without the smoothing core
         raise UavsplineError(f"smoothing is not available in this build: {exc}") from None
 

@@ -42,11 +42,13 @@ def register(subparsers) -> None:
 
 
 def add_turns_argument(parser) -> None:
-    """``--turns outside|inside`` (shared with ``process``)."""
-    parser.add_argument("--turns", choices=("outside", "inside"), default="outside",
-                        help="U-turns too tight for the turn radius (survey lane ends): 'outside' (default) "
-                             "flies them as bulbs beyond the lanes, through each lane's end waypoint along "
-                             "the lane; 'inside' keeps the path inside the waypoints' hull, cutting across them")
+    """``--turns fidelity|outside|inside`` (shared with ``process``)."""
+    parser.add_argument("--turns", choices=("fidelity", "outside", "inside"), default="fidelity",
+                        help="how corners are turned: 'fidelity' (default) plans each turn at the turn radius "
+                             "to keep to the drawn mission (corners inside within 15 m of the waypoint, else a "
+                             "tight turn beyond it; narrow circuits and survey lane ends as racetracks with a "
+                             "lead-in, lanes flown end to end); 'outside' and 'inside' use the segment method "
+                             "(tight U-turns as bulbs beyond the lanes, or always inside the waypoints' hull)")
 
 
 def _check_output_paths(args) -> None:
