@@ -2,7 +2,17 @@
 
 Curvature-bounded cubic B-spline smoothing of waypoint missions (the segment method),
 per plane: horizontal (bank limit) and vertical (pull-up / push-over limit).
+
+The public names below are loaded on first use (PEP 562 module ``__getattr__``): importing
+``uavspline`` or ``uavspline.cli`` costs no scipy, matplotlib, pyproj or pymavlink, so
+``uavspline --help`` and ``uavspline check`` start in a fraction of the time. ``from uavspline
+import smooth_polyline`` and ``uavspline.smooth_mission(...)`` work as if loaded eagerly.
 """
+from __future__ import annotations
+
+import importlib
+
+# errors.py imports nothing heavy; the error classes are what callers catch, so load them now.
 from uavspline.errors import (
     InfeasibleError,
     InputError,
@@ -12,45 +22,64 @@ from uavspline.errors import (
     TransferError,
     UavsplineError,
 )
-from uavspline.mission import Mission, MissionItem
-from uavspline.formats import read_mission, write_mission
-from uavspline.validate import validate_mission
-from uavspline.geo import LocalFrame, frame_for_mission
-from uavspline.limits import Limits, read_param_file
-from uavspline.pipeline import SmoothMissionResult, smooth_mission
 
 __version__ = "0.1.0"
+
+#: public name -> the module that defines it (imported on first access)
+_LAZY: dict[str, str] = {
+    "Mission": "uavspline.mission",
+    "MissionItem": "uavspline.mission",
+    "read_mission": "uavspline.formats",
+    "write_mission": "uavspline.formats",
+    "validate_mission": "uavspline.validate",
+    "LocalFrame": "uavspline.geo",
+    "frame_for_mission": "uavspline.geo",
+    "Limits": "uavspline.limits",
+    "read_param_file": "uavspline.limits",
+    "SmoothMissionResult": "uavspline.pipeline",
+    "smooth_mission": "uavspline.pipeline",
+    "peak_curvature": "uavspline.corner",
+    "SmoothResult": "uavspline.smooth",
+    "smooth_polyline": "uavspline.smooth",
+    "FlightLog": "uavspline.logs",
+    "read_dataflash": "uavspline.logs",
+    "read_log": "uavspline.logs",
+    "read_tlog": "uavspline.logs",
+    "FlightScore": "uavspline.score",
+    "score_flight": "uavspline.score",
+    "FlyParams": "uavspline.flysim",
+    "fly": "uavspline.flysim",
+}
 
 __all__ = [
     "InfeasibleError",
     "InputError",
-    "Limits",
-    "LocalFrame",
     "LinkError",
-    "Mission",
     "MissionFormatError",
-    "MissionItem",
     "ParamFormatError",
     "TransferError",
     "UavsplineError",
-    "read_mission",
-    "validate_mission",
-    "write_mission",
     "__version__",
-    "frame_for_mission",
-    "read_param_file",
-    "SmoothMissionResult",
-    "smooth_mission",
+    *_LAZY,
 ]
 
-from uavspline.corner import peak_curvature  # noqa: E402
-from uavspline.smooth import SmoothResult, smooth_polyline  # noqa: E402
 
-__all__ += ["SmoothResult", "peak_curvature", "smooth_polyline"]
+def __getattr__(name: str):
+    """Load a public name, or a submodule accessed as an attribute, on first use."""
+    module = _LAZY.get(name)
+    if module is not None:
+        value = getattr(importlib.import_module(module), name)
+        globals()[name] = value  # later accesses skip this hook
+        return value
+    if not name.startswith("__"):
+        try:
+            # `import uavspline; uavspline.pipeline` worked while __init__ imported everything
+            return importlib.import_module(f"{__name__}.{name}")
+        except ModuleNotFoundError as exc:
+            if exc.name != f"{__name__}.{name}":
+                raise
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
-from uavspline.logs import FlightLog, read_dataflash, read_log, read_tlog  # noqa: E402
-from uavspline.score import FlightScore, score_flight  # noqa: E402
-from uavspline.flysim import FlyParams, fly  # noqa: E402
 
-__all__ += ["FlightLog", "FlightScore", "FlyParams", "fly", "read_dataflash", "read_log",
-            "read_tlog", "score_flight"]
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_LAZY))

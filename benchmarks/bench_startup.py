@@ -1,0 +1,92 @@
+"""Wall time of short ``uavspline`` commands, start to exit: what a user waits for.
+
+Run from the repo root: ``python benchmarks/bench_startup.py [--repeats N] [--importtime]``.
+Each command runs as a fresh ``python -m uavspline ...`` process (the checkout's package), N times;
+prints min / median wall seconds for ``--help``, ``check`` and ``smooth`` on a 10-waypoint
+mission, and the heavy libraries each one loaded. ``--importtime`` also prints the ten slowest
+imports of each (``python -X importtime``, cumulative).
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+HEAVY = ("numpy", "scipy", "matplotlib", "pyproj", "pymavlink", "mavsdk")
+
+
+def ten_waypoint_mission(path: Path) -> None:
+    """A home and 10 waypoints zigzagging north (corners a 22 m/s aircraft cannot fly as drawn)."""
+    lat0, lon0 = -35.363262, 149.165237
+    rows = ["QGC WPL 110", f"0\t1\t0\t16\t0\t0\t0\t0\t{lat0:.8f}\t{lon0:.8f}\t584\t1"]
+    for i in range(10):
+        lat = lat0 + 0.002 * (i + 1)
+        lon = lon0 + (0.003 if i % 2 else 0.0)
+        rows.append(f"{i + 1}\t0\t3\t16\t0\t0\t0\t0\t{lat:.8f}\t{lon:.8f}\t{100 + 5 * (i % 3)}\t1")
+    path.write_text("\n".join(rows) + "\n")
+
+
+def run_once(args: list[str]) -> float:
+    t0 = time.perf_counter()
+    subprocess.run([sys.executable, "-m", "uavspline", *args], cwd=ROOT, stdout=subprocess.DEVNULL,
+                   stderr=subprocess.DEVNULL, check=False)
+    return time.perf_counter() - t0
+
+
+def loaded_heavy(args: list[str]) -> list[str]:
+    """The heavy top-level packages the command imported (from a child that reports sys.modules)."""
+    code = ("import sys, contextlib, io\nfrom uavspline.cli import main\n"
+            "with contextlib.redirect_stdout(io.StringIO()):\n"
+            "    try:\n        main(sys.argv[1:])\n    except SystemExit:\n        pass\n"
+            f"print(' '.join(sorted(m for m in {HEAVY!r} if m in sys.modules)))")
+    out = subprocess.run([sys.executable, "-c", code, *args], cwd=ROOT, capture_output=True, text=True)
+    return out.stdout.split()
+
+
+def slowest_imports(args: list[str], n: int = 10) -> list[str]:
+    err = subprocess.run([sys.executable, "-X", "importtime", "-m", "uavspline", *args], cwd=ROOT,
+                         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True).stderr
+    rows = []
+    for line in err.splitlines():
+        parts = line.split("|")
+        if len(parts) == 3 and parts[1].strip().isdigit():
+            rows.append((int(parts[1]), parts[2].strip()))
+    rows.sort(reverse=True)
+    return [f"{us / 1e3:8.1f} ms  {name}" for us, name in rows[:n]]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=7)
+    ap.add_argument("--importtime", action="store_true")
+    opts = ap.parse_args()
+    with tempfile.TemporaryDirectory() as d:
+        mission = Path(d) / "ten.waypoints"
+        ten_waypoint_mission(mission)
+        out = Path(d) / "ten-smoothed.waypoints"
+        cases = {
+            "--help": ["--help"],
+            "check (10 wp)": ["check", str(mission), "--airspeed", "22"],
+            "smooth (10 wp)": ["smooth", str(mission), "-o", str(out), "--airspeed", "22", "-q"],
+        }
+        print(f"python {sys.version.split()[0]}, load average {os.getloadavg()[0]:.2f}, "
+              f"{opts.repeats} runs each (seconds, wall)")
+        print(f"{'command':<16} {'min':>7} {'median':>7}  heavy libraries loaded")
+        for name, args in cases.items():
+            run_once(args)  # warm the file cache
+            times = [run_once(args) for _ in range(opts.repeats)]
+            print(f"{name:<16} {min(times):7.3f} {statistics.median(times):7.3f}  "
+                  + (" ".join(loaded_heavy(args)) or "none"))
+            if opts.importtime:
+                for line in slowest_imports(args):
+                    print("      " + line)
+
+
+if __name__ == "__main__":
+    main()
