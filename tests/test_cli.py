@@ -74,3 +74,137 @@ def test_an_unknown_attribute_is_an_attribute_error():
     with pytest.raises(AttributeError, match="no attribute 'no_such_thing'"):
         uavspline.no_such_thing  # noqa: B018
     assert not hasattr(uavspline, "no_such_thing")
+
+
+# ---------------------------------------------------------------- one vocabulary, examples in every help
+
+import argparse  # noqa: E402
+import shlex  # noqa: E402
+
+from uavspline.cli import COMMANDS, build_parser, main  # noqa: E402
+from uavspline.commands._limits_args import HIDDEN_ALIASES  # noqa: E402
+
+SAMPLE = ROOT / "missions" / "circuit-sharp.waypoints"
+
+
+def _subparsers() -> dict[str, argparse.ArgumentParser]:
+    parser = build_parser()
+    action = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    return dict(action.choices)
+
+
+def _example_lines(help_text: str) -> list[str]:
+    tail = help_text.split("\nexamples:\n", 1)
+    assert len(tail) == 2, "no 'examples:' section"
+    return [line.strip() for line in tail[1].splitlines() if line.startswith("  uavspline ")]
+
+
+def test_top_level_help_lists_every_command_and_examples_that_parse():
+    parser = build_parser()
+    text = parser.format_help()
+    assert all(name in text for name in COMMANDS)
+    for line in _example_lines(text):
+        argv = shlex.split(line)[1:]
+        assert build_parser().parse_args(argv).command == argv[0]
+
+
+@pytest.mark.parametrize("name", COMMANDS)
+def test_every_subcommand_help_shows_examples_that_parse(name):
+    sub = _subparsers()[name]
+    examples = _example_lines(sub.format_help())
+    assert examples, f"{name}: no example"
+    for line in examples:
+        argv = shlex.split(line)
+        assert argv[:2] == ["uavspline", name], line
+        args = build_parser().parse_args(argv[1:])  # argparse exits (fails the test) on a bad line
+        assert args.command == name and callable(args.func)
+
+
+def test_old_flag_spellings_are_hidden_but_still_accepted():
+    subs = _subparsers()
+    for name, sub in subs.items():
+        text = sub.format_help()
+        for old in HIDDEN_ALIASES:
+            assert old not in text, f"{name} --help shows the old spelling {old}"
+    for cmd in (["smooth", str(SAMPLE), "-o", "x.waypoints"], ["check", str(SAMPLE)],
+                ["process", "--connect", "sim"]):
+        new = build_parser().parse_args(cmd + ["--roll-limit", "30", "--climb-max", "3", "--sink-max", "4"])
+        old = build_parser().parse_args(cmd + ["--bank-max", "30", "--climb-rate", "3", "--sink-rate", "4"])
+        assert vars(new) == vars(old)
+        assert (new.roll_limit, new.climb_max, new.sink_max) == (30.0, 3.0, 4.0)
+    fly_new = build_parser().parse_args(["fly", str(SAMPLE), "--wind", "5"])
+    fly_old = build_parser().parse_args(["fly", str(SAMPLE), "--wind-speed", "5"])
+    assert vars(fly_new) == vars(fly_old) and fly_new.wind == 5.0
+    assert build_parser().parse_args(["fly", str(SAMPLE)]).wind == 0.0
+
+
+def test_old_and_new_spelling_smooth_to_the_same_bytes(tmp_path, capsys):
+    a, b = tmp_path / "a.waypoints", tmp_path / "b.waypoints"
+    assert main(["smooth", str(SAMPLE), "-o", str(a), "--airspeed", "22", "--roll-limit", "30", "-q"]) == 0
+    assert main(["smooth", str(SAMPLE), "-o", str(b), "--airspeed", "22", "--bank-max", "30", "-q"]) == 0
+    assert a.read_bytes() == b.read_bytes()
+    c = tmp_path / "c.waypoints"
+    assert main(["smooth", str(SAMPLE), "-o", str(c), "--airspeed", "22", "-q"]) == 0
+    assert c.read_bytes() != a.read_bytes()  # the flag did something
+
+
+def test_a_flag_means_one_thing_in_every_subcommand():
+    # the same option string has the same units (metavar) wherever it appears
+    seen: dict[str, tuple[str, str]] = {}
+    for name, sub in _subparsers().items():
+        for action in sub._actions:
+            if action.help == argparse.SUPPRESS:
+                continue
+            for opt in action.option_strings:
+                metavar = str(action.metavar)
+                if opt in seen:
+                    assert seen[opt][1] == metavar, (opt, seen[opt], (name, metavar))
+                else:
+                    seen[opt] = (name, metavar)
+
+
+#: flag -> Limits field, for the commands that build Limits (smooth, check, process)
+LIMIT_FLAGS = {"--airspeed": "airspeed_m_s", "--roll-limit": "bank_max_deg", "--vert-accel": "vert_accel_m_s2",
+               "--climb-max": "climb_rate_m_s", "--sink-max": "sink_rate_m_s",
+               "--navl1-period": "navl1_period_s", "--navl1-damping": "navl1_damping"}
+
+
+def _help_of(sub: argparse.ArgumentParser, flag: str) -> str:
+    return next(a.help for a in sub._actions if flag in a.option_strings)
+
+
+@pytest.mark.parametrize("name", ["smooth", "check", "process"])
+def test_limit_helps_name_every_parameter_the_limits_read(name):
+    from uavspline.limits import PARAM_NAMES
+
+    sub = _subparsers()[name]
+    for flag, field in LIMIT_FLAGS.items():
+        text = _help_of(sub, flag)
+        for pname, _scale in PARAM_NAMES[field]:
+            assert pname in text, f"{name} {flag}: {pname} missing from {text!r}"
+    assert "PX4" in _help_of(sub, "--roll-limit") and "FW_R_LIM" in _help_of(sub, "--roll-limit")
+
+
+def test_fly_reads_every_parameter_its_help_names():
+    import re
+
+    from uavspline.flysim import FlyParams
+
+    sub = _subparsers()["fly"]
+    fields = {"--airspeed": "airspeed_m_s", "--roll-limit": "roll_limit_deg", "--wp-radius": "wp_radius_m",
+              "--navl1-period": "navl1_period_s", "--navl1-damping": "navl1_damping",
+              "--climb-max": "climb_max_m_s", "--sink-max": "sink_max_m_s"}
+    for flag, field in fields.items():
+        names = re.findall(r"\b([A-Z][A-Z0-9]*_[A-Z0-9_]+)(/100)?", _help_of(sub, flag))
+        assert names, flag
+        for pname, per_100 in names:
+            value = 2.0 if field in ("navl1_damping",) else 7.0
+            raw = value * 100 if per_100 else value
+            got = getattr(FlyParams.from_autopilot({pname: raw}), field)
+            assert got == pytest.approx(value), (flag, pname)
+
+
+def test_logcheck_and_fly_share_the_roll_limit_flag():
+    subs = _subparsers()
+    for name in ("logcheck", "fly", "smooth", "check", "process"):
+        assert "ROLL_LIMIT_DEG" in _help_of(subs[name], "--roll-limit")

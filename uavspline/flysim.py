@@ -148,14 +148,21 @@ class FlyParams:
 
     @classmethod
     def from_autopilot(cls, params: Mapping[str, float], **overrides) -> "FlyParams":
-        """From ArduPlane parameters (new names, or the pre-4.5 ones), then ``overrides``."""
+        """From ArduPlane parameters (new names, or the pre-4.5 ones), then ``overrides``.
+
+        PX4's names for the same limits (FW_AIRSPD_TRIM, FW_R_LIM, FW_T_CLMB_MAX, FW_T_SINK_MAX)
+        are read too, after ArduPlane's; the guidance stays ArduPlane's L1.
+        """
         p = dict(params)
         kw = {}
         pick = [("airspeed_m_s", "AIRSPEED_CRUISE", 1.0), ("airspeed_m_s", "TRIM_ARSPD_CM", 0.01),
+                ("airspeed_m_s", "FW_AIRSPD_TRIM", 1.0),
                 ("roll_limit_deg", "ROLL_LIMIT_DEG", 1.0), ("roll_limit_deg", "LIM_ROLL_CD", 0.01),
+                ("roll_limit_deg", "FW_R_LIM", 1.0),
                 ("wp_radius_m", "WP_RADIUS", 1.0), ("navl1_period_s", "NAVL1_PERIOD", 1.0),
                 ("navl1_damping", "NAVL1_DAMPING", 1.0), ("navl1_xtrack_i", "NAVL1_XTRACK_I", 1.0),
-                ("climb_max_m_s", "TECS_CLMB_MAX", 1.0), ("sink_max_m_s", "TECS_SINK_MAX", 1.0)]
+                ("climb_max_m_s", "TECS_CLMB_MAX", 1.0), ("climb_max_m_s", "FW_T_CLMB_MAX", 1.0),
+                ("sink_max_m_s", "TECS_SINK_MAX", 1.0), ("sink_max_m_s", "FW_T_SINK_MAX", 1.0)]
         for attr, name, scale in pick:
             if name in p and attr not in kw:
                 kw[attr] = float(p[name]) * scale

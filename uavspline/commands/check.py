@@ -6,6 +6,15 @@ import argparse
 from uavspline.commands._limits_args import add_limits_arguments, describe_limits, limits_from_args
 
 
+#: (what it does, command line) shown under 'examples:' in the help; tests parse each one
+EXAMPLES = (
+    ("what a 22 m/s aircraft cannot fly as drawn (exit 1 if anything)",
+     "uavspline check missions/circuit-sharp.waypoints --airspeed 22"),
+    ("with the aircraft's own parameters, findings only",
+     "uavspline check survey.plan --params plane.param -q"),
+)
+
+
 def register(subparsers) -> None:
     p = subparsers.add_parser(
         "check", help="report corners and legs the aircraft cannot fly as drawn (exit 1 if any)",

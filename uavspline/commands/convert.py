@@ -6,6 +6,15 @@ import argparse
 HELP = "convert a mission between .waypoints/.txt and .plan, or export it to .kml/.geojson"
 
 
+#: (what it does, command line) shown under 'examples:' in the help; tests parse each one
+EXAMPLES = (
+    ("a QGroundControl plan to Mission Planner's format", "uavspline convert survey.plan survey.waypoints"),
+    ("a .waypoints file QGroundControl accepts (no comment lines)",
+     "uavspline convert survey.waypoints for-qgc.waypoints --no-comments"),
+    ("for viewing", "uavspline convert missions/climb-steps.waypoints climb-steps.geojson"),
+)
+
+
 def register(subparsers) -> None:
     p = subparsers.add_parser(
         "convert", help=HELP,

@@ -8,6 +8,14 @@ from uavspline.commands._link import add_link_args, log_for, open_link, progress
 HELP = "download the vehicle's mission to a file (.waypoints, .plan)"
 
 
+#: (what it does, command line) shown under 'examples:' in the help; tests parse each one
+EXAMPLES = (
+    ("save the built-in simulated vehicle's mission", "uavspline download --connect sim -o vehicle.waypoints"),
+    ("from a vehicle (or SITL) sending to UDP port 14550",
+     "uavspline download --connect udpin:0.0.0.0:14550 -o vehicle.plan"),
+)
+
+
 def register(subparsers) -> None:
     p = subparsers.add_parser("download", help=HELP, description=HELP + ". Written atomically.")
     add_link_args(p)

@@ -4,7 +4,19 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+from uavspline.commands._limits_args import add_hidden_aliases, param_help
+
 HELP = "fly a mission with the kinematic ArduPlane model and score it like logcheck"
+
+
+#: (what it does, command line) shown under 'examples:' in the help; tests parse each one
+EXAMPLES = (
+    ("fly a sample mission with the model at ArduPlane's defaults",
+     "uavspline fly missions/circuit-sharp.waypoints --airspeed 22"),
+    ("the SITL airframe with the parameters of sitl_logs/, gated like logcheck",
+     "uavspline fly sitl_logs/CMAC-grid.waypoints --sitl --wp-radius 50 --navl1-period 15 "
+     "--max-time 1000 --max-distance 60"),
+)
 
 
 def register(subparsers) -> None:
@@ -12,29 +24,30 @@ def register(subparsers) -> None:
         "fly", help=HELP, description=HELP + ". The model: coordinated turns under bank and "
         "roll-rate limits, L1 guidance and ArduPlane's waypoint switching (README 'fly').")
     p.add_argument("mission", metavar="MISSION", help="mission file (.waypoints / .plan)")
-    g = p.add_argument_group("aircraft and autopilot (ArduPlane parameter names in brackets)",
+    g = p.add_argument_group("aircraft and autopilot (autopilot parameters in brackets)",
                              "each from its argument, else the --params file, else the default")
     g.add_argument("--params", metavar="FILE",
-                   help="autopilot parameter file (.param/.parm): AIRSPEED_CRUISE, ROLL_LIMIT_DEG, "
-                        "WP_RADIUS, NAVL1_PERIOD, NAVL1_DAMPING, TECS_CLMB_MAX, TECS_SINK_MAX "
-                        "(and their pre-4.5 names)")
-    g.add_argument("--airspeed", type=float, default=None, metavar="M_S",
-                   help="cruise airspeed, EAS [AIRSPEED_CRUISE] (default 22)")
+                   help="autopilot parameter file (.param/.parm) with any of the names in brackets")
+    g.add_argument("--airspeed", type=float, default=None, metavar="M/S",
+                   help=param_help("--airspeed", "cruise airspeed, EAS (default 22)"))
     g.add_argument("--roll-limit", type=float, default=None, metavar="DEG",
-                   help="bank limit [ROLL_LIMIT_DEG] (default 45)")
-    g.add_argument("--roll-rate", type=float, default=None, metavar="DEG_S",
+                   help=param_help("--roll-limit", "bank limit (default 45)"))
+    g.add_argument("--roll-rate", type=float, default=None, metavar="DEG/S",
                    help="roll-rate limit (default 90)")
     g.add_argument("--wp-radius", type=float, default=None, metavar="M",
-                   help="[WP_RADIUS] (default 90)")
+                   help=param_help("--wp-radius", "waypoint acceptance radius (default 90)"))
     g.add_argument("--navl1-period", type=float, default=None, metavar="S",
-                   help="[NAVL1_PERIOD] (default 17)")
-    g.add_argument("--navl1-damping", type=float, default=None, metavar="D",
-                   help="[NAVL1_DAMPING] (default 0.75)")
-    g.add_argument("--climb-max", type=float, default=None, metavar="M_S", help="[TECS_CLMB_MAX]")
-    g.add_argument("--sink-max", type=float, default=None, metavar="M_S", help="[TECS_SINK_MAX]")
-    g.add_argument("--wind-speed", type=float, default=0.0, metavar="M_S", help="wind speed")
+                   help=param_help("--navl1-period", "L1 period (default 17)"))
+    g.add_argument("--navl1-damping", type=float, default=None, metavar="X",
+                   help=param_help("--navl1-damping", "L1 damping (default 0.75)"))
+    g.add_argument("--climb-max", type=float, default=None, metavar="M/S",
+                   help=param_help("--climb-max", "maximum climb rate (default 5)"))
+    g.add_argument("--sink-max", type=float, default=None, metavar="M/S",
+                   help=param_help("--sink-max", "maximum sink rate (default 5)"))
+    g.add_argument("--wind", type=float, default=0.0, metavar="M/S", help="wind speed (default 0)")
     g.add_argument("--wind-from", type=float, default=0.0, metavar="DEG",
                    help="direction the wind blows from, degrees true")
+    add_hidden_aliases(g, "--wind")
     g.add_argument("--turn-efficiency", type=float, default=None, metavar="K",
                    help="fraction of the coordinated turn rate the airframe realises "
                         "(default 1; --sitl sets 0.70)")
@@ -76,7 +89,7 @@ def run(args) -> int:
     kw = {k: v for k, v in base.items() if k in explicit}
     kw.update({k: v for k, v in explicit.items() if v is not None})
     params = FlyParams(
-        **kw, wind_e_m_s=args.wind_speed * math.sin(to), wind_n_m_s=args.wind_speed * math.cos(to),
+        **kw, wind_e_m_s=args.wind * math.sin(to), wind_n_m_s=args.wind * math.cos(to),
         turn_efficiency=eff, max_time_s=args.max_time)
     flight = fly(mission, params)
     score = score_flight(flight)

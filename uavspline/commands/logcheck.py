@@ -12,6 +12,15 @@ from uavspline.errors import InputError
 HELP = "score a flight log (.tlog / .bin) against its mission; exit 1 over a threshold"
 
 
+#: (what it does, command line) shown under 'examples:' in the help; tests parse each one
+EXAMPLES = (
+    ("score a recorded ArduPlane SITL flight", "uavspline logcheck sitl_logs/flaps-original.tlog"),
+    ("gate a regression run: exit 1 over either threshold; JSON scores and a plot",
+     "uavspline logcheck flight.tlog --max-distance 20 --max-roll-saturation 0.1 "
+     "--report flight.json --plot flight.png"),
+)
+
+
 def register(subparsers) -> None:
     p = subparsers.add_parser(
         "logcheck", help=HELP, description=HELP + ". Scores: horizontal distance from the "
@@ -29,7 +38,8 @@ def register(subparsers) -> None:
                    help="fail (exit 1) when the share of time at >= 95%% of the roll limit "
                         "exceeds F (0..1)")
     p.add_argument("--roll-limit", type=float, metavar="DEG",
-                   help="roll limit when the log has no ROLL_LIMIT_DEG (default 45)")
+                   help="roll limit when the log carries none (default 45) [ArduPlane ROLL_LIMIT_DEG, "
+                        "before 4.5 LIM_ROLL_CD/100, read from the log's parameters]")
     p.add_argument("--as-drawn", dest="as_drawn", action="store_true",
                    help="score against the seq-order legs through the items as written: no DO_JUMP "
                         "legs, takeoffs at their own lat/lon (the definition of sitl_logs/README.md's "

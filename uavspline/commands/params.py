@@ -8,6 +8,14 @@ from uavspline.commands._link import add_link_args, open_link
 HELP = "print the vehicle parameters the smoothing uses and the limits they give"
 
 
+#: (what it does, command line) shown under 'examples:' in the help; tests parse each one
+EXAMPLES = (
+    ("the built-in simulated vehicle's parameters and the limits they give",
+     "uavspline params --connect sim"),
+    ("ArduPlane SITL's", "uavspline params --connect tcp:127.0.0.1:5762"),
+)
+
+
 def register(subparsers) -> None:
     p = subparsers.add_parser("params", help=HELP, description=HELP + ".")
     add_link_args(p)

@@ -16,8 +16,7 @@ from uavspline.commands._link import (
     print_outcome_banner,
     progress_factory,
 )
-from uavspline.commands._limits_args import _FIELDS as LIMIT_FIELDS
-from uavspline.commands._limits_args import add_limits_arguments
+from uavspline.commands._limits_args import add_limits_arguments, limit_overrides
 from uavspline.commands.smooth import add_turns_argument
 from uavspline.commands.upload import add_safety_args
 
@@ -25,6 +24,16 @@ HELP = "smooth the vehicle's mission in place: download, backup, smooth, upload,
 
 #: Items the vehicle can hold when the user gives no --max-items (docs/fixed-wing-facts.md).
 CAPACITY = {"ardupilot": 700, "px4": 500, "generic": 700}
+
+
+#: (what it does, command line) shown under 'examples:' in the help; tests parse each one
+EXAMPLES = (
+    ("the whole job on the built-in simulated vehicle", "uavspline process --connect sim"),
+    ("on a vehicle sending to UDP port 14550, planned at 30 deg, the result kept too",
+     "uavspline process --connect udpin:0.0.0.0:14550 --roll-limit 30 -o smoothed.waypoints"),
+    ("over a telemetry radio, changing nothing on the vehicle",
+     "uavspline process --connect /dev/ttyUSB0 --baud 57600 --dry-run"),
+)
 
 
 def register(subparsers) -> None:
@@ -82,7 +91,7 @@ def run(args: argparse.Namespace) -> int:
     )
 
     log = log_for(args)
-    overrides = {field: getattr(args, dest, None) for dest, field in LIMIT_FIELDS.items()}
+    overrides = limit_overrides(args)
     file_params = read_param_file(args.params) if args.params else {}
     if args.output:
         out_dir = Path(args.output).resolve().parent

@@ -6,6 +6,14 @@ import argparse
 HELP = "run the built-in simulated vehicle (MAVSDK autopilot: missions, parameters, heartbeats)"
 
 
+#: (what it does, command line) shown under 'examples:' in the help; tests parse each one
+EXAMPLES = (
+    ("a vehicle to talk to; then: uavspline process --connect udpout:127.0.0.1:14551", "uavspline sim"),
+    ("a vehicle QGroundControl sees (it listens on UDP 14550)",
+     "uavspline sim --listen udpout:127.0.0.1:14550 --mission missions/survey-short-lanes.waypoints"),
+)
+
+
 def register(subparsers) -> None:
     p = subparsers.add_parser(
         "sim", help=HELP,

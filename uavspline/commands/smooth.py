@@ -1,4 +1,4 @@
-"""``uavspline smooth IN -o OUT``: make a mission flyable and write it back as dense waypoints."""
+"""``uavspline smooth IN -o FILE``: make a mission flyable and write it back as dense waypoints."""
 from __future__ import annotations
 
 import argparse
@@ -13,6 +13,18 @@ from uavspline.errors import InputError
 OUTPUT_EXTENSIONS = (".waypoints", ".txt", ".plan", ".kml", ".geojson")
 
 
+#: (what it does, command line) shown under 'examples:' in the help; tests parse each one
+EXAMPLES = (
+    ("smooth a sample mission for a 22 m/s aircraft at ArduPlane's default 45 deg bank limit",
+     "uavspline smooth missions/circuit-sharp.waypoints -o circuit-dense.waypoints --airspeed 22"),
+    ("limits from the aircraft's parameter file, planned at 30 deg; a report and a plot too",
+     "uavspline smooth survey.plan -o survey-smooth.plan --params plane.param --roll-limit 30 "
+     "--report survey.json --plot survey.png"),
+    ("view the result in Google Earth: the drawn legs, the curve and the dense waypoints",
+     "uavspline smooth missions/survey-short-lanes.waypoints -o lanes.kml --airspeed 22"),
+)
+
+
 def register(subparsers) -> None:
     p = subparsers.add_parser(
         "smooth", help="smooth a mission into a flyable dense mission",
@@ -21,7 +33,7 @@ def register(subparsers) -> None:
                     "dense waypoints. Takeoffs, landings, loiters, DO_JUMP targets and pinned items "
                     "stay where they are; DO_* items keep their place; DO_JUMPs are renumbered.")
     p.add_argument("input", metavar="IN", help="mission file (.waypoints, .txt, .plan)")
-    p.add_argument("-o", "--output", metavar="OUT", required=True,
+    p.add_argument("-o", "--output", metavar="FILE", required=True,
                    help="output file; format by extension: " + ", ".join(OUTPUT_EXTENSIONS))
     p.add_argument("--report", metavar="FILE.json", help="write the JSON report (curves, deviations, counts)")
     p.add_argument("--plot", metavar="FILE.png", help="write a plot: plan view, curvature, altitude profile")

@@ -24,6 +24,15 @@ def add_safety_args(p: argparse.ArgumentParser) -> None:
                    help="skip the read-back check after the upload (not recommended)")
 
 
+#: (what it does, command line) shown under 'examples:' in the help; tests parse each one
+EXAMPLES = (
+    ("upload to the built-in simulated vehicle: backup, upload, verify",
+     "uavspline upload missions/climb-steps.waypoints --connect sim"),
+    ("to ArduPlane SITL's second serial port, backup saved where you say",
+     "uavspline upload circuit-dense.waypoints --connect tcp:127.0.0.1:5762 --backup before.waypoints"),
+)
+
+
 def register(subparsers) -> None:
     p = subparsers.add_parser(
         "upload", help=HELP,
