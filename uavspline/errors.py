@@ -118,3 +118,17 @@ class VehicleBusyError(UavsplineError):
     """The vehicle is flying its mission in AUTO; uploading now is refused (use --force)."""
 
     exit_code = 22
+
+
+class SitlError(UavsplineError):
+    """ArduPlane SITL cannot be run: no binary given or found, the file is not an executable,
+    it exits or never listens at boot, or no free instance is left. The message names the path."""
+
+    exit_code = 30
+
+
+class SitlFlightError(SitlError):
+    """A SITL flight did not happen as asked: the vehicle would not arm or take AUTO, the
+    simulator stopped answering or exited mid-flight."""
+
+    exit_code = 31

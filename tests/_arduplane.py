@@ -1,0 +1,30 @@
+"""Where the tests find real ArduPlane SITL, and how they skip without it.
+
+The binary is read from ``../shared/sitl/arduplane`` relative to the repository root (every
+developer machine and CI have it; a user's clone does not, and those tests skip with the reason).
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+SITL_DIR = REPO.parent / "shared" / "sitl"
+SITL_BINARY = SITL_DIR / "arduplane"
+MISSIONS = REPO / "missions"
+REAL_MISSIONS = REPO.parent / "shared" / "missions-real"
+#: Fast enough to keep the suite short, slow enough for ArduPlane's 50 Hz loop on a busy machine.
+SPEEDUP = 30.0
+
+
+def have_sitl() -> bool:
+    return SITL_BINARY.is_file()
+
+
+def require_sitl() -> Path:
+    """The binary's path, or skip the calling test with the reason."""
+    if not have_sitl():
+        pytest.skip(f"ArduPlane SITL not found at {SITL_BINARY} (the real autopilot these tests "
+                    "fly; see ../shared/sitl/README.md)")
+    return SITL_BINARY
