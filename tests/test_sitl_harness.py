@@ -216,3 +216,43 @@ def test_ctrl_c_or_sigterm_to_the_owner_stops_sitl(sig):
         if owner.poll() is None:
             owner.kill()
             owner.wait()
+
+
+def _short_mission():
+    """Home at CMAC, a takeoff, three waypoints (about 1.6 km): a minute of flight."""
+    return Mission.from_items([
+        _wp(-35.363262, 149.165237, 584.0, frame=FRAME_GLOBAL),
+        MissionItem(seq=0, command=NAV_TAKEOFF, frame=3, param1=15.0, alt_m=40.0),
+        _wp(-35.3590, 149.1652, 60.0), _wp(-35.3590, 149.1700, 60.0), _wp(-35.3630, 149.1700, 60.0)])
+
+
+@pytest.mark.sitl
+def test_fly_mission_flies_to_mission_complete_and_records_the_held_mission(tmp_path):
+    from uavspline.logs import read_tlog
+    from uavspline.sitl import fly_mission
+
+    binary = require_sitl()
+    m = _short_mission()
+    flight = fly_mission(m, tmp_path / "f.tlog", binary=binary, speedup=SPEEDUP, time_limit_s=600)
+    assert flight.record.end == "mission complete", flight.record.statustexts
+    assert flight.home.source == "home item"
+    log = read_tlog(flight.tlog_path)
+    # the last download before the flight is the held mission, the same as the harness's
+    held = [t.mission for t in log.downloads if t.mission is not None][-1]
+    assert [it.command for it in held.items] == [it.command for it in m.items]
+    assert held.items[1:] == flight.held.items[1:]
+    # flight time from the vehicle's clock: ~1.6 km at 22 m/s plus the climb-out
+    assert 50 < flight.record.flight_time_s < 300
+    t = log.track.t_s
+    assert len(t) > 5 * flight.record.flight_time_s  # 10 Hz asked; some before the fix lack lat/lon
+
+
+@pytest.mark.sitl
+def test_fly_mission_stops_at_the_flight_time_limit(tmp_path):
+    from uavspline.sitl import fly_mission
+
+    binary = require_sitl()
+    flight = fly_mission(_short_mission(), tmp_path / "f.tlog", binary=binary, speedup=SPEEDUP,
+                         time_limit_s=20)
+    assert flight.record.end == "time limit"
+    assert 20 <= flight.record.flight_time_s < 21

@@ -795,9 +795,10 @@ class SitlInstance:
         samples = 0
         last_pos_wall = time.monotonic()
         end = None
-        while end is None:
+        linger_until = None  # AUTO left or disarmed: read on briefly for the texts that explain it
+        while end is None or (linger_until is not None and time.monotonic() < linger_until):
             self._check_alive("flight")
-            msg = self.link.recv_match(blocking=True, timeout=0.2)
+            msg = self.link.recv_match(blocking=True, timeout=0.1)
             now = time.monotonic()
             if msg is None:
                 if now - last_pos_wall > stall_timeout_s:
@@ -815,19 +816,21 @@ class SitlInstance:
                 last_pos_wall = now
                 if progress is not None:
                     progress(t_now - t_start, time_limit_s)
-                if time_limit_s is not None and t_now - t_start >= time_limit_s:
+                if end is None and time_limit_s is not None and t_now - t_start >= time_limit_s:
                     end = "time limit"
             elif kind == "STATUSTEXT":
                 text = str(msg.text).split("\x00")[0]
                 texts.append(text)
                 self._say(f"sitl: {text}")
-                if "mission complete" in text.lower():
-                    end = "mission complete"
-            elif kind == "HEARTBEAT" and msg.get_srcComponent() == tc:
+                if "mission complete" in text.lower() and end in (None, "mode changed"):
+                    end, linger_until = "mission complete", None
+            elif kind == "HEARTBEAT" and msg.get_srcComponent() == tc and end is None:
+                # ArduPlane's heartbeat can overtake the "Mission complete" text that goes with
+                # the switch to RTL: linger half a second (wall) for it
                 if not (msg.base_mode & MAV_MODE_FLAG_SAFETY_ARMED):
-                    end = "disarmed"
+                    end, linger_until = "disarmed", now + 0.5
                 elif msg.custom_mode != ARDUPLANE_MODE_AUTO:
-                    end = "mode changed"
+                    end, linger_until = "mode changed", now + 0.5
         if t_start is None:
             raise SitlFlightError("SITL flew without reporting a position")
         self.tlog.flush()
