@@ -245,3 +245,174 @@ def test_plan_round_trip_property(rows, jump_to):
     back = parse_plan(text)
     assert back == m
     assert format_plan(back) == text
+
+
+# --- QGroundControl's altitude modes, null altitudes, its own form on write --------------------
+# The plan below is written as QGroundControl 4.x saves one (keys sorted, every SimpleItem that
+# specifies an altitude with AltitudeMode/Altitude/AMSLAltAboveTerrain, null for NaN): home
+# without a terrain height, items in modes 1-4 in frames 3/0/10, params[6] null where QGC leaves
+# it so, speed items (QGC's speed section: DO_CHANGE_SPEED, airspeed, no throttle change) and the
+# four loiters. Its expected .waypoints was checked by hand against the rules in the module doc.
+
+QGC_MODES = GOLDEN / "qgc-altitude-modes.plan"
+
+
+def _qgc_doc():
+    return json.loads(QGC_MODES.read_text())
+
+
+def test_qgc_plan_reads_every_altitude_mode_as_qgc_does():
+    m = read_mission(QGC_MODES)
+    raw = _qgc_doc()["mission"]["items"]
+    assert len(m) == len(raw) + 1
+    # home [lat, lon, null]: QGC's PlannedHomePositionAltitude without terrain data, 0
+    assert (m.items[0].lat_deg, m.items[0].lon_deg, m.items[0].alt_m) == (-35.363262, 149.165237, 0.0)
+    for seq, obj in enumerate(raw, start=1):
+        it = m.items[seq]
+        assert (it.command, it.frame) == (obj["command"], obj["frame"])
+        p7 = obj["params"][6]
+        if p7 is not None:
+            assert it.alt_m == p7  # what QGC uploads, whatever the mode
+        elif obj["AltitudeMode"] == 3:
+            assert it.alt_m == obj["AMSLAltAboveTerrain"]  # terrain + Altitude, AMSL
+        else:
+            assert it.alt_m == obj["Altitude"]
+    # the null ones by name: relative 120, calculated above terrain 662.5 AMSL, terrain frame 95
+    assert [m.items[s].alt_m for s in (3, 7, 9)] == [120.0, 662.5, 95.0]
+
+
+def test_qgc_plan_to_waypoints_matches_hand_checked(tmp_path):
+    out = tmp_path / "q.waypoints"
+    write_mission(read_mission(QGC_MODES), out)
+    assert out.read_bytes() == (GOLDEN / "qgc-altitude-modes.plan.expected.waypoints").read_bytes()
+
+
+@pytest.mark.parametrize("global_mode", [0, 1, 2, 3, 4])
+def test_qgc_round_trip_is_exact_in_every_global_mode(global_mode, tmp_path):
+    doc = _qgc_doc()
+    doc["mission"]["globalPlanAltitudeMode"] = global_mode
+    src = tmp_path / "in.plan"
+    src.write_text(json.dumps(doc, indent=4))
+    out = tmp_path / "out.plan"
+    write_mission(read_mission(src), out)
+    assert json.loads(out.read_text()) == doc  # same JSON values: nulls, modes, home null
+    assert read_mission(out) == read_mission(src)
+
+
+def test_item_altitude_mode_0_and_5_take_altitude_when_params6_is_null(tmp_path):
+    # QGC writes a per-item mode 1-4; 0 (mixed) and 5 (none) are read like them: Altitude is what
+    # _altitudeChanged puts into param7 in every mode but 3
+    for mode in (0, 5):
+        obj = _si(alt=None, jid=1)
+        obj.update({"AltitudeMode": mode, "Altitude": 75, "AMSLAltAboveTerrain": None})
+        text = _plan([obj])
+        m = parse_plan(text)
+        assert m.items[1].alt_m == 75.0
+        assert json.loads(format_plan(m)) == json.loads(text)
+
+
+def test_params6_wins_over_altitude_when_both_are_set():
+    obj = _si(alt=130)
+    obj.update({"AltitudeMode": 1, "Altitude": 75, "AMSLAltAboveTerrain": None})
+    assert parse_plan(_plan([obj])).items[1].alt_m == 130.0  # the value QGC uploads
+
+
+def test_calc_above_terrain_without_terrain_height_is_refused(tmp_path):
+    obj = _si(alt=None, frame=0)
+    obj.update({"AltitudeMode": 3, "Altitude": 80, "AMSLAltAboveTerrain": None})
+    text = _plan([_si(), obj])
+    e = _err(tmp_path, text)
+    assert e.line == _line_of(text, "{", 3)
+    assert "mission.items[1]: AltitudeMode 3 (calculated above terrain) with params[6] and " \
+           "AMSLAltAboveTerrain null" in str(e) and "80 m" in str(e)
+
+
+def test_unknown_altitude_mode_is_refused(tmp_path):
+    obj = _si(alt=None)
+    obj.update({"AltitudeMode": 7, "Altitude": 80, "AMSLAltAboveTerrain": None})
+    e = _err(tmp_path, _plan([obj]))
+    assert "mission.items[0]: AltitudeMode 7 is not one of QGroundControl's (0-5)" in str(e)
+
+
+def test_relative_item_with_params6_and_altitude_null_is_refused(tmp_path):
+    obj = _si(alt=None)
+    obj.update({"AltitudeMode": 1, "Altitude": None, "AMSLAltAboveTerrain": None})
+    e = _err(tmp_path, _plan([obj]))
+    assert "item 1: altitude is nan but command 16 needs a position" in str(e)
+
+
+def test_home_with_null_latitude_is_refused(tmp_path):
+    text = _plan([_si()], home=(None, 149.1, None))
+    e = _err(tmp_path, text)
+    assert "mission.plannedHomePosition: latitude is null" in str(e)
+
+
+def test_null_home_altitude_writes_back_null_until_home_changes():
+    m = parse_plan(_plan([_si()], home=(-35.36, 149.16, None)))
+    assert m.items[0].alt_m == 0.0
+    assert json.loads(format_plan(m))["mission"]["plannedHomePosition"] == [-35.36, 149.16, None]
+    moved = Mission(items=(replace(m.items[0], alt_m=584.0),) + m.items[1:], has_home=True, meta=m.meta)
+    assert json.loads(format_plan(moved))["mission"]["plannedHomePosition"] == [-35.36, 149.16, 584]
+
+
+def test_new_items_are_written_in_qgc_form_with_mode_from_frame():
+    items = [MissionItem(seq=0, command=16, frame=0, lat_deg=-35.36, lon_deg=149.16, alt_m=584.0)]
+    for frame in (3, 0, 10):
+        items.append(MissionItem(seq=0, command=16, frame=frame, lat_deg=-35.361, lon_deg=149.161,
+                                 alt_m=100.5, param4=math.nan))
+    items.append(MissionItem(seq=0, command=178, frame=2, param1=0, param2=25, param3=-1))
+    items.append(MissionItem(seq=0, command=19, frame=3, param1=30, param3=60, lat_deg=-35.37, lon_deg=149.17,
+                             alt_m=90.0))
+    doc = json.loads(format_plan(Mission.from_items(items)))
+    out = doc["mission"]["items"]
+    assert [o.get("AltitudeMode") for o in out] == [1, 2, 4, None, 1]
+    for o in (out[0], out[1], out[2], out[4]):
+        assert set(o) == {"AMSLAltAboveTerrain", "Altitude", "AltitudeMode", "autoContinue", "command",
+                          "doJumpId", "frame", "params", "type"}
+        assert o["Altitude"] == o["params"][6] and o["AMSLAltAboveTerrain"] is None
+    assert set(out[3]) == {"autoContinue", "command", "doJumpId", "frame", "params", "type"}
+    assert out[0]["params"][3] is None  # NaN yaw: null, as QGC writes it
+
+
+def test_smoothed_qgc_plan_keeps_the_untouched_items_as_qgc_wrote_them(tmp_path):
+    from uavspline.cli import main
+
+    out = tmp_path / "smooth.plan"
+    assert main(["smooth", str(QGC_MODES), "-o", str(out), "--airspeed", "22", "-q"]) == 0
+    src = _qgc_doc()
+    doc = json.loads(out.read_text())
+    assert doc["mission"]["plannedHomePosition"] == src["mission"]["plannedHomePosition"]
+    assert doc["mission"]["globalPlanAltitudeMode"] == 0
+    smoothed = read_mission(out)
+    orig = read_mission(QGC_MODES)
+    kept = {it.with_seq(0) for it in orig.items[1:]}
+    by_content = {}
+    for k, obj in enumerate(src["mission"]["items"]):
+        by_content.setdefault(orig.items[k + 1].with_seq(0), obj)
+    n_kept = 0
+    for it, obj in zip(smoothed.items[1:], doc["mission"]["items"]):
+        assert obj["doJumpId"] == it.seq
+        if it.with_seq(0) in kept:
+            # moved (items were inserted before it) but unchanged: its JSON as read, renumbered
+            n_kept += 1
+            assert {**by_content[it.with_seq(0)], "doJumpId": it.seq} == obj
+        elif it.command == 16:
+            # a dense waypoint: QGC's form, mode from its frame
+            assert obj["AltitudeMode"] == {3: 1, 0: 2, 10: 4}[it.frame]
+            assert obj["Altitude"] == obj["params"][6] == it.alt_m
+    # takeoff, both speed items, the loiters and the land at least
+    assert n_kept >= 7
+
+
+def test_cli_refuses_calc_above_terrain_without_height_and_writes_nothing(tmp_path, capsys):
+    from uavspline.cli import main
+
+    obj = _si(alt=None, frame=0)
+    obj.update({"AltitudeMode": 3, "Altitude": 80, "AMSLAltAboveTerrain": None})
+    src = tmp_path / "t.plan"
+    src.write_text(_plan([obj]))
+    out = tmp_path / "t.waypoints"
+    rc = main(["smooth", str(src), "-o", str(out), "--airspeed", "22"])
+    err = capsys.readouterr().err.strip()
+    assert rc == MissionFormatError.exit_code and not out.exists()
+    assert len(err.splitlines()) == 1 and "AltitudeMode 3 (calculated above terrain)" in err

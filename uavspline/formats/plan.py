@@ -10,14 +10,33 @@ upload to PX4, drop item 0 and subtract 1 from each DO_JUMP target, as QGC does.
 Kept on rewrite (``Mission.meta["plan"]``): every top-level key (``geoFence``, ``rallyPoints``,
 ``groundStation``, unknown keys) and every key of ``mission`` other than ``items``
 (``cruiseSpeed``, ``hoverSpeed``, ``firmwareType``, ``vehicleType``, ``globalPlanAltitudeMode``,
-...) untouched. A SimpleItem's own extra keys (``Altitude``, ``AltitudeMode``, ...) and a
-ComplexItem (survey, corridor scan, structure scan) are written back as they were as long as
-the items they produced are unchanged; otherwise the changed items are written as SimpleItems.
+...) untouched. A SimpleItem (with its own extra keys) and a ComplexItem (survey, corridor scan,
+structure scan) are written back as they were as long as the items they produced are unchanged;
+otherwise the changed items are written as SimpleItems.
 
 ComplexItems are read through the generated items QGC saves in
 ``TransectStyleComplexItem.Items``; a ComplexItem without them (e.g. ``fwLandingPattern``) is
 refused with a message naming it. ``null`` params read as NaN and NaN writes as ``null``.
 A ``.plan`` has no "current" flag: items read with ``current = 0``.
+
+Altitudes as QGroundControl reads them (``SimpleMissionItem::load``, ``_altitudeChanged``,
+``_terrainAltChanged``; the modes are ``QGroundControlQmlGlobal::AltMode``, see
+:data:`ALT_MODES`): a SimpleItem that specifies an altitude carries ``AltitudeMode``,
+``Altitude`` (what the user typed, in the mode's reference) and ``AMSLAltAboveTerrain``
+(terrain height + ``Altitude``, once QGC had terrain data). ``params[6]`` is what QGC uploads and
+is used when set. When it is ``null``, it is what QGC would put there: ``AMSLAltAboveTerrain`` in
+mode 3 (calculated above terrain, frame 0), ``Altitude`` in every other mode. Mode 3 with neither
+is refused (the terrain height is not in the file; QGC itself will not upload such an item).
+A ``plannedHomePosition`` altitude of ``null`` (QGC without a terrain height for home) reads as
+0 m, the value QGC's ``PlannedHomePositionAltitude`` has then and uploads as item 0; it writes
+back as ``null`` while home is unchanged.
+
+Written back in QGC's own form: an item that is unchanged (same fields, wherever it moved)
+is written as the JSON object it was read from (``doJumpId`` = its new seq; a DO_JUMP's target
+updated), so a QGC plan read and written is the same JSON; a new or changed item is a SimpleItem
+as QGC saves one, with ``AltitudeMode``/``Altitude``/``AMSLAltAboveTerrain`` when its command
+specifies an altitude (mode from the frame: 0 -> 2 absolute, 3 -> 1 relative, 10 -> 4 terrain
+frame; ``AMSLAltAboveTerrain`` ``null``, as QGC has it without terrain data).
 """
 from __future__ import annotations
 
@@ -28,7 +47,8 @@ import json.decoder
 import json.scanner
 import math
 import os
-from dataclasses import replace
+from dataclasses import fields, replace
+from operator import attrgetter
 from typing import Any
 
 from uavspline.errors import MissionFormatError
@@ -37,7 +57,28 @@ from uavspline.home import with_home
 from uavspline.mission import DO_JUMP, FRAME_GLOBAL, NAV_WAYPOINT, Mission, MissionItem
 from uavspline.validate import validate_mission
 
-_SIMPLE_KEYS = ("autoContinue", "command", "doJumpId", "frame", "params", "type", "coordinate")
+#: QGroundControl's altitude modes (``QGroundControlQmlGlobal::AltMode``, the ``AltitudeMode`` of
+#: a SimpleItem and the plan's ``globalPlanAltitudeMode``).
+ALT_MODES = {
+    0: "mixed",                      # a plan whose items each have their own mode
+    1: "relative",                   # frame 3: Altitude above home
+    2: "absolute",                   # frame 0: Altitude AMSL
+    3: "calculated above terrain",   # frame 0: params[6] = AMSLAltAboveTerrain = terrain + Altitude
+    4: "terrain frame",              # frame 10: Altitude above terrain, the autopilot follows it
+    5: "none",                       # a distance unrelated to the ground
+}
+ALT_MODE_CALC_ABOVE_TERRAIN = 3
+
+#: The mode QGC gives an item by its frame (its constructor from a vehicle's item; the int
+#: frames as their plain twins).
+MODE_OF_FRAME = {0: 2, 5: 2, 3: 1, 6: 1, 10: 4, 11: 4}
+
+#: Commands whose SimpleItem QGC saves with the altitude keys (``specifiesCoordinate`` or
+#: ``specifiesAltitudeOnly`` in its MavCmdInfoCommon.json).
+QGC_SPECIFIES_ALTITUDE = frozenset({16, 17, 18, 19, 21, 22, 31, 81, 82, 84, 85, 179, 189, 195, 201,
+                                    30, 113})
+
+_ALT_KEYS = ("AltitudeMode", "Altitude", "AMSLAltAboveTerrain")
 
 
 class _Obj(dict):
@@ -107,10 +148,33 @@ def _simple_item(obj: Any, where: str, path, default_line) -> tuple[MissionItem,
         raise MissionFormatError(f"{where}: autoContinue is not a boolean: {auto!r}", path=path, line=line)
     jump_id = obj.get("doJumpId")
     jump_id = None if jump_id is None else _int(jump_id, f"{where}: doJumpId", path, line)
+    alt_m = p[6] if math.isfinite(p[6]) else _qgc_param7(obj, p[6], where, path, line)
     item = MissionItem(seq=0, command=command, frame=frame, current=0,
                        param1=p[0], param2=p[1], param3=p[2], param4=p[3],
-                       lat_deg=p[4], lon_deg=p[5], alt_m=p[6], autocontinue=int(bool(auto)))
+                       lat_deg=p[4], lon_deg=p[5], alt_m=alt_m, autocontinue=int(bool(auto)))
     return item, jump_id, (p[0] if command == DO_JUMP else None)
+
+
+def _qgc_param7(obj: dict, param7: float, where: str, path, line) -> float:
+    """The altitude QGC flies for a SimpleItem whose ``params[6]`` is null (see module doc)."""
+    if not any(key in obj for key in _ALT_KEYS):
+        return param7
+    mode_v = obj.get("AltitudeMode")
+    mode = None if mode_v is None else _int(mode_v, f"{where}: AltitudeMode", path, line)
+    if mode is not None and mode not in ALT_MODES:
+        raise MissionFormatError(f"{where}: AltitudeMode {mode} is not one of QGroundControl's "
+                                 f"(0-{max(ALT_MODES)})", path=path, line=line)
+    altitude = _num(obj.get("Altitude"), f"{where}: Altitude", path, line)
+    amsl = _num(obj.get("AMSLAltAboveTerrain"), f"{where}: AMSLAltAboveTerrain", path, line)
+    if mode == ALT_MODE_CALC_ABOVE_TERRAIN:
+        if math.isfinite(amsl):
+            return amsl
+        raise MissionFormatError(
+            f"{where}: AltitudeMode 3 (calculated above terrain) with params[6] and AMSLAltAboveTerrain "
+            f"null: the terrain height under it, which QGroundControl adds to Altitude ({altitude:g} m), "
+            "is not in the plan; open it in QGroundControl with terrain data and save it again",
+            path=path, line=line)
+    return altitude
 
 
 def parse_plan(text: str, path: str | None = None) -> Mission:
@@ -150,6 +214,12 @@ def _from_doc(doc: Any, path: str | None) -> Mission:
         raise MissionFormatError("mission.plannedHomePosition is missing or not [lat, lon, alt]",
                                  path=path, line=mline)
     hlat, hlon, halt = (_num(v, "mission.plannedHomePosition", path, mline) for v in home)
+    for name, v in (("latitude", hlat), ("longitude", hlon)):
+        if not math.isfinite(v):
+            raise MissionFormatError(f"mission.plannedHomePosition: {name} is null", path=path, line=mline)
+    home_alt_null = not math.isfinite(halt)
+    if home_alt_null:
+        halt = 0.0  # QGC's PlannedHomePositionAltitude without a terrain height (see module doc)
     raw_items = mission_obj.get("items")
     if not isinstance(raw_items, list):
         raise MissionFormatError("mission.items is missing or not a list", path=path, line=mline)
@@ -159,7 +229,7 @@ def _from_doc(doc: Any, path: str | None) -> Mission:
     lines: list[int | None] = [mline]
     jump_ids: list[int | None] = [0]
     jump_targets: list[tuple[int, float]] = []  # (index in items, target doJumpId)
-    simple_extras: dict[int, tuple[MissionItem, dict]] = {}
+    simple_json: dict[int, dict] = {}  # seq -> the SimpleItem's JSON as read
     complex_items: list[dict] = []
     for k, obj in enumerate(raw_items):
         where = f"mission.items[{k}]"
@@ -167,9 +237,7 @@ def _from_doc(doc: Any, path: str | None) -> Mission:
         kind = obj.get("type") if isinstance(obj, dict) else None
         if kind == "SimpleItem":
             item, jid, target = _simple_item(obj, where, path, mline)
-            extras = {key: _plain(v) for key, v in obj.items() if key not in _SIMPLE_KEYS}
-            if extras:
-                simple_extras[len(items)] = extras
+            simple_json[len(items)] = obj
             if target is not None:
                 jump_targets.append((len(items), target))
             items.append(item)
@@ -222,14 +290,28 @@ def _from_doc(doc: Any, path: str | None) -> Mission:
     # What is written back unchanged as long as the items it belongs to are unchanged.
     for c in complex_items:
         c["items"] = tuple(items[c["start"]:c["start"] + c.pop("count")])
-    extras_by_seq = {seq: (items[seq], extras) for seq, extras in simple_extras.items()}
+    # By seq (the same place) first, then by content (an item that moved when others were inserted).
+    # (json.loads made these objects; they are never changed, the writer copies what it edits)
+    by_seq = {seq: (_content_key(items[seq]), obj) for seq, obj in simple_json.items()}
+    originals: dict[tuple, dict] = {}
+    for key, obj in by_seq.values():
+        originals.setdefault(key, obj)
     top = _plain({key: v for key, v in doc.items() if key != "mission"})
     mission_rest = _plain({key: v for key, v in mission_obj.items() if key != "items"})
     meta = {"format": "plan",
-            "plan": {"top": top, "mission": mission_rest,
-                     "complex": complex_items, "simple_extras": extras_by_seq}}
+            "plan": {"top": top, "mission": mission_rest, "complex": complex_items,
+                     "by_seq": by_seq, "originals": originals,
+                     "home_alt_null": (items[0] if home_alt_null else None)}}
     mission = Mission(items=tuple(items), has_home=True, meta=meta)
     return validate_mission(mission, path=path, lines=lines)
+
+
+_CONTENT_FIELDS = attrgetter(*(f.name for f in fields(MissionItem) if f.name != "seq"))
+
+
+def _content_key(it: MissionItem) -> tuple:
+    """Every field but seq, NaN made comparable (as :class:`MissionItem` compares)."""
+    return tuple("nan" if v != v else v for v in _CONTENT_FIELDS(it))
 
 
 def _plain(v: Any) -> Any:
@@ -255,11 +337,24 @@ def _json_num(x: float) -> Any:
     return int(x) if x.is_integer() and abs(x) < 2 ** 53 else x
 
 
-def _simple_json(it: MissionItem, extras: dict | None) -> dict:
+def _simple_json(it: MissionItem, original: dict | None = None) -> dict:
+    """The SimpleItem of ``it`` as QGC saves it; ``original`` is the JSON it was read from when
+    ``it`` is unchanged (written as it was, renumbered)."""
+    if original is not None:
+        obj = dict(original)  # shallow: only the copy's own keys are set below
+        obj["doJumpId"] = int(it.seq)
+        if it.command == DO_JUMP:
+            # the target's seq, which is its doJumpId
+            obj["params"] = [_json_num(it.param1)] + list(original["params"][1:])
+        return obj
     params = [it.param1, it.param2, it.param3, it.param4, it.lat_deg, it.lon_deg, it.alt_m]
-    obj: dict[str, Any] = dict(extras or {})
-    obj.update({"autoContinue": bool(it.autocontinue), "command": int(it.command), "doJumpId": int(it.seq),
-                "frame": int(it.frame), "params": [_json_num(p) for p in params], "type": "SimpleItem"})
+    obj: dict[str, Any] = {"autoContinue": bool(it.autocontinue), "command": int(it.command),
+                           "doJumpId": int(it.seq), "frame": int(it.frame),
+                           "params": [_json_num(p) for p in params], "type": "SimpleItem"}
+    mode = MODE_OF_FRAME.get(int(it.frame))
+    if it.command in QGC_SPECIFIES_ALTITUDE and mode is not None:
+        # SimpleMissionItem::save; without terrain data QGC has no AMSLAltAboveTerrain (NaN)
+        obj.update({"AltitudeMode": mode, "Altitude": _json_num(it.alt_m), "AMSLAltAboveTerrain": None})
     return dict(sorted(obj.items()))  # QGC writes keys sorted
 
 
@@ -285,7 +380,7 @@ def format_plan(mission: Mission) -> str:
     items = mission.items
     home = items[0]
     complex_at = {c["start"]: c for c in info.get("complex", ())}
-    extras = info.get("simple_extras", {})
+    by_seq, originals = info.get("by_seq", {}), info.get("originals", {})
     out_items: list[dict] = []
     i = 1
     while i < len(items):
@@ -294,11 +389,13 @@ def format_plan(mission: Mission) -> str:
             out_items.append(copy.deepcopy(c["json"]))
             i += len(c["items"])
             continue
-        orig = extras.get(i)
-        out_items.append(_simple_json(items[i], orig[1] if orig and orig[0] == items[i] else None))
+        same, key = by_seq.get(i), _content_key(items[i]) if originals else None
+        original = same[1] if same is not None and same[0] == key else originals.get(key)
+        out_items.append(_simple_json(items[i], original))
         i += 1
     rest["items"] = out_items
-    rest["plannedHomePosition"] = [_json_num(home.lat_deg), _json_num(home.lon_deg), _json_num(home.alt_m)]
+    home_alt = math.nan if info.get("home_alt_null") == home else home.alt_m
+    rest["plannedHomePosition"] = [_json_num(home.lat_deg), _json_num(home.lon_deg), _json_num(home_alt)]
     top["mission"] = dict(sorted(rest.items()))
     top = dict(sorted(top.items()))
     return json.dumps(top, indent=4, allow_nan=False) + "\n"
