@@ -30,14 +30,18 @@ def test_building_the_parser_imports_no_heavy_library():
 
 
 def test_check_imports_neither_scipy_nor_matplotlib():
+    # `check -q` (the findings only) stays light; without -q it also smooths the mission to
+    # print the fidelity `smooth` would give (issue 12), which needs scipy but no plotting or link
     mission = ROOT / "missions" / "circuit-sharp.waypoints"
-    loaded = _modules_after(
-        "import contextlib, io\nfrom uavspline.cli import main\n"
-        "with contextlib.redirect_stdout(io.StringIO()):\n"
-        f"    rc = main(['check', {str(mission)!r}, '--airspeed', '22'])\n"
-        "assert rc in (0, 1), rc")
-    assert "numpy" in loaded  # it really ran the check
-    assert not loaded & {"scipy", "matplotlib", "pymavlink", "mavsdk"}
+    for quiet, heavy in ((["-q"], {"scipy", "matplotlib", "pymavlink", "mavsdk"}),
+                         ([], {"matplotlib", "pymavlink", "mavsdk"})):
+        loaded = _modules_after(
+            "import contextlib, io\nfrom uavspline.cli import main\n"
+            "with contextlib.redirect_stdout(io.StringIO()):\n"
+            f"    rc = main(['check', {str(mission)!r}, '--airspeed', '22'] + {quiet!r})\n"
+            "assert rc in (0, 1), rc")
+        assert "numpy" in loaded  # it really ran the check
+        assert not loaded & heavy, sorted(loaded & heavy)
 
 
 def test_import_uavspline_is_light_and_public_names_load_on_access():

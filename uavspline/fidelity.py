@@ -659,23 +659,6 @@ class FidelityReport:
                       "bins_followed": x.bins_followed, "share": x.share} for x in self.legs],
         }
 
-    def summary(self) -> str:
-        """One line: excursion, length ratio, worst waypoint, mean and worst leg share."""
-        parts = [f"excursion {self.excursion_m:.0f} m"
-                 + (f" ({self.excursion_turn_radii:.1f} turn radii)" if self.turn_radius_m else "")]
-        if self.length_ratio is not None:
-            parts.append(f"length x{self.length_ratio:.2f} the drawn route")
-        w = self.worst_waypoint
-        if w is not None:
-            parts.append(f"worst waypoint {w.distance_m:.1f} m (seq {w.seq})")
-        if self.legs:
-            g = self.worst_leg
-            parts.append(f"legs >= {self.min_leg_m:.0f} m followed {100 * self.leg_share_mean:.0f} % on average, "
-                         f"worst {100 * g.share:.0f} % ({g.from_seq}->{g.to_seq})")
-        else:
-            parts.append(f"no drawn leg >= {self.min_leg_m:.0f} m")
-        return "fidelity to the drawn mission: " + "; ".join(parts)
-
 
 # --------------------------------------------------------------------------- entry points
 

@@ -118,6 +118,33 @@ class SmoothMissionResult:
     report: dict = field(repr=False)
     timings_s: dict = field(default_factory=dict, repr=False, compare=False)
 
+    @functools.cached_property
+    def fidelity(self):
+        """How well the smoothed mission serves the drawn one (:mod:`uavspline.fidelity`).
+
+        A :class:`~uavspline.fidelity.FidelityReport` of the smoothed mission's route against
+        the input's drawn route, in :attr:`frame`, with the excursion also in turn radii; None
+        when the mission has no positioned nav item. Computed on first use, not by
+        :func:`smooth_mission` (a 10,000-waypoint mission takes about 0.9 s more).
+        """
+        from uavspline.fidelity import mission_fidelity
+
+        if self.frame is None or not any(it.is_nav and it.has_position for it in self.mission.items[1:]):
+            return None
+        try:
+            return mission_fidelity(self.original, self.mission, self.frame,
+                                    turn_radius_m=self.report["limits"]["turn_radius_m"])
+        except InputError:
+            return None  # nothing positioned to score
+
+    def report_with_fidelity(self) -> dict:
+        """:attr:`report` with the ``fidelity`` block (:meth:`FidelityReport.to_dict`, or None):
+        the report ``smooth --report`` writes."""
+        rep = dict(self.report)
+        fid = self.fidelity
+        rep["fidelity"] = None if fid is None else fid.to_dict()
+        return rep
+
 
 def _limit_values(limits) -> dict:
     """The numbers the pipeline needs from a :class:`uavspline.limits.Limits`."""

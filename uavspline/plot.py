@@ -32,10 +32,13 @@ def render_smoothing_png(result, title: str = "", dpi: int = 130) -> bytes:
     import matplotlib.pyplot as plt
     from matplotlib.gridspec import GridSpec
 
+    from uavspline.fidelity import drawn_route
+
     rep = result.report
     lim = rep["limits"]
     k_h, k_v = lim["k_h_1_m"], lim["k_v_1_m"]
     frame = result.frame
+    fid = result.fidelity if result.original is not None else None
 
     fig = plt.figure(figsize=(15, 8.2), constrained_layout=True)
     gs = GridSpec(2, 2, figure=fig, width_ratios=[1.15, 1.0])
@@ -50,7 +53,8 @@ def render_smoothing_png(result, title: str = "", dpi: int = 130) -> bytes:
                if it.is_nav and it.has_position and not (orig.has_home and i == 0)]
         if pos:
             e, n, _ = frame.geodetic_to_enu([p.lat_deg for p in pos], [p.lon_deg for p in pos], 0.0)
-            ax_plan.plot(e, n, "-", color="#9e9e9e", lw=1.2, zorder=1, label="original legs")
+            if fid is None:
+                ax_plan.plot(e, n, "-", color="#9e9e9e", lw=1.2, zorder=1, label="original legs")
             ax_plan.plot(e, n, "o", ms=3.5, mfc="white", mec="#7f7f7f", zorder=2)
             anchors = {orig.items[i].seq for i in result.split.anchors}
             for p, x, y in zip(pos, e, n):
@@ -61,6 +65,8 @@ def render_smoothing_png(result, title: str = "", dpi: int = 130) -> bytes:
             h = orig.items[0]
             he, hn, _ = frame.geodetic_to_enu([h.lat_deg], [h.lon_deg], 0.0)
             ax_plan.plot(he, hn, marker="^", ms=10, color="black", ls="none", zorder=5, label="home")
+    if fid is not None:
+        _draw_fidelity(ax_plan, fid, drawn_route(orig, frame))
     first = True
     for rr in result.runs:
         if rr.path is None:
@@ -127,11 +133,44 @@ def render_smoothing_png(result, title: str = "", dpi: int = 130) -> bytes:
 
     sub = (f"{rep['items_in']} items in → {rep['items_out']} out, {rep['dense_item_count']} dense waypoints "
            f"(lower bound {rep['lower_bound']:.0f}); deviation max {rep['deviation_max_m']:.1f} m")
+    if fid is not None:
+        sub += f"\nfidelity: excursion {fid.excursion_m:.0f} m"
+        if fid.length_ratio is not None:
+            sub += f", length ×{fid.length_ratio:.2f}"
+        if fid.worst_waypoint is not None:
+            sub += f", worst waypoint {fid.worst_waypoint.distance_m:.1f} m (seq {fid.worst_waypoint.seq})"
+        if fid.legs:
+            sub += (f", legs ≥ {fid.min_leg_m:.0f} m followed {100 * fid.leg_share_mean:.0f} % "
+                    f"(worst {100 * fid.worst_leg.share:.0f} %)")
     fig.suptitle((title + "\n" if title else "") + sub, fontsize=11)
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=dpi)
     plt.close(fig)
     return buf.getvalue()
+
+
+def _draw_fidelity(ax, fid, route) -> None:
+    """The drawn route, the excursion, each drawn waypoint's distance from the path and each
+    long leg's followed share, on the plan view."""
+    p = route.points_en
+    ax.plot(p[:, 0], p[:, 1], "-", color="#9e9e9e", lw=1.2, zorder=1, label="drawn legs")
+    if fid.excursion_en is not None:
+        (x0, y0), (x1, y1) = fid.excursion_en, fid.excursion_nearest_en
+        ax.plot([x0, x1], [y0, y1], "-", color="#d62728", lw=1.6, zorder=8,
+                label=f"excursion {fid.excursion_m:.0f} m")
+        ax.plot([x0], [y0], "x", color="#d62728", ms=8, mew=2, zorder=8)
+    for w in fid.waypoints:
+        if w.distance_m >= 0.5:  # a waypoint the path passes through needs no number
+            ax.annotate(f"{w.distance_m:.0f} m", (w.east_m, w.north_m), xytext=(4, 4), textcoords="offset points",
+                        fontsize=7, color="#d62728", zorder=7)
+    where = {int(s): i for i, s in enumerate(route.seq)}
+    for g in fid.legs:
+        i = where.get(g.from_seq)
+        if i is None or i + 1 >= len(p):
+            continue
+        mx, my = 0.5 * (p[i] + p[i + 1])
+        ax.annotate(f"{100 * g.share:.0f} %", (mx, my), fontsize=7, color="#2ca02c", ha="center", va="center",
+                    zorder=7, bbox={"boxstyle": "round,pad=0.15", "fc": "white", "ec": "none", "alpha": 0.7})
 
 
 __all__ = ["render_smoothing_png"]

@@ -139,8 +139,31 @@ def summary_lines(result) -> list[str]:
                        f"between the drawn legs: the smoothed path cuts across them, up to "
                        f"{cut[0]:.0f} m from the legs (length {100 * (L1 - L0) / L0:+.0f} %); "
                        f"--max-deviation M refuses such output")
+    out.extend(fidelity_lines(result.fidelity))
     for w in result.warnings:
         out.append(f"warning: {w}")
+    return out
+
+
+def fidelity_lines(fid, prefix: str = "fidelity") -> list[str]:
+    """The fidelity of a smoothed mission to the drawn one, as printed by ``smooth`` and ``check``."""
+    if fid is None:
+        return []
+    line = (f"{prefix}: excursion {fid.excursion_m:.0f} m from the drawn legs"
+            + (f" ({fid.excursion_turn_radii:.1f} turn radii)" if fid.turn_radius_m else ""))
+    if fid.length_ratio is not None:
+        line += f"; length x{fid.length_ratio:.2f} the drawn route"
+    w = fid.worst_waypoint
+    if w is not None:
+        line += f"; worst drawn waypoint passed {w.distance_m:.1f} m away (seq {w.seq})"
+    out = [line]
+    if fid.legs:
+        g = fid.worst_leg
+        out.append(f"{prefix}: {len(fid.legs)} drawn leg(s) >= {fid.min_leg_m:.0f} m followed along their line "
+                   f"{100 * fid.leg_share_mean:.0f} % on average, worst {100 * g.share:.0f} % "
+                   f"(leg {g.from_seq}->{g.to_seq}, {g.length_m:.0f} m)")
+    else:
+        out.append(f"{prefix}: no drawn leg of {fid.min_leg_m:.0f} m or more")
     return out
 
 
@@ -162,7 +185,7 @@ def run(args: argparse.Namespace) -> int:
         png = render_smoothing_png(result, title=os.path.basename(args.input))
     report_text = None
     if args.report:
-        rep = dict(result.report)
+        rep = result.report_with_fidelity()
         rep["input"] = str(args.input)
         rep["limits_used"] = {k: v for k, v in limits.to_dict().items()}
         report_text = json.dumps(_finite(rep), indent=1, allow_nan=False) + "\n"
