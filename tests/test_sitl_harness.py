@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 from pyproj import Geod
 
-from _arduplane import REPO, SPEEDUP, require_sitl
+from _arduplane import REPO, SPEEDUP, require_sitl, short_mission
 from uavspline.errors import SitlError
 from uavspline.mission import FRAME_GLOBAL, NAV_TAKEOFF, NAV_WAYPOINT, Mission, MissionItem
 from uavspline.sitl import (
@@ -218,21 +218,13 @@ def test_ctrl_c_or_sigterm_to_the_owner_stops_sitl(sig):
             owner.wait()
 
 
-def _short_mission():
-    """Home at CMAC, a takeoff, three waypoints (about 1.6 km): a minute of flight."""
-    return Mission.from_items([
-        _wp(-35.363262, 149.165237, 584.0, frame=FRAME_GLOBAL),
-        MissionItem(seq=0, command=NAV_TAKEOFF, frame=3, param1=15.0, alt_m=40.0),
-        _wp(-35.3590, 149.1652, 60.0), _wp(-35.3590, 149.1700, 60.0), _wp(-35.3630, 149.1700, 60.0)])
-
-
 @pytest.mark.sitl
 def test_fly_mission_flies_to_mission_complete_and_records_the_held_mission(tmp_path):
     from uavspline.logs import read_tlog
     from uavspline.sitl import fly_mission
 
     binary = require_sitl()
-    m = _short_mission()
+    m = short_mission()
     flight = fly_mission(m, tmp_path / "f.tlog", binary=binary, speedup=SPEEDUP, time_limit_s=600)
     assert flight.record.end == "mission complete", flight.record.statustexts
     assert flight.home.source == "home item"
@@ -252,7 +244,7 @@ def test_fly_mission_stops_at_the_flight_time_limit(tmp_path):
     from uavspline.sitl import fly_mission
 
     binary = require_sitl()
-    flight = fly_mission(_short_mission(), tmp_path / "f.tlog", binary=binary, speedup=SPEEDUP,
+    flight = fly_mission(short_mission(), tmp_path / "f.tlog", binary=binary, speedup=SPEEDUP,
                          time_limit_s=20)
     assert flight.record.end == "time limit"
     assert 20 <= flight.record.flight_time_s < 21

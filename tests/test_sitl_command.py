@@ -1,0 +1,107 @@
+"""``uavspline sitl``: one clear line without a binary; real ArduPlane flights where
+../shared/sitl/arduplane exists (skipped with the reason elsewhere)."""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+from _arduplane import REPO, SPEEDUP, require_sitl, short_mission
+from uavspline.formats import read_mission, write_mission
+from uavspline.sitl import BINARY_ENV
+
+
+def _run(args, env_extra=None, timeout=300):
+    env = {k: v for k, v in os.environ.items() if k != BINARY_ENV}
+    env.update(env_extra or {})
+    env["PYTHONPATH"] = str(REPO)
+    return subprocess.run([sys.executable, "-m", "uavspline", "sitl", *map(str, args)], cwd=REPO,
+                          capture_output=True, text=True, timeout=timeout, env=env)
+
+
+@pytest.fixture
+def short_file(tmp_path):
+    p = tmp_path / "short.waypoints"
+    write_mission(short_mission(), p)
+    return p
+
+
+def test_no_binary_is_one_line_and_exit_30(short_file):
+    r = _run([short_file])
+    assert r.returncode == 30
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "no ArduPlane SITL binary" in lines[0] and "--binary" in lines[0]
+    assert "Traceback" not in r.stderr and r.stdout == ""
+
+
+def test_missing_binary_path_is_named(short_file, tmp_path):
+    r = _run([short_file, "--binary", tmp_path / "arduplane"])
+    assert r.returncode == 30
+    assert r.stderr.strip() == f"uavspline: error: ArduPlane SITL binary {tmp_path / 'arduplane'} (--binary) does not exist"
+
+
+def test_a_binary_that_will_not_boot_is_one_line_and_leaves_no_process(short_file, tmp_path):
+    fake = tmp_path / "arduplane"
+    fake.write_text("#!/bin/sh\necho 'this is not ArduPlane' >&2\nexit 1\n")
+    fake.chmod(0o755)
+    r = _run([short_file], {BINARY_ENV: str(fake)})
+    assert r.returncode == 30
+    assert r.stderr.strip().splitlines() == [
+        f"uavspline: error: ArduPlane SITL {fake} exited with code 1 during boot: its last output: "
+        "this is not ArduPlane"]
+
+
+def test_a_mission_that_loops_forever_needs_a_time_limit(tmp_path):
+    src = REPO.parent / "shared" / "missions-real" / "CMAC-grid.waypoints"
+    if not src.exists():
+        pytest.skip(f"{src} not here")
+    fake = tmp_path / "arduplane"
+    fake.write_text("#!/bin/sh\nexit 1\n")
+    fake.chmod(0o755)
+    r = _run([src, "--binary", fake])
+    assert r.returncode == 3
+    assert "DO_JUMP repeated forever" in r.stderr and "--time-limit" in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
+
+
+@pytest.mark.sitl
+def test_compare_flies_drawn_and_smoothed_and_scores_both(short_file, tmp_path):
+    binary = require_sitl()
+    out = tmp_path / "out"
+    # --no-verify: ArduPlane stores altitudes in whole centimetres, which the densified climb-out
+    # does not yet match (issue 11 item 1, landing separately)
+    r = _run([short_file, "--binary", binary, "--speedup", SPEEDUP, "--compare", "--no-verify",
+              "--tlog", out.with_suffix(".tlog"), "--json", out.with_suffix(".json"),
+              "--plot", out.with_suffix(".png")])
+    assert r.returncode == 0, r.stderr
+    table = r.stdout[r.stdout.index("items held") - 60:]
+    assert "drawn" in table and "smoothed" in table and "tracking p50/p95/max" in table
+    data = json.loads(out.with_suffix(".json").read_text())
+    drawn, smoothed = data["flights"]
+    assert (drawn["label"], smoothed["label"]) == ("drawn", "smoothed")
+    for f in (drawn, smoothed):
+        assert f["end"] == "mission complete"
+        assert f["tracking"]["samples"] > 100
+        assert f["params"]["ROLL_LIMIT_DEG"] == 45.0
+    assert drawn["items_held"] == 5 and smoothed["items_held"] > 5
+    # the smoothed flight flew what process saved with -o (at the vehicle's precision)
+    saved = read_mission(tmp_path / "out-smoothed.waypoints")
+    from uavspline.logs import read_tlog
+
+    log = read_tlog(tmp_path / "out-smoothed.tlog")
+    held = [t.mission for t in log.downloads if t.mission is not None][-1]
+    assert len(held) == len(saved)
+    for a, b in zip(held.items[1:], saved.items[1:]):
+        assert (a.command, round(a.lat_deg * 1e7), round(a.lon_deg * 1e7)) == \
+            (b.command, round(b.lat_deg * 1e7), round(b.lon_deg * 1e7))
+        assert abs(a.alt_m - b.alt_m) <= 0.01
+    assert out.with_suffix(".png").stat().st_size > 10_000
+    # the log is the product's ordinary input: logcheck scores it
+    lc = subprocess.run([sys.executable, "-m", "uavspline", "logcheck", str(tmp_path / "out-drawn.tlog")],
+                        cwd=REPO, capture_output=True, text=True, timeout=120,
+                        env={**os.environ, "PYTHONPATH": str(REPO)})
+    assert lc.returncode == 0, lc.stderr
+    assert "distance to path" in lc.stdout
