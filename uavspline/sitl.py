@@ -23,7 +23,8 @@ model) as a context-managed :class:`SitlInstance`:
    the raw MAVLink 2 frame), readable by ``pymavlink.mavutil.mavlink_connection`` and
    :func:`uavspline.logs.read_tlog`. Wait until the mission protocol answers; request the
    streams of :data:`STREAMS` at 10 Hz (flight time).
-5. :meth:`SitlInstance.set_params`, :meth:`~SitlInstance.upload` (through
+5. :meth:`SitlInstance.set_params`, :meth:`~SitlInstance.wait_home` (GPS fix: mission item 0
+   is the home from then on), :meth:`~SitlInstance.upload` (through
    :mod:`uavspline.transfer`: the product's own upload and read-back verification),
    :meth:`~SitlInstance.arm` (retried until the EKF and GPS are ready), AUTO (custom mode 10),
    :meth:`~SitlInstance.fly` until the mission is over (AUTO left: ArduPlane switches to RTL at
@@ -74,6 +75,8 @@ ARDUPLANE_MODE_AUTO = 10
 MAV_CMD_COMPONENT_ARM_DISARM = 400
 MAV_CMD_DO_SET_MODE = 176
 MAV_CMD_SET_MESSAGE_INTERVAL = 511
+MAV_CMD_REQUEST_MESSAGE = 512
+MSG_HOME_POSITION = 242
 MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = 1
 MAV_MODE_FLAG_SAFETY_ARMED = 128
 MAV_PARAM_TYPE_REAL32 = 9
@@ -728,6 +731,30 @@ class SitlInstance:
             if pred(msg):
                 return msg
 
+    def wait_home(self, timeout_s: float = 60.0):
+        """Wait until the vehicle has a home (GPS fix, EKF origin): its HOME_POSITION, asked for
+        every half second (MAV_CMD_REQUEST_MESSAGE). From then on mission item 0 is that home, as
+        on a real aircraft on the field, so ``process`` and a download see where it takes off.
+
+        Returns
+        -------
+        (lat_deg, lon_deg, alt_m)
+
+        Raises
+        ------
+        SitlFlightError
+            No home within ``timeout_s`` wall-clock seconds.
+        """
+        def has_home(msg):
+            return msg.get_type() == "HOME_POSITION" and (msg.latitude != 0 or msg.longitude != 0)
+
+        msg = self._wait(has_home, timeout_s, "waiting for home", None,
+                         lambda: self._command_long(MAV_CMD_REQUEST_MESSAGE, MSG_HOME_POSITION), 0.5)
+        if msg is None:
+            raise SitlFlightError(f"SITL on {self.serial0_url} has no home position (GPS fix) after "
+                                  f"{timeout_s:g} s")
+        return msg.latitude * 1e-7, msg.longitude * 1e-7, msg.altitude * 1e-3
+
     def arm(self, timeout_s: float = 60.0) -> None:
         """Arm, retrying while the pre-arm checks refuse (EKF / GPS not ready yet).
 
@@ -885,8 +912,9 @@ def fly_mission(mission: Mission, tlog: str | os.PathLike, *, binary=None, defau
                 time_limit_s: float | None = None, verify: bool = True,
                 prepare: Callable[[SitlInstance], object] | None = None, progress=None,
                 log: Callable[[str], None] | None = None, home: Home | None = None) -> SitlFlight:
-    """Boot SITL at the mission's home, set parameters, upload, optionally ``prepare`` (e.g. run
-    ``process`` over :attr:`SitlInstance.serial1_url`), download the held mission, fly, stop.
+    """Boot SITL at the mission's home, set parameters, wait for its home (GPS fix), upload,
+    optionally ``prepare`` (e.g. run ``process`` over :attr:`SitlInstance.serial1_url`), download
+    the held mission, fly, stop.
 
     Parameters
     ----------
@@ -909,6 +937,7 @@ def fly_mission(mission: Mission, tlog: str | os.PathLike, *, binary=None, defau
     values = flight_params(params, wind_speed_m_s, wind_dir_deg)
     with SitlInstance(binary, home=home, speedup=speedup, defaults=defaults, tlog=tlog, log=log) as sitl:
         sitl.set_params(values)
+        sitl.wait_home()
         sitl.upload(mission, verify=verify)
         if log is not None:
             log(f"sitl: uploaded {len(mission)} items")

@@ -188,8 +188,7 @@ class ScoredFlight:
     flight : the flight (missions, tlog, end reason, flight time).
     tracking : :class:`uavspline.score.FlightScore` against the held mission.
     roll_max_deg : largest |roll| in the tracking window.
-    track_fidelity : the flown track against the drawn mission (:mod:`uavspline.fidelity`),
-        or None where that module is not available.
+    track_fidelity : the flown track against the drawn mission (:mod:`uavspline.fidelity`).
     plan_fidelity : the held mission's route against the drawn one (length ratio, excursion).
     track_en : (n, 2) the flown track (GPS fix) in :attr:`frame`, for plots.
     frame : the local frame of the fidelity measures.
@@ -199,8 +198,8 @@ class ScoredFlight:
     flight: SitlFlight
     tracking: object
     roll_max_deg: float
-    track_fidelity: object | None
-    plan_fidelity: object | None
+    track_fidelity: object
+    plan_fidelity: object
     track_en: np.ndarray
     frame: object
 
@@ -221,22 +220,14 @@ class ScoredFlight:
             "wall_s": self.flight.wall_s,
             "tracking": self.tracking.to_dict(),
             "roll_max_deg": self.roll_max_deg,
-            "track_fidelity": None if self.track_fidelity is None else self.track_fidelity.to_dict(),
-            "plan_fidelity": None if self.plan_fidelity is None else self.plan_fidelity.to_dict(),
+            "track_fidelity": self.track_fidelity.to_dict(),
+            "plan_fidelity": self.plan_fidelity.to_dict(),
         }
-
-
-def _fidelity_module():
-    try:
-        from uavspline import fidelity
-    except ImportError:  # a build without the fidelity measures: tracking scores only
-        return None
-    return fidelity
 
 
 def score(flight: SitlFlight, label: str) -> ScoredFlight:
     """Score a SITL flight from its tlog (see :class:`ScoredFlight`)."""
-    from uavspline.geo import frame_for_mission
+    from uavspline.fidelity import fidelity_frame, mission_fidelity, track_fidelity
     from uavspline.logs import read_tlog
     from uavspline.score import score_flight
 
@@ -244,15 +235,12 @@ def score(flight: SitlFlight, label: str) -> ScoredFlight:
     tracking = score_flight(log, plan=flight.held)
     roll = np.abs(np.asarray(tracking.track_roll_deg, float))
     roll_max = float(np.nanmax(roll)) if roll.size else float("nan")
-    fid = _fidelity_module()
-    frame = fid.fidelity_frame(flight.drawn) if fid is not None else frame_for_mission(flight.drawn)
+    frame = fidelity_frame(flight.drawn)
     t = log.track
     e, n, _ = frame.geodetic_to_enu(np.asarray(t.lat_deg), np.asarray(t.lon_deg))
     track_en = np.column_stack([e, n])
-    track_fid = plan_fid = None
-    if fid is not None:
-        track_fid = fid.track_fidelity(flight.drawn, track_en, frame)
-        plan_fid = fid.mission_fidelity(flight.drawn, flight.held, frame)
+    track_fid = track_fidelity(flight.drawn, track_en, frame)
+    plan_fid = mission_fidelity(flight.drawn, flight.held, frame)
     return ScoredFlight(label, flight, tracking, roll_max, track_fid, plan_fid, track_en, frame)
 
 
@@ -357,20 +345,19 @@ def comparison_rows(cards: Sequence[ScoredFlight]) -> list[tuple[str, list[str]]
     row("samples scored", lambda c: str(c.tracking.samples))
     row("roll max (deg)", lambda c: _f(c.roll_max_deg))
     row("roll at limit (%)", lambda c: _f(100 * c.tracking.roll_saturation))
-    if any(c.track_fidelity is not None for c in cards):
-        def wp(c):
-            w = c.track_fidelity.worst_waypoint if c.track_fidelity else None
-            return "-" if w is None else f"{w.distance_m:.1f} (seq {w.seq})"
 
-        def legs(c):
-            f = c.track_fidelity
-            if f is None or not f.legs:
-                return "-"
-            return f"{100 * f.leg_share_mean:.0f} / {100 * f.worst_leg.share:.0f}"
-        row("worst drawn waypoint (m)", wp)
-        row("legs along line mean/worst (%)", legs)
-        row("planned length ratio", lambda c: _f(c.plan_fidelity.length_ratio if c.plan_fidelity else None, "{:.2f}"))
-        row("planned excursion (m)", lambda c: _f(c.plan_fidelity.excursion_m if c.plan_fidelity else None, "{:.0f}"))
+    def wp(c):
+        w = c.track_fidelity.worst_waypoint
+        return "-" if w is None else f"{w.distance_m:.1f} (seq {w.seq})"
+
+    def legs(c):
+        f = c.track_fidelity
+        return "-" if not f.legs else f"{100 * f.leg_share_mean:.0f} / {100 * f.worst_leg.share:.0f}"
+
+    row("worst drawn waypoint (m)", wp)
+    row("legs along line mean/worst (%)", legs)
+    row("planned length ratio", lambda c: _f(c.plan_fidelity.length_ratio, "{:.2f}"))
+    row("planned excursion (m)", lambda c: _f(c.plan_fidelity.excursion_m, "{:.0f}"))
     return rows
 
 
@@ -404,15 +391,12 @@ def plot_comparison(cards: Sequence[ScoredFlight], drawn: Mission, path: str | o
 
     if not cards:
         raise InputError("nothing to plot")
+    from uavspline.fidelity import drawn_route
+
     frame = cards[0].frame
-    fid = _fidelity_module()
 
     def route(m):
-        if fid is not None:
-            return fid.drawn_route(m, frame).points_en
-        pts = [it for it in m.items if it.has_position and not (m.has_home and it.seq == 0)]
-        e, n, _ = frame.geodetic_to_enu(np.array([p.lat_deg for p in pts]), np.array([p.lon_deg for p in pts]))
-        return np.column_stack([e, n])
+        return drawn_route(m, frame).points_en
 
     fig, ax = plt.subplots(figsize=(8.5, 8))
     d = route(drawn)

@@ -5,10 +5,23 @@ Thin: parses the arguments and calls :mod:`uavspline.sitlflights` (which uses
 """
 from __future__ import annotations
 
+import argparse
 import sys
 from pathlib import Path
 
+from uavspline.commands._limits_args import add_hidden_aliases
+
 HELP = "fly a mission in real ArduPlane SITL (as drawn, smoothed by process, or both) and score it"
+
+#: (what it does, command line) shown under 'examples:' in the help; tests parse each one
+EXAMPLES = (
+    ("fly a mission as drawn in your ArduPlane SITL build and score the flight",
+     "uavspline sitl missions/circuit-sharp.waypoints --binary ~/ardupilot/build/sitl/bin/arduplane"),
+    ("the drawn and the smoothed mission side by side, with a plot and both logs kept",
+     "uavspline sitl missions/circuit-sharp.waypoints --compare --plot circuit.png --tlog circuit.tlog"),
+    ("a survey that loops forever, in a 6 m/s wind from the west, ten minutes of flight",
+     "uavspline sitl survey.waypoints --smooth --time-limit 600 --wind 6 --wind-from 270"),
+)
 
 
 def register(subparsers) -> None:
@@ -33,9 +46,12 @@ def register(subparsers) -> None:
                         "defaults ROLL_LIMIT_DEG 45, RTL_AUTOLAND 1, LOG_BITMASK 0")
     s.add_argument("--speedup", type=float, default=20.0, metavar="N",
                    help="simulation speed over real time (default 20)")
-    s.add_argument("--wind-speed", type=float, default=0.0, metavar="M_S", help="wind speed [SIM_WIND_SPD]")
-    s.add_argument("--wind-dir", "--wind-from", dest="wind_dir", type=float, default=0.0, metavar="DEG",
-                   help="direction the wind blows from, degrees [SIM_WIND_DIR]")
+    s.add_argument("--wind", type=float, default=0.0, metavar="M/S",
+                   help="simulated wind speed (default 0) [SIM_WIND_SPD]")
+    s.add_argument("--wind-from", type=float, default=0.0, metavar="DEG",
+                   help="direction the wind blows from, degrees true [SIM_WIND_DIR]")
+    add_hidden_aliases(s, "--wind")
+    s.add_argument("--wind-dir", dest="wind_from", type=float, help=argparse.SUPPRESS)
     s.add_argument("--time-limit", type=float, default=None, metavar="S",
                    help="stop after S seconds of flight time in AUTO (needed for missions that loop "
                         "forever)")
@@ -51,11 +67,11 @@ def register(subparsers) -> None:
     f.add_argument("--no-verify", action="store_true",
                    help="upload without the read-back verification (also passed to process)")
     o = p.add_argument_group("output")
-    o.add_argument("--tlog", metavar="OUT.tlog",
-                   help="keep the flight's telemetry log (with --compare: OUT-drawn.tlog and "
-                        "OUT-smoothed.tlog); the smoothed mission is saved beside it")
-    o.add_argument("--plot", metavar="OUT.png", help="plot the flown track(s) over the drawn legs")
-    o.add_argument("--json", metavar="OUT.json", help="write the scores as JSON")
+    o.add_argument("--tlog", metavar="FILE.tlog",
+                   help="keep the flight's telemetry log (with --compare: FILE-drawn.tlog and "
+                        "FILE-smoothed.tlog); the smoothed mission is saved beside it")
+    o.add_argument("--plot", metavar="FILE.png", help="plot the flown track(s) over the drawn legs")
+    o.add_argument("--json", metavar="FILE.json", help="write the scores as JSON")
     o.add_argument("-q", "--quiet", action="store_true", help="no progress bar or step messages")
     o.add_argument("-v", "--verbose", action="store_true",
                    help="print the simulator's steps and the autopilot's messages")
@@ -88,7 +104,7 @@ def run(args) -> int:
     params = read_param_file(args.params) if args.params else None
     labels = ["drawn", "smoothed"] if args.compare else (["smoothed"] if args.smooth else ["drawn"])
     options = FlightOptions(binary=args.binary, defaults=args.defaults, speedup=args.speedup,
-                            params=params, wind_speed_m_s=args.wind_speed, wind_dir_deg=args.wind_dir,
+                            params=params, wind_speed_m_s=args.wind, wind_dir_deg=args.wind_from,
                             time_limit_s=args.time_limit, verify=not args.no_verify,
                             process_args=split_process_args(args.process_args), quiet=args.quiet)
     name = Path(args.mission).name
@@ -104,8 +120,7 @@ def run(args) -> int:
         for line in comparison_lines(cards):
             print(line)
         for c in cards:
-            if c.track_fidelity is not None:
-                log(f"{c.label}: flown track vs drawn mission: {c.track_fidelity.summary()}")
+            log(f"{c.label}: flown track vs drawn mission: {c.track_fidelity.summary()}")
         if args.tlog:
             for c in cards:
                 log(f"{c.label}: telemetry log {c.flight.tlog_path}"
@@ -115,5 +130,5 @@ def run(args) -> int:
         if args.plot:
             plot_comparison(cards, mission, args.plot, title=f"{name} in ArduPlane SITL")
     if args.tlog is None and not args.quiet:
-        print("(telemetry logs not kept: --tlog OUT.tlog keeps them)", file=sys.stderr)
+        print("(telemetry logs not kept: --tlog FILE.tlog keeps them)", file=sys.stderr)
     return 0
