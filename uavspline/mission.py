@@ -48,6 +48,9 @@ FRAME_GLOBAL_TERRAIN_ALT_INT = 11
 #: The int and non-int variants of a frame mean the same altitude reference.
 FRAME_ALT_REFERENCE = {0: "amsl", 5: "amsl", 3: "relative", 6: "relative", 10: "terrain", 11: "terrain"}
 
+#: Frames whose x/y are local metres * 1e4 (MISSION_ITEM_INT); every other frame: degrees * 1e7.
+LOCAL_FRAMES = frozenset({1, 4, 7, 8, 9, 20, 21})
+
 
 def is_nav_command(command: int) -> bool:
     """True for MAV_CMD_NAV_* commands (those below MAV_CMD_NAV_LAST)."""

@@ -21,7 +21,7 @@ import numpy as np
 from uavspline.densify import DensifyResult, densify
 from uavspline.errors import InfeasibleError, InputError
 from uavspline.mission import (DO_JUMP, DO_LAND_START, NAV_TAKEOFF, NAV_VTOL_LAND, NAV_VTOL_TAKEOFF,
-                               NAV_WAYPOINT, Mission, MissionItem, item_column)
+                               LOCAL_FRAMES, NAV_WAYPOINT, Mission, MissionItem, item_column)
 from uavspline.path import CollapsedRun, RunPath, build_run_path
 from uavspline.runs import DenseRun, Run, RunSplit, jump_legs, reassemble, split_runs, with_leg_runs
 
@@ -418,7 +418,13 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
         else:
             acc = acceptance_radii(ends)
         template = MissionItem(seq=0, command=NAV_WAYPOINT, frame=run.frame)
-        columns = {"lat_deg": lat, "lon_deg": lon, "alt_m": alt, "param2": acc}
+        # written at the precision autopilots store (lat/lon 1e-7 degrees, altitude whole
+        # centimetres: uavspline.precision), so the file, the report and the verification
+        # hold what the vehicle flies
+        xy_scale = 1e4 if run.frame in LOCAL_FRAMES else 1e7
+        columns = {"lat_deg": np.rint(np.asarray(lat, dtype=float) * xy_scale) / xy_scale,
+                   "lon_deg": np.rint(np.asarray(lon, dtype=float) * xy_scale) / xy_scale,
+                   "alt_m": np.rint(np.asarray(alt, dtype=float) * 100.0) / 100.0, "param2": acc}
         # each interior node's DO items go after the dense waypoint nearest its corner; with a
         # lead that waypoint completes lead_m early, so the one lead_m further on is used
         sc = np.minimum(path.s_corner_m[1:-1] + lead_m, path.length_m)

@@ -54,7 +54,15 @@ from typing import Callable
 import numpy as np
 
 from uavspline.errors import TransferError
-from uavspline.mission import FRAME_ALT_REFERENCE, Mission, MissionItem
+from uavspline.mission import FRAME_ALT_REFERENCE, LOCAL_FRAMES, Mission, MissionItem
+from uavspline.precision import (
+    ARDUPILOT_BYTE_FIELDS,
+    ARDUPILOT_LOCATION_COMMANDS,
+    alt_cm,
+    ardupilot_wire_alt,
+    byte_field,
+    snap_ardupilot_readback,
+)
 
 MISSION_TYPE_MISSION = 0
 
@@ -82,8 +90,6 @@ MAV_MISSION_INVALID_SEQUENCE = 13
 MAV_MISSION_DENIED = 14
 MAV_MISSION_OPERATION_CANCELLED = 15
 
-#: Frames whose x/y are local metres * 1e4 (MISSION_ITEM_INT); every other frame: degrees * 1e7.
-LOCAL_FRAMES = frozenset({1, 4, 7, 8, 9, 20, 21})
 
 #: (command, field) pairs ArduPilot does not store as sent, seen in real ArduPlane SITL
 #: round trips (``sitl_logs/protocol-exchanges.tlog``) and in AP_Mission's 15-byte storage:
@@ -92,7 +98,6 @@ LOCAL_FRAMES = frozenset({1, 4, 7, 8, 9, 20, 21})
 ARDUPILOT_UNSTORED: frozenset[tuple[int, str]] = frozenset({
     (16, "param1"), (16, "param4"), (19, "param3"), (21, "param4"),
 })
-_ARDUPILOT_INT255 = frozenset({(16, "param2"), (16, "param3")})
 
 
 def result_message(code: int) -> str:
@@ -587,6 +592,21 @@ def _cancel(link) -> None:
         pass
 
 
+def _ardupilot_wire_items(items):
+    """``items`` with each location altitude replaced by the ``z`` that makes ArduPilot store
+    its nearest centimetre (:func:`uavspline.precision.ardupilot_wire_alt`; ArduPilot cuts
+    ``float32(z) * 100`` toward zero, so sending ``cm / 100`` itself loses a centimetre in
+    about 6 % of cases). Only the wire sees these values; verification compares centimetres."""
+    out = list(items)
+    loc = ARDUPILOT_LOCATION_COMMANDS
+    for i, it in enumerate(out):
+        if it.command in loc:
+            z = ardupilot_wire_alt(it.alt_m)
+            if z != it.alt_m:
+                out[i] = MissionItem(**{**it.__dict__, "alt_m": z})
+    return out
+
+
 def _item_sender(link, items, ts: int, tc: int):
     """``(send(seq), prepare(seq))``: MISSION_ITEM_INT for item ``seq`` (renumbered to its
     position); ``prepare`` converts and packs it ahead of its request.
@@ -596,6 +616,8 @@ def _item_sender(link, items, ts: int, tc: int):
     where that cannot frame them (signing, MAVLink 1)."""
     from uavspline.wire import FrameWriter
 
+    if getattr(link, "flavour", "generic") == "ardupilot":
+        items = _ardupilot_wire_items(items)
     tx = FrameWriter.for_mav(link.mav)
     cache: dict[int, object] = {}
 
@@ -1362,6 +1384,8 @@ def _download_once(link, config: TransferConfig | None = None,
             has_home = bool(items) and is_home_like(items[0])
         else:
             has_home = flavour == "ardupilot"
+    if flavour == "ardupilot":  # its altitudes are whole centimetres: read them back as such
+        items = [snap_ardupilot_readback(it) for it in items]
     mission = Mission(items=tuple(items), has_home=bool(has_home and n > 0),
                       meta={"source": "vehicle", "opaque_id": opaque})
     return DownloadResult(mission, time.monotonic() - t0, opaque, floats, re_requests,
@@ -1392,6 +1416,8 @@ _ROW_DTYPE = np.dtype([("f", "<f8", (7,)), ("k", "<i8", (3,))])
 # a third of a 100-item verification on loopback.
 _LOCAL_LUT = np.zeros(256, dtype=bool)
 _LOCAL_LUT[sorted(LOCAL_FRAMES)] = True
+_LOCATION_LUT = np.zeros(max(ARDUPILOT_LOCATION_COMMANDS) + 1, dtype=bool)
+_LOCATION_LUT[sorted(ARDUPILOT_LOCATION_COMMANDS)] = True
 _REFS = sorted(set(FRAME_ALT_REFERENCE.values()))
 _REF_LUT = np.full(256, -1)
 for _f, _ref in FRAME_ALT_REFERENCE.items():
@@ -1439,9 +1465,20 @@ def _rows_surely_equal(e_items, a_items, ardupilot: bool, raw: bytes | None = No
             wp = k[:n, 0] == 16
             radii = ev[wp][:, 2:4]
             ok[wp] &= np.isfinite(radii).all(axis=1)
-            ev[wp, 2:4] = np.clip(np.trunc(np.nan_to_num(radii)), 0, 255)
+            t = np.trunc(np.nan_to_num(radii))
+            ev[wp, 2:4] = np.where(t < 0, 255.0, np.minimum(t, 255.0))  # uint16, then MIN(255)
+        av = f[n:, 2:]
+        if ardupilot:  # location altitudes are held as whole centimetres: compare those
+            loc = _LOCATION_LUT[np.clip(k[:n, 0], 0, _LOCATION_LUT.size - 1)] & (k[:n, 0] < _LOCATION_LUT.size)
+            if loc.any():
+                ev = ev.copy()
+                av = av.copy()
+                ev[loc, 0] = np.rint(ev[loc, 0] * 100.0)
+                av[loc, 0] = np.rint(av[loc, 0] * 100.0)
+                # beyond float32's exact integers (|cm| >= 2**24: 167 km) leave it to the rules
+                ok[loc] &= np.abs(ev[loc, 0]) < 2.0 ** 24
         e32 = ev.astype(np.float32)
-        a32 = f[n:, 2:].astype(np.float32)
+        a32 = av.astype(np.float32)
         ok &= ((e32 == a32) | (np.isnan(e32) & np.isnan(a32))).all(axis=1)
     return ok
 
@@ -1493,8 +1530,14 @@ def _item_diffs(i: int, e: MissionItem, a: MissionItem, ap: bool) -> list[str]:
         if ap and (e.command, f) in ARDUPILOT_UNSTORED:
             continue
         ev = we[f]
-        if ap and (e.command, f) in _ARDUPILOT_INT255:
-            ev = float(min(255, max(0, int(ev))))
+        if ap and f == "z" and e.command in ARDUPILOT_LOCATION_COMMANDS:
+            # held as whole centimetres: the one it was sent (ardupilot_wire_alt), exactly
+            if not (np.isfinite(ev) and np.isfinite(wa[f])) or alt_cm(ev) != alt_cm(wa[f]):
+                diffs.append(f"item {i}: z sent {ev!r} m, vehicle holds {wa[f]!r} m "
+                             f"(compared in whole centimetres)")
+            continue
+        if ap and (e.command, f) in ARDUPILOT_BYTE_FIELDS:
+            ev = byte_field(ev)
         if not _f32_equal(ev, wa[f]):
             diffs.append(f"item {i}: {f} sent {we[f]!r}, vehicle has {wa[f]!r}")
     return diffs

@@ -73,6 +73,7 @@ def run(args: argparse.Namespace) -> int:
     from uavspline.commands.smooth import summary_lines
     from uavspline.limits import Limits, read_param_file
     from uavspline.params import read_params
+    from uavspline.precision import mission_to_vehicle_precision
     from uavspline.safeupload import (
         check_not_flying_auto,
         default_backup_path,
@@ -112,7 +113,9 @@ def run(args: argparse.Namespace) -> int:
         max_items = args.max_items if args.max_items is not None else CAPACITY.get(link.flavour)
         log("4/5 smooth")
         result = smooth_step(original, limits, args, max_items)
-        smoothed = result.mission
+        # what is saved, uploaded and verified is what this vehicle will hold (ArduPilot: whole
+        # centimetres, one-byte radii), so -o equals the held mission item for item
+        smoothed = mission_to_vehicle_precision(result.mission, link.flavour)
         for line in summary_lines(result):
             log("      " + line)
         if args.output:
