@@ -3,7 +3,8 @@ produces on demand: a given error ACK at a given seq, MISSION_REQUEST instead of
 ACCEPTED, a request beyond the count, a late final ACK, a vehicle that goes silent.
 
 It listens on ``udpin:127.0.0.1:PORT`` as system 1 / component 1, sends ArduPilot heartbeats,
-stores uploaded items, and serves them on download. ``script`` keys (all optional):
+stores uploaded items (location altitudes in whole centimetres, as ArduPilot), and serves them
+on download. ``script`` keys (all optional):
 
 request         "MISSION_REQUEST" (default, like ArduPilot) or "MISSION_REQUEST_INT"
 count_ack       MAV_MISSION_RESULT sent in reply to MISSION_COUNT (NO_SPACE, DENIED)
@@ -28,10 +29,25 @@ import os
 import threading
 import time
 
+import numpy as np
+
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 
 from uavspline.sim import free_udp_port  # noqa: E402
+
+
+#: ``AP_Mission::stored_in_location``: these keep their altitude as integer centimetres.
+_LOCATION_COMMANDS = {16, 17, 18, 19, 21, 22, 30, 31, 82, 84, 85, 92, 94, 179, 189, 191, 201}
+
+
+def _held_as_ardupilot(d: dict) -> dict:
+    """An uploaded item as ArduPilot keeps it: a location altitude becomes
+    ``(int32)(float32(z) * 100.0f)`` centimetres, served back as float32 ``cm / 100``."""
+    if d.get("command") not in _LOCATION_COMMANDS or d.get("z") != d.get("z"):
+        return d
+    cm = int(np.float32(d["z"]) * np.float32(100.0))  # float32 product, cut toward zero
+    return {**d, "z": float(np.float32(cm) / np.float32(100.0))}
 
 
 class ScriptedVehicle:
@@ -141,7 +157,7 @@ class ScriptedVehicle:
                     self._request(order[0])
                 else:
                     got = upload["got"]
-                    self.items = [got[i] for i in range(upload["count"])]
+                    self.items = [_held_as_ardupilot(got[i]) for i in range(upload["count"])]
                     upload = None
                     if s.get("no_final_ack"):
                         continue

@@ -28,6 +28,7 @@ diverged from it). Every fallback answer is flagged ``"fallback"`` too.
 """
 from __future__ import annotations
 
+import math
 import os
 import threading
 import time
@@ -35,6 +36,7 @@ from collections import deque
 from dataclasses import dataclass
 
 from uavspline.mission import Mission
+from uavspline.precision import ARDUPILOT_LOCATION_COMMANDS, ardupilot_alt_cm_stored
 
 GCS_SYSID = 255
 _PROTOCOL = frozenset({"MISSION_COUNT", "MISSION_ITEM", "MISSION_ITEM_INT", "MISSION_REQUEST",
@@ -57,9 +59,13 @@ def _key(msg) -> tuple:
 
 
 def _content(msg) -> tuple:
+    """What the recorded ArduPilot would store of an item: a location altitude as the whole
+    centimetre it keeps (two ``z`` that store the same centimetre are the same item)."""
+    z = float(msg.z)
+    stored_z = (("cm", ardupilot_alt_cm_stored(z)) if int(msg.command) in ARDUPILOT_LOCATION_COMMANDS
+                and math.isfinite(z) else round(z, 4))
     return (int(msg.command), int(msg.frame), round(float(msg.param1), 5), round(float(msg.param2), 5),
-            round(float(msg.param3), 5), round(float(msg.param4), 5), int(msg.x), int(msg.y),
-            round(float(msg.z), 4))
+            round(float(msg.param3), 5), round(float(msg.param4), 5), int(msg.x), int(msg.y), stored_z)
 
 
 @dataclass(frozen=True)
