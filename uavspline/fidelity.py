@@ -659,6 +659,27 @@ class FidelityReport:
                       "bins_followed": x.bins_followed, "share": x.share} for x in self.legs],
         }
 
+    def lines(self) -> tuple[str, str]:
+        """Two lines for people: the excursion (and in turn radii), the length ratio and the
+        worst drawn waypoint; then the long legs' mean and worst followed share."""
+        first = (f"excursion {self.excursion_m:.0f} m from the drawn legs"
+                 + (f" ({self.excursion_turn_radii:.1f} turn radii)" if self.turn_radius_m else ""))
+        if self.length_ratio is not None:
+            first += f"; length x{self.length_ratio:.2f} the drawn route"
+        w = self.worst_waypoint
+        if w is not None:
+            first += f"; worst drawn waypoint passed {w.distance_m:.1f} m away (seq {w.seq})"
+        g = self.worst_leg
+        if g is None:
+            return first, f"no drawn leg of {self.min_leg_m:.0f} m or more"
+        return first, (f"{len(self.legs)} drawn leg(s) >= {self.min_leg_m:.0f} m followed along their line "
+                       f"{100 * self.leg_share_mean:.0f} % on average, worst {100 * g.share:.0f} % "
+                       f"(leg {g.from_seq}->{g.to_seq}, {g.length_m:.0f} m)")
+
+    def summary(self) -> str:
+        """:meth:`lines` as one line."""
+        return "; ".join(self.lines())
+
 
 # --------------------------------------------------------------------------- entry points
 

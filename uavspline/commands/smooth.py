@@ -147,24 +147,7 @@ def summary_lines(result) -> list[str]:
 
 def fidelity_lines(fid, prefix: str = "fidelity") -> list[str]:
     """The fidelity of a smoothed mission to the drawn one, as printed by ``smooth`` and ``check``."""
-    if fid is None:
-        return []
-    line = (f"{prefix}: excursion {fid.excursion_m:.0f} m from the drawn legs"
-            + (f" ({fid.excursion_turn_radii:.1f} turn radii)" if fid.turn_radius_m else ""))
-    if fid.length_ratio is not None:
-        line += f"; length x{fid.length_ratio:.2f} the drawn route"
-    w = fid.worst_waypoint
-    if w is not None:
-        line += f"; worst drawn waypoint passed {w.distance_m:.1f} m away (seq {w.seq})"
-    out = [line]
-    if fid.legs:
-        g = fid.worst_leg
-        out.append(f"{prefix}: {len(fid.legs)} drawn leg(s) >= {fid.min_leg_m:.0f} m followed along their line "
-                   f"{100 * fid.leg_share_mean:.0f} % on average, worst {100 * g.share:.0f} % "
-                   f"(leg {g.from_seq}->{g.to_seq}, {g.length_m:.0f} m)")
-    else:
-        out.append(f"{prefix}: no drawn leg of {fid.min_leg_m:.0f} m or more")
-    return out
+    return [] if fid is None else [f"{prefix}: {line}" for line in fid.lines()]
 
 
 def run(args: argparse.Namespace) -> int:
