@@ -347,3 +347,14 @@ def test_excursion_is_the_sampled_maximum(route, path, step):
     # the point reported is a sample at that distance, the nearest point on the route
     assert min(np.hypot(*(samples - f.excursion_en).T)) < 1e-6
     assert math.dist(f.excursion_en, f.excursion_nearest_en) == pytest.approx(want, rel=1e-9, abs=1e-7)
+
+
+def test_degenerate_routes_and_paths():
+    one = route_of([[0.0, 0.0]])
+    f = fid.path_fidelity(one, [[3.0, 4.0]])
+    assert f.excursion_m == pytest.approx(5.0) and f.legs == () and f.worst_waypoint.distance_m == pytest.approx(5.0)
+    # a track standing still: a point, no direction, no bin
+    leg = route_of([[0.0, 0.0], [300.0, 0.0]])
+    f = fid.path_fidelity(leg, [[3.0, 4.0], [3.0, 4.0]])
+    assert f.excursion_m == pytest.approx(4.0) and f.legs[0].bins_followed == 0
+    assert [w.distance_m for w in f.waypoints] == pytest.approx([5.0, math.hypot(297.0, 4.0)])

@@ -145,26 +145,29 @@ def drawn_route(mission, frame=None) -> DrawnRoute:
     >>> r.seq.tolist(), round(r.length_m, 6)
     ([0, 2, 3], 700.0)
     """
+    from uavspline.mission import NAV_LAST, item_column
+
     items = mission.items
     if frame is None:
         frame = fidelity_frame(mission)
-    start = 1 if mission.has_home else 0
-    idx = [i for i in range(start, len(items)) if items[i].command != NAV_TAKEOFF and _positioned(items[i])]
+    # whole columns, not item by item: a smoothed mission has tens of thousands of items
+    cmd = item_column(items, "command").astype(int)
+    lat, lon = item_column(items, "lat_deg"), item_column(items, "lon_deg")
+    keep = np.isin(cmd, list(POSITIONED_NAV)) & (cmd != NAV_TAKEOFF) & ~((lat == 0.0) & (lon == 0.0)) \
+        & np.isfinite(lat) & np.isfinite(lon)
     from_home = False
-    if mission.has_home and items and _positioned_home(items[0]):
-        first_nav = next((it for it in items[1:] if it.is_nav), None)
-        if first_nav is not None and first_nav.command == NAV_TAKEOFF:
-            idx.insert(0, 0)
-            from_home = True
-    if idx:
-        e, n, _ = frame.geodetic_to_enu([items[i].lat_deg for i in idx], [items[i].lon_deg for i in idx], 0.0)
+    if mission.has_home and len(items):
+        nav = np.flatnonzero(cmd[1:] < NAV_LAST)
+        from_home = bool(nav.size and cmd[1 + nav[0]] == NAV_TAKEOFF and _positioned_home(items[0]))
+        keep[0] = from_home
+    idx = np.flatnonzero(keep)
+    if idx.size:
+        e, n, _ = frame.geodetic_to_enu(lat[idx], lon[idx], 0.0)
         pts = np.column_stack([e, n])
     else:
         pts = np.empty((0, 2))
-    idx_a = np.asarray(idx, dtype=int)
-    return DrawnRoute(points_en=pts, item_index=idx_a,
-                      seq=np.asarray([items[i].seq for i in idx], dtype=int),
-                      command=np.asarray([items[i].command for i in idx], dtype=int), from_home=from_home)
+    return DrawnRoute(points_en=pts, item_index=idx, seq=item_column(items, "seq").astype(int)[idx],
+                      command=cmd[idx], from_home=from_home)
 
 
 def _positioned_home(it) -> bool:
@@ -767,12 +770,15 @@ def mission_fidelity(original, planned, frame=None, *, turn_radius_m: float | No
     --------
     >>> from uavspline import LocalFrame, Mission, MissionItem
     >>> f = LocalFrame(-35.0, 149.0)
-    >>> lat, lon, _ = f.enu_to_geodetic([0.0, 0.0, 300.0], [100.0, 400.0, 400.0])
-    >>> m = Mission.from_items([MissionItem(0, 16, 0, lat_deg=-35.0, lon_deg=149.0)]
-    ...     + [MissionItem(0, c, lat_deg=float(a), lon_deg=float(b)) for c, a, b in zip((22, 16, 16), lat, lon)])
-    >>> r = mission_fidelity(m, m, f)
-    >>> round(r.excursion_m, 6), r.length_ratio, [g.share for g in r.legs]
-    (0.0, 1.0, [1.0, 1.0])
+    >>> def mission(east, north):  # home, then waypoints at these east/north metres
+    ...     lat, lon, _ = f.enu_to_geodetic(east, north)
+    ...     return Mission.from_items([MissionItem(0, 16, 0, lat_deg=-35.0, lon_deg=149.0)]
+    ...                               + [MissionItem(0, 16, lat_deg=a, lon_deg=b) for a, b in zip(lat, lon)])
+    >>> drawn = mission([0.0, 400.0, 400.0], [0.0, 0.0, 400.0])
+    >>> planned = mission([0.0, 300.0, 400.0, 400.0], [0.0, 0.0, 100.0, 400.0])  # cuts the corner
+    >>> r = mission_fidelity(drawn, planned, f)
+    >>> round(r.length_ratio, 3), r.worst_waypoint.seq, round(r.worst_waypoint.distance_m, 1)
+    (0.927, 2, 70.7)
     """
     if frame is None:
         frame = fidelity_frame(original)
