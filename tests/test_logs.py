@@ -410,3 +410,71 @@ def test_random_damage_never_raises_and_only_returns_genuine_data(tmp_path_facto
                 assert (t.direction, t.count, it.seq, it.command, it.lat_deg) in clean_items
 
     check()
+
+
+TWO = LOGS / "flaps-drawn-then-smoothed.tlog"
+
+
+def test_heartbeats_totals_and_transfer_senders_match_pymavlink():
+    """The log holding the drawn and the smoothed mission: modes, MISSION_CURRENT.total and who
+    sent each MISSION_COUNT, as pymavlink reads them."""
+    from pymavlink import mavutil
+
+    conn = mavutil.mavlink_connection(str(TWO))
+    modes, totals, counts = [], [], []
+    while True:
+        m = conn.recv_match(type=["HEARTBEAT", "MISSION_CURRENT", "MISSION_COUNT"])
+        if m is None:
+            break
+        t = m.get_type()
+        if t == "HEARTBEAT" and m.get_srcSystem() == 1 and m.get_srcComponent() == 1:
+            modes.append((m.custom_mode, bool(m.base_mode & 128)))
+        elif t == "MISSION_CURRENT" and m.get_srcSystem() == 1:
+            totals.append(m.total)
+        elif t == "MISSION_COUNT":
+            counts.append((m.get_srcSystem(), m.count))
+    L = read_tlog(TWO)
+    assert L.vehicle_sysid == 1
+    assert list(zip(L.modes.custom_mode.tolist(), L.modes.armed.tolist())) == modes
+    assert 10 in L.modes.custom_mode and np.all(np.diff(L.modes.t_s) >= 0)
+    assert L.progress.current_total.tolist() == totals
+    # every MISSION_COUNT opens a transfer; the vehicle's are downloads, any other system's
+    # (the ground station 255, a second program 245) uploads
+    assert [(t.sender_sysid, t.count) for t in L.transfers] == counts
+    assert [t.direction for t in L.transfers] == ["download" if s == 1 else "upload" for s, _ in counts]
+    up245 = [t for t in L.transfers if t.sender_sysid == 245]
+    assert len(up245) == 1 and up245[0].accepted and up245[0].count == 100
+    assert all(t.t_s <= t.t_end_s for t in L.transfers)
+
+
+def test_untimed_messages_fall_between_the_fixes_around_them():
+    """MISSION_CURRENT gets its flight time from its place in the file: between the
+    time_boot_ms of the timed vehicle messages just before and just after it."""
+    from pymavlink import mavutil
+
+    conn = mavutil.mavlink_connection(str(TWO))
+    last, pending, bounds = None, 0, []
+    while True:
+        m = conn.recv_match(type=["GLOBAL_POSITION_INT", "ATTITUDE", "MISSION_CURRENT"])
+        if m is None:
+            break
+        if m.get_srcSystem() != 1:
+            continue
+        if m.get_type() == "MISSION_CURRENT":
+            pending += 1
+            bounds.append([last, None])
+        else:
+            t = m.time_boot_ms / 1e3
+            for b in bounds[len(bounds) - pending:]:
+                b[1] = t
+            pending, last = 0, t
+    L = read_tlog(TWO)
+    got = L.progress.current_t_s
+    assert len(got) == len(bounds)
+    lo = np.array([b[0] if b[0] is not None else -np.inf for b in bounds])
+    hi = np.array([b[1] if b[1] is not None else np.inf for b in bounds])
+    inner = np.isfinite(lo) & np.isfinite(hi)
+    assert inner.sum() > 0.99 * len(bounds)
+    # a few ms of slack: GLOBAL_POSITION_INT and ATTITUDE interleave slightly out of step
+    assert np.all(got[inner] >= np.minimum(lo, hi)[inner] - 0.05)
+    assert np.all(got[inner] <= np.maximum(lo, hi)[inner] + 0.05)

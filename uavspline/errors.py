@@ -23,6 +23,13 @@ class InputError(UavsplineError, ValueError):
     exit_code = 3
 
 
+class UnscorableLogError(InputError):
+    """A flight log holds nothing to score: no position fixes, no flight in AUTO, or no mission
+    the vehicle is known to have held while flying (``uavspline logcheck``)."""
+
+    exit_code = 23
+
+
 class MissionFormatError(UavsplineError, ValueError):
     """A mission file (or a downloaded mission) is malformed.
 

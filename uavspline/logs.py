@@ -36,6 +36,7 @@ GCS_SYSID = 255
 
 # MAVLink message ids (common.xml).
 _ID = {
+    "HEARTBEAT": 0,
     "PARAM_VALUE": 22,
     "ATTITUDE": 30,
     "GLOBAL_POSITION_INT": 33,
@@ -56,6 +57,9 @@ _GLOBAL_FRAMES = frozenset({0, 3, 5, 6, 10, 11})
 _NULL_ISLAND_E7 = 100_000
 #: MAV_MISSION_INVALID_SEQUENCE: ArduPilot sends it for an out-of-order item and carries on.
 _ACK_INVALID_SEQUENCE = 13
+#: HEARTBEAT.type of a ground station, HEARTBEAT.autopilot of a component that is no autopilot.
+_MAV_TYPE_GCS = 6
+_MAV_AUTOPILOT_INVALID = 8
 
 
 # --------------------------------------------------------------------------------------------
@@ -132,12 +136,36 @@ class NavOutput:
 
 @dataclass(frozen=True, eq=False)
 class MissionProgress:
-    """MISSION_CURRENT and MISSION_ITEM_REACHED, each as (time, seq) arrays."""
+    """MISSION_CURRENT and MISSION_ITEM_REACHED, each as (time, seq) arrays.
+
+    ``current_total`` is MISSION_CURRENT's ``total`` (the number of items the vehicle holds,
+    home excluded on ArduPilot; 0 where the vehicle does not fill it in), shape of
+    ``current_seq``, or empty when the source has none.
+    """
 
     current_t_s: np.ndarray
     current_seq: np.ndarray
     reached_t_s: np.ndarray
     reached_seq: np.ndarray
+    current_total: np.ndarray = field(default_factory=lambda: _ro(np.zeros(0), np.int64))
+
+
+@dataclass(frozen=True, eq=False)
+class ModeHistory:
+    """The vehicle's HEARTBEATs (its autopilot component): flight mode over time, shape (n,).
+
+    ``t_s`` is placed on the flight clock (HEARTBEAT has no time field); ``custom_mode`` is
+    the autopilot's own mode number (ArduPlane: 10 AUTO, 11 RTL, 12 LOITER, ...); ``armed``
+    from the base mode's safety-armed bit.
+    """
+
+    t_s: np.ndarray
+    custom_mode: np.ndarray
+    armed: np.ndarray
+    sysid: int | None = None
+
+    def __len__(self) -> int:
+        return int(self.t_s.shape[0])
 
 
 @dataclass(frozen=True)
@@ -174,6 +202,10 @@ class MissionTransfer:
     received : the items that were seen, by seq (all of them when complete).
     interim_acks : non-final MISSION_ACK codes seen during the transfer (13, INVALID_SEQUENCE:
         ArduPilot's answer to an out-of-order item, after which it asks again).
+    sender_sysid : system id of the side that sent MISSION_COUNT and the items (the ground
+        system for an upload, the vehicle for a download); None when not known.
+    t_end_s : flight time of the closing MISSION_ACK (or of the last message of the transfer
+        when none came); NaN when not known.
     """
 
     direction: str
@@ -184,6 +216,8 @@ class MissionTransfer:
     missing_seqs: tuple[int, ...] = ()
     interim_acks: tuple[int, ...] = ()
     received: tuple[MissionItem, ...] = ()
+    sender_sysid: int | None = None
+    t_end_s: float = float("nan")
 
     @property
     def complete(self) -> bool:
@@ -251,6 +285,8 @@ class FlightLog:
     transfers: tuple[MissionTransfer, ...]
     report: ReadReport
     params: Mapping[str, float] = field(default_factory=dict)
+    modes: ModeHistory | None = None
+    vehicle_sysid: int | None = None
 
     @property
     def uploads(self) -> tuple[MissionTransfer, ...]:
@@ -475,13 +511,18 @@ def _resync(data: bytes, start: int, n: int) -> int | None:
 
 class _Decoded:
     """Decoded columns of one message type: ``rec`` (structured array), ``wall_s``, ``sysid``,
-    ``order`` (index of each message in the file's frame order)."""
+    ``compid``, ``order`` (index of each message in the file's frame order)."""
 
-    def __init__(self, rec, wall_s, sysid, order):
+    def __init__(self, rec, wall_s, sysid, order, compid=None):
         self.rec = rec
         self.wall_s = wall_s
         self.sysid = sysid
         self.order = order
+        self.compid = compid if compid is not None else np.zeros_like(sysid)
+
+    def where(self, mask) -> "_Decoded":
+        return _Decoded(self.rec[mask], self.wall_s[mask], self.sysid[mask], self.order[mask],
+                        self.compid[mask])
 
     def __len__(self):
         return int(self.rec.shape[0])
@@ -497,7 +538,7 @@ def _decode_all(data: bytes, offs, ids, hdrs, plens, wanted) -> tuple[dict[int, 
         if lay is None or sel.size == 0:
             continue
         dt, size, extra = lay
-        recs, walls, sysids, orders = [], [], [], []
+        recs, walls, sysids, compids, orders = [], [], [], [], []
         # MAVLink 2 trims trailing zero bytes, so one message id comes in several lengths;
         # group by (header length, payload length) to keep every step a dense matrix op.
         keys = hdrs[sel] * 1024 + plens[sel]
@@ -524,13 +565,15 @@ def _decode_all(data: bytes, offs, ids, hdrs, plens, wanted) -> tuple[dict[int, 
             walls.append(ts.astype(np.float64) * 1e-6)
             sys_off = 5 if hdr == 10 else 3
             sysids.append(buf[o + 8 + sys_off].astype(np.int64))
+            compids.append(buf[o + 8 + sys_off + 1].astype(np.int64))
             orders.append(g)
         if not recs:
             continue
         order = np.concatenate(orders)
         srt = np.argsort(order, kind="stable")
         out[msgid] = _Decoded(np.concatenate(recs)[srt], np.concatenate(walls)[srt],
-                              np.concatenate(sysids)[srt], order[srt])
+                              np.concatenate(sysids)[srt], order[srt],
+                              np.concatenate(compids)[srt])
     return out, bad
 
 
@@ -539,20 +582,30 @@ def _text(b: bytes) -> str:
 
 
 class _Clock:
-    """Maps wall-clock stamps to flight time using the messages that carry both."""
+    """Places messages without a time field on the flight clock.
 
-    def __init__(self, wall: np.ndarray, boot: np.ndarray):
-        if wall.size:
-            o = np.argsort(wall, kind="stable")
-            self.wall, self.boot = wall[o], boot[o]
+    Each one gets the flight time interpolated, by its position in the file, between the timed
+    vehicle messages (GLOBAL_POSITION_INT, ATTITUDE: ``time_boot_ms``) recorded around it. The
+    file order is what the ground side saw, so a MISSION_CURRENT or HEARTBEAT lands between the
+    position samples it arrived between, whatever the tlog's wall-clock stamps say (a recorder
+    that stamps in bursts, a SITL running many times faster than the wall clock). Without timed
+    messages the wall-clock stamps, relative to the first, are used.
+    """
+
+    def __init__(self, order: np.ndarray, boot: np.ndarray):
+        if order.size:
+            o = np.argsort(order, kind="stable")
+            self.order = order[o].astype(np.float64)
+            # two streams can interleave a few ms out of step: keep the clock monotonic
+            self.boot = np.maximum.accumulate(boot[o])
         else:
-            self.wall = self.boot = np.zeros(0)
+            self.order = self.boot = np.zeros(0)
 
-    def __call__(self, wall: np.ndarray) -> np.ndarray:
+    def __call__(self, order: np.ndarray, wall: np.ndarray) -> np.ndarray:
         wall = np.asarray(wall, dtype=np.float64)
-        if self.wall.size == 0:
+        if self.order.size == 0:
             return wall - (wall[0] if wall.size else 0.0)
-        return np.interp(wall, self.wall, self.boot)
+        return np.interp(np.asarray(order, dtype=np.float64), self.order, self.boot)
 
 
 def _empty_track() -> Track:
@@ -560,21 +613,27 @@ def _empty_track() -> Track:
     return Track(z, z, z, z, z, z, z, z)
 
 
-def _build_transfers(dec: dict[int, _Decoded], clock: _Clock, gcs_sysid: int):
-    """Mission transfers in log order, from MISSION_COUNT / ITEM(_INT) / ACK."""
+def _build_transfers(dec: dict[int, _Decoded], clock: _Clock, is_vehicle):
+    """Mission transfers in log order, from MISSION_COUNT / ITEM(_INT) / ACK.
+
+    The direction follows who sends MISSION_COUNT: the vehicle (a download, the vehicle's own
+    read-back of what it holds) or any other system (an upload by a ground side: a ground
+    station, or a second program such as ``uavspline process`` with its own system id).
+    """
     events = []
     for key in ("MISSION_COUNT", "MISSION_ITEM", "MISSION_ITEM_INT", "MISSION_ACK"):
         d = dec.get(_ID[key])
         if d is None:
             continue
+        ts = clock(d.order, d.wall_s)
         for k in range(len(d)):
-            events.append((int(d.order[k]), key, d.rec[k], int(d.sysid[k]), float(d.wall_s[k])))
+            events.append((int(d.order[k]), key, d.rec[k], int(d.sysid[k]), float(ts[k])))
     events.sort(key=lambda e: e[0])
 
     transfers = []
     open_: dict[str, dict] = {}
 
-    def close(direction, result):
+    def close(direction, result, t_end):
         st = open_.pop(direction, None)
         if st is None:
             return
@@ -588,22 +647,25 @@ def _build_transfers(dec: dict[int, _Decoded], clock: _Clock, gcs_sysid: int):
         transfers.append(MissionTransfer(direction=direction, t_s=st["t_s"], count=count,
                                          mission=mission, result=result, missing_seqs=missing,
                                          interim_acks=tuple(st["warnings"]),
-                                         received=tuple(st["items"][s] for s in sorted(st["items"]))))
+                                         received=tuple(st["items"][s] for s in sorted(st["items"])),
+                                         sender_sysid=st["sysid"],
+                                         t_end_s=st["t_last"] if t_end is None else t_end))
 
-    for _, key, r, sysid, wall in events:
+    for _, key, r, sysid, t_s in events:
         if int(r["mission_type"]) != 0:
             continue  # fence / rally transfers are not missions
-        from_gcs = sysid == gcs_sysid
+        from_vehicle = is_vehicle(sysid)
         if key == "MISSION_COUNT":
-            direction = "upload" if from_gcs else "download"
-            close(direction, None)
+            direction = "download" if from_vehicle else "upload"
+            close(direction, None, None)
             open_[direction] = {"count": int(r["count"]), "items": {}, "warnings": [],
-                                "t_s": float(clock(np.array([wall]))[0])}
+                                "t_s": t_s, "t_last": t_s, "sysid": sysid}
         elif key in ("MISSION_ITEM", "MISSION_ITEM_INT"):
-            st = open_.get("upload" if from_gcs else "download")
+            st = open_.get("download" if from_vehicle else "upload")
             seq = int(r["seq"])
-            if st is None or seq >= st["count"]:
+            if st is None or seq >= st["count"] or st["sysid"] != sysid:
                 continue
+            st["t_last"] = t_s
             frame = int(r["frame"])
             if key == "MISSION_ITEM_INT" and frame in _GLOBAL_FRAMES:
                 lat, lon = int(r["x"]) / 1e7, int(r["y"]) / 1e7
@@ -615,14 +677,46 @@ def _build_transfers(dec: dict[int, _Decoded], clock: _Clock, gcs_sysid: int):
                 param4=float(r["param4"]), lat_deg=lat, lon_deg=lon, alt_m=float(r["z"]),
                 autocontinue=int(r["autocontinue"]))
         else:  # MISSION_ACK closes the transfer the *other* side was sending
-            direction = "download" if from_gcs else "upload"
+            direction = "upload" if from_vehicle else "download"
             if int(r["type"]) == _ACK_INVALID_SEQUENCE and direction in open_:
                 open_[direction]["warnings"].append(_ACK_INVALID_SEQUENCE)
                 continue  # not final: the vehicle asks for the item again
-            close(direction, int(r["type"]))
+            close(direction, int(r["type"]), t_s)
     for direction in list(open_):
-        close(direction, None)
+        close(direction, None, None)
     return tuple(transfers)
+
+
+def _vehicle_sysids(dec: dict[int, _Decoded], gcs_sysid: int) -> tuple[int, ...]:
+    """System ids of the vehicle(s): those whose HEARTBEAT comes from an autopilot that is not a
+    ground station, or (a log without such heartbeats) that send position fixes; never
+    ``gcs_sysid``."""
+    hb = dec.get(_ID["HEARTBEAT"])
+    found: set[int] = set()
+    if hb is not None and len(hb):
+        ok = (hb.rec["type"] != _MAV_TYPE_GCS) & (hb.rec["autopilot"] != _MAV_AUTOPILOT_INVALID)
+        found = set(np.unique(hb.sysid[ok]).tolist())
+    if not found:
+        gpi = dec.get(_ID["GLOBAL_POSITION_INT"])
+        if gpi is not None and len(gpi):
+            found = set(np.unique(gpi.sysid).tolist())
+    found.discard(gcs_sysid)
+    return tuple(sorted(found))
+
+
+def _mode_history(dec: dict[int, _Decoded], clock: _Clock, vehicle: int | None) -> ModeHistory:
+    hb = dec.get(_ID["HEARTBEAT"])
+    z = _ro(np.zeros(0))
+    if hb is None or vehicle is None:
+        return ModeHistory(z, _ro(np.zeros(0), np.int64), _ro(np.zeros(0), bool), vehicle)
+    r = hb.rec
+    m = ((hb.sysid == vehicle) & (r["type"] != _MAV_TYPE_GCS)
+         & (r["autopilot"] != _MAV_AUTOPILOT_INVALID))
+    if (m & (hb.compid == 1)).any():  # MAV_COMP_ID_AUTOPILOT1: other components echo no mode
+        m &= hb.compid == 1
+    d = hb.where(m)
+    return ModeHistory(_ro(clock(d.order, d.wall_s)), _ro(d.rec["custom_mode"], np.int64),
+                       _ro((d.rec["base_mode"] & 128) != 0, bool), vehicle)
 
 
 def read_tlog(path: str | os.PathLike, gcs_sysid: int = GCS_SYSID) -> FlightLog:
@@ -631,7 +725,9 @@ def read_tlog(path: str | os.PathLike, gcs_sysid: int = GCS_SYSID) -> FlightLog:
     Parameters
     ----------
     path : the ``.tlog`` file.
-    gcs_sysid : system id of the ground side; every other system id is the vehicle.
+    gcs_sysid : system id of the ground side. The vehicle is the system whose HEARTBEAT says it
+        is an autopilot (else the one sending position fixes); every other system id is a
+        ground side (a second ground program uploading with its own id counts as one).
 
     Returns
     -------
@@ -657,22 +753,32 @@ def read_tlog(path: str | os.PathLike, gcs_sysid: int = GCS_SYSID) -> FlightLog:
     report = ReadReport(path=path, bytes_total=len(data), frames=int(offs.size), decoded=decoded,
                         bad_crc=bad, skipped=tuple(skipped), stopped_at=stopped)
 
+    vehicles = _vehicle_sysids(dec, gcs_sysid)
+    # the vehicle we score: the one that sent the most position fixes
+    gp = dec.get(_ID["GLOBAL_POSITION_INT"])
+    vehicle = None
+    if vehicles:
+        counts = [int(np.sum(gp.sysid == v)) if gp is not None else 0 for v in vehicles]
+        vehicle = vehicles[int(np.argmax(counts))]
+
+    def is_vehicle(sysid: int) -> bool:
+        return sysid in vehicles if vehicles else sysid != gcs_sysid
+
     # vehicle-only views of the telemetry (a ground side could echo or inject messages)
     def veh(name):
         d = dec.get(_ID[name])
         if d is None:
             return None
-        m = d.sysid != gcs_sysid
-        return _Decoded(d.rec[m], d.wall_s[m], d.sysid[m], d.order[m])
+        return d.where(d.sysid == vehicle if vehicle is not None else d.sysid != gcs_sysid)
 
     gpi = veh("GLOBAL_POSITION_INT")
     att = veh("ATTITUDE")
-    walls, boots = [], []
+    orders, boots = [], []
     for d in (gpi, att):
         if d is not None and len(d):
-            walls.append(d.wall_s)
+            orders.append(d.order)
             boots.append(d.rec["time_boot_ms"].astype(np.float64) * 1e-3)
-    clock = _Clock(np.concatenate(walls) if walls else np.zeros(0),
+    clock = _Clock(np.concatenate(orders) if orders else np.zeros(0),
                    np.concatenate(boots) if boots else np.zeros(0))
 
     if gpi is not None and len(gpi):
@@ -703,7 +809,7 @@ def read_tlog(path: str | os.PathLike, gcs_sysid: int = GCS_SYSID) -> FlightLog:
     nco = veh("NAV_CONTROLLER_OUTPUT")
     if nco is not None and len(nco):
         r = nco.rec
-        nav = NavOutput(t_s=_ro(clock(nco.wall_s)), nav_roll_deg=_ro(r["nav_roll"]),
+        nav = NavOutput(t_s=_ro(clock(nco.order, nco.wall_s)), nav_roll_deg=_ro(r["nav_roll"]),
                         nav_pitch_deg=_ro(r["nav_pitch"]), nav_bearing_deg=_ro(r["nav_bearing"]),
                         target_bearing_deg=_ro(r["target_bearing"]), wp_dist_m=_ro(r["wp_dist"]),
                         alt_error_m=_ro(r["alt_error"]), aspd_error_m_s=_ro(r["aspd_error"]),
@@ -716,16 +822,17 @@ def read_tlog(path: str | os.PathLike, gcs_sysid: int = GCS_SYSID) -> FlightLog:
     rea = veh("MISSION_ITEM_REACHED")
     z = np.zeros(0)
     progress = MissionProgress(
-        current_t_s=_ro(clock(cur.wall_s) if cur is not None else z),
+        current_t_s=_ro(clock(cur.order, cur.wall_s) if cur is not None else z),
         current_seq=_ro(cur.rec["seq"] if cur is not None else z, np.int64),
-        reached_t_s=_ro(clock(rea.wall_s) if rea is not None else z),
-        reached_seq=_ro(rea.rec["seq"] if rea is not None else z, np.int64))
+        reached_t_s=_ro(clock(rea.order, rea.wall_s) if rea is not None else z),
+        reached_seq=_ro(rea.rec["seq"] if rea is not None else z, np.int64),
+        current_total=_ro(cur.rec["total"] if cur is not None else z, np.int64))
 
     # STATUSTEXT from both sides (the ground side marks phases with them); join chunks.
     texts: list[StatusText] = []
     st = dec.get(_ID["STATUSTEXT"])
     if st is not None and len(st):
-        ts = clock(st.wall_s)
+        ts = clock(st.order, st.wall_s)
         pending: dict[tuple[int, int], list] = {}
         for k in range(len(st)):
             r = st.rec[k]
@@ -750,16 +857,17 @@ def read_tlog(path: str | os.PathLike, gcs_sysid: int = GCS_SYSID) -> FlightLog:
     hist: list[ParamValue] = []
     pv = veh("PARAM_VALUE")
     if pv is not None and len(pv):
-        ts = clock(pv.wall_s)
+        ts = clock(pv.order, pv.wall_s)
         for k in range(len(pv)):
             hist.append(ParamValue(float(ts[k]), _text(bytes(pv.rec[k]["param_id"])),
                                    float(pv.rec[k]["param_value"])))
     params = MappingProxyType({p.name: p.value for p in hist})
 
-    transfers = _build_transfers(dec, clock, gcs_sysid)
+    transfers = _build_transfers(dec, clock, is_vehicle)
     return FlightLog(path=path, track=track, attitude=attitude, nav=nav, progress=progress,
                      statustexts=tuple(texts), param_history=tuple(hist), transfers=transfers,
-                     report=report, params=params)
+                     report=report, params=params,
+                     modes=_mode_history(dec, clock, vehicle), vehicle_sysid=vehicle)
 
 
 # --------------------------------------------------------------------------------------------

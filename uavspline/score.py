@@ -125,17 +125,26 @@ class PlanPath:
 
 
 def plan_path(mission: Mission, projection: LocalProjection | None = None,
-              jumps: bool = True, takeoff_at_home: bool = True) -> PlanPath:
+              jumps: bool = True, takeoff_at_home: bool = True,
+              commands: frozenset[int] | None = None) -> PlanPath:
     """The scored path of a mission (see the module docstring); ``jumps`` adds the DO_JUMP legs,
-    ``takeoff_at_home`` puts takeoff vertices at home.
+    ``takeoff_at_home`` puts takeoff vertices at home; ``commands``, when given, are the MAV_CMDs
+    that make a vertex (with lat/lon not both 0) instead of every positioned NAV command.
 
     Raises
     ------
     InputError
         When the mission has fewer than two positioned nav items.
     """
+    if commands is None:
+        def positioned(it):
+            return it.has_position
+    else:
+        def positioned(it):
+            return (it.command in commands and not (it.lat_deg == 0.0 and it.lon_deg == 0.0)
+                    and np.isfinite(it.lat_deg) and np.isfinite(it.lon_deg))
     items = [it for it in mission.items
-             if it.has_position and not (mission.has_home and it.seq == 0)]
+             if positioned(it) and not (mission.has_home and it.seq == 0)]
     if len(items) < 2:
         raise InputError(f"mission has {len(items)} positioned nav item(s) besides home; "
                          "a path needs at least 2")
@@ -475,3 +484,179 @@ def score_flight(log, plan: Mission | None = None, roll_limit_deg: float | None 
     alt = log.track.alt_m if path.alt_reference == "amsl" else log.track.rel_alt_m
     return score_track(path, log.track.t_s, log.track.lat_deg, log.track.lon_deg, alt,
                        log.attitude.t_s, log.attitude.roll_rad, limit, source, window)
+
+
+# --------------------------------------------------------------------------------------------
+# tracking of a flight log, per AUTO segment (fidelity.md, "Tracking")
+# --------------------------------------------------------------------------------------------
+
+def tracking_plan(mission: Mission) -> PlanPath:
+    """The polyline tracking is scored against (``fidelity.md``): the held mission's positioned
+    nav items (MAV_CMD 16, 17, 18, 19, 21, 22, 31, 189 with lat/lon not both 0), seq >= 1, in seq
+    order, as written (no DO_JUMP legs, a takeoff at its own lat/lon), in the azimuthal
+    equidistant frame centred on the first of them.
+
+    Raises
+    ------
+    InputError
+        When the mission has fewer than two such items.
+    """
+    from uavspline.fidelity import POSITIONED_NAV
+
+    return plan_path(mission, jumps=False, takeoff_at_home=False, commands=POSITIONED_NAV)
+
+
+def tracking_window(plan: PlanPath, mission: Mission, current_t_s, current_seq,
+                    t_min: float, t_max: float) -> tuple[float, float] | None:
+    """The scored window of ``fidelity.md`` within [t_min, t_max]: from the first time
+    MISSION_CURRENT reaches (is at or past) the second positioned nav item of the held mission
+    to the first time after that it reaches a LAND (21) or DO_LAND_START (189) item, else
+    ``t_max``. None when MISSION_CURRENT never reaches the second item in [t_min, t_max].
+
+    MISSION_CURRENT names the current *nav* command: a DO_LAND_START (a DO command) is never
+    current itself, so reaching it means being at or past its seq.
+    """
+    ct = np.asarray(current_t_s, float)
+    cs = np.asarray(current_seq, np.int64)
+    inside = (ct >= t_min) & (ct <= t_max)
+    ct, cs = ct[inside], cs[inside]
+    start = np.flatnonzero(cs >= plan.seqs[1])
+    if start.size == 0:
+        return None
+    i0 = int(start[0])
+    t0 = float(ct[i0])
+    t1 = float(t_max)
+    land = [it.seq for it in mission.items if it.command in (NAV_LAND, DO_LAND_START)
+            and not (mission.has_home and it.seq == 0)]
+    if land:
+        reached = np.flatnonzero(cs[i0:] >= min(land))
+        if reached.size:
+            t1 = float(ct[i0 + reached[0]])
+    return t0, t1
+
+
+@dataclass(frozen=True, eq=False)
+class SegmentScore:
+    """Tracking of one AUTO segment against the mission held during it.
+
+    Attributes
+    ----------
+    segment : the segment (:class:`uavspline.segments.AutoSegment`), with its held mission.
+    score : the scores in the window, or None when the segment could not be scored.
+    segment_samples : track samples (GPS fix) in the whole segment.
+    note : why the segment was not scored (None when it was).
+    """
+
+    segment: Any
+    score: FlightScore | None
+    segment_samples: int
+    note: str | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        seg, held = self.segment, self.segment.held
+        out: dict[str, Any] = {
+            "index": seg.index, "t_s": [seg.t_start_s, seg.t_end_s],
+            "from_modes": seg.from_modes, "segment_samples": self.segment_samples,
+            "held_mission": None if held is None else {
+                "items": held.count, "source": held.source,
+                "t_s": None if np.isnan(held.t_s) else held.t_s, "sysid": held.sysid,
+                "uploaded_by_sysid": held.upload_sysid,
+                "uploaded_t_s": None if np.isnan(held.upload_t_s) else held.upload_t_s,
+                "note": held.note, "describe": held.describe()},
+            "scored": self.score is not None, "note": self.note,
+        }
+        if self.score is not None:
+            out.update(self.score.to_dict())
+        return out
+
+
+def _roll_limit(log, roll_limit_deg):
+    from_log = roll_limit_from_params(log.params)
+    if from_log is not None:
+        return from_log, getattr(log, "params_source", "log")
+    if roll_limit_deg is not None:
+        return float(roll_limit_deg), "argument"
+    return DEFAULT_ROLL_LIMIT_DEG, "default"
+
+
+def score_log(log, plan: Mission | None = None, roll_limit_deg: float | None = None,
+              auto_mode: int | None = None, plan_name: str = "the given plan"
+              ) -> tuple[SegmentScore, ...]:
+    """Score every AUTO segment of a flight log against the mission held while flying it.
+
+    The segments and the held mission: :func:`uavspline.segments.auto_segments`. Within each
+    segment, tracking as ``fidelity.md`` defines it (:func:`tracking_plan`,
+    :func:`tracking_window`; without mission progress in the log, the whole segment):
+    horizontal distance of every GLOBAL_POSITION_INT sample in the window to the held mission's
+    polyline, p50/p95/max; the share of ATTITUDE samples in the window at >= 95 % of the roll
+    limit.
+
+    Parameters
+    ----------
+    log : :class:`uavspline.logs.FlightLog`.
+    plan : score every segment against this mission instead of the one the log shows.
+    roll_limit_deg : used when the log carries no ROLL_LIMIT_DEG; default 45.
+    auto_mode : the autopilot's AUTO mode number (default ArduPlane's, 10).
+
+    Returns
+    -------
+    tuple of SegmentScore
+        One per segment; segments that cannot be scored carry a ``note``.
+
+    Raises
+    ------
+    UnscorableLogError
+        When the log has no position fixes, never flies in AUTO, or no segment can be scored
+        (the message gives each segment's reason).
+    """
+    from uavspline.errors import UnscorableLogError
+    from uavspline.segments import ARDUPLANE_AUTO, auto_segments
+
+    name = getattr(log, "path", "log")
+    if len(log.track) == 0:
+        raise UnscorableLogError(f"{name}: the log has no position fixes (GLOBAL_POSITION_INT "
+                                 "with a GPS fix): nothing to score")
+    segments = auto_segments(log, ARDUPLANE_AUTO if auto_mode is None else auto_mode,
+                             plan=plan, plan_name=plan_name)
+    if not segments:
+        raise UnscorableLogError(f"{name}: the vehicle never flies in AUTO (HEARTBEAT "
+                                 f"custom_mode {ARDUPLANE_AUTO if auto_mode is None else auto_mode})"
+                                 ": no mission flight to score")
+    limit, source = _roll_limit(log, roll_limit_deg)
+    t = np.asarray(log.track.t_s, float)
+    p = log.progress
+    out = []
+    for seg in segments:
+        in_seg = int(np.count_nonzero((t >= seg.t_start_s) & (t <= seg.t_end_s)))
+        if seg.held is None:
+            out.append(SegmentScore(seg, None, in_seg, seg.refusal))
+            continue
+        mission = seg.held.mission
+        try:
+            path = tracking_plan(mission)
+        except InputError as exc:
+            out.append(SegmentScore(seg, None, in_seg, f"held mission: {exc}"))
+            continue
+        if len(p.current_t_s):
+            window = tracking_window(path, mission, p.current_t_s, p.current_seq,
+                                     seg.t_start_s, seg.t_end_s)
+            if window is None:
+                out.append(SegmentScore(seg, None, in_seg, (
+                    f"MISSION_CURRENT never reaches seq {int(path.seqs[1])} (the held "
+                    "mission's second positioned nav item) in this segment")))
+                continue
+        else:
+            window = (seg.t_start_s, seg.t_end_s)
+        alt = log.track.alt_m if path.alt_reference == "amsl" else log.track.rel_alt_m
+        try:
+            score = score_track(path, log.track.t_s, log.track.lat_deg, log.track.lon_deg, alt,
+                                log.attitude.t_s, log.attitude.roll_rad, limit, source, window)
+        except InputError as exc:
+            out.append(SegmentScore(seg, None, in_seg, str(exc)))
+            continue
+        out.append(SegmentScore(seg, score, in_seg))
+    if not any(s.score is not None for s in out):
+        why = "; ".join(f"AUTO segment {s.segment.index} (t = {s.segment.t_start_s:.1f}-"
+                        f"{s.segment.t_end_s:.1f} s): {s.note}" for s in out)
+        raise UnscorableLogError(f"{name}: no usable mission to score against: {why}")
+    return tuple(out)

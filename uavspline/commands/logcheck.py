@@ -1,4 +1,8 @@
-"""``uavspline logcheck FLIGHT.tlog``: score a flight log; exit 1 when a threshold is exceeded."""
+"""``uavspline logcheck FLIGHT.tlog``: score a flight log; exit 1 when a threshold is exceeded.
+
+Every AUTO segment is scored against the mission the vehicle held while flying it
+(:func:`uavspline.score.score_log`); exit 23 (one line) when the log holds nothing to score.
+"""
 from __future__ import annotations
 
 import json
@@ -14,33 +18,37 @@ HELP = "score a flight log (.tlog / .bin) against its mission; exit 1 over a thr
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
-        "logcheck", help=HELP, description=HELP + ". Scores: horizontal distance from the "
-        "flown track to the path the vehicle was given (p50/p95/max), altitude error, share of "
-        "time at >= 95%% of the roll limit, per-corner overshoot. See README 'Flight scoring'.")
+        "logcheck", help=HELP, description=HELP + ". Each AUTO segment of the flight is scored "
+        "against the mission the vehicle held while flying it (the last mission accepted by or "
+        "read back from the vehicle before it): horizontal distance from the flown track to "
+        "that mission's legs (p50/p95/max), altitude error, share of time at >= 95%% of the roll "
+        "limit, per-corner overshoot. Exit 23 when the log holds no flight in AUTO or no usable "
+        "mission. See docs/flight.md 'Log scoring'.")
     p.add_argument("log", metavar="FLIGHT.tlog", help="telemetry log (.tlog or DataFlash .bin)")
     p.add_argument("--plan", metavar="FILE",
-                   help="mission the vehicle was given (.waypoints/.plan); default: the mission "
-                        "uploaded in the log")
+                   help="score every AUTO segment against this mission (.waypoints/.plan) "
+                        "instead of the one the vehicle held per the log")
     p.add_argument("--original", metavar="FILE",
-                   help="the unsmoothed mission, drawn as 'original legs' in the plot")
+                   help="the mission as drawn (unsmoothed), drawn as 'original legs' in the plot")
     p.add_argument("--max-distance", type=float, metavar="M",
-                   help="fail (exit 1) when the p95 distance to the path exceeds M metres")
+                   help="fail (exit 1) when the p95 distance to the path exceeds M metres in "
+                        "any scored segment")
     p.add_argument("--max-roll-saturation", type=float, metavar="F",
                    help="fail (exit 1) when the share of time at >= 95%% of the roll limit "
-                        "exceeds F (0..1)")
+                        "exceeds F (0..1) in any scored segment")
     p.add_argument("--roll-limit", type=float, metavar="DEG",
                    help="roll limit when the log has no ROLL_LIMIT_DEG (default 45)")
-    p.add_argument("--as-drawn", dest="as_drawn", action="store_true",
-                   help="score against the seq-order legs through the items as written: no DO_JUMP "
-                        "legs, takeoffs at their own lat/lon (the definition of sitl_logs/README.md's "
-                        "table)")
+    p.add_argument("--auto-mode", type=int, metavar="N", default=None,
+                   help="the autopilot's AUTO mode number in HEARTBEAT.custom_mode "
+                        "(default 10, ArduPlane)")
     p.add_argument("--report", metavar="FILE.json", help="write the scores as JSON")
-    p.add_argument("--plot", metavar="FILE.png", help="write a plot of the flight")
+    p.add_argument("--plot", metavar="FILE.png",
+                   help="write a plot of the flight (the scored segment with the most samples)")
     p.set_defaults(func=run)
 
 
 def check_thresholds(score, max_distance=None, max_roll_saturation=None) -> list[str]:
-    """The threshold failures, one line each (empty when the flight passes)."""
+    """The threshold failures of one score, one line each (empty when it passes)."""
     fails = []
     if max_distance is not None and score.distance_p95_m > max_distance:
         fails.append(f"distance p95 {score.distance_p95_m:.1f} m > --max-distance "
@@ -91,22 +99,55 @@ def write_json(path: str | os.PathLike, data) -> None:
         raise
 
 
+def format_segment(seg_score) -> str:
+    """The block logcheck prints for one AUTO segment: the held mission, the samples scored,
+    the scores (or why the segment was not scored)."""
+    seg, score = seg_score.segment, seg_score.score
+    where = (f"AUTO segment {seg.index}, t = {seg.t_start_s:.1f}-{seg.t_end_s:.1f} s"
+             if seg.from_modes else
+             f"whole log (no flight modes in it), t = {seg.t_start_s:.1f}-{seg.t_end_s:.1f} s")
+    lines = [f"{where}: {seg_score.segment_samples} track samples"]
+    if seg.held is not None:
+        lines.append(f"  held mission       {seg.held.describe()}")
+    if score is None:
+        lines.append(f"  not scored: {seg_score.note}")
+        return "\n".join(lines)
+    lines.append(f"  scored             {score.samples} of {seg_score.segment_samples} samples, "
+                 f"t = {score.t_start_s:.1f}-{score.t_end_s:.1f} s (frame centred on "
+                 f"{score.origin_lat_deg:.7f}, {score.origin_lon_deg:.7f})")
+    lines.extend(format_score(score, "").splitlines()[1:])
+    return "\n".join(lines)
+
+
 def run(args) -> int:
     from uavspline.formats import read_mission
     from uavspline.logs import read_log
-    from uavspline.score import score_flight
+    from uavspline.score import score_log
 
     log = read_log(args.log)
     if not log.report.clean:
         print(f"warning: {log.report.describe()}", file=sys.stderr)
     plan = read_mission(args.plan) if args.plan else None
     original = read_mission(args.original) if args.original else None
-    score = score_flight(log, plan=plan, roll_limit_deg=args.roll_limit, jump_legs=not args.as_drawn,
-                         takeoff_at_home=not args.as_drawn)
-    print(format_score(score, Path(args.log).name))
-    fails = check_thresholds(score, args.max_distance, args.max_roll_saturation)
+    scores = score_log(log, plan=plan, roll_limit_deg=args.roll_limit, auto_mode=args.auto_mode,
+                       plan_name=str(args.plan))
+    name = Path(args.log).name
+    n_auto = sum(1 for s in scores if s.segment.from_modes)
+    head = f"{name}: " + (f"{n_auto} AUTO segment(s)" if n_auto else "no flight-mode information")
+    if getattr(log, "vehicle_sysid", None) is not None:
+        head += f", vehicle system {log.vehicle_sysid}"
+    print(head)
+    fails = []
+    for s in scores:
+        print(format_segment(s))
+        if s.score is not None:
+            label = f"AUTO segment {s.segment.index}: " if s.segment.from_modes else ""
+            fails.extend(label + f for f in check_thresholds(s.score, args.max_distance,
+                                                             args.max_roll_saturation))
     if args.report:
-        data = {"log": str(args.log), "read": log.report.describe(), **score.to_dict(),
+        data = {"log": str(args.log), "read": log.report.describe(),
+                "vehicle_sysid": getattr(log, "vehicle_sysid", None),
+                "segments": [s.to_dict() for s in scores],
                 "thresholds": {"max_distance_m": args.max_distance,
                                "max_roll_saturation": args.max_roll_saturation},
                 "failures": fails, "passed": not fails}
@@ -114,7 +155,9 @@ def run(args) -> int:
     if args.plot:
         from uavspline.logplot import plot_flight
 
-        plot_flight(score, args.plot, title=Path(args.log).name, original=original,
+        best = max((s for s in scores if s.score is not None), key=lambda s: s.score.samples)
+        title = name + (f", AUTO segment {best.segment.index}" if best.segment.from_modes else "")
+        plot_flight(best.score, args.plot, title=title, original=original,
                     max_distance_m=args.max_distance)
     for f in fails:
         print(f"FAIL: {f}")
