@@ -1,6 +1,6 @@
 """The product's promise, flown by the model: the smoothed mission is flyable, the original not.
 
-For every mission in ``missions/`` and ``../shared/missions-real/``: smoothed for a bank of 30
+For every mission in ``missions/`` and the real missions (``tests/project_data.py``): smoothed for a bank of 30
 degrees (15 degrees below the autopilot's 45 degree ROLL_LIMIT_DEG, left for the guidance to
 correct with) at 22 m/s, then flown by :func:`uavspline.flysim.fly` with ArduPlane's defaults.
 The smoothed flight must stay within 5 m (p95) of its plan and never reach 95 % of the roll
@@ -26,10 +26,10 @@ import pytest
 from uavspline.flysim import FlyParams, fly
 from uavspline.formats import read_mission
 from uavspline.score import score_flight
+from tests.project_data import real_missions
 
 ROOT = Path(__file__).resolve().parent.parent
-MISSIONS = sorted((ROOT / "missions").glob("*.waypoints")) + \
-    sorted((ROOT.parent / "shared" / "missions-real").glob("*.waypoints"))
+MISSIONS = sorted((ROOT / "missions").glob("*.waypoints")) + real_missions()
 IDS = [p.name for p in MISSIONS]
 SMOOTH_BANK_DEG = 30.0
 AIRSPEED = 22.0

@@ -11,6 +11,7 @@ from uavspline import InputError, Mission, MissionFormatError, MissionItem, read
 from uavspline.formats.geojson import write_geojson
 from uavspline.formats.kml import write_kml
 from uavspline.formats.wpl import parse_wpl
+from tests.project_data import real_missions
 
 NS = {"k": "http://www.opengis.net/kml/2.2"}
 GOLDEN = Path(__file__).parent / "golden" / "formats"
@@ -93,8 +94,7 @@ def test_geojson_feature_collection(tmp_path):
 
 
 def test_write_mission_exports_real_missions(tmp_path):
-    real = Path(__file__).resolve().parents[1] / ".." / "shared" / "missions-real"
-    files = sorted(real.glob("*.waypoints")) if real.is_dir() else [GOLDEN / "hand.waypoints"]
+    files = real_missions() or [GOLDEN / "hand.waypoints"]
     for p in files:
         m = read_mission(p)
         write_mission(m, tmp_path / (p.stem + ".kml"))

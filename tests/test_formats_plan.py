@@ -10,10 +10,10 @@ import pytest
 from uavspline import Mission, MissionFormatError, MissionItem, read_mission, write_mission
 from uavspline.formats.plan import format_plan, parse_plan
 from uavspline.formats.wpl import parse_wpl
+from tests.project_data import real_missions
 
 GOLDEN = Path(__file__).parent / "golden" / "formats"
-REAL = Path(__file__).resolve().parents[1] / ".." / "shared" / "missions-real"
-REAL_FILES = sorted(REAL.glob("*.waypoints")) if REAL.is_dir() else []
+REAL_FILES = real_missions()
 
 
 def test_golden_plan_items():
@@ -91,7 +91,7 @@ def test_version1_items_with_coordinate():
     assert (m.items[1].lat_deg, m.items[1].lon_deg, m.items[1].alt_m) == (-35.1, 149.2, 50.0)
 
 
-@pytest.mark.skipif(not REAL_FILES, reason="../shared/missions-real absent")
+@pytest.mark.skipif(not REAL_FILES, reason="no real missions")
 @pytest.mark.parametrize("path", REAL_FILES, ids=lambda p: p.name)
 def test_real_missions_through_plan(path, tmp_path):
     m = read_mission(path)

@@ -8,10 +8,10 @@ from hypothesis import given, settings, strategies as st
 
 from uavspline import Mission, MissionFormatError, MissionItem, read_mission, validate_mission, write_mission
 from uavspline.formats.wpl import format_wpl, parse_wpl
+from tests.project_data import real_missions
 
 GOLDEN = Path(__file__).parent / "golden" / "formats"
-REAL = Path(__file__).resolve().parents[1] / ".." / "shared" / "missions-real"
-REAL_FILES = sorted(REAL.glob("*.waypoints")) if REAL.is_dir() else []
+REAL_FILES = real_missions()
 
 H = "QGC WPL 110\n"
 HOME = "0\t1\t0\t16\t0\t0\t0\t0\t-35.363262\t149.165237\t584\t1\n"
@@ -64,7 +64,7 @@ def test_precision_beyond_f_survives(tmp_path):
     assert back.lat_deg == lat and back.lon_deg == lon
 
 
-@pytest.mark.skipif(not REAL_FILES, reason="../shared/missions-real absent")
+@pytest.mark.skipif(not REAL_FILES, reason="no real missions")
 @pytest.mark.parametrize("path", REAL_FILES, ids=lambda p: p.name)
 def test_real_missions_read_and_round_trip(path, tmp_path):
     m = read_mission(path)

@@ -15,13 +15,13 @@ import uavspline
 from uavspline.errors import InfeasibleError
 from uavspline.limits import Limits
 from uavspline.mission import DO_CHANGE_SPEED, DO_JUMP, NAV_VTOL_LAND, NAV_WAYPOINT, Mission
+from tests.project_data import real_mission
 
 ROOT = Path(__file__).resolve().parents[1]
-REAL = ROOT.parent / "shared" / "missions-real"
 SAMPLES = ROOT / "missions"
 
 
-CASES = [(REAL / f, 20.0) for f in ("CMAC-grid.waypoints", "Dalby-OBC2016.waypoints", "flaps.waypoints",
+CASES = [(real_mission(f), 20.0) for f in ("CMAC-grid.waypoints", "Dalby-OBC2016.waypoints", "flaps.waypoints",
                                      "ap-terrain.waypoints")] + \
         [(SAMPLES / f, 22.0) for f in ("survey-short-lanes.waypoints", "circuit-sharp.waypoints",
                                         "climb-steps.waypoints")]
@@ -153,7 +153,7 @@ def test_end_to_end_with_the_oracle(path, airspeed, tmp_path):
 
 @pytest.mark.parametrize("lead", [False, True])
 def test_do_items_follow_the_dense_waypoint_nearest_their_corner(lead):
-    m, res = _smooth(REAL / "Dalby-OBC2016.waypoints", 20.0, max_items=0, lead=lead)
+    m, res = _smooth(real_mission("Dalby-OBC2016.waypoints"), 20.0, max_items=0, lead=lead)
     out = res.mission.items
     k = [i for i, it in enumerate(out) if it.command == DO_CHANGE_SPEED and it.param2 == 20.0][-1]
     before = out[k - 1]
@@ -206,16 +206,16 @@ def test_acceptance_radius_is_half_the_spacing():
 
 
 def test_max_items_coarsens_the_tolerance_to_fit():
-    m, free = _smooth(REAL / "Dalby-OBC2016.waypoints", 20.0, max_items=0)
+    m, free = _smooth(real_mission("Dalby-OBC2016.waypoints"), 20.0, max_items=0)
     n_free = len(free.mission)
     budget = len(m) + (n_free - len(m)) // 2
-    _, fit = _smooth(REAL / "Dalby-OBC2016.waypoints", 20.0, max_items=budget)
+    _, fit = _smooth(real_mission("Dalby-OBC2016.waypoints"), 20.0, max_items=budget)
     assert len(fit.mission) <= budget and fit.tolerance_m > 1.0
     # a slightly smaller tolerance would not fit (smallest tolerance, to within the search step)
-    _, finer = _smooth(REAL / "Dalby-OBC2016.waypoints", 20.0, max_items=0, tolerance_m=fit.tolerance_m / 1.05)
+    _, finer = _smooth(real_mission("Dalby-OBC2016.waypoints"), 20.0, max_items=0, tolerance_m=fit.tolerance_m / 1.05)
     assert len(finer.mission) > budget or fit.tolerance_m / 1.05 < 1.0
     with pytest.raises(InfeasibleError, match="--max-items is 40"):
-        _smooth(REAL / "Dalby-OBC2016.waypoints", 20.0, max_items=40)
+        _smooth(real_mission("Dalby-OBC2016.waypoints"), 20.0, max_items=40)
 
 
 def test_max_deviation_names_the_waypoint_and_the_radius():

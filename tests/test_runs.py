@@ -1,7 +1,6 @@
 """Runs and reassembly: real missions (expected runs worked out by hand from the rules) and
 hypothesis properties (every non-waypoint item survives in order, DO_JUMPs keep their target)."""
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -15,14 +14,14 @@ from uavspline.mission import (DO_CHANGE_SPEED, DO_JUMP, DO_LAND_START, NAV_LAND
 from uavspline.runs import (DenseRun, Run, RunSplit, _is_positioned, jump_legs, jump_targets, reassemble,
                             split_runs, with_leg_runs)
 from uavspline.validate import validate_mission
+from tests.project_data import real_mission
 
-REAL = Path(__file__).resolve().parents[1].parent / "shared" / "missions-real"
 CONDITION_DELAY = 112
 
 
 def _read(name):
     from uavspline import read_mission
-    p = REAL / name
+    p = real_mission(name)
     if not p.exists():
         pytest.skip(f"{p} absent")
     return read_mission(p)

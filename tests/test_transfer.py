@@ -20,10 +20,10 @@ from uavspline.transfer import (
     upload_mission,
     verify_mission,
 )
+from tests.project_data import real_mission, real_missions
 
 REPO = Path(__file__).resolve().parents[1]
-SHARED = REPO.parent / "shared" / "missions-real"
-MISSION_FILES = sorted(REPO.glob("missions/*.waypoints")) + sorted(SHARED.glob("*.waypoints"))
+MISSION_FILES = sorted(REPO.glob("missions/*.waypoints")) + real_missions()
 CFG = TransferConfig.fast()
 
 
@@ -146,9 +146,7 @@ def test_params_read_by_name(link):
 
 
 def test_preloaded_mission_is_served(tmp_path):
-    path = SHARED / "flaps.waypoints"
-    if not path.exists():
-        pytest.skip("shared missions absent")
+    path = real_mission("flaps.waypoints")
     mission = read_mission(path)
     with SimVehicle(mission=mission) as vehicle, connect(vehicle.client_url) as ln:
         got = download_mission(ln, CFG).mission

@@ -19,9 +19,9 @@ from uavspline.errors import InputError
 from uavspline.path import build_run_path
 from uavspline.turns import _TWO_PI, dubins_shortest, hull_excursion_m, plan_outside_turns
 from uavspline.turns import _advance as _advance_, _mod2pi as _mod2pi_, _words as _words_
+from tests.project_data import real_mission
 
 ROOT = Path(__file__).resolve().parent.parent
-SHARED = ROOT.parent / "shared" / "missions-real"
 K_V = 1.0 / 69.0
 #: The curve passes this close to each lane's end waypoints (m) ...
 PASS_M = 0.5
@@ -397,8 +397,8 @@ def test_cli_prints_the_outside_turns(tmp_path, capsys):
 #: must leave along the jump leg: the bounding of that start corner moves the lane). Smoothed
 #: inside the hull, the same lane ends are missed by 111-430 m.
 FLOWN_PASS_M = 12.0
-FLIGHT_MISSIONS = [ROOT / "missions" / "survey-short-lanes.waypoints", SHARED / "CMAC-grid.waypoints",
-                   SHARED / "flaps.waypoints"]
+FLIGHT_MISSIONS = [ROOT / "missions" / "survey-short-lanes.waypoints", real_mission("CMAC-grid.waypoints"),
+                   real_mission("flaps.waypoints")]
 
 
 @pytest.mark.parametrize("mission_path", FLIGHT_MISSIONS, ids=[p.name for p in FLIGHT_MISSIONS])

@@ -10,7 +10,7 @@ import pytest
 from uavspline.mission import Mission
 from uavspline.transfer import compare_missions, item_from_msg
 
-TLOG = Path(__file__).resolve().parents[1].parent / "shared" / "sitl_logs" / "protocol-exchanges.tlog"
+TLOG = Path(__file__).resolve().parents[1] / "sitl_logs" / "protocol-exchanges.tlog"
 
 
 @pytest.fixture(scope="module")
