@@ -103,6 +103,61 @@ def naive_segments(path):
     return out
 
 
+def naive_fidelity(path, wpl, t0, t1):
+    """fidelity.md's closest approach and leg-along-line share, the simple way: the drawn route
+    from a .waypoints file read here, the log's fixes in [t0, t1] (time_boot_ms) by pymavlink,
+    pyproj aeqd, and a loop over the track's segments."""
+    from pymavlink import mavutil
+    from pyproj import Proj
+
+    rows = []
+    for line in Path(wpl).read_text().splitlines()[1:]:
+        f = line.split("\t")
+        if len(f) >= 12:
+            rows.append((int(f[0]), int(f[3]), float(f[8]), float(f[9])))
+    pos = [r for r in rows[1:] if r[1] in POSITIONED and (r[2], r[3]) != (0.0, 0.0)]
+    first_nav = next(r for r in rows[1:] if r[1] < 95)
+    route = ([rows[0]] if first_nav[1] == 22 else []) + [r for r in pos if r[1] != 22]
+    proj = Proj(proj="aeqd", lat_0=pos[0][2], lon_0=pos[0][3], datum="WGS84", units="m")
+    R = np.column_stack(proj([r[3] for r in route], [r[2] for r in route]))
+    conn = mavutil.mavlink_connection(str(path))
+    fixes = []
+    while True:
+        m = conn.recv_match(type="GLOBAL_POSITION_INT")
+        if m is None:
+            break
+        if m.get_srcSystem() == 1 and t0 <= m.time_boot_ms / 1e3 <= t1 and abs(m.lat) > 100_000:
+            fixes.append((m.lon / 1e7, m.lat / 1e7))
+    T = np.column_stack(proj(*np.array(fixes).T))
+    A, B = T[:-1], T[1:]
+    D = B - A
+    L2 = np.maximum((D * D).sum(1), 1e-12)
+    closest = {}
+    for r, p in zip(route, R):
+        if r[1] in (16, 17, 18, 19, 31) and not (r is route[0] and first_nav[1] == 22):
+            u = np.clip(((p - A) * D).sum(1) / L2, 0, 1)
+            closest[r[0]] = float(np.min(np.hypot(*(A + u[:, None] * D - p).T)))
+    shares = {}
+    mid = 0.5 * (A + B)
+    for i in range(len(R) - 1):
+        a, b = R[i], R[i + 1]
+        leg = b - a
+        length = float(np.hypot(*leg))
+        if length < 200:
+            continue
+        e = leg / length
+        along = (mid - a) @ e
+        across = np.abs((mid - a) @ np.array([-e[1], e[0]]))
+        seg_len = np.hypot(*D.T)
+        cosang = np.abs(D @ e) / np.maximum(seg_len, 1e-12)
+        ok = (along >= 0) & (along <= length) & (across <= 10) & (cosang >= np.cos(np.radians(20))) \
+            & (seg_len > 0)
+        nbins = int(np.ceil(length / 5 - 1e-9))
+        hit = np.unique(np.minimum((along[ok] / 5).astype(int), nbins - 1))
+        shares[(route[i][0], route[i + 1][0])] = len(hit) / nbins
+    return closest, shares
+
+
 # ------------------------------------------------------------------------------ log editing
 
 def records(path):
@@ -192,6 +247,41 @@ def test_two_missions_each_segment_scored_against_what_it_held(tmp_path, capsys)
     out = capsys.readouterr().out
     assert "2 AUTO segment(s)" in out
     assert "100 items, uploaded by system 245" in out and "read back from the vehicle" in out
+
+
+@pytest.mark.parametrize("log", [FLAPS, TWO], ids=["flaps-original", "drawn-then-smoothed"])
+def test_fidelity_to_the_drawn_mission_matches_the_naive_measures(log, tmp_path, capsys):
+    """Issue 12: logcheck scores the fidelity measures on the flown track against the drawn
+    mission (the first mission in the log, or --original: the same here)."""
+    drawn = LOGS / "flaps.waypoints"
+    rc, data = _score_json(tmp_path, log)
+    assert rc == 0
+    assert data["drawn_mission"]["items"] == 12
+    assert "the first mission in the log" in data["drawn_mission"]["describe"]
+    rc2, data2 = _score_json(tmp_path, log, "--original", str(drawn))
+    assert rc2 == 0
+    for seg, seg2 in zip(data["segments"], data2["segments"]):
+        assert seg["fidelity"] == seg2["fidelity"]  # the log's first mission is flaps.waypoints
+        closest, shares = naive_fidelity(log, drawn, *seg["t_s"])
+        got = {w["seq"]: w["distance_m"] for w in seg["fidelity"]["waypoints"]}
+        assert sorted(got) == sorted(closest)
+        for k in got:
+            assert got[k] == pytest.approx(closest[k], abs=0.5)
+        legs = {(g["from_seq"], g["to_seq"]): g["share"] for g in seg["fidelity"]["legs"]}
+        assert sorted(legs) == sorted(shares)
+        for k in legs:
+            assert legs[k] == pytest.approx(shares[k], abs=0.05)
+    out = capsys.readouterr().out
+    assert "drawn waypoints    passed within" in out and "flown along their line" in out
+
+
+def test_smoothed_flight_against_the_drawn_mission(tmp_path):
+    # the smoothed flight passes the drawn waypoints closer than the drawn flight itself (its
+    # dense waypoints lie on them), but leaves the drawn legs far further (its loops)
+    rc, data = _score_json(tmp_path, TWO)
+    drawn, smoothed = (s["fidelity"] for s in data["segments"])
+    assert smoothed["waypoint_distance_max_m"] < drawn["waypoint_distance_max_m"]
+    assert smoothed["excursion_m"] > 3 * drawn["excursion_m"]
 
 
 def test_plan_override_scores_every_segment_against_it(tmp_path):

@@ -13,7 +13,7 @@ import numpy as np
 
 from uavspline.errors import InputError
 from uavspline.mission import Mission
-from uavspline.score import FlightScore, plan_path
+from uavspline.score import FlightScore
 
 
 def _atomic_save(fig, path: Path) -> None:
@@ -42,7 +42,7 @@ def plot_flight(score: FlightScore, path: str | os.PathLike, *, title: str = "",
     score : a :class:`~uavspline.score.FlightScore` (carries the track and the plan).
     path : the PNG to write.
     title : figure title (e.g. the log's file name).
-    original : the unsmoothed mission, drawn as dashed legs, when different from the plan.
+    original : the mission as drawn, its route (``fidelity.md``) as dashed legs.
     max_distance_m : a threshold line on the distance panel.
 
     Raises
@@ -71,12 +71,13 @@ def plot_flight(score: FlightScore, path: str | os.PathLike, *, title: str = "",
 
     # map ---------------------------------------------------------------------------------
     if original is not None:
-        try:
-            o = plan_path(original, projection=score.plan.projection).en
+        from uavspline.fidelity import drawn_route
+
+        # the drawn route of fidelity.md (home after a takeoff, no takeoff vertex)
+        o = drawn_route(original, score.plan.projection.frame).points_en
+        if len(o) >= 2:
             ax.plot(o[:, 0], o[:, 1], "--", color="0.55", lw=1.2, zorder=1,
-                    label="original legs")
-        except InputError:
-            pass
+                    label="drawn legs")
     ax.plot(plan[:, 0], plan[:, 1], "-", color="#1f77b4", lw=1.4, alpha=0.9, zorder=2,
             label="plan (path given)")
     for k, (a, b) in enumerate(score.plan.jump_en):

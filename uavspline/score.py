@@ -37,7 +37,7 @@ Pure numerics: arrays in, a :class:`FlightScore` out; no I/O.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -551,6 +551,8 @@ class SegmentScore:
     score: FlightScore | None
     segment_samples: int
     note: str | None = None
+    fidelity: Any = None
+    fidelity_note: str | None = None
 
     def to_dict(self) -> dict[str, Any]:
         seg, held = self.segment, self.segment.held
@@ -567,7 +569,37 @@ class SegmentScore:
         }
         if self.score is not None:
             out.update(self.score.to_dict())
+        out["fidelity"] = None if self.fidelity is None else self.fidelity.to_dict()
+        out["fidelity_note"] = self.fidelity_note
         return out
+
+
+@dataclass(frozen=True, eq=False)
+class LogScore:
+    """Every AUTO segment of a log scored (:func:`score_log`).
+
+    Attributes
+    ----------
+    segments : one :class:`SegmentScore` per segment, in log order.
+    drawn : the mission as drawn the fidelity measures are taken against
+        (:class:`uavspline.segments.HeldMission`: ``--original`` or the first mission in the
+        log), or None when there is none.
+    roll_limit_deg, roll_limit_source : the roll limit used, and where it came from.
+    """
+
+    segments: tuple[SegmentScore, ...]
+    drawn: Any
+    roll_limit_deg: float
+    roll_limit_source: str
+
+    def __iter__(self):
+        return iter(self.segments)
+
+    def __len__(self) -> int:
+        return len(self.segments)
+
+    def __getitem__(self, k):
+        return self.segments[k]
 
 
 def _roll_limit(log, roll_limit_deg):
@@ -579,10 +611,39 @@ def _roll_limit(log, roll_limit_deg):
     return DEFAULT_ROLL_LIMIT_DEG, "default"
 
 
+def segment_fidelity(log, t_start_s: float, t_end_s: float, drawn: Mission):
+    """Fidelity (``fidelity.md``) of the flown track in [t_start_s, t_end_s] to the drawn
+    mission: every GPS fix of that stretch, climb-out and approach legs included, in the frame
+    centred on the drawn mission's first positioned nav item.
+
+    Returns
+    -------
+    (FidelityReport, samples)
+
+    Raises
+    ------
+    InputError
+        When the drawn mission has no positioned nav item or the stretch fewer than 2 fixes.
+    """
+    from uavspline.fidelity import fidelity_frame, track_fidelity
+
+    t = np.asarray(log.track.t_s, float)
+    sel = (t >= t_start_s) & (t <= t_end_s)
+    n = int(np.count_nonzero(sel))
+    if n < 2:
+        raise InputError(f"{n} GPS fix(es) in t = {t_start_s:.1f}-{t_end_s:.1f} s: no track")
+    frame = fidelity_frame(drawn)
+    e, nn, _ = frame.geodetic_to_enu(np.asarray(log.track.lat_deg)[sel],
+                                     np.asarray(log.track.lon_deg)[sel], 0.0)
+    return track_fidelity(drawn, np.column_stack([e, nn]), frame), n
+
+
 def score_log(log, plan: Mission | None = None, roll_limit_deg: float | None = None,
-              auto_mode: int | None = None, plan_name: str = "the given plan"
-              ) -> tuple[SegmentScore, ...]:
-    """Score every AUTO segment of a flight log against the mission held while flying it.
+              auto_mode: int | None = None, plan_name: str = "the given plan",
+              original: Mission | None = None, original_name: str = "the given file",
+              fidelity: bool = True) -> LogScore:
+    """Score every AUTO segment of a flight log against the mission held while flying it, and
+    its fidelity to the mission as drawn.
 
     The segments and the held mission: :func:`uavspline.segments.auto_segments`. Within each
     segment, tracking as ``fidelity.md`` defines it (:func:`tracking_plan`,
@@ -597,11 +658,16 @@ def score_log(log, plan: Mission | None = None, roll_limit_deg: float | None = N
     plan : score every segment against this mission instead of the one the log shows.
     roll_limit_deg : used when the log carries no ROLL_LIMIT_DEG; default 45.
     auto_mode : the autopilot's AUTO mode number (default ArduPlane's, 10).
+    original : the mission as drawn, for the fidelity measures (:func:`segment_fidelity`, on
+        every fix of each segment); default the first mission in the log
+        (:func:`uavspline.segments.first_mission`).
+    fidelity : False skips the fidelity measures.
 
     Returns
     -------
-    tuple of SegmentScore
-        One per segment; segments that cannot be scored carry a ``note``.
+    LogScore
+        One :class:`SegmentScore` per segment; segments that cannot be scored carry a
+        ``note``, fidelity that cannot be measured a ``fidelity_note``.
 
     Raises
     ------
@@ -610,7 +676,7 @@ def score_log(log, plan: Mission | None = None, roll_limit_deg: float | None = N
         (the message gives each segment's reason).
     """
     from uavspline.errors import UnscorableLogError
-    from uavspline.segments import ARDUPLANE_AUTO, auto_segments
+    from uavspline.segments import ARDUPLANE_AUTO, HeldMission, auto_segments, first_mission
 
     name = getattr(log, "path", "log")
     if len(log.track) == 0:
@@ -623,40 +689,55 @@ def score_log(log, plan: Mission | None = None, roll_limit_deg: float | None = N
                                  f"custom_mode {ARDUPLANE_AUTO if auto_mode is None else auto_mode})"
                                  ": no mission flight to score")
     limit, source = _roll_limit(log, roll_limit_deg)
+    if not fidelity:
+        drawn = None
+    elif original is not None:
+        drawn = HeldMission(original, "file", float("nan"), None, original_name)
+    else:
+        drawn = first_mission(log)
     t = np.asarray(log.track.t_s, float)
     p = log.progress
     out = []
     for seg in segments:
         in_seg = int(np.count_nonzero((t >= seg.t_start_s) & (t <= seg.t_end_s)))
-        if seg.held is None:
-            out.append(SegmentScore(seg, None, in_seg, seg.refusal))
-            continue
-        mission = seg.held.mission
-        try:
-            path = tracking_plan(mission)
-        except InputError as exc:
-            out.append(SegmentScore(seg, None, in_seg, f"held mission: {exc}"))
-            continue
-        if len(p.current_t_s):
-            window = tracking_window(path, mission, p.current_t_s, p.current_seq,
-                                     seg.t_start_s, seg.t_end_s)
-            if window is None:
-                out.append(SegmentScore(seg, None, in_seg, (
-                    f"MISSION_CURRENT never reaches seq {int(path.seqs[1])} (the held "
-                    "mission's second positioned nav item) in this segment")))
-                continue
-        else:
-            window = (seg.t_start_s, seg.t_end_s)
-        alt = log.track.alt_m if path.alt_reference == "amsl" else log.track.rel_alt_m
-        try:
-            score = score_track(path, log.track.t_s, log.track.lat_deg, log.track.lon_deg, alt,
-                                log.attitude.t_s, log.attitude.roll_rad, limit, source, window)
-        except InputError as exc:
-            out.append(SegmentScore(seg, None, in_seg, str(exc)))
-            continue
-        out.append(SegmentScore(seg, score, in_seg))
+        out.append(_tracking(log, seg, in_seg, limit, source, p))
+    if drawn is not None:
+        for k, s in enumerate(out):
+            try:
+                rep, _ = segment_fidelity(log, s.segment.t_start_s, s.segment.t_end_s,
+                                          drawn.mission)
+                out[k] = replace(s, fidelity=rep)
+            except InputError as exc:
+                out[k] = replace(s, fidelity_note=str(exc))
     if not any(s.score is not None for s in out):
         why = "; ".join(f"AUTO segment {s.segment.index} (t = {s.segment.t_start_s:.1f}-"
                         f"{s.segment.t_end_s:.1f} s): {s.note}" for s in out)
         raise UnscorableLogError(f"{name}: no usable mission to score against: {why}")
-    return tuple(out)
+    return LogScore(tuple(out), drawn, limit, source)
+
+
+def _tracking(log, seg, in_seg: int, limit: float, source: str, p) -> SegmentScore:
+    """Tracking of one segment against its held mission (or why not)."""
+    if seg.held is None:
+        return SegmentScore(seg, None, in_seg, seg.refusal)
+    mission = seg.held.mission
+    try:
+        path = tracking_plan(mission)
+    except InputError as exc:
+        return SegmentScore(seg, None, in_seg, f"held mission: {exc}")
+    if len(p.current_t_s):
+        window = tracking_window(path, mission, p.current_t_s, p.current_seq,
+                                 seg.t_start_s, seg.t_end_s)
+        if window is None:
+            return SegmentScore(seg, None, in_seg, (
+                f"MISSION_CURRENT never reaches seq {int(path.seqs[1])} (the held "
+                "mission's second positioned nav item) in this segment"))
+    else:
+        window = (seg.t_start_s, seg.t_end_s)
+    alt = log.track.alt_m if path.alt_reference == "amsl" else log.track.rel_alt_m
+    try:
+        score = score_track(path, log.track.t_s, log.track.lat_deg, log.track.lon_deg, alt,
+                            log.attitude.t_s, log.attitude.roll_rad, limit, source, window)
+    except InputError as exc:
+        return SegmentScore(seg, None, in_seg, str(exc))
+    return SegmentScore(seg, score, in_seg)

@@ -323,5 +323,17 @@ def auto_segments(log, auto_mode: int = ARDUPLANE_AUTO, plan: Mission | None = N
     return tuple(out)
 
 
+def first_mission(log) -> HeldMission | None:
+    """The first mission the log shows reaching or coming from the vehicle (an accepted upload
+    or a complete download): the mission as drawn, in a log of the product's normal use (the
+    drawn mission goes up, or is read from the vehicle, before ``process`` replaces it). An
+    upload keeps the planner's home; a read-back has the vehicle's (0/0 before the GPS fix)."""
+    transfers = list(getattr(log, "transfers", ()))
+    for tr in transfers:
+        if _good(tr) and tr.count > 0:
+            return _from_transfer(tr, "the first mission in the log", transfers)
+    return None
+
+
 __all__ = ["ARDUPLANE_AUTO", "AutoSegment", "HeldMission", "auto_runs", "auto_segments",
-           "held_mission"]
+           "first_mission", "held_mission"]

@@ -38,7 +38,10 @@ def register(subparsers) -> None:
                    help="score every AUTO segment against this mission (.waypoints/.plan) "
                         "instead of the one the vehicle held per the log")
     p.add_argument("--original", metavar="FILE",
-                   help="the mission as drawn (unsmoothed), drawn as 'original legs' in the plot")
+                   help="the mission as drawn (unsmoothed): each segment's fidelity to it "
+                        "(closest approach to each drawn waypoint, share of each leg >= 200 m "
+                        "flown along its line, excursion) and its legs in the plot; default the "
+                        "first mission in the log")
     p.add_argument("--max-distance", type=float, metavar="M",
                    help="fail (exit 1) when the p95 distance to the path exceeds M metres in "
                         "any scored segment")
@@ -121,12 +124,47 @@ def format_segment(seg_score) -> str:
         lines.append(f"  held mission       {seg.held.describe()}")
     if score is None:
         lines.append(f"  not scored: {seg_score.note}")
-        return "\n".join(lines)
-    lines.append(f"  scored             {score.samples} of {seg_score.segment_samples} samples, "
-                 f"t = {score.t_start_s:.1f}-{score.t_end_s:.1f} s (frame centred on "
-                 f"{score.origin_lat_deg:.7f}, {score.origin_lon_deg:.7f})")
-    lines.extend(format_score(score, "").splitlines()[1:])
+    else:
+        lines.append(f"  scored             {score.samples} of {seg_score.segment_samples} "
+                     f"samples, t = {score.t_start_s:.1f}-{score.t_end_s:.1f} s (frame centred "
+                     f"on {score.origin_lat_deg:.7f}, {score.origin_lon_deg:.7f})")
+        lines.extend(format_score(score, "").splitlines()[1:])
+    lines.extend(format_fidelity(seg_score))
     return "\n".join(lines)
+
+
+#: Drawn waypoints listed one by one up to this many (the worst ones beyond).
+_LIST_WAYPOINTS = 24
+
+
+def format_fidelity(seg_score) -> list[str]:
+    """The fidelity lines of one segment (fidelity.md, against the drawn mission)."""
+    f = seg_score.fidelity
+    if f is None:
+        return [f"  fidelity           not measured: {seg_score.fidelity_note}"] \
+            if seg_score.fidelity_note else []
+    lines = [f"  fidelity           on all {seg_score.segment_samples} fixes of the segment: "
+             f"excursion {f.excursion_m:.0f} m from the drawn legs"]
+    w = f.worst_waypoint
+    if w is not None:
+        shown = sorted(f.waypoints, key=lambda x: x.seq)
+        more = ""
+        if len(shown) > _LIST_WAYPOINTS:
+            shown = sorted(sorted(f.waypoints, key=lambda x: -x.distance_m)[:_LIST_WAYPOINTS],
+                           key=lambda x: x.seq)
+            more = f" (the worst {_LIST_WAYPOINTS} of {len(f.waypoints)})"
+        each = ", ".join(f"{x.seq}: {x.distance_m:.0f}" for x in shown)
+        lines.append(f"  drawn waypoints    passed within {w.distance_m:.1f} m at worst (seq "
+                     f"{w.seq}); by seq{more}, m: {each}")
+    if f.legs:
+        g = f.worst_leg
+        each = ", ".join(f"{x.from_seq}-{x.to_seq}: {100 * x.share:.0f}" for x in f.legs)
+        lines.append(f"  legs >= {f.min_leg_m:.0f} m      flown along their line "
+                     f"{100 * f.leg_share_mean:.0f} % on average, worst {100 * g.share:.0f} % "
+                     f"({g.from_seq}-{g.to_seq}); by leg, %: {each}")
+    else:
+        lines.append(f"  legs >= {f.min_leg_m:.0f} m      none in the drawn mission")
+    return lines
 
 
 def run(args) -> int:
@@ -140,13 +178,17 @@ def run(args) -> int:
     plan = read_mission(args.plan) if args.plan else None
     original = read_mission(args.original) if args.original else None
     scores = score_log(log, plan=plan, roll_limit_deg=args.roll_limit, auto_mode=args.auto_mode,
-                       plan_name=str(args.plan))
+                       plan_name=str(args.plan), original=original,
+                       original_name=str(args.original))
     name = Path(args.log).name
     n_auto = sum(1 for s in scores if s.segment.from_modes)
     head = f"{name}: " + (f"{n_auto} AUTO segment(s)" if n_auto else "no flight-mode information")
     if getattr(log, "vehicle_sysid", None) is not None:
         head += f", vehicle system {log.vehicle_sysid}"
     print(head)
+    drawn = scores.drawn
+    print("drawn mission: " + (drawn.describe() if drawn is not None else
+                               "none in the log (give it with --original): no fidelity measures"))
     fails = []
     for s in scores:
         print(format_segment(s))
@@ -157,6 +199,10 @@ def run(args) -> int:
     if args.report:
         data = {"log": str(args.log), "read": log.report.describe(),
                 "vehicle_sysid": getattr(log, "vehicle_sysid", None),
+                "roll_limit_deg": scores.roll_limit_deg,
+                "roll_limit_source": scores.roll_limit_source,
+                "drawn_mission": None if drawn is None else {
+                    "items": drawn.count, "source": drawn.source, "describe": drawn.describe()},
                 "segments": [s.to_dict() for s in scores],
                 "thresholds": {"max_distance_m": args.max_distance,
                                "max_roll_saturation": args.max_roll_saturation},
@@ -167,7 +213,8 @@ def run(args) -> int:
 
         best = max((s for s in scores if s.score is not None), key=lambda s: s.score.samples)
         title = name + (f", AUTO segment {best.segment.index}" if best.segment.from_modes else "")
-        plot_flight(best.score, args.plot, title=title, original=original,
+        plot_flight(best.score, args.plot, title=title,
+                    original=drawn.mission if drawn is not None else None,
                     max_distance_m=args.max_distance)
     for f in fails:
         print(f"FAIL: {f}")
