@@ -116,19 +116,15 @@ def auto_runs(log, auto_mode: int = ARDUPLANE_AUTO) -> list[tuple[float, float]]
         return None
     t = np.asarray(modes.t_s, float)
     auto = np.asarray(modes.custom_mode) == auto_mode
-    runs = []
-    i, n = 0, len(t)
     track_end = float(log.track.t_s[-1]) if len(log.track) else float(t[-1])
-    while i < n:
-        if not auto[i]:
-            i += 1
-            continue
-        j = i
-        while j + 1 < n and auto[j + 1]:
-            j += 1
-        end = float(t[j]) if j + 1 < n else max(float(t[j]), track_end)
+    # first and last heartbeat of every run of AUTO ones
+    step = np.diff(np.r_[0, auto.astype(np.int8), 0])
+    firsts, lasts = np.flatnonzero(step == 1), np.flatnonzero(step == -1) - 1
+    runs = []
+    for i, j in zip(firsts, lasts):
+        # a log that ends in AUTO: the run goes on to the last fix
+        end = float(t[j]) if j + 1 < len(t) else max(float(t[j]), track_end)
         runs.append((float(t[i]), end))
-        i = j + 1
     return runs
 
 
