@@ -208,3 +208,63 @@ def test_logcheck_and_fly_share_the_roll_limit_flag():
     subs = _subparsers()
     for name in ("logcheck", "fly", "smooth", "check", "process"):
         assert "ROLL_LIMIT_DEG" in _help_of(subs[name], "--roll-limit")
+
+
+def test_the_same_kind_of_output_has_the_same_flag_everywhere():
+    # a JSON report is --report, a PNG --plot, in every subcommand that writes one
+    for name, sub in _subparsers().items():
+        for action in sub._actions:
+            if action.help == argparse.SUPPRESS:
+                continue
+            metavar = str(action.metavar)
+            if metavar.endswith(".json"):
+                assert "--report" in action.option_strings, (name, action.option_strings)
+            if metavar.endswith(".png"):
+                assert "--plot" in action.option_strings, (name, action.option_strings)
+
+
+# ---------------------------------------------------------------- shell completion
+
+def _complete(script: Path, *words: str) -> list[str]:
+    """What bash's completion offers after ``words`` (the last one is being typed)."""
+    import shutil
+
+    if shutil.which("bash") is None:
+        pytest.skip("no bash on this machine")
+    quoted = " ".join(shlex.quote(w) for w in words)
+    code = (f"source {shlex.quote(str(script))}\nCOMP_WORDS=({quoted})\n"
+            "COMP_CWORD=$(( ${#COMP_WORDS[@]} - 1 ))\n_uavspline\nprintf '%s\\n' \"${COMPREPLY[@]}\"\n")
+    out = subprocess.run(["bash", "--norc", "--noprofile", "-c", code], cwd=ROOT, capture_output=True,
+                         text=True, timeout=30)
+    assert out.returncode == 0, out.stderr
+    return [w for w in out.stdout.splitlines() if w]
+
+
+@pytest.fixture(scope="module")
+def bash_completion(tmp_path_factory) -> Path:
+    out = subprocess.run([sys.executable, "-m", "uavspline", "completion", "bash"], cwd=ROOT, capture_output=True,
+                         text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    path = tmp_path_factory.mktemp("completion") / "uavspline.bash"
+    path.write_text(out.stdout)
+    return path
+
+
+def test_bash_completion_offers_commands_options_choices_and_files(bash_completion):
+    assert set(_complete(bash_completion, "uavspline", "")) >= set(COMMANDS)
+    assert _complete(bash_completion, "uavspline", "lo") == ["logcheck"]
+    assert _complete(bash_completion, "uavspline", "smooth", "--tu") == ["--turns"]
+    assert _complete(bash_completion, "uavspline", "smooth", "m.plan", "--turns", "") == ["outside", "inside"]
+    assert set(_complete(bash_completion, "uavspline", "fly", "--ro")) == {"--roll-limit", "--roll-rate"}
+    assert _complete(bash_completion, "uavspline", "smooth", "--airspeed", "") == []  # a number
+    assert _complete(bash_completion, "uavspline", "smooth", "missions/circuit-sh") == [
+        "missions/circuit-sharp.waypoints"]
+    assert "sim" in _complete(bash_completion, "uavspline", "process", "--connect", "s")
+
+
+def test_bash_completion_offers_every_visible_option_and_no_hidden_alias(bash_completion):
+    for name, sub in _subparsers().items():
+        offered = set(_complete(bash_completion, "uavspline", name, "-"))
+        visible = {o for a in sub._actions if a.help != argparse.SUPPRESS for o in a.option_strings}
+        assert offered == visible, name
+        assert not offered & set(HIDDEN_ALIASES)

@@ -3,8 +3,9 @@
 Every ``uavspline`` command line of the README's ```bash blocks runs, in order, in one temporary
 directory that holds links to ``missions/`` and ``sitl_logs/`` (outputs land there, as in the
 reader's own directory), with the exit status a trailing ``# exit N`` promises (else 0). Commands
-that need hardware (a ``--connect`` other than the built-in ``sim``) or run forever
-(``uavspline sim``) are only parsed. The ```python blocks run too, in the same directory.
+that need hardware (a ``--connect`` other than the built-in ``sim``), run forever (``uavspline
+sim``) or need an ArduPlane SITL binary and minutes of flight (``uavspline sitl``) are only
+parsed. The ```python blocks run too, in the same directory.
 """
 from __future__ import annotations
 
@@ -41,8 +42,8 @@ def _command_lines() -> list[tuple[str, int]]:
 
 
 def _needs_hardware(argv: list[str]) -> bool:
-    if argv[1] == "sim":
-        return True  # runs until Ctrl-C
+    if argv[1] in ("sim", "sitl"):
+        return True  # runs until Ctrl-C / needs an ArduPlane SITL binary and a minute or more
     return "--connect" in argv and argv[argv.index("--connect") + 1] != "sim"
 
 

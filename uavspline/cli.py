@@ -19,7 +19,7 @@ from uavspline.errors import UavsplineError
 
 #: Subcommand modules, in the order ``--help`` lists them.
 COMMANDS: tuple[str, ...] = ("smooth", "check", "convert", "logcheck", "fly", "download", "upload", "process", "params",
-                             "sim", "sitl")
+                             "sim", "sitl", "completion")
 
 #: What ``uavspline --help`` shows under its list of commands: one line per job.
 EXAMPLES = (

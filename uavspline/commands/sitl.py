@@ -71,7 +71,8 @@ def register(subparsers) -> None:
                    help="keep the flight's telemetry log (with --compare: FILE-drawn.tlog and "
                         "FILE-smoothed.tlog); the smoothed mission is saved beside it")
     o.add_argument("--plot", metavar="FILE.png", help="plot the flown track(s) over the drawn legs")
-    o.add_argument("--json", metavar="FILE.json", help="write the scores as JSON")
+    o.add_argument("--report", dest="json", metavar="FILE.json", help="write the scores as JSON")
+    o.add_argument("--json", dest="json", help=argparse.SUPPRESS)  # the first spelling, until 0.2
     o.add_argument("-q", "--quiet", action="store_true", help="no progress bar or step messages")
     o.add_argument("-v", "--verbose", action="store_true",
                    help="print the simulator's steps and the autopilot's messages")
