@@ -57,3 +57,20 @@ def test_a_real_change_is_still_caught_with_the_ardupilot_rules(exchange2):
     items[300] = replace(items[300], alt_m=items[300].alt_m + 0.5)
     diffs = compare_missions(sent, Mission(tuple(items)), flavour="ardupilot")
     assert diffs and diffs[0].startswith("item 300: z")
+
+
+def test_ardupilot_keeps_no_frame_for_items_without_a_location():
+    # ArduPlane SITL reads a RETURN_TO_LAUNCH sent in frame 3 back in frame 0 (it stores no
+    # Location for it); a position item's frame is its Location's and is still compared
+    from uavspline.mission import MissionItem
+
+    home = MissionItem(seq=0, command=16, frame=0, lat_deg=-35.36, lon_deg=149.16, alt_m=584.0)
+    wp = MissionItem(seq=1, command=16, frame=3, lat_deg=-35.35, lon_deg=149.16, alt_m=80.0)
+    rtl = MissionItem(seq=2, command=20, frame=3)
+    sent = Mission((home, wp, rtl))
+    held = Mission((home, wp, MissionItem(seq=2, command=20, frame=0)))
+    assert compare_missions(sent, held, flavour="ardupilot") == []
+    assert compare_missions(sent, held, flavour="generic") == ["item 2: frame sent 3, vehicle has 0"]
+    moved = Mission((home, MissionItem(seq=1, command=16, frame=0, lat_deg=-35.35, lon_deg=149.16,
+                                       alt_m=80.0), rtl))
+    assert compare_missions(sent, moved, flavour="ardupilot") == ["item 1: frame sent 3, vehicle has 0"]

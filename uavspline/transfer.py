@@ -1489,7 +1489,8 @@ def compare_missions(expected: Mission, actual: Mission, flavour: str = "generic
     Lat/lon compared as int 1e7 exactly; altitude and param1-4 to float32 precision;
     command and autocontinue exactly; frames by altitude reference (int and non-int variants
     agree). With ``flavour="ardupilot"`` item 0 (home, rewritten by the vehicle) is excluded,
-    the frame of non-NAV items and the fields in :data:`ARDUPILOT_UNSTORED` are not compared,
+    the frame of items ArduPilot stores without a Location (DO_* items, RETURN_TO_LAUNCH: it
+    reads them back as frame 0) and the fields in :data:`ARDUPILOT_UNSTORED` are not compared,
     and NAV_WAYPOINT radii are compared as ArduPilot stores them (integers, <= 255 m).
 
     Returns
@@ -1524,7 +1525,10 @@ def _item_diffs(i: int, e: MissionItem, a: MissionItem, ap: bool) -> list[str]:
     for f in ("command", "autocontinue", "x", "y"):
         if we[f] != wa[f]:
             diffs.append(f"item {i}: {f} sent {we[f]}, vehicle has {wa[f]}")
-    if not (ap and not e.is_nav) and not _same_frame(we["frame"], wa["frame"]):
+    # ArduPilot keeps no frame of its own: it reads one back from the Location of the commands
+    # it stores with one (relative / terrain flags) and 0 for every other item (DO_*, and NAV
+    # items without a position such as RETURN_TO_LAUNCH; measured in ArduPlane SITL)
+    if not (ap and e.command not in ARDUPILOT_LOCATION_COMMANDS) and not _same_frame(we["frame"], wa["frame"]):
         diffs.append(f"item {i}: frame sent {we['frame']}, vehicle has {wa['frame']}")
     for f in ("param1", "param2", "param3", "param4", "z"):
         if ap and (e.command, f) in ARDUPILOT_UNSTORED:
