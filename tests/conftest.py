@@ -16,4 +16,5 @@ def sitl_session():
     from uavspline.sitl import SitlInstance
 
     with SitlInstance(binary, speedup=SPEEDUP) as sitl:
+        sitl.wait_home()  # as an aircraft on the field: GPS fix, item 0 is its home
         yield sitl

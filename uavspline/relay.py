@@ -13,7 +13,8 @@ a run is reproducible as far as the thread timing allows. :meth:`Relay.blackout`
 loss both ways (a lost link); ``hook(direction, msgid, relay, data)`` runs on every packet so a test can
 trigger it mid-transfer (e.g. after the 5th MISSION_ITEM_INT) or drop one chosen packet (returns True).
 
-Used by the tests and the benchmark; 127.0.0.1 only.
+Used by the tests and the benchmark; 127.0.0.1 only. :class:`TcpRelay` does the same for a TCP
+byte stream (ArduPilot SITL's SERIAL ports), frame by frame.
 """
 from __future__ import annotations
 
@@ -175,6 +176,111 @@ class Relay:
             s.close()
 
     def __enter__(self) -> "Relay":
+        return self.start()
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+
+class TcpRelay:
+    """A MAVLink-aware TCP relay between one client and a vehicle's TCP port (ArduPilot SITL's
+    SERIAL ports), for fault injection where the link is a byte stream.
+
+    ::
+
+        client (tcp:127.0.0.1:relay.port) ──▶ relay ──▶ vehicle (127.0.0.1:vehicle_port)
+                                          ◀──       ◀──
+
+    Each direction's bytes are cut into MAVLink frames (pymavlink's parser); ``hook(direction,
+    msg, relay)`` sees every frame (``direction`` ``"up"``: client → vehicle, ``"down"``) and a
+    true return drops it, as a radio loses a packet; :meth:`blackout` drops everything. Bytes
+    that are not a frame are passed on as they came. The vehicle connection is opened when the
+    client connects and closed with it. 127.0.0.1 only.
+    """
+
+    def __init__(self, vehicle_port: int, hook: Callable | None = None, host: str = "127.0.0.1"):
+        self.vehicle_addr = (host, int(vehicle_port))
+        self.hook = hook
+        self._listen = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+        self._listen.bind((host, 0))
+        self._listen.listen(1)
+        self.port = self._listen.getsockname()[1]
+        self._blackout = False
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self.counts = {d: {"frames": 0, "dropped": 0} for d in ("up", "down")}
+
+    @property
+    def client_url(self) -> str:
+        return f"tcp:127.0.0.1:{self.port}"
+
+    def blackout(self, on: bool = True) -> None:
+        """Drop every frame, both ways (the link is gone)."""
+        self._blackout = bool(on)
+
+    def _run(self) -> None:
+        from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+        self._listen.settimeout(0.1)
+        client = None
+        while client is None and not self._stop.is_set():
+            try:
+                client, _ = self._listen.accept()
+            except socket.timeout:
+                continue
+            except OSError:
+                return
+        if client is None:
+            return
+        try:
+            vehicle = socket.create_connection(self.vehicle_addr, timeout=5.0)
+        except OSError:
+            client.close()
+            return
+        parsers = {"up": mavlink.MAVLink(None), "down": mavlink.MAVLink(None)}
+        for p in parsers.values():
+            p.robust_parsing = True
+        peer = {client: (vehicle, "up"), vehicle: (client, "down")}
+        try:
+            while not self._stop.is_set():
+                ready, _, _ = select.select([client, vehicle], [], [], 0.05)
+                for s in ready:
+                    data = s.recv(65536)
+                    if not data:
+                        return  # either end closed: the link is over
+                    out, direction = peer[s]
+                    msgs = parsers[direction].parse_buffer(data) or []
+                    send = []
+                    for msg in msgs:
+                        raw = bytes(msg.get_msgbuf())
+                        if msg.get_type() == "BAD_DATA":
+                            send.append(raw)
+                            continue
+                        self.counts[direction]["frames"] += 1
+                        if self._blackout or (self.hook is not None and self.hook(direction, msg, self)):
+                            self.counts[direction]["dropped"] += 1
+                            continue
+                        send.append(raw)
+                    if send:
+                        out.sendall(b"".join(send))
+        except OSError:
+            return
+        finally:
+            client.close()
+            vehicle.close()
+
+    def start(self) -> "TcpRelay":
+        self._thread = threading.Thread(target=self._run, name="uavspline-tcp-relay", daemon=True)
+        self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=2)
+        self._listen.close()
+
+    def __enter__(self) -> "TcpRelay":
         return self.start()
 
     def __exit__(self, *exc) -> None:

@@ -1,0 +1,131 @@
+"""The product's main job against real ArduPlane SITL: ``uavspline process --connect tcp:...``
+verifies on every mission of ``missions/`` and ``../shared/missions-real/`` (SITL booted at the
+mission's home, the mission preloaded), the vehicle then holds what ``-o`` saved, item for item at
+the vehicle's precision; round trips of 1 and 600 items, 700 refused (this SITL stores 625); an upload cut mid-way is restored and
+verified. Skipped with the reason where ../shared/sitl/arduplane is absent."""
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from _arduplane import MISSIONS, REAL_MISSIONS, REPO, SPEEDUP, require_sitl
+from uavspline.formats import read_mission
+from uavspline.mission import FRAME_GLOBAL, NAV_WAYPOINT, Mission, MissionItem
+from uavspline.sitl import SitlInstance, mission_home
+
+pytestmark = pytest.mark.sitl
+
+MISSION_FILES = sorted(MISSIONS.glob("*.waypoints")) + sorted(REAL_MISSIONS.glob("*.waypoints"))
+
+
+def _process(url, *args, timeout=180):
+    return subprocess.run([sys.executable, "-m", "uavspline", "process", "--connect", url, *map(str, args)],
+                          cwd=REPO, capture_output=True, text=True, timeout=timeout,
+                          env={**os.environ, "PYTHONPATH": str(REPO)})
+
+
+def _stored(it: MissionItem) -> tuple:
+    """What ArduPlane keeps of an item, as integers: command, lat/lon in 1e-7 deg, altitude in cm,
+    param1-4 as float32 (the independent reading of the precision the vehicle stores)."""
+    return (it.command, round(it.lat_deg * 1e7), round(it.lon_deg * 1e7), round(it.alt_m * 100),
+            tuple(np.float32(getattr(it, f"param{k}")).tobytes() for k in range(1, 5)))
+
+
+def assert_holds(held: Mission, saved: Mission) -> None:
+    assert len(held) == len(saved)
+    # item 0 is the vehicle's own home; every other item as saved, at the vehicle's precision
+    diffs = [(i, _stored(a), _stored(b)) for i, (a, b) in enumerate(zip(held.items[1:], saved.items[1:]), 1)
+             if _stored(a) != _stored(b)]
+    assert not diffs, diffs[:5]
+
+
+@pytest.mark.parametrize("path", MISSION_FILES, ids=lambda p: p.name)
+def test_process_verifies_on_arduplane_and_the_vehicle_holds_what_it_saved(path, tmp_path):
+    binary = require_sitl()
+    drawn = read_mission(path)
+    out = tmp_path / "smoothed.waypoints"
+    with SitlInstance(binary, home=mission_home(drawn), speedup=SPEEDUP) as sitl:
+        sitl.wait_home()
+        sitl.upload(drawn)
+        r = _process(sitl.serial1_url, "-o", out, "--backup", tmp_path / "backup.waypoints")
+        assert r.returncode == 0, r.stdout[-2000:] + r.stderr
+        assert "verified" in r.stdout.splitlines()[-1]
+        held = sitl.download()
+    saved = read_mission(out)
+    assert len(saved) > len(drawn)  # it was smoothed (dense waypoints), not passed through
+    assert_holds(held, saved)
+
+
+def _dense(n_items: int) -> Mission:
+    """Home at CMAC then n-1 waypoints on a spiral at fractional altitudes (stored to the cm)."""
+    k = np.arange(n_items - 1)
+    lat = -35.363262 + 1e-4 * np.sin(k / 7.0) * (1 + k / 100.0)
+    lon = 149.165237 + 1e-4 * np.cos(k / 7.0) * (1 + k / 100.0)
+    alt = np.round(60.0 + 0.37 * k, 2)
+    items = [MissionItem(seq=0, command=NAV_WAYPOINT, frame=FRAME_GLOBAL, lat_deg=-35.363262,
+                         lon_deg=149.165237, alt_m=584.0)]
+    items += [MissionItem(seq=0, command=NAV_WAYPOINT, frame=3, lat_deg=round(float(a), 7),
+                          lon_deg=round(float(b), 7), alt_m=float(c)) for a, b, c in zip(lat, lon, alt)]
+    return Mission.from_items(items)
+
+
+@pytest.mark.parametrize("n_items", [1, 600])
+def test_round_trip_through_arduplane(sitl_session, n_items):
+    from uavspline.transfer import download_mission, upload_mission
+
+    m = _dense(n_items)
+    res = upload_mission(sitl_session.link, m)
+    assert res.acked and res.count == n_items
+    held = download_mission(sitl_session.link).mission
+    assert_holds(held, m)
+
+
+def test_700_items_are_refused_at_once_and_the_vehicle_keeps_its_mission(sitl_session):
+    # this ArduPlane SITL build stores 625 items (HAL storage): a 700-item upload gets NO_SPACE
+    # on MISSION_COUNT, before anything is truncated
+    from uavspline.errors import TransferError
+    from uavspline.transfer import download_mission, upload_mission
+
+    before = _dense(50)
+    upload_mission(sitl_session.link, before)
+    with pytest.raises(TransferError) as ei:
+        upload_mission(sitl_session.link, _dense(700))
+    assert ei.value.code == 4  # MAV_MISSION_NO_SPACE
+    assert_holds(download_mission(sitl_session.link).mission, before)
+
+
+def test_an_upload_cut_mid_way_is_restored_and_verified(tmp_path):
+    """Every MISSION_ITEM_INT from seq 10 of the smoothed mission's uploads is lost on the link
+    (the restore's upload, of another item count, goes through): process must put the original
+    back, verified, and say so (exit 20)."""
+    from uavspline.relay import TcpRelay
+
+    binary = require_sitl()
+    drawn = read_mission(MISSIONS / "circuit-sharp.waypoints")
+    state = {"count": None}
+
+    def cut(direction, msg, relay):
+        if direction != "up":
+            return False
+        kind = msg.get_type()
+        if kind == "MISSION_COUNT":
+            state["count"] = msg.count
+        return (kind == "MISSION_ITEM_INT" and state["count"] not in (None, len(drawn))
+                and msg.seq >= 10)
+
+    with SitlInstance(binary, home=mission_home(drawn), speedup=SPEEDUP) as sitl:
+        sitl.wait_home()
+        sitl.upload(drawn)
+        original = sitl.download()  # as the vehicle stores it (LAND's param4, its home)
+        with TcpRelay(int(sitl.serial1_url.rsplit(":", 1)[1]), hook=cut) as relay:
+            r = _process(relay.client_url, "--backup", tmp_path / "backup.waypoints", "--timeout", "0.5",
+                         "--retries", "2")
+        held = sitl.download()
+    assert r.returncode == 20, r.stdout[-2000:] + r.stderr
+    assert "the original mission was restored and verified" in r.stderr
+    assert relay.counts["up"]["dropped"] > 0
+    assert held.items[1:] == original.items[1:]  # item 0: the vehicle's home, its own to move
