@@ -139,9 +139,15 @@ def summary_lines(result) -> list[str]:
                        f"between the drawn legs: the smoothed path cuts across them, up to "
                        f"{cut[0]:.0f} m from the legs (length {100 * (L1 - L0) / L0:+.0f} %); "
                        f"--max-deviation M refuses such output")
+    out.extend(fidelity_lines(result.fidelity))
     for w in result.warnings:
         out.append(f"warning: {w}")
     return out
+
+
+def fidelity_lines(fid, prefix: str = "fidelity") -> list[str]:
+    """The fidelity of a smoothed mission to the drawn one, as printed by ``smooth`` and ``check``."""
+    return [] if fid is None else [f"{prefix}: {line}" for line in fid.lines()]
 
 
 def run(args: argparse.Namespace) -> int:
@@ -162,7 +168,7 @@ def run(args: argparse.Namespace) -> int:
         png = render_smoothing_png(result, title=os.path.basename(args.input))
     report_text = None
     if args.report:
-        rep = dict(result.report)
+        rep = result.report_with_fidelity()
         rep["input"] = str(args.input)
         rep["limits_used"] = {k: v for k, v in limits.to_dict().items()}
         report_text = json.dumps(_finite(rep), indent=1, allow_nan=False) + "\n"
