@@ -1,6 +1,16 @@
 """Flight scoring: how far a flown track strayed from the path the vehicle was given.
 
-The definition (the one the ``sitl_logs/README.md`` table uses, reproduced by the tests):
+Two entry points. :func:`score_log` scores a real flight log the way ``logcheck`` does: every
+AUTO segment against the mission the vehicle held while flying it
+(:mod:`uavspline.segments`), with the tracking definition of the team's ``fidelity.md`` (the
+held mission's positioned nav items, seq >= 1, as written; the window from MISSION_CURRENT
+reaching the second of them to the first LAND / DO_LAND_START), plus each segment's fidelity
+to the drawn mission (:mod:`uavspline.fidelity`). :func:`score_flight` scores one track against
+one mission with the definition below (DO_JUMP legs and takeoffs at home by default), which the
+flight model (:mod:`uavspline.flysim`) and its tests use.
+
+The :func:`score_flight` definition (with ``jump_legs=False, takeoff_at_home=False`` it is the
+one of the ``sitl_logs/README.md`` table, reproduced by the tests):
 
 * **Frame.** Azimuthal equidistant projection (:class:`uavspline.geo.LocalFrame`: pyproj
   ``aeqd``, WGS84) centred on the first
