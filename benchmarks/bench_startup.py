@@ -2,8 +2,9 @@
 
 Run from the repo root: ``python benchmarks/bench_startup.py [--repeats N] [--importtime]``.
 Each command runs as a fresh ``python -m uavspline ...`` process (the checkout's package), N times;
-prints min / median wall seconds for ``--help``, ``check`` and ``smooth`` on a 10-waypoint
-mission, and the heavy libraries each one loaded. ``--importtime`` also prints the ten slowest
+prints min / median wall seconds for ``--help``, ``check -q`` (the findings only), ``check``
+(which also smooths the mission to print the fidelity ``smooth`` would give) and ``smooth`` on a
+10-waypoint mission, and the heavy libraries each one loaded. ``--importtime`` also prints the ten slowest
 imports of each (``python -X importtime``, cumulative).
 """
 from __future__ import annotations
@@ -72,16 +73,17 @@ def main() -> None:
         out = Path(d) / "ten-smoothed.waypoints"
         cases = {
             "--help": ["--help"],
+            "check -q (10 wp)": ["check", str(mission), "--airspeed", "22", "-q"],
             "check (10 wp)": ["check", str(mission), "--airspeed", "22"],
             "smooth (10 wp)": ["smooth", str(mission), "-o", str(out), "--airspeed", "22", "-q"],
         }
         print(f"python {sys.version.split()[0]}, load average {os.getloadavg()[0]:.2f}, "
               f"{opts.repeats} runs each (seconds, wall)")
-        print(f"{'command':<16} {'min':>7} {'median':>7}  heavy libraries loaded")
+        print(f"{'command':<17} {'min':>7} {'median':>7}  heavy libraries loaded")
         for name, args in cases.items():
             run_once(args)  # warm the file cache
             times = [run_once(args) for _ in range(opts.repeats)]
-            print(f"{name:<16} {min(times):7.3f} {statistics.median(times):7.3f}  "
+            print(f"{name:<17} {min(times):7.3f} {statistics.median(times):7.3f}  "
                   + (" ".join(loaded_heavy(args)) or "none"))
             if opts.importtime:
                 for line in slowest_imports(args):
