@@ -358,3 +358,26 @@ def test_degenerate_routes_and_paths():
     f = fid.path_fidelity(leg, [[3.0, 4.0], [3.0, 4.0]])
     assert f.excursion_m == pytest.approx(4.0) and f.legs[0].bins_followed == 0
     assert [w.distance_m for w in f.waypoints] == pytest.approx([5.0, math.hypot(297.0, 4.0)])
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(route=polyline, seed=st.integers(0, 2**32 - 1), angle=st.floats(-math.pi, math.pi),
+       shift=st.tuples(coord, coord))
+def test_invariant_under_rigid_motion_and_path_reversal(route, seed, angle, shift):
+    rng = np.random.default_rng(seed)
+    track = np.array(dense_samples([tuple(p) for p in route], 7.0)) + rng.normal(0.0, 6.0, (1, 2))
+    track = track + rng.normal(0.0, 3.0, track.shape)
+    f0 = fid.path_fidelity(route_of(route), track)
+    c, s = math.cos(angle), math.sin(angle)
+    rot = np.array([[c, -s], [s, c]])
+
+    def move(p):
+        return np.asarray(p) @ rot.T + np.asarray(shift)
+
+    for f in (fid.path_fidelity(route_of(move(route)), move(track)),
+              fid.path_fidelity(route_of(route), track[::-1])):
+        assert f.excursion_m == pytest.approx(f0.excursion_m, rel=1e-6, abs=1e-6)
+        np.testing.assert_allclose([w.distance_m for w in f.waypoints], [w.distance_m for w in f0.waypoints],
+                                   rtol=1e-6, atol=1e-6)
+        # a midpoint exactly on a bin edge or the 10 m line may fall either way after rounding
+        assert all(abs(a.bins_followed - b.bins_followed) <= 1 for a, b in zip(f.legs, f0.legs))
