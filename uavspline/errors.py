@@ -23,6 +23,13 @@ class InputError(UavsplineError, ValueError):
     exit_code = 3
 
 
+class UnscorableLogError(InputError):
+    """A flight log holds nothing to score: no position fixes, no flight in AUTO, or no mission
+    the vehicle is known to have held while flying (``uavspline logcheck``)."""
+
+    exit_code = 23
+
+
 class MissionFormatError(UavsplineError, ValueError):
     """A mission file (or a downloaded mission) is malformed.
 
@@ -118,3 +125,17 @@ class VehicleBusyError(UavsplineError):
     """The vehicle is flying its mission in AUTO; uploading now is refused (use --force)."""
 
     exit_code = 22
+
+
+class SitlError(UavsplineError):
+    """ArduPlane SITL cannot be run: no binary given or found, the file is not an executable,
+    it exits or never listens at boot, or no free instance is left. The message names the path."""
+
+    exit_code = 30
+
+
+class SitlFlightError(SitlError):
+    """A SITL flight did not happen as asked: the vehicle would not arm or take AUTO, the
+    simulator stopped answering or exited mid-flight."""
+
+    exit_code = 31
