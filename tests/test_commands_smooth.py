@@ -103,9 +103,14 @@ def test_cut_turns_are_warned_about(tmp_path, capsys):
     text = capsys.readouterr()
     assert rc == 0 and out.exists()
     assert "cuts across" in text.out + text.err
-    # by default they are flown outside the lanes instead: no cut, the bulbs are reported
+    # by default (fidelity turns) the lanes are flown end to end and the turns go outside
     rc = main(["smooth", str(ROOT / "missions" / "survey-short-lanes.waypoints"), "-o", str(out),
                "--airspeed", "22"])
+    text = capsys.readouterr()
+    assert rc == 0 and "cuts across" not in text.out + text.err
+    # with the segment method they are flown outside the lanes as bulbs: no cut, reported
+    rc = main(["smooth", str(ROOT / "missions" / "survey-short-lanes.waypoints"), "-o", str(out),
+               "--airspeed", "22", "--turns", "outside"])
     text = capsys.readouterr()
     assert rc == 0 and "cuts across" not in text.out + text.err
     # eight U-turns between the lanes, and the bulb onto the first lane after the climb-out

@@ -326,11 +326,12 @@ def test_an_out_and_back_too_tight_to_smooth_is_kept_as_drawn():
     items = [MissionItem(seq=0, command=NAV_WAYPOINT, frame=0, lat_deg=-35.0, lon_deg=149.0, alt_m=500.0)]
     items += [MissionItem(seq=0, command=NAV_WAYPOINT, lat_deg=a, lon_deg=b, alt_m=100.0) for a, b in pts]
     m = Mission.from_items(items)
-    res = uavspline.smooth_mission(m, Limits(airspeed_m_s=22.0), max_items=0)
+    # (the segment method's behaviour; the fidelity turns fly it as a loop: tests/test_turnplan.py)
+    res = uavspline.smooth_mission(m, Limits(airspeed_m_s=22.0), max_items=0, turns="outside")
     assert res.mission == m
     assert any("left as drawn" in w for w in res.warnings)
     with pytest.raises(InfeasibleError, match="left as drawn"):
-        uavspline.smooth_mission(m, Limits(airspeed_m_s=22.0), max_items=0, strict=True)
+        uavspline.smooth_mission(m, Limits(airspeed_m_s=22.0), max_items=0, strict=True, turns="outside")
 
 
 def _spline(run):

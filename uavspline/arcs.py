@@ -46,6 +46,10 @@ STEP_DEG = 15.0
 PEAK_FACTOR = 1.03
 
 
+#: A straight is along the heading when within this of it (rad).
+_G1_TOLERANCE_RAD = 1e-4
+
+
 def planning_radius_m(k_max_1_m: float) -> float:
     """The radius the turns are planned on so the spline stays within ``k_max_1_m`` (m)."""
     return PEAK_FACTOR / float(k_max_1_m)
@@ -70,6 +74,8 @@ class PlannedPath:
     start: np.ndarray
     pieces: np.ndarray
     node_s_m: np.ndarray
+    #: Every straight runs along the heading the path has there (False: a corner in the plan).
+    g1: bool = True
 
     @property
     def length_m(self) -> float:
@@ -120,6 +126,8 @@ class PathBuilder:
         self.start = self.p.copy()
         self.rows = []
         self.s = 0.0
+        #: False once a straight left the heading (the plan is then not G1)
+        self.g1 = True
 
     def straight_to(self, point) -> None:
         """A straight to ``point`` (ahead along the heading, up to rounding)."""
@@ -128,6 +136,8 @@ class PathBuilder:
         L = math.hypot(dx, dy)
         if L <= 1e-9:
             return
+        if dx * math.cos(self.h) + dy * math.sin(self.h) < L * math.cos(_G1_TOLERANCE_RAD):
+            self.g1 = False  # not along the heading: a corner (or a step back) in the plan
         self.rows.append((0.0, L, float(self.p[0]), float(self.p[1]), dx / L, dy / L, 0.0, 0.0))
         self.s += L
         self.p = q.copy()
@@ -159,7 +169,7 @@ class PathBuilder:
 
     def build(self, node_s_m) -> PlannedPath:
         rows = np.asarray(self.rows, dtype=float).reshape(-1, 8)
-        return PlannedPath(self.start, rows, np.maximum.accumulate(np.asarray(node_s_m, float)))
+        return PlannedPath(self.start, rows, np.maximum.accumulate(np.asarray(node_s_m, float)), self.g1)
 
 
 def _control_sequence(plan: PlannedPath, step_rad: float, radius_m: float):
@@ -217,12 +227,13 @@ def clamped_spline(Q: np.ndarray) -> BSpline:
     return BSpline(t, c, 3, extrapolate=False)
 
 
-def spline_on_plan(plan: PlannedPath, k_max_1_m: float, step_deg: float = STEP_DEG):
+def spline_on_plan(plan: PlannedPath, k_max_1_m: float, step_deg: float = STEP_DEG, measure: bool = True):
     """The B-spline laid on ``plan`` as a :class:`uavspline.smooth.SmoothResult`.
 
     ``vertex_u`` holds the curve parameter of each drawn node (from ``plan.node_s_m``, by the
     control points' places along the plan); ``max_curvature`` is the largest curvature of the
-    assembled spline, sampled 16 times per knot span.
+    assembled spline, sampled 16 times per knot span (``measure``; else NaN, for a caller that
+    samples the curve itself).
 
     Raises
     ------
@@ -244,16 +255,18 @@ def spline_on_plan(plan: PlannedPath, k_max_1_m: float, step_deg: float = STEP_D
     spline = clamped_spline(Q)
     pp = CubicPieces(spline)
     K = len(Q) - 1
-    frac = (np.arange(16) + 0.5) / 16
-    u = ((np.arange(K)[:, None] + frac[None, :]) / K).ravel()
-    _, d1, d2 = pp.derivs(u)
-    kk = _speed_curvature(d1, d2)[1]
+    kk = np.array([np.nan])
+    if measure:
+        frac = (np.arange(16) + 0.5) / 16
+        u = ((np.arange(K)[:, None] + frac[None, :]) / K).ravel()
+        _, d1, d2 = pp.derivs(u)
+        kk = _speed_curvature(d1, d2)[1]
     knot_u = np.arange(K + 1) / K
     vertex_u = np.interp(plan.node_s_m, S, knot_u)
     vertex_u[0], vertex_u[-1] = 0.0, 1.0
     vertex_u = np.maximum.accumulate(vertex_u)
     res = SmoothResult(spline=spline, control_points=spline.c, polygon=Q, k_max=k_max,
-                       max_curvature=float(kk.max()) if kk.size else 0.0,
+                       max_curvature=float(np.max(kk)) if kk.size else 0.0,
                        polyline_length_m=float(np.sum(np.hypot(*np.diff(Q, axis=0).T))),
                        vertex_u=vertex_u, method="arcs",
                        _measure_args=(K, np.arange(len(Q), dtype=float), Q))

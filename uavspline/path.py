@@ -1142,7 +1142,12 @@ def _fidelity_horizontal(P2, k_h_1_m, start_tangent, end_tangent, pass_m, start_
         np.minimum.at(pm, group, np.asarray(pass_m, dtype=float))
     plan = plan_run(U, k_h_1_m, start_tangent=start_tangent, end_tangent=end_tangent, pass_m=pm,
                     start_straight_m=start_straight_m)
-    H = spline_on_plan(plan, k_h_1_m)
+    if not plan.g1:
+        # a plan with a corner (a case the planner does not cover): the segment method's
+        # outside turns instead, whose bound holds on every input
+        return None, ()
+    # the curvature is measured on the path's own samples (build_run_path)
+    H = spline_on_plan(plan, k_h_1_m, measure=False)
     if len(U) != len(P2):
         import dataclasses
         vu = np.asarray(H.vertex_u)[group]
@@ -1209,6 +1214,7 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
 
     lap = _Laps(timings)
     # --- horizontal plane
+    H = None
     if turns == "fidelity":
         if len(pts) and float(np.max(np.hypot(*(pts[:, :2] - pts[0, :2]).T))) <= 0:
             raise CollapsedRun("every node of the run is on one spot")
@@ -1216,14 +1222,30 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
                                           start_straight_m)
         h_sub = np.arange(len(pts))
         h_index = h_sub
-    else:
+    if H is None or turns != "fidelity":
         H, t_turns, h_sub, h_index = _segment_horizontal(pts[:, :2], k_h_1_m, start_tangent, end_tangent,
-                                                         turns, start_straight_m, smooth, method)
+                                                         "outside" if turns == "fidelity" else turns,
+                                                         start_straight_m, smooth, method)
     hp = _as_pieces(H)
     lap("smooth horizontal")
     uh, uh_span = _sample_parameters(hp, sample_tol_m, min_step_m, max_step_m)
     c0, c1, c2 = _derivs_in_halves(hp, uh, uh_span)
     speed_h, kh = _speed_curvature(c1, c2)
+    if H.method == "arcs":
+        k_found = float(kh.max()) if kh.size else 0.0
+        if not k_found <= k_h_1_m:
+            # over the bound (not seen on any plan measured; PEAK_FACTOR's margin): the
+            # segment method instead
+            H, t_turns, h_sub, h_index = _segment_horizontal(pts[:, :2], k_h_1_m, start_tangent, end_tangent,
+                                                             "outside", start_straight_m, smooth, method)
+            hp = _as_pieces(H)
+            uh, uh_span = _sample_parameters(hp, sample_tol_m, min_step_m, max_step_m)
+            c0, c1, c2 = _derivs_in_halves(hp, uh, uh_span)
+            speed_h, kh = _speed_curvature(c1, c2)
+        else:
+            import dataclasses
+            H = dataclasses.replace(H, max_curvature=k_found)
+            H.__dict__["pieces"] = hp
     sh = arc_length(c0, kh)
     L = float(sh[-1])
     poly_len = float(np.sum(np.hypot(*np.diff(pts[:, :2], axis=0).T)))

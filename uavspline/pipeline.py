@@ -146,6 +146,15 @@ class SmoothMissionResult:
         return rep
 
 
+def _pass_distances(items, nodes) -> np.ndarray:
+    """How close the fidelity turns must pass each node (m): a waypoint's acceptance radius
+    (param2) where it asks for less than :data:`uavspline.turnplan.PASS_M`, else that."""
+    from uavspline.turnplan import PASS_M
+
+    p2 = np.array([items[i].param2 if items[i].command == NAV_WAYPOINT else 0.0 for i in nodes], dtype=float)
+    return np.where(p2 > 0, np.minimum(p2, PASS_M), PASS_M)
+
+
 def _limit_values(limits) -> dict:
     """The numbers the pipeline needs from a :class:`uavspline.limits.Limits`."""
     def get(*names, default=None):
@@ -342,7 +351,8 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
             path = build_run_path(pts, lim["k_h_1_m"], lim["k_v_1_m"], sample_tol_m=min(tol_h, tol_v),
                                   min_step_m=max(0.02, min_spacing_m / 10.0),
                                   max_step_m=min(100.0, max_spacing_m / 8.0), seqs=seqs, timings=timings,
-                                  start_tangent=t0, end_tangent=t1, turns=turns, start_straight_m=straight)
+                                  start_tangent=t0, end_tangent=t1, turns=turns, start_straight_m=straight,
+                                  pass_m=_pass_distances(items, run.nodes))
         except CollapsedRun:
             collapsed.append(seqs)
             built[r_i] = (run, seqs, pts, None)

@@ -41,7 +41,7 @@ import math
 
 import numpy as np
 
-from uavspline.arcs import PathBuilder, PlannedPath, planning_radius_m
+from uavspline.arcs import STEP_DEG, PathBuilder, PlannedPath, planning_radius_m
 from uavspline.errors import InputError
 
 __all__ = ["plan_run", "corner_kinds", "PASS_M", "LEAD_IN_TURN_RADII"]
@@ -51,16 +51,22 @@ PASS_M = 15.0
 #: Straight flown along a leg before its first waypoint after a grouped turn or an approach
 #: (turn radii): guidance coming off an arc settles on the line over about this distance.
 LEAD_IN_TURN_RADII = 1.0
+#: Straight at a run's end along its end direction, in steps of the control points
+#: (:data:`uavspline.arcs.STEP_DEG` of the planning radius).
+END_STRAIGHT_STEPS = 2.0
 #: Turns below this are straight on (rad).
 _STRAIGHT_RAD = 1e-6
 #: A lane: a leg at least this many turn radii long ...
 LANE_MIN_TURN_RADII = 4.0
 #: ... joined to the next lane by a connector at most this fraction of the shorter lane ...
-LANE_CONNECTOR_FRACTION = 0.5
+LANE_CONNECTOR_FRACTION = 0.75
 #: ... the two corners adding up to 180 degrees within this (degrees).
 LANE_TURN_TOLERANCE_DEG = 25.0
 
 FILLET, BEYOND, BEFORE = 1, 2, 3
+#: Plan runs without grouped or end turns all at once (:func:`_plan_simple`; False: corner by
+#: corner, the reference the tests compare it with).
+_VECTORISED = True
 
 
 def _unit_rows(d):
@@ -94,7 +100,9 @@ def corner_kinds(points, radius_m: float, pass_m):
     half = 0.5 * a
     with np.errstate(divide="ignore", invalid="ignore"):
         miss = R * (1.0 / np.cos(half) - 1.0)
-    fillet = (a > _STRAIGHT_RAD) & (miss <= np.asarray(pass_m, float)[1:-1])
+    # the curve runs a little inside the planned arc (uavspline.arcs): that much less
+    inside = R * math.radians(STEP_DEG) ** 2 / 6.0 * 1.25
+    fillet = (a > _STRAIGHT_RAD) & (miss <= np.asarray(pass_m, float)[1:-1] - inside)
     beyond = (a > _STRAIGHT_RAD) & ~fillet
     k = np.zeros(n - 2, dtype=np.int8)
     k[fillet] = FILLET
@@ -108,7 +116,10 @@ def corner_kinds(points, radius_m: float, pass_m):
 
 
 def _lanes(P, tau, R):
-    """Vertices i where legs i-1 and i+1 are lanes joined by the connector leg i (i, i+1 a pair)."""
+    """Vertices i where legs i-1 and i+1 are survey lanes joined by the connector leg i (i and
+    i + 1 a pair): long parallel legs, turning the other way round by about 180 degrees over a
+    short connector, next to another such connector pointing the same way (the lanes progress
+    across the area)."""
     n = len(P)
     out = []
     if n < 4:
@@ -122,7 +133,10 @@ def _lanes(P, tau, R):
         if tau[i] * tau[i + 1] <= 0 or abs(abs(tau[i] + tau[i + 1]) - math.pi) > tol:
             continue
         out.append(i)
-    return out
+    # survey lanes progress across the area: consecutive connectors point the same way; a
+    # circuit's U-turns (out along one line, back along the other) point opposite ways
+    conn = {i: P[i + 1] - P[i] for i in out}
+    return [i for i in out if any(j in conn and float(np.dot(conn[i], conn[j])) > 0 for j in (i - 2, i + 2))]
 
 
 def _heading(v) -> float:
@@ -163,6 +177,41 @@ def _group_turn(b: PathBuilder, end, d_end, leads, R, drawn):
     b.dubins(best[2], R)
     b.p = best[1].copy()
     b.h = h
+
+
+#: Distances before / after a circuit's U-turn corners where its racetrack may leave and
+#: rejoin the legs (turn radii).
+_RACETRACK_STEPS = tuple(0.125 * i for i in range(0, 17))
+
+
+def _racetrack(pose_p, A, B, u_in, u_out, R, pass_m, room_in, room_out, drawn):
+    """A circuit's U-turn around its corners A, B: leave the incoming leg ``x_s`` before A,
+    the shortest Dubins path to the outgoing leg ``x_e`` after B (the same, or as close as the
+    legs allow), passing A and B within ``pass_m``. Of the candidates, the one that leaves the
+    ``drawn`` legs least (then the shortest); returns ``(x_s, segments, x_e)``, or None when no
+    candidate passes both corners close enough."""
+    from uavspline.turns import dubins_points, dubins_shortest
+
+    best = None
+    h_in, h_out = _heading(u_in), _heading(u_out)
+    for x in _RACETRACK_STEPS:
+        x_s = min(x * R, room_in)
+        x_e = min(x * R, room_out)
+        if x_e < 0:
+            continue
+        p = A - x_s * u_in
+        q = B + x_e * u_out
+        _, segs = dubins_shortest((p[0], p[1], h_in), (q[0], q[1], h_out), R)
+        pts = dubins_points((p[0], p[1], h_in), segs, R, 0.05 * R)
+        miss = max(float(np.min(np.hypot(*(pts - A).T))), float(np.min(np.hypot(*(pts - B).T))))
+        if miss > pass_m:
+            continue
+        exc = float(_polyline_distance(pts, drawn).max())
+        length = sum(s for _, s in segs) - x_s - x_e
+        key = (max(exc, 0.0) / R + 0.25 * length / R)
+        if best is None or key < best[0]:
+            best = (key, (x_s, segs, x_e))
+    return None if best is None else best[1]
 
 
 def _polyline_distance(Q, P):
@@ -232,6 +281,73 @@ def _before(b: PathBuilder, end, d_in, d_out, R):
     b.h = _heading(d_out)
 
 
+def _plan_simple(P, u, tau, kind, need_in, need_out, R) -> PlannedPath:
+    """:func:`plan_run` of a run without grouped turns or end turns, all at once: straights
+    between the corners' turns, each corner's arcs in closed form (the same pieces the builder
+    makes one corner at a time)."""
+    n = len(P)
+    k = np.arange(1, n - 1)
+    kk = kind[k]
+    on = kk > 0
+    k, kk = k[on], kk[on]
+    t = tau[k]
+    a = np.abs(t)
+    sgn = np.where(t > 0, 1.0, -1.0)
+    beta = np.arccos(np.clip(np.cos(0.5 * a) ** 2, -1.0, 1.0))
+    u_in, u_out = u[k - 1], u[k]
+    entry = P[k] - need_in[k][:, None] * u_in
+    exit_ = P[k] + need_out[k][:, None] * u_out
+    # the arcs of each corner: fillet tau; beyond tau + beta then -beta; before -beta then tau + beta
+    sw1 = np.where(kk == FILLET, t, np.where(kk == BEYOND, sgn * (a + beta), -sgn * beta))
+    sw2 = np.where(kk == FILLET, 0.0, np.where(kk == BEYOND, -sgn * beta, sgn * (a + beta)))
+    h_in = np.arctan2(u_in[:, 1], u_in[:, 0])
+
+    def arc_rows(start, h, sw):
+        s = np.where(sw > 0, 1.0, -1.0)
+        c = start + (s * R)[:, None] * np.column_stack([-np.sin(h), np.cos(h)])
+        a0 = np.arctan2(start[:, 1] - c[:, 1], start[:, 0] - c[:, 0])
+        end = c + R * np.column_stack([np.cos(a0 + sw), np.sin(a0 + sw)])
+        rows = np.column_stack([np.ones(len(sw)), np.abs(sw) * R, start, c, np.full(len(sw), R), sw])
+        return rows, end, h + sw
+
+    arc1, end1, h1 = arc_rows(entry, h_in, sw1)
+    arc2, _, _ = arc_rows(end1, h1, sw2)
+    # straights: from the run start or the last corner's exit to each corner's entry, then on
+    # from the last exit to the run's end
+    s_from = np.vstack([P[:1], exit_])
+    s_to = np.vstack([entry, P[-1:]])
+    d = s_to - s_from
+    L = np.hypot(d[:, 0], d[:, 1])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        dirs = np.where(L[:, None] > 0, d / np.where(L > 0, L, 1.0)[:, None], 0.0)
+    straights = np.column_stack([np.zeros(len(L)), L, s_from, dirs, np.zeros((len(L), 2))])
+    m = len(k)
+    rows = np.empty((3 * m + 1, 8))
+    rows[0:3 * m + 1:3] = straights
+    rows[1:3 * m:3] = arc1
+    rows[2:3 * m:3] = arc2
+    keep = rows[:, 1] > 1e-9
+    rows_kept = rows[keep]
+    # each node's place: the corner's arc middle (fillet), its waypoint (beyond), the end of
+    # its arcs (before); a node with no turn lies on its straight
+    cum = np.concatenate([[0.0], np.cumsum(np.where(keep, rows[:, 1], 0.0))])
+    node_s = np.zeros(n)
+    corner_start = cum[1:3 * m:3]  # s where each corner's first arc starts
+    node_s[k] = np.where(kk == FILLET, corner_start + 0.5 * arc1[:, 1],
+                         np.where(kk == BEYOND, corner_start, corner_start + arc1[:, 1] + arc2[:, 1]))
+    # straight-on nodes: along their straight from its start
+    flat = np.flatnonzero(kind[1:-1] == 0) + 1
+    if flat.size:
+        # the straight holding node f starts at the exit of the last corner before it
+        before = np.searchsorted(k, flat) - 1
+        s0 = np.where(before >= 0, cum[np.maximum(3 * before + 3, 0)], 0.0)
+        starts = np.vstack([P[:1], exit_])  # the straights' starts: the run start, each exit
+        p0 = starts[before + 1]
+        node_s[flat] = s0 + np.hypot(*(P[flat] - p0).T)
+    node_s[-1] = cum[-1]
+    return PlannedPath(P[0].copy(), rows_kept, np.maximum.accumulate(node_s), True)
+
+
 def plan_run(points, k_max_1_m: float, *, start_tangent=None, end_tangent=None, pass_m=None,
              start_straight_m: float = 0.0, radius_m: float | None = None) -> PlannedPath:
     """The fidelity plan of one run (module docstring).
@@ -277,8 +393,12 @@ def plan_run(points, k_max_1_m: float, *, start_tangent=None, end_tangent=None, 
     # groups: corners whose turns do not fit the leg between them, and survey lane ends
     join = np.zeros(max(n - 1, 0), dtype=bool)  # leg i joins vertex i and i+1 into one group
     lane_joins = []
+    inside_m = R * math.radians(STEP_DEG) ** 2 / 6.0 * 1.25
+    lane_set = set()
     if n >= 4:
-        for i in _lanes(P, tau, R):
+        lanes = _lanes(P, tau, R)
+        lane_set = set(lanes)
+        for i in lanes:
             # a lane end: the next lane is entered along its line from its first waypoint,
             # the turn onto it made before that waypoint (a beyond turn flown backwards) where
             # the connector holds both turns, else one grouped turn
@@ -293,26 +413,31 @@ def plan_run(points, k_max_1_m: float, *, start_tangent=None, end_tangent=None, 
         join[inner] = need_out[inner] + need_in[inner + 1] > ell[inner] * (1.0 - 1e-9)
         join[lane_joins] = True
     # a turn that does not fit its leg next to a run end is grouped with the end
-    start_need = _beyond_geometry(h0, u[0], R)[2] if start_turn and start_straight_m <= 0 else 0.0
-    end_need = _beyond_geometry(u[-1], h1, R)[2] if end_turn else 0.0
+    # a run's curve starts and ends on a straight of two steps of its control points along its
+    # end directions (the B-spline's end tangent is its first / last chord)
+    end_straight = END_STRAIGHT_STEPS * R * math.radians(STEP_DEG)
+    start_need = _beyond_geometry(h0, u[0], R)[2] + 2.0 * end_straight if start_turn and start_straight_m <= 0 else 0.0
+    end_need = _beyond_geometry(u[-1], h1, R)[2] + 2.0 * end_straight if end_turn else 0.0
     if n >= 3:
         if need_in[1] + start_need > ell[0] * (1.0 - 1e-9) or (start_turn and start_straight_m > 0):
             join[0] = True
         if need_out[n - 2] + end_need > ell[-1] * (1.0 - 1e-9):
             join[n - 2] = True
-    if n == 2 and (start_need + end_need + (start_straight_m if start_turn else 0.0) > ell[0] * (1.0 - 1e-9)
+    if n == 2 and (start_need + end_need + start_straight_m > ell[0] * (1.0 - 1e-9)
                    or (start_turn and start_straight_m > 0)):
         join[0] = True
 
+    if _VECTORISED and not start_turn and not end_turn and start_straight_m <= 0 and not join.any():
+        return _plan_simple(P, u, tau, kind, need_in, need_out, R)
     b = PathBuilder(P[0], _heading(h0))
     node_s = np.zeros(n)
     ranges = {}  # node -> (s from, s to) to look for its closest point in
-    if start_straight_m > 0:
-        b.straight(start_straight_m)
+    if start_straight_m > 0 or start_turn:
+        b.straight(max(start_straight_m, end_straight if start_turn else 0.0))
     if start_turn and not join[0]:
-        # a beyond turn at the start: from the start direction onto the first leg, rejoined
-        # as early as the radius allows
-        _beyond(b, P[0], h0, u[0], R, P[0])
+        # from the start direction onto the first leg, rejoined where a beyond turn would
+        # (two steps later: the curve starts on a straight along the start direction)
+        _dubins_onto(b, P[0] + start_need * u[0], _heading(u[0]), R)
     def group(i):
         """The grouped turn from vertex i (passed along its incoming leg, or the run start)
         to the vertex j where the joined legs end; returns j."""
@@ -320,6 +445,23 @@ def plan_run(points, k_max_1_m: float, *, start_tangent=None, end_tangent=None, 
         while j < n - 1 and join[j]:
             j += 1
         s0 = b.s
+        if (j == i + 1 and 0 < i and j < n - 1 and i not in lane_set
+                and abs(abs(tau[i] + tau[j]) - math.pi) <= math.radians(LANE_TURN_TOLERANCE_DEG)
+                and tau[i] * tau[j] > 0):
+            # a U-turn of a circuit (not a survey lane): a racetrack around the two corners,
+            # passing each within its pass distance, where that is shorter or stays closer
+            here = float(np.dot(b.p - P[i - 1], u[i - 1]))
+            rt = _racetrack(b.p, P[i], P[j], u[i - 1], u[j], R, min(pm[i], pm[j]) - inside_m,
+                            max(0.0, ell[i - 1] - here), ell[j] - (need_in[j + 1] if j + 1 < n - 1 else end_straight),
+                            P[i - 1:j + 2])
+            if rt is not None:
+                x_s, segs, x_e = rt
+                b.straight_to(P[i] - x_s * u[i - 1])
+                b.dubins(segs, R)
+                b.p = P[j] + x_e * u[j]
+                b.h = _heading(u[j])
+                ranges[i] = ranges[j] = (s0, b.s)
+                return j
         if i > 0:
             b.straight_to(P[i])
             node_s[i] = b.s
@@ -327,7 +469,10 @@ def plan_run(points, k_max_1_m: float, *, start_tangent=None, end_tangent=None, 
         d_j = u[j] if j < n - 1 else h1
         room = 0.5 * (ell[j] if j < n - 1 else ell[j - 1])
         drawn = P[max(i - 1, 0):min(j + 2, n)]
-        _group_turn(b, P[j], d_j, [f * lead for f in _LEAD_FRACTIONS if f * lead <= room] or [0.0], R, drawn)
+        leads = [f * lead for f in _LEAD_FRACTIONS if f * lead <= room] or [0.0]
+        if j == n - 1:  # the run's end: a straight along the end direction
+            leads = [max(v, min(end_straight, room)) for v in leads]
+        _group_turn(b, P[j], d_j, leads, R, drawn)
         b.straight_to(P[j])
         node_s[j] = b.s
         for m in range(i + 1, j):
@@ -342,7 +487,10 @@ def plan_run(points, k_max_1_m: float, *, start_tangent=None, end_tangent=None, 
             if end_turn:
                 # the turn onto the end direction made before the end: a beyond turn flown
                 # backwards, leaving the last leg as late as the radius allows
-                _before(b, P[k], u[i], h1, R)
+                here = float(np.dot(b.p - P[i], u[i]))  # past a climb-out already
+                x = max(need_out[i] if i > 0 else 0.0, ell[i] - end_need, here)
+                b.straight_to(P[i] + x * u[i])
+                _dubins_onto(b, P[k] - end_straight * h1, _heading(h1), R)
             b.straight_to(P[k])
             node_s[k] = b.s
             break
@@ -380,5 +528,5 @@ def plan_run(points, k_max_1_m: float, *, start_tangent=None, end_tangent=None, 
             if w.any():
                 dd = np.hypot(*(pts[w] - P[m]).T)
                 node_s[m] = s[w][int(np.argmin(dd))]
-        plan = PlannedPath(plan.start, plan.pieces, np.maximum.accumulate(node_s))
+        plan = PlannedPath(plan.start, plan.pieces, np.maximum.accumulate(node_s), plan.g1)
     return plan

@@ -1,0 +1,224 @@
+"""The fidelity turns (uavspline.turnplan, uavspline.arcs), checked on the planned path.
+
+Oracles: scipy's BSpline derivatives on the assembled curve (tests/oracle.py) for the curvature
+bound, and the fidelity measures of :mod:`uavspline.fidelity` (another implementation of the
+team's fidelity.md) for how well the planned path keeps to the drawn legs: the closest
+approach to every waypoint, the excursion, the length ratio and the share of every long leg
+followed along its line. Hypothesis draws corners, hairpins, narrow circuits and lane patterns.
+"""
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from oracle import curvature_scipy, max_curvature_scipy
+from uavspline import turnplan
+from uavspline.arcs import PEAK_FACTOR, PathBuilder, spline_on_plan
+from uavspline.fidelity import DrawnRoute, path_fidelity
+from uavspline.path import build_run_path
+
+R_TURN = 49.4  # 1 / k_max: 22 m/s at 45 degrees of bank
+K = 1.0 / R_TURN
+R_PLAN = PEAK_FACTOR * R_TURN
+K_V = 0.01
+SETTINGS = settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+
+
+def planned(P, **kw):
+    """The run's path (build_run_path, fidelity turns): its horizontal spline and its samples."""
+    P = np.asarray(P, dtype=float)
+    path = build_run_path(np.column_stack([P, np.full(len(P), 100.0)]), K, K_V, turns="fidelity", **kw)
+    C = np.column_stack([path.samples.east_m, path.samples.north_m])
+    return path, C
+
+
+def fidelity(P, C, length_m):
+    P = np.asarray(P, dtype=float)
+    drawn = DrawnRoute(P, np.arange(len(P)), np.arange(len(P)), np.full(len(P), 16), False)
+    return path_fidelity(drawn, C, planned_length_m=length_m, turn_radius_m=R_TURN)
+
+
+def check_bound(path):
+    sp = path.horizontal.spline
+    assert max_curvature_scipy(sp) <= K * (1 + 1e-6)
+
+
+def corner(turn_deg, a_m, b_m):
+    t = math.radians(turn_deg)
+    return np.array([[-a_m, 0.0], [0.0, 0.0], [b_m * math.cos(t), b_m * math.sin(t)]])
+
+
+# ------------------------------------------------------------------ the spline on a plan
+
+@SETTINGS
+@given(st.lists(st.tuples(st.floats(0.0, 6.0), st.floats(-350.0, 350.0)), min_size=1, max_size=6))
+def test_the_spline_on_any_plan_keeps_the_bound_and_the_plans_ends(pieces):
+    b = PathBuilder((0.0, 0.0), 0.3)
+    b.straight(2.0 * R_PLAN * math.radians(15.0))
+    for straight, sweep in pieces:
+        b.straight(straight * R_PLAN)
+        b.arc(math.radians(sweep), R_PLAN)
+    b.straight(2.0 * R_PLAN * math.radians(15.0))
+    plan = b.build([0.0, b.s])
+    res = spline_on_plan(plan, K)
+    assert max_curvature_scipy(res.spline) <= K * (1 + 1e-6)
+    np.testing.assert_allclose(res.spline(0.0), plan.at([0.0])[0], atol=1e-6)
+    np.testing.assert_allclose(res.spline(1.0), plan.at([plan.length_m])[0], atol=1e-6)
+    # the curve runs on the plan: within 2 % of a radius of it everywhere
+    C = res.spline(np.linspace(0.0, 1.0, 20001))
+    Q = plan.sample(0.5)
+    from scipy.spatial import cKDTree
+    assert cKDTree(Q).query(C)[0].max() <= 0.02 * R_PLAN + 0.3
+
+
+def test_a_turn_is_flown_at_the_planned_radius_not_twice_it():
+    # the midpoint construction has zero curvature at every leg midpoint; on the arcs' spline
+    # the curvature along the steady part of a turn stays within 15 % of the bound
+    b = PathBuilder((0.0, 0.0), 0.0)
+    b.straight(300.0)
+    b.arc(math.radians(270.0), R_PLAN)
+    b.straight(300.0)
+    res = spline_on_plan(b.build([0.0, b.s]), K)
+    u = np.linspace(0.0, 1.0, 40001)
+    P = res.spline(u)
+    s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(P, axis=0).T))])
+    arc0, arc1 = 300.0, 300.0 + math.radians(270.0) * R_PLAN
+    step = R_PLAN * math.radians(15.0)
+    steady = (s > arc0 + 2 * step) & (s < arc1 - 2 * step)
+    k = np.abs(curvature_scipy(res.spline, u[steady]))
+    assert k.min() >= 0.85 * K and k.max() <= K * (1 + 1e-6)
+    assert np.mean(k) >= 0.95 * K
+
+
+# ------------------------------------------------------------------ corners
+
+@SETTINGS
+@given(st.floats(3.0, 178.0), st.sampled_from([-1.0, 1.0]), st.floats(8.0, 20.0), st.floats(8.0, 20.0))
+def test_a_corner_keeps_to_its_legs(turn_deg, sign, a, b):
+    P = corner(sign * turn_deg, a * R_TURN, b * R_TURN)
+    path, C = planned(P)
+    check_bound(path)
+    f = fidelity(P, C, path.length_m)
+    assert f.worst_waypoint.distance_m <= turnplan.PASS_M
+    # a hairpin's loop reaches two planned turn radii from the incoming leg
+    assert f.excursion_m <= 2.0 * R_PLAN + 0.5
+    assert f.length_ratio <= 1.4
+    assert min(g.share for g in f.legs) >= 0.4
+
+
+@pytest.mark.parametrize("turn_deg", [20.0, 50.0, 60.0])
+def test_a_gentle_corner_is_flown_inside_within_the_pass_distance(turn_deg):
+    P = corner(turn_deg, 600.0, 600.0)
+    path, C = planned(P)
+    d = float(np.min(np.hypot(*(C - P[1]).T)))
+    expected = R_PLAN * (1.0 / math.cos(math.radians(turn_deg) / 2) - 1.0)
+    # inside: no point of the path beyond the corner's bisector on the outside
+    assert d <= turnplan.PASS_M and d == pytest.approx(expected, abs=1.5)
+    assert np.all(C[:, 0] <= 1e-6 + np.max(C[:, 0]))
+
+
+def test_param2_asks_for_a_closer_pass():
+    P = corner(50.0, 600.0, 600.0)
+    _, C = planned(P)
+    assert np.min(np.hypot(*(C - P[1]).T)) > 5.0
+    _, C = planned(P, pass_m=[15.0, 5.0, 15.0])
+    assert np.min(np.hypot(*(C - P[1]).T)) <= 5.0
+
+
+@pytest.mark.parametrize("turn_deg", [90.0, 135.0, 179.0])
+def test_a_sharp_corner_is_passed_and_turned_beyond_rejoining_early(turn_deg):
+    P = corner(turn_deg, 800.0, 800.0)
+    path, C = planned(P)
+    assert np.min(np.hypot(*(C - P[1]).T)) <= 2.0
+    tau, beta, rejoin = turnplan._beyond_geometry(np.array([1.0, 0.0]), (P[2] - P[1]) / 800.0, R_PLAN)
+    # on the outgoing leg's line from the rejoin on (plus the spline's ramp of a step or two)
+    u = (P[2] - P[1]) / 800.0
+    n = np.array([-u[1], u[0]])
+    after = C[int(np.argmin(np.hypot(*(C - P[1]).T))):]  # the path from the corner on
+    along = (after - P[1]) @ u
+    off = np.abs((after - P[1]) @ n)
+    late = along > rejoin + 2 * R_PLAN * math.radians(15.0)
+    assert late.any() and np.all(off[late & (along < 790.0)] < 0.5)
+    # and it leaves the legs by at most a turn radius (a hairpin: two)
+    assert np.max(np.minimum(np.abs(C[:, 1]) + np.maximum(C[:, 0], 0.0) * 0, off.max())) <= 2.0 * R_PLAN
+
+
+# ------------------------------------------------------------------ circuits and lanes
+
+@SETTINGS
+@given(st.floats(1.4, 2.0), st.floats(6.0, 12.0))
+def test_a_narrow_circuit_is_flown_as_a_racetrack_close_to_its_legs(width, length):
+    W, L = width * R_TURN, length * R_TURN
+    P = np.array([[-L / 2, 0.0], [L / 2, 0.0], [L / 2, W], [-L / 2, W], [-L / 2, 0.0], [0.0, 0.0]])
+    path, C = planned(P)
+    check_bound(path)
+    f = fidelity(P, C, path.length_m)
+    assert f.worst_waypoint.distance_m <= turnplan.PASS_M
+    assert f.excursion_m <= 2.1 * R_TURN
+    assert min(g.share for g in f.legs) >= 0.4
+
+
+@SETTINGS
+@given(st.integers(3, 6), st.floats(0.8, 4.0), st.floats(6.0, 12.0), st.floats(0.0, 6.3))
+def test_survey_lanes_are_flown_end_to_end_with_the_turns_outside(n_lanes, spacing, length, rot):
+    # lanes: the connectors at most 0.7 of the lanes (turnplan.LANE_CONNECTOR_FRACTION)
+    S, L = min(spacing, 0.7 * length) * R_TURN, length * R_TURN
+    pts = []
+    for i in range(n_lanes):
+        ends = [(0.0, i * S), (L, i * S)]
+        pts += ends if i % 2 == 0 else ends[::-1]
+    c, s = math.cos(rot), math.sin(rot)
+    P = np.array(pts) @ np.array([[c, s], [-s, c]])
+    path, C = planned(P)
+    check_bound(path)
+    f = fidelity(P, C, path.length_m)
+    assert f.worst_waypoint.distance_m <= 2.0
+    lanes = [g for g in f.legs if g.length_m >= 0.99 * L]
+    assert len(lanes) == n_lanes and min(g.share for g in lanes) >= 0.9
+    # the turns outside the area: nothing of the path between two lanes' ends inside it
+    # but the lanes themselves
+    local = (C - P[0]) @ np.array([[c, -s], [s, c]])
+    inside = (local[:, 0] > 1.0) & (local[:, 0] < L - 1.0)
+    assert np.all(np.min(np.abs(local[inside, 1][:, None] - S * np.arange(n_lanes)[None, :]), axis=1) <= 1.0)
+
+
+def test_a_tight_out_and_back_is_flown_as_a_loop_through_both_waypoints():
+    P = np.array([[0.0, 0.0], [0.0, 15.0], [0.0, 0.0]])
+    path, C = planned(P)
+    check_bound(path)
+    assert np.min(np.hypot(*(C - P[1]).T)) <= 1.0
+
+
+# ------------------------------------------------------------------ run ends
+
+def test_a_run_ends_along_its_end_direction_and_starts_along_its_start_direction():
+    P = np.array([[0.0, 0.0], [800.0, 0.0], [800.0, 800.0]])
+    t0, t1 = np.array([0.0, 1.0]), np.array([-1.0, 0.0])
+    path, C = planned(P, start_tangent=t0, end_tangent=t1)
+    check_bound(path)
+    sp = path.horizontal.spline
+    d0, d1 = sp(0.0, 1), sp(1.0, 1)
+    assert np.dot(d0 / np.hypot(*d0), t0) > 1 - 1e-9 and np.dot(d1 / np.hypot(*d1), t1) > 1 - 1e-9
+    np.testing.assert_allclose(C[0], P[0], atol=1e-6)
+    np.testing.assert_allclose(C[-1], P[-1], atol=1e-6)
+    assert np.min(np.hypot(*(C - P[1]).T)) <= turnplan.PASS_M
+
+
+def test_the_vectorised_plan_is_the_corner_by_corner_plan():
+    rng = np.random.default_rng(7)
+    for _ in range(100):
+        n = int(rng.integers(3, 12))
+        h = np.cumsum(rng.uniform(-np.radians(175), np.radians(175), n))
+        L = rng.uniform(250, 800, n)
+        P = np.vstack([[0, 0], np.column_stack([np.cumsum(L * np.cos(h)), np.cumsum(L * np.sin(h))])])
+        a = turnplan.plan_run(P, K)
+        try:
+            turnplan._VECTORISED = False
+            b = turnplan.plan_run(P, K)
+        finally:
+            turnplan._VECTORISED = True
+        s = np.linspace(0.0, b.length_m, 3000)
+        assert np.hypot(*(a.at(s) - b.at(s)).T).max() < 1e-6
+        np.testing.assert_allclose(a.node_s_m, b.node_s_m, atol=1e-6)
