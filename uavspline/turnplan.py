@@ -465,6 +465,13 @@ def plan_run(points, k_max_1_m: float, *, start_tangent=None, end_tangent=None, 
         if i > 0:
             b.straight_to(P[i])
             node_s[i] = b.s
+        # a group of more than two corners (a cluster of short legs): through every waypoint,
+        # each entered along the leg that follows it
+        for m in range(i + 1, j):
+            _group_turn(b, P[m], u[m], [0.0], R, P[max(m - 1, 0):m + 2])
+            node_s[m] = b.s
+        if j > i + 1:
+            i = j - 1
         # onto the line of leg j a lead-in before P[j], or onto the end direction
         d_j = u[j] if j < n - 1 else h1
         room = 0.5 * (ell[j] if j < n - 1 else ell[j - 1])
@@ -475,8 +482,6 @@ def plan_run(points, k_max_1_m: float, *, start_tangent=None, end_tangent=None, 
         _group_turn(b, P[j], d_j, leads, R, drawn)
         b.straight_to(P[j])
         node_s[j] = b.s
-        for m in range(i + 1, j):
-            ranges[m] = (s0, b.s)
         return j
 
     i = group(0) if join[0] else 0
