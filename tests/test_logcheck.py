@@ -411,8 +411,41 @@ def test_dataflash_log_is_one_segment(tmp_path, capsys):
     assert " 5.0 % of the time" in out
 
 
+def test_dataflash_auto_segment_from_mode_changes(tmp_path):
+    # AUTO from 10.5 s (MODE) to the next MODE (RTL, 14.0 s); MISE reaches seq 2, the second
+    # positioned item, at 11.5 s: the window is 11.5-14.0 s, the fixes every 0.1 s from 10.0 s
+    from tests.test_logs import write_tiny_bin
+
+    p = tmp_path / "modes.bin"
+    write_tiny_bin(p, n=60, modes=[(10.5, 10, 1), (11.5, None, 2), (14.0, 11, None)])
+    rc, data = _score_json(tmp_path, p)
+    assert rc == 0
+    (seg,) = data["segments"]
+    assert seg["from_modes"] and seg["t_s"] == pytest.approx([10.5, 14.0])
+    assert seg["window_s"] == pytest.approx([11.5, 14.0])
+    t = 10.0 + 0.1 * np.arange(60)
+    assert seg["samples"] == int(np.sum((t >= 11.5 - 1e-9) & (t <= 14.0 + 1e-9)))
+    assert "logged by the vehicle (DataFlash CMD)" in seg["held_mission"]["describe"]
+    assert "MISE agrees" in seg["held_mission"]["describe"]
+
+
 def test_record_framing_helper_reads_the_whole_log():
     # the editing helper above must see every record, or the edited logs would be truncated
     recs = records(TWO)
     assert sum(len(r) for r, _, _ in recs) == TWO.stat().st_size
     assert struct.unpack(">Q", recs[0][0][:8])[0] > 1.5e15  # microseconds since 1970
+
+
+def test_scores_do_not_depend_on_the_tlog_wall_clock(tmp_path):
+    """Untimed messages (MISSION_CURRENT, HEARTBEAT, the mission protocol) are placed on the
+    flight clock by their place in the file: a recorder whose wall-clock stamps are all one
+    value gives the same segments, windows and scores."""
+    recs = records(TWO)
+    flat = tmp_path / "flat-stamps.tlog"
+    flat.write_bytes(b"".join(struct.pack(">Q", 1_800_000_000_000_000) + r[8:] for r, _, _ in recs))
+    _, want = _score_json(tmp_path, TWO)
+    _, got = _score_json(tmp_path, flat)
+    for a, b in zip(want["segments"], got["segments"]):
+        assert a["t_s"] == b["t_s"] and a["window_s"] == b["window_s"]
+        assert a["samples"] == b["samples"] and a["distance_m"] == b["distance_m"]
+        assert a["held_mission"]["describe"] == b["held_mission"]["describe"]

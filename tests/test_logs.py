@@ -248,7 +248,7 @@ def test_garbage_and_empty_files(tmp_path):
 # ---------------------------------------------------------------------------- DataFlash
 
 _DF_STRUCT = {"B": "B", "b": "b", "H": "H", "h": "h", "I": "I", "i": "i", "Q": "Q", "f": "f",
-              "L": "i", "c": "h", "e": "i", "n": "4s", "N": "16s", "Z": "64s"}
+              "L": "i", "c": "h", "e": "i", "n": "4s", "N": "16s", "Z": "64s", "M": "B"}
 
 
 def _df_fmt(tid, name, fmt, columns):
@@ -262,8 +262,10 @@ def _df_msg(tid, fmt, *vals):
                                                   *vals)
 
 
-def write_tiny_bin(path, n=50):
-    """A minimal DataFlash log in ArduPilot's layout: FMT, PARM, CMD x3, POS and ATT."""
+def write_tiny_bin(path, n=50, modes=()):
+    """A minimal DataFlash log in ArduPilot's layout: FMT, PARM, CMD x3, POS and ATT; with
+    ``modes`` ((t_s, mode, mise_seq or None), ...) also MODE and MISE messages at those times
+    (ArduPilot logs a MODE per mode change, a MISE per mission command started)."""
     b = _df_fmt(128, "FMT", "BBnNZ", "Type,Length,Name,Format,Columns")
     b += _df_fmt(129, "POS", "QLLff", "TimeUS,Lat,Lng,Alt,RelHomeAlt")
     b += _df_fmt(130, "ATT", "Qcccc", "TimeUS,DesRoll,Roll,DesPitch,Pitch")
@@ -280,6 +282,17 @@ def write_tiny_bin(path, n=50):
         b += _df_msg(129, "QLLff", t, int((-35.3600 + 1e-6 * k) * 1e7), int(149.1650e7 + 300 * k),
                      684.0, 100.0)
         b += _df_msg(130, "Qcccc", t, 0, int(100 * (k % 40)), 0, -150)
+    if modes:
+        b += _df_fmt(133, "MODE", "QMBB", "TimeUS,Mode,ModeNum,Rsn")
+        b += _df_fmt(134, "MISE", "QHHHffffLLfB", "TimeUS,CTot,CNum,CId,Prm1,Prm2,Prm3,Prm4,Lat,Lng,Alt,Frame")
+        for t_s, mode, seq in modes:
+            t = int(t_s * 1e6)
+            if mode is not None:
+                b += _df_msg(133, "QMBB", t, mode, mode, 2)
+            if seq is not None:
+                _, cid, lat, lon, alt = wps[seq]
+                b += _df_msg(134, "QHHHffffLLfB", t, len(wps), seq, cid, 0, 0, 0, 0,
+                             int(lat * 1e7), int(lon * 1e7), alt, 3)
     Path(path).write_bytes(b)
     return wps
 
@@ -298,6 +311,18 @@ def test_dataflash_tiny(tmp_path):
     assert [(i.seq, i.command) for i in m.items] == [(w[0], w[1]) for w in wps]
     assert m.items[2].lon_deg == pytest.approx(149.168, abs=1e-7)
     assert L.report.stopped_at is None
+
+
+def test_dataflash_modes_and_mission_progress(tmp_path):
+    p = tmp_path / "modes.bin"
+    write_tiny_bin(p, n=60, modes=[(10.5, 10, 1), (11.5, None, 2), (14.0, 11, None)])
+    L = read_log(p)
+    np.testing.assert_allclose(L.modes.t_s, [10.5, 14.0])
+    assert L.modes.custom_mode.tolist() == [10, 11] and L.modes.changes
+    np.testing.assert_allclose(L.progress.current_t_s, [10.5, 11.5])
+    assert L.progress.current_seq.tolist() == [1, 2]
+    assert L.progress.current_total.tolist() == [2, 2]  # CTot 3, home excluded
+    assert L.progress.source == "MISE"
 
 
 def test_dataflash_truncated(tmp_path):

@@ -148,21 +148,26 @@ class MissionProgress:
     reached_t_s: np.ndarray
     reached_seq: np.ndarray
     current_total: np.ndarray = field(default_factory=lambda: _ro(np.zeros(0), np.int64))
+    #: where ``current_*`` comes from: ``"MISSION_CURRENT"`` (tlog) or ``"MISE"`` (DataFlash)
+    source: str = "MISSION_CURRENT"
 
 
 @dataclass(frozen=True, eq=False)
 class ModeHistory:
-    """The vehicle's HEARTBEATs (its autopilot component): flight mode over time, shape (n,).
+    """The vehicle's flight mode over time, shape (n,).
 
-    ``t_s`` is placed on the flight clock (HEARTBEAT has no time field); ``custom_mode`` is
-    the autopilot's own mode number (ArduPlane: 10 AUTO, 11 RTL, 12 LOITER, ...); ``armed``
-    from the base mode's safety-armed bit.
+    From a tlog: its HEARTBEATs (the autopilot component), samples about once a second, ``t_s``
+    placed on the flight clock (HEARTBEAT has no time field). From DataFlash: its MODE
+    messages, one per change (``changes`` True: a mode holds until the next entry).
+    ``custom_mode`` is the autopilot's own mode number (ArduPlane: 10 AUTO, 11 RTL, 12 LOITER,
+    ...); ``armed`` from the base mode's safety-armed bit (DataFlash: the last ARM message).
     """
 
     t_s: np.ndarray
     custom_mode: np.ndarray
     armed: np.ndarray
     sysid: int | None = None
+    changes: bool = False
 
     def __len__(self) -> int:
         return int(self.t_s.shape[0])
@@ -878,9 +883,13 @@ def read_dataflash(path: str | os.PathLike) -> FlightLog:
     """Read an ArduPilot DataFlash ``.bin`` log with pymavlink's DFReader.
 
     Takes POS (or GPS when there is no POS) as the track, ATT as the attitude (degrees in the
-    log, radians here), PARM as parameters, MSG as status texts, and the CMD messages as the
-    mission (the last complete set of CNum 0..CTot-1). DataFlash has no MISSION_CURRENT, so the
-    result carries no mission progress and scoring uses the whole track.
+    log, radians here), PARM as parameters, MSG as status texts, the CMD messages as the
+    missions (each complete set of CNum 0..CTot-1, logged when the log starts and when a mission
+    is written), MODE as the flight modes (its ``Mode`` is the HEARTBEAT custom mode; ``armed``
+    from the ARM messages) and MISE, a mission command started, as the mission progress (seq
+    CNum; ``current_total`` CTot - 1, home excluded as in MISSION_CURRENT). A log without MODE
+    or MISE (older firmware, a cut log) has no modes or no progress: scoring then falls back to
+    the whole track.
 
     A truncated or corrupt file yields what DFReader could read; ``report.stopped_at`` is set
     when it gave up before the end.
@@ -954,10 +963,11 @@ class _CapturedOutput:
 
 def _read_dataflash_messages(reader, path: str, size: int, chatter) -> FlightLog:
 
-    cols: dict[str, list] = {k: [] for k in ("pos", "gps", "att", "parm", "msg", "cmd")}
+    cols: dict[str, list] = {k: [] for k in ("pos", "gps", "att", "parm", "msg", "cmd", "mode",
+                                             "mise", "arm")}
     frames = 0
     stopped = None
-    types = ["POS", "GPS", "ATT", "PARM", "MSG", "CMD"]
+    types = ["POS", "GPS", "ATT", "PARM", "MSG", "CMD", "MODE", "MISE", "ARM"]
     try:
         while True:
             m = reader.recv_match(type=types)
@@ -979,6 +989,12 @@ def _read_dataflash_messages(reader, path: str, size: int, chatter) -> FlightLog
                 cols["msg"].append(StatusText(t, 1, 6, str(m.Message)))
             elif kind == "CMD":
                 cols["cmd"].append(m)
+            elif kind == "MODE":
+                cols["mode"].append((t, int(m.Mode)))
+            elif kind == "MISE":
+                cols["mise"].append((t, int(m.CNum), int(m.CTot) - 1))
+            elif kind == "ARM":
+                cols["arm"].append((t, bool(getattr(m, "ArmState", 0))))
     except Exception:
         stopped = int(getattr(reader, "offset", 0)) or 0
     if stopped is None and getattr(reader, "offset", size) < size:
@@ -1009,7 +1025,7 @@ def _read_dataflash_messages(reader, path: str, size: int, chatter) -> FlightLog
     t_first = 0.0
     for m in cols["cmd"]:
         ctot, cnum = int(m.CTot), int(m.CNum)
-        if total != ctot:
+        if total != ctot or cnum in by_num:  # a new set (a new mission, or logged again)
             by_num, total, t_first = {}, ctot, getattr(m, "TimeUS", 0) * 1e-6
         by_num[cnum] = MissionItem(
             seq=cnum, command=int(m.CId), frame=int(getattr(m, "Frame", 3)),
@@ -1019,7 +1035,8 @@ def _read_dataflash_messages(reader, path: str, size: int, chatter) -> FlightLog
             mission = Mission(items=tuple(by_num[s] for s in range(ctot)), has_home=True,
                               meta={"source": "dataflash"})
             if not transfers or transfers[-1].mission != mission:
-                transfers.append(MissionTransfer("download", t_first, ctot, mission, 0))
+                transfers.append(MissionTransfer("download", t_first, ctot, mission, 0,
+                                                 t_end_s=getattr(m, "TimeUS", 0) * 1e-6))
     hist = tuple(cols["parm"])
     skipped = tuple((int(m.group(2)), int(m.group(1))) for m in re.finditer(
         r"Skipped (\d+) bad bytes in log at offset (\d+)", chatter.getvalue()))
@@ -1028,10 +1045,28 @@ def _read_dataflash_messages(reader, path: str, size: int, chatter) -> FlightLog
     nan0 = NavOutput(z, z, z, z, z, z, z, z, z)
     report = ReadReport(path=path, bytes_total=size, frames=frames, decoded=frames,
                         skipped=skipped, stopped_at=stopped)
+    if cols["mise"]:
+        a = np.array(cols["mise"], dtype=float)
+        a = a[np.argsort(a[:, 0], kind="stable")]
+        progress = MissionProgress(_ro(a[:, 0]), _ro(a[:, 1], np.int64), z, zi,
+                                   current_total=_ro(a[:, 2], np.int64), source="MISE")
+    else:
+        progress = MissionProgress(z, zi, z, zi)
+    modes = None
+    if cols["mode"]:
+        a = np.array(cols["mode"], dtype=float)
+        a = a[np.argsort(a[:, 0], kind="stable")]
+        arm = sorted(cols["arm"])
+        at = np.array([t for t, _ in arm])
+        state = np.array([s for _, s in arm], dtype=bool)
+        k = np.searchsorted(at, a[:, 0], side="right") - 1 if at.size else np.full(len(a), -1)
+        armed = np.where(k >= 0, state[np.maximum(k, 0)] if at.size else False, False)
+        modes = ModeHistory(_ro(a[:, 0]), _ro(a[:, 1], np.int64), _ro(armed, bool), None,
+                            changes=True)
     return FlightLog(path=path, track=track, attitude=attitude, nav=nan0,
-                     progress=MissionProgress(z, zi, z, zi), statustexts=tuple(cols["msg"]),
+                     progress=progress, statustexts=tuple(cols["msg"]),
                      param_history=hist, transfers=tuple(transfers), report=report,
-                     params=MappingProxyType({p.name: p.value for p in hist}))
+                     params=MappingProxyType({p.name: p.value for p in hist}), modes=modes)
 
 
 def read_log(path: str | os.PathLike) -> FlightLog:

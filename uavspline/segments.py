@@ -7,9 +7,10 @@ back. A flight is scored against what the vehicle *held* while it flew, so:
 
 * **AUTO segments** are the runs of the vehicle's HEARTBEATs (its autopilot component) in the
   AUTO mode (ArduPlane ``custom_mode`` 10), from the first AUTO heartbeat of a run to the last
-  (to the end of the log when the log ends in AUTO). A mission accepted during a run splits it:
-  each part is flown with another mission. A log without heartbeats (DataFlash, a simulated
-  flight) is one segment, the whole track.
+  (to the end of the log when the log ends in AUTO); in a DataFlash log, from a MODE change to
+  AUTO to the next MODE change. A mission accepted during a run splits it: each part is flown
+  with another mission. A log without modes (a simulated flight, DataFlash without MODE) is
+  one segment, the whole track.
 * **The held mission** of a segment is the last mission that reached the vehicle or came from it
   before the segment started: an upload the vehicle accepted (MISSION_ACK 0, every item seen) or
   a complete download (the vehicle's own read-back, MISSION_ITEM(_INT) sent by the vehicle). An
@@ -80,6 +81,8 @@ class HeldMission:
             return f"{n}, uploaded{by} and accepted at t = {self.t_s:.1f} s{tail}"
         if self.source == "items":
             return f"{n}, rebuilt from the last item seen for each seq (t = {self.t_s:.1f} s){tail}"
+        if self.mission.meta.get("source") == "dataflash":
+            return f"{n}, logged by the vehicle (DataFlash CMD) at t = {self.t_s:.1f} s{tail}"
         up = ""
         if self.upload_sysid is not None:
             up = f"uploaded by system {self.upload_sysid} at t = {self.upload_t_s:.1f} s, "
@@ -121,9 +124,14 @@ def auto_runs(log, auto_mode: int = ARDUPLANE_AUTO) -> list[tuple[float, float]]
     step = np.diff(np.r_[0, auto.astype(np.int8), 0])
     firsts, lasts = np.flatnonzero(step == 1), np.flatnonzero(step == -1) - 1
     runs = []
+    changes = getattr(modes, "changes", False)
     for i, j in zip(firsts, lasts):
-        # a log that ends in AUTO: the run goes on to the last fix
-        end = float(t[j]) if j + 1 < len(t) else max(float(t[j]), track_end)
+        if j + 1 >= len(t):  # a log that ends in AUTO: the run goes on to the last fix
+            end = max(float(t[j]), track_end)
+        elif changes:  # one entry per mode change: AUTO holds until the next one
+            end = float(t[j + 1])
+        else:  # periodic heartbeats: the last one known to be in AUTO
+            end = float(t[j])
         runs.append((float(t[i]), end))
     return runs
 
@@ -209,13 +217,14 @@ def _evidence(log, t0: float, t1: float) -> tuple[int | None, int | None]:
     return total, top
 
 
-def _fits(count: int, total: int | None, top: int | None) -> str | None:
+def _fits_evidence(count: int, total: int | None, top: int | None,
+                   what: str = "MISSION_CURRENT") -> str | None:
     """None when a mission of ``count`` items fits the evidence, else why not."""
     if total is not None and total not in (count - 1, count):
-        return (f"the vehicle reports {total} items besides home (MISSION_CURRENT total) "
+        return (f"the vehicle reports {total} items besides home ({what} total) "
                 f"during the flight")
     if top is not None and top >= count:
-        return f"the vehicle flies seq {top} (MISSION_CURRENT)"
+        return f"the vehicle flies seq {top} ({what})"
     return None
 
 
@@ -226,16 +235,21 @@ def held_mission(log, t0: float, t1: float) -> tuple[HeldMission | None, str | N
     """
     transfers = list(getattr(log, "transfers", ()))
     total, top = _evidence(log, t0, t1)
+    what = getattr(log.progress, "source", "MISSION_CURRENT")
     before = [tr for tr in transfers if _t_done(tr) <= t0 and (_good(tr) or _spoils(tr))]
-    checked = "MISSION_CURRENT agrees" if total is not None else ""
+    checked = f"{what} agrees" if total is not None else ""
+
+    def fits(count, total, top):
+        return _fits_evidence(count, total, top, what)
+
     if before and _good(before[-1]):
         cand = _from_transfer(before[-1], checked, transfers)
-        why = _fits(cand.count, total, top)
+        why = fits(cand.count, total, top)
         if why is None:
             return cand, None
         # the log missed a change (another link, a recording started late): items may tell
         rebuilt = _rebuilt(transfers, t0, (total + 1) if total is not None else 0)
-        if rebuilt is not None and _fits(rebuilt.count, total, top) is None:
+        if rebuilt is not None and fits(rebuilt.count, total, top) is None:
             return _with_note(rebuilt, checked), None
         return None, (f"{why}, but the last mission in the log before it has {cand.count} "
                       f"({cand.describe()}): the mission changed outside this log")
@@ -244,7 +258,7 @@ def held_mission(log, t0: float, t1: float) -> tuple[HeldMission | None, str | N
         counts = [c for c in ((total + 1) if total is not None else None, spoiler.count) if c]
         for count in counts:
             rebuilt = _rebuilt(transfers, t0, count)
-            if rebuilt is not None and _fits(rebuilt.count, total, top) is None:
+            if rebuilt is not None and fits(rebuilt.count, total, top) is None:
                 return _with_note(rebuilt, f"after an upload refused with MISSION_ACK "
                                   f"{spoiler.result}" + (f"; {checked}" if checked else "")), None
         return None, (f"the last upload before it (t = {spoiler.t_s:.1f} s, {spoiler.count} "
@@ -260,12 +274,12 @@ def held_mission(log, t0: float, t1: float) -> tuple[HeldMission | None, str | N
         if tr.direction == "download" and tr.complete:
             cand = _from_transfer(tr, "read back after the flight" + (f"; {checked}" if checked
                                                                       else ""), transfers)
-            if _fits(cand.count, total, top) is None:
+            if fits(cand.count, total, top) is None:
                 return cand, None
             break
     if total is not None:
         rebuilt = _rebuilt(transfers, t1, total + 1)
-        if rebuilt is not None and _fits(rebuilt.count, total, top) is None:
+        if rebuilt is not None and fits(rebuilt.count, total, top) is None:
             return _with_note(rebuilt, checked), None
     return None, "the log shows no complete mission accepted by or read back from the vehicle"
 
