@@ -25,7 +25,7 @@ def test_smooth_writes_mission_report_and_plot(tmp_path, capsys):
                "--airspeed", "22"])
     assert rc == 0
     text = capsys.readouterr().out
-    assert "turn radius" in text and "items: 20 in ->" in text and "(argument)" in text
+    assert "planning radius" in text and "items: 20 in ->" in text and "(argument)" in text
     m = uavspline.read_mission(out)
     r = json.loads(rep.read_text())
     assert r["items_out"] == len(m) and r["frame"]["projection"].startswith("+proj=aeqd")

@@ -62,7 +62,8 @@ def test_from_arduplane_params_new_names():
                            "climb_rate_m_s": "param TECS_CLMB_MAX", "sink_rate_m_s": "param TECS_SINK_MAX",
                            "vert_accel_m_s2": "param TECS_VERT_ACC", "wind_m_s": "default",
                            "min_turn_radius_m": "default", "navl1_period_s": "default",
-                           "navl1_damping": "default"}
+                           "navl1_damping": "default", "turn_efficiency": "default",
+                           "turn_speed_ratio": "default", "plan_bank_fraction": "default"}
 
 
 def test_navl1_from_params_and_validation():

@@ -130,7 +130,8 @@ def _oracle(report, mission_out, m_in):
 
 @pytest.mark.parametrize("path,airspeed", CASES, ids=[c[0].name for c in CASES])
 def test_end_to_end_with_the_oracle(path, airspeed, tmp_path):
-    m, res = _smooth(path, airspeed, max_items=0)
+    # the waypoints on the curve (place=False): test_placement_* check the inward placement
+    m, res = _smooth(path, airspeed, max_items=0, place=False)
     out = tmp_path / "out.waypoints"
     uavspline.write_mission(res.mission, out)
     back = uavspline.read_mission(out)

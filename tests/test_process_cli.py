@@ -71,7 +71,7 @@ def test_params_command_prints_values_and_limits(capsys):
     with SimVehicle() as sim:
         assert cli.main(["params", "--connect", sim.client_url]) == 0
     out = capsys.readouterr().out
-    assert "AIRSPEED_CRUISE    22" in out and "turn radius" in out
+    assert "AIRSPEED_CRUISE    22" in out and "planning radius" in out
 
 
 def test_no_vehicle_is_one_line_link_error(capsys):

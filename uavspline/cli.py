@@ -15,7 +15,7 @@ from uavspline.errors import UavsplineError
 
 #: Subcommand modules, in the order ``--help`` lists them.
 COMMANDS: tuple[str, ...] = ("smooth", "check", "convert", "logcheck", "fly", "download", "upload", "process", "params",
-                             "sim")
+                             "sim", "limits")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -34,7 +34,7 @@ PARAM_NAMES: dict[str, tuple[tuple[str, float], ...]] = {
     "navl1_damping": (("NAVL1_DAMPING", 1.0),),
 }
 
-_UNITS = {"airspeed_m_s": "m/s", "wind_m_s": "m/s", "bank_max_deg": "deg", "min_turn_radius_m": "m",
+_UNITS = {"turn_efficiency": "", "turn_speed_ratio": "", "plan_bank_fraction": "", "airspeed_m_s": "m/s", "wind_m_s": "m/s", "bank_max_deg": "deg", "min_turn_radius_m": "m",
           "vert_accel_m_s2": "m/s^2", "climb_rate_m_s": "m/s", "sink_rate_m_s": "m/s",
           "navl1_period_s": "s", "navl1_damping": ""}
 
@@ -61,6 +61,12 @@ class Limits:
     navl1_period_s, navl1_damping : float
         ArduPlane's L1 guidance, NAVL1_PERIOD (> 0) and NAVL1_DAMPING (in (0, 2]); they set
         the guidance lead (:attr:`guidance_lead_m`) written into the dense waypoints.
+    turn_efficiency, turn_speed_ratio, plan_bank_fraction : float
+        The airframe (:class:`uavspline.airframe.Airframe`, :meth:`with_airframe`): the share
+        of the coordinated turn rate it realises at the ground speed it flies, that ground speed
+        over the airspeed in a turn, and the planned bank over ``bank_max_deg``. 1, 1, 1 (the
+        default) is the ideal airframe of the formulas; the CLI plans with a fitted or the
+        default airframe.
     sources : mapping, optional
         Where each value came from ("argument", "default", "param AIRSPEED_CRUISE", ...);
         filled in for fields it does not name. Not compared.
@@ -80,6 +86,9 @@ class Limits:
     sink_rate_m_s: float = 5.0
     navl1_period_s: float = 17.0
     navl1_damping: float = 0.75
+    turn_efficiency: float = 1.0
+    turn_speed_ratio: float = 1.0
+    plan_bank_fraction: float = 1.0
     sources: Mapping[str, str] = field(default_factory=dict, compare=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -112,6 +121,9 @@ class Limits:
                   f"must be > 0 and below the airspeed ({self.airspeed_m_s:g} m/s)")
         check("navl1_period_s", 0.0 < self.navl1_period_s <= 100.0, "must be in (0, 100] s")
         check("navl1_damping", 0.0 < self.navl1_damping <= 2.0, "must be in (0, 2]")
+        check("turn_efficiency", 0.2 <= self.turn_efficiency <= 1.5, "must be in [0.2, 1.5]")
+        check("turn_speed_ratio", 0.5 <= self.turn_speed_ratio <= 2.0, "must be in [0.5, 2]")
+        check("plan_bank_fraction", 0.1 <= self.plan_bank_fraction <= 1.0, "must be in [0.1, 1]")
 
     @staticmethod
     def _label(name: str, v: Any, sources: Mapping[str, str]) -> str:
@@ -125,11 +137,48 @@ class Limits:
         return self.airspeed_m_s + self.wind_m_s
 
     @property
+    def turn_ground_speed_m_s(self) -> float:
+        """Worst-case ground speed the airframe flies a turn at: ``turn_speed_ratio`` × airspeed
+        + wind (the true airspeed, and the autopilot's speed changes in a turn, plus the wind)."""
+        return self.turn_speed_ratio * self.airspeed_m_s + self.wind_m_s
+
+    @property
+    def plan_bank_deg(self) -> float:
+        """Bank the path is planned for: ``plan_bank_fraction`` × ``bank_max_deg``."""
+        return self.plan_bank_fraction * self.bank_max_deg
+
+    @property
     def k_h_1_m(self) -> float:
-        """Horizontal curvature bound, 1/m: g·tan(bank)/(airspeed + wind)², or 1/min_turn_radius_m."""
+        """Horizontal curvature bound, 1/m: ``turn_efficiency``·g·tan(plan bank)/(turn ground
+        speed)², or 1/min_turn_radius_m (the ideal airframe: g·tan(bank)/(airspeed + wind)²)."""
         if self.min_turn_radius_m is not None:
             return 1.0 / self.min_turn_radius_m
-        return G_M_S2 * math.tan(math.radians(self.bank_max_deg)) / self.ground_speed_m_s ** 2
+        return (self.turn_efficiency * G_M_S2 * math.tan(math.radians(self.plan_bank_deg))
+                / self.turn_ground_speed_m_s ** 2)
+
+    @property
+    def turn_radius_source(self) -> str:
+        """One line: how the planning radius was found and where its numbers came from."""
+        if self.min_turn_radius_m is not None:
+            return (f"min_turn_radius_m ({self.sources.get('min_turn_radius_m', 'argument')}), which "
+                    "overrides the bank limit and the airframe")
+        ideal = (self.turn_efficiency, self.turn_speed_ratio) == (1.0, 1.0)
+        air = "ideal airframe (coordinated turn)" if ideal else \
+            f"airframe {self.sources.get('turn_efficiency', 'argument')}"
+        return (f"{self.plan_bank_deg:.1f} deg bank ({self.plan_bank_fraction:g} x {self.bank_max_deg:g} deg, "
+                f"{self.sources.get('bank_max_deg', 'argument')}) at {self.turn_ground_speed_m_s:.1f} m/s, "
+                f"turn efficiency {self.turn_efficiency:.3f}; {air}")
+
+    def with_airframe(self, airframe) -> "Limits":
+        """These limits planned for ``airframe`` (:class:`uavspline.airframe.Airframe`)."""
+        from dataclasses import replace
+
+        sources = dict(self.sources)
+        for name in ("turn_efficiency", "turn_speed_ratio", "plan_bank_fraction"):
+            sources[name] = airframe.source
+        return replace(self, turn_efficiency=airframe.turn_efficiency,
+                       turn_speed_ratio=airframe.turn_speed_ratio,
+                       plan_bank_fraction=airframe.plan_bank_fraction, sources=sources)
 
     @property
     def turn_radius_m(self) -> float:
@@ -226,21 +275,26 @@ class Limits:
         d.update(k_h_1_m=self.k_h_1_m, turn_radius_m=self.turn_radius_m, k_v_1_m=self.k_v_1_m,
                  climb_angle_max_deg=self.climb_angle_max_deg, sink_angle_max_deg=self.sink_angle_max_deg,
                  l1_distance_m=self.l1_distance_m, guidance_lead_m=self.guidance_lead_m,
-                 sources=dict(self.sources))
+                 plan_bank_deg=self.plan_bank_deg, turn_ground_speed_m_s=self.turn_ground_speed_m_s,
+                 turn_radius_source=self.turn_radius_source, sources=dict(self.sources))
         return d
 
     def describe(self) -> list[str]:
         """One line per value with its unit and source, then the bounds (for the CLI to print)."""
         out = []
+        airframe = ("turn_efficiency", "turn_speed_ratio", "plan_bank_fraction")
         for f in fields(self):
-            if f.name == "sources":
+            if f.name == "sources" or f.name in airframe:
                 continue
             v = getattr(self, f.name)
             if v is None:
                 continue
             out.append(f"{f.name:<18} {v:g} {_UNITS[f.name]} ({self.sources.get(f.name, 'argument')})")
-        why = " from min_turn_radius_m, which overrides the bank limit" if self.min_turn_radius_m is not None else ""
-        out.append(f"turn radius        {self.turn_radius_m:.1f} m (k_h {self.k_h_1_m:.5g} 1/m{why})")
+        out.append(f"airframe           turn efficiency {self.turn_efficiency:.3f}, speed ratio "
+                   f"{self.turn_speed_ratio:.3f}, planned bank {self.plan_bank_fraction:g} x bank_max "
+                   f"({self.sources.get('turn_efficiency', 'argument')})")
+        out.append(f"planning radius    {self.turn_radius_m:.1f} m (k_h {self.k_h_1_m:.5g} 1/m): "
+                   f"{self.turn_radius_source}")
         out.append(f"vertical bound     k_v {self.k_v_1_m:.5g} 1/m (radius {1 / self.k_v_1_m:.1f} m)")
         out.append(f"climb/sink angles  {self.climb_angle_max_deg:.1f} / {self.sink_angle_max_deg:.1f} deg")
         out.append(f"guidance lead      {self.guidance_lead_m:.1f} m (L1 distance {self.l1_distance_m:.1f} m; "

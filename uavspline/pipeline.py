@@ -44,6 +44,11 @@ COARSEST_TOLERANCE_TURN_RADII = 0.5
 JUMP_TANGENTS = True
 #: ArduPlane stores the acceptance radius (param2) as a whole number of metres in one byte.
 ACCEPTANCE_MAX_M = 255
+#: The curvature that sets a dense waypoint's inward offset is read this far back along the
+#: path (uavspline.placement.place_waypoints).
+PLACEMENT_LAG_M = 0.0
+#: ... and the smallest curvature within this many acceptance radii either side is used.
+PLACEMENT_WINDOW_LEADS = 1.0
 
 
 @dataclass(frozen=True)
@@ -141,6 +146,12 @@ def _limit_values(limits) -> dict:
         "climb_rad": math.radians(get("climb_angle_max_deg")),
         "sink_rad": math.radians(get("sink_angle_max_deg")),
         "guidance_lead_m": get("guidance_lead_m", default=0.0),
+        # the airframe and ArduPlane's L1 guidance, for the waypoint placement
+        "bank_max_deg": get("bank_max_deg", default=45.0),
+        "turn_efficiency": get("turn_efficiency", default=1.0),
+        "turn_speed_ratio": get("turn_speed_ratio", default=1.0),
+        "navl1_period_s": get("navl1_period_s", default=17.0),
+        "navl1_damping": get("navl1_damping", default=0.75),
     }
 
 
@@ -190,7 +201,7 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
                    strict: bool = False, *, tolerance_v_m: float | None = None,
                    min_spacing_m: float | None = None,
                    max_spacing_m: float = DEFAULT_MAX_SPACING_M,
-                   lead: bool = True, turns: str = "outside") -> SmoothMissionResult:
+                   lead: bool = True, turns: str = "outside", place: bool = True) -> SmoothMissionResult:
     """Make a mission flyable: smooth every run of plain waypoints and densify it.
 
     Parameters
@@ -226,6 +237,11 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
         that far ahead and follows the curve instead of settling outside it; DO items then
         follow the dense waypoint that lead beyond their corner, so they still run when the
         aircraft is at the corner. False: half the spacing (no lead).
+    place : bool
+        With the lead: move the dense waypoints of curved stretches inward by the offset
+        ArduPlane's L1 guidance flies outside them (:mod:`uavspline.placement`, for the limits'
+        airframe), so the track flown, not the waypoint polygon, lies on the path. The report's
+        ``placement`` says by how much.
 
     Returns
     -------
@@ -392,12 +408,23 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
     # --- dense items and reassembly
     lead_m = lim["guidance_lead_m"] if (lead and mission.has_home) else 0.0
     lead_acc = float(np.clip(round(lead_m), 1, ACCEPTANCE_MAX_M)) if lead_m > 0 else None
+    guidance = None
+    if place and lead_acc is not None:
+        from uavspline.placement import GuidanceModel
+
+        guidance = GuidanceModel(ground_speed_m_s=lim["turn_speed_ratio"] * lim["airspeed_m_s"],
+                                 navl1_period_s=lim["navl1_period_s"], navl1_damping=lim["navl1_damping"],
+                                 acceptance_m=lead_acc, turn_efficiency=lim["turn_efficiency"])
+        # (no roll cap: the planned turns are flown below the limit, and bank_max_deg may be a
+        # planning bank below the vehicle's ROLL_LIMIT_DEG)
+    offsets_max = 0.0
     dense_runs = []
     run_results = []
     # a dense waypoint's latitude and longitude depend only on its east/north (its sample's):
     # for long runs they are projected in a worker thread (PROJ releases the GIL) while the
     # altitudes are found on the vertical curve
-    projected = _project_in_background(built, dens, frame)
+    # (not when the waypoints are moved after sampling: they are projected where they end up)
+    projected = _project_in_background(built, dens, frame) if guidance is None else {}
     for r_i, ((run, seqs, pts, path), d) in enumerate(zip(built, dens)):
         if path is None:
             dense_runs.append(DenseRun(items=[items[i] for i in run.interior],
@@ -405,6 +432,12 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
             run_results.append(RunResult(run, seqs[0], seqs[-1], seqs, None, None, np.empty((0, 3))))
             continue
         enu = path.at_samples(d.indices[1:-1]) if d.count else np.empty((0, 3))
+        if guidance is not None and d.count:
+            from uavspline.placement import place_waypoints
+
+            enu, off = place_waypoints(path.samples, d.indices, enu, guidance, lag_m=PLACEMENT_LAG_M,
+                                       window_m=PLACEMENT_WINDOW_LEADS * lead_acc)
+            offsets_max = max(offsets_max, float(off.max(initial=0.0)))
         if r_i in projected and np.all(np.isfinite(enu[:, 2])):
             lat, lon, _ = projected[r_i].result()
             alt = enu[:, 2] + frame.alt0_m  # as enu_to_geodetic makes it
@@ -450,6 +483,12 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
     report = _report(mission, new, split, final_runs, frame, lim, tol_h, tol_v, factor, max_items,
                      min_spacing_m, max_spacing_m, grade_rows)
     report["turns"] = turns
+    report["limits"]["turn_radius_source"] = getattr(limits, "turn_radius_source", "argument")
+    report["placement"] = None if guidance is None else {
+        "model": "ArduPlane L1 steady turn (uavspline.placement)", "acceptance_m": lead_acc,
+        "ground_speed_m_s": guidance.ground_speed_m_s, "turn_efficiency": guidance.turn_efficiency,
+        "l1_distance_m": guidance.l1_m, "lag_m": PLACEMENT_LAG_M,
+        "window_m": PLACEMENT_WINDOW_LEADS * lead_acc, "offset_max_m": offsets_max}
     report["outside_turns"] = _outside_turns_report(final_runs)
     report["outside_excursion_max_m"] = max((t["excursion_m"] for t in report["outside_turns"]), default=0.0)
     lap("report")

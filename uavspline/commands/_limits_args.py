@@ -1,9 +1,10 @@
 """The vehicle-limit arguments shared by every command that needs :class:`~uavspline.limits.Limits`.
 
 ``add_limits_arguments(parser)`` adds ``--params --airspeed --wind --bank-max --min-turn-radius
---vert-accel --climb-rate --sink-rate``; ``limits_from_args(args)`` builds the Limits: each value
-from its argument if given, else from the parameter file, else ArduPlane's default
-(``Limits.sources`` records which).
+--vert-accel --climb-rate --sink-rate --airframe``; ``limits_from_args(args)`` builds the Limits:
+each value from its argument if given, else from the parameter file, else ArduPlane's default
+(``Limits.sources`` records which), planned for the airframe of ``--airframe`` (else the default
+airframe, :data:`uavspline.airframe.DEFAULT_AIRFRAME`).
 """
 from __future__ import annotations
 
@@ -43,6 +44,9 @@ def add_limits_arguments(parser: argparse.ArgumentParser) -> None:
                    help="ArduPlane L1 period (default 17, NAVL1_PERIOD): sets the guidance lead")
     g.add_argument("--navl1-damping", type=float, metavar="X",
                    help="ArduPlane L1 damping (default 0.75, NAVL1_DAMPING)")
+    g.add_argument("--airframe", metavar="FILE",
+                   help="how the airframe really turns, fitted on its logs by 'uavspline limits LOG -o FILE' "
+                        "(default: the ArduPlane SITL plane model's factors, printed with the limits)")
     g.add_argument("--no-lead", dest="lead", action="store_false",
                    help="dense waypoints get half their spacing as acceptance radius instead of the "
                         "guidance lead (ArduPlane then flies outside curves, up to tens of metres)")
@@ -62,7 +66,21 @@ def limits_from_args(args: argparse.Namespace):
 
     params = read_param_file(args.params) if getattr(args, "params", None) else {}
     overrides = {field: getattr(args, dest, None) for dest, field in _FIELDS.items()}
-    return Limits.from_params(params, **overrides)
+    return Limits.from_params(params, **overrides).with_airframe(airframe_from_args(args))
+
+
+def airframe_from_args(args: argparse.Namespace):
+    """The :class:`~uavspline.airframe.Airframe` of ``--airframe FILE``, else the default one.
+
+    Raises
+    ------
+    AirframeFileError
+        A malformed airframe file.
+    """
+    from uavspline.airframe import DEFAULT_AIRFRAME, read_airframe
+
+    path = getattr(args, "airframe", None)
+    return read_airframe(path) if path else DEFAULT_AIRFRAME
 
 
 def describe_limits(limits, args: argparse.Namespace | None = None) -> list[str]:

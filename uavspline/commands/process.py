@@ -17,7 +17,7 @@ from uavspline.commands._link import (
     progress_factory,
 )
 from uavspline.commands._limits_args import _FIELDS as LIMIT_FIELDS
-from uavspline.commands._limits_args import add_limits_arguments
+from uavspline.commands._limits_args import add_limits_arguments, airframe_from_args
 from uavspline.commands.smooth import add_turns_argument
 from uavspline.commands.upload import add_safety_args
 
@@ -99,7 +99,8 @@ def run(args: argparse.Namespace) -> int:
         params = read_params(link, timeout_s=max(0.5, cfg.reply_timeout_s), retries=2)
         if file_params:
             log(f"      {args.params} overrides the vehicle's values for {len(file_params)} parameters")
-        limits = Limits.from_params({**params.values, **file_params}, **overrides)
+        limits = Limits.from_params({**params.values, **file_params}, **overrides).with_airframe(
+            airframe_from_args(args))
         for line in limits.describe():
             log("      " + line)
         log("2/5 download + 3/5 backup")
