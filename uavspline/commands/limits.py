@@ -20,7 +20,7 @@ def register(subparsers) -> None:
     p.add_argument("--plan-bank-fraction", type=float, metavar="F", default=None,
                    help="bank to plan at, as a fraction of the roll limit (default 0.8: flown roll stays "
                         "<= 0.9 x ROLL_LIMIT_DEG)")
-    p.add_argument("--bank-max", type=float, metavar="DEG", default=45.0,
+    p.add_argument("--roll-limit", type=float, metavar="DEG", default=45.0,
                    help="roll limit to print the planning radius for (default 45)")
     p.add_argument("--cruise", type=float, metavar="M/S", default=22.0,
                    help="cruise airspeed to print the planning radius for (default 22)")
@@ -57,10 +57,10 @@ def run(args) -> int:
         lo, hi = fit["roll_range_deg"]
         print(f"  fitted on roll {lo:.0f}-{hi:.0f} deg; radius predicted within "
               f"{100 * fit['radius_error_p50']:.1f} % (p50), {100 * fit['radius_error_p95']:.1f} % (p95)")
-    plan = air.plan_bank_fraction * args.bank_max
+    plan = air.plan_bank_fraction * args.roll_limit
     print(f"  planning radius  {air.radius_m(args.cruise, plan):.1f} m at {args.cruise:g} m/s: "
-          f"{plan:.1f} deg bank ({air.plan_bank_fraction:g} x {args.bank_max:g} deg); "
-          f"at the full {args.bank_max:g} deg it turns {air.radius_m(args.cruise, args.bank_max):.1f} m")
+          f"{plan:.1f} deg bank ({air.plan_bank_fraction:g} x {args.roll_limit:g} deg); "
+          f"at the full {args.roll_limit:g} deg it turns {air.radius_m(args.cruise, args.roll_limit):.1f} m")
     if args.output:
         write_airframe(air, args.output)
         print(f"wrote {args.output} (use: uavspline smooth/process/check --airframe {args.output})")
