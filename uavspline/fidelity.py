@@ -659,22 +659,26 @@ class FidelityReport:
                       "bins_followed": x.bins_followed, "share": x.share} for x in self.legs],
         }
 
-    def summary(self) -> str:
-        """One line: excursion, length ratio, worst waypoint, mean and worst leg share."""
-        parts = [f"excursion {self.excursion_m:.0f} m"
-                 + (f" ({self.excursion_turn_radii:.1f} turn radii)" if self.turn_radius_m else "")]
+    def lines(self) -> tuple[str, str]:
+        """Two lines for people: the excursion (and in turn radii), the length ratio and the
+        worst drawn waypoint; then the long legs' mean and worst followed share."""
+        first = (f"excursion {self.excursion_m:.0f} m from the drawn legs"
+                 + (f" ({self.excursion_turn_radii:.1f} turn radii)" if self.turn_radius_m else ""))
         if self.length_ratio is not None:
-            parts.append(f"length x{self.length_ratio:.2f} the drawn route")
+            first += f"; length x{self.length_ratio:.2f} the drawn route"
         w = self.worst_waypoint
         if w is not None:
-            parts.append(f"worst waypoint {w.distance_m:.1f} m (seq {w.seq})")
-        if self.legs:
-            g = self.worst_leg
-            parts.append(f"legs >= {self.min_leg_m:.0f} m followed {100 * self.leg_share_mean:.0f} % on average, "
-                         f"worst {100 * g.share:.0f} % ({g.from_seq}->{g.to_seq})")
-        else:
-            parts.append(f"no drawn leg >= {self.min_leg_m:.0f} m")
-        return "fidelity to the drawn mission: " + "; ".join(parts)
+            first += f"; worst drawn waypoint passed {w.distance_m:.1f} m away (seq {w.seq})"
+        g = self.worst_leg
+        if g is None:
+            return first, f"no drawn leg of {self.min_leg_m:.0f} m or more"
+        return first, (f"{len(self.legs)} drawn leg(s) >= {self.min_leg_m:.0f} m followed along their line "
+                       f"{100 * self.leg_share_mean:.0f} % on average, worst {100 * g.share:.0f} % "
+                       f"(leg {g.from_seq}->{g.to_seq}, {g.length_m:.0f} m)")
+
+    def summary(self) -> str:
+        """:meth:`lines` as one line."""
+        return "; ".join(self.lines())
 
 
 # --------------------------------------------------------------------------- entry points
