@@ -5,6 +5,14 @@ mission it flew; this fits one airframe on any number of flights and needs no mi
 """
 from __future__ import annotations
 
+#: (what it does, command line) shown under 'examples:' in the help; tests parse each one
+EXAMPLES = (
+    ("fit the airframe on its own flights; smooth and process read the file",
+     "uavspline limits sitl_logs/flaps-original.tlog sitl_logs/CMAC-grid-original.tlog -o airframe.json"),
+    ("the default airframe (no log) and the radius it plans at 22 m/s and a 45 deg limit",
+     "uavspline limits --cruise 22 --roll-limit 45"),
+)
+
 HELP = "fit the airframe's real turn rate on its flight logs (the file smooth/process read with --airframe)"
 
 
@@ -14,7 +22,8 @@ def register(subparsers) -> None:
         "turns of .tlog logs (GLOBAL_POSITION_INT, ATTITUDE, VFR_HUD). Without a log: the default "
         "airframe every plan uses when no --airframe is given, and where it comes from.")
     p.add_argument("logs", nargs="*", metavar="LOG.tlog", help="telemetry logs of this airframe flying turns")
-    p.add_argument("-o", "--output", metavar="AIRFRAME.json", help="write the fitted airframe here")
+    p.add_argument("-o", "--output", metavar="FILE",
+                   help="write the fitted airframe here (JSON; smooth/process/check --airframe FILE)")
     p.add_argument("--airspeed", type=float, metavar="M/S",
                    help="cruise airspeed flown in the logs (default: AIRSPEED_CRUISE or VFR_HUD in the log)")
     p.add_argument("--plan-bank-fraction", type=float, metavar="F", default=None,
