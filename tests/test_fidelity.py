@@ -3,7 +3,6 @@ over random polylines, and cases checkable by hand."""
 import contextlib
 import doctest
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -12,8 +11,8 @@ from hypothesis import strategies as st
 
 import uavspline.fidelity as fid
 from uavspline import LocalFrame, Mission, MissionItem
+from tests.project_data import real_mission
 
-REAL = Path(__file__).resolve().parents[1] / ".." / "shared" / "missions-real"
 
 
 # --------------------------------------------------------------------------- naive reference
@@ -313,7 +312,7 @@ def test_drawn_route_px4_style_without_home():
 ])
 def test_real_missions_drawn_route(name, seqs):
     from uavspline import read_mission
-    path = REAL / name
+    path = real_mission(name)
     if not path.exists():
         pytest.skip(f"{path} absent")
     m = read_mission(str(path))

@@ -12,6 +12,7 @@ import pytest
 from _arduplane import REPO, SPEEDUP, require_sitl, short_mission
 from uavspline.formats import read_mission, write_mission
 from uavspline.sitl import BINARY_ENV
+from tests.project_data import real_mission
 
 
 def _run(args, env_extra=None, timeout=300):
@@ -55,7 +56,7 @@ def test_a_binary_that_will_not_boot_is_one_line_and_leaves_no_process(short_fil
 
 
 def test_a_mission_that_loops_forever_needs_a_time_limit(tmp_path):
-    src = REPO.parent / "shared" / "missions-real" / "CMAC-grid.waypoints"
+    src = real_mission("CMAC-grid.waypoints")
     if not src.exists():
         pytest.skip(f"{src} not here")
     fake = tmp_path / "arduplane"

@@ -12,14 +12,15 @@ import sys
 import numpy as np
 import pytest
 
-from _arduplane import MISSIONS, REAL_MISSIONS, REPO, SPEEDUP, require_sitl
+from _arduplane import MISSIONS, REPO, SPEEDUP, require_sitl
 from uavspline.formats import read_mission
 from uavspline.mission import FRAME_GLOBAL, NAV_WAYPOINT, Mission, MissionItem
 from uavspline.sitl import SitlInstance, mission_home
+from tests.project_data import real_missions
 
 pytestmark = pytest.mark.sitl
 
-MISSION_FILES = sorted(MISSIONS.glob("*.waypoints")) + sorted(REAL_MISSIONS.glob("*.waypoints"))
+MISSION_FILES = sorted(MISSIONS.glob("*.waypoints")) + real_missions()
 
 
 def _process(url, *args, timeout=180):
