@@ -64,6 +64,15 @@ def test_every_public_name_resolves_to_its_defining_object(name):
         assert name in dir(uavspline)
 
 
+def test_type_checkers_see_the_same_names_as_the_lazy_loader():
+    import ast
+
+    tree = ast.parse((ROOT / "uavspline" / "__init__.py").read_text())
+    block = next(n for n in tree.body if isinstance(n, ast.If) and getattr(n.test, "id", "") == "TYPE_CHECKING")
+    seen = {alias.name: imp.module for imp in block.body for alias in imp.names}
+    assert seen == uavspline._LAZY
+
+
 def test_public_api_calls_work_through_the_lazy_names():
     from uavspline import smooth_polyline
 

@@ -11,6 +11,7 @@ import smooth_polyline`` and ``uavspline.smooth_mission(...)`` work as if loaded
 from __future__ import annotations
 
 import importlib
+from typing import TYPE_CHECKING
 
 # errors.py imports nothing heavy; the error classes are what callers catch, so load them now.
 from uavspline.errors import (
@@ -50,6 +51,19 @@ _LAZY: dict[str, str] = {
     "FlyParams": "uavspline.flysim",
     "fly": "uavspline.flysim",
 }
+
+if TYPE_CHECKING:  # what type checkers and editors see; at run time __getattr__ loads these
+    from uavspline.corner import peak_curvature
+    from uavspline.flysim import FlyParams, fly
+    from uavspline.formats import read_mission, write_mission
+    from uavspline.geo import LocalFrame, frame_for_mission
+    from uavspline.limits import Limits, read_param_file
+    from uavspline.logs import FlightLog, read_dataflash, read_log, read_tlog
+    from uavspline.mission import Mission, MissionItem
+    from uavspline.pipeline import SmoothMissionResult, smooth_mission
+    from uavspline.score import FlightScore, score_flight
+    from uavspline.smooth import SmoothResult, smooth_polyline
+    from uavspline.validate import validate_mission
 
 __all__ = [
     "InfeasibleError",
