@@ -106,3 +106,14 @@ def test_compare_flies_drawn_and_smoothed_and_scores_both(short_file, tmp_path):
                         env={**os.environ, "PYTHONPATH": str(REPO)})
     assert lc.returncode == 0, lc.stderr
     assert "distance to path" in lc.stdout
+    # the smoothed flight's log holds the drawn mission (uploaded) and the smoothed one (put
+    # there by process over SERIAL1, read back): logcheck scores the flight against the latter
+    rep = tmp_path / "lc-smoothed.json"
+    lc = subprocess.run([sys.executable, "-m", "uavspline", "logcheck", str(tmp_path / "out-smoothed.tlog"),
+                         "--report", str(rep)],
+                        cwd=REPO, capture_output=True, text=True, timeout=120,
+                        env={**os.environ, "PYTHONPATH": str(REPO)})
+    assert lc.returncode == 0, lc.stderr
+    segs = json.loads(rep.read_text())["segments"]
+    assert segs and all(s["held_mission"]["items"] == len(saved) for s in segs)
+    assert sum(s["samples"] for s in segs) == pytest.approx(smoothed["tracking"]["samples"], rel=0.2)
