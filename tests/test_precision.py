@@ -115,40 +115,37 @@ def test_verification_catches_one_centimetre_and_accepts_the_read_back():
     assert _item_diffs(1, sent, one_cm_low, True)
 
 
-# --- real ArduPlane ------------------------------------------------------------------------
+# --- real ArduPlane (the shared session SITL of conftest.py; skipped where it is absent) -----
 
-from tests._sitl import sitl_or_skip  # noqa: E402
-
-
-def test_arduplane_holds_what_vehicle_precision_says(tmp_path):
+def test_arduplane_holds_what_vehicle_precision_says(sitl_session):
     """Upload odd values to real ArduPlane, read them back: the held mission is the mission at
     ArduPilot precision, item for item; verification passes on it and fails on a 1 cm change."""
     from uavspline.link import connect
-    from uavspline.transfer import download_mission, upload_mission, verify_mission, VerificationError
+    from uavspline.transfer import VerificationError, download_mission, upload_mission, verify_mission
 
-    with sitl_or_skip(tmp_path) as sitl:
-        rng = np.random.default_rng(7)
-        items = [MissionItem(seq=0, command=16, frame=0, lat_deg=sitl.home[0], lon_deg=sitl.home[1],
-                             alt_m=sitl.home[2])]
-        for i in range(1, 41):
-            items.append(MissionItem(
-                seq=i, command=16, frame=3, param2=float(rng.uniform(-3, 300)),
-                param3=float(rng.uniform(-3, 20)),
-                lat_deg=sitl.home[0] + float(rng.uniform(-0.01, 0.01)),
-                lon_deg=sitl.home[1] + float(rng.uniform(-0.01, 0.01)),
-                alt_m=float(rng.uniform(-20, 400))))
-        mission = Mission(tuple(items), has_home=True)
-        with connect(sitl.serial1_url) as link:
-            assert link.flavour == "ardupilot"
-            upload_mission(link, mission)
-            held = download_mission(link).mission
-            verify_mission(link, mission)  # raw floats: compared at the vehicle's precision
-            kept = mission_to_vehicle_precision(mission, "ardupilot")
-            verify_mission(link, kept)
-            for a, b in zip(kept.items[1:], held.items[1:]):
-                assert (a.lat_deg, a.lon_deg, a.alt_m, a.param2, a.param3) == \
-                       (b.lat_deg, b.lon_deg, b.alt_m, b.param2, b.param3), (a, b)
-            off = list(kept.items)
-            off[17] = MissionItem(**{**off[17].__dict__, "alt_m": off[17].alt_m + 0.01})
-            with pytest.raises(VerificationError, match="item 17: z"):
-                verify_mission(link, Mission(tuple(off), has_home=True))
+    home = sitl_session.home
+    rng = np.random.default_rng(7)
+    items = [MissionItem(seq=0, command=16, frame=0, lat_deg=home.lat_deg, lon_deg=home.lon_deg,
+                         alt_m=home.alt_m)]
+    for i in range(1, 41):
+        items.append(MissionItem(
+            seq=i, command=16, frame=3, param2=float(rng.uniform(-3, 300)),
+            param3=float(rng.uniform(-3, 20)),
+            lat_deg=home.lat_deg + float(rng.uniform(-0.01, 0.01)),
+            lon_deg=home.lon_deg + float(rng.uniform(-0.01, 0.01)),
+            alt_m=float(rng.uniform(-20, 400))))
+    mission = Mission(tuple(items), has_home=True)
+    with connect(sitl_session.serial1_url) as link:
+        assert link.flavour == "ardupilot"
+        upload_mission(link, mission)
+        held = download_mission(link).mission
+        verify_mission(link, mission)  # raw floats: compared at the vehicle's precision
+        kept = mission_to_vehicle_precision(mission, "ardupilot")
+        verify_mission(link, kept)
+        for a, b in zip(kept.items[1:], held.items[1:]):
+            assert (a.lat_deg, a.lon_deg, a.alt_m, a.param2, a.param3) == \
+                   (b.lat_deg, b.lon_deg, b.alt_m, b.param2, b.param3), (a, b)
+        off = list(kept.items)
+        off[17] = MissionItem(**{**off[17].__dict__, "alt_m": off[17].alt_m + 0.01})
+        with pytest.raises(VerificationError, match="item 17: z"):
+            verify_mission(link, Mission(tuple(off), has_home=True))
