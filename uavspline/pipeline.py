@@ -9,9 +9,11 @@ Pure: no I/O, no printing. The CLI writes files and prints the summary.
 """
 from __future__ import annotations
 
+import dataclasses
 import functools
 import gc
 import math
+import time
 from dataclasses import dataclass, field
 from itertools import chain
 from typing import Any, Iterable, Sequence
@@ -184,13 +186,13 @@ def _without_gc(fn):
     return wrapper
 
 
-@_without_gc
 def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items: int = 700,
                    pins: Iterable[int] = (), max_deviation_m: float | None = None,
                    strict: bool = False, *, tolerance_v_m: float | None = None,
                    min_spacing_m: float | None = None,
                    max_spacing_m: float = DEFAULT_MAX_SPACING_M,
-                   lead: bool = True, turns: str = "outside") -> SmoothMissionResult:
+                   lead: bool = True, turns: str = "outside",
+                   geofence=None) -> SmoothMissionResult:
     """Make a mission flyable: smooth every run of plain waypoints and densify it.
 
     Parameters
@@ -226,6 +228,11 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
         that far ahead and follows the curve instead of settling outside it; DO items then
         follow the dense waypoint that lead beyond their corner, so they still run when the
         aircraft is at the corner. False: half the spacing (no lead).
+    geofence : Geofence, optional
+        Zones the smoothed path must respect (:mod:`uavspline.fence`): the dense route and
+        the curve, sampled at most 10 m apart, inside every inclusion zone and outside every
+        exclusion zone. Default: the mission's own (a ``.plan``'s ``geoFence``), if any; an
+        empty ``Geofence()`` checks nothing.
 
     Returns
     -------
@@ -240,7 +247,47 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
     InfeasibleError
         ``max_deviation_m`` exceeded, ``strict`` and a grade beyond the limits, or
         ``max_items`` unreachable even at the coarsest tolerance.
+    GeofenceError
+        The smoothed path leaves an inclusion zone or enters an exclusion zone of ``geofence``
+        (an :class:`InfeasibleError` with its own exit code).
     """
+    from uavspline.fence import GeofenceError, check_smoothed, fence_of_mission
+
+    fence = fence_of_mission(mission) if geofence is None else geofence
+    args = (mission, limits, tolerance_m, max_items, pins, max_deviation_m, strict, tolerance_v_m,
+            min_spacing_m, max_spacing_m, lead)
+    result = _smooth_mission(*args, turns)
+    if not fence:
+        return result
+    t0 = time.perf_counter()
+    try:
+        check_smoothed(result, fence)
+    except GeofenceError as exc:
+        if turns == "inside" or not result.report.get("outside_turns"):
+            raise
+        # the U-turns flown outside the lanes left the fence: fly them the other way, inside
+        # the waypoints' hull, if that stays in
+        inside = _smooth_mission(*args, "inside")
+        try:
+            check_smoothed(inside, fence)
+        except GeofenceError as exc_in:
+            raise GeofenceError(f"{exc_in.message} (with the U-turns flown inside the lanes, as "
+                                f"--turns inside; flown outside, near seq {exc.seq})",
+                                seq=exc_in.seq, zone=exc_in.zone) from None
+        note = (f"geofence: the U-turns are flown inside the lanes (as --turns inside): flown outside, "
+                f"the path left {exc.zone.name} near seq {exc.seq}")
+        report = dict(inside.report, geofence_turns="inside")
+        result = dataclasses.replace(inside, warnings=inside.warnings + (note,), report=report)
+    result.report["geofence"] = {"source": fence.source, "zones": [z.name for z in fence.zones],
+                                 "inside": True, "turns": result.report.get("turns")}
+    result.timings_s["geofence"] = time.perf_counter() - t0
+    return result
+
+
+@_without_gc
+def _smooth_mission(mission, limits, tolerance_m, max_items, pins, max_deviation_m, strict, tolerance_v_m,
+                    min_spacing_m, max_spacing_m, lead, turns) -> SmoothMissionResult:
+    """:func:`smooth_mission` without the geofence."""
     from uavspline.geo import frame_for_mission
     from uavspline.path import _Laps
     from uavspline.validate import validate_mission

@@ -1,4 +1,9 @@
-"""The MAVLink mission transfer client: download, upload, verify (mission_type MISSION only).
+"""The MAVLink mission transfer client: download, upload, verify.
+
+Download and upload take a ``mission_type`` (MAV_MISSION_TYPE: :data:`MISSION_TYPE_MISSION`, the
+default, :data:`MISSION_TYPE_FENCE`, :data:`MISSION_TYPE_RALLY`): the same protocol, every message
+of the transfer carrying that type and messages of other types ignored. Verification is for the
+mission only.
 
 One state machine per direction, both driven by the vehicle's messages, after the MAVLink
 mission protocol and the behaviour of QGroundControl, MAVSDK and ArduPilot
@@ -57,6 +62,8 @@ from uavspline.errors import TransferError
 from uavspline.mission import FRAME_ALT_REFERENCE, Mission, MissionItem
 
 MISSION_TYPE_MISSION = 0
+MISSION_TYPE_FENCE = 1
+MISSION_TYPE_RALLY = 2
 
 #: MAV_MISSION_RESULT → (name, what it means for the user).
 MISSION_RESULTS: dict[int, tuple[str, str]] = {
@@ -399,8 +406,9 @@ class _Rx:
     taken for an answer (``tests/test_target_system.py``).
     """
 
-    def __init__(self, link):
+    def __init__(self, link, mission_type: int = MISSION_TYPE_MISSION):
         self.link = link
+        self.mt = int(mission_type)  # messages of another mission type are not ours
         self.ts = int(link.target_system)
         self.tc = int(link.target_component)
         self.me = int(getattr(link, "source_system", None) or link.mav.srcSystem)
@@ -419,7 +427,8 @@ class _Rx:
                 return
 
     def get(self, deadline: float, types: frozenset):
-        recv, ts, tc, me, my_comp = self.link.recv_match, self.ts, self.tc, self.me, self.my_comp
+        recv, ts, tc, me, my_comp, mt = (self.link.recv_match, self.ts, self.tc, self.me, self.my_comp,
+                                         self.mt)
         monotonic = time.monotonic
         watch = self.watch
         while True:
@@ -440,8 +449,8 @@ class _Rx:
                     continue  # the vehicle answers another ground station
                 if my_comp and getattr(msg, "target_component", 0) not in (0, my_comp):
                     continue  # ... or another component of ours (same system id)
-                if _mission_type(msg) != MISSION_TYPE_MISSION:
-                    continue  # fence / rally: left alone
+                if _mission_type(msg) != mt:
+                    continue  # another mission type's transfer (fence / rally / mission): left alone
             except Exception:  # a malformed stray message must never crash a transfer
                 continue
             return msg
@@ -518,7 +527,7 @@ class _Rx:
         i_ts, i_tc, i_mt = (names.index(f) for f in ("target_system", "target_component", "mission_type"))
         recv, release = link.frame_receiver(frozenset({reader.specs[name].msgid}))
         decode = link.decode_datagram
-        ts, tc, me, my_comp = self.ts, self.tc, self.me, self.my_comp
+        ts, tc, me, my_comp, mt = self.ts, self.tc, self.me, self.my_comp, self.mt
         accept = self._accept
 
         def get_fast(deadline: float):
@@ -533,9 +542,9 @@ class _Rx:
                             target = v[i_ts]
                             if ((target == 0 or target == me)
                                     and (not my_comp or v[i_tc] == 0 or v[i_tc] == my_comp)
-                                    and v[i_mt] == MISSION_TYPE_MISSION):
+                                    and v[i_mt] == mt):
                                 return v, msg
-                            continue  # another ground station's / a fence or rally message
+                            continue  # another ground station's / another mission type's
                     msg = decode(msg)  # another vehicle's, or a bad CRC: as recv_match would
                     if msg is None:
                         continue
@@ -556,7 +565,7 @@ class _Rx:
                 return False
             if self.my_comp and getattr(msg, "target_component", 0) not in (0, self.my_comp):
                 return False
-            return _mission_type(msg) == MISSION_TYPE_MISSION
+            return _mission_type(msg) == self.mt
         except Exception:  # a malformed stray message must never crash a transfer
             return False
 
@@ -578,16 +587,16 @@ _UP_TYPES = frozenset({"MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK", 
 _DOWN_TYPES = frozenset({"MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_ITEM", "MISSION_ACK"})
 
 
-def _cancel(link) -> None:
+def _cancel(link, mission_type: int = MISSION_TYPE_MISSION) -> None:
     """Tell the vehicle we give up (MISSION_ACK OPERATION_CANCELLED), best effort."""
     try:
         link.mav.mission_ack_send(link.target_system, link.target_component,
-                                  MAV_MISSION_OPERATION_CANCELLED, MISSION_TYPE_MISSION)
+                                  MAV_MISSION_OPERATION_CANCELLED, mission_type)
     except Exception:
         pass
 
 
-def _item_sender(link, items, ts: int, tc: int):
+def _item_sender(link, items, ts: int, tc: int, mission_type: int = MISSION_TYPE_MISSION):
     """``(send(seq), prepare(seq))``: MISSION_ITEM_INT for item ``seq`` (renumbered to its
     position); ``prepare`` converts and packs it ahead of its request.
 
@@ -612,14 +621,14 @@ def _item_sender(link, items, ts: int, tc: int):
             return w
 
         def send(seq: int) -> None:
-            link.mav.mission_item_int_send(ts, tc, **prepare(seq), mission_type=MISSION_TYPE_MISSION)
+            link.mav.mission_item_int_send(ts, tc, **prepare(seq), mission_type=mission_type)
         return send, prepare
 
-    pack = _direct_item_packer(tx.specs["MISSION_ITEM_INT"], ts, tc, MISSION_TYPE_MISSION)
+    pack = _direct_item_packer(tx.specs["MISSION_ITEM_INT"], ts, tc, mission_type)
     if pack is None:
         tuple_pack = tx.tuple_packer("MISSION_ITEM_INT", _WIRE_ITEM_NAMES,
                                      {"target_system": ts, "target_component": tc,
-                                      "mission_type": MISSION_TYPE_MISSION})
+                                      "mission_type": mission_type})
 
         def pack(it: MissionItem, seq: int) -> bytes:
             return tuple_pack(_wire_tuple(it, seq))
@@ -646,12 +655,12 @@ class _Control:
 
     __slots__ = ("count", "clear_all", "request_list", "ack")
 
-    def __init__(self, link, ts: int, tc: int):
+    def __init__(self, link, ts: int, tc: int, mission_type: int = MISSION_TYPE_MISSION):
         from uavspline.wire import FrameWriter
 
         mav = link.mav
         tx = FrameWriter.for_mav(mav)
-        mt = MISSION_TYPE_MISSION
+        mt = int(mission_type)
         if tx is None:
             self.count = lambda n: mav.mission_count_send(ts, tc, n, mt)
             self.clear_all = lambda: mav.mission_clear_all_send(ts, tc, mt)
@@ -676,40 +685,41 @@ class _Control:
 _CONTROLS: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
 
 
-def _control_for(link, ts: int, tc: int) -> _Control:
+def _control_for(link, ts: int, tc: int, mission_type: int = MISSION_TYPE_MISSION) -> _Control:
     mav = link.mav
     signing = getattr(mav, "signing", None)
-    key = (ts, tc, id(getattr(mav, "file", None)), getattr(signing, "sign_outgoing", None),
+    key = (ts, tc, mission_type, id(getattr(mav, "file", None)), getattr(signing, "sign_outgoing", None),
            id(getattr(mav, "send_callback", None)), getattr(mav, "WIRE_PROTOCOL_VERSION", None),
            getattr(mav, "srcSystem", None), getattr(mav, "srcComponent", None))
     try:
         per_mav = _CONTROLS.setdefault(mav, {})
     except TypeError:  # not weak-referenceable: build one each time
-        return _Control(link, ts, tc)
+        return _Control(link, ts, tc, mission_type)
     ctl = per_mav.get(key)
     if ctl is None:
         if len(per_mav) > 8:
             per_mav.clear()
-        ctl = per_mav[key] = _Control(link, ts, tc)
+        ctl = per_mav[key] = _Control(link, ts, tc, mission_type)
     return ctl
 
 
-def _request_sender(link, ts: int, tc: int):
+def _request_sender(link, ts: int, tc: int, mission_type: int = MISSION_TYPE_MISSION):
     """``send(seq)``: MISSION_REQUEST_INT for ``seq`` (fast framing where possible)."""
     from uavspline.wire import FrameWriter
 
     tx = FrameWriter.for_mav(link.mav)
     if tx is None:
-        return lambda seq: link.mav.mission_request_int_send(ts, tc, seq, MISSION_TYPE_MISSION)
+        return lambda seq: link.mav.mission_request_int_send(ts, tc, seq, mission_type)
     make = tx.payload_maker("MISSION_REQUEST_INT", {"target_system": ts, "target_component": tc,
-                                                    "mission_type": MISSION_TYPE_MISSION}, "seq")
+                                                    "mission_type": mission_type}, "seq")
     return lambda seq: tx.send_payload("MISSION_REQUEST_INT", make(seq))
 
 
 # --- upload ---------------------------------------------------------------------------------
 
 def upload_mission(link, mission: Mission, config: TransferConfig | None = None,
-                   progress: Callable[[int, int], None] | None = None) -> UploadResult:
+                   progress: Callable[[int, int], None] | None = None, *,
+                   mission_type: int = MISSION_TYPE_MISSION) -> UploadResult:
     """Upload ``mission`` (every item, renumbered 0..n-1) to the vehicle.
 
     Parameters
@@ -719,6 +729,9 @@ def upload_mission(link, mission: Mission, config: TransferConfig | None = None,
         With ArduPilot item 0 must be the home item (the vehicle rewrites it).
     config : TransferConfig
     progress : callable(done, total) or None
+    mission_type : int
+        MAV_MISSION_TYPE of the transfer (:data:`MISSION_TYPE_FENCE`: ``mission`` holds fence
+        items, no home).
 
     Returns
     -------
@@ -735,18 +748,19 @@ def upload_mission(link, mission: Mission, config: TransferConfig | None = None,
         "vehicle mission unchanged".
     """
     cfg = config or TransferConfig()
-    return _with_restarts(lambda: _upload_once(link, mission, cfg, progress), cfg)
+    return _with_restarts(lambda: _upload_once(link, mission, cfg, progress, mission_type), cfg)
 
 
 def _upload_once(link, mission: Mission, config: TransferConfig | None = None,
-                 progress: Callable[[int, int], None] | None = None) -> UploadResult:
+                 progress: Callable[[int, int], None] | None = None,
+                 mission_type: int = MISSION_TYPE_MISSION) -> UploadResult:
     cfg = config or TransferConfig()
     items = mission.items
     n = len(items)
     t0 = time.monotonic()
-    rx = _Rx(link)
+    rx = _Rx(link, mission_type)
     ts, tc = rx.ts, rx.tc
-    ctl = _control_for(link, ts, tc)
+    ctl = _control_for(link, ts, tc, mission_type)
     rx.drain()
 
     def send_count():
@@ -761,7 +775,7 @@ def _upload_once(link, mission: Mission, config: TransferConfig | None = None,
     monotonic = time.monotonic
     t_count = monotonic()
     # built while the vehicle prepares its first request (~0.5 ms for MAVSDK's server)
-    send_item, prepare_item = _item_sender(link, items, ts, tc)
+    send_item, prepare_item = _item_sender(link, items, ts, tc, mission_type)
     if n:
         prepare_item(0)
     count_sends = 1
@@ -861,13 +875,13 @@ def _upload_once(link, mission: Mission, config: TransferConfig | None = None,
                                     code=code, seq=last_req)
             seq = val
             if seq < 0 or seq >= n:
-                _cancel(link)
+                _cancel(link, mission_type)
                 raise TransferError(f"protocol error: vehicle requested seq {seq} of a "
                                     f"{n}-item upload", code=None, seq=seq)
             if seq == last_req:
                 repeats += 1
                 if repeats > cfg.max_repeats:
-                    _cancel(link)
+                    _cancel(link, mission_type)
                     raise TransferError(f"vehicle requested seq {seq} {repeats + 1} times in a row",
                                         code=None, seq=seq)
             else:
@@ -906,11 +920,11 @@ def _upload_once(link, mission: Mission, config: TransferConfig | None = None,
             if seq + 1 < n:
                 prepare_item(seq + 1)  # the likely next request, packed while the vehicle works
     except KeyboardInterrupt:
-        _cancel(link)
+        _cancel(link, mission_type)
         raise
     except TransferError as exc:
         if exc.code is None:
-            _cancel(link)
+            _cancel(link, mission_type)
         raise
     finally:
         release()
@@ -996,8 +1010,9 @@ def settle_upload_session(link, mission: Mission, config: TransferConfig | None 
 
 def download_mission(link, config: TransferConfig | None = None,
                      progress: Callable[[int, int], None] | None = None,
-                     has_home: bool | None = None) -> DownloadResult:
-    """Download the vehicle's mission.
+                     has_home: bool | None = None, *,
+                     mission_type: int = MISSION_TYPE_MISSION) -> DownloadResult:
+    """Download the vehicle's mission (or, with ``mission_type``, its fence or rally points).
 
     Parameters
     ----------
@@ -1007,6 +1022,9 @@ def download_mission(link, config: TransferConfig | None = None,
     has_home : bool or None
         Whether item 0 is home. Default from ``link.flavour``: ArduPilot yes, PX4 no, a
         generic vehicle when item 0 looks like a home (NAV_WAYPOINT in an absolute frame).
+        Fence and rally items never have one.
+    mission_type : int
+        MAV_MISSION_TYPE (:data:`MISSION_TYPE_FENCE`: the fence items, MAV_CMD_NAV_FENCE_*).
 
     Raises
     ------
@@ -1015,7 +1033,9 @@ def download_mission(link, config: TransferConfig | None = None,
         error ACK from the vehicle.
     """
     cfg = config or TransferConfig()
-    return _download(link, cfg, progress, has_home)
+    if mission_type != MISSION_TYPE_MISSION:
+        has_home = False
+    return _download(link, cfg, progress, has_home, mission_type=mission_type)
 
 
 #: The flavours whose mission server may get several MISSION_REQUEST_INT in flight, and how a
@@ -1061,7 +1081,8 @@ class _WindowRefused(_Stall):
     flight): the download starts again at once with one request at a time."""
 
 
-def _download(link, cfg: TransferConfig, progress, has_home, on_item=None) -> DownloadResult:
+def _download(link, cfg: TransferConfig, progress, has_home, on_item=None,
+              mission_type: int = MISSION_TYPE_MISSION) -> DownloadResult:
     """:func:`_download_once` with restarts; after a refused window or a stall of a windowed
     download, every further attempt asks for one item at a time."""
     window = download_window(cfg, getattr(link, "flavour", "generic"))
@@ -1069,10 +1090,10 @@ def _download(link, cfg: TransferConfig, progress, has_home, on_item=None) -> Do
     def once() -> DownloadResult:
         nonlocal window
         try:
-            return _download_once(link, cfg, progress, has_home, on_item, window)
+            return _download_once(link, cfg, progress, has_home, on_item, window, mission_type)
         except _WindowRefused:
             window = 1
-            return _download_once(link, cfg, progress, has_home, on_item, 1)
+            return _download_once(link, cfg, progress, has_home, on_item, 1, mission_type)
         except _Stall:
             window = 1
             raise
@@ -1223,15 +1244,16 @@ def _download_once(link, config: TransferConfig | None = None,
                    progress: Callable[[int, int], None] | None = None,
                    has_home: bool | None = None,
                    on_item: Callable[[MissionItem], None] | None = None,
-                   window: int | None = None) -> DownloadResult:
+                   window: int | None = None,
+                   mission_type: int = MISSION_TYPE_MISSION) -> DownloadResult:
     cfg = config or TransferConfig()
     flavour = getattr(link, "flavour", "generic")
     if window is None:
         window = download_window(cfg, flavour)
     t0 = time.monotonic()
-    rx = _Rx(link)
+    rx = _Rx(link, mission_type)
     ts, tc = rx.ts, rx.tc
-    ctl = _control_for(link, ts, tc)
+    ctl = _control_for(link, ts, tc, mission_type)
     rx.drain()
     send_request = None
     try:
@@ -1243,7 +1265,7 @@ def _download_once(link, config: TransferConfig | None = None,
             ctl.request_list()
             t_list = monotonic()
             if send_request is None:  # built while the vehicle answers
-                send_request = _request_sender(link, ts, tc)
+                send_request = _request_sender(link, ts, tc, mission_type)
             deadline = t_list + cfg.reply_timeout_s
             while count_msg is None:
                 msg = rx.get(deadline, _DOWN_TYPES)
@@ -1351,10 +1373,10 @@ def _download_once(link, config: TransferConfig | None = None,
         if n == 0:
             ctl.ack(MAV_MISSION_ACCEPTED)
     except KeyboardInterrupt:
-        _cancel(link)
+        _cancel(link, mission_type)
         raise
     except TransferError:
-        _cancel(link)
+        _cancel(link, mission_type)
         raise
     if has_home is None:
         if flavour == "generic":  # no convention: the ground stations' rule for item 0
@@ -1363,7 +1385,7 @@ def _download_once(link, config: TransferConfig | None = None,
         else:
             has_home = flavour == "ardupilot"
     mission = Mission(items=tuple(items), has_home=bool(has_home and n > 0),
-                      meta={"source": "vehicle", "opaque_id": opaque})
+                      meta={"source": "vehicle", "opaque_id": opaque, "mission_type": mission_type})
     return DownloadResult(mission, time.monotonic() - t0, opaque, floats, re_requests,
                           timer.timeout() if cfg.adaptive else None, used)
 

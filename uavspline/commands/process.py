@@ -52,7 +52,7 @@ def register(subparsers) -> None:
     p.set_defaults(func=run)
 
 
-def smooth_step(mission, limits, args, max_items):
+def smooth_step(mission, limits, args, max_items, geofence=None):
     """The smoothing stage: one call to :func:`uavspline.smooth_mission`."""
     from uavspline import smooth_mission
     from uavspline.errors import UavsplineError
@@ -61,9 +61,25 @@ def smooth_step(mission, limits, args, max_items):
         return smooth_mission(mission, limits, tolerance_m=args.tolerance, max_items=max_items,
                               pins=args.pin, max_deviation_m=args.max_deviation, strict=args.strict,
                               lead=getattr(args, "lead", True),
-                              turns=getattr(args, "turns", "outside"))
+                              turns=getattr(args, "turns", "outside"), geofence=geofence)
     except ImportError as exc:  # a partial build without the smoothing core
         raise UavsplineError(f"smoothing is not available in this build: {exc}") from None
+
+
+def vehicle_fence(link, cfg, log):
+    """The vehicle's fence (:func:`uavspline.fence.download_fence`), an empty one when it
+    serves none; a vehicle that cannot be asked leaves the path unchecked, said in one line."""
+    from uavspline.errors import TransferError
+    from uavspline.fence import Geofence, download_fence
+
+    try:
+        fence = download_fence(link, cfg)
+    except TransferError as exc:
+        log(f"      fence: not read ({exc.message}); the path is not checked against a fence")
+        return Geofence(())
+    kinds = ", ".join(z.name for z in fence.zones) if fence else "none"
+    log(f"      fence on the vehicle: {kinds}")
+    return fence
 
 
 def run(args: argparse.Namespace) -> int:
@@ -109,9 +125,10 @@ def run(args: argparse.Namespace) -> int:
         finally:
             bar.close()
         log(f"      {len(original)} items on the vehicle")
+        fence = vehicle_fence(link, cfg, log)
         max_items = args.max_items if args.max_items is not None else CAPACITY.get(link.flavour)
         log("4/5 smooth")
-        result = smooth_step(original, limits, args, max_items)
+        result = smooth_step(original, limits, args, max_items, fence)
         smoothed = result.mission
         for line in summary_lines(result):
             log("      " + line)

@@ -127,6 +127,10 @@ def summary_lines(result) -> list[str]:
                        f"between the drawn legs: the smoothed path cuts across them, up to "
                        f"{cut[0]:.0f} m from the legs (length {100 * (L1 - L0) / L0:+.0f} %); "
                        f"--max-deviation M refuses such output")
+    fence = rep.get("geofence")
+    if fence:
+        out.append(f"geofence: {len(fence['zones'])} zone(s) of {fence['source']} "
+                   f"({', '.join(fence['zones'])}): the path and the dense waypoints keep inside every inclusion zone and out of every exclusion zone")
     for w in result.warnings:
         out.append(f"warning: {w}")
     return out

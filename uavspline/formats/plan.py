@@ -17,7 +17,9 @@ otherwise the changed items are written as SimpleItems.
 ComplexItems are read through the generated items QGC saves in
 ``TransectStyleComplexItem.Items``; a ComplexItem without them (e.g. ``fwLandingPattern``) is
 refused with a message naming it. ``null`` params read as NaN and NaN writes as ``null``.
-A ``.plan`` has no "current" flag: items read with ``current = 0``.
+A ``.plan`` has no "current" flag: items read with ``current = 0``. Its ``geoFence`` is read
+too (:func:`uavspline.fence.fence_from_plan`, checked, errors with their line) into
+``Mission.meta["geofence"]``, and written back unchanged.
 
 Altitudes as QGroundControl reads them (``SimpleMissionItem::load``, ``_altitudeChanged``,
 ``_terrainAltChanged``; the modes are ``QGroundControlQmlGlobal::AltMode``, see
@@ -52,6 +54,7 @@ from operator import attrgetter
 from typing import Any
 
 from uavspline.errors import MissionFormatError
+from uavspline.fence import fence_from_plan
 from uavspline.formats._io import atomic_write_text, read_text
 from uavspline.home import with_home
 from uavspline.mission import DO_JUMP, FRAME_GLOBAL, NAV_WAYPOINT, Mission, MissionItem
@@ -296,9 +299,12 @@ def _from_doc(doc: Any, path: str | None) -> Mission:
     originals: dict[tuple, dict] = {}
     for key, obj in by_seq.values():
         originals.setdefault(key, obj)
+    geofence = None
+    if doc.get("geoFence") is not None:
+        geofence = fence_from_plan(doc["geoFence"], path, _line, mline)
     top = _plain({key: v for key, v in doc.items() if key != "mission"})
     mission_rest = _plain({key: v for key, v in mission_obj.items() if key != "items"})
-    meta = {"format": "plan",
+    meta = {"format": "plan", "geofence": geofence,
             "plan": {"top": top, "mission": mission_rest, "complex": complex_items,
                      "by_seq": by_seq, "originals": originals,
                      "home_alt_null": (items[0] if home_alt_null else None)}}
