@@ -296,3 +296,109 @@ def test_cli_refuses_a_plan_whose_fence_the_smoothing_crosses(tmp_path, capsys):
     lines = captured.err.strip().splitlines()
     assert len(lines) == 1 and "seq 13" in lines[0] and "inclusion polygon 0 of the geofence in" in lines[0]
     assert captured.out == ""
+
+
+# --- process: the vehicle's fence, over the mission protocol (mission_type FENCE) ---------------
+
+REPO = Path(__file__).resolve().parents[1]
+CIRCUIT = REPO / "missions" / "circuit-sharp.waypoints"
+
+
+def _box_fence_items(mission, margin_deg):
+    """Fence items: one inclusion polygon, the drawn waypoints' lat/lon box grown by ``margin_deg``,
+    and the return point; as QGC uploads a fence."""
+    pts = [(it.lat_deg, it.lon_deg) for it in mission.items[1:] if it.has_position]
+    lat, lon = [p[0] for p in pts], [p[1] for p in pts]
+    box = [(min(lat) - margin_deg, min(lon) - margin_deg), (max(lat) + margin_deg, min(lon) - margin_deg),
+           (max(lat) + margin_deg, max(lon) + margin_deg), (min(lat) - margin_deg, max(lon) + margin_deg)]
+    items = [_fence_item(k, 5001, 4, a, o) for k, (a, o) in enumerate(box)]
+    items.append(_fence_item(4, 5000, 0, mission.items[0].lat_deg, mission.items[0].lon_deg))
+    return Mission(items=tuple(items), has_home=False)
+
+
+def _upload_fence(link, fence_items):
+    from uavspline.transfer import MISSION_TYPE_FENCE, TransferConfig, upload_mission
+
+    assert upload_mission(link, fence_items, TransferConfig(), mission_type=MISSION_TYPE_FENCE).acked
+
+
+def _process_against(url, tmp_path, *extra):
+    from uavspline.cli import main
+
+    out, backup = tmp_path / "smoothed.waypoints", tmp_path / "backup.waypoints"
+    rc = main(["process", "--connect", url, "-o", str(out), "--backup", str(backup), *extra])
+    return rc, out
+
+
+@pytest.mark.skipif(not CIRCUIT.exists(), reason="bundled sample missions absent")
+def test_process_against_the_mavsdk_vehicle_honours_its_fence(tmp_path, capsys):
+    from uavspline.link import connect
+    from uavspline.sim import SimVehicle
+    from uavspline.transfer import TransferConfig, compare_missions, download_mission
+
+    original = read_mission(CIRCUIT)
+    with SimVehicle(mission=original) as sim:
+        with connect(sim.client_url) as link:
+            _upload_fence(link, _box_fence_items(original, 0.0002))
+        rc, out = _process_against(sim.client_url, tmp_path)
+        captured = capsys.readouterr()
+        with connect(sim.client_url) as link:
+            held = download_mission(link, TransferConfig.fast()).mission
+        assert rc == 9, captured.out + captured.err
+        assert "fence on the vehicle: inclusion polygon 0 (fence items 0-3)" in captured.out
+        err = captured.err.strip().splitlines()
+        assert len(err) == 1 and "inclusion polygon 0 (fence items 0-3) of the vehicle's fence" in err[0]
+        assert not out.exists() and compare_missions(original, held) == []  # nothing uploaded
+        # a fence with room for the turns: the whole job, and the fence said to be kept
+        with connect(sim.client_url) as link:
+            _upload_fence(link, _box_fence_items(original, 0.003))
+        rc, out = _process_against(sim.client_url, tmp_path)
+        captured = capsys.readouterr()
+        assert rc == 0, captured.out + captured.err
+        assert "geofence: 1 zone(s) of the vehicle's fence" in captured.out and out.exists()
+
+
+@pytest.mark.sitl
+@pytest.mark.skipif(not CIRCUIT.exists(), reason="bundled sample missions absent")
+def test_process_against_arduplane_reads_its_fence_and_refuses_to_cross_it(tmp_path, capsys):
+    from _arduplane import SPEEDUP, require_sitl
+    from uavspline.sitl import SitlInstance, mission_home
+    from uavspline.transfer import compare_missions
+
+    binary = require_sitl()
+    original = read_mission(CIRCUIT)
+    with SitlInstance(binary=binary, home=mission_home(original), speedup=SPEEDUP) as s:
+        s.upload(original)
+        before = s.download()
+        _upload_fence(s.link, _box_fence_items(original, 0.0002))
+        rc, out = _process_against(s.serial1_url, tmp_path)
+        captured = capsys.readouterr()
+        assert rc == 9, captured.out + captured.err
+        assert "fence on the vehicle: inclusion polygon 0 (fence items 0-3)" in captured.out
+        assert len(captured.err.strip().splitlines()) == 1 and "of the vehicle's fence" in captured.err
+        assert not out.exists()
+        assert compare_missions(before, s.download(), flavour="ardupilot") == []
+        # room for the turns: smoothed, checked against the same fence read back from ArduPlane
+        _upload_fence(s.link, _box_fence_items(original, 0.003))
+        rc, out = _process_against(s.serial1_url, tmp_path, "--dry-run")
+        captured = capsys.readouterr()
+        assert rc == 0, captured.out + captured.err
+        assert "geofence: 1 zone(s) of the vehicle's fence" in captured.out and out.exists()
+
+
+def test_the_curve_between_dense_waypoints_is_checked_too():
+    # coarse tolerance: the dense legs cut the curve's arc by metres; an exclusion circle on
+    # the arc where it is furthest from the legs is missed by the dense route, not by the curve
+    m = _mission([(0, 0), (600, 0), (600, 600)])
+    free = smooth_mission(m, LIMITS, tolerance_m=15.0, geofence=Geofence(()))
+    S = free.runs[0].path.samples
+    curve = np.column_stack([S.east_m, S.north_m])
+    idx = free.runs[0].dense.indices
+    from uavspline.fence import _distance_to_segments
+    gap = _distance_to_segments(curve, curve[idx[:-1]], curve[idx[1:]])
+    k = int(np.argmax(gap))
+    assert gap[k] > 4.0
+    zone = _circle_zone(curve[k], 0.5 * gap[k], False)
+    assert check_route(curve[idx], Geofence((zone,)), FRAME) is None  # the dense legs pass it
+    with pytest.raises(GeofenceError, match="the smoothed path enters exclusion circle 0"):
+        smooth_mission(m, LIMITS, tolerance_m=15.0, geofence=Geofence((zone,), "test fence"))

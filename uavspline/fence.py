@@ -328,28 +328,39 @@ def _distance_to_segments(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> n
     return best
 
 
-def _segments_cross(p: np.ndarray, q: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """For each segment p[i] -> q[i] (n, 2): does it touch or cross any segment a[j] -> b[j]?"""
-    def orient(o, s, t):  # sign of the cross product (s - o) x (t - o), broadcast
-        return np.sign((s[..., 0] - o[..., 0]) * (t[..., 1] - o[..., 1])
-                       - (s[..., 1] - o[..., 1]) * (t[..., 0] - o[..., 0]))
+def _orient(ox, oy, sx, sy, tx, ty):
+    """Sign of the cross product (s - o) x (t - o)."""
+    return np.sign((sx - ox) * (ty - oy) - (sy - oy) * (tx - ox))
 
+
+def _segments_cross(p: np.ndarray, q: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """For each segment p[i] -> q[i] (n, 2): does it touch or cross any segment a[j] -> b[j]?
+
+    Edge by edge: the segments whose bounding box meets the edge's are tested exactly
+    (orientation signs; touching counts), the rest cannot meet it."""
     hit = np.zeros(len(p), dtype=bool)
-    chunk = max(1, 200_000 // max(1, len(a)))
-    A, B = a[None, :, :], b[None, :, :]
-    for s in range(0, len(p), chunk):
-        P, Q = p[s:s + chunk, None, :], q[s:s + chunk, None, :]
-        o1, o2 = orient(P, Q, A), orient(P, Q, B)
-        o3, o4 = orient(A, B, P), orient(A, B, Q)
+    lo, hi = np.minimum(p, q), np.maximum(p, q)
+    for (ax, ay), (bx, by) in zip(a, b):
+        cand = np.flatnonzero((hi[:, 0] >= min(ax, bx)) & (lo[:, 0] <= max(ax, bx))
+                              & (hi[:, 1] >= min(ay, by)) & (lo[:, 1] <= max(ay, by)) & ~hit)
+        if cand.size == 0:
+            continue
+        px, py, qx, qy = p[cand, 0], p[cand, 1], q[cand, 0], q[cand, 1]
+        o1, o2 = _orient(px, py, qx, qy, ax, ay), _orient(px, py, qx, qy, bx, by)
+        o3, o4 = _orient(ax, ay, bx, by, px, py), _orient(ax, ay, bx, by, qx, qy)
+        # within the boxes, a zero orientation is a touch (collinear points lie on the other segment
+        # when both boxes overlap... checked per point below)
         proper = (o1 * o2 < 0) & (o3 * o4 < 0)
-        # touching: an endpoint on the other segment (collinear and within its box)
-        def on(o, u, v, w):
-            return (o == 0) & (np.minimum(u[..., 0], v[..., 0]) <= w[..., 0]) \
-                & (w[..., 0] <= np.maximum(u[..., 0], v[..., 0])) \
-                & (np.minimum(u[..., 1], v[..., 1]) <= w[..., 1]) & (w[..., 1] <= np.maximum(u[..., 1], v[..., 1]))
-        touch = on(o1, P, Q, A) | on(o2, P, Q, B) | on(o3, A, B, P) | on(o4, A, B, Q)
-        hit[s:s + chunk] = np.any(proper | touch, axis=1)
+        touch = ((o1 == 0) & _in_box(ax, ay, px, py, qx, qy)) | ((o2 == 0) & _in_box(bx, by, px, py, qx, qy)) \
+            | ((o3 == 0) & _in_box(px, py, ax, ay, bx, by)) | ((o4 == 0) & _in_box(qx, qy, ax, ay, bx, by))
+        hit[cand[proper | touch]] = True
     return hit
+
+
+def _in_box(wx, wy, ux, uy, vx, vy):
+    """Is w within the bounding box of u -> v (broadcast)?"""
+    return ((np.minimum(ux, vx) <= wx) & (wx <= np.maximum(ux, vx))
+            & (np.minimum(uy, vy) <= wy) & (wy <= np.maximum(uy, vy)))
 
 
 @dataclass(frozen=True)
@@ -376,13 +387,14 @@ class Violation:
 
 
 def check_route(route_en: np.ndarray, fence: Geofence, frame=None, *, zones_local: list | None = None,
-                step_m: float = CURVE_STEP_M) -> Violation | None:
+                step_m: float = CURVE_STEP_M, segments: np.ndarray | None = None) -> Violation | None:
     """The first zone the polyline ``route_en`` (n, 2, local east/north metres) breaks, or None.
 
     A segment breaks an inclusion zone when an endpoint is outside it or (polygon) it crosses
     the boundary; an exclusion zone when an endpoint is inside it, it crosses its boundary, or
     (circle) it passes within the radius of the centre. Exact on the segments; ``depth_m`` is
-    measured on points at most ``step_m`` apart along the route.
+    measured on points at most ``step_m`` apart along the route. ``segments``: indices of the
+    only segments to test (default all).
     """
     R = np.asarray(route_en, dtype=float).reshape(-1, 2)
     zl = zones_local if zones_local is not None else _localise(fence, frame)
@@ -390,40 +402,67 @@ def check_route(route_en: np.ndarray, fence: Geofence, frame=None, *, zones_loca
         return None
     if len(R) == 1:
         R = np.vstack([R, R])
-    p, q = R[:-1], R[1:]
+    seg = np.arange(len(R) - 1) if segments is None else np.asarray(segments, dtype=int)
+    if seg.size == 0:
+        return None
+    p, q = R[seg], R[seg + 1]
     first: Violation | None = None
-    dense = owner = None
     for z in zl:
-        bad = _breaking_segments(z, p, q, R)
+        bad = _breaking_segments(z, p, q)
         if not bad.any():
             continue
-        seg = int(np.argmax(bad))
-        if first is not None and seg >= first.segment:
+        k = int(seg[int(np.argmax(bad))])
+        if first is not None and k >= first.segment:
             continue
-        if dense is None:
-            dense, owner = _densify(R, step_m)
-        depth = _beyond(z, dense)
-        if np.any(depth[owner == seg] > 0):
-            k = np.flatnonzero((owner == seg) & (depth > 0))[0]
-            point = dense[k]
+        # depth on the route's broken segments only, sampled every step_m
+        broken = seg[bad]
+        sub = np.empty((2 * broken.size, 2))
+        sub[0::2], sub[1::2] = R[broken], R[broken + 1]
+        pts, owner = _densify_pairs(sub, step_m)
+        depth = _beyond(z, pts)
+        mine = broken[owner] == k
+        if np.any(depth[mine] > 0):
+            point = pts[np.flatnonzero(mine & (depth > 0))[0]]
         else:
-            point = _crossing_point(z, p[seg], q[seg])
-        first = Violation(z.zone, seg, point, float(depth.max()))
+            point = _crossing_point(z, R[k], R[k + 1])
+        first = Violation(z.zone, k, point, float(depth.max()))
     return first
 
 
-def _breaking_segments(z: _LocalZone, p: np.ndarray, q: np.ndarray, R: np.ndarray) -> np.ndarray:
+def _densify_pairs(ends: np.ndarray, step_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """Points at most ``step_m`` apart along each segment ends[2j] -> ends[2j+1] (both ends
+    included) and the segment (j) each belongs to."""
+    a, b = ends[0::2], ends[1::2]
+    d = b - a
+    k = np.maximum(1, np.ceil(np.hypot(d[:, 0], d[:, 1]) / step_m).astype(int)) + 1
+    owner = np.repeat(np.arange(len(a)), k)
+    start = np.repeat(np.cumsum(k) - k, k)
+    t = (np.arange(owner.size) - start) / (k[owner] - 1)
+    return a[owner] + t[:, None] * d[owner], owner
+
+
+def _breaking_segments(z: _LocalZone, p: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Which segments p[i] -> q[i] break zone ``z`` (see :func:`check_route`)."""
     if z.poly is not None:
-        inside = points_in_polygon(R, z.poly)
-        edges_a, edges_b = z.poly, np.roll(z.poly, -1, axis=0)
-        crosses = _segments_cross(p, q, edges_a, edges_b)
+        lo, hi = z.poly.min(axis=0), z.poly.max(axis=0)
+        s_lo, s_hi = np.minimum(p, q), np.maximum(p, q)
+        meets_box = np.all(s_hi >= lo, axis=1) & np.all(s_lo <= hi, axis=1)
+        ends = np.concatenate([p, q])
+        inside = np.zeros(len(ends), dtype=bool)
+        in_box = np.all((ends >= lo) & (ends <= hi), axis=1)  # outside the box is outside
+        if in_box.any():
+            inside[in_box] = points_in_polygon(ends[in_box], z.poly)
+        in_p, in_q = inside[:len(p)], inside[len(p):]
+        crosses = np.zeros(len(p), dtype=bool)
+        idx = np.flatnonzero(meets_box)
+        if idx.size:
+            crosses[idx] = _segments_cross(p[idx], q[idx], z.poly, np.roll(z.poly, -1, axis=0))
         if z.zone.inclusion:
-            return ~inside[:-1] | ~inside[1:] | crosses
-        return inside[:-1] | inside[1:] | crosses
+            return ~in_p | ~in_q | crosses
+        return in_p | in_q | crosses
     c, r = z.centre, z.radius_m
     if z.zone.inclusion:  # a disc is convex: a segment is inside iff both its ends are
-        dist = np.hypot(*(R - c).T)
-        return (dist[:-1] > r) | (dist[1:] > r)
+        return (np.hypot(*(p - c).T) > r) | (np.hypot(*(q - c).T) > r)
     d = q - p
     L2 = np.einsum("ij,ij->i", d, d)
     t = np.divide(np.einsum("ij,ij->i", c - p, d), L2, out=np.zeros_like(L2), where=L2 > 0)
@@ -431,17 +470,11 @@ def _breaking_segments(z: _LocalZone, p: np.ndarray, q: np.ndarray, R: np.ndarra
     return np.hypot(*(near - c).T) < r
 
 
-def _densify(R: np.ndarray, step_m: float) -> tuple[np.ndarray, np.ndarray]:
-    """Points along the polyline at most ``step_m`` apart (its vertices included) and the
-    segment each belongs to."""
-    d = np.diff(R, axis=0)
-    L = np.hypot(d[:, 0], d[:, 1])
-    k = np.maximum(1, np.ceil(L / step_m).astype(int))
-    owner = np.repeat(np.arange(len(d)), k)
-    start = np.repeat(np.cumsum(k) - k, k)
-    t = (np.arange(owner.size) - start) / k[owner]
-    pts = R[:-1][owner] + t[:, None] * d[owner]
-    return np.vstack([pts, R[-1:]]), np.append(owner, len(d) - 1)
+def _boundary_distance(z: _LocalZone, pts: np.ndarray) -> np.ndarray:
+    """Distance from each point to the zone's boundary."""
+    if z.poly is not None:
+        return _distance_to_segments(pts, z.poly, np.roll(z.poly, -1, axis=0))
+    return np.abs(np.hypot(*(pts - z.centre).T) - z.radius_m)
 
 
 def _beyond(z: _LocalZone, pts: np.ndarray) -> np.ndarray:
@@ -529,6 +562,31 @@ def _positions_en(mission, frame) -> np.ndarray:
     return en
 
 
+def _curve_segments_near(curve: np.ndarray, dense, zl: list) -> np.ndarray:
+    """The curve's sample segments that could break a zone although the dense legs do not.
+
+    The curve between two written vertices (samples ``dense.indices[j]`` and ``[j+1]``) stays
+    within ``deviation_h_max_m`` of their chord, so within ``deviation + L/2`` of the vertex it
+    starts at (L the chord's length): when that vertex is further than this (+ 0.5 m) from every
+    zone's boundary, the piece cannot reach a boundary and lies on the vertex's side, which the
+    dense route check has judged. Only the other pieces are tested sample by sample.
+    """
+    idx = np.asarray(dense.indices, dtype=int)
+    if idx.size < 2:
+        return np.empty(0, dtype=int)
+    W = curve[idx]
+    dev = float(dense.deviation_h_max_m) if math.isfinite(dense.deviation_h_max_m) else math.inf
+    reach = dev + 0.5 + 0.5 * np.hypot(*np.diff(W, axis=0).T)
+    near = np.zeros(len(W) - 1, dtype=bool)
+    for z in zl:
+        d = _boundary_distance(z, W)
+        near |= d[:-1] <= reach
+    if not near.any():
+        return np.empty(0, dtype=int)
+    lo, hi = idx[:-1][near], idx[1:][near]
+    return np.concatenate([np.arange(a, b) for a, b in zip(lo, hi)])
+
+
 def path_violation(result, fence: Geofence, step_m: float = CURVE_STEP_M) -> tuple[str, Violation, int] | None:
     """Where a :func:`uavspline.smooth_mission` result breaks ``fence``: ``(what, violation,
     item)`` with ``what`` ``"dense route"``, ``"curve"`` or ``"loiter"`` (``item``: the loiter
@@ -548,13 +606,16 @@ def path_violation(result, fence: Geofence, step_m: float = CURVE_STEP_M) -> tup
             found.append(("dense route", v, -1))
             break
     for rr in result.runs:
-        if rr.path is None:
+        if rr.path is None or rr.dense is None:
             continue
         S = rr.path.samples
-        v = check_route(np.column_stack([S.east_m, S.north_m]), fence, zones_local=zl, step_m=step_m)
-        if v is not None:
-            found.append(("curve", v, -1))
-            break
+        curve = np.column_stack([S.east_m, S.north_m])
+        segs = _curve_segments_near(curve, rr.dense, zl)
+        if segs.size:
+            v = check_route(curve, fence, zones_local=zl, step_m=step_m, segments=segs)
+            if v is not None:
+                found.append(("curve", v, -1))
+                break
     for i in loiters:
         v = check_route(_loiter_circle(result.mission.items[i], frame), fence, zones_local=zl, step_m=step_m)
         if v is not None:

@@ -192,7 +192,7 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
                    min_spacing_m: float | None = None,
                    max_spacing_m: float = DEFAULT_MAX_SPACING_M,
                    lead: bool = True, turns: str = "outside",
-                   geofence=None) -> SmoothMissionResult:
+                   geofence=None, max_excursion_m: float | None = None) -> SmoothMissionResult:
     """Make a mission flyable: smooth every run of plain waypoints and densify it.
 
     Parameters
@@ -210,7 +210,17 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
     pins : iterable of int
         Seqs of waypoints to keep exactly (run ends).
     max_deviation_m : float, optional
-        Fail when the curve must leave the original legs by more than this.
+        Fail when the curve must leave the original legs by more than this, per corner: the
+        larger of the corner's waypoint's distance to the curve and the curve's distance (near
+        that corner) to the two legs that meet there (``corner_deviation_m`` of the report).
+    max_excursion_m : float, optional
+        Fail when the smoothed mission leaves the drawn legs by more than this: the excursion of
+        :mod:`uavspline.fidelity` (the dense route's largest distance to the whole drawn route,
+        home after a takeoff included). On the smoothed runs it is at most the per-corner
+        deviation plus the tolerance (the nearest drawn leg is no further than the adjacent
+        ones, and the dense route keeps within the tolerance of the curve); it also covers
+        the legs between anchors. When the U-turns flown outside break it (or the geofence),
+        they are flown inside instead where that keeps to both, with a warning.
     strict : bool
         Make climb/descent angles beyond the limits an error.
     tolerance_v_m, min_spacing_m, max_spacing_m : float, optional
@@ -245,7 +255,7 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
     InputError
         Invalid arguments (tolerance, pins, limits).
     InfeasibleError
-        ``max_deviation_m`` exceeded, ``strict`` and a grade beyond the limits, or
+        ``max_deviation_m`` or ``max_excursion_m`` exceeded, ``strict`` and a grade beyond the limits, or
         ``max_items`` unreachable even at the coarsest tolerance.
     GeofenceError
         The smoothed path leaves an inclusion zone or enters an exclusion zone of ``geofence``
@@ -254,34 +264,72 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
     from uavspline.fence import GeofenceError, check_smoothed, fence_of_mission
 
     fence = fence_of_mission(mission) if geofence is None else geofence
+    if max_excursion_m is not None and not (math.isfinite(max_excursion_m) and max_excursion_m > 0):
+        raise InputError(f"max_excursion_m must be a positive number of metres, got {max_excursion_m}")
     args = (mission, limits, tolerance_m, max_items, pins, max_deviation_m, strict, tolerance_v_m,
             min_spacing_m, max_spacing_m, lead)
     result = _smooth_mission(*args, turns)
-    if not fence:
+    if not fence and max_excursion_m is None:
         return result
     t0 = time.perf_counter()
+
+    def check(r) -> None:
+        check_smoothed(r, fence)
+        if max_excursion_m is not None:
+            _check_excursion(r, max_excursion_m)
+
     try:
-        check_smoothed(result, fence)
-    except GeofenceError as exc:
+        check(result)
+    except InfeasibleError as exc:
         if turns == "inside" or not result.report.get("outside_turns"):
             raise
-        # the U-turns flown outside the lanes left the fence: fly them the other way, inside
-        # the waypoints' hull, if that stays in
+        # the U-turns flown outside the lanes are what breaks the limit: fly them the other
+        # way, inside the waypoints' hull, if that keeps to it
         inside = _smooth_mission(*args, "inside")
         try:
-            check_smoothed(inside, fence)
-        except GeofenceError as exc_in:
-            raise GeofenceError(f"{exc_in.message} (with the U-turns flown inside the lanes, as "
-                                f"--turns inside; flown outside, near seq {exc.seq})",
-                                seq=exc_in.seq, zone=exc_in.zone) from None
-        note = (f"geofence: the U-turns are flown inside the lanes (as --turns inside): flown outside, "
-                f"the path left {exc.zone.name} near seq {exc.seq}")
-        report = dict(inside.report, geofence_turns="inside")
-        result = dataclasses.replace(inside, warnings=inside.warnings + (note,), report=report)
-    result.report["geofence"] = {"source": fence.source, "zones": [z.name for z in fence.zones],
-                                 "inside": True, "turns": result.report.get("turns")}
-    result.timings_s["geofence"] = time.perf_counter() - t0
+            check(inside)
+        except InfeasibleError as exc_in:
+            suffix = (f" (with the U-turns flown inside the lanes, as --turns inside; flown outside, "
+                      f"near seq {exc.seq})")
+            if isinstance(exc_in, GeofenceError):
+                raise GeofenceError(exc_in.message + suffix, seq=exc_in.seq, zone=exc_in.zone) from None
+            raise InfeasibleError(exc_in.message + suffix, seq=exc_in.seq) from None
+        what = (f"the path left {exc.zone.name} near seq {exc.seq}" if isinstance(exc, GeofenceError)
+                else exc.message)
+        note = f"the U-turns are flown inside the lanes (as --turns inside): flown outside, {what}"
+        result = dataclasses.replace(inside, warnings=inside.warnings + (note,),
+                                     report=dict(inside.report, turns_forced="inside"))
+    if fence:
+        result.report["geofence"] = {"source": fence.source, "zones": [z.name for z in fence.zones],
+                                     "inside": True, "turns": result.report.get("turns")}
+    result.timings_s["constraints"] = time.perf_counter() - t0
     return result
+
+
+def _check_excursion(result, max_excursion_m: float) -> None:
+    """Raise :class:`InfeasibleError` when the smoothed mission leaves the drawn route by more
+    than ``max_excursion_m`` (the excursion of :mod:`uavspline.fidelity`: the largest distance
+    from the dense route, sampled every 2.5 m, to the drawn route's polyline); record it in the
+    report (``max_excursion``)."""
+    from uavspline.fidelity import drawn_route, fidelity_frame, mission_fidelity
+
+    radius = result.report["limits"]["turn_radius_m"]
+    frame = fidelity_frame(result.original)
+    f = mission_fidelity(result.original, result.mission, frame, turn_radius_m=radius)
+    result.report["max_excursion"] = {"limit_m": float(max_excursion_m), "excursion_m": f.excursion_m,
+                                      "excursion_turn_radii": f.excursion_turn_radii}
+    if f.excursion_m <= max_excursion_m:
+        return
+    route = drawn_route(result.original, frame)
+    at = np.asarray(f.excursion_en, dtype=float)
+    cand = np.arange(1 if route.from_home and len(route) > 1 else 0, len(route))
+    k = cand[int(np.argmin(np.hypot(*(route.points_en[cand] - at).T)))]
+    seq = int(route.seq[k])
+    lat, lon, _ = frame.enu_to_geodetic(np.array([at[0]]), np.array([at[1]]), np.zeros(1))
+    raise InfeasibleError(
+        f"seq {seq}: the smoothed path leaves the drawn legs by {f.excursion_m:.1f} m near "
+        f"{float(lat[0]):.6f}, {float(lon[0]):.6f} (--max-excursion {max_excursion_m:g} m) with a turn "
+        f"radius of {radius:.1f} m", seq=seq)
 
 
 @_without_gc

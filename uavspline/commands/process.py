@@ -51,7 +51,11 @@ def register(subparsers) -> None:
     s.add_argument("--pin", type=int, action="append", default=[], metavar="SEQ",
                    help="keep this waypoint exactly (repeatable)")
     s.add_argument("--max-deviation", type=float, metavar="M",
-                   help="fail (uploading nothing) if the path must leave the legs by more than this")
+                   help="fail (uploading nothing) if, at any corner, the path must leave the legs that "
+                        "meet there by more than this")
+    s.add_argument("--max-excursion", type=float, metavar="M",
+                   help="fail (uploading nothing) if the smoothed mission leaves the drawn legs (the "
+                        "nearest of any) by more than this")
     s.add_argument("--strict", action="store_true", help="climb/descent angles beyond the limits are an error")
     add_turns_argument(s)
     p.add_argument("-o", "--output", metavar="FILE", help="also save the smoothed mission here")
@@ -70,7 +74,8 @@ def smooth_step(mission, limits, args, max_items, geofence=None):
         return smooth_mission(mission, limits, tolerance_m=args.tolerance, max_items=max_items,
                               pins=args.pin, max_deviation_m=args.max_deviation, strict=args.strict,
                               lead=getattr(args, "lead", True),
-                              turns=getattr(args, "turns", "outside"), geofence=geofence)
+                              turns=getattr(args, "turns", "outside"), geofence=geofence,
+                              max_excursion_m=getattr(args, "max_excursion", None))
     except ImportError as exc:  # a partial build without the smoothing core
         raise UavsplineError(f"smoothing is not available in this build: {exc}") from None
 

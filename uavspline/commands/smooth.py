@@ -45,7 +45,11 @@ def register(subparsers) -> None:
     p.add_argument("--pin", type=int, action="append", default=[], metavar="SEQ",
                    help="keep waypoint SEQ exactly (repeatable)")
     p.add_argument("--max-deviation", type=float, metavar="M",
-                   help="fail if the path must leave the original legs by more than M metres")
+                   help="fail if, at any corner, the path must leave the two legs that meet there "
+                        "(or pass the corner's waypoint) by more than M metres")
+    p.add_argument("--max-excursion", type=float, metavar="M",
+                   help="fail if the smoothed mission leaves the drawn legs (the nearest of any) by more "
+                        "than M metres; U-turns flown outside that break it are flown inside instead")
     p.add_argument("--strict", action="store_true", help="climb/descent angles beyond the limits are an error")
     add_turns_argument(p)
     p.add_argument("-q", "--quiet", action="store_true", help="print nothing but errors")
@@ -139,6 +143,10 @@ def summary_lines(result) -> list[str]:
                        f"between the drawn legs: the smoothed path cuts across them, up to "
                        f"{cut[0]:.0f} m from the legs (length {100 * (L1 - L0) / L0:+.0f} %); "
                        f"--max-deviation M refuses such output")
+    exc = rep.get("max_excursion")
+    if exc:
+        out.append(f"excursion from the drawn legs: {exc['excursion_m']:.1f} m "
+                   f"<= --max-excursion {exc['limit_m']:g} m")
     fence = rep.get("geofence")
     if fence:
         out.append(f"geofence: {len(fence['zones'])} zone(s) of {fence['source']} "
@@ -158,7 +166,8 @@ def run(args: argparse.Namespace) -> int:
     limits = limits_from_args(args)
     result = smooth_mission(mission, limits, tolerance_m=args.tolerance, max_items=args.max_items,
                             pins=args.pin, max_deviation_m=args.max_deviation, strict=args.strict,
-                            lead=getattr(args, "lead", True), turns=args.turns)
+                            lead=getattr(args, "lead", True), turns=args.turns,
+                            max_excursion_m=args.max_excursion)
     # everything that can fail is computed before the first file is written
     png = None
     if args.plot:
