@@ -10,13 +10,13 @@ of a few repeats: smoothing alone, with the fence, with the excursion limit.
 from __future__ import annotations
 
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from bench_formats import best_of as best  # noqa: E402
 from bench_pipeline import HOME, mission  # noqa: E402
 from uavspline import Limits, LocalFrame, Mission, smooth_mission  # noqa: E402
 from uavspline.fence import FenceZone, Geofence  # noqa: E402
@@ -43,15 +43,6 @@ def _ll(f, pts):
     pts = np.asarray(pts, dtype=float)
     lat, lon, _ = f.enu_to_geodetic(pts[:, 0], pts[:, 1])
     return tuple(map(float, np.atleast_1d(lat))), tuple(map(float, np.atleast_1d(lon)))
-
-
-def best(fn, repeat):
-    out = float("inf")
-    for _ in range(repeat):
-        t = time.perf_counter()
-        fn()
-        out = min(out, time.perf_counter() - t)
-    return out
 
 
 def main() -> None:

@@ -59,6 +59,21 @@ def _zone_en(poly_en, inclusion, index=0):
     return FenceZone("polygon", index, inclusion, tuple(map(float, lat)), tuple(map(float, lon)))
 
 
+def _oracle_walk(R, boundary_distance, right_side):
+    """Walk the route every 0.25 m asking each point alone: (any point on the wrong side,
+    off the boundary; the closest any point comes to the boundary)."""
+    wrong, near = False, math.inf
+    for a, b in zip(R[:-1], R[1:]):
+        k = max(1, int(math.ceil(math.hypot(*(b - a)) / 0.25)))
+        for t in np.linspace(0.0, 1.0, k + 1):
+            x, y = a + t * (b - a)
+            d = boundary_distance(x, y)
+            near = min(near, d)
+            if d > 1e-6 and not right_side(x, y):
+                wrong = True
+    return wrong, near
+
+
 _coord = st.floats(-800, 800, allow_nan=False)
 _radii = st.lists(st.floats(50, 600), min_size=3, max_size=12)
 
@@ -86,15 +101,8 @@ def test_route_check_agrees_with_a_dense_point_oracle(radii, phase, inclusion, r
     poly_rt = list(zip(e.tolist(), n.tolist()))
     R = np.array(route, dtype=float)
     v = check_route(R, Geofence((zone,)), FRAME)
-    wrong, near = False, math.inf
-    for a, b in zip(R[:-1], R[1:]):
-        k = max(1, int(math.ceil(math.hypot(*(b - a)) / 0.25)))
-        for t in np.linspace(0.0, 1.0, k + 1):
-            x, y = a + t * (b - a)
-            d = _dist_to_boundary(x, y, poly_rt)
-            near = min(near, d)
-            if d > 1e-6 and _winding_inside(x, y, poly_rt) != inclusion:
-                wrong = True
+    wrong, near = _oracle_walk(R, lambda x, y: _dist_to_boundary(x, y, poly_rt),
+                               lambda x, y: _winding_inside(x, y, poly_rt) == inclusion)
     if wrong:
         assert v is not None and v.depth_m >= 0
     if v is not None:
@@ -112,15 +120,8 @@ def test_circle_check_agrees_with_a_dense_point_oracle(radius, centre, inclusion
     c = (float(e[0]), float(n[0]))
     R = np.array(route, dtype=float)
     v = check_route(R, Geofence((zone,)), FRAME)
-    wrong, near = False, math.inf
-    for a, b in zip(R[:-1], R[1:]):
-        k = max(1, int(math.ceil(math.hypot(*(b - a)) / 0.25)))
-        for t in np.linspace(0.0, 1.0, k + 1):
-            x, y = a + t * (b - a)
-            d = math.hypot(x - c[0], y - c[1]) - radius
-            near = min(near, abs(d))
-            if abs(d) > 1e-6 and (d < 0) != inclusion:
-                wrong = True
+    wrong, near = _oracle_walk(R, lambda x, y: abs(math.hypot(x - c[0], y - c[1]) - radius),
+                               lambda x, y: (math.hypot(x - c[0], y - c[1]) < radius) == inclusion)
     if wrong:
         assert v is not None
     if v is not None:
