@@ -305,22 +305,37 @@ REPO = Path(__file__).resolve().parents[1]
 CIRCUIT = REPO / "missions" / "circuit-sharp.waypoints"
 
 
-def _box_fence_items(mission, margin_deg):
-    """Fence items: one inclusion polygon, the drawn waypoints' lat/lon box grown by ``margin_deg``,
-    and the return point; as QGC uploads a fence."""
-    pts = [(it.lat_deg, it.lon_deg) for it in mission.items[1:] if it.has_position]
-    lat, lon = [p[0] for p in pts], [p[1] for p in pts]
-    box = [(min(lat) - margin_deg, min(lon) - margin_deg), (max(lat) + margin_deg, min(lon) - margin_deg),
-           (max(lat) + margin_deg, max(lon) + margin_deg), (min(lat) - margin_deg, max(lon) + margin_deg)]
-    items = [_fence_item(k, 5001, 4, a, o) for k, (a, o) in enumerate(box)]
-    items.append(_fence_item(4, 5000, 0, mission.items[0].lat_deg, mission.items[0].lon_deg))
-    return Mission(items=tuple(items), has_home=False)
-
-
 def _upload_fence(link, fence_items):
     from uavspline.transfer import MISSION_TYPE_FENCE, TransferConfig, upload_mission
 
     assert upload_mission(link, fence_items, TransferConfig(), mission_type=MISSION_TYPE_FENCE).acked
+
+
+def _exclusion_on_the_planned_path(url, held, tmp_path):
+    """Fence items: an exclusion circle on the path ``process --turns inside`` plans for the
+    vehicle's mission ``held`` (a dry run, saved with -o), where it is furthest from the drawn
+    legs (radius 40 % of that distance, at most 15 m): the drawn legs stay clear of it, the
+    smoothed path cannot."""
+    from uavspline.cli import main
+    from uavspline.fidelity import fidelity_frame, mission_fidelity
+
+    planned = tmp_path / "planned.waypoints"
+    assert main(["process", "--connect", url, "--dry-run", "-q", "--turns", "inside", "-o", str(planned),
+                 "--backup", str(tmp_path / "dry-backup.waypoints")]) == 0
+    frame = fidelity_frame(held)
+    f = mission_fidelity(held, read_mission(planned), frame)
+    assert f.excursion_m > 20.0
+    planned.unlink()
+    lat, lon, _ = frame.enu_to_geodetic(np.array([f.excursion_en[0]]), np.array([f.excursion_en[1]]))
+    items = (_fence_item(0, 5004, min(15.0, 0.4 * f.excursion_m), float(lat[0]), float(lon[0])),)
+    return Mission(items=items, has_home=False)
+
+
+def _room_for_everything(mission):
+    """Fence items: an inclusion circle of 20 km around home, and the return point."""
+    h = mission.items[0]
+    return Mission(items=(_fence_item(0, 5003, 20000.0, h.lat_deg, h.lon_deg),
+                          _fence_item(1, 5000, 0, h.lat_deg, h.lon_deg)), has_home=False)
 
 
 def _process_against(url, tmp_path, *extra):
@@ -339,20 +354,22 @@ def test_process_against_the_mavsdk_vehicle_honours_its_fence(tmp_path, capsys):
 
     original = read_mission(CIRCUIT)
     with SimVehicle(mission=original) as sim:
+        fence = _exclusion_on_the_planned_path(sim.client_url, original, tmp_path)
         with connect(sim.client_url) as link:
-            _upload_fence(link, _box_fence_items(original, 0.0002))
-        rc, out = _process_against(sim.client_url, tmp_path)
+            _upload_fence(link, fence)
+        rc, out = _process_against(sim.client_url, tmp_path, "--turns", "inside")
         captured = capsys.readouterr()
         with connect(sim.client_url) as link:
             held = download_mission(link, TransferConfig.fast()).mission
         assert rc == 9, captured.out + captured.err
-        assert "fence on the vehicle: inclusion polygon 0 (fence items 0-3)" in captured.out
+        assert "fence on the vehicle: exclusion circle 0 (fence item 0)" in captured.out
         err = captured.err.strip().splitlines()
-        assert len(err) == 1 and "inclusion polygon 0 (fence items 0-3) of the vehicle's fence" in err[0]
+        assert len(err) == 1 and "enters exclusion circle 0 (fence item 0) of the vehicle's fence" in err[0]
+        assert "the drawn legs stay clear of it" in err[0]
         assert not out.exists() and compare_missions(original, held) == []  # nothing uploaded
-        # a fence with room for the turns: the whole job, and the fence said to be kept
+        # a fence with room for everything: the whole job, and the fence said to be kept
         with connect(sim.client_url) as link:
-            _upload_fence(link, _box_fence_items(original, 0.003))
+            _upload_fence(link, _room_for_everything(original))
         rc, out = _process_against(sim.client_url, tmp_path)
         captured = capsys.readouterr()
         assert rc == 0, captured.out + captured.err
@@ -371,35 +388,17 @@ def test_process_against_arduplane_reads_its_fence_and_refuses_to_cross_it(tmp_p
     with SitlInstance(binary=binary, home=mission_home(original), speedup=SPEEDUP) as s:
         s.upload(original)
         before = s.download()
-        _upload_fence(s.link, _box_fence_items(original, 0.0002))
-        rc, out = _process_against(s.serial1_url, tmp_path)
+        _upload_fence(s.link, _exclusion_on_the_planned_path(s.serial1_url, before, tmp_path))
+        rc, out = _process_against(s.serial1_url, tmp_path, "--turns", "inside")
         captured = capsys.readouterr()
         assert rc == 9, captured.out + captured.err
-        assert "fence on the vehicle: inclusion polygon 0 (fence items 0-3)" in captured.out
+        assert "fence on the vehicle: exclusion circle 0 (fence item 0)" in captured.out
         assert len(captured.err.strip().splitlines()) == 1 and "of the vehicle's fence" in captured.err
         assert not out.exists()
         assert compare_missions(before, s.download(), flavour="ardupilot") == []
-        # room for the turns: smoothed, checked against the same fence read back from ArduPlane
-        _upload_fence(s.link, _box_fence_items(original, 0.003))
+        # room for everything: smoothed, checked against the fence read back from ArduPlane
+        _upload_fence(s.link, _room_for_everything(before))
         rc, out = _process_against(s.serial1_url, tmp_path, "--dry-run")
         captured = capsys.readouterr()
         assert rc == 0, captured.out + captured.err
         assert "geofence: 1 zone(s) of the vehicle's fence" in captured.out and out.exists()
-
-
-def test_the_curve_between_dense_waypoints_is_checked_too():
-    # coarse tolerance: the dense legs cut the curve's arc by metres; an exclusion circle on
-    # the arc where it is furthest from the legs is missed by the dense route, not by the curve
-    m = _mission([(0, 0), (600, 0), (600, 600)])
-    free = smooth_mission(m, LIMITS, tolerance_m=15.0, geofence=Geofence(()))
-    S = free.runs[0].path.samples
-    curve = np.column_stack([S.east_m, S.north_m])
-    idx = free.runs[0].dense.indices
-    from uavspline.fence import _distance_to_segments
-    gap = _distance_to_segments(curve, curve[idx[:-1]], curve[idx[1:]])
-    k = int(np.argmax(gap))
-    assert gap[k] > 4.0
-    zone = _circle_zone(curve[k], 0.5 * gap[k], False)
-    assert check_route(curve[idx], Geofence((zone,)), FRAME) is None  # the dense legs pass it
-    with pytest.raises(GeofenceError, match="the smoothed path enters exclusion circle 0"):
-        smooth_mission(m, LIMITS, tolerance_m=15.0, geofence=Geofence((zone,), "test fence"))

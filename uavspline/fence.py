@@ -563,13 +563,14 @@ def _positions_en(mission, frame) -> np.ndarray:
 
 
 def _curve_segments_near(curve: np.ndarray, dense, zl: list) -> np.ndarray:
-    """The curve's sample segments that could break a zone although the dense legs do not.
+    """The curve's sample segments that could break a zone although the chords between the
+    curve's points at the dense waypoints do not.
 
-    The curve between two written vertices (samples ``dense.indices[j]`` and ``[j+1]``) stays
-    within ``deviation_h_max_m`` of their chord, so within ``deviation + L/2`` of the vertex it
-    starts at (L the chord's length): when that vertex is further than this (+ 0.5 m) from every
-    zone's boundary, the piece cannot reach a boundary and lies on the vertex's side, which the
-    dense route check has judged. Only the other pieces are tested sample by sample.
+    The curve between two such points (samples ``dense.indices[j]`` and ``[j+1]``) stays within
+    ``deviation_h_max_m`` of their chord, so within ``deviation + L/2`` of the point it starts at
+    (L the chord's length): when that point is further than this (+ 0.5 m) from every zone's
+    boundary, the piece cannot reach a boundary and lies on the point's side, which the check of
+    those chords has judged. Only the other pieces are tested sample by sample.
     """
     idx = np.asarray(dense.indices, dtype=int)
     if idx.size < 2:
@@ -610,12 +611,15 @@ def path_violation(result, fence: Geofence, step_m: float = CURVE_STEP_M) -> tup
             continue
         S = rr.path.samples
         curve = np.column_stack([S.east_m, S.north_m])
+        # the curve's points at the dense waypoints (where the waypoints were before placement
+        # moved them inward), then the pieces between them that come near a boundary
+        v = check_route(curve[np.asarray(rr.dense.indices, dtype=int)], fence, zones_local=zl, step_m=step_m)
         segs = _curve_segments_near(curve, rr.dense, zl)
-        if segs.size:
+        if v is None and segs.size:
             v = check_route(curve, fence, zones_local=zl, step_m=step_m, segments=segs)
-            if v is not None:
-                found.append(("curve", v, -1))
-                break
+        if v is not None:
+            found.append(("curve", v, -1))
+            break
     for i in loiters:
         v = check_route(_loiter_circle(result.mission.items[i], frame), fence, zones_local=zl, step_m=step_m)
         if v is not None:

@@ -9,6 +9,9 @@ The flag names are the CLI's one vocabulary for a limit, shared with ``fly`` and
 :data:`PARAMS` gives the autopilot parameters beside each in every help (the same names
 :data:`uavspline.limits.PARAM_NAMES` reads; a test keeps the two in step). Kept as text here, not
 imported from ``limits``, so that building the parser loads no numpy.
+
+``--airframe FILE`` (how the airframe really turns, :mod:`uavspline.airframe`): the Limits are
+planned for it, else for :data:`uavspline.airframe.DEFAULT_AIRFRAME`.
 """
 from __future__ import annotations
 
@@ -85,6 +88,9 @@ def add_limits_arguments(parser: argparse.ArgumentParser) -> None:
                    help=param_help("--navl1-period", "L1 period (default 17): sets the guidance lead"))
     g.add_argument("--navl1-damping", type=float, metavar="X",
                    help=param_help("--navl1-damping", "L1 damping (default 0.75)"))
+    g.add_argument("--airframe", metavar="FILE",
+                   help="how the airframe really turns, fitted on its logs by 'uavspline limits LOG -o FILE' "
+                        "(default: the ArduPlane SITL plane model's factors, printed with the limits)")
     g.add_argument("--no-lead", dest="lead", action="store_false",
                    help="dense waypoints get half their spacing as acceptance radius instead of the "
                         "guidance lead (ArduPlane then flies outside curves, up to tens of metres)")
@@ -104,12 +110,26 @@ def limits_from_args(args: argparse.Namespace):
     from uavspline.limits import Limits, read_param_file
 
     params = read_param_file(args.params) if getattr(args, "params", None) else {}
-    return Limits.from_params(params, **limit_overrides(args))
+    return Limits.from_params(params, **limit_overrides(args)).with_airframe(airframe_from_args(args))
 
 
 def limit_overrides(args: argparse.Namespace) -> dict:
     """The Limits fields given as arguments (None where not given)."""
     return {field: getattr(args, dest, None) for dest, field in _FIELDS.items()}
+
+
+def airframe_from_args(args: argparse.Namespace):
+    """The :class:`~uavspline.airframe.Airframe` of ``--airframe FILE``, else the default one.
+
+    Raises
+    ------
+    AirframeFileError
+        A malformed airframe file.
+    """
+    from uavspline.airframe import DEFAULT_AIRFRAME, read_airframe
+
+    path = getattr(args, "airframe", None)
+    return read_airframe(path) if path else DEFAULT_AIRFRAME
 
 
 def describe_limits(limits, args: argparse.Namespace | None = None) -> list[str]:

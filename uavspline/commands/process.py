@@ -16,7 +16,7 @@ from uavspline.commands._link import (
     print_outcome_banner,
     progress_factory,
 )
-from uavspline.commands._limits_args import add_limits_arguments, limit_overrides
+from uavspline.commands._limits_args import add_limits_arguments, airframe_from_args, limit_overrides
 from uavspline.commands.smooth import add_turns_argument
 from uavspline.commands.upload import add_safety_args
 
@@ -130,7 +130,8 @@ def run(args: argparse.Namespace) -> int:
         params = read_params(link, timeout_s=max(0.5, cfg.reply_timeout_s), retries=2)
         if file_params:
             log(f"      {args.params} overrides the vehicle's values for {len(file_params)} parameters")
-        limits = Limits.from_params({**params.values, **file_params}, **overrides)
+        limits = Limits.from_params({**params.values, **file_params}, **overrides).with_airframe(
+            airframe_from_args(args))
         for line in limits.describe():
             log("      " + line)
         log("2/5 download + 3/5 backup")
