@@ -386,6 +386,7 @@ def test_process_against_arduplane_reads_its_fence_and_refuses_to_cross_it(tmp_p
     binary = require_sitl()
     original = read_mission(CIRCUIT)
     with SitlInstance(binary=binary, home=mission_home(original), speedup=SPEEDUP) as s:
+        s.wait_home()  # item 0 is ArduPlane's home from its GPS fix on, as process will see it
         s.upload(original)
         before = s.download()
         _upload_fence(s.link, _exclusion_on_the_planned_path(s.serial1_url, before, tmp_path))

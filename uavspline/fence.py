@@ -510,9 +510,11 @@ def flown_route(mission) -> tuple[list, list]:
     """The polylines the vehicle flies through ``mission``'s items, as item indices.
 
     Returns ``(routes, loiters)``: ``routes`` a list of index lists (the positioned nav items
-    in order, starting at home when the mission starts with a takeoff; each DO_JUMP with a
-    non-zero repeat adds the leg from the nav item before it to its target); ``loiters`` the
-    indices of loiter items (flown as circles around their position).
+    in order, starting at home when the mission starts with a takeoff, whose own lat/lon
+    ArduPlane does not fly to: it climbs out from where it stands, as the fidelity's drawn
+    route has it; each DO_JUMP with a non-zero repeat adds the leg from the nav item before it
+    to its target); ``loiters`` the indices of loiter items (flown as circles around their
+    position).
     """
     from uavspline.mission import DO_JUMP, NAV_TAKEOFF, NAV_VTOL_TAKEOFF
 
@@ -528,7 +530,7 @@ def flown_route(mission) -> tuple[list, list]:
     extra = []
     for i in range(first, len(items)):
         it = items[i]
-        if it.is_nav and it.has_position:
+        if it.is_nav and it.has_position and it.command != NAV_TAKEOFF:
             route.append(i)
             if it.command in LOITER_RADIUS_PARAM:
                 loiters.append(i)
