@@ -9,9 +9,11 @@ Pure: no I/O, no printing. The CLI writes files and prints the summary.
 """
 from __future__ import annotations
 
+import dataclasses
 import functools
 import gc
 import math
+import time
 from dataclasses import dataclass, field
 from itertools import chain
 from typing import Any, Iterable, Sequence
@@ -44,6 +46,11 @@ COARSEST_TOLERANCE_TURN_RADII = 0.5
 JUMP_TANGENTS = True
 #: ArduPlane stores the acceptance radius (param2) as a whole number of metres in one byte.
 ACCEPTANCE_MAX_M = 255
+#: The curvature that sets a dense waypoint's inward offset is read this far back along the
+#: path (uavspline.placement.place_waypoints).
+PLACEMENT_LAG_M = 0.0
+#: ... and the smallest curvature within this many acceptance radii either side is used.
+PLACEMENT_WINDOW_LEADS = 1.0
 
 
 @dataclass(frozen=True)
@@ -177,6 +184,12 @@ def _limit_values(limits) -> dict:
         "climb_rad": math.radians(get("climb_angle_max_deg")),
         "sink_rad": math.radians(get("sink_angle_max_deg")),
         "guidance_lead_m": get("guidance_lead_m", default=0.0),
+        # the airframe and ArduPlane's L1 guidance, for the waypoint placement
+        "bank_max_deg": get("bank_max_deg", default=45.0),
+        "turn_efficiency": get("turn_efficiency", default=1.0),
+        "turn_speed_ratio": get("turn_speed_ratio", default=1.0),
+        "navl1_period_s": get("navl1_period_s", default=17.0),
+        "navl1_damping": get("navl1_damping", default=0.75),
     }
 
 
@@ -220,13 +233,13 @@ def _without_gc(fn):
     return wrapper
 
 
-@_without_gc
 def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items: int = 700,
                    pins: Iterable[int] = (), max_deviation_m: float | None = None,
                    strict: bool = False, *, tolerance_v_m: float | None = None,
                    min_spacing_m: float | None = None,
                    max_spacing_m: float = DEFAULT_MAX_SPACING_M,
-                   lead: bool = True, turns: str = "fidelity") -> SmoothMissionResult:
+                   lead: bool = True, turns: str = "fidelity", place: bool = True,
+                   geofence=None, max_excursion_m: float | None = None) -> SmoothMissionResult:
     """Make a mission flyable: smooth every run of plain waypoints and densify it.
 
     Parameters
@@ -244,24 +257,46 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
     pins : iterable of int
         Seqs of waypoints to keep exactly (run ends).
     max_deviation_m : float, optional
-        Fail when the curve must leave the original legs by more than this.
+        Fail when the curve must leave the original legs by more than this, per corner: the
+        larger of the corner's waypoint's distance to the curve and the curve's distance (near
+        that corner) to the two legs that meet there (``corner_deviation_m`` of the report).
+    max_excursion_m : float, optional
+        Fail when the smoothed mission leaves the drawn legs by more than this: the excursion of
+        :mod:`uavspline.fidelity` (the dense route's largest distance to the whole drawn route,
+        home after a takeoff included). On the smoothed runs it is at most the per-corner
+        deviation plus the tolerance (the nearest drawn leg is no further than the adjacent
+        ones, and the dense route keeps within the tolerance of the curve); it also covers
+        the legs between anchors. When the U-turns flown outside break it (or the geofence),
+        they are flown inside instead where that keeps to both, with a warning.
     strict : bool
         Make climb/descent angles beyond the limits an error.
     tolerance_v_m, min_spacing_m, max_spacing_m : float, optional
         Vertical tolerance; leg length bounds (defaults: 3 autopilot updates of flight at
         ground speed, at least 2 m; 2000 m).
-    turns : {"outside", "inside"}
-        ``"outside"`` (default): a U-turn too tight for the turn radius (two corners turning
-        the same way joined by a short leg, which the inside solution would cut across) is
-        flown as a bulb beyond the legs, through the lane ends along the lanes
-        (:mod:`uavspline.turns`); ``"inside"``: the curve always stays inside the hull of
-        the waypoints.
+    turns : {"fidelity", "outside", "inside"}
+        ``"fidelity"`` (default): every turn planned at the turn radius to keep to the drawn
+        mission (:mod:`uavspline.turnplan`: corners inside within 15 m of the waypoint, else a
+        tight turn beyond it; circuit U-turns as racetracks; survey lanes end to end with the
+        turns outside; the first leg after a takeoff entered along it) and the B-spline laid on
+        that plan (:mod:`uavspline.arcs`). The segment method: ``"outside"``, a U-turn too
+        tight for the turn radius is flown as a bulb beyond the legs (:mod:`uavspline.turns`);
+        ``"inside"``, the curve always stays inside the hull of the waypoints.
     lead : bool
         On ArduPilot missions (with a home item), give the dense waypoints an acceptance
         radius (param2) of ``limits.guidance_lead_m``, so ArduPlane's L1 guidance tracks a leg
         that far ahead and follows the curve instead of settling outside it; DO items then
         follow the dense waypoint that lead beyond their corner, so they still run when the
         aircraft is at the corner. False: half the spacing (no lead).
+    place : bool
+        With the lead: move the dense waypoints of curved stretches inward by the offset
+        ArduPlane's L1 guidance flies outside them (:mod:`uavspline.placement`, for the limits'
+        airframe), so the track flown, not the waypoint polygon, lies on the path. The report's
+        ``placement`` says by how much.
+    geofence : Geofence, optional
+        Zones the smoothed path must respect (:mod:`uavspline.fence`): the dense route and
+        the curve, sampled at most 10 m apart, inside every inclusion zone and outside every
+        exclusion zone. Default: the mission's own (a ``.plan``'s ``geoFence``), if any; an
+        empty ``Geofence()`` checks nothing.
 
     Returns
     -------
@@ -274,9 +309,89 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
     InputError
         Invalid arguments (tolerance, pins, limits).
     InfeasibleError
-        ``max_deviation_m`` exceeded, ``strict`` and a grade beyond the limits, or
+        ``max_deviation_m`` or ``max_excursion_m`` exceeded, ``strict`` and a grade beyond the limits, or
         ``max_items`` unreachable even at the coarsest tolerance.
+    GeofenceError
+        The smoothed path leaves an inclusion zone or enters an exclusion zone of ``geofence``
+        (an :class:`InfeasibleError` with its own exit code).
     """
+    from uavspline.fence import GeofenceError, check_smoothed, fence_of_mission
+
+    fence = fence_of_mission(mission) if geofence is None else geofence
+    if max_excursion_m is not None and not (math.isfinite(max_excursion_m) and max_excursion_m > 0):
+        raise InputError(f"max_excursion_m must be a positive number of metres, got {max_excursion_m}")
+    args = (mission, limits, tolerance_m, max_items, pins, max_deviation_m, strict, tolerance_v_m,
+            min_spacing_m, max_spacing_m, lead, place)
+    result = _smooth_mission(*args, turns)
+    if not fence and max_excursion_m is None:
+        return result
+    t0 = time.perf_counter()
+
+    def check(r) -> None:
+        check_smoothed(r, fence)
+        if max_excursion_m is not None:
+            _check_excursion(r, max_excursion_m)
+
+    try:
+        check(result)
+    except InfeasibleError as exc:
+        if turns == "inside" or (turns == "outside" and not result.report.get("outside_turns")):
+            raise
+        # the U-turns flown outside the lanes are what breaks the limit: fly them the other
+        # way, inside the waypoints' hull, if that keeps to it
+        inside = _smooth_mission(*args, "inside")
+        try:
+            check(inside)
+        except InfeasibleError as exc_in:
+            suffix = (f" (with the U-turns flown inside the lanes, as --turns inside; flown outside, "
+                      f"near seq {exc.seq})")
+            if isinstance(exc_in, GeofenceError):
+                raise GeofenceError(exc_in.message + suffix, seq=exc_in.seq, zone=exc_in.zone) from None
+            raise InfeasibleError(exc_in.message + suffix, seq=exc_in.seq) from None
+        what = (f"the path left {exc.zone.name} near seq {exc.seq}" if isinstance(exc, GeofenceError)
+                else exc.message)
+        note = f"the U-turns are flown inside the lanes (as --turns inside): flown outside, {what}"
+        result = dataclasses.replace(inside, warnings=inside.warnings + (note,),
+                                     report=dict(inside.report, turns_forced="inside"))
+    if fence:
+        result.report["geofence"] = {"source": fence.source, "zones": [z.name for z in fence.zones],
+                                     "inside": True, "turns": result.report.get("turns")}
+    result.timings_s["constraints"] = time.perf_counter() - t0
+    return result
+
+
+def _check_excursion(result, max_excursion_m: float) -> None:
+    """Raise :class:`InfeasibleError` when the smoothed mission leaves the drawn route by more
+    than ``max_excursion_m`` (the excursion of :mod:`uavspline.fidelity`: the largest distance
+    from the dense route, sampled every 2.5 m, to the drawn route's polyline); record it in the
+    report (``max_excursion``); it is :attr:`SmoothMissionResult.fidelity`'s, in the mission frame."""
+    from uavspline.fidelity import drawn_route
+
+    radius = result.report["limits"]["turn_radius_m"]
+    f = result.fidelity  # the one smooth prints and reports (computed once)
+    if f is None:
+        return  # nothing positioned: no path to leave the legs
+    frame = result.frame
+    result.report["max_excursion"] = {"limit_m": float(max_excursion_m), "excursion_m": f.excursion_m,
+                                      "excursion_turn_radii": f.excursion_turn_radii}
+    if f.excursion_m <= max_excursion_m:
+        return
+    route = drawn_route(result.original, frame)
+    at = np.asarray(f.excursion_en, dtype=float)
+    cand = np.arange(1 if route.from_home and len(route) > 1 else 0, len(route))
+    k = cand[int(np.argmin(np.hypot(*(route.points_en[cand] - at).T)))]
+    seq = int(route.seq[k])
+    lat, lon, _ = frame.enu_to_geodetic(np.array([at[0]]), np.array([at[1]]), np.zeros(1))
+    raise InfeasibleError(
+        f"seq {seq}: the smoothed path leaves the drawn legs by {f.excursion_m:.1f} m near "
+        f"{float(lat[0]):.6f}, {float(lon[0]):.6f} (--max-excursion {max_excursion_m:g} m) with a turn "
+        f"radius of {radius:.1f} m", seq=seq)
+
+
+@_without_gc
+def _smooth_mission(mission, limits, tolerance_m, max_items, pins, max_deviation_m, strict, tolerance_v_m,
+                    min_spacing_m, max_spacing_m, lead, place, turns) -> SmoothMissionResult:
+    """:func:`smooth_mission` without the geofence."""
     from uavspline.geo import frame_for_mission
     from uavspline.path import _Laps
     from uavspline.validate import validate_mission
@@ -429,12 +544,23 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
     # --- dense items and reassembly
     lead_m = lim["guidance_lead_m"] if (lead and mission.has_home) else 0.0
     lead_acc = float(np.clip(round(lead_m), 1, ACCEPTANCE_MAX_M)) if lead_m > 0 else None
+    guidance = None
+    if place and lead_acc is not None:
+        from uavspline.placement import GuidanceModel
+
+        guidance = GuidanceModel(ground_speed_m_s=lim["turn_speed_ratio"] * lim["airspeed_m_s"],
+                                 navl1_period_s=lim["navl1_period_s"], navl1_damping=lim["navl1_damping"],
+                                 acceptance_m=lead_acc, turn_efficiency=lim["turn_efficiency"])
+        # (no roll cap: the planned turns are flown below the limit, and bank_max_deg may be a
+        # planning bank below the vehicle's ROLL_LIMIT_DEG)
+    offsets_max = 0.0
     dense_runs = []
     run_results = []
     # a dense waypoint's latitude and longitude depend only on its east/north (its sample's):
     # for long runs they are projected in a worker thread (PROJ releases the GIL) while the
     # altitudes are found on the vertical curve
-    projected = _project_in_background(built, dens, frame)
+    # (not when the waypoints are moved after sampling: they are projected where they end up)
+    projected = _project_in_background(built, dens, frame) if guidance is None else {}
     for r_i, ((run, seqs, pts, path), d) in enumerate(zip(built, dens)):
         if path is None:
             dense_runs.append(DenseRun(items=[items[i] for i in run.interior],
@@ -442,6 +568,12 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
             run_results.append(RunResult(run, seqs[0], seqs[-1], seqs, None, None, np.empty((0, 3))))
             continue
         enu = path.at_samples(d.indices[1:-1]) if d.count else np.empty((0, 3))
+        if guidance is not None and d.count:
+            from uavspline.placement import place_waypoints
+
+            enu, off = place_waypoints(path.samples, d.indices, enu, guidance, lag_m=PLACEMENT_LAG_M,
+                                       window_m=PLACEMENT_WINDOW_LEADS * lead_acc)
+            offsets_max = max(offsets_max, float(off.max(initial=0.0)))
         if r_i in projected and np.all(np.isfinite(enu[:, 2])):
             lat, lon, _ = projected[r_i].result()
             alt = enu[:, 2] + frame.alt0_m  # as enu_to_geodetic makes it
@@ -493,6 +625,12 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
     report = _report(mission, new, split, final_runs, frame, lim, tol_h, tol_v, factor, max_items,
                      min_spacing_m, max_spacing_m, grade_rows)
     report["turns"] = turns
+    report["limits"]["turn_radius_source"] = getattr(limits, "turn_radius_source", "argument")
+    report["placement"] = None if guidance is None else {
+        "model": "ArduPlane L1 steady turn (uavspline.placement)", "acceptance_m": lead_acc,
+        "ground_speed_m_s": guidance.ground_speed_m_s, "turn_efficiency": guidance.turn_efficiency,
+        "l1_distance_m": guidance.l1_m, "lag_m": PLACEMENT_LAG_M,
+        "window_m": PLACEMENT_WINDOW_LEADS * lead_acc, "offset_max_m": offsets_max}
     report["outside_turns"] = _outside_turns_report(final_runs)
     report["outside_excursion_max_m"] = max((t["excursion_m"] for t in report["outside_turns"]), default=0.0)
     lap("report")
