@@ -47,9 +47,9 @@ NOT_YET = {
     "circuit-sharp.waypoints": _FIDELITY_LAG.format(7.4),
     "climb-steps.waypoints": _FIDELITY_LAG.format(5.4),
     "survey-short-lanes.waypoints": _FIDELITY_LAG.format(8.5),
-    "CMAC-grid.waypoints": _FIDELITY_LAG.format(7.5),
-    "Dalby-OBC2016.waypoints": _FIDELITY_LAG.format(5.5),
-    "flaps.waypoints": _FIDELITY_LAG.format(7.1),
+    "CMAC-grid.waypoints": _FIDELITY_LAG.format(8.0),
+    "Dalby-OBC2016.waypoints": _FIDELITY_LAG.format(6.0),
+    "flaps.waypoints": _FIDELITY_LAG.format(8.6),
 }
 
 
