@@ -267,7 +267,7 @@ def test_bash_completion_offers_commands_options_choices_and_files(bash_completi
     assert set(_complete(bash_completion, "uavspline", "")) >= set(COMMANDS)
     assert _complete(bash_completion, "uavspline", "lo") == ["logcheck"]
     assert _complete(bash_completion, "uavspline", "smooth", "--tu") == ["--turns"]
-    assert _complete(bash_completion, "uavspline", "smooth", "m.plan", "--turns", "") == ["outside", "inside"]
+    assert _complete(bash_completion, "uavspline", "smooth", "m.plan", "--turns", "") == ["fidelity", "outside", "inside"]
     assert set(_complete(bash_completion, "uavspline", "fly", "--ro")) == {"--roll-limit", "--roll-rate"}
     assert _complete(bash_completion, "uavspline", "smooth", "--airspeed", "") == []  # a number
     assert _complete(bash_completion, "uavspline", "smooth", "missions/circuit-sh") == [
