@@ -61,13 +61,13 @@ def test_max_excursion_refuses_exactly_beyond_the_oracle():
 @pytest.mark.skipif(not CIRCUIT.exists(), reason="bundled sample missions absent")
 def test_outside_u_turns_beyond_the_excursion_are_flown_inside():
     m = read_mission(CIRCUIT)
-    out = smooth_mission(m, LIMITS)
+    out = smooth_mission(m, LIMITS, turns="outside")  # the segment method's U-turn bulbs
     assert out.report["outside_turns"]
     e_out = _oracle_excursion(m, out.mission)
     e_in = _oracle_excursion(m, smooth_mission(m, LIMITS, turns="inside").mission)
     assert e_in + 10 < e_out
     limit = 0.5 * (e_in + e_out)
-    r = smooth_mission(m, LIMITS, max_excursion_m=limit)
+    r = smooth_mission(m, LIMITS, max_excursion_m=limit, turns="outside")
     assert r.report["turns"] == "inside" and r.report["turns_forced"] == "inside"
     assert any("U-turns are flown inside" in w for w in r.warnings)
     assert _oracle_excursion(m, r.mission) <= limit

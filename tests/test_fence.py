@@ -226,18 +226,23 @@ LIMITS = Limits.from_params({}, airspeed_m_s=22.0)
 def test_corner_cut_through_an_exclusion_zone_is_refused_naming_seq_and_zone():
     # a right-angle corner at seq 2; an exclusion circle inside it, 21 m from each leg: the
     # drawn legs pass it, the curve cutting the corner goes through it
+    # (the segment method's curve, which cuts the corner; the fidelity turns fly it beyond)
     m = _mission([(0, 0), (600, 0), (600, 600)])
     zone = _circle_zone((570, 30), 12, False)
     with pytest.raises(GeofenceError) as ei:
-        smooth_mission(m, LIMITS, geofence=Geofence((zone,), "test fence"))
+        smooth_mission(m, LIMITS, geofence=Geofence((zone,), "test fence"), turns="outside")
     e = ei.value
     assert e.seq == 2 and e.zone == zone and e.exit_code == 9
     assert str(e).startswith("seq 2: the smoothed ") and "enters exclusion circle 0 of test fence" in str(e)
     assert "the drawn legs stay clear of it" in str(e) and "\n" not in str(e)
     # without the fence the same mission smooths, and its curve does cross the circle
-    ok = smooth_mission(m, LIMITS, geofence=Geofence(()))
+    ok = smooth_mission(m, LIMITS, geofence=Geofence(()), turns="outside")
     S = ok.runs[0].path.samples
     assert np.min(np.hypot(S.east_m - 570, S.north_m - 30)) < 12
+    # the fidelity turns (the default) pass the corner and turn beyond it: clear of the zone
+    fid = smooth_mission(m, LIMITS, geofence=Geofence((zone,), "test fence"))
+    S = fid.runs[0].path.samples
+    assert np.min(np.hypot(S.east_m - 570, S.north_m - 30)) > 12
 
 
 def test_path_inside_an_inclusion_zone_passes_and_the_report_says_so():
@@ -245,7 +250,7 @@ def test_path_inside_an_inclusion_zone_passes_and_the_report_says_so():
     zone = _circle_zone((300, 300), 1000, True)
     r = smooth_mission(m, LIMITS, geofence=Geofence((zone,), "test fence"))
     assert r.report["geofence"] == {"source": "test fence", "zones": ["inclusion circle 0"], "inside": True,
-                                    "turns": "outside"}
+                                    "turns": "fidelity"}
     # the oracle: every sampled point of the curve and every dense waypoint inside the circle
     S = r.runs[0].path.samples
     assert np.max(np.hypot(S.east_m - 300, S.north_m - 300)) < 1000
@@ -261,11 +266,12 @@ def test_drawn_legs_that_break_the_fence_are_said_to():
 def test_u_turns_that_leave_the_fence_are_flown_inside_instead():
     # two lanes 40 m apart: the outside U-turn bulbs far beyond the lane ends; an inclusion
     # square 60 m around the lanes' hull leaves no room for them, the inside turn fits
+    # (the segment method's bulbs)
     m = _mission([(0, 0), (800, 0), (800, 40), (0, 40), (0, 80), (800, 80)])
-    free = smooth_mission(m, LIMITS, geofence=Geofence(()))
+    free = smooth_mission(m, LIMITS, geofence=Geofence(()), turns="outside")
     assert free.report["outside_turns"]
     sq = [(-60, -60), (860, -60), (860, 140), (-60, 140)]
-    r = smooth_mission(m, LIMITS, geofence=Geofence((_zone_en(sq, True),), "test fence"))
+    r = smooth_mission(m, LIMITS, geofence=Geofence((_zone_en(sq, True),), "test fence"), turns="outside")
     assert r.report["turns"] == "inside" and r.report["geofence"]["inside"]
     assert any("U-turns are flown inside" in w for w in r.warnings)
     for rr in r.runs:
