@@ -111,3 +111,23 @@ def test_cli_max_excursion_exit_code_and_nothing_written(tmp_path, capsys):
     # the old per-corner flag still refuses the same mission
     rc = main(["smooth", str(CIRCUIT), "-o", str(out), "--airspeed", "22", "--max-deviation", "10", "-q"])
     assert rc == 4 and not out.exists()
+
+
+def test_process_max_excursion_uploads_nothing(tmp_path, capsys):
+    from uavspline.cli import main
+    from uavspline.link import connect
+    from uavspline.sim import SimVehicle
+    from uavspline.transfer import TransferConfig, compare_missions, download_mission
+
+    if not CIRCUIT.exists():
+        pytest.skip("bundled sample missions absent")
+    original = read_mission(CIRCUIT)
+    out = tmp_path / "s.waypoints"
+    with SimVehicle(mission=original) as sim:
+        rc = main(["process", "--connect", sim.client_url, "--max-excursion", "10", "-o", str(out),
+                   "--backup", str(tmp_path / "b.waypoints")])
+        with connect(sim.client_url) as link:
+            held = download_mission(link, TransferConfig.fast()).mission
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 4 and len(err) == 1 and "--max-excursion 10 m" in err[0]
+    assert not out.exists() and compare_missions(original, held) == []

@@ -403,3 +403,60 @@ def test_process_against_arduplane_reads_its_fence_and_refuses_to_cross_it(tmp_p
         captured = capsys.readouterr()
         assert rc == 0, captured.out + captured.err
         assert "geofence: 1 zone(s) of the vehicle's fence" in captured.out and out.exists()
+
+
+# --- end to end: smooth_mission's verdict against the oracle on what it returns ------------------
+
+def _oracle_violates(result, zones_en, graze_m=0.3):
+    """(violates, grazes): walk the dense route (home first after a takeoff, the takeoff's own
+    position skipped) and every run's curve samples every 0.25 m, each point against each
+    circle ``(centre, r, inclusion)`` on its own."""
+    from uavspline.fence import _positions_en, flown_route
+
+    en = _positions_en(result.mission, result.frame)
+    polylines = [en[r] for r in flown_route(result.mission)[0]]
+    polylines += [np.column_stack([rr.path.samples.east_m, rr.path.samples.north_m])
+                  for rr in result.runs if rr.path is not None]
+    bad, graze = False, False
+    for (cx, cy), r, inclusion in zones_en:
+        for R in polylines:
+            w, near = _oracle_walk(R, lambda x, y: abs(math.hypot(x - cx, y - cy) - r),
+                                   lambda x, y: (math.hypot(x - cx, y - cy) < r) == inclusion)
+            bad |= w
+            graze |= near < graze_m
+    return bad, graze
+
+
+_leg = st.tuples(st.floats(150, 700), st.floats(-2.6, 2.6))
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.lists(_leg, min_size=2, max_size=5), st.lists(
+    st.tuples(st.floats(0, 1), st.floats(-60, 60), st.floats(5, 40), st.booleans()), min_size=1, max_size=3))
+def test_smooth_mission_refuses_exactly_the_paths_the_oracle_sees_break_the_fence(legs, circles):
+    pts, heading, p = [(0.0, 0.0)], 0.0, np.zeros(2)
+    for length, turn in legs:
+        heading += turn
+        p = p + length * np.array([math.cos(heading), math.sin(heading)])
+        pts.append(tuple(p))
+    m = _mission(pts)
+    free = smooth_mission(m, LIMITS, geofence=Geofence(()))
+    S = free.runs[0].path.samples
+    zones, zones_en = [], []
+    for k, (where, off, r, inclusion) in enumerate(circles):
+        # circles near the free path: centred on it (or off it by up to 60 m)
+        i = int(where * (S.s_m.size - 1))
+        c = np.array([S.east_m[i], S.north_m[i] + off])
+        if inclusion:
+            r = 3000.0 + 10 * r  # an inclusion circle: big, around most of it
+        zones.append(_circle_zone(c, r, inclusion, k))
+        zones_en.append(((c[0], c[1]), r, inclusion))
+    fence = Geofence(tuple(zones), "test fence")
+    try:
+        r = smooth_mission(m, LIMITS, geofence=fence)
+    except GeofenceError:
+        bad, graze = _oracle_violates(free, zones_en)
+        assert bad or graze  # the path as smoothed (outside turns) does break it
+        return
+    bad, graze = _oracle_violates(r, zones_en)
+    assert not bad  # never a path that breaks the fence
