@@ -228,7 +228,8 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
                    strict: bool = False, *, tolerance_v_m: float | None = None,
                    min_spacing_m: float | None = None,
                    max_spacing_m: float = DEFAULT_MAX_SPACING_M,
-                   lead: bool = True, turns: str = "outside", place: bool = True) -> SmoothMissionResult:
+                   lead: bool = True, turns: str = "outside", place: bool = True,
+                   lane_order: str = "as-drawn") -> SmoothMissionResult:
     """Make a mission flyable: smooth every run of plain waypoints and densify it.
 
     Parameters
@@ -269,6 +270,11 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
         ArduPlane's L1 guidance flies outside them (:mod:`uavspline.placement`, for the limits'
         airframe), so the track flown, not the waypoint polygon, lies on the path. The report's
         ``placement`` says by how much.
+    lane_order : {"as-drawn", "alternate", "shortest"}
+        Survey lanes flown in another order before smoothing (:func:`lane_order_stage`,
+        :mod:`uavspline.lanes`); the result's ``original`` is then the reordered mission (the
+        one smoothed and scored) and the report's ``lane_order`` says which order each lane
+        set was flown in, and the length of each order at the turn radius.
 
     Returns
     -------
@@ -304,6 +310,7 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
     if max_deviation_m is not None and not (math.isfinite(max_deviation_m) and max_deviation_m > 0):
         raise InputError(f"max_deviation_m must be a positive number of metres, got {max_deviation_m}")
     lim = _limit_values(limits)
+    mission, lanes = lane_order_stage(mission, lim["turn_radius_m"], lane_order)
     if min_spacing_m is None:
         min_spacing_m = max(MIN_SPACING_FLOOR_M, MIN_LEG_UPDATES * NAV_UPDATE_PERIOD_S * lim["ground_speed_m_s"])
     if not (0 <= min_spacing_m < max_spacing_m):
@@ -516,6 +523,7 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
     report = _report(mission, new, split, final_runs, frame, lim, tol_h, tol_v, factor, max_items,
                      min_spacing_m, max_spacing_m, grade_rows)
     report["turns"] = turns
+    report["lane_order"] = {"requested": lane_order, "sets": None} if lanes is None else lanes.to_dict()
     report["limits"]["turn_radius_source"] = getattr(limits, "turn_radius_source", "argument")
     report["placement"] = None if guidance is None else {
         "model": "ArduPlane L1 steady turn (uavspline.placement)", "acceptance_m": lead_acc,
@@ -528,6 +536,20 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
     return SmoothMissionResult(mission=new, original=mission, runs=tuple(final_runs), split=split, frame=frame,
                                tolerance_m=tol_h * factor, warnings=tuple(warnings), report=report,
                                timings_s=timings)
+
+
+def lane_order_stage(mission: Mission, turn_radius_m: float, lane_order: str = "as-drawn"):
+    """The mission with its survey lanes in ``lane_order`` (a mission → mission stage before the
+    smoothing, :func:`uavspline.lanes.order_lanes`), and the :class:`~uavspline.lanes.LaneOrderResult`
+    (None for ``"as-drawn"``: lanes are then not even looked for)."""
+    from uavspline.lanes import LANE_ORDERS, order_lanes
+
+    if lane_order not in LANE_ORDERS:
+        raise InputError(f"lane_order must be one of {LANE_ORDERS}, got {lane_order!r}")
+    if lane_order == "as-drawn":
+        return mission, None
+    result = order_lanes(mission, turn_radius_m, lane_order)
+    return result.mission, result
 
 
 #: Runs with at least this many dense waypoints project them in a worker thread.

@@ -17,7 +17,7 @@ from uavspline.commands._link import (
     progress_factory,
 )
 from uavspline.commands._limits_args import add_limits_arguments, airframe_from_args, limit_overrides
-from uavspline.commands.smooth import add_turns_argument
+from uavspline.commands.smooth import add_lane_order_argument, add_turns_argument
 from uavspline.commands.upload import add_safety_args
 
 HELP = "smooth the vehicle's mission in place: download, backup, smooth, upload, verify"
@@ -54,6 +54,7 @@ def register(subparsers) -> None:
                    help="fail (uploading nothing) if the path must leave the legs by more than this")
     s.add_argument("--strict", action="store_true", help="climb/descent angles beyond the limits are an error")
     add_turns_argument(s)
+    add_lane_order_argument(s)
     p.add_argument("-o", "--output", metavar="FILE", help="also save the smoothed mission here")
     p.add_argument("--dry-run", action="store_true",
                    help="download, backup and smooth, but upload nothing")
@@ -70,7 +71,8 @@ def smooth_step(mission, limits, args, max_items):
         return smooth_mission(mission, limits, tolerance_m=args.tolerance, max_items=max_items,
                               pins=args.pin, max_deviation_m=args.max_deviation, strict=args.strict,
                               lead=getattr(args, "lead", True),
-                              turns=getattr(args, "turns", "outside"))
+                              turns=getattr(args, "turns", "outside"),
+                              lane_order=getattr(args, "lane_order", "as-drawn"))
     except ImportError as exc:  # a partial build without the smoothing core
         raise UavsplineError(f"smoothing is not available in this build: {exc}") from None
 

@@ -48,6 +48,7 @@ def register(subparsers) -> None:
                    help="fail if the path must leave the original legs by more than M metres")
     p.add_argument("--strict", action="store_true", help="climb/descent angles beyond the limits are an error")
     add_turns_argument(p)
+    add_lane_order_argument(p)
     p.add_argument("-q", "--quiet", action="store_true", help="print nothing but errors")
     add_limits_arguments(p)
     p.set_defaults(func=run)
@@ -59,6 +60,32 @@ def add_turns_argument(parser) -> None:
                         help="U-turns too tight for the turn radius (survey lane ends): 'outside' (default) "
                              "flies them as bulbs beyond the lanes, through each lane's end waypoint along "
                              "the lane; 'inside' keeps the path inside the waypoints' hull, cutting across them")
+
+
+def add_lane_order_argument(parser) -> None:
+    """``--lane-order as-drawn|alternate|shortest`` (shared with ``process``)."""
+    parser.add_argument("--lane-order", choices=("as-drawn", "alternate", "shortest"), default="as-drawn",
+                        help="survey lanes (camera items, a .plan survey, or parallel long legs): 'as-drawn' "
+                             "(default); 'alternate' flies every other lane and the rest on the way back where "
+                             "the lanes are closer than two turn radii; 'shortest' the order and directions of "
+                             "least length at the turn radius. Camera items move with their lanes")
+
+
+def lane_order_lines(report: dict) -> list[str]:
+    """The printed lines about the lane order (none when the lanes were left as drawn unasked)."""
+    lo = report.get("lane_order") or {}
+    if lo.get("sets") is None:
+        return []
+    if not lo["sets"]:
+        return [f"lane order {lo['requested']}: no survey lanes recognised"]
+    out = []
+    for s in lo["sets"]:
+        lens = ", ".join(f"{k} {v:.0f} m" for k, v in s["length_m"].items() if v is not None)
+        out.append(f"lanes: {s['lanes']} ({s['source']}, seqs {s['lane_seqs'][0][0]}-{s['lane_seqs'][-1][1]}, "
+                   f"{s['spacing_m']:.0f} m apart = {s['spacing_turn_radii']:.2f} turn radii); flown {s['order']}"
+                   f"; length at the {lo['turn_radius_m']:.0f} m turn radius: {lens}"
+                   + (f" ({s['note']})" if s.get("note") else ""))
+    return out
 
 
 def _check_output_paths(args) -> None:
@@ -101,7 +128,8 @@ def summary_lines(result) -> list[str]:
     """The short summary printed after smoothing."""
     rep = result.report
     runs = [r for r in rep["runs"] if r.get("smoothed")]
-    out = [f"runs: {len(rep['runs'])} ("
+    out = lane_order_lines(rep)
+    out += [f"runs: {len(rep['runs'])} ("
            + ", ".join(f"{r['first_seq']}-{r['last_seq']}" for r in rep["runs"]) + ")" if rep["runs"]
            else "runs: none (nothing to smooth: no two plain waypoints between anchors)"]
     tol = rep["tolerance_m"]
@@ -160,7 +188,8 @@ def run(args: argparse.Namespace) -> int:
     limits = limits_from_args(args)
     result = smooth_mission(mission, limits, tolerance_m=args.tolerance, max_items=args.max_items,
                             pins=args.pin, max_deviation_m=args.max_deviation, strict=args.strict,
-                            lead=getattr(args, "lead", True), turns=args.turns)
+                            lead=getattr(args, "lead", True), turns=args.turns,
+                            lane_order=getattr(args, "lane_order", "as-drawn"))
     # everything that can fail is computed before the first file is written
     png = None
     if args.plot:
