@@ -233,7 +233,9 @@ class LaneOrderResult:
 
 
 def _mod2pi(x):
-    return x - 2.0 * math.pi * math.floor(x / (2.0 * math.pi))
+    r = x - 2.0 * math.pi * math.floor(x / (2.0 * math.pi))
+    # a turn of 2 pi less a rounding error is no turn (else "straight ahead" becomes a loop)
+    return 0.0 if r > 2.0 * math.pi - 1e-9 else r
 
 
 def dubins_path(p0, theta0_rad: float, p1, theta1_rad: float, radius_m: float):
@@ -748,10 +750,15 @@ def _alternate_orders(lane_set: LaneSet) -> list:
     n = len(lane_set.lanes)
     by_offset = list(np.argsort(np.asarray(lane_set.offsets_m), kind="stable"))
     ranks = list(range(0, n, 2)) + [r for r in range(n - 1, 0, -1) if r % 2]
+    # each lane's drawn direction along the axis (+1 / -1): the flown directions alternate
+    # along the axis, whichever way each lane was drawn
+    a = lane_set.axis_rad
+    along = [1 if math.cos(ln.heading_rad - a) > 0 else -1 for ln in lane_set.lanes]
     out = []
     for side, flip in product((0, 1), (0, 1)):
-        lanes = [by_offset[r] if side == 0 else by_offset[n - 1 - r] for r in ranks]
-        out.append([2 * int(i) + ((k + flip) % 2) for k, i in enumerate(lanes)])
+        lanes = [int(by_offset[r] if side == 0 else by_offset[n - 1 - r]) for r in ranks]
+        want = [1 if (k + flip) % 2 == 0 else -1 for k in range(n)]
+        out.append([2 * i + int(along[i] != w) for i, w in zip(lanes, want)])
     return out
 
 
@@ -905,23 +912,82 @@ def _blocked(mission: Mission, s: LaneSet) -> str:
     return ""
 
 
-def _block_items(mission: Mission, ln: Lane, reverse: bool, keep_camera: bool):
-    """The item indices of a lane's block in flight order, with DO groups by rank; and the
-    camera items left out of it (when ``keep_camera`` is False: they stay in their slot)."""
+def _block_parts(mission: Mission, ln: Lane, skip=frozenset()):
+    """A lane's block as drawn: (lead-in, lane, lead-out), each a list of (node, DO group) with
+    the group the item indices after the node up to the next one (commands in ``skip`` left out)."""
     items = mission.items
     nodes = list(ln.nodes)
     stops = nodes[1:] + [ln.block[1]]
-    groups = [list(range(a + 1, b)) for a, b in zip(nodes, stops)]
-    held = []
-    if not keep_camera:
-        held = [[j for j in g if items[j].command in CAMERA_COMMANDS] for g in groups]
-        groups = [[j for j in g if items[j].command not in CAMERA_COMMANDS] for g in groups]
-    order = nodes[::-1] if reverse else nodes
+    pairs = [(a, [j for j in range(a + 1, b) if items[j].command not in skip]) for a, b in zip(nodes, stops)]
+    i0, i1 = nodes.index(ln.first), nodes.index(ln.last)
+    return pairs[:i0], pairs[i0:i1 + 1], pairs[i1 + 1:]
+
+
+def _flown_block(mission: Mission, ln: Lane, reverse: bool, skip=frozenset()) -> list:
+    """The item indices of a lane's block in flight order.
+
+    Reversed, the waypoints are flown the other way and every DO group keeps its role: the
+    lane's groups their rank along the lane (what ran at the lane's first waypoint runs at its
+    new first waypoint: the camera still starts where the lane starts), the lead-in's groups
+    (counted from the lane) go with the new lead-in's waypoints, the lead-out's with the new
+    lead-out's; groups without a waypoint of their own there run from the one before the lane
+    (lead-in) or after the last waypoint (lead-out), as they did.
+    """
+    pre, core, post = _block_parts(mission, ln, skip)
+    if not reverse:
+        return [j for node, g in pre + core + post for j in [node] + g]
     out = []
-    for node, g in zip(order, groups):
+    lead_nodes = [node for node, _ in post][::-1]     # flown before the lane
+    lead_groups = [g for _, g in pre]                  # drawn lead-in groups, in flight order
+    k = len(lead_groups) - len(lead_nodes)
+    for g in lead_groups[:max(k, 0)]:                  # no waypoint of their own: before the lane
+        out.extend(g)
+    for i, node in enumerate(lead_nodes):
+        out.append(node)
+        gi = i + k
+        if gi >= 0:
+            out.extend(lead_groups[gi])
+    for (node, _), (_, g) in zip(core[::-1], core):
         out.append(node)
         out.extend(g)
-    return out, held
+    tail_nodes = [node for node, _ in pre][::-1]       # flown after the lane
+    tail_groups = [g for _, g in post]
+    for i, node in enumerate(tail_nodes):
+        out.append(node)
+        if i < len(tail_groups):
+            out.extend(tail_groups[i])
+    for g in tail_groups[len(tail_nodes):]:
+        out.extend(g)
+    return out
+
+
+def _camera_by_role(mission: Mission, ln: Lane) -> tuple:
+    """The camera items of a drawn block: (at the lane's start, along it by rank, at its end)."""
+    cams = lambda g: [j for j in g if mission.items[j].command in CAMERA_COMMANDS]
+    pre, core, post = _block_parts(mission, ln)
+    start = [j for _, g in pre for j in cams(g)] + cams(core[0][1])
+    end = cams(core[-1][1]) + [j for _, g in post for j in cams(g)]
+    return start, [cams(g) for _, g in core[1:-1]], end
+
+
+def _with_slot_camera(mission: Mission, ln: Lane, reverse: bool, slot) -> list:
+    """A lane's block in flight order without its own camera items, with the camera items of the
+    drawn block at its place in the order (``slot``: :func:`_camera_by_role`) after its flown
+    first waypoint, its interior waypoints by rank, and its flown last waypoint."""
+    seq = _flown_block(mission, ln, reverse, skip=CAMERA_COMMANDS)
+    start, middle, end = slot
+    core = list(ln.nodes[ln.nodes.index(ln.first):ln.nodes.index(ln.last) + 1])
+    flown_core = core[::-1] if reverse else core
+    extra = {flown_core[0]: list(start)}
+    for r, g in enumerate(middle):
+        extra.setdefault(flown_core[min(r + 1, len(flown_core) - 1)], []).extend(g)
+    extra.setdefault(flown_core[-1], []).extend(end)
+    out = []
+    for j in seq:
+        out.append(j)
+        if j in extra and mission.items[j].is_nav:
+            out.extend(extra.pop(j))
+    return out
 
 
 def _reassemble(mission: Mission, sets, flown, orders):
@@ -937,28 +1003,14 @@ def _reassemble(mission: Mission, sets, flown, orders):
             continue
         s, f = replace_at[i]
         region_first[i] = len(origin)
-        per_lane = s.per_lane_camera
-        blocks = {}
-        held = {}
-        for k, ln in enumerate(s.lanes):
-            blocks[k] = ln
         n = len(s.lanes)
-        # camera items set for the whole set: by rank in the drawn block they were in, placed
-        # in the block flown at the same place (first / last / k-th)
-        slot_camera = {}
-        if not per_lane:
-            for k, ln in enumerate(s.lanes):
-                _, h = _block_items(mission, ln, False, False)
-                slot_camera[k] = h
+        # camera items that start and stop the camera for the whole set stay in their place in
+        # the order: those of the k-th drawn lane go with the k-th lane flown
+        slots = None if s.per_lane_camera else [_camera_by_role(mission, ln) for ln in s.lanes]
         for pos, (lane_i, rev) in enumerate(f):
-            ln = blocks[lane_i]
-            seq_items, _ = _block_items(mission, ln, rev, per_lane)
-            if not per_lane:
-                # re-insert the slot's camera items after the node of the same rank
-                h = slot_camera[pos]
-                ranked = _with_slot_items(mission, ln, rev, h)
-                seq_items = ranked
-            origin.extend(seq_items)
+            ln = s.lanes[lane_i]
+            origin.extend(_flown_block(mission, ln, rev) if slots is None
+                          else _with_slot_camera(mission, ln, rev, slots[pos]))
             if pos + 1 < n:
                 origin.extend(j for j in s.between[pos] if not items[j].is_nav)
         i = s.region[1]
@@ -977,28 +1029,3 @@ def _reassemble(mission: Mission, sets, flown, orders):
                 it = replace(it, param1=float(new_index[t]))
         out.append(it.with_seq(k))
     return Mission(items=tuple(out), has_home=mission.has_home, meta=dict(mission.meta)), origin_arr
-
-
-def _with_slot_items(mission, ln: Lane, reverse: bool, slot_groups) -> list:
-    """A lane's block without its own camera items, with ``slot_groups`` (camera items by node
-    rank, from the drawn block at this place) after the node of the same rank (first stays
-    first, last stays last)."""
-    items = mission.items
-    nodes = list(ln.nodes)
-    stops = nodes[1:] + [ln.block[1]]
-    groups = [[j for j in range(a + 1, b) if items[j].command not in CAMERA_COMMANDS] for a, b in zip(nodes, stops)]
-    order = nodes[::-1] if reverse else nodes
-    m = len(order)
-    extra = [[] for _ in range(m)]
-    k_slot = len(slot_groups)
-    for r, g in enumerate(slot_groups):
-        if not g:
-            continue
-        target = 0 if r == 0 else (m - 1 if r == k_slot - 1 else min(r, m - 1))
-        extra[target].extend(g)
-    out = []
-    for node, g, x in zip(order, groups, extra):
-        out.append(node)
-        out.extend(x)
-        out.extend(g)
-    return out
