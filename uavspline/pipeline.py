@@ -9,9 +9,11 @@ Pure: no I/O, no printing. The CLI writes files and prints the summary.
 """
 from __future__ import annotations
 
+import dataclasses
 import functools
 import gc
 import math
+import time
 from dataclasses import dataclass, field
 from itertools import chain
 from typing import Any, Iterable, Sequence
@@ -222,13 +224,13 @@ def _without_gc(fn):
     return wrapper
 
 
-@_without_gc
 def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items: int = 700,
                    pins: Iterable[int] = (), max_deviation_m: float | None = None,
                    strict: bool = False, *, tolerance_v_m: float | None = None,
                    min_spacing_m: float | None = None,
                    max_spacing_m: float = DEFAULT_MAX_SPACING_M,
                    lead: bool = True, turns: str = "outside", place: bool = True,
+                   geofence=None, max_excursion_m: float | None = None,
                    lane_order: str = "as-drawn") -> SmoothMissionResult:
     """Make a mission flyable: smooth every run of plain waypoints and densify it.
 
@@ -247,7 +249,17 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
     pins : iterable of int
         Seqs of waypoints to keep exactly (run ends).
     max_deviation_m : float, optional
-        Fail when the curve must leave the original legs by more than this.
+        Fail when the curve must leave the original legs by more than this, per corner: the
+        larger of the corner's waypoint's distance to the curve and the curve's distance (near
+        that corner) to the two legs that meet there (``corner_deviation_m`` of the report).
+    max_excursion_m : float, optional
+        Fail when the smoothed mission leaves the drawn legs by more than this: the excursion of
+        :mod:`uavspline.fidelity` (the dense route's largest distance to the whole drawn route,
+        home after a takeoff included). On the smoothed runs it is at most the per-corner
+        deviation plus the tolerance (the nearest drawn leg is no further than the adjacent
+        ones, and the dense route keeps within the tolerance of the curve); it also covers
+        the legs between anchors. When the U-turns flown outside break it (or the geofence),
+        they are flown inside instead where that keeps to both, with a warning.
     strict : bool
         Make climb/descent angles beyond the limits an error.
     tolerance_v_m, min_spacing_m, max_spacing_m : float, optional
@@ -270,6 +282,11 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
         ArduPlane's L1 guidance flies outside them (:mod:`uavspline.placement`, for the limits'
         airframe), so the track flown, not the waypoint polygon, lies on the path. The report's
         ``placement`` says by how much.
+    geofence : Geofence, optional
+        Zones the smoothed path must respect (:mod:`uavspline.fence`): the dense route and
+        the curve, sampled at most 10 m apart, inside every inclusion zone and outside every
+        exclusion zone. Default: the mission's own (a ``.plan``'s ``geoFence``), if any; an
+        empty ``Geofence()`` checks nothing.
     lane_order : {"as-drawn", "alternate", "shortest"}
         Survey lanes flown in another order before smoothing (:func:`lane_order_stage`,
         :mod:`uavspline.lanes`); the result's ``original`` is then the reordered mission (the
@@ -287,9 +304,92 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
     InputError
         Invalid arguments (tolerance, pins, limits).
     InfeasibleError
-        ``max_deviation_m`` exceeded, ``strict`` and a grade beyond the limits, or
+        ``max_deviation_m`` or ``max_excursion_m`` exceeded, ``strict`` and a grade beyond the limits, or
         ``max_items`` unreachable even at the coarsest tolerance.
+    GeofenceError
+        The smoothed path leaves an inclusion zone or enters an exclusion zone of ``geofence``
+        (an :class:`InfeasibleError` with its own exit code).
     """
+    from uavspline.fence import GeofenceError, check_smoothed, fence_of_mission
+
+    fence = fence_of_mission(mission) if geofence is None else geofence
+    if max_excursion_m is not None and not (math.isfinite(max_excursion_m) and max_excursion_m > 0):
+        raise InputError(f"max_excursion_m must be a positive number of metres, got {max_excursion_m}")
+    mission, lanes = lane_order_stage(mission, _limit_values(limits)["turn_radius_m"], lane_order)
+    args = (mission, limits, tolerance_m, max_items, pins, max_deviation_m, strict, tolerance_v_m,
+            min_spacing_m, max_spacing_m, lead, place)
+    result = _smooth_mission(*args, turns)
+    result.report["lane_order"] = {"requested": lane_order, "sets": None} if lanes is None else lanes.to_dict()
+    if not fence and max_excursion_m is None:
+        return result
+    t0 = time.perf_counter()
+
+    def check(r) -> None:
+        check_smoothed(r, fence)
+        if max_excursion_m is not None:
+            _check_excursion(r, max_excursion_m)
+
+    try:
+        check(result)
+    except InfeasibleError as exc:
+        if turns == "inside" or not result.report.get("outside_turns"):
+            raise
+        # the U-turns flown outside the lanes are what breaks the limit: fly them the other
+        # way, inside the waypoints' hull, if that keeps to it
+        inside = _smooth_mission(*args, "inside")
+        try:
+            check(inside)
+        except InfeasibleError as exc_in:
+            suffix = (f" (with the U-turns flown inside the lanes, as --turns inside; flown outside, "
+                      f"near seq {exc.seq})")
+            if isinstance(exc_in, GeofenceError):
+                raise GeofenceError(exc_in.message + suffix, seq=exc_in.seq, zone=exc_in.zone) from None
+            raise InfeasibleError(exc_in.message + suffix, seq=exc_in.seq) from None
+        what = (f"the path left {exc.zone.name} near seq {exc.seq}" if isinstance(exc, GeofenceError)
+                else exc.message)
+        note = f"the U-turns are flown inside the lanes (as --turns inside): flown outside, {what}"
+        result = dataclasses.replace(inside, warnings=inside.warnings + (note,),
+                                     report=dict(inside.report, turns_forced="inside",
+                                                 lane_order=result.report["lane_order"]))
+    if fence:
+        result.report["geofence"] = {"source": fence.source, "zones": [z.name for z in fence.zones],
+                                     "inside": True, "turns": result.report.get("turns")}
+    result.timings_s["constraints"] = time.perf_counter() - t0
+    return result
+
+
+def _check_excursion(result, max_excursion_m: float) -> None:
+    """Raise :class:`InfeasibleError` when the smoothed mission leaves the drawn route by more
+    than ``max_excursion_m`` (the excursion of :mod:`uavspline.fidelity`: the largest distance
+    from the dense route, sampled every 2.5 m, to the drawn route's polyline); record it in the
+    report (``max_excursion``); it is :attr:`SmoothMissionResult.fidelity`'s, in the mission frame."""
+    from uavspline.fidelity import drawn_route
+
+    radius = result.report["limits"]["turn_radius_m"]
+    f = result.fidelity  # the one smooth prints and reports (computed once)
+    if f is None:
+        return  # nothing positioned: no path to leave the legs
+    frame = result.frame
+    result.report["max_excursion"] = {"limit_m": float(max_excursion_m), "excursion_m": f.excursion_m,
+                                      "excursion_turn_radii": f.excursion_turn_radii}
+    if f.excursion_m <= max_excursion_m:
+        return
+    route = drawn_route(result.original, frame)
+    at = np.asarray(f.excursion_en, dtype=float)
+    cand = np.arange(1 if route.from_home and len(route) > 1 else 0, len(route))
+    k = cand[int(np.argmin(np.hypot(*(route.points_en[cand] - at).T)))]
+    seq = int(route.seq[k])
+    lat, lon, _ = frame.enu_to_geodetic(np.array([at[0]]), np.array([at[1]]), np.zeros(1))
+    raise InfeasibleError(
+        f"seq {seq}: the smoothed path leaves the drawn legs by {f.excursion_m:.1f} m near "
+        f"{float(lat[0]):.6f}, {float(lon[0]):.6f} (--max-excursion {max_excursion_m:g} m) with a turn "
+        f"radius of {radius:.1f} m", seq=seq)
+
+
+@_without_gc
+def _smooth_mission(mission, limits, tolerance_m, max_items, pins, max_deviation_m, strict, tolerance_v_m,
+                    min_spacing_m, max_spacing_m, lead, place, turns) -> SmoothMissionResult:
+    """:func:`smooth_mission` without the geofence."""
     from uavspline.geo import frame_for_mission
     from uavspline.path import _Laps
     from uavspline.validate import validate_mission
@@ -310,7 +410,6 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
     if max_deviation_m is not None and not (math.isfinite(max_deviation_m) and max_deviation_m > 0):
         raise InputError(f"max_deviation_m must be a positive number of metres, got {max_deviation_m}")
     lim = _limit_values(limits)
-    mission, lanes = lane_order_stage(mission, lim["turn_radius_m"], lane_order)
     if min_spacing_m is None:
         min_spacing_m = max(MIN_SPACING_FLOOR_M, MIN_LEG_UPDATES * NAV_UPDATE_PERIOD_S * lim["ground_speed_m_s"])
     if not (0 <= min_spacing_m < max_spacing_m):
@@ -523,7 +622,6 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
     report = _report(mission, new, split, final_runs, frame, lim, tol_h, tol_v, factor, max_items,
                      min_spacing_m, max_spacing_m, grade_rows)
     report["turns"] = turns
-    report["lane_order"] = {"requested": lane_order, "sets": None} if lanes is None else lanes.to_dict()
     report["limits"]["turn_radius_source"] = getattr(limits, "turn_radius_source", "argument")
     report["placement"] = None if guidance is None else {
         "model": "ArduPlane L1 steady turn (uavspline.placement)", "acceptance_m": lead_acc,
@@ -548,6 +646,9 @@ def lane_order_stage(mission: Mission, turn_radius_m: float, lane_order: str = "
         raise InputError(f"lane_order must be one of {LANE_ORDERS}, got {lane_order!r}")
     if lane_order == "as-drawn":
         return mission, None
+    from uavspline.validate import validate_mission
+
+    validate_mission(mission)  # recognition reads the items as valid ones
     result = order_lanes(mission, turn_radius_m, lane_order)
     return result.mission, result
 
