@@ -97,7 +97,8 @@ def lane_patterns(draw, max_lanes=7):
     spacing = draw(st.floats(20.0, 250.0))
     length = draw(st.floats(5.2 * R, 900.0))
     axis = draw(st.floats(0.0, 2 * math.pi))
-    jitter_deg = draw(st.floats(0.0, 1.5))
+    # lanes drawn by hand wander a little, never into the next lane
+    jitter_deg = draw(st.floats(0.0, min(1.5, math.degrees(math.asin(0.2 * spacing / length)))))
     jitter_m = draw(st.floats(0.0, 1.0))
     camera = draw(st.sampled_from(["none", "per-lane", "whole", "digicam"]))
     connector = draw(st.booleans())

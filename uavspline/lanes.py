@@ -353,13 +353,12 @@ def _straights(P: np.ndarray) -> list:
             chord = P[k1 + 1] - P[k0]
             L = math.hypot(*chord)
             leg = P[k1 + 1] - P[k1]
-            ll = math.hypot(*leg)
             if L <= 0:
                 break
-            if ll > 0:
-                ang = abs(math.atan2(chord[0] * leg[1] - chord[1] * leg[0], float(np.dot(chord, leg))))
-                if ang > tol:
-                    break
+            first = P[k0 + 1] - P[k0]
+            if any(math.hypot(*g) > 0 and abs(math.atan2(chord[0] * g[1] - chord[1] * g[0], float(np.dot(chord, g))))
+                   > tol for g in (leg, first)):
+                break  # (the first leg too: a short hop across is no part of the next lane)
             u = chord / L
             Q = P[k0 + 1:k1 + 1] - P[k0]
             cross = np.abs(Q[:, 0] * u[1] - Q[:, 1] * u[0])
