@@ -1,16 +1,22 @@
-"""The product's promise, flown by the model: the smoothed mission is flyable, the original not.
+"""The product's promise, flown by ArduPlane: the smoothed mission is flyable, the original not.
 
-For every mission in ``missions/`` and the real missions (``tests/project_data.py``): smoothed for a bank of 30
-degrees (15 degrees below the autopilot's 45 degree ROLL_LIMIT_DEG, left for the guidance to
-correct with) at 22 m/s, then flown by :func:`uavspline.flysim.fly` with ArduPlane's defaults.
-The smoothed flight must stay within 5 m (p95) of its plan and never reach 95 % of the roll
-limit, and the smoothed path must not cut across the mission's turns (``pipeline.cut_across``:
-no corner smoothed inside more than 2 turn radii from its legs; outside turns pass through
-their waypoints); the original must fail one of the first two.
+For every mission in ``missions/`` and ``../shared/missions-real/``: smoothed the way ``process``
+smooths it for ArduPlane SITL's vehicle (AIRSPEED_CRUISE 22, ROLL_LIMIT_DEG 45, NAVL1_PERIOD 15,
+the default airframe: turns planned at 0.8 × 45° for the SITL plane's real turn rate, dense
+waypoints placed for L1), then flown
 
-The dense waypoints carry the guidance lead (``Limits.guidance_lead_m``) as their acceptance
-radius: without it ArduPlane's L1 guidance settles 10-25 m outside every smoothed turn at the
-default NAVL1_PERIOD of 17 s (``test_without_the_lead_the_turns_are_flown_wide``).
+- by the flight model fitted to SITL (:meth:`uavspline.flysim.FlyParams.arduplane_sitl`; it agrees
+  with SITL within max(3 m, 25 %), ``benchmarks/bench_model_vs_sitl.py``), and
+- by real ArduPlane SITL where ``../shared/sitl/arduplane`` exists (skipped with the reason
+  elsewhere): a few minutes of each mission at speedup 40.
+
+The smoothed flight must stay within ``P95_PATH_M`` (p95) of the planned path (the dense
+waypoints are placed inside curves so that the track, not the waypoint polygon, lies on it) and
+``P95_MAX_M`` of the mission the vehicle holds, its roll at or under 0.9 × ROLL_LIMIT_DEG and never
+at the limit, and the path must not cut across the mission's turns (``pipeline.cut_across``);
+the original must exceed ``P95_MAX_M`` or reach the roll limit. Missions with terrain-following
+legs are not flown in SITL: it has no terrain data and refuses to arm ("waiting for terrain
+data"); the model flies them.
 
 ``NOT_YET`` lists the missions the pipeline does not make flyable yet, each with the reason
 measured on it; they are strict xfails, so fixing one fails the suite until it moves out.
@@ -18,6 +24,7 @@ measured on it; they are strict xfails, so fixing one fails the suite until it m
 from __future__ import annotations
 
 import functools
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -26,15 +33,29 @@ import pytest
 from uavspline.flysim import FlyParams, fly
 from uavspline.formats import read_mission
 from uavspline.score import score_flight
-from tests.project_data import real_missions
 
 ROOT = Path(__file__).resolve().parent.parent
-MISSIONS = sorted((ROOT / "missions").glob("*.waypoints")) + real_missions()
+MISSIONS = sorted((ROOT / "missions").glob("*.waypoints")) + \
+    sorted((ROOT.parent / "shared" / "missions-real").glob("*.waypoints"))
 IDS = [p.name for p in MISSIONS]
-SMOOTH_BANK_DEG = 30.0
 AIRSPEED = 22.0
-MODEL = FlyParams(airspeed_m_s=AIRSPEED, roll_limit_deg=45.0, max_time_s=1800.0)
-P95_MAX_M = 5.0
+ROLL_LIMIT_DEG = 45.0
+#: ArduPlane SITL's vehicle (plane.parm and the flights' ROLL_LIMIT_DEG)
+VEHICLE = {"AIRSPEED_CRUISE": AIRSPEED, "ROLL_LIMIT_DEG": ROLL_LIMIT_DEG, "NAVL1_PERIOD": 15.0,
+           "WP_RADIUS": 50.0}
+MODEL = FlyParams.arduplane_sitl(airspeed_m_s=AIRSPEED, roll_limit_deg=ROLL_LIMIT_DEG, navl1_period_s=15.0,
+                                 wp_radius_m=50.0, max_time_s=1800.0)
+P95_MAX_M = 10.0
+P95_PATH_M = 7.0
+ROLL_MAX_DEG = 0.9 * ROLL_LIMIT_DEG
+#: SITL flights: flight-time limit (s) and speedup
+SITL_FLIGHT_S = 240.0
+SITL_SPEEDUP = 40.0
+#: The smoothing of the tests below that are not about the vehicle: 30 degrees of bank for an
+#: ideal airframe, flown by the ideal model at ArduPlane's defaults.
+SMOOTH_BANK_DEG = 30.0
+IDEAL_MODEL = FlyParams(airspeed_m_s=AIRSPEED, roll_limit_deg=ROLL_LIMIT_DEG, max_time_s=1800.0)
+IDEAL_P95_MAX_M = 5.0
 
 
 NOT_YET = {
@@ -43,19 +64,41 @@ NOT_YET = {
 }
 
 
+def vehicle_limits():
+    from uavspline.airframe import DEFAULT_AIRFRAME
+    from uavspline.limits import Limits
+
+    return Limits.from_params(VEHICLE).with_airframe(DEFAULT_AIRFRAME)
+
+
 @functools.lru_cache(maxsize=None)
 def smoothed(path: Path, lead: bool = True):
     from uavspline import smooth_mission
-    from uavspline.limits import Limits
 
-    return smooth_mission(read_mission(path), Limits(airspeed_m_s=AIRSPEED, bank_max_deg=SMOOTH_BANK_DEG),
-                          lead=lead)
+    return smooth_mission(read_mission(path), vehicle_limits(), lead=lead)
 
 
 @functools.lru_cache(maxsize=None)
 def flown(path: Path, smooth: bool, lead: bool = True):
     mission = smoothed(path, lead).mission if smooth else read_mission(path)
     return score_flight(fly(mission, MODEL))
+
+
+def on_path(result, flight):
+    """p95 distance of the flown track to the planned path, and the largest roll, while the
+    vehicle flies the dense waypoints (first pass)."""
+    from uavspline.placement import first_pass_on_runs, track_to_path_m
+
+    tr = flight.track
+    m = first_pass_on_runs(result, flight.progress, tr.t_s)
+    assert m.sum() > 100, "too few samples on the path"
+    d = track_to_path_m(result, tr.lat_deg[m], tr.lon_deg[m])
+    roll = np.interp(tr.t_s[m], flight.attitude.t_s, flight.attitude.roll_rad)
+    return float(np.percentile(d, 95)), float(np.degrees(np.max(np.abs(roll))))
+
+
+def terrain_following(mission) -> bool:
+    return any(it.frame in (10, 11) for it in mission.items)
 
 
 def test_missions_found():
@@ -81,13 +124,46 @@ def test_smoothed_is_flyable(path):
     s = flown(path, True)
     assert s.distance_p95_m <= P95_MAX_M, s.to_dict()
     assert s.roll_saturation == 0.0, s.to_dict()
+    p95, roll = on_path(r, fly(r.mission, MODEL))
+    assert p95 <= P95_PATH_M and roll <= ROLL_MAX_DEG, (p95, roll)
+
+
+@pytest.mark.sitl
+@pytest.mark.parametrize("path", [
+    pytest.param(p, marks=pytest.mark.xfail(strict=True, reason=NOT_YET[p.name])) if p.name in NOT_YET
+    else p for p in MISSIONS], ids=IDS)
+def test_smoothed_is_flyable_in_arduplane(path):
+    """Real ArduPlane flies the smoothed mission within P95_PATH_M of the planned path and
+    P95_MAX_M of what it holds, its roll at or under 0.9 x ROLL_LIMIT_DEG (the first
+    SITL_FLIGHT_S seconds of the mission)."""
+    from _arduplane import require_sitl
+
+    binary = require_sitl()
+    from uavspline.logs import read_tlog
+    from uavspline.sitl import fly_mission
+
+    r = smoothed(path)
+    mission = r.mission
+    if terrain_following(mission):
+        pytest.skip("terrain-following legs: SITL has no terrain data and will not arm")
+    with tempfile.TemporaryDirectory(prefix="flyability-") as tmp:
+        flight = fly_mission(mission, Path(tmp) / "f.tlog", binary=binary, speedup=SITL_SPEEDUP,
+                             params={k: v for k, v in VEHICLE.items() if k != "AIRSPEED_CRUISE"},
+                             time_limit_s=SITL_FLIGHT_S)
+        log = read_tlog(flight.tlog_path)
+    s = score_flight(log, plan=flight.held)
+    assert s.samples > 100, s.to_dict()
+    assert s.distance_p95_m <= P95_MAX_M, s.to_dict()
+    assert s.roll_saturation == 0.0, s.to_dict()
+    p95, roll = on_path(r, log)
+    assert p95 <= P95_PATH_M and roll <= ROLL_MAX_DEG, (p95, roll)
 
 
 def test_without_the_lead_the_turns_are_flown_wide():
     path = ROOT / "missions" / "climb-steps.waypoints"
     with_lead, without = flown(path, True, True), flown(path, True, False)
     assert with_lead.distance_p95_m <= P95_MAX_M, with_lead.to_dict()
-    assert without.distance_p95_m > 2 * P95_MAX_M, without.to_dict()
+    assert without.distance_p95_m > 2 * with_lead.distance_p95_m, (with_lead.to_dict(), without.to_dict())
 
 
 def _after_takeoff(waypoints_en):
@@ -110,7 +186,7 @@ def _after_takeoff(waypoints_en):
         items.append(MissionItem(seq=0, command=21 if last else 16, frame=3, lat_deg=float(la),
                                  lon_deg=float(lo), alt_m=0.0 if last else 100.0))
     res = smooth_mission(Mission.from_items(items),
-                         Limits(airspeed_m_s=AIRSPEED, bank_max_deg=SMOOTH_BANK_DEG))
+                         Limits(airspeed_m_s=AIRSPEED, bank_max_deg=SMOOTH_BANK_DEG))  # ideal airframe
     H = res.report["runs"][0]["horizontal"]
     return res, BSpline(np.array(H["knots"]), np.array(H["control_points"]), H["degree"])
 
@@ -120,8 +196,8 @@ def test_the_turn_after_a_takeoff_is_smoothed_from_where_the_aircraft_took_off()
     res, sp = _after_takeoff([(0, 1500), (1200, 2300), (2400, 2300), (3000, 1000), (3000, 0)])
     d = sp(0.0, 1)
     assert np.dot(d / np.hypot(*d), [0.0, 1.0]) > 1 - 1e-9  # leaves along home -> waypoint 2
-    s = score_flight(fly(res.mission, MODEL))
-    assert s.distance_max_m <= P95_MAX_M and s.roll_saturation == 0.0, s.to_dict()
+    s = score_flight(fly(res.mission, IDEAL_MODEL))
+    assert s.distance_max_m <= IDEAL_P95_MAX_M and s.roll_saturation == 0.0, s.to_dict()
 
 
 def test_a_first_waypoint_that_reverses_the_climb_out_gets_a_bulb_not_a_corner():
@@ -134,8 +210,8 @@ def test_a_first_waypoint_that_reverses_the_climb_out_gets_a_bulb_not_a_corner()
     d1, d2 = sp(u, 1), sp(u, 2)
     k = np.abs(d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]) / np.hypot(d1[:, 0], d1[:, 1]) ** 3
     assert k.max() <= res.report["limits"]["k_h_1_m"] * (1 + 1e-6)
-    s = score_flight(fly(res.mission, MODEL))
-    assert s.distance_p95_m <= P95_MAX_M and s.roll_saturation == 0.0, s.to_dict()
+    s = score_flight(fly(res.mission, IDEAL_MODEL))
+    assert s.distance_p95_m <= IDEAL_P95_MAX_M and s.roll_saturation == 0.0, s.to_dict()
 
 
 def test_a_two_waypoint_leg_that_reverses_the_climb_out_gets_a_bulb():
@@ -164,7 +240,7 @@ def test_a_two_waypoint_leg_that_reverses_the_climb_out_gets_a_bulb():
     cmds = [it.command for it in res.mission.items]
     assert cmds[:3] == [16, 22, 16] and cmds[-1] == 21 and len(cmds) > 5
     assert all(c == NAV_WAYPOINT for c in cmds[3:-1])
-    s = score_flight(fly(res.mission, MODEL))
-    assert s.distance_max_m <= P95_MAX_M and s.roll_saturation == 0.0, s.to_dict()
-    drawn = score_flight(fly(res.original, MODEL))
-    assert drawn.distance_max_m > 4 * P95_MAX_M or drawn.roll_saturation > 0, drawn.to_dict()
+    s = score_flight(fly(res.mission, IDEAL_MODEL))
+    assert s.distance_max_m <= IDEAL_P95_MAX_M and s.roll_saturation == 0.0, s.to_dict()
+    drawn = score_flight(fly(res.original, IDEAL_MODEL))
+    assert drawn.distance_max_m > 4 * IDEAL_P95_MAX_M or drawn.roll_saturation > 0, drawn.to_dict()

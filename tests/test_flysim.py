@@ -10,7 +10,8 @@ import pytest
 
 from uavspline.cli import main
 from uavspline.errors import InputError
-from uavspline.flysim import FlyParams, FlyStart, fly, track_agreement
+from uavspline.flysim import (SITL_PLANE_SPEED_RATIO, SITL_PLANE_TURN_EFFICIENCY, FlyParams, FlyStart, fly,
+                              track_agreement)
 from uavspline.geo import LocalFrame
 from uavspline.logs import read_tlog
 from uavspline.mission import Mission, MissionItem
@@ -43,7 +44,8 @@ def sitl_and_sim(name):
                      math.degrees(math.atan2(tr.ve_m_s[i0], tr.vn_m_s[i0])), cur,
                      prev_seq=None if after_takeoff else cur - 1,
                      crosstrack=not after_takeoff, bank_deg=float(bank))
-    params = FlyParams.from_autopilot(LOG_PARAMS, turn_efficiency=0.70,
+    params = FlyParams.from_autopilot(LOG_PARAMS, turn_efficiency=SITL_PLANE_TURN_EFFICIENCY,
+                                      eas2tas=SITL_PLANE_SPEED_RATIO,
                                       max_time_s=sitl.t_end_s - sitl.t_start_s)
     flight = fly(mission, params, start=start)
     sel = (tr.t_s >= sitl.t_start_s) & (tr.t_s <= sitl.t_end_s)
@@ -80,7 +82,8 @@ def test_mission_from_home_with_takeoff_reproduces_scores():
     from uavspline.formats import read_mission
 
     mission = read_mission(LOGS / "flaps.waypoints")
-    flight = fly(mission, FlyParams.from_autopilot(LOG_PARAMS, turn_efficiency=0.70))
+    flight = fly(mission, FlyParams.from_autopilot(LOG_PARAMS, turn_efficiency=SITL_PLANE_TURN_EFFICIENCY,
+                                                      eas2tas=SITL_PLANE_SPEED_RATIO))
     assert flight.ended == "landed"
     s = score_flight(flight)
     _, sitl, _, _, _ = sitl_and_sim("flaps-original")

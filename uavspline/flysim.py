@@ -63,9 +63,17 @@ VTOL_CLIMB_M_S = 2.5
 VTOL_SINK_M_S = 1.5
 
 G = 9.80665
-#: Turn rate of ArduPilot's SITL ``plane`` model as a fraction of g tan(bank) / V (see
-#: :meth:`FlyParams.arduplane_sitl`).
-SITL_PLANE_TURN_EFFICIENCY = 0.70
+#: ArduPilot's SITL ``plane`` model, fitted on its own flights (:meth:`FlyParams.arduplane_sitl`):
+#: turn rate as a fraction of g tan(bank) / V at the ground speed flown, and that ground speed
+#: over the cruise airspeed (:data:`uavspline.airframe.DEFAULT_AIRFRAME`).
+SITL_PLANE_TURN_EFFICIENCY = 0.74
+SITL_PLANE_SPEED_RATIO = 1.08
+#: What :meth:`FlyParams.arduplane_sitl` was fitted to (printed by ``fly --sitl``).
+SITL_FIT_NOTE = ("fitted to ArduPlane SITL (plane model): turn efficiency 0.74 and ground speed 1.08 x "
+                 "cruise from the 2,342 steady-turn samples of sitl_logs/ (uavspline limits); dense circles "
+                 "of 70-130 m flown within 1 m of SITL's radius (benchmarks/bench_model_vs_sitl.py)")
+#: ArduPilot clips the L1 cross-track integrator here (AP_L1_Control::update_waypoint).
+XTRACK_I_MAX = 0.1
 
 
 @dataclass(frozen=True)
@@ -136,13 +144,16 @@ class FlyParams:
 
     @classmethod
     def arduplane_sitl(cls, **overrides) -> "FlyParams":
-        """Calibrated to ArduPilot's SITL ``plane`` model (the airframe of ``sitl_logs/``).
+        """Fitted to ArduPilot's SITL ``plane`` model (the airframe of ``sitl_logs/``).
 
-        One constant differs from the ideal airframe: ``turn_efficiency = 0.70``. The SITL
-        flights turn on a 78 m radius at 45 degrees of bank and 23.4 m/s over the ground, where a
-        coordinated turn would take 56 m; 0.70 with the ISA true airspeed gives that radius.
+        Two constants differ from the ideal airframe, both fitted on SITL's own flights
+        (:func:`uavspline.airframe.fit_airframe` on ``sitl_logs/``): it flies at 1.08 × the
+        cruise airspeed over the ground (``eas2tas``; 23.8 m/s at AIRSPEED_CRUISE 22) and turns
+        at 0.74 of ``g·tan(bank)/V`` there (``turn_efficiency``): 78 m at 45° of bank where a
+        coordinated turn takes 57 m. With them the model flies SITL's dense circles (70-130 m,
+        acceptance 20 and 52 m) within 1 m of SITL's radius (see :data:`SITL_FIT_NOTE`).
         """
-        kw = {"turn_efficiency": SITL_PLANE_TURN_EFFICIENCY}
+        kw = {"turn_efficiency": SITL_PLANE_TURN_EFFICIENCY, "eas2tas": SITL_PLANE_SPEED_RATIO}
         kw.update(overrides)
         return cls(**kw)
 
@@ -494,7 +505,7 @@ def fly(mission: Mission, params: FlyParams | None = None, start: FlyStart | Non
                 s1 = max(-0.7071, min(0.7071, xtrack / l1))
                 nu1 = math.asin(s1)
                 if p.navl1_xtrack_i > 0 and abs(nu1) < math.radians(5.0):
-                    xtrack_i = max(-0.5, min(0.5, xtrack_i + nu1 * p.navl1_xtrack_i * dt))
+                    xtrack_i = max(-XTRACK_I_MAX, min(XTRACK_I_MAX, xtrack_i + nu1 * p.navl1_xtrack_i * dt))
                 nu = nu1 + xtrack_i + nu2
             # _prevent_indecision
             if abs(nu) > 0.9 * math.pi and abs(last_nu) > 0.9 * math.pi and nu * last_nu < 0:

@@ -223,4 +223,47 @@ def place_waypoints(samples, indices: np.ndarray, enu: np.ndarray, model: Guidan
     return out, off * (turn != 0)
 
 
-__all__ = ["GuidanceModel", "flown_radius_m", "inward_offsets_m", "place_waypoints", "placement_radius_m"]
+
+
+def path_points_en(result, step_m: float = 1.0) -> np.ndarray:
+    """The planned path of a :class:`uavspline.pipeline.SmoothMissionResult`: every run's
+    horizontal curve sampled every ``step_m`` (east, north), stacked (m, 2)."""
+    pts = []
+    for rr in result.runs:
+        if rr.path is None:
+            continue
+        s = np.append(np.arange(0.0, rr.path.length_m, step_m), rr.path.length_m)
+        pts.append(rr.path.at(s)[:, :2])
+    return np.vstack(pts) if pts else np.zeros((0, 2))
+
+
+def track_to_path_m(result, lat_deg, lon_deg, step_m: float = 0.5) -> np.ndarray:
+    """Horizontal distance (m) of each track point to the planned path of ``result`` (the
+    path sampled every ``step_m``: exact to ``step_m / 2``)."""
+    from scipy.spatial import cKDTree
+
+    pts = path_points_en(result, step_m)
+    lat = np.asarray(lat_deg, dtype=float)
+    if len(pts) == 0 or lat.size == 0:
+        return np.full(lat.size, np.nan)
+    e, n, _ = result.frame.geodetic_to_enu(lat, np.asarray(lon_deg, dtype=float), np.zeros(lat.size))
+    return cKDTree(pts).query(np.column_stack([e, n]))[0]
+
+
+def first_pass_on_runs(result, progress, t_s) -> np.ndarray:
+    """Mask of the times ``t_s`` at which the vehicle flies to a dense waypoint of a run (from
+    each run's third on: the aircraft has joined the path) before the mission first jumps back
+    (a DO_JUMP repeat flies legs the path does not hold)."""
+    on = np.zeros(0, dtype=np.int64)
+    for rr in result.runs:
+        on = np.concatenate([on, np.asarray(rr.dense_seqs[2:], dtype=np.int64)])
+    t = np.asarray(t_s, dtype=float)
+    if not on.size or len(progress.current_t_s) == 0:
+        return np.zeros(t.size, bool)
+    cur = np.asarray(progress.current_seq)[np.clip(np.searchsorted(progress.current_t_s, t, side="right") - 1,
+                                                   0, len(progress.current_seq) - 1)]
+    back = np.cumsum(np.r_[0, np.diff(cur) < 0]) > 0
+    return np.isin(cur, on) & ~back
+
+__all__ = ["GuidanceModel", "first_pass_on_runs", "flown_radius_m", "inward_offsets_m", "path_points_en",
+           "place_waypoints", "placement_radius_m", "track_to_path_m"]

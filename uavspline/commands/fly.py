@@ -50,9 +50,10 @@ def register(subparsers) -> None:
     add_hidden_aliases(g, "--wind")
     g.add_argument("--turn-efficiency", type=float, default=None, metavar="K",
                    help="fraction of the coordinated turn rate the airframe realises "
-                        "(default 1; --sitl sets 0.70)")
+                        "(default 1; --sitl sets 0.74)")
     g.add_argument("--sitl", action="store_true",
-                   help="the ArduPilot SITL 'plane' airframe (turn efficiency 0.70)")
+                   help="the ArduPilot SITL 'plane' airframe, fitted to SITL flights (turn efficiency "
+                        "0.74, ground speed 1.08 x cruise)")
     g.add_argument("--max-time", type=float, default=3600.0, metavar="S",
                    help="stop the flight after S seconds (missions that loop forever)")
     p.add_argument("--max-distance", type=float, metavar="M",
@@ -67,7 +68,8 @@ def register(subparsers) -> None:
 
 def run(args) -> int:
     from uavspline.commands.logcheck import check_thresholds, format_score, write_json
-    from uavspline.flysim import SITL_PLANE_TURN_EFFICIENCY, FlyParams, fly
+    from uavspline.flysim import (SITL_FIT_NOTE, SITL_PLANE_SPEED_RATIO, SITL_PLANE_TURN_EFFICIENCY,
+                                  FlyParams, fly)
     from uavspline.formats import read_mission
     from uavspline.score import score_flight
 
@@ -88,6 +90,9 @@ def run(args) -> int:
                 "climb_max_m_s": args.climb_max, "sink_max_m_s": args.sink_max}
     kw = {k: v for k, v in base.items() if k in explicit}
     kw.update({k: v for k, v in explicit.items() if v is not None})
+    if args.sitl:
+        kw.setdefault("eas2tas", SITL_PLANE_SPEED_RATIO)
+        print(f"model: --sitl settings {SITL_FIT_NOTE}")
     params = FlyParams(
         **kw, wind_e_m_s=args.wind * math.sin(to), wind_n_m_s=args.wind * math.cos(to),
         turn_efficiency=eff, max_time_s=args.max_time)
