@@ -450,8 +450,20 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
     # a dense waypoint's latitude and longitude depend only on its east/north (its sample's):
     # for long runs they are projected in a worker thread (PROJ releases the GIL) while the
     # altitudes are found on the vertical curve
-    # (not when the waypoints are moved after sampling: they are projected where they end up)
-    projected = _project_in_background(built, dens, frame) if guidance is None else {}
+    moved = {}
+    if guidance is not None:
+        # the placement moves only east/north: done first, so the moved points are projected
+        from uavspline.placement import place_waypoints
+
+        for r_i, ((_, _, _, path), d) in enumerate(zip(built, dens)):
+            if path is None or not d.count:
+                continue
+            idx = d.indices[1:-1]
+            en = np.column_stack([path.samples.east_m[idx], path.samples.north_m[idx]])
+            moved[r_i], off = place_waypoints(path.samples, d.indices, en, guidance, lag_m=PLACEMENT_LAG_M,
+                                              window_m=PLACEMENT_WINDOW_LEADS * lead_acc)
+            offsets_max = max(offsets_max, float(off.max(initial=0.0)))
+    projected = _project_in_background(built, dens, frame, moved)
     for r_i, ((run, seqs, pts, path), d) in enumerate(zip(built, dens)):
         if path is None:
             dense_runs.append(DenseRun(items=[items[i] for i in run.interior],
@@ -459,12 +471,8 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
             run_results.append(RunResult(run, seqs[0], seqs[-1], seqs, None, None, np.empty((0, 3))))
             continue
         enu = path.at_samples(d.indices[1:-1]) if d.count else np.empty((0, 3))
-        if guidance is not None and d.count:
-            from uavspline.placement import place_waypoints
-
-            enu, off = place_waypoints(path.samples, d.indices, enu, guidance, lag_m=PLACEMENT_LAG_M,
-                                       window_m=PLACEMENT_WINDOW_LEADS * lead_acc)
-            offsets_max = max(offsets_max, float(off.max(initial=0.0)))
+        if r_i in moved:
+            enu[:, :2] = moved[r_i]
         if r_i in projected and np.all(np.isfinite(enu[:, 2])):
             lat, lon, _ = projected[r_i].result()
             alt = enu[:, 2] + frame.alt0_m  # as enu_to_geodetic makes it
@@ -534,9 +542,10 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
 PARALLEL_PROJECT_MIN = 5000
 
 
-def _project_in_background(built, dens, frame) -> dict:
-    """Run index -> future of ``frame.enu_to_geodetic`` of its dense waypoints' east/north,
-    for the runs with at least :data:`PARALLEL_PROJECT_MIN` of them (empty: none)."""
+def _project_in_background(built, dens, frame, moved=None) -> dict:
+    """Run index -> future of ``frame.enu_to_geodetic`` of its dense waypoints' east/north
+    (``moved[r_i]`` (k, 2) where given, else their samples'), for the runs with at least
+    :data:`PARALLEL_PROJECT_MIN` of them (empty: none)."""
     jobs = [(r_i, path, d) for r_i, ((_, _, _, path), d) in enumerate(zip(built, dens))
             if path is not None and d is not None and d.count >= PARALLEL_PROJECT_MIN]
     if not jobs:
@@ -546,6 +555,9 @@ def _project_in_background(built, dens, frame) -> dict:
     pool = ThreadPoolExecutor(max_workers=1)
     out = {}
     for r_i, path, d in jobs:
+        if moved and r_i in moved:
+            out[r_i] = pool.submit(frame.enu_to_geodetic, moved[r_i][:, 0].copy(), moved[r_i][:, 1].copy())
+            continue
         idx = d.indices[1:-1]
         out[r_i] = pool.submit(frame.enu_to_geodetic, path.samples.east_m[idx], path.samples.north_m[idx])
     pool.shutdown(wait=False)  # the thread ends with its last job

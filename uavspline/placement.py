@@ -35,7 +35,7 @@ G_M_S2 = 9.80665
 SIN_NU1_MAX = 0.7071
 #: Phase points per chord in the mean of the lateral acceleration.
 PHASE_POINTS = 24
-_BISECTIONS = 40
+_BISECTIONS = 28  # (0.95 L1) / 2**28: well under a millimetre
 #: Curvature below which a waypoint is left on the path (radius over 50 km: offset < 0.1 m).
 K_MIN_1_M = 2e-5
 
@@ -170,8 +170,8 @@ def place_waypoints(samples, indices: np.ndarray, enu: np.ndarray, model: Guidan
         The run's path samples (``s_m``, ``east_m``, ``north_m``, ``k_h_1_m``).
     indices : ndarray of int
         Sample index of every chosen point, the run's two ends included (``DensifyResult.indices``).
-    enu : ndarray (k, 3)
-        The k interior (dense) waypoints on the path.
+    enu : ndarray (k, 2) or (k, 3)
+        The k interior (dense) waypoints on the path (only east and north are moved).
     model : GuidanceModel
     lag_m : float
         The curvature for a waypoint is read this far back along the path (where the aircraft
