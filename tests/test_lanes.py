@@ -1,7 +1,7 @@
 """uavspline.lanes: survey lanes recognised in generated lane patterns, real missions and a QGC
 survey; lane orders checked on the missions they produce (every lane once, with its camera
 items, DO_JUMPs renumbered, valid), ``shortest`` against every order tried by brute force,
-the Dubins lengths against the paths integrated arc by arc; the planned path of a reordered
+the U-turn lengths the orders are compared with against their closed form; the planned path of a reordered
 mission scored with the fidelity measures."""
 from __future__ import annotations
 
@@ -17,8 +17,7 @@ from hypothesis import strategies as st
 
 from project_data import real_mission
 from uavspline.geo import LocalFrame
-from uavspline.lanes import (_ends, _entry_exit, dubins_length_m, dubins_path, order_lanes, order_length_m,
-                             recognise_lanes)
+from uavspline.lanes import _ends, _entry_exit, lane_ends, order_lanes, order_length_m, recognise_lanes
 from uavspline.mission import Mission, MissionItem
 from uavspline.validate import validate_mission
 
@@ -27,58 +26,6 @@ R = 50.0
 LAT0, LON0 = -35.363262, 149.165237
 FRAME = LocalFrame(LAT0, LON0)
 TRIGG, DIGICAM, JUMP, RTL = 206, 203, 177, 20
-
-
-# --------------------------------------------------------------------------- Dubins
-
-
-def _integrate(p0, theta0, word, params, radius, step_rad=1e-3):
-    """End pose of a Dubins word flown piece by piece (small arcs and straight steps)."""
-    x, y, th = float(p0[0]), float(p0[1]), float(theta0)
-    for letter, amount in zip(word, params):
-        if letter == "S":
-            x += amount * radius * math.cos(th)
-            y += amount * radius * math.sin(th)
-            continue
-        sign = 1.0 if letter == "L" else -1.0
-        k = max(1, int(math.ceil(amount / step_rad)))
-        d = amount / k
-        for _ in range(k):  # exact chord of each small arc
-            x += radius * (math.sin(th + sign * d) - math.sin(th)) * sign
-            y += radius * (math.cos(th) - math.cos(th + sign * d)) * sign
-            th += sign * d
-    return x, y, th
-
-
-def _angle_diff(a, b):
-    return abs((a - b + math.pi) % (2 * math.pi) - math.pi)
-
-
-@settings(max_examples=200, deadline=None)
-@given(st.floats(-400, 400), st.floats(-400, 400), st.floats(-math.pi, math.pi), st.floats(-math.pi, math.pi),
-       st.floats(5, 150))
-def test_dubins_path_reaches_the_pose_and_is_reversible(x, y, th0, th1, radius):
-    word, params, L = dubins_path((0.0, 0.0), th0, (x, y), th1, radius)
-    ex, ey, eth = _integrate((0.0, 0.0), th0, word, params, radius)
-    assert math.hypot(ex - x, ey - y) < 1e-6 * max(1.0, L)
-    assert _angle_diff(eth, th1) < 1e-6
-    assert L >= math.hypot(x, y) - 1e-9
-    assert math.isclose(L, radius * sum(params), rel_tol=1e-12)
-    # flown backwards, the same path joins the reversed poses
-    back = dubins_length_m((x, y), th1 + math.pi, (0.0, 0.0), th0 + math.pi, radius)
-    assert math.isclose(back, L, rel_tol=1e-9, abs_tol=1e-6)
-
-
-@pytest.mark.parametrize("spacing_radii", [2.0, 2.5, 4.0, 9.0])
-def test_dubins_u_turn_between_lanes_wider_than_the_turn(spacing_radii):
-    # a U-turn onto a lane s >= 2 R across: half a circle and the straight between
-    s = spacing_radii * R
-    got = dubins_length_m((0.0, 0.0), 0.0, (0.0, s), math.pi, R)
-    assert math.isclose(got, math.pi * R + (s - 2 * R), rel_tol=1e-9)
-
-
-def test_dubins_straight_ahead_is_the_distance():
-    assert math.isclose(dubins_length_m((0.0, 0.0), 0.3, (300 * math.cos(0.3), 300 * math.sin(0.3)), 0.3, R), 300.0)
 
 
 # --------------------------------------------------------------------------- generated lane patterns
@@ -161,6 +108,8 @@ def test_generated_lanes_are_recognised_exactly(pat):
     assert s.source == ("geometry" if pat["camera"] == "none" else "camera")
     assert abs(s.spacing_m - pat["spacing"]) < 2.5
     assert s.per_lane_camera == (pat["camera"] in ("per-lane", "digicam"))
+    ends = lane_ends(sets)
+    assert ends == {**{a: "start" for a, _, _ in pat["lanes"]}, **{b: "end" for _, b, _ in pat["lanes"]}}
     for ln, (_, _, pts) in zip(s.lanes, pat["lanes"]):
         assert math.isclose(ln.length_m, math.hypot(*(pts[-1] - pts[0])), rel_tol=1e-6)
         # the turnaround waypoints collinear with a lane between lanes move with it
@@ -270,7 +219,16 @@ def test_shortest_is_the_least_of_every_order_and_direction(pat, radius):
     ends = _ends_of(pat["mission"], s)
     entry, exit_point = _entry_exit(pat["mission"], s, FRAME)
     n = len(s.lanes)
-    best = min(order_length_m([2 * p + d for p, d in zip(perm, dirs)], ends, radius, entry, exit_point)
+    # every order and direction, each lane-to-lane turn's Dubins length computed once
+    turn = {(a, b): order_length_m([a, b], ends, radius) - ends[a][3] - ends[b][3]
+            for a in range(2 * n) for b in range(2 * n) if a // 2 != b // 2}
+    first = {b: order_length_m([b], ends, radius, entry) for b in range(2 * n)}
+    last = {a: order_length_m([a], ends, radius, None, exit_point) - ends[a][3] for a in range(2 * n)}
+
+    def length(states):
+        return first[states[0]] + sum(turn[a, b] + ends[b][3] for a, b in zip(states, states[1:])) + last[states[-1]]
+
+    best = min(length([2 * p + d for p, d in zip(perm, dirs)])
                for perm in permutations(range(n)) for dirs in product((0, 1), repeat=n))
     got = res.lengths_m[0]["shortest"]
     assert got <= best + 1e-6 * best

@@ -24,14 +24,16 @@ cut where the camera starts or stops. Lanes come from, by priority:
     circuit's two long sides are no survey).
 
 Consecutive lanes belong to one set when the lanes are at distinct offsets across the lane
-axis (:data:`DISTINCT_TURN_RADII`), overlap along it, and the connector between them stays at
+axis (:data:`DISTINCT_M`), overlap along it, and the connector between them stays at
 the lane ends: the next lane starts at the end where the last one stopped and no connector
 waypoint comes back into the area by more than :data:`CONNECTOR_FRACTION` of the shorter lane.
 
 Order (:func:`order_lanes`): ``as-drawn`` (nothing changes), ``alternate`` (QGroundControl's
 "fly alternate transects", Mission Planner's "alternate lanes": every other lane out, the ones
-between on the way back, directions alternating: each turn spans two lane spacings; only where
-the spacing is under two turn radii, else the set stays as drawn) and ``shortest`` (the order
+between on the way back, directions alternating: each turn spans two lane spacings; where two
+spacings are still under two turn radii, every k-th lane in k passes, the stride of least length
+up to the first k with k spacings >= two turn radii; only where the spacing is under two turn
+radii, else the set stays as drawn) and ``shortest`` (the order
 and directions of least total length at the turn radius: lanes plus Dubins turns between them,
 from the waypoint before the set and to the one after it; exact (Held-Karp) for up to
 :data:`EXACT_MAX_LANES` lanes, else the best of greedy orders, the alternate ones and the
@@ -58,8 +60,8 @@ from uavspline.errors import InputError
 from uavspline.mission import (DO_JUMP, DO_LAND_START, NAV_LAST, NAV_RETURN_TO_LAUNCH, NAV_TAKEOFF, NAV_WAYPOINT,
                                Mission, item_column)
 
-__all__ = ["Lane", "LaneSet", "LaneOrderResult", "LANE_ORDERS", "recognise_lanes", "order_lanes",
-           "order_length_m", "dubins_length_m", "dubins_path"]
+__all__ = ["Lane", "LaneSet", "LaneOrderResult", "LANE_ORDERS", "recognise_lanes", "lane_ends", "order_lanes",
+           "order_length_m", "dubins_length_m"]
 
 #: MAV_CMD numbers of the camera items lanes are recognised from.
 DO_DIGICAM_CONTROL = 203
@@ -83,8 +85,9 @@ MIN_LANES_MARKED = 2
 #: A connector's waypoints come back into the area (along the lane axis) by at most this share
 #: of the shorter lane, and the next lane starts within it of where the last one ended.
 CONNECTOR_FRACTION = 0.5
-#: Lanes of one set lie at least this many turn radii (and 2 m) apart across the lane axis.
-DISTINCT_TURN_RADII = 0.2
+#: Lanes of one set lie at least this far apart across the lane axis (m): a line flown again is
+#: no new lane (search patterns fly lanes 10 m apart, whatever the turn radius).
+DISTINCT_M = 2.0
 #: With camera or plan marks, a lane is at least this share of the set's longest (or
 #: :data:`LANE_MIN_TURN_RADII` turn radii, whichever is less): a polygon's last transect may be short.
 MARKED_MIN_FRACTION = 0.25
@@ -195,6 +198,8 @@ class LaneOrderResult:
         For each output item, the index of the input item it is.
     requested : str
     turn_radius_m : float
+    strides : tuple of int
+        Per set, the stride of the ``alternate`` order (2: every other lane).
     """
 
     mission: Mission
@@ -207,12 +212,13 @@ class LaneOrderResult:
     origin: np.ndarray
     requested: str
     turn_radius_m: float
+    strides: tuple = ()
 
     def to_dict(self) -> dict:
         """JSON-ready: the ``lane_order`` block of the smoothing report (seqs of the input)."""
         rows = []
-        for s, flown, order, lengths, exact, note in zip(self.sets, self.flown, self.orders, self.lengths_m,
-                                                         self.exact, self.notes):
+        for s, flown, order, lengths, exact, note, stride in zip(self.sets, self.flown, self.orders, self.lengths_m,
+                                                                 self.exact, self.notes, self.strides):
             rows.append({
                 "source": s.source, "lanes": len(s.lanes), "spacing_m": s.spacing_m,
                 "spacing_turn_radii": s.spacing_m / self.turn_radius_m,
@@ -222,7 +228,8 @@ class LaneOrderResult:
                 "order": order,
                 "flown": [{"lane": i, "reversed": bool(r), "first_seq": s.lanes[i].last_seq if r else s.lanes[i].first_seq,
                            "last_seq": s.lanes[i].first_seq if r else s.lanes[i].last_seq} for i, r in flown],
-                "length_m": dict(lengths), "shortest_exact": bool(exact), "note": note or None,
+                "length_m": dict(lengths), "shortest_exact": bool(exact), "alternate_stride": int(stride),
+                "note": note or None,
             })
         return {"requested": self.requested, "turn_radius_m": self.turn_radius_m,
                 "reordered": self.mission is not None and any(o != "as-drawn" for o in self.orders),
@@ -232,14 +239,8 @@ class LaneOrderResult:
 # --------------------------------------------------------------------------- Dubins paths
 
 
-def _mod2pi(x):
-    r = x - 2.0 * math.pi * math.floor(x / (2.0 * math.pi))
-    # a turn of 2 pi less a rounding error is no turn (else "straight ahead" becomes a loop)
-    return 0.0 if r > 2.0 * math.pi - 1e-9 else r
-
-
-def dubins_path(p0, theta0_rad: float, p1, theta1_rad: float, radius_m: float):
-    """Shortest Dubins path between two poses (Shkel & Lumelsky's six words).
+def dubins_length_m(p0, theta0_rad: float, p1, theta1_rad: float, radius_m: float) -> float:
+    """Length (m) of the shortest Dubins path between two poses (:func:`uavspline.turns.dubins_shortest`).
 
     Parameters
     ----------
@@ -249,65 +250,12 @@ def dubins_path(p0, theta0_rad: float, p1, theta1_rad: float, radius_m: float):
         Directions of travel, mathematical angle (from east, counter-clockwise).
     radius_m : float
         Turn radius (> 0).
-
-    Returns
-    -------
-    word : str
-        ``"LSL"``, ``"RSR"``, ``"LSR"``, ``"RSL"``, ``"RLR"`` or ``"LRL"``.
-    params : tuple of float
-        The three segments' lengths in turn radii (arcs: radians turned).
-    length_m : float
     """
-    R = float(radius_m)
-    dx, dy = float(p1[0]) - float(p0[0]), float(p1[1]) - float(p0[1])
-    d = math.hypot(dx, dy) / R
-    phi = math.atan2(dy, dx)
-    a, b = _mod2pi(theta0_rad - phi), _mod2pi(theta1_rad - phi)
-    sa, ca, sb, cb = math.sin(a), math.cos(a), math.sin(b), math.cos(b)
-    cab = math.cos(a - b)
-    best = None
+    from uavspline.turns import dubins_shortest
 
-    def consider(word, t, p, q):
-        nonlocal best
-        L = t + p + q
-        if best is None or L < best[2]:
-            best = (word, (t, p, q), L)
-
-    p2 = 2.0 + d * d - 2.0 * cab + 2.0 * d * (sa - sb)
-    if p2 >= 0:
-        tmp = math.atan2(cb - ca, d + sa - sb)
-        consider("LSL", _mod2pi(-a + tmp), math.sqrt(p2), _mod2pi(b - tmp))
-    p2 = 2.0 + d * d - 2.0 * cab + 2.0 * d * (sb - sa)
-    if p2 >= 0:
-        tmp = math.atan2(ca - cb, d - sa + sb)
-        consider("RSR", _mod2pi(a - tmp), math.sqrt(p2), _mod2pi(-b + tmp))
-    p2 = -2.0 + d * d + 2.0 * cab + 2.0 * d * (sa + sb)
-    if p2 >= 0:
-        p = math.sqrt(p2)
-        tmp = math.atan2(-ca - cb, d + sa + sb) - math.atan2(-2.0, p)
-        consider("LSR", _mod2pi(-a + tmp), p, _mod2pi(-b + tmp))
-    p2 = -2.0 + d * d + 2.0 * cab - 2.0 * d * (sa + sb)
-    if p2 >= 0:
-        p = math.sqrt(p2)
-        tmp = math.atan2(ca + cb, d - sa - sb) - math.atan2(2.0, p)
-        consider("RSL", _mod2pi(a - tmp), p, _mod2pi(b - tmp))
-    tmp = (6.0 - d * d + 2.0 * cab + 2.0 * d * (sa - sb)) / 8.0
-    if abs(tmp) <= 1.0:
-        p = _mod2pi(2.0 * math.pi - math.acos(tmp))
-        t = _mod2pi(a - math.atan2(ca - cb, d - sa + sb) + p / 2.0)
-        consider("RLR", t, p, _mod2pi(a - b - t + p))
-    tmp = (6.0 - d * d + 2.0 * cab + 2.0 * d * (sb - sa)) / 8.0
-    if abs(tmp) <= 1.0:
-        p = _mod2pi(2.0 * math.pi - math.acos(tmp))
-        t = _mod2pi(-a - math.atan2(ca - cb, d + sa - sb) + p / 2.0)
-        consider("LRL", t, p, _mod2pi(b - a - t + p))
-    word, params, L = best
-    return word, params, L * R
-
-
-def dubins_length_m(p0, theta0_rad: float, p1, theta1_rad: float, radius_m: float) -> float:
-    """Length (m) of the shortest Dubins path between two poses (:func:`dubins_path`)."""
-    return dubins_path(p0, theta0_rad, p1, theta1_rad, radius_m)[2]
+    _, segments = dubins_shortest((float(p0[0]), float(p0[1]), theta0_rad), (float(p1[0]), float(p1[1]), theta1_rad),
+                                  radius_m)
+    return float(sum(length for _, length in segments))
 
 
 # --------------------------------------------------------------------------- recognition
@@ -526,7 +474,7 @@ def _group(mission, chain, P, pieces, lanes_q, source, length, R, axis_angle) ->
     """Lane sets from the candidate pieces ``lanes_q`` (piece indices, mission order)."""
     u_axis = np.array([math.cos(axis_angle), math.sin(axis_angle)])
     v_axis = np.array([-u_axis[1], u_axis[0]])
-    distinct = max(2.0, DISTINCT_TURN_RADII * R)
+    distinct = DISTINCT_M
     groups, cur = [], []
     for q in lanes_q:
         if cur and not _joins(P, pieces, cur, q, u_axis, v_axis, distinct, source):
@@ -616,6 +564,23 @@ def _lane_set(mission, chain, P, pieces, g, source, u_axis, v_axis, axis_angle) 
     compass_axis = math.atan2(u_axis[0], u_axis[1]) % math.pi
     return LaneSet(lanes=tuple(lanes), spacing_m=spacing, between=between, source=source, axis_rad=compass_axis,
                    offsets_m=tuple(float(o) for o in offsets), per_lane_camera=per_lane)
+
+
+def lane_ends(lane_sets) -> dict:
+    """Item index -> ``"start"`` or ``"end"`` for every lane's first and last waypoint: where the
+    turn geometry must enter a lane along its line (with a lead-in) and leave it along it.
+
+    Parameters
+    ----------
+    lane_sets : iterable of LaneSet
+        From :func:`recognise_lanes`.
+    """
+    out = {}
+    for s in lane_sets:
+        for ln in s.lanes:
+            out[ln.first] = "start"
+            out[ln.last] = "end"
+    return out
 
 
 def _same_region(mission, chain, piece_a, piece_b) -> bool:
@@ -728,41 +693,51 @@ def _held_karp(C, e, x, n):
 
 
 def _greedy_orders(C, e, x, n):
+    """From every start state, the nearest unflown lane (either direction) next."""
+    m = 2 * n
     out = []
-    for s0 in range(2 * n):
-        seq, used = [s0], {s0 // 2}
-        while len(used) < n:
-            row = C[seq[-1]].copy()
-            for s in range(2 * n):
-                if s // 2 in used:
-                    row[s] = np.inf
+    for s0 in range(m):
+        seq = [s0]
+        free = np.ones(m, dtype=bool)
+        free[[2 * (s0 // 2), 2 * (s0 // 2) + 1]] = False
+        for _ in range(n - 1):
+            row = np.where(free, C[seq[-1]], np.inf)
             s = int(np.argmin(row))
             seq.append(s)
-            used.add(s // 2)
+            free[[2 * (s // 2), 2 * (s // 2) + 1]] = False
         out.append(seq)
     return out
 
 
-def _alternate_orders(lane_set: LaneSet) -> list:
-    """QGC's "fly alternate transects" over the lanes sorted across the axis: ranks 0, 2, 4, ...
-    then the odd ranks back, directions alternating; from either side, either first direction."""
+def _alternate_orders(lane_set: LaneSet, R: float) -> list:
+    """(stride, states) of the interleaved orders over the lanes sorted across the axis, directions alternating along
+    it: with stride 2, QGC's "fly alternate transects" (ranks 0, 2, 4, ..., then the odd ranks
+    back); with stride k, k passes, each flying every k-th lane, sweeping back and forth.
+    Strides from 2 to the least k with k spacings >= 2 turn radii (at most 10); from either side
+    and with either first direction."""
     n = len(lane_set.lanes)
     by_offset = list(np.argsort(np.asarray(lane_set.offsets_m), kind="stable"))
-    ranks = list(range(0, n, 2)) + [r for r in range(n - 1, 0, -1) if r % 2]
+    spacing = max(lane_set.spacing_m, 1e-9)
+    k_max = int(min(max(2, math.ceil(2.0 * R / spacing)), 10, max(2, n - 1)))
     # each lane's drawn direction along the axis (+1 / -1): the flown directions alternate
     # along the axis, whichever way each lane was drawn
     a = lane_set.axis_rad
     along = [1 if math.cos(ln.heading_rad - a) > 0 else -1 for ln in lane_set.lanes]
     out = []
-    for side, flip in product((0, 1), (0, 1)):
-        lanes = [int(by_offset[r] if side == 0 else by_offset[n - 1 - r]) for r in ranks]
-        want = [1 if (k + flip) % 2 == 0 else -1 for k in range(n)]
-        out.append([2 * i + int(along[i] != w) for i, w in zip(lanes, want)])
+    for k in range(2, k_max + 1):
+        ranks = []
+        for p in range(k):
+            passed = list(range(p, n, k))
+            ranks += passed if p % 2 == 0 else passed[::-1]
+        for side, flip in product((0, 1), (0, 1)):
+            lanes = [int(by_offset[r] if side == 0 else by_offset[n - 1 - r]) for r in ranks]
+            want = [1 if (j + flip) % 2 == 0 else -1 for j in range(n)]
+            out.append((k, [2 * i + int(along[i] != w) for i, w in zip(lanes, want)]))
     return out
 
 
 def _plan_set(mission, lane_set, frame, R, requested):
-    """(states flown, order name, lengths by order, exact, note) for one set."""
+    """(states flown, order name, lengths by order, exact, note, alternate stride) for one set."""
     lat, lon = item_column(mission.items, "lat_deg"), item_column(mission.items, "lon_deg")
     P_nodes = []
     for ln in lane_set.lanes:
@@ -775,29 +750,32 @@ def _plan_set(mission, lane_set, frame, R, requested):
     drawn = [2 * i for i in range(n)]
     L = lambda st: order_length_m(st, ends, R, entry, exit_point)
     lengths = {"as-drawn": L(drawn), "alternate": None, "shortest": None}
-    alts = _alternate_orders(lane_set)
-    alt = min(alts, key=L)
+    alts = _alternate_orders(lane_set, R)
+    stride, alt = min(alts, key=lambda t: L(t[1]))
+    alts = [a for _, a in alts]
     lengths["alternate"] = L(alt)
     C, e, x = _cost_matrices(ends, R, entry, exit_point)
     exact = n <= EXACT_MAX_LANES
     if exact:
         short = _held_karp(C, e, x, n)
     else:
-        short = min(_greedy_orders(C, e, x, n) + alts + [drawn], key=L)
+        # (ranked on the cost matrices: the same Dubins lengths, not recomputed per order)
+        cost = lambda st: e[st[0]] + x[st[-1]] + sum(C[a, b] for a, b in zip(st[:-1], st[1:]))
+        short = min(_greedy_orders(C, e, x, n) + alts + [drawn], key=cost)
     if L(short) > lengths["as-drawn"]:
         short = drawn
     lengths["shortest"] = L(short)
     note = ""
     if requested == "as-drawn":
-        return drawn, "as-drawn", lengths, exact, note
+        return drawn, "as-drawn", lengths, exact, note, stride
     if requested == "alternate":
         if lane_set.spacing_m >= 2.0 * R:
             return drawn, "as-drawn", lengths, exact, (f"spacing {lane_set.spacing_m:.0f} m is not under two turn "
-                                                       f"radii ({2 * R:.0f} m): the lanes are flown as drawn")
-        return alt, "alternate", lengths, exact, note
+                                                       f"radii ({2 * R:.0f} m): the lanes are flown as drawn"), stride
+        return alt, "alternate", lengths, exact, note, stride
     if lengths["as-drawn"] - lengths["shortest"] < MIN_SAVING_M:
-        return drawn, "as-drawn", lengths, exact, "the drawn order is already the shortest"
-    return short, "shortest", lengths, exact, note
+        return drawn, "as-drawn", lengths, exact, "the drawn order is already the shortest", stride
+    return short, "shortest", lengths, exact, note, stride
 
 
 def _entry_exit(mission, lane_set, frame):
@@ -878,9 +856,10 @@ def order_lanes(mission: Mission, turn_radius_m: float, order: str = "as-drawn",
         except InputError:
             frame = None
     sets = recognise_lanes(mission, R, frame) if frame is not None else ()
-    flown, orders, lengths, exacts, notes = [], [], [], [], []
+    flown, orders, lengths, exacts, notes, strides = [], [], [], [], [], []
     for s in sets:
-        st, name, lens, exact, note = _plan_set(mission, s, frame, R, order)
+        st, name, lens, exact, note, stride = _plan_set(mission, s, frame, R, order)
+        strides.append(stride)
         if name != "as-drawn":
             note = _blocked(mission, s) or note
             if note:
@@ -893,10 +872,10 @@ def order_lanes(mission: Mission, turn_radius_m: float, order: str = "as-drawn",
     n_items = len(mission.items)
     if all(o == "as-drawn" for o in orders):
         return LaneOrderResult(mission, tuple(sets), tuple(flown), tuple(orders), tuple(lengths), tuple(exacts),
-                               tuple(notes), np.arange(n_items), order, R)
+                               tuple(notes), np.arange(n_items), order, R, tuple(strides))
     new, origin = _reassemble(mission, sets, flown, orders)
     return LaneOrderResult(new, tuple(sets), tuple(flown), tuple(orders), tuple(lengths), tuple(exacts),
-                           tuple(notes), origin, order, R)
+                           tuple(notes), origin, order, R, tuple(strides))
 
 
 def _blocked(mission: Mission, s: LaneSet) -> str:

@@ -87,7 +87,9 @@ def lane_order_lines(report: dict) -> list[str]:
         lens = ", ".join(f"{k} {v:.0f} m" for k, v in s["length_m"].items() if v is not None)
         out.append(f"lanes: {s['lanes']} ({s['source']}, seqs {s['lane_seqs'][0][0]}-{s['lane_seqs'][-1][1]}, "
                    f"{s['spacing_m']:.0f} m apart = {s['spacing_turn_radii']:.2f} turn radii); flown {s['order']}"
-                   f"; length at the {lo['turn_radius_m']:.0f} m turn radius: {lens}"
+                   + (f" (every {s['alternate_stride']}th lane per pass)" if s["order"] == "alternate"
+                      and s.get("alternate_stride", 2) > 2 else "")
+                   + f"; length at the {lo['turn_radius_m']:.0f} m turn radius: {lens}"
                    + (f" ({s['note']})" if s.get("note") else ""))
     return out
 
