@@ -217,10 +217,26 @@ def test_fly_reads_every_parameter_its_help_names():
             assert got == pytest.approx(value), (flag, pname)
 
 
-def test_logcheck_and_fly_share_the_roll_limit_flag():
+def test_every_roll_limit_and_airspeed_flag_names_its_autopilot_parameter():
     subs = _subparsers()
     for name in ("logcheck", "fly", "smooth", "check", "process"):
-        assert "ROLL_LIMIT_DEG" in _help_of(subs[name], "--roll-limit")
+        assert "--roll-limit" in {o for a in subs[name]._actions for o in a.option_strings}, name
+    for name, sub in subs.items():
+        flags = {o for a in sub._actions if a.help != argparse.SUPPRESS for o in a.option_strings}
+        if "--roll-limit" in flags:
+            assert "ROLL_LIMIT_DEG" in _help_of(sub, "--roll-limit"), name
+        if "--airspeed" in flags:
+            assert "AIRSPEED_CRUISE" in _help_of(sub, "--airspeed"), name
+
+
+def test_limits_prints_the_planning_radius_at_the_airspeed_given(capsys):
+    # --cruise was this command's first spelling of --airspeed: hidden, the same number
+    assert main(["limits", "--airspeed", "25", "--roll-limit", "40"]) == 0
+    new = capsys.readouterr().out
+    assert main(["limits", "--cruise", "25", "--roll-limit", "40"]) == 0
+    assert capsys.readouterr().out == new and "at 25 m/s" in new
+    assert main(["limits"]) == 0
+    assert "at 22 m/s" in capsys.readouterr().out
 
 
 def test_the_same_kind_of_output_has_the_same_flag_everywhere():

@@ -5,12 +5,16 @@ mission it flew; this fits one airframe on any number of flights and needs no mi
 """
 from __future__ import annotations
 
+import argparse
+
+from uavspline.commands._limits_args import param_help
+
 #: (what it does, command line) shown under 'examples:' in the help; tests parse each one
 EXAMPLES = (
     ("fit the airframe on its own flights; smooth and process read the file",
      "uavspline limits sitl_logs/flaps-original.tlog sitl_logs/CMAC-grid-original.tlog -o airframe.json"),
     ("the default airframe (no log) and the radius it plans at 22 m/s and a 45 deg limit",
-     "uavspline limits --cruise 22 --roll-limit 45"),
+     "uavspline limits --airspeed 22 --roll-limit 45"),
 )
 
 HELP = "fit the airframe's real turn rate on its flight logs (the file smooth/process read with --airframe)"
@@ -25,14 +29,16 @@ def register(subparsers) -> None:
     p.add_argument("-o", "--output", metavar="FILE",
                    help="write the fitted airframe here (JSON; smooth/process/check --airframe FILE)")
     p.add_argument("--airspeed", type=float, metavar="M/S",
-                   help="cruise airspeed flown in the logs (default: AIRSPEED_CRUISE or VFR_HUD in the log)")
+                   help=param_help("--airspeed", "cruise airspeed: the one flown in the logs (default: the "
+                                                 "log's parameter, else VFR_HUD), and the one the planning "
+                                                 "radius is printed for (default 22)"))
     p.add_argument("--plan-bank-fraction", type=float, metavar="F", default=None,
                    help="bank to plan at, as a fraction of the roll limit (default 0.8: flown roll stays "
                         "<= 0.9 x ROLL_LIMIT_DEG)")
     p.add_argument("--roll-limit", type=float, metavar="DEG", default=45.0,
-                   help="roll limit to print the planning radius for (default 45)")
-    p.add_argument("--cruise", type=float, metavar="M/S", default=22.0,
-                   help="cruise airspeed to print the planning radius for (default 22)")
+                   help=param_help("--roll-limit", "roll limit to print the planning radius for (default 45)"))
+    # the first spelling of the printed radius's airspeed (until 0.2): --airspeed, as everywhere
+    p.add_argument("--cruise", type=float, default=None, help=argparse.SUPPRESS)
     p.set_defaults(func=run)
 
 
@@ -66,10 +72,11 @@ def run(args) -> int:
         lo, hi = fit["roll_range_deg"]
         print(f"  fitted on roll {lo:.0f}-{hi:.0f} deg; radius predicted within "
               f"{100 * fit['radius_error_p50']:.1f} % (p50), {100 * fit['radius_error_p95']:.1f} % (p95)")
+    cruise = args.cruise if args.cruise is not None else (args.airspeed if args.airspeed is not None else 22.0)
     plan = air.plan_bank_fraction * args.roll_limit
-    print(f"  planning radius  {air.radius_m(args.cruise, plan):.1f} m at {args.cruise:g} m/s: "
+    print(f"  planning radius  {air.radius_m(cruise, plan):.1f} m at {cruise:g} m/s: "
           f"{plan:.1f} deg bank ({air.plan_bank_fraction:g} x {args.roll_limit:g} deg); "
-          f"at the full {args.roll_limit:g} deg it turns {air.radius_m(args.cruise, args.roll_limit):.1f} m")
+          f"at the full {args.roll_limit:g} deg it turns {air.radius_m(cruise, args.roll_limit):.1f} m")
     if args.output:
         write_airframe(air, args.output)
         print(f"wrote {args.output} (use: uavspline smooth/process/check --airframe {args.output})")
