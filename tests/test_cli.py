@@ -149,6 +149,10 @@ def test_old_flag_spellings_are_hidden_but_still_accepted():
     fly_old = build_parser().parse_args(["fly", str(SAMPLE), "--wind-speed", "5"])
     assert vars(fly_new) == vars(fly_old) and fly_new.wind == 5.0
     assert build_parser().parse_args(["fly", str(SAMPLE)]).wind == 0.0
+    # fly's flight-time limit is --time-limit, as in sitl
+    assert (build_parser().parse_args(["fly", str(SAMPLE), "--max-time", "90"]).max_time
+            == build_parser().parse_args(["fly", str(SAMPLE), "--time-limit", "90"]).max_time == 90.0)
+    assert "--max-time" not in _subparsers()["fly"].format_help()
 
 
 def test_old_and_new_spelling_smooth_to_the_same_bytes(tmp_path, capsys):

@@ -30,6 +30,8 @@ PARAMS = {
 }
 
 #: Old spellings still accepted, hidden from the helps, until release 0.2: old flag -> new flag.
+#: (Command-specific ones sit beside their commands: fly --max-time, sitl --json / --wind-dir,
+#: limits --cruise.)
 HIDDEN_ALIASES = {"--bank-max": "--roll-limit", "--climb-rate": "--climb-max",
                   "--sink-rate": "--sink-max", "--wind-speed": "--wind"}
 

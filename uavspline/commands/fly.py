@@ -1,6 +1,7 @@
 """``uavspline fly MISSION``: fly a mission with the kinematic fixed-wing model and score it."""
 from __future__ import annotations
 
+import argparse
 import math
 from pathlib import Path
 
@@ -15,7 +16,7 @@ EXAMPLES = (
      "uavspline fly missions/circuit-sharp.waypoints --airspeed 22"),
     ("the SITL airframe with the parameters of sitl_logs/, gated like logcheck",
      "uavspline fly sitl_logs/CMAC-grid.waypoints --sitl --wp-radius 50 --navl1-period 15 "
-     "--max-time 1000 --max-distance 60"),
+     "--time-limit 1000 --max-distance 60"),
 )
 
 
@@ -54,8 +55,10 @@ def register(subparsers) -> None:
     g.add_argument("--sitl", action="store_true",
                    help="the ArduPilot SITL 'plane' airframe, fitted to SITL flights (turn efficiency "
                         "0.74, ground speed 1.08 x cruise)")
-    g.add_argument("--max-time", type=float, default=3600.0, metavar="S",
-                   help="stop the flight after S seconds (missions that loop forever)")
+    g.add_argument("--time-limit", dest="max_time", type=float, default=3600.0, metavar="S",
+                   help="stop the flight after S seconds of flight time (missions that loop forever; "
+                        "default 3600)")
+    g.add_argument("--max-time", dest="max_time", type=float, help=argparse.SUPPRESS)  # until 0.2
     p.add_argument("--max-distance", type=float, metavar="M",
                    help="fail (exit 1) when the p95 distance to the path exceeds M metres")
     p.add_argument("--max-roll-saturation", type=float, metavar="F",
