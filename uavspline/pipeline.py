@@ -230,7 +230,8 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
                    min_spacing_m: float | None = None,
                    max_spacing_m: float = DEFAULT_MAX_SPACING_M,
                    lead: bool = True, turns: str = "outside", place: bool = True,
-                   geofence=None, max_excursion_m: float | None = None) -> SmoothMissionResult:
+                   geofence=None, max_excursion_m: float | None = None,
+                   lane_order: str = "as-drawn") -> SmoothMissionResult:
     """Make a mission flyable: smooth every run of plain waypoints and densify it.
 
     Parameters
@@ -286,6 +287,11 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
         the curve, sampled at most 10 m apart, inside every inclusion zone and outside every
         exclusion zone. Default: the mission's own (a ``.plan``'s ``geoFence``), if any; an
         empty ``Geofence()`` checks nothing.
+    lane_order : {"as-drawn", "alternate", "shortest"}
+        Survey lanes flown in another order before smoothing (:func:`lane_order_stage`,
+        :mod:`uavspline.lanes`); the result's ``original`` is then the reordered mission (the
+        one smoothed and scored) and the report's ``lane_order`` says which order each lane
+        set was flown in, and the length of each order at the turn radius.
 
     Returns
     -------
@@ -309,9 +315,11 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
     fence = fence_of_mission(mission) if geofence is None else geofence
     if max_excursion_m is not None and not (math.isfinite(max_excursion_m) and max_excursion_m > 0):
         raise InputError(f"max_excursion_m must be a positive number of metres, got {max_excursion_m}")
+    mission, lanes = lane_order_stage(mission, _limit_values(limits)["turn_radius_m"], lane_order)
     args = (mission, limits, tolerance_m, max_items, pins, max_deviation_m, strict, tolerance_v_m,
             min_spacing_m, max_spacing_m, lead, place)
     result = _smooth_mission(*args, turns)
+    result.report["lane_order"] = {"requested": lane_order, "sets": None} if lanes is None else lanes.to_dict()
     if not fence and max_excursion_m is None:
         return result
     t0 = time.perf_counter()
@@ -341,7 +349,8 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
                 else exc.message)
         note = f"the U-turns are flown inside the lanes (as --turns inside): flown outside, {what}"
         result = dataclasses.replace(inside, warnings=inside.warnings + (note,),
-                                     report=dict(inside.report, turns_forced="inside"))
+                                     report=dict(inside.report, turns_forced="inside",
+                                                 lane_order=result.report["lane_order"]))
     if fence:
         result.report["geofence"] = {"source": fence.source, "zones": [z.name for z in fence.zones],
                                      "inside": True, "turns": result.report.get("turns")}
@@ -633,6 +642,23 @@ def _smooth_mission(mission, limits, tolerance_m, max_items, pins, max_deviation
     return SmoothMissionResult(mission=new, original=mission, runs=tuple(final_runs), split=split, frame=frame,
                                tolerance_m=tol_h * factor, warnings=tuple(warnings), report=report,
                                timings_s=timings)
+
+
+def lane_order_stage(mission: Mission, turn_radius_m: float, lane_order: str = "as-drawn"):
+    """The mission with its survey lanes in ``lane_order`` (a mission → mission stage before the
+    smoothing, :func:`uavspline.lanes.order_lanes`), and the :class:`~uavspline.lanes.LaneOrderResult`
+    (None for ``"as-drawn"``: lanes are then not even looked for)."""
+    from uavspline.lanes import LANE_ORDERS, order_lanes
+
+    if lane_order not in LANE_ORDERS:
+        raise InputError(f"lane_order must be one of {LANE_ORDERS}, got {lane_order!r}")
+    if lane_order == "as-drawn":
+        return mission, None
+    from uavspline.validate import validate_mission
+
+    validate_mission(mission)  # recognition reads the items as valid ones
+    result = order_lanes(mission, turn_radius_m, lane_order)
+    return result.mission, result
 
 
 #: Runs with at least this many dense waypoints project them in a worker thread.
