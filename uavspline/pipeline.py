@@ -230,7 +230,8 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
                    min_spacing_m: float | None = None,
                    max_spacing_m: float = DEFAULT_MAX_SPACING_M,
                    lead: bool = True, turns: str = "outside", place: bool = True,
-                   geofence=None, max_excursion_m: float | None = None) -> SmoothMissionResult:
+                   geofence=None, max_excursion_m: float | None = None,
+                   lane_order: str = "as-drawn") -> SmoothMissionResult:
     """Make a mission flyable: smooth every run of plain waypoints and densify it.
 
     Parameters
@@ -286,6 +287,11 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
         the curve, sampled at most 10 m apart, inside every inclusion zone and outside every
         exclusion zone. Default: the mission's own (a ``.plan``'s ``geoFence``), if any; an
         empty ``Geofence()`` checks nothing.
+    lane_order : {"as-drawn", "alternate", "shortest"}
+        Survey lanes flown in another order before smoothing (:func:`lane_order_stage`,
+        :mod:`uavspline.lanes`); the result's ``original`` is then the reordered mission (the
+        one smoothed and scored) and the report's ``lane_order`` says which order each lane
+        set was flown in, and the length of each order at the turn radius.
 
     Returns
     -------
@@ -309,9 +315,11 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
     fence = fence_of_mission(mission) if geofence is None else geofence
     if max_excursion_m is not None and not (math.isfinite(max_excursion_m) and max_excursion_m > 0):
         raise InputError(f"max_excursion_m must be a positive number of metres, got {max_excursion_m}")
+    mission, lanes = lane_order_stage(mission, _limit_values(limits)["turn_radius_m"], lane_order)
     args = (mission, limits, tolerance_m, max_items, pins, max_deviation_m, strict, tolerance_v_m,
             min_spacing_m, max_spacing_m, lead, place)
     result = _smooth_mission(*args, turns)
+    result.report["lane_order"] = {"requested": lane_order, "sets": None} if lanes is None else lanes.to_dict()
     if not fence and max_excursion_m is None:
         return result
     t0 = time.perf_counter()
@@ -341,7 +349,8 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
                 else exc.message)
         note = f"the U-turns are flown inside the lanes (as --turns inside): flown outside, {what}"
         result = dataclasses.replace(inside, warnings=inside.warnings + (note,),
-                                     report=dict(inside.report, turns_forced="inside"))
+                                     report=dict(inside.report, turns_forced="inside",
+                                                 lane_order=result.report["lane_order"]))
     if fence:
         result.report["geofence"] = {"source": fence.source, "zones": [z.name for z in fence.zones],
                                      "inside": True, "turns": result.report.get("turns")}
@@ -547,8 +556,20 @@ def _smooth_mission(mission, limits, tolerance_m, max_items, pins, max_deviation
     # a dense waypoint's latitude and longitude depend only on its east/north (its sample's):
     # for long runs they are projected in a worker thread (PROJ releases the GIL) while the
     # altitudes are found on the vertical curve
-    # (not when the waypoints are moved after sampling: they are projected where they end up)
-    projected = _project_in_background(built, dens, frame) if guidance is None else {}
+    moved = {}
+    if guidance is not None:
+        # the placement moves only east/north: done first, so the moved points are projected
+        from uavspline.placement import place_waypoints
+
+        for r_i, ((_, _, _, path), d) in enumerate(zip(built, dens)):
+            if path is None or not d.count:
+                continue
+            idx = d.indices[1:-1]
+            en = np.column_stack([path.samples.east_m[idx], path.samples.north_m[idx]])
+            moved[r_i], off = place_waypoints(path.samples, d.indices, en, guidance, lag_m=PLACEMENT_LAG_M,
+                                              window_m=PLACEMENT_WINDOW_LEADS * lead_acc)
+            offsets_max = max(offsets_max, float(off.max(initial=0.0)))
+    projected = _project_in_background(built, dens, frame, moved)
     for r_i, ((run, seqs, pts, path), d) in enumerate(zip(built, dens)):
         if path is None:
             dense_runs.append(DenseRun(items=[items[i] for i in run.interior],
@@ -556,12 +577,8 @@ def _smooth_mission(mission, limits, tolerance_m, max_items, pins, max_deviation
             run_results.append(RunResult(run, seqs[0], seqs[-1], seqs, None, None, np.empty((0, 3))))
             continue
         enu = path.at_samples(d.indices[1:-1]) if d.count else np.empty((0, 3))
-        if guidance is not None and d.count:
-            from uavspline.placement import place_waypoints
-
-            enu, off = place_waypoints(path.samples, d.indices, enu, guidance, lag_m=PLACEMENT_LAG_M,
-                                       window_m=PLACEMENT_WINDOW_LEADS * lead_acc)
-            offsets_max = max(offsets_max, float(off.max(initial=0.0)))
+        if r_i in moved:
+            enu[:, :2] = moved[r_i]
         if r_i in projected and np.all(np.isfinite(enu[:, 2])):
             lat, lon, _ = projected[r_i].result()
             alt = enu[:, 2] + frame.alt0_m  # as enu_to_geodetic makes it
@@ -627,13 +644,31 @@ def _smooth_mission(mission, limits, tolerance_m, max_items, pins, max_deviation
                                timings_s=timings)
 
 
+def lane_order_stage(mission: Mission, turn_radius_m: float, lane_order: str = "as-drawn"):
+    """The mission with its survey lanes in ``lane_order`` (a mission → mission stage before the
+    smoothing, :func:`uavspline.lanes.order_lanes`), and the :class:`~uavspline.lanes.LaneOrderResult`
+    (None for ``"as-drawn"``: lanes are then not even looked for)."""
+    from uavspline.lanes import LANE_ORDERS, order_lanes
+
+    if lane_order not in LANE_ORDERS:
+        raise InputError(f"lane_order must be one of {LANE_ORDERS}, got {lane_order!r}")
+    if lane_order == "as-drawn":
+        return mission, None
+    from uavspline.validate import validate_mission
+
+    validate_mission(mission)  # recognition reads the items as valid ones
+    result = order_lanes(mission, turn_radius_m, lane_order)
+    return result.mission, result
+
+
 #: Runs with at least this many dense waypoints project them in a worker thread.
 PARALLEL_PROJECT_MIN = 5000
 
 
-def _project_in_background(built, dens, frame) -> dict:
-    """Run index -> future of ``frame.enu_to_geodetic`` of its dense waypoints' east/north,
-    for the runs with at least :data:`PARALLEL_PROJECT_MIN` of them (empty: none)."""
+def _project_in_background(built, dens, frame, moved=None) -> dict:
+    """Run index -> future of ``frame.enu_to_geodetic`` of its dense waypoints' east/north
+    (``moved[r_i]`` (k, 2) where given, else their samples'), for the runs with at least
+    :data:`PARALLEL_PROJECT_MIN` of them (empty: none)."""
     jobs = [(r_i, path, d) for r_i, ((_, _, _, path), d) in enumerate(zip(built, dens))
             if path is not None and d is not None and d.count >= PARALLEL_PROJECT_MIN]
     if not jobs:
@@ -643,6 +678,9 @@ def _project_in_background(built, dens, frame) -> dict:
     pool = ThreadPoolExecutor(max_workers=1)
     out = {}
     for r_i, path, d in jobs:
+        if moved and r_i in moved:
+            out[r_i] = pool.submit(frame.enu_to_geodetic, moved[r_i][:, 0].copy(), moved[r_i][:, 1].copy())
+            continue
         idx = d.indices[1:-1]
         out[r_i] = pool.submit(frame.enu_to_geodetic, path.samples.east_m[idx], path.samples.north_m[idx])
     pool.shutdown(wait=False)  # the thread ends with its last job
