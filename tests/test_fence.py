@@ -191,6 +191,7 @@ def test_plan_geofence_is_read_and_written_back(tmp_path):
      "geoFence.circles[0]: radius -5 m is not positive"),
     ({"polygons": [{"inclusion": "yes", "polygon": [[-35.36, 149.16]] * 3}], "circles": []},
      "inclusion is not true/false"),
+    ({"polygons": [{"polygon": [[-35.36, 149.16]] * 3}], "circles": []}, "inclusion is not true/false: None"),
 ])
 def test_bad_plan_geofence_names_file_and_line(tmp_path, fence, msg):
     doc = json.loads((GOLDEN / "qgc-altitude-modes.plan").read_text())
@@ -460,3 +461,12 @@ def test_smooth_mission_refuses_exactly_the_paths_the_oracle_sees_break_the_fenc
         return
     bad, graze = _oracle_violates(r, zones_en)
     assert not bad  # never a path that breaks the fence
+
+
+def test_plan_geofence_version_1_is_ignored_as_qgc_does_and_others_refused():
+    from uavspline.fence import fence_from_plan
+
+    v1 = {"version": 1, "polygon": [[-35.36, 149.16], [-35.37, 149.16], [-35.37, 149.17]]}
+    assert fence_from_plan(v1).zones == () and fence_from_plan({"polygons": []}).zones == ()
+    with pytest.raises(MissionFormatError, match="geoFence version 3 is not 2"):
+        fence_from_plan({"version": 3, "polygons": [], "circles": []})

@@ -3,7 +3,8 @@
 A :class:`Geofence` is a list of zones: polygons and circles, each an inclusion zone (the
 aircraft must stay inside) or an exclusion zone (it must stay out). Two sources:
 
-* a ``.plan``'s ``geoFence`` (QGC's ``GeoFenceController``, version 2): ``polygons``, each
+* a ``.plan``'s ``geoFence`` (QGC's ``GeoFenceController``, version 2; version 1 or none is
+  ignored, as QGC ignores it, another version refused): ``polygons``, each
   ``{"inclusion": bool, "polygon": [[lat, lon], ...]}``, and ``circles``, each
   ``{"inclusion": bool, "circle": {"center": [lat, lon], "radius": m}}``;
 * the vehicle's fence, downloaded over the mission protocol with mission_type FENCE
@@ -164,6 +165,14 @@ def fence_from_plan(geo: Any, path: str | None = None,
     if not isinstance(geo, dict):
         raise MissionFormatError("geoFence is not a JSON object", path=path, line=line)
     zones = []
+    version = geo.get("version")
+    if version is None or version == 1:
+        # GeoFenceController::loadFromJson: "We just ignore old version 1 or prior data"; QGC
+        # uploads no fence from such a plan, so the vehicle flies without one
+        return Geofence((), source=f"the geofence in {path}" if path else "the plan's geofence")
+    if version != 2:
+        raise MissionFormatError(f"geoFence version {version!r} is not 2, the version QGroundControl reads",
+                                 path=path, line=line)
     for key in ("polygons", "circles"):
         entries = geo.get(key, [])
         if not isinstance(entries, list):
@@ -173,7 +182,7 @@ def fence_from_plan(geo: Any, path: str | None = None,
             oline = line_of(obj, line)
             if not isinstance(obj, dict):
                 raise MissionFormatError(f"{where} is not a JSON object", path=path, line=oline)
-            inclusion = obj.get("inclusion", True)  # QGC 3.x polygons had no flag: inclusion
+            inclusion = obj.get("inclusion")
             if not isinstance(inclusion, bool):
                 raise MissionFormatError(f"{where}: inclusion is not true/false: {inclusion!r}",
                                          path=path, line=oline)
