@@ -415,3 +415,26 @@ def test_cli_lane_order_report_and_bad_choice(tmp_path, capsys):
         main(["smooth", str(src), "-o", str(tmp_path / "x.waypoints"), "--lane-order", "zigzag"])
     assert ei.value.code == 2
     assert not (tmp_path / "x.waypoints").exists()
+
+
+def test_process_flies_the_lane_order_on_the_vehicle(tmp_path, capsys):
+    """``process --lane-order`` against the MAVSDK vehicle: the reordered, smoothed mission is what
+    the vehicle holds, and the summary says which order was flown."""
+    from uavspline.cli import main
+    from uavspline.formats import read_mission
+    from uavspline.link import connect
+    from uavspline.sim import SimVehicle
+    from uavspline.transfer import TransferConfig, compare_missions, download_mission
+
+    original = _read(ROOT / "missions" / "survey-short-lanes.waypoints")
+    out, backup = tmp_path / "smoothed.waypoints", tmp_path / "backup.waypoints"
+    with SimVehicle(mission=original) as sim:
+        rc = main(["process", "--connect", sim.client_url, "--lane-order", "alternate", "-o", str(out),
+                   "--backup", str(backup)])
+        with connect(sim.client_url) as d:
+            on_vehicle = download_mission(d, TransferConfig.fast()).mission
+    text = capsys.readouterr().out
+    assert rc == 0, text
+    assert "lanes: 9 (camera" in text and "flown alternate" in text
+    assert compare_missions(read_mission(out), on_vehicle) == []
+    assert compare_missions(original, read_mission(backup)) == []

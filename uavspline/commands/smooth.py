@@ -220,10 +220,10 @@ def run(args: argparse.Namespace) -> int:
     ext = Path(args.output).suffix.lower()
     if ext == ".kml":
         from uavspline.formats.kml import write_kml
-        write_kml(mission, args.output, smoothed_path=_smoothed_geodetic(result), dense_waypoints=result.mission)
+        write_kml(result.original, args.output, smoothed_path=_smoothed_geodetic(result), dense_waypoints=result.mission)
     elif ext == ".geojson":
         from uavspline.formats.geojson import write_geojson
-        write_geojson(mission, args.output, smoothed_path=_smoothed_geodetic(result),
+        write_geojson(result.original, args.output, smoothed_path=_smoothed_geodetic(result),
                       dense_waypoints=result.mission)
     else:
         write_mission(result.mission, args.output)
