@@ -83,7 +83,11 @@ def test_check_prints_and_writes_fidelity(tmp_path):
     assert rc == 1  # the lane ends cannot be flown as drawn
     data = json.loads(rep.read_text())
     assert data["findings"] and data["fidelity"]["length_ratio"] > 1.0
-    want = smooth_mission(read_mission(str(path)), Limits(airspeed_m_s=22.0)).fidelity.to_dict()
+    from uavspline.airframe import DEFAULT_AIRFRAME
+
+    # check plans as smooth does: with the airframe the command line names, else the default one
+    limits = Limits(airspeed_m_s=22.0).with_airframe(DEFAULT_AIRFRAME)
+    want = smooth_mission(read_mission(str(path)), limits).fidelity.to_dict()
     assert data["fidelity"]["excursion_m"] == pytest.approx(want["excursion_m"])
     assert f"fidelity after `smooth` (defaults): excursion {want['excursion_m']:.0f} m" in text
     rc, quiet = run_cli(["check", str(path), "--airspeed", "22", "-q"])
