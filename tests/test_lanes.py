@@ -188,9 +188,12 @@ def test_reordered_missions_fly_every_lane_once_with_its_camera_items(pat, order
     if pat["jump"]:
         jump = next(it for it in res.mission.items if it.command == JUMP)
         target = res.mission.items[int(jump.param1)]
+        # the survey is repeated from the lane flown first, from its lead-in when it has one
         first_lane, rev = flown[0]
+        nodes = res.sets[0].lanes[first_lane].nodes
+        assert _position(target) == _position(pat["mission"].items[nodes[-1] if rev else nodes[0]])
         a, b, _ = pat["lanes"][first_lane]
-        assert _position(target) == _position(pat["mission"].items[b if rev else a])
+        assert set(nodes) >= {a, b}
     # the lengths reported are those of the orders flown
     s = res.sets[0]
     ends = _ends_of(pat["mission"], s)
@@ -300,7 +303,7 @@ def test_a_jump_onto_a_connector_keeps_the_drawn_order():
 # --------------------------------------------------------------------------- a QGC survey
 
 
-def _qgc_survey_plan(n=5, spacing=60.0, length=400.0, turnaround=40.0):
+def _qgc_survey_plan(n=5, spacing=60.0, length=400.0, turnaround=40.0, axis_rad=math.pi / 2, x0=200.0):
     """A .plan as QGroundControl saves a survey: per transect a turnaround point, the entry,
     camera on, the exit, camera off, a turnaround point (TransectStyleComplexItem.Items)."""
     sub = []
@@ -313,15 +316,21 @@ def _qgc_survey_plan(n=5, spacing=60.0, length=400.0, turnaround=40.0):
         seq += 1
         return o
 
-    def wp(e, n_):
+    u = np.array([math.cos(axis_rad), math.sin(axis_rad)])
+    v = np.array([-u[1], u[0]])
+
+    def wp(x, y):  # x across the lanes, y along them
+        e, n_ = -x * v + y * u
         lat, lon, _ = FRAME.enu_to_geodetic(np.array([e]), np.array([n_]), np.array([0.0]))
         return simple(16, [0, 0, 0, None, float(lat[0]), float(lon[0]), 100])
 
     for k in range(n):
-        x = 200.0 + spacing * k
+        x = x0 + spacing * k
         y0, y1, t = (0.0, length, -turnaround) if k % 2 == 0 else (length, 0.0, turnaround)
-        sub += [wp(x, y0 + t), wp(x, y0), simple(206, [25, 0, 1, 0, 0, 0, 0]), wp(x, y1),
-                simple(206, [0, 0, 0, 0, 0, 0, 0]), wp(x, y1 - t)]
+        # (QGC adds no turnaround points for a turnaround distance of 0)
+        sub += ([wp(x, y0 + t)] if turnaround else []) + [wp(x, y0), simple(206, [25, 0, 1, 0, 0, 0, 0]),
+                                                          wp(x, y1), simple(206, [0, 0, 0, 0, 0, 0, 0])] \
+            + ([wp(x, y1 - t)] if turnaround else [])
     takeoff = {"autoContinue": True, "command": 22, "doJumpId": 1, "frame": 3,
                "params": [15, 0, 0, None, LAT0, LON0, 50], "type": "SimpleItem"}
     survey = {"type": "ComplexItem", "complexItemType": "survey", "version": 5, "angle": 0,
@@ -360,6 +369,71 @@ def test_qgc_survey_lanes_and_alternate_transects(tmp_path):
     back = read_mission(out)
     assert [(it.command, _position(it)) for it in back.items] == [(it.command, _position(it))
                                                                   for it in res.mission.items]
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.integers(2, 9), st.floats(15.0, 200.0), st.floats(5.2 * R, 1200.0),
+       st.one_of(st.just(0.0), st.floats(1.0, 60.0)),
+       st.floats(0.0, 2 * math.pi))
+def test_generated_qgc_surveys_are_recognised_exactly(tmp_path_factory, n, spacing, length, turnaround, axis):
+    from uavspline.formats import read_mission
+
+    p = tmp_path_factory.mktemp("plan") / "survey.plan"
+    p.write_text(json.dumps(_qgc_survey_plan(n, spacing, length, turnaround, axis)))
+    m = read_mission(p)
+    (s,) = recognise_lanes(m, R, FRAME)
+    assert s.source == "plan" and len(s.lanes) == n
+    per = 6 if turnaround else 4
+    first = 3 if turnaround else 2
+    assert [(ln.first, ln.last) for ln in s.lanes] == [(first + per * k, first + 2 + per * k) for k in range(n)]
+    # every turnaround waypoint moves with its lane
+    assert s.region == (2, 2 + per * n)
+    assert [len(ln.nodes) for ln in s.lanes] == [4 if turnaround else 2] * n
+    assert abs(s.spacing_m - spacing) < 0.01 * spacing + 0.05
+    for order in ("alternate", "shortest"):
+        res = order_lanes(m, R, order, FRAME)
+        if res.orders[0] == "as-drawn":
+            continue
+        _check_reordered({"mission": m, "camera": "per-lane", "lanes": [(ln.first, ln.last, [0, 0]) for ln in s.lanes]},
+                         res.mission)
+
+
+def test_bad_arguments_are_input_errors():
+    from uavspline.errors import InputError
+    from uavspline.limits import Limits
+    from uavspline.pipeline import smooth_mission
+
+    m = _read(ROOT / "missions" / "survey-short-lanes.waypoints")
+    with pytest.raises(InputError, match="lane order must be one of"):
+        order_lanes(m, R, "zigzag")
+    with pytest.raises(InputError, match="turn_radius_m must be a positive"):
+        recognise_lanes(m, 0.0)
+    with pytest.raises(InputError, match="lane_order must be one of"):
+        smooth_mission(m, Limits(airspeed_m_s=22.0), lane_order="random")
+
+
+def test_two_lane_sets_are_reordered_each_with_the_jumps_renumbered():
+    # two surveys, far apart, each repeated once by a DO_JUMP to its first lane
+    items = [MissionItem(0, 16, 0, lat_deg=LAT0, lon_deg=LON0, alt_m=584.0), _item(22, 0.0, 0.0, alt=50.0, p1=15.0)]
+    starts, lanes = [], []
+    for x0 in (0.0, 2000.0):
+        items.append(_item(16, x0 - 150.0, -100.0))
+        starts.append(len(items))
+        for k in range(5):
+            a, b = (300.0, 800.0) if k % 2 == 0 else (800.0, 300.0)
+            lanes.append((len(items), len(items) + 1, [np.array([x0 + 40.0 * k, a]), np.array([x0 + 40.0 * k, b])]))
+            items += [_item(16, x0 + 40.0 * k, a), _item(16, x0 + 40.0 * k, b)]
+        items.append(MissionItem(0, JUMP, 3, param1=float(starts[-1]), param2=1.0))
+    items.append(MissionItem(0, RTL, 3))
+    m = Mission.from_items(items)
+    res = order_lanes(m, 50.0, "alternate", FRAME)
+    assert res.orders == ("alternate", "alternate")
+    _check_reordered({"mission": m, "camera": "none", "lanes": lanes}, res.mission)
+    jumps = [it for it in res.mission.items if it.command == JUMP]
+    for jump, s, flown in zip(jumps, res.sets, res.flown):
+        lane_i, rev = flown[0]
+        ln = s.lanes[lane_i]
+        assert _position(res.mission.items[int(jump.param1)]) == _position(m.items[ln.last if rev else ln.first])
 
 
 # --------------------------------------------------------------------------- smoothing a reordered mission

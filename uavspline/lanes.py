@@ -79,6 +79,11 @@ PARALLEL_DEG = 5.0
 COLLINEAR_DEG = 3.0
 #: ... and every waypoint between lies within this of the straight's chord (m).
 COLLINEAR_M = 3.0
+#: Legs shorter than this have no direction of their own (a waypoint drawn twice, or rounded to
+#: 1e-7 degrees): only their distance from the straight counts, so such a waypoint goes with the
+#: straight before it (a turnaround point under 0.5 m before a lane is the connector's, not the
+#: lane's). Below the lanes' least distance apart.
+_DIRECTIONLESS_M = 0.5
 #: A geometric lane set has at least this many lanes; camera and plan sets at least two.
 MIN_LANES_GEOMETRY = 3
 MIN_LANES_MARKED = 2
@@ -304,7 +309,7 @@ def _straights(P: np.ndarray) -> list:
             if L <= 0:
                 break
             first = P[k0 + 1] - P[k0]
-            if any(math.hypot(*g) > 0 and abs(math.atan2(chord[0] * g[1] - chord[1] * g[0], float(np.dot(chord, g))))
+            if any(math.hypot(*g) > _DIRECTIONLESS_M and abs(math.atan2(chord[0] * g[1] - chord[1] * g[0], float(np.dot(chord, g))))
                    > tol for g in (leg, first)):
                 break  # (the first leg too: a short hop across is no part of the next lane)
             u = chord / L
