@@ -180,7 +180,22 @@ def test_dense_waypoints_carry_the_guidance_lead():
     assert dense
     # round(0.75 * 12 * 22 / pi * (1 - sqrt(1 - 2 / 2.25))), written as whole metres
     want = round(0.75 * 12.0 * 22.0 / math.pi * (1.0 - math.sqrt(1.0 - 2.0 / 2.25)))
-    assert {res.mission.items[s].param2 for s in dense} == {float(want)}
+    # the turn exits complete earlier: 1.06 L1 (at the ground speed) on the last 3 dense
+    # waypoints before a straight leg (3x the leg before it and 2 leads long)
+    exit_acc = float(round(1.06 * 0.75 * 12.0 * 22.0 / math.pi))
+    assert {res.mission.items[s].param2 for s in dense} == {float(want), exit_acc}
+    for rr in res.runs:
+        P = rr.dense_enu[:, :2]
+        end = np.array(res.frame.geodetic_to_enu(res.original.items[rr.last_seq].lat_deg,
+                                                 res.original.items[rr.last_seq].lon_deg, 0.0)[:2], dtype=float)
+        legs = np.hypot(*np.diff(np.vstack([P, end]), axis=0).T)
+        for k, seq in enumerate(rr.dense_seqs):
+            if res.mission.items[seq].param2 == exit_acc:
+                ahead = legs[k:k + 3]
+                assert any(ahead[j] > 2 * want and ahead[j] > 2.9 * legs[k + j - 1]
+                           for j in range(len(ahead)) if k + j >= 1), (seq, legs[max(k - 1, 0):k + 3])
+    no_place = uavspline.smooth_mission(m, lim, place=False)
+    assert {no_place.mission.items[s].param2 for rr in no_place.runs for s in rr.dense_seqs} == {float(want)}
     # the items the smoothing keeps keep their own param2
     kept = [it for it in res.mission.items if it.seq not in set(dense) and it.command == NAV_WAYPOINT]
     assert all(it.param2 == 0.0 for it in kept)

@@ -46,6 +46,10 @@ COARSEST_TOLERANCE_TURN_RADII = 0.5
 JUMP_TANGENTS = True
 #: ArduPlane stores the acceptance radius (param2) as a whole number of metres in one byte.
 ACCEPTANCE_MAX_M = 255
+#: Turn exits: the last EXIT_LEAD_WAYPOINTS dense waypoints before a straight leg complete
+#: EXIT_LEAD_L1 L1 distances early (param2), see :func:`exit_leads`.
+EXIT_LEAD_WAYPOINTS = 3
+EXIT_LEAD_L1 = 1.06
 #: The curvature that sets a dense waypoint's inward offset is read this far back along the
 #: path (uavspline.placement.place_waypoints).
 PLACEMENT_LAG_M = 0.0
@@ -202,6 +206,46 @@ def acceptance_radii(points_en: np.ndarray) -> np.ndarray:
     leg = np.hypot(*np.diff(points_en, axis=0).T)
     shorter = np.minimum(leg[:-1], leg[1:])
     return np.clip(np.floor(0.5 * shorter), 1, ACCEPTANCE_MAX_M)
+
+
+def exit_leads(s_m: np.ndarray, length_m: float, acc: np.ndarray, lead_m: float, exit_m: float,
+               attach: np.ndarray) -> np.ndarray:
+    """param2 of a run's dense waypoints with the turn exits completing earlier.
+
+    Where a curve ends in a straight leg ArduPlane, banked in the turn, keeps turning for the
+    time its roll and L1 take to unwind and overshoots the straight by 5-7 m (SITL, smoothed
+    missions at 22 m/s). Completing the last :data:`EXIT_LEAD_WAYPOINTS` dense waypoints before
+    the straight ``exit_m`` early instead of one lead starts the roll-out that much sooner:
+    measured in SITL (90 m on 3 waypoints at NAVL1_PERIOD 15) the p95 distance to the planned
+    path fell 5.4 -> 4.9, 5.8 -> 5.0 and 5.0 -> 4.4 m on survey-short-lanes, CMAC-grid and
+    flaps. A straight leg: longer than 3 times the one before it and than two leads. Waypoints
+    that carry DO items (``attach``) keep the lead, so those items still run where they did.
+
+    Parameters
+    ----------
+    s_m : along-track distance of the dense waypoints (k,).
+    length_m : the run's length (its end node follows the last dense waypoint).
+    acc : their acceptance radii (k,), the lead.
+    lead_m, exit_m : the lead and the exit lead, metres.
+    attach : index of the dense waypoint each interior node's DO items follow.
+    """
+    out = np.array(acc, dtype=float, copy=True)
+    k = s_m.size
+    if k < 2 or exit_m <= lead_m:
+        return out
+    legs = np.diff(np.concatenate([s_m, [length_m]]))  # leg after each dense waypoint
+    before = np.concatenate([[np.inf], legs[:-1]])
+    straight = np.nonzero((legs > 3.0 * before) & (legs > 2.0 * lead_m))[0]
+    if not straight.size:
+        return out
+    exit_acc = float(np.clip(round(exit_m), 1, ACCEPTANCE_MAX_M))
+    pick = (straight[:, None] - np.arange(EXIT_LEAD_WAYPOINTS)[None, :]).ravel()
+    pick = pick[pick >= 0]
+    keep = np.zeros(k, bool)
+    keep[np.asarray(attach, dtype=np.int64)[np.asarray(attach) >= 0]] = True
+    pick = pick[~keep[pick]]
+    out[pick] = exit_acc
+    return out
 
 
 def _without_gc(fn):
@@ -601,6 +645,9 @@ def _smooth_mission(mission, limits, tolerance_m, max_items, pins, max_deviation
             attach = np.maximum.accumulate(attach)
         else:
             attach = np.full(len(sc), -1)
+        if guidance is not None and d.count:
+            columns["param2"] = exit_leads(d.s_m, float(path.length_m), acc, lead_acc,
+                                           EXIT_LEAD_L1 * guidance.l1_m, attach)
         dense_runs.append(DenseRun(attach=attach.tolist(), template=template, columns=columns))
         start = items[climb_outs[run.nodes[0]][0]].seq if run.nodes[0] in climb_outs else None
         run_results.append(RunResult(run, seqs[0], seqs[-1], seqs, path, d, enu, start_seq=start))
