@@ -145,5 +145,9 @@ def test_sitl_flies_the_placed_circle_on_the_circle(tmp_path):
     r = np.hypot(e, n - 700.0)
     assert len(r) > 200
     assert np.percentile(np.abs(r - radius), 95) <= 2.5, (np.median(r), np.percentile(np.abs(r - radius), 95))
+    # 100 m is tighter than the default airframe's planning radius at 22 m/s (107 m, 36 deg): the
+    # roll flown stays within 0.9 x ROLL_LIMIT_DEG
+    roll = np.degrees(np.abs(np.interp(tr.t_s[second_lap], log.attitude.t_s, log.attitude.roll_rad)))
+    assert roll.max() <= 0.9 * 45.0, roll.max()
     # and without the placement it would have been flown 10+ m outside (the model, checked above)
     assert float(flown_radius_m(_model(acceptance), radius, 2 * math.pi * radius / 36)) > radius + 9.0

@@ -131,8 +131,7 @@ def _window_span(x: np.ndarray, t: np.ndarray, half_s: float) -> np.ndarray:
     """max - min of x over [t - half_s, t + half_s] for every sample (x sorted by t)."""
     lo = np.searchsorted(t, t - half_s, side="left")
     hi = np.searchsorted(t, t + half_s, side="right")
-    out = np.empty(x.size)
-    # windows hold a few dozen samples at 10 Hz: a loop over the offsets is vectorised per offset
+    # windows hold a few dozen samples at 10 Hz: one vectorised pass per offset in the window
     width = int((hi - lo).max()) if x.size else 0
     mx = np.full(x.size, -np.inf)
     mn = np.full(x.size, np.inf)
@@ -142,8 +141,7 @@ def _window_span(x: np.ndarray, t: np.ndarray, half_s: float) -> np.ndarray:
         jj = np.minimum(j, x.size - 1)
         mx = np.where(ok, np.maximum(mx, x[jj]), mx)
         mn = np.where(ok, np.minimum(mn, x[jj]), mn)
-    out[:] = mx - mn
-    return out
+    return mx - mn
 
 
 def turn_samples(log) -> TurnSamples:
@@ -248,8 +246,7 @@ def fit_airframe(paths: Sequence[str | os.PathLike], airspeed_m_s: float | None 
 
     if not paths:
         raise InputError("fit_airframe needs at least one flight log")
-    eta_all, v_all, roll_all, rate_all, per_log = [], [], [], [], []
-    cruise_used = []
+    eta_all, v_all, roll_all, turns_all, per_log = [], [], [], [], []
     skipped: list[str] = []
     for path in paths:
         path = os.fspath(path)
@@ -271,8 +268,7 @@ def fit_airframe(paths: Sequence[str | os.PathLike], airspeed_m_s: float | None 
         eta_all.append(eta)
         v_all.append(ts.ground_speed_m_s / cruise)
         roll_all.append(np.abs(ts.roll_rad))
-        rate_all.append(ts)
-        cruise_used.append(cruise)
+        turns_all.append(ts)
         per_log.append({"log": Path(path).name, "turns": ts.turns, "samples": int(eta.size),
                         "turn_efficiency": float(np.median(eta)),
                         "turn_speed_ratio": float(np.median(ts.ground_speed_m_s) / cruise),
@@ -291,8 +287,8 @@ def fit_airframe(paths: Sequence[str | os.PathLike], airspeed_m_s: float | None 
     e_fit = float(np.median(eta))
     r_fit = float(np.median(ratio))
     # how well one factor predicts the radius flown, sample by sample
-    v = np.concatenate([ts.ground_speed_m_s for ts in rate_all])
-    rate = np.concatenate([ts.course_rate_rad_s for ts in rate_all])
+    v = np.concatenate([ts.ground_speed_m_s for ts in turns_all])
+    rate = np.concatenate([ts.course_rate_rad_s for ts in turns_all])
     r_flown = v / np.abs(rate)
     r_pred = v * v / (e_fit * G_M_S2 * np.tan(roll))
     rel = np.abs(r_pred / r_flown - 1.0)
