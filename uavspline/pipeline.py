@@ -682,7 +682,9 @@ def _smooth_mission(mission, limits, tolerance_m, max_items, pins, max_deviation
         "model": "ArduPlane L1 steady turn (uavspline.placement)", "acceptance_m": lead_acc,
         "ground_speed_m_s": guidance.ground_speed_m_s, "turn_efficiency": guidance.turn_efficiency,
         "l1_distance_m": guidance.l1_m, "lag_m": PLACEMENT_LAG_M,
-        "window_m": PLACEMENT_WINDOW_LEADS * lead_acc, "offset_max_m": offsets_max}
+        "window_m": PLACEMENT_WINDOW_LEADS * lead_acc, "offset_max_m": offsets_max,
+        "exit_acceptance_m": float(np.clip(round(EXIT_LEAD_L1 * guidance.l1_m), 1, ACCEPTANCE_MAX_M)),
+        "exit_waypoints": EXIT_LEAD_WAYPOINTS}
     report["outside_turns"] = _outside_turns_report(final_runs)
     report["outside_excursion_max_m"] = max((t["excursion_m"] for t in report["outside_turns"]), default=0.0)
     lap("report")
