@@ -84,7 +84,8 @@ def test_check_prints_and_writes_fidelity(tmp_path):
     data = json.loads(rep.read_text())
     assert data["findings"] and data["fidelity"]["length_ratio"] > 1.0
     from uavspline.airframe import DEFAULT_AIRFRAME
-    # the limits `check` uses: the arguments' with the default airframe (limits_from_args)
+
+    # check plans as smooth does: with the airframe the command line names, else the default one
     limits = Limits(airspeed_m_s=22.0).with_airframe(DEFAULT_AIRFRAME)
     want = smooth_mission(read_mission(str(path)), limits).fidelity.to_dict()
     assert data["fidelity"]["excursion_m"] == pytest.approx(want["excursion_m"])

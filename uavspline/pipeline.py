@@ -46,6 +46,10 @@ COARSEST_TOLERANCE_TURN_RADII = 0.5
 JUMP_TANGENTS = True
 #: ArduPlane stores the acceptance radius (param2) as a whole number of metres in one byte.
 ACCEPTANCE_MAX_M = 255
+#: Turn exits: the last EXIT_LEAD_WAYPOINTS dense waypoints before a straight leg complete
+#: EXIT_LEAD_L1 L1 distances early (param2), see :func:`exit_leads`.
+EXIT_LEAD_WAYPOINTS = 3
+EXIT_LEAD_L1 = 1.06
 #: The curvature that sets a dense waypoint's inward offset is read this far back along the
 #: path (uavspline.placement.place_waypoints).
 PLACEMENT_LAG_M = 0.0
@@ -213,6 +217,46 @@ def acceptance_radii(points_en: np.ndarray) -> np.ndarray:
     return np.clip(np.floor(0.5 * shorter), 1, ACCEPTANCE_MAX_M)
 
 
+def exit_leads(s_m: np.ndarray, length_m: float, acc: np.ndarray, lead_m: float, exit_m: float,
+               attach: np.ndarray) -> np.ndarray:
+    """param2 of a run's dense waypoints with the turn exits completing earlier.
+
+    Where a curve ends in a straight leg ArduPlane, banked in the turn, keeps turning for the
+    time its roll and L1 take to unwind and overshoots the straight by 5-7 m (SITL, smoothed
+    missions at 22 m/s). Completing the last :data:`EXIT_LEAD_WAYPOINTS` dense waypoints before
+    the straight ``exit_m`` early instead of one lead starts the roll-out that much sooner:
+    measured in SITL (90 m on 3 waypoints at NAVL1_PERIOD 15) the p95 distance to the planned
+    path fell 5.4 -> 4.9, 5.8 -> 5.0 and 5.0 -> 4.4 m on survey-short-lanes, CMAC-grid and
+    flaps. A straight leg: longer than 3 times the one before it and than two leads. Waypoints
+    that carry DO items (``attach``) keep the lead, so those items still run where they did.
+
+    Parameters
+    ----------
+    s_m : along-track distance of the dense waypoints (k,).
+    length_m : the run's length (its end node follows the last dense waypoint).
+    acc : their acceptance radii (k,), the lead.
+    lead_m, exit_m : the lead and the exit lead, metres.
+    attach : index of the dense waypoint each interior node's DO items follow.
+    """
+    out = np.array(acc, dtype=float, copy=True)
+    k = s_m.size
+    if k < 2 or exit_m <= lead_m:
+        return out
+    legs = np.diff(np.concatenate([s_m, [length_m]]))  # leg after each dense waypoint
+    before = np.concatenate([[np.inf], legs[:-1]])
+    straight = np.nonzero((legs > 3.0 * before) & (legs > 2.0 * lead_m))[0]
+    if not straight.size:
+        return out
+    exit_acc = float(np.clip(round(exit_m), 1, ACCEPTANCE_MAX_M))
+    pick = (straight[:, None] - np.arange(EXIT_LEAD_WAYPOINTS)[None, :]).ravel()
+    pick = pick[pick >= 0]
+    keep = np.zeros(k, bool)
+    keep[np.asarray(attach, dtype=np.int64)[np.asarray(attach) >= 0]] = True
+    pick = pick[~keep[pick]]
+    out[pick] = exit_acc
+    return out
+
+
 def _without_gc(fn):
     """Run ``fn`` with the cyclic garbage collector paused (and restored after).
 
@@ -239,7 +283,8 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
                    min_spacing_m: float | None = None,
                    max_spacing_m: float = DEFAULT_MAX_SPACING_M,
                    lead: bool = True, turns: str = "fidelity", place: bool = True,
-                   geofence=None, max_excursion_m: float | None = None) -> SmoothMissionResult:
+                   geofence=None, max_excursion_m: float | None = None,
+                   lane_order: str = "as-drawn") -> SmoothMissionResult:
     """Make a mission flyable: smooth every run of plain waypoints and densify it.
 
     Parameters
@@ -297,6 +342,11 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
         the curve, sampled at most 10 m apart, inside every inclusion zone and outside every
         exclusion zone. Default: the mission's own (a ``.plan``'s ``geoFence``), if any; an
         empty ``Geofence()`` checks nothing.
+    lane_order : {"as-drawn", "alternate", "shortest"}
+        Survey lanes flown in another order before smoothing (:func:`lane_order_stage`,
+        :mod:`uavspline.lanes`); the result's ``original`` is then the reordered mission (the
+        one smoothed and scored) and the report's ``lane_order`` says which order each lane
+        set was flown in, and the length of each order at the turn radius.
 
     Returns
     -------
@@ -320,9 +370,11 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
     fence = fence_of_mission(mission) if geofence is None else geofence
     if max_excursion_m is not None and not (math.isfinite(max_excursion_m) and max_excursion_m > 0):
         raise InputError(f"max_excursion_m must be a positive number of metres, got {max_excursion_m}")
+    mission, lanes = lane_order_stage(mission, _limit_values(limits)["turn_radius_m"], lane_order)
     args = (mission, limits, tolerance_m, max_items, pins, max_deviation_m, strict, tolerance_v_m,
             min_spacing_m, max_spacing_m, lead, place)
     result = _smooth_mission(*args, turns)
+    result.report["lane_order"] = {"requested": lane_order, "sets": None} if lanes is None else lanes.to_dict()
     if not fence and max_excursion_m is None:
         return result
     t0 = time.perf_counter()
@@ -352,7 +404,8 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
                 else exc.message)
         note = f"the U-turns are flown inside the lanes (as --turns inside): flown outside, {what}"
         result = dataclasses.replace(inside, warnings=inside.warnings + (note,),
-                                     report=dict(inside.report, turns_forced="inside"))
+                                     report=dict(inside.report, turns_forced="inside",
+                                                 lane_order=result.report["lane_order"]))
     if fence:
         result.report["geofence"] = {"source": fence.source, "zones": [z.name for z in fence.zones],
                                      "inside": True, "turns": result.report.get("turns")}
@@ -559,8 +612,20 @@ def _smooth_mission(mission, limits, tolerance_m, max_items, pins, max_deviation
     # a dense waypoint's latitude and longitude depend only on its east/north (its sample's):
     # for long runs they are projected in a worker thread (PROJ releases the GIL) while the
     # altitudes are found on the vertical curve
-    # (not when the waypoints are moved after sampling: they are projected where they end up)
-    projected = _project_in_background(built, dens, frame) if guidance is None else {}
+    moved = {}
+    if guidance is not None:
+        # the placement moves only east/north: done first, so the moved points are projected
+        from uavspline.placement import place_waypoints
+
+        for r_i, ((_, _, _, path), d) in enumerate(zip(built, dens)):
+            if path is None or not d.count:
+                continue
+            idx = d.indices[1:-1]
+            en = np.column_stack([path.samples.east_m[idx], path.samples.north_m[idx]])
+            moved[r_i], off = place_waypoints(path.samples, d.indices, en, guidance, lag_m=PLACEMENT_LAG_M,
+                                              window_m=PLACEMENT_WINDOW_LEADS * lead_acc)
+            offsets_max = max(offsets_max, float(off.max(initial=0.0)))
+    projected = _project_in_background(built, dens, frame, moved)
     for r_i, ((run, seqs, pts, path), d) in enumerate(zip(built, dens)):
         if path is None:
             dense_runs.append(DenseRun(items=[items[i] for i in run.interior],
@@ -568,12 +633,8 @@ def _smooth_mission(mission, limits, tolerance_m, max_items, pins, max_deviation
             run_results.append(RunResult(run, seqs[0], seqs[-1], seqs, None, None, np.empty((0, 3))))
             continue
         enu = path.at_samples(d.indices[1:-1]) if d.count else np.empty((0, 3))
-        if guidance is not None and d.count:
-            from uavspline.placement import place_waypoints
-
-            enu, off = place_waypoints(path.samples, d.indices, enu, guidance, lag_m=PLACEMENT_LAG_M,
-                                       window_m=PLACEMENT_WINDOW_LEADS * lead_acc)
-            offsets_max = max(offsets_max, float(off.max(initial=0.0)))
+        if r_i in moved:
+            enu[:, :2] = moved[r_i]
         if r_i in projected and np.all(np.isfinite(enu[:, 2])):
             lat, lon, _ = projected[r_i].result()
             alt = enu[:, 2] + frame.alt0_m  # as enu_to_geodetic makes it
@@ -605,6 +666,9 @@ def _smooth_mission(mission, limits, tolerance_m, max_items, pins, max_deviation
             attach = np.maximum.accumulate(attach)
         else:
             attach = np.full(len(sc), -1)
+        if guidance is not None and d.count:
+            columns["param2"] = exit_leads(d.s_m, float(path.length_m), acc, lead_acc,
+                                           EXIT_LEAD_L1 * guidance.l1_m, attach)
         dense_runs.append(DenseRun(attach=attach.tolist(), template=template, columns=columns))
         start = items[climb_outs[run.nodes[0]][0]].seq if run.nodes[0] in climb_outs else None
         run_results.append(RunResult(run, seqs[0], seqs[-1], seqs, path, d, enu, start_seq=start))
@@ -630,7 +694,9 @@ def _smooth_mission(mission, limits, tolerance_m, max_items, pins, max_deviation
         "model": "ArduPlane L1 steady turn (uavspline.placement)", "acceptance_m": lead_acc,
         "ground_speed_m_s": guidance.ground_speed_m_s, "turn_efficiency": guidance.turn_efficiency,
         "l1_distance_m": guidance.l1_m, "lag_m": PLACEMENT_LAG_M,
-        "window_m": PLACEMENT_WINDOW_LEADS * lead_acc, "offset_max_m": offsets_max}
+        "window_m": PLACEMENT_WINDOW_LEADS * lead_acc, "offset_max_m": offsets_max,
+        "exit_acceptance_m": float(np.clip(round(EXIT_LEAD_L1 * guidance.l1_m), 1, ACCEPTANCE_MAX_M)),
+        "exit_waypoints": EXIT_LEAD_WAYPOINTS}
     report["outside_turns"] = _outside_turns_report(final_runs)
     report["outside_excursion_max_m"] = max((t["excursion_m"] for t in report["outside_turns"]), default=0.0)
     lap("report")
@@ -639,13 +705,31 @@ def _smooth_mission(mission, limits, tolerance_m, max_items, pins, max_deviation
                                timings_s=timings)
 
 
+def lane_order_stage(mission: Mission, turn_radius_m: float, lane_order: str = "as-drawn"):
+    """The mission with its survey lanes in ``lane_order`` (a mission → mission stage before the
+    smoothing, :func:`uavspline.lanes.order_lanes`), and the :class:`~uavspline.lanes.LaneOrderResult`
+    (None for ``"as-drawn"``: lanes are then not even looked for)."""
+    from uavspline.lanes import LANE_ORDERS, order_lanes
+
+    if lane_order not in LANE_ORDERS:
+        raise InputError(f"lane_order must be one of {LANE_ORDERS}, got {lane_order!r}")
+    if lane_order == "as-drawn":
+        return mission, None
+    from uavspline.validate import validate_mission
+
+    validate_mission(mission)  # recognition reads the items as valid ones
+    result = order_lanes(mission, turn_radius_m, lane_order)
+    return result.mission, result
+
+
 #: Runs with at least this many dense waypoints project them in a worker thread.
 PARALLEL_PROJECT_MIN = 5000
 
 
-def _project_in_background(built, dens, frame) -> dict:
-    """Run index -> future of ``frame.enu_to_geodetic`` of its dense waypoints' east/north,
-    for the runs with at least :data:`PARALLEL_PROJECT_MIN` of them (empty: none)."""
+def _project_in_background(built, dens, frame, moved=None) -> dict:
+    """Run index -> future of ``frame.enu_to_geodetic`` of its dense waypoints' east/north
+    (``moved[r_i]`` (k, 2) where given, else their samples'), for the runs with at least
+    :data:`PARALLEL_PROJECT_MIN` of them (empty: none)."""
     jobs = [(r_i, path, d) for r_i, ((_, _, _, path), d) in enumerate(zip(built, dens))
             if path is not None and d is not None and d.count >= PARALLEL_PROJECT_MIN]
     if not jobs:
@@ -655,6 +739,9 @@ def _project_in_background(built, dens, frame) -> dict:
     pool = ThreadPoolExecutor(max_workers=1)
     out = {}
     for r_i, path, d in jobs:
+        if moved and r_i in moved:
+            out[r_i] = pool.submit(frame.enu_to_geodetic, moved[r_i][:, 0].copy(), moved[r_i][:, 1].copy())
+            continue
         idx = d.indices[1:-1]
         out[r_i] = pool.submit(frame.enu_to_geodetic, path.samples.east_m[idx], path.samples.north_m[idx])
     pool.shutdown(wait=False)  # the thread ends with its last job
