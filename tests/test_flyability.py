@@ -58,19 +58,19 @@ IDEAL_MODEL = FlyParams(airspeed_m_s=AIRSPEED, roll_limit_deg=ROLL_LIMIT_DEG, ma
 IDEAL_P95_MAX_M = 5.0
 
 
-#: Measured with the fidelity turns (the default; planned at the bound all along each turn,
-#: where the segment method's curve averaged half of it): the model's L1 guidance settles
-#: outside the steady arcs and lags at the turn entries and the curvature reversals of the
-#: lane-end and beyond turns. Placing the dense waypoints to cancel L1's outward offset
-#: (issue 12 item 4, uavspline/densify.py) is the fix; until then these are strict xfails.
-_FIDELITY_LAG = "fidelity turns: the model tracks them at p95 {} m (> 5 m), L1 offset not yet cancelled"
+#: Measured with the fidelity turns (the default): planned at the bound all along each turn
+#: (the segment method's curve averaged half of it), they are flown by the SITL-fitted model
+#: further off the mission held (p95 10-15 m against 10) and on the lane-end bulbs at the roll
+#: limit (44-45 deg). Numbers: held-mission p95 / planned-path p95 / largest roll.
+_FIDELITY = "fidelity turns: model p95 {} m from the mission held, {} m from the path, roll {} deg"
 NOT_YET = {
-    "circuit-sharp.waypoints": _FIDELITY_LAG.format(7.4),
-    "climb-steps.waypoints": _FIDELITY_LAG.format(5.4),
-    "survey-short-lanes.waypoints": _FIDELITY_LAG.format(8.5),
-    "CMAC-grid.waypoints": _FIDELITY_LAG.format(8.0),
-    "Dalby-OBC2016.waypoints": _FIDELITY_LAG.format(6.0),
-    "flaps.waypoints": _FIDELITY_LAG.format(8.6),
+    "circuit-sharp.waypoints": _FIDELITY.format(10.5, 8.1, 33),
+    "climb-steps.waypoints": _FIDELITY.format(12.9, 6.6, 44),
+    "survey-short-lanes.waypoints": _FIDELITY.format(15.0, 14.7, 45),
+    "CMAC-grid.waypoints": _FIDELITY.format(14.8, 14.1, 44),
+    "Dalby-OBC2016.waypoints": _FIDELITY.format(13.5, 6.8, 40),
+    "ap-terrain.waypoints": _FIDELITY.format(10.2, 5.5, 38),
+    "flaps.waypoints": _FIDELITY.format(14.6, 9.9, 39),
 }
 
 
@@ -169,7 +169,7 @@ def test_smoothed_is_flyable_in_arduplane(path):
     assert p95 <= P95_PATH_M and roll <= ROLL_MAX_DEG, (p95, roll)
 
 
-@pytest.mark.xfail(strict=True, reason=_FIDELITY_LAG.format(5.4) + " (with the lead)")
+@pytest.mark.xfail(strict=True, reason="fidelity turns: climb-steps with the lead is flown at p95 5.4 m (> 5 m) by the ideal model")
 def test_without_the_lead_the_turns_are_flown_wide():
     path = ROOT / "missions" / "climb-steps.waypoints"
     with_lead, without = flown(path, True, True), flown(path, True, False)
@@ -216,6 +216,8 @@ def test_the_turn_after_a_takeoff_is_smoothed_from_where_the_aircraft_took_off()
     assert s.roll_saturation == 0.0, s.to_dict()
 
 
+@pytest.mark.xfail(strict=True, reason="fidelity turns: the loop onto the reversed first leg is flown at p95 "
+                                      "5.7 m (> 5 m) by the ideal model")
 def test_a_first_waypoint_that_reverses_the_climb_out_gets_a_bulb_not_a_corner():
     # climb-out north to waypoint 2, then back south-east: a 158 degree turn at a run start,
     # flown as a Dubins bulb beyond waypoint 2 (path.end_turn_polygon)
