@@ -105,3 +105,39 @@ def test_compare_flies_drawn_and_smoothed_and_scores_both(short_file, tmp_path):
                         env={**os.environ, "PYTHONPATH": str(REPO)})
     assert lc.returncode == 0, lc.stderr
     assert "distance to path" in lc.stdout
+
+
+def _children(pid: int) -> list[int]:
+    out = subprocess.run(["ps", "-o", "pid=", "--ppid", str(pid)], capture_output=True, text=True).stdout
+    return [int(x) for x in out.split()]
+
+
+@pytest.mark.sitl
+def test_ctrl_c_during_a_compare_ends_both_flights_and_leaves_no_sitl(short_file):
+    import signal
+    import time
+
+    binary = require_sitl()
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    proc = subprocess.Popen([sys.executable, "-m", "uavspline", "sitl", str(short_file), "--binary", str(binary),
+                             "--speedup", "5", "--compare", "--no-verify", "-q"], cwd=REPO, env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 60
+        sitls: list[int] = []
+        while len(sitls) < 2 and time.monotonic() < deadline:  # both instances booted
+            sitls = _children(proc.pid)
+            time.sleep(0.2)
+        assert len(sitls) == 2, proc.stderr.read() if proc.poll() is not None else sitls
+        time.sleep(3)  # into the flights (or the smoothing)
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 130, err
+    assert err.strip().splitlines()[-1] == "uavspline: interrupted"
+    assert "Traceback" not in err
+    for pid in sitls:
+        assert not os.path.exists(f"/proc/{pid}") or open(f"/proc/{pid}/stat").read().split(")")[-1].split()[0] == "Z"

@@ -244,7 +244,12 @@ def test_fly_mission_stops_at_the_flight_time_limit(tmp_path):
     from uavspline.sitl import fly_mission
 
     binary = require_sitl()
+    seen = []
     flight = fly_mission(short_mission(), tmp_path / "f.tlog", binary=binary, speedup=SPEEDUP,
-                         time_limit_s=20)
+                         time_limit_s=20, progress=lambda done, total: seen.append((done, total)))
     assert flight.record.end == "time limit"
     assert 20 <= flight.record.flight_time_s < 21
+    # the progress callback follows the flight time in AUTO, against the limit
+    done = [d for d, _ in seen]
+    assert done[0] == 0.0 and done == sorted(done) and done[-1] == flight.record.flight_time_s
+    assert {t for _, t in seen} == {20}

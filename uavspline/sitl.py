@@ -510,6 +510,8 @@ class SitlInstance:
             The binary will not start, exits, or does not listen / answer in time. Nothing is
             left running.
         """
+        if self._stopped:  # stopped (e.g. by a Ctrl-C in another thread) before it started
+            raise SitlFlightError("SITL instance stopped before it started")
         _install_cleanup()
         try:
             self._boot()
@@ -911,7 +913,8 @@ def fly_mission(mission: Mission, tlog: str | os.PathLike, *, binary=None, defau
                 wind_speed_m_s: float = 0.0, wind_dir_deg: float = 0.0,
                 time_limit_s: float | None = None, verify: bool = True,
                 prepare: Callable[[SitlInstance], object] | None = None, progress=None,
-                log: Callable[[str], None] | None = None, home: Home | None = None) -> SitlFlight:
+                log: Callable[[str], None] | None = None, home: Home | None = None,
+                on_instance: Callable[[SitlInstance], None] | None = None) -> SitlFlight:
     """Boot SITL at the mission's home, set parameters, wait for its home (GPS fix), upload,
     optionally ``prepare`` (e.g. run ``process`` over :attr:`SitlInstance.serial1_url`), download
     the held mission, fly, stop.
@@ -925,6 +928,9 @@ def fly_mission(mission: Mission, tlog: str | os.PathLike, *, binary=None, defau
     prepare : callable(instance) -> object, optional
         Runs after the upload and before the held mission is read back; its result is kept in
         :attr:`SitlFlight.prepared`.
+    on_instance : callable(instance), optional
+        Gets the instance before it boots (so that another thread can :meth:`~SitlInstance.stop`
+        it, e.g. on Ctrl-C: the flight then ends with an error at once).
     Other parameters: see :class:`SitlInstance`, :func:`flight_params`, :meth:`SitlInstance.fly`.
 
     Raises
@@ -935,7 +941,10 @@ def fly_mission(mission: Mission, tlog: str | os.PathLike, *, binary=None, defau
     t0 = time.monotonic()
     home = home or mission_home(mission)
     values = flight_params(params, wind_speed_m_s, wind_dir_deg)
-    with SitlInstance(binary, home=home, speedup=speedup, defaults=defaults, tlog=tlog, log=log) as sitl:
+    sitl = SitlInstance(binary, home=home, speedup=speedup, defaults=defaults, tlog=tlog, log=log)
+    if on_instance is not None:
+        on_instance(sitl)
+    with sitl:
         sitl.set_params(values)
         sitl.wait_home()
         sitl.upload(mission, verify=verify)

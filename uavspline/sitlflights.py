@@ -152,7 +152,8 @@ class FlightOptions:
 
 def fly(mission: Mission, tlog: str | os.PathLike, options: FlightOptions, smooth: bool = False,
         progress: Callable[[float, float | None], None] | None = None,
-        log: Callable[[str], None] | None = None) -> SitlFlight:
+        log: Callable[[str], None] | None = None,
+        on_instance: Callable[[SitlInstance], None] | None = None) -> SitlFlight:
     """Fly ``mission`` in SITL (drawn, or after ``process`` with ``smooth``); see the module
     docstring. The flight's :attr:`~uavspline.sitl.SitlFlight.prepared` is the
     :class:`ProcessRun` when smoothed."""
@@ -170,7 +171,7 @@ def fly(mission: Mission, tlog: str | os.PathLike, options: FlightOptions, smoot
                          speedup=options.speedup, params=options.params,
                          wind_speed_m_s=options.wind_speed_m_s, wind_dir_deg=options.wind_dir_deg,
                          time_limit_s=options.time_limit_s, verify=options.verify, prepare=prepare,
-                         progress=progress, log=log)
+                         progress=progress, log=log, on_instance=on_instance)
     return flight
 
 
@@ -292,12 +293,13 @@ def fly_and_score(mission: Mission, options: FlightOptions, labels: Sequence[str
 
     results: dict[str, SitlFlight] = {}
     errors: dict[str, BaseException] = {}
+    instances: list[SitlInstance] = []
 
     def run(lab):
         try:
             results[lab] = fly(mission, tlogs[lab], options, smooth=(lab == "smoothed"),
-                               progress=bar(lab), log=log)
-        except BaseException as exc:  # reported by the caller's thread
+                               progress=bar(lab), log=log, on_instance=instances.append)
+        except Exception as exc:  # re-raised by the caller's thread (Ctrl-C is not caught here)
             errors[lab] = exc
 
     if parallel and len(labels) > 1:
@@ -309,17 +311,25 @@ def fly_and_score(mission: Mission, options: FlightOptions, labels: Sequence[str
         try:
             if "smoothed" in labels:
                 run("smoothed")
-        finally:
+                if "smoothed" in errors:  # no comparison without it: end the other flight now
+                    for inst in list(instances):
+                        inst.stop()
             for th in threads:
                 th.join()
+        except BaseException:  # Ctrl-C: stop the other flights now instead of waiting for them
+            for inst in list(instances):
+                inst.stop()
+            for th in threads:
+                th.join(timeout=10)
+            raise
     else:
         for lab in labels:
             run(lab)
             if lab in errors:
                 break
-    for lab in labels:
-        if lab in errors:
-            raise errors[lab]
+    # the smoothed flight's own error first: the other one may only have been stopped for it
+    for lab in sorted(errors, key=lambda lab: lab != "smoothed"):
+        raise errors[lab]
     return [score(results[lab], lab) for lab in labels]
 
 
