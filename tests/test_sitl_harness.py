@@ -120,6 +120,49 @@ def test_no_free_instance_is_an_error():
         a.release()
 
 
+def test_serial0_buffer_keeps_reading_a_peer_that_our_side_leaves_unread():
+    """SITL blocks on a full TCP socket (its whole simulation stops): the hop must keep its
+    writes flowing while our side reads nothing, keep the newest bytes, and pass ours through."""
+    import threading
+
+    from uavspline.sitl import Serial0Buffer
+
+    server = socket.socket()
+    server.bind(("127.0.0.1", 0))
+    server.listen(1)
+    hop = Serial0Buffer(server.getsockname()[1], cap_bytes=1 << 20)
+    hop.connect_upstream()
+    peer, _ = server.accept()
+    sent = []
+
+    def write():  # 16 MB, far beyond every socket buffer on the way
+        chunk = bytes(range(256)) * 256
+        for i in range(256):
+            peer.sendall(chunk)
+            sent.append(i)
+
+    writer = threading.Thread(target=write, daemon=True)
+    ours = socket.create_connection(("127.0.0.1", hop.port))
+    try:
+        writer.start()
+        writer.join(timeout=30)
+        assert not writer.is_alive() and len(sent) == 256  # never blocked on us
+        assert hop.dropped_bytes > 0
+        ours.sendall(b"to the vehicle")
+        peer.settimeout(5)
+        assert peer.recv(100) == b"to the vehicle"
+        ours.settimeout(5)
+        got = b""
+        while len(got) < (1 << 20) - (1 << 17):
+            got += ours.recv(1 << 16)
+        assert got[:256] in (bytes(range(256))[k:] + bytes(range(256))[:k] for k in range(256))
+    finally:
+        ours.close()
+        peer.close()
+        hop.stop()
+        server.close()
+
+
 # --- home -----------------------------------------------------------------------------------
 
 def _wp(lat, lon, alt=100.0, command=NAV_WAYPOINT, frame=3):

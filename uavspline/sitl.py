@@ -18,7 +18,8 @@ model) as a context-managed :class:`SitlInstance`:
    ``terrain/`` there) with ``--model plane --speedup S --defaults PARM --home
    lat,lon,alt,hdg -I N -w``, its own session (a Ctrl-C in the terminal reaches us, not it: we
    stop it in order) and, on Linux, a parent-death signal (SIGTERM if we die without cleaning up).
-4. Connect on SERIAL0 (``tcp:127.0.0.1:5760+10·I``) with :func:`uavspline.link.connect`; every
+4. Connect on SERIAL0 (``tcp:127.0.0.1:5760+10·I``) with :func:`uavspline.link.connect`, through
+   a :class:`Serial0Buffer` that always reads it (SITL blocks on a full TCP socket); every
    frame both ways is written to a standard ``.tlog`` (8-byte big-endian µs wall-clock time, then
    the raw MAVLink 2 frame), readable by ``pymavlink.mavutil.mavlink_connection`` and
    :func:`uavspline.logs.read_tlog`. Wait until the mission protocol answers; request the
@@ -337,6 +338,97 @@ class TlogWriter:
 
 
 # --------------------------------------------------------------------------------------------
+# SERIAL0, always read
+# --------------------------------------------------------------------------------------------
+
+class Serial0Buffer:
+    """A TCP hop between SITL's SERIAL0 and our link that always reads what SITL sends.
+
+    ArduPlane SITL writes its TCP ports blocking: when the client stops reading (a link left idle
+    while ``process`` works on SERIAL1, a session-scoped test instance between tests) the socket
+    buffer fills in about 40 s at speedup 30 and the whole simulator stops, SERIAL1 included
+    (measured). This thread reads SERIAL0 at all times and holds what our link has not read yet,
+    up to ``cap_bytes`` (older bytes are dropped: a gap the MAVLink parser resyncs over, as after a
+    radio dropout); what we send goes straight through. 127.0.0.1 only.
+    """
+
+    def __init__(self, upstream_port: int, cap_bytes: int = 8 << 20):
+        self.upstream_port = int(upstream_port)
+        self.cap_bytes = int(cap_bytes)
+        self.dropped_bytes = 0
+        self._listen = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+        self._listen.bind(("127.0.0.1", 0))
+        self._listen.listen(1)
+        self.port = self._listen.getsockname()[1]
+        self._up: socket.socket | None = None
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    @property
+    def url(self) -> str:
+        return f"tcp:127.0.0.1:{self.port}"
+
+    def connect_upstream(self) -> None:
+        """Connect to SITL's SERIAL0 (raises OSError while it does not listen yet)."""
+        self._up = socket.create_connection(("127.0.0.1", self.upstream_port), timeout=2.0)
+        self._up.settimeout(None)
+        self._thread = threading.Thread(target=self._run, name=f"sitl-serial0-{self.upstream_port}",
+                                        daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        import select
+
+        up = self._up
+        client = None
+        pending = bytearray()
+        try:
+            while not self._stop.is_set():
+                rlist = [up, self._listen] if client is None else [up, client]
+                wlist = [client] if (client is not None and pending) else []
+                ready, writable, _ = select.select(rlist, wlist, [], 0.1)
+                for s in ready:
+                    if s is self._listen:
+                        client, _ = self._listen.accept()
+                        client.setblocking(False)
+                        continue
+                    data = s.recv(65536)
+                    if not data:
+                        return  # SITL or our link closed: the hop is over
+                    if s is up:
+                        pending += data
+                        if len(pending) > self.cap_bytes:
+                            cut = len(pending) - self.cap_bytes
+                            del pending[:cut]
+                            self.dropped_bytes += cut
+                    else:
+                        up.sendall(data)
+                if writable and pending:
+                    try:
+                        n = client.send(pending)
+                    except BlockingIOError:
+                        n = 0
+                    del pending[:n]
+        except OSError:
+            return
+        finally:
+            for s in (client, up):
+                if s is not None:
+                    try:
+                        s.close()
+                    except OSError:
+                        pass
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+        elif self._up is not None:
+            self._up.close()
+        self._listen.close()
+
+
+# --------------------------------------------------------------------------------------------
 # cleanup of every instance still running
 # --------------------------------------------------------------------------------------------
 
@@ -466,6 +558,7 @@ class SitlInstance:
         self.link = None
         self.tlog: TlogWriter | None = None
         self._lock: InstanceLock | None = None
+        self._serial0: Serial0Buffer | None = None
         self._output = None
         self._stopped = False
 
@@ -566,17 +659,24 @@ class SitlInstance:
         from uavspline.link import connect
 
         deadline = time.monotonic() + self.boot_timeout_s
+        self._serial0 = Serial0Buffer(serial0_port(self.instance))
         while True:
             self._check_alive("boot")
             try:
-                self.link = connect(self.serial0_url, heartbeat_timeout_s=min(10.0, self.boot_timeout_s))
+                self._serial0.connect_upstream()
                 break
-            except LinkError as exc:  # not listening yet: SITL opens SERIAL0 early in its boot
+            except OSError as exc:  # not listening yet: SITL opens SERIAL0 early in its boot
                 if time.monotonic() > deadline:
-                    raise SitlError(f"ArduPlane SITL {self.binary} does not answer on "
-                                    f"{self.serial0_url} within {self.boot_timeout_s:g} s: {exc}; "
-                                    f"{self._last_output()}") from None
+                    raise SitlError(f"ArduPlane SITL {self.binary} does not listen on "
+                                    f"{self.serial0_url} within {self.boot_timeout_s:g} s "
+                                    f"({exc.strerror or exc}); {self._last_output()}") from None
                 time.sleep(0.05)
+        try:
+            self.link = connect(self._serial0.url, heartbeat_timeout_s=max(1.0, deadline - time.monotonic()))
+        except LinkError as exc:
+            self._check_alive("boot")
+            raise SitlError(f"ArduPlane SITL {self.binary} does not answer on {self.serial0_url}: "
+                            f"{exc}; {self._last_output()}") from None
         path = self._tlog_path if self._tlog_path is not None else self.workdir / "flight.tlog"
         self.tlog = TlogWriter(path)
         self.tlog.attach(self.link.conn)
@@ -610,6 +710,8 @@ class SitlInstance:
                 self.link.close()
             except Exception:
                 pass
+        if self._serial0 is not None:
+            self._serial0.stop()
         if self.tlog is not None:
             self.tlog.close()
         if self.proc is not None and self.proc.poll() is None:
@@ -961,6 +1063,6 @@ def fly_mission(mission: Mission, tlog: str | os.PathLike, *, binary=None, defau
 
 __all__ = [
     "FLIGHT_DEFAULTS", "FlightRecord", "Home", "InstanceLock", "SitlFlight", "SitlInstance",
-    "STREAMS", "TlogWriter", "allocate_instance", "find_binary", "find_defaults", "flight_params",
+    "STREAMS", "Serial0Buffer", "TlogWriter", "allocate_instance", "find_binary", "find_defaults", "flight_params",
     "fly_mission", "mission_home", "serial0_port", "serial1_port",
 ]
