@@ -362,11 +362,21 @@ class Serial0Buffer:
         self.port = self._listen.getsockname()[1]
         self._up: socket.socket | None = None
         self._stop = threading.Event()
+        self._discard = threading.Event()
         self._thread: threading.Thread | None = None
 
     @property
     def url(self) -> str:
         return f"tcp:127.0.0.1:{self.port}"
+
+    def discard(self, timeout_s: float = 1.0) -> None:
+        """Drop what is held for our link (stale telemetry of an idle spell), and wait until done."""
+        if self._thread is None or not self._thread.is_alive():
+            return
+        self._discard.set()
+        deadline = time.monotonic() + timeout_s
+        while self._discard.is_set() and time.monotonic() < deadline:
+            time.sleep(0.005)
 
     def connect_upstream(self) -> None:
         """Connect to SITL's SERIAL0 (raises OSError while it does not listen yet)."""
@@ -384,9 +394,13 @@ class Serial0Buffer:
         pending = bytearray()
         try:
             while not self._stop.is_set():
+                if self._discard.is_set():
+                    self.dropped_bytes += len(pending)
+                    pending.clear()
+                    self._discard.clear()
                 rlist = [up, self._listen] if client is None else [up, client]
                 wlist = [client] if (client is not None and pending) else []
-                ready, writable, _ = select.select(rlist, wlist, [], 0.1)
+                ready, writable, _ = select.select(rlist, wlist, [], 0.02)
                 for s in ready:
                     if s is self._listen:
                         client, _ = self._listen.accept()
@@ -756,6 +770,7 @@ class SitlInstance:
             its name (an unknown name is never echoed).
         """
         todo = {str(k): float(v) for k, v in values.items()}
+        self.discard_pending()
         deadline = time.monotonic() + timeout_s
         last_sent = 0.0
         while todo:
@@ -787,6 +802,7 @@ class SitlInstance:
         if not mission.has_home:
             mission = with_home(mission, self.home.lat_deg, self.home.lon_deg, self.home.alt_m)
         cfg = config or TransferConfig()
+        self.discard_pending()
         for attempt in range(3):
             try:
                 upload_mission(self.link, mission, cfg, progress)
@@ -802,10 +818,16 @@ class SitlInstance:
         """The mission the vehicle holds (its download goes into the tlog: the held mission)."""
         from uavspline.transfer import TransferConfig, download_mission
 
+        self.discard_pending()
         return download_mission(self.link, config or TransferConfig()).mission
 
-    def drain(self, max_s: float = 0.5) -> int:
-        """Read (and record) what queued up while the link was idle; return the count."""
+    def discard_pending(self, max_s: float = 0.5) -> int:
+        """Drop the telemetry that queued up while the link was idle, so that the next exchange
+        is answered at once: at speedup S ArduPlane cancels an upload it has waited 8/S s for
+        (0.27 s wall at 30), less than reading a minute of stale telemetry takes. What is still
+        on the way is read (and recorded); return its message count."""
+        if self._serial0 is not None:
+            self._serial0.discard()
         n = 0
         end = time.monotonic() + max_s
         while time.monotonic() < end:
@@ -852,6 +874,7 @@ class SitlInstance:
         def has_home(msg):
             return msg.get_type() == "HOME_POSITION" and (msg.latitude != 0 or msg.longitude != 0)
 
+        self.discard_pending()
         msg = self._wait(has_home, timeout_s, "waiting for home", None,
                          lambda: self._command_long(MAV_CMD_REQUEST_MESSAGE, MSG_HOME_POSITION), 0.5)
         if msg is None:
@@ -917,7 +940,7 @@ class SitlInstance:
             Would not arm or take AUTO, stopped reporting, or exited.
         """
         ts, tc = self.link.target_system, self.link.target_component
-        self.drain(2.0)
+        self.discard_pending()
         self.arm()
         self.set_mode(ARDUPLANE_MODE_AUTO)
         texts: list[str] = []
@@ -1053,7 +1076,6 @@ def fly_mission(mission: Mission, tlog: str | os.PathLike, *, binary=None, defau
         if log is not None:
             log(f"sitl: uploaded {len(mission)} items")
         prepared = prepare(sitl) if prepare is not None else None
-        sitl.drain(1.0)
         held = sitl.download()
         record = sitl.fly(time_limit_s, progress)
         tlog_path = sitl.tlog_path

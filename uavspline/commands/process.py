@@ -51,7 +51,11 @@ def register(subparsers) -> None:
     s.add_argument("--pin", type=int, action="append", default=[], metavar="SEQ",
                    help="keep this waypoint exactly (repeatable)")
     s.add_argument("--max-deviation", type=float, metavar="M",
-                   help="fail (uploading nothing) if the path must leave the legs by more than this")
+                   help="fail (uploading nothing) if, at any corner, the path must leave the legs that "
+                        "meet there by more than this")
+    s.add_argument("--max-excursion", type=float, metavar="M",
+                   help="fail (uploading nothing) if the smoothed mission leaves the drawn legs (the "
+                        "nearest of any) by more than this")
     s.add_argument("--strict", action="store_true", help="climb/descent angles beyond the limits are an error")
     add_turns_argument(s)
     p.add_argument("-o", "--output", metavar="FILE", help="also save the smoothed mission here")
@@ -61,7 +65,7 @@ def register(subparsers) -> None:
     p.set_defaults(func=run)
 
 
-def smooth_step(mission, limits, args, max_items):
+def smooth_step(mission, limits, args, max_items, geofence=None):
     """The smoothing stage: one call to :func:`uavspline.smooth_mission`."""
     from uavspline import smooth_mission
     from uavspline.errors import UavsplineError
@@ -70,9 +74,26 @@ def smooth_step(mission, limits, args, max_items):
         return smooth_mission(mission, limits, tolerance_m=args.tolerance, max_items=max_items,
                               pins=args.pin, max_deviation_m=args.max_deviation, strict=args.strict,
                               lead=getattr(args, "lead", True),
-                              turns=getattr(args, "turns", "outside"))
+                              turns=getattr(args, "turns", "outside"), geofence=geofence,
+                              max_excursion_m=getattr(args, "max_excursion", None))
     except ImportError as exc:  # a partial build without the smoothing core
         raise UavsplineError(f"smoothing is not available in this build: {exc}") from None
+
+
+def vehicle_fence(link, cfg, log):
+    """The vehicle's fence (:func:`uavspline.fence.download_fence`), an empty one when it
+    serves none; a vehicle that cannot be asked leaves the path unchecked, said in one line."""
+    from uavspline.errors import TransferError
+    from uavspline.fence import Geofence, download_fence
+
+    try:
+        fence = download_fence(link, cfg)
+    except TransferError as exc:
+        log(f"      fence: not read ({exc.message}); the path is not checked against a fence")
+        return Geofence(())
+    kinds = ", ".join(z.name for z in fence.zones) if fence else "none"
+    log(f"      fence on the vehicle: {kinds}")
+    return fence
 
 
 def run(args: argparse.Namespace) -> int:
@@ -120,9 +141,10 @@ def run(args: argparse.Namespace) -> int:
         finally:
             bar.close()
         log(f"      {len(original)} items on the vehicle")
+        fence = vehicle_fence(link, cfg, log)
         max_items = args.max_items if args.max_items is not None else CAPACITY.get(link.flavour)
         log("4/5 smooth")
-        result = smooth_step(original, limits, args, max_items)
+        result = smooth_step(original, limits, args, max_items, fence)
         # what is saved, uploaded and verified is what this vehicle will hold (ArduPilot: whole
         # centimetres, one-byte radii), so -o equals the held mission item for item
         smoothed = mission_to_vehicle_precision(result.mission, link.flavour)
