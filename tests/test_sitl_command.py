@@ -141,15 +141,18 @@ def test_ctrl_c_during_a_compare_ends_both_flights_and_leaves_no_sitl(short_file
             sitls = _children(proc.pid)
             time.sleep(0.2)
         assert len(sitls) == 2, proc.stderr.read() if proc.poll() is not None else sitls
-        time.sleep(3)  # into the flights (or the smoothing)
+        time.sleep(6)  # into the flights, or still in process's upload
         proc.send_signal(signal.SIGINT)
         out, err = proc.communicate(timeout=30)
     finally:
         if proc.poll() is None:
             proc.kill()
             proc.wait()
-    assert proc.returncode == 130, err
-    assert err.strip().splitlines()[-1] == "uavspline: interrupted"
+    last = err.strip().splitlines()[-1]
+    # in flight: interrupted (130); in process's upload: process restores the vehicle's mission
+    # and says so (its exit 20), as it does when run alone
+    assert (proc.returncode, last) == (130, "uavspline: interrupted") or (
+        proc.returncode == 20 and "interrupted (Ctrl-C)" in last and "restored and verified" in last), err
     assert "Traceback" not in err
     for pid in sitls:
         assert not os.path.exists(f"/proc/{pid}") or open(f"/proc/{pid}/stat").read().split(")")[-1].split()[0] == "Z"

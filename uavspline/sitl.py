@@ -99,6 +99,13 @@ STREAMS: tuple[tuple[str, int, float], ...] = (
 #: temporary directory at high speedup).
 FLIGHT_DEFAULTS: dict[str, float] = {"ROLL_LIMIT_DEG": 45.0, "RTL_AUTOLAND": 1.0, "LOG_BITMASK": 0.0}
 
+#: Simulation speed while missions are transferred. ArduPlane's protocol timeouts run in flight
+#: time: at speedup 30 it cancels an upload it has waited 8 s / 30 = 0.27 s (wall) for, which a
+#: ground station on a loaded machine misses (cancelled at seq 0, measured); at 5 the timeout is
+#: 1.6 s and a 600-item upload takes 4.2 s (2.1 s at 30, 12.5 s at 1: it paces its requests in
+#: flight time). Changed at run time through SIM_SPEEDUP.
+TRANSFER_SPEEDUP = 5.0
+
 
 # --------------------------------------------------------------------------------------------
 # finding things
@@ -755,6 +762,13 @@ class SitlInstance:
         self.link.mav.command_long_send(self.link.target_system, self.link.target_component,
                                         command, 0, *p)
 
+    def set_speedup(self, speedup: float) -> None:
+        """Change the simulation speed now (SIM_SPEEDUP); e.g. :data:`TRANSFER_SPEEDUP` while
+        missions are transferred, the instance's own :attr:`speedup` to fly."""
+        if not (math.isfinite(speedup) and speedup > 0):
+            raise SitlError(f"speedup must be a positive number, got {speedup}")
+        self.set_params({"SIM_SPEEDUP": float(speedup)})
+
     def request_streams(self, streams=STREAMS) -> None:
         """Ask for each message at its rate (MAV_CMD_SET_MESSAGE_INTERVAL, flight time)."""
         for _name, msgid, hz in streams:
@@ -1042,7 +1056,8 @@ def fly_mission(mission: Mission, tlog: str | os.PathLike, *, binary=None, defau
                 on_instance: Callable[[SitlInstance], None] | None = None) -> SitlFlight:
     """Boot SITL at the mission's home, set parameters, wait for its home (GPS fix), upload,
     optionally ``prepare`` (e.g. run ``process`` over :attr:`SitlInstance.serial1_url`), download
-    the held mission, fly, stop.
+    the held mission, fly, stop. The transfers run at :data:`TRANSFER_SPEEDUP` at most, the flight
+    at ``speedup``.
 
     Parameters
     ----------
@@ -1072,11 +1087,13 @@ def fly_mission(mission: Mission, tlog: str | os.PathLike, *, binary=None, defau
     with sitl:
         sitl.set_params(values)
         sitl.wait_home()
+        sitl.set_speedup(min(speedup, TRANSFER_SPEEDUP))  # transfers at a humane protocol timeout
         sitl.upload(mission, verify=verify)
         if log is not None:
             log(f"sitl: uploaded {len(mission)} items")
         prepared = prepare(sitl) if prepare is not None else None
         held = sitl.download()
+        sitl.set_speedup(speedup)
         record = sitl.fly(time_limit_s, progress)
         tlog_path = sitl.tlog_path
     return SitlFlight(mission, held, Path(tlog_path), record, home, values, speedup,
@@ -1084,7 +1101,7 @@ def fly_mission(mission: Mission, tlog: str | os.PathLike, *, binary=None, defau
 
 
 __all__ = [
-    "FLIGHT_DEFAULTS", "FlightRecord", "Home", "InstanceLock", "SitlFlight", "SitlInstance",
+    "FLIGHT_DEFAULTS", "TRANSFER_SPEEDUP", "FlightRecord", "Home", "InstanceLock", "SitlFlight", "SitlInstance",
     "STREAMS", "Serial0Buffer", "TlogWriter", "allocate_instance", "find_binary", "find_defaults", "flight_params",
     "fly_mission", "mission_home", "serial0_port", "serial1_port",
 ]
