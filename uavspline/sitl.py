@@ -348,6 +348,14 @@ class TlogWriter:
 # SERIAL0, always read
 # --------------------------------------------------------------------------------------------
 
+#: Send buffer of the hop's side towards our link: small, so that telemetry not yet read waits in
+#: the hop (dropped at once by :meth:`Serial0Buffer.discard`) rather than in the kernel. (The
+#: link's own receive buffer is left to the kernel: shrinking it on a connected socket stalled
+#: the stream for good, a zero window never reopened; :meth:`SitlInstance.discard_pending`
+#: drops what it holds unparsed instead.)
+KERNEL_BUFFER_BYTES = 64 * 1024
+
+
 class Serial0Buffer:
     """A TCP hop between SITL's SERIAL0 and our link that always reads what SITL sends.
 
@@ -412,6 +420,8 @@ class Serial0Buffer:
                     if s is self._listen:
                         client, _ = self._listen.accept()
                         client.setblocking(False)
+                        # keep the backlog here, where discard() reaches it, not in the kernel
+                        client.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, KERNEL_BUFFER_BYTES)
                         continue
                     data = s.recv(65536)
                     if not data:
@@ -837,18 +847,40 @@ class SitlInstance:
 
     def discard_pending(self, max_s: float = 0.5) -> int:
         """Drop the telemetry that queued up while the link was idle, so that the next exchange
-        is answered at once: at speedup S ArduPlane cancels an upload it has waited 8/S s for
-        (0.27 s wall at 30), less than reading a minute of stale telemetry takes. What is still
-        on the way is read (and recorded); return its message count."""
-        if self._serial0 is not None:
-            self._serial0.discard()
-        n = 0
+        is answered at once: ArduPlane cancels an upload it has waited 8 s of flight time for
+        (1.6 s wall at speedup 5), and parsing a minute of stale telemetry takes longer. What the
+        hop holds and what waits in the link's socket are dropped unparsed (pymavlink's parser
+        restarts at the next frame); return the bytes dropped on the link's side."""
+        dropped = 0
+        sock = getattr(self.link.conn, "port", None)
+        if self._serial0 is None or not isinstance(sock, socket.socket):
+            end = time.monotonic() + max_s
+            while time.monotonic() < end and self.link.recv_match(blocking=False) is not None:
+                dropped += 1
+            return dropped
+        timeout = sock.gettimeout()
+        sock.setblocking(False)
         end = time.monotonic() + max_s
-        while time.monotonic() < end:
-            if self.link.recv_match(blocking=False) is None:
-                break
-            n += 1
-        return n
+        empty = 0
+        try:
+            while time.monotonic() < end and empty < 2:
+                self._serial0.discard()
+                try:
+                    data = sock.recv(1 << 20)
+                except (BlockingIOError, InterruptedError):
+                    empty += 1  # nothing now: the hop may still hand over what it was sending
+                    time.sleep(0.005)
+                    continue
+                if not data:
+                    break
+                empty = 0
+                dropped += len(data)
+        finally:
+            sock.settimeout(timeout)
+        mav = self.link.conn.mav
+        mav.buf = bytearray()  # a partial frame of the dropped bytes: start afresh
+        mav.buf_index = 0
+        return dropped
 
     def _wait(self, pred, timeout_s: float, what: str, on_msg=None, resend=None,
               resend_every_s: float = 1.0):
