@@ -1,7 +1,7 @@
 """uavspline.lanes: survey lanes recognised in generated lane patterns, real missions and a QGC
 survey; lane orders checked on the missions they produce (every lane once, with its camera
 items, DO_JUMPs renumbered, valid), ``shortest`` against every order tried by brute force,
-the Dubins lengths against the paths integrated arc by arc; the planned path of a reordered
+the U-turn lengths the orders are compared with against their closed form; the planned path of a reordered
 mission scored with the fidelity measures."""
 from __future__ import annotations
 
@@ -17,8 +17,7 @@ from hypothesis import strategies as st
 
 from project_data import real_mission
 from uavspline.geo import LocalFrame
-from uavspline.lanes import (_ends, _entry_exit, dubins_length_m, dubins_path, order_lanes, order_length_m,
-                             recognise_lanes)
+from uavspline.lanes import _ends, _entry_exit, lane_ends, order_lanes, order_length_m, recognise_lanes
 from uavspline.mission import Mission, MissionItem
 from uavspline.validate import validate_mission
 
@@ -27,58 +26,6 @@ R = 50.0
 LAT0, LON0 = -35.363262, 149.165237
 FRAME = LocalFrame(LAT0, LON0)
 TRIGG, DIGICAM, JUMP, RTL = 206, 203, 177, 20
-
-
-# --------------------------------------------------------------------------- Dubins
-
-
-def _integrate(p0, theta0, word, params, radius, step_rad=1e-3):
-    """End pose of a Dubins word flown piece by piece (small arcs and straight steps)."""
-    x, y, th = float(p0[0]), float(p0[1]), float(theta0)
-    for letter, amount in zip(word, params):
-        if letter == "S":
-            x += amount * radius * math.cos(th)
-            y += amount * radius * math.sin(th)
-            continue
-        sign = 1.0 if letter == "L" else -1.0
-        k = max(1, int(math.ceil(amount / step_rad)))
-        d = amount / k
-        for _ in range(k):  # exact chord of each small arc
-            x += radius * (math.sin(th + sign * d) - math.sin(th)) * sign
-            y += radius * (math.cos(th) - math.cos(th + sign * d)) * sign
-            th += sign * d
-    return x, y, th
-
-
-def _angle_diff(a, b):
-    return abs((a - b + math.pi) % (2 * math.pi) - math.pi)
-
-
-@settings(max_examples=200, deadline=None)
-@given(st.floats(-400, 400), st.floats(-400, 400), st.floats(-math.pi, math.pi), st.floats(-math.pi, math.pi),
-       st.floats(5, 150))
-def test_dubins_path_reaches_the_pose_and_is_reversible(x, y, th0, th1, radius):
-    word, params, L = dubins_path((0.0, 0.0), th0, (x, y), th1, radius)
-    ex, ey, eth = _integrate((0.0, 0.0), th0, word, params, radius)
-    assert math.hypot(ex - x, ey - y) < 1e-6 * max(1.0, L)
-    assert _angle_diff(eth, th1) < 1e-6
-    assert L >= math.hypot(x, y) - 1e-9
-    assert math.isclose(L, radius * sum(params), rel_tol=1e-12)
-    # flown backwards, the same path joins the reversed poses
-    back = dubins_length_m((x, y), th1 + math.pi, (0.0, 0.0), th0 + math.pi, radius)
-    assert math.isclose(back, L, rel_tol=1e-9, abs_tol=1e-6)
-
-
-@pytest.mark.parametrize("spacing_radii", [2.0, 2.5, 4.0, 9.0])
-def test_dubins_u_turn_between_lanes_wider_than_the_turn(spacing_radii):
-    # a U-turn onto a lane s >= 2 R across: half a circle and the straight between
-    s = spacing_radii * R
-    got = dubins_length_m((0.0, 0.0), 0.0, (0.0, s), math.pi, R)
-    assert math.isclose(got, math.pi * R + (s - 2 * R), rel_tol=1e-9)
-
-
-def test_dubins_straight_ahead_is_the_distance():
-    assert math.isclose(dubins_length_m((0.0, 0.0), 0.3, (300 * math.cos(0.3), 300 * math.sin(0.3)), 0.3, R), 300.0)
 
 
 # --------------------------------------------------------------------------- generated lane patterns
@@ -161,6 +108,8 @@ def test_generated_lanes_are_recognised_exactly(pat):
     assert s.source == ("geometry" if pat["camera"] == "none" else "camera")
     assert abs(s.spacing_m - pat["spacing"]) < 2.5
     assert s.per_lane_camera == (pat["camera"] in ("per-lane", "digicam"))
+    ends = lane_ends(sets)
+    assert ends == {**{a: "start" for a, _, _ in pat["lanes"]}, **{b: "end" for _, b, _ in pat["lanes"]}}
     for ln, (_, _, pts) in zip(s.lanes, pat["lanes"]):
         assert math.isclose(ln.length_m, math.hypot(*(pts[-1] - pts[0])), rel_tol=1e-6)
         # the turnaround waypoints collinear with a lane between lanes move with it
@@ -239,9 +188,12 @@ def test_reordered_missions_fly_every_lane_once_with_its_camera_items(pat, order
     if pat["jump"]:
         jump = next(it for it in res.mission.items if it.command == JUMP)
         target = res.mission.items[int(jump.param1)]
+        # the survey is repeated from the lane flown first, from its lead-in when it has one
         first_lane, rev = flown[0]
+        nodes = res.sets[0].lanes[first_lane].nodes
+        assert _position(target) == _position(pat["mission"].items[nodes[-1] if rev else nodes[0]])
         a, b, _ = pat["lanes"][first_lane]
-        assert _position(target) == _position(pat["mission"].items[b if rev else a])
+        assert set(nodes) >= {a, b}
     # the lengths reported are those of the orders flown
     s = res.sets[0]
     ends = _ends_of(pat["mission"], s)
@@ -270,7 +222,16 @@ def test_shortest_is_the_least_of_every_order_and_direction(pat, radius):
     ends = _ends_of(pat["mission"], s)
     entry, exit_point = _entry_exit(pat["mission"], s, FRAME)
     n = len(s.lanes)
-    best = min(order_length_m([2 * p + d for p, d in zip(perm, dirs)], ends, radius, entry, exit_point)
+    # every order and direction, each lane-to-lane turn's Dubins length computed once
+    turn = {(a, b): order_length_m([a, b], ends, radius) - ends[a][3] - ends[b][3]
+            for a in range(2 * n) for b in range(2 * n) if a // 2 != b // 2}
+    first = {b: order_length_m([b], ends, radius, entry) for b in range(2 * n)}
+    last = {a: order_length_m([a], ends, radius, None, exit_point) - ends[a][3] for a in range(2 * n)}
+
+    def length(states):
+        return first[states[0]] + sum(turn[a, b] + ends[b][3] for a, b in zip(states, states[1:])) + last[states[-1]]
+
+    best = min(length([2 * p + d for p, d in zip(perm, dirs)])
                for perm in permutations(range(n)) for dirs in product((0, 1), repeat=n))
     got = res.lengths_m[0]["shortest"]
     assert got <= best + 1e-6 * best
@@ -342,7 +303,7 @@ def test_a_jump_onto_a_connector_keeps_the_drawn_order():
 # --------------------------------------------------------------------------- a QGC survey
 
 
-def _qgc_survey_plan(n=5, spacing=60.0, length=400.0, turnaround=40.0):
+def _qgc_survey_plan(n=5, spacing=60.0, length=400.0, turnaround=40.0, axis_rad=math.pi / 2, x0=200.0):
     """A .plan as QGroundControl saves a survey: per transect a turnaround point, the entry,
     camera on, the exit, camera off, a turnaround point (TransectStyleComplexItem.Items)."""
     sub = []
@@ -355,15 +316,21 @@ def _qgc_survey_plan(n=5, spacing=60.0, length=400.0, turnaround=40.0):
         seq += 1
         return o
 
-    def wp(e, n_):
+    u = np.array([math.cos(axis_rad), math.sin(axis_rad)])
+    v = np.array([-u[1], u[0]])
+
+    def wp(x, y):  # x across the lanes, y along them
+        e, n_ = -x * v + y * u
         lat, lon, _ = FRAME.enu_to_geodetic(np.array([e]), np.array([n_]), np.array([0.0]))
         return simple(16, [0, 0, 0, None, float(lat[0]), float(lon[0]), 100])
 
     for k in range(n):
-        x = 200.0 + spacing * k
+        x = x0 + spacing * k
         y0, y1, t = (0.0, length, -turnaround) if k % 2 == 0 else (length, 0.0, turnaround)
-        sub += [wp(x, y0 + t), wp(x, y0), simple(206, [25, 0, 1, 0, 0, 0, 0]), wp(x, y1),
-                simple(206, [0, 0, 0, 0, 0, 0, 0]), wp(x, y1 - t)]
+        # (QGC adds no turnaround points for a turnaround distance of 0)
+        sub += ([wp(x, y0 + t)] if turnaround else []) + [wp(x, y0), simple(206, [25, 0, 1, 0, 0, 0, 0]),
+                                                          wp(x, y1), simple(206, [0, 0, 0, 0, 0, 0, 0])] \
+            + ([wp(x, y1 - t)] if turnaround else [])
     takeoff = {"autoContinue": True, "command": 22, "doJumpId": 1, "frame": 3,
                "params": [15, 0, 0, None, LAT0, LON0, 50], "type": "SimpleItem"}
     survey = {"type": "ComplexItem", "complexItemType": "survey", "version": 5, "angle": 0,
@@ -402,6 +369,71 @@ def test_qgc_survey_lanes_and_alternate_transects(tmp_path):
     back = read_mission(out)
     assert [(it.command, _position(it)) for it in back.items] == [(it.command, _position(it))
                                                                   for it in res.mission.items]
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.integers(2, 9), st.floats(15.0, 200.0), st.floats(5.2 * R, 1200.0),
+       st.one_of(st.just(0.0), st.floats(1.0, 60.0)),
+       st.floats(0.0, 2 * math.pi))
+def test_generated_qgc_surveys_are_recognised_exactly(tmp_path_factory, n, spacing, length, turnaround, axis):
+    from uavspline.formats import read_mission
+
+    p = tmp_path_factory.mktemp("plan") / "survey.plan"
+    p.write_text(json.dumps(_qgc_survey_plan(n, spacing, length, turnaround, axis)))
+    m = read_mission(p)
+    (s,) = recognise_lanes(m, R, FRAME)
+    assert s.source == "plan" and len(s.lanes) == n
+    per = 6 if turnaround else 4
+    first = 3 if turnaround else 2
+    assert [(ln.first, ln.last) for ln in s.lanes] == [(first + per * k, first + 2 + per * k) for k in range(n)]
+    # every turnaround waypoint moves with its lane
+    assert s.region == (2, 2 + per * n)
+    assert [len(ln.nodes) for ln in s.lanes] == [4 if turnaround else 2] * n
+    assert abs(s.spacing_m - spacing) < 0.01 * spacing + 0.05
+    for order in ("alternate", "shortest"):
+        res = order_lanes(m, R, order, FRAME)
+        if res.orders[0] == "as-drawn":
+            continue
+        _check_reordered({"mission": m, "camera": "per-lane", "lanes": [(ln.first, ln.last, [0, 0]) for ln in s.lanes]},
+                         res.mission)
+
+
+def test_bad_arguments_are_input_errors():
+    from uavspline.errors import InputError
+    from uavspline.limits import Limits
+    from uavspline.pipeline import smooth_mission
+
+    m = _read(ROOT / "missions" / "survey-short-lanes.waypoints")
+    with pytest.raises(InputError, match="lane order must be one of"):
+        order_lanes(m, R, "zigzag")
+    with pytest.raises(InputError, match="turn_radius_m must be a positive"):
+        recognise_lanes(m, 0.0)
+    with pytest.raises(InputError, match="lane_order must be one of"):
+        smooth_mission(m, Limits(airspeed_m_s=22.0), lane_order="random")
+
+
+def test_two_lane_sets_are_reordered_each_with_the_jumps_renumbered():
+    # two surveys, far apart, each repeated once by a DO_JUMP to its first lane
+    items = [MissionItem(0, 16, 0, lat_deg=LAT0, lon_deg=LON0, alt_m=584.0), _item(22, 0.0, 0.0, alt=50.0, p1=15.0)]
+    starts, lanes = [], []
+    for x0 in (0.0, 2000.0):
+        items.append(_item(16, x0 - 150.0, -100.0))
+        starts.append(len(items))
+        for k in range(5):
+            a, b = (300.0, 800.0) if k % 2 == 0 else (800.0, 300.0)
+            lanes.append((len(items), len(items) + 1, [np.array([x0 + 40.0 * k, a]), np.array([x0 + 40.0 * k, b])]))
+            items += [_item(16, x0 + 40.0 * k, a), _item(16, x0 + 40.0 * k, b)]
+        items.append(MissionItem(0, JUMP, 3, param1=float(starts[-1]), param2=1.0))
+    items.append(MissionItem(0, RTL, 3))
+    m = Mission.from_items(items)
+    res = order_lanes(m, 50.0, "alternate", FRAME)
+    assert res.orders == ("alternate", "alternate")
+    _check_reordered({"mission": m, "camera": "none", "lanes": lanes}, res.mission)
+    jumps = [it for it in res.mission.items if it.command == JUMP]
+    for jump, s, flown in zip(jumps, res.sets, res.flown):
+        lane_i, rev = flown[0]
+        ln = s.lanes[lane_i]
+        assert _position(res.mission.items[int(jump.param1)]) == _position(m.items[ln.last if rev else ln.first])
 
 
 # --------------------------------------------------------------------------- smoothing a reordered mission
@@ -457,3 +489,26 @@ def test_cli_lane_order_report_and_bad_choice(tmp_path, capsys):
         main(["smooth", str(src), "-o", str(tmp_path / "x.waypoints"), "--lane-order", "zigzag"])
     assert ei.value.code == 2
     assert not (tmp_path / "x.waypoints").exists()
+
+
+def test_process_flies_the_lane_order_on_the_vehicle(tmp_path, capsys):
+    """``process --lane-order`` against the MAVSDK vehicle: the reordered, smoothed mission is what
+    the vehicle holds, and the summary says which order was flown."""
+    from uavspline.cli import main
+    from uavspline.formats import read_mission
+    from uavspline.link import connect
+    from uavspline.sim import SimVehicle
+    from uavspline.transfer import TransferConfig, compare_missions, download_mission
+
+    original = _read(ROOT / "missions" / "survey-short-lanes.waypoints")
+    out, backup = tmp_path / "smoothed.waypoints", tmp_path / "backup.waypoints"
+    with SimVehicle(mission=original) as sim:
+        rc = main(["process", "--connect", sim.client_url, "--lane-order", "alternate", "-o", str(out),
+                   "--backup", str(backup)])
+        with connect(sim.client_url) as d:
+            on_vehicle = download_mission(d, TransferConfig.fast()).mission
+    text = capsys.readouterr().out
+    assert rc == 0, text
+    assert "lanes: 9 (camera" in text and "flown alternate" in text
+    assert compare_missions(read_mission(out), on_vehicle) == []
+    assert compare_missions(original, read_mission(backup)) == []
