@@ -7,14 +7,23 @@ from _arduplane import SPEEDUP, require_sitl
 
 
 @pytest.fixture(scope="session")
-def sitl_session():
-    """One ArduPlane SITL for the whole session (booted at CMAC, stopped at the end).
-
-    Tests that use it must leave it as they found it: disarmed, in a mode other than AUTO.
-    """
+def _sitl_instance():
+    """One ArduPlane SITL for the whole session (booted at CMAC, stopped at the end)."""
     binary = require_sitl()
-    from uavspline.sitl import SitlInstance
+    from uavspline.sitl import TRANSFER_SPEEDUP, SitlInstance
 
     with SitlInstance(binary, speedup=SPEEDUP) as sitl:
         sitl.wait_home()  # as an aircraft on the field: GPS fix, item 0 is its home
+        sitl.set_speedup(TRANSFER_SPEEDUP)  # it only transfers missions: see TRANSFER_SPEEDUP
         yield sitl
+
+
+@pytest.fixture
+def sitl_session(_sitl_instance):
+    """The session's ArduPlane SITL, its link cleared of the telemetry that queued up since the
+    last test (so the first exchange is answered at once).
+
+    Tests that use it must leave it as they found it: disarmed, in a mode other than AUTO.
+    """
+    _sitl_instance.discard_pending()
+    return _sitl_instance

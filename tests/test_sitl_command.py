@@ -117,3 +117,42 @@ def test_compare_flies_drawn_and_smoothed_and_scores_both(short_file, tmp_path):
     segs = json.loads(rep.read_text())["segments"]
     assert segs and all(s["held_mission"]["items"] == len(saved) for s in segs)
     assert sum(s["samples"] for s in segs) == pytest.approx(smoothed["tracking"]["samples"], rel=0.2)
+
+
+def _children(pid: int) -> list[int]:
+    out = subprocess.run(["ps", "-o", "pid=", "--ppid", str(pid)], capture_output=True, text=True).stdout
+    return [int(x) for x in out.split()]
+
+
+@pytest.mark.sitl
+def test_ctrl_c_during_a_compare_ends_both_flights_and_leaves_no_sitl(short_file):
+    import signal
+    import time
+
+    binary = require_sitl()
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    proc = subprocess.Popen([sys.executable, "-m", "uavspline", "sitl", str(short_file), "--binary", str(binary),
+                             "--speedup", "5", "--compare", "--no-verify", "-q"], cwd=REPO, env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 60
+        sitls: list[int] = []
+        while len(sitls) < 2 and time.monotonic() < deadline:  # both instances booted
+            sitls = _children(proc.pid)
+            time.sleep(0.2)
+        assert len(sitls) == 2, proc.stderr.read() if proc.poll() is not None else sitls
+        time.sleep(6)  # into the flights, or still in process's upload
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    last = err.strip().splitlines()[-1]
+    # in flight: interrupted (130); in process's upload: process restores the vehicle's mission
+    # and says so (its exit 20), as it does when run alone
+    assert (proc.returncode, last) == (130, "uavspline: interrupted") or (
+        proc.returncode == 20 and "interrupted (Ctrl-C)" in last and "restored and verified" in last), err
+    assert "Traceback" not in err
+    for pid in sitls:
+        assert not os.path.exists(f"/proc/{pid}") or open(f"/proc/{pid}/stat").read().split(")")[-1].split()[0] == "Z"

@@ -18,7 +18,8 @@ model) as a context-managed :class:`SitlInstance`:
    ``terrain/`` there) with ``--model plane --speedup S --defaults PARM --home
    lat,lon,alt,hdg -I N -w``, its own session (a Ctrl-C in the terminal reaches us, not it: we
    stop it in order) and, on Linux, a parent-death signal (SIGTERM if we die without cleaning up).
-4. Connect on SERIAL0 (``tcp:127.0.0.1:5760+10·I``) with :func:`uavspline.link.connect`; every
+4. Connect on SERIAL0 (``tcp:127.0.0.1:5760+10·I``) with :func:`uavspline.link.connect`, through
+   a :class:`Serial0Buffer` that always reads it (SITL blocks on a full TCP socket); every
    frame both ways is written to a standard ``.tlog`` (8-byte big-endian µs wall-clock time, then
    the raw MAVLink 2 frame), readable by ``pymavlink.mavutil.mavlink_connection`` and
    :func:`uavspline.logs.read_tlog`. Wait until the mission protocol answers; request the
@@ -97,6 +98,13 @@ STREAMS: tuple[tuple[str, int, float], ...] = (
 #: DO_LAND_START, and no DataFlash logging (the .tlog is the record; logs would fill the
 #: temporary directory at high speedup).
 FLIGHT_DEFAULTS: dict[str, float] = {"ROLL_LIMIT_DEG": 45.0, "RTL_AUTOLAND": 1.0, "LOG_BITMASK": 0.0}
+
+#: Simulation speed while missions are transferred. ArduPlane's protocol timeouts run in flight
+#: time: at speedup 30 it cancels an upload it has waited 8 s / 30 = 0.27 s (wall) for, which a
+#: ground station on a loaded machine misses (cancelled at seq 0, measured); at 5 the timeout is
+#: 1.6 s and a 600-item upload takes 4.2 s (2.1 s at 30, 12.5 s at 1: it paces its requests in
+#: flight time). Changed at run time through SIM_SPEEDUP.
+TRANSFER_SPEEDUP = 5.0
 
 
 # --------------------------------------------------------------------------------------------
@@ -337,6 +345,121 @@ class TlogWriter:
 
 
 # --------------------------------------------------------------------------------------------
+# SERIAL0, always read
+# --------------------------------------------------------------------------------------------
+
+#: Send buffer of the hop's side towards our link: small, so that telemetry not yet read waits in
+#: the hop (dropped at once by :meth:`Serial0Buffer.discard`) rather than in the kernel. (The
+#: link's own receive buffer is left to the kernel: shrinking it on a connected socket stalled
+#: the stream for good, a zero window never reopened; :meth:`SitlInstance.discard_pending`
+#: drops what it holds unparsed instead.)
+KERNEL_BUFFER_BYTES = 64 * 1024
+
+
+class Serial0Buffer:
+    """A TCP hop between SITL's SERIAL0 and our link that always reads what SITL sends.
+
+    ArduPlane SITL writes its TCP ports blocking: when the client stops reading (a link left idle
+    while ``process`` works on SERIAL1, a session-scoped test instance between tests) the socket
+    buffer fills in about 40 s at speedup 30 and the whole simulator stops, SERIAL1 included
+    (measured). This thread reads SERIAL0 at all times and holds what our link has not read yet,
+    up to ``cap_bytes`` (older bytes are dropped: a gap the MAVLink parser resyncs over, as after a
+    radio dropout); what we send goes straight through. 127.0.0.1 only.
+    """
+
+    def __init__(self, upstream_port: int, cap_bytes: int = 8 << 20):
+        self.upstream_port = int(upstream_port)
+        self.cap_bytes = int(cap_bytes)
+        self.dropped_bytes = 0
+        self._listen = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+        self._listen.bind(("127.0.0.1", 0))
+        self._listen.listen(1)
+        self.port = self._listen.getsockname()[1]
+        self._up: socket.socket | None = None
+        self._stop = threading.Event()
+        self._discard = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    @property
+    def url(self) -> str:
+        return f"tcp:127.0.0.1:{self.port}"
+
+    def discard(self, timeout_s: float = 1.0) -> None:
+        """Drop what is held for our link (stale telemetry of an idle spell), and wait until done."""
+        if self._thread is None or not self._thread.is_alive():
+            return
+        self._discard.set()
+        deadline = time.monotonic() + timeout_s
+        while self._discard.is_set() and time.monotonic() < deadline:
+            time.sleep(0.005)
+
+    def connect_upstream(self) -> None:
+        """Connect to SITL's SERIAL0 (raises OSError while it does not listen yet)."""
+        self._up = socket.create_connection(("127.0.0.1", self.upstream_port), timeout=2.0)
+        self._up.settimeout(None)
+        self._thread = threading.Thread(target=self._run, name=f"sitl-serial0-{self.upstream_port}",
+                                        daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        import select
+
+        up = self._up
+        client = None
+        pending = bytearray()
+        try:
+            while not self._stop.is_set():
+                if self._discard.is_set():
+                    self.dropped_bytes += len(pending)
+                    pending.clear()
+                    self._discard.clear()
+                rlist = [up, self._listen] if client is None else [up, client]
+                wlist = [client] if (client is not None and pending) else []
+                ready, writable, _ = select.select(rlist, wlist, [], 0.02)
+                for s in ready:
+                    if s is self._listen:
+                        client, _ = self._listen.accept()
+                        client.setblocking(False)
+                        # keep the backlog here, where discard() reaches it, not in the kernel
+                        client.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, KERNEL_BUFFER_BYTES)
+                        continue
+                    data = s.recv(65536)
+                    if not data:
+                        return  # SITL or our link closed: the hop is over
+                    if s is up:
+                        pending += data
+                        if len(pending) > self.cap_bytes:
+                            cut = len(pending) - self.cap_bytes
+                            del pending[:cut]
+                            self.dropped_bytes += cut
+                    else:
+                        up.sendall(data)
+                if writable and pending:
+                    try:
+                        n = client.send(pending)
+                    except BlockingIOError:
+                        n = 0
+                    del pending[:n]
+        except OSError:
+            return
+        finally:
+            for s in (client, up):
+                if s is not None:
+                    try:
+                        s.close()
+                    except OSError:
+                        pass
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+        elif self._up is not None:
+            self._up.close()
+        self._listen.close()
+
+
+# --------------------------------------------------------------------------------------------
 # cleanup of every instance still running
 # --------------------------------------------------------------------------------------------
 
@@ -466,6 +589,7 @@ class SitlInstance:
         self.link = None
         self.tlog: TlogWriter | None = None
         self._lock: InstanceLock | None = None
+        self._serial0: Serial0Buffer | None = None
         self._output = None
         self._stopped = False
 
@@ -510,6 +634,8 @@ class SitlInstance:
             The binary will not start, exits, or does not listen / answer in time. Nothing is
             left running.
         """
+        if self._stopped:  # stopped (e.g. by a Ctrl-C in another thread) before it started
+            raise SitlFlightError("SITL instance stopped before it started")
         _install_cleanup()
         try:
             self._boot()
@@ -564,17 +690,24 @@ class SitlInstance:
         from uavspline.link import connect
 
         deadline = time.monotonic() + self.boot_timeout_s
+        self._serial0 = Serial0Buffer(serial0_port(self.instance))
         while True:
             self._check_alive("boot")
             try:
-                self.link = connect(self.serial0_url, heartbeat_timeout_s=min(10.0, self.boot_timeout_s))
+                self._serial0.connect_upstream()
                 break
-            except LinkError as exc:  # not listening yet: SITL opens SERIAL0 early in its boot
+            except OSError as exc:  # not listening yet: SITL opens SERIAL0 early in its boot
                 if time.monotonic() > deadline:
-                    raise SitlError(f"ArduPlane SITL {self.binary} does not answer on "
-                                    f"{self.serial0_url} within {self.boot_timeout_s:g} s: {exc}; "
-                                    f"{self._last_output()}") from None
+                    raise SitlError(f"ArduPlane SITL {self.binary} does not listen on "
+                                    f"{self.serial0_url} within {self.boot_timeout_s:g} s "
+                                    f"({exc.strerror or exc}); {self._last_output()}") from None
                 time.sleep(0.05)
+        try:
+            self.link = connect(self._serial0.url, heartbeat_timeout_s=max(1.0, deadline - time.monotonic()))
+        except LinkError as exc:
+            self._check_alive("boot")
+            raise SitlError(f"ArduPlane SITL {self.binary} does not answer on {self.serial0_url}: "
+                            f"{exc}; {self._last_output()}") from None
         path = self._tlog_path if self._tlog_path is not None else self.workdir / "flight.tlog"
         self.tlog = TlogWriter(path)
         self.tlog.attach(self.link.conn)
@@ -608,6 +741,8 @@ class SitlInstance:
                 self.link.close()
             except Exception:
                 pass
+        if self._serial0 is not None:
+            self._serial0.stop()
         if self.tlog is not None:
             self.tlog.close()
         if self.proc is not None and self.proc.poll() is None:
@@ -637,6 +772,13 @@ class SitlInstance:
         self.link.mav.command_long_send(self.link.target_system, self.link.target_component,
                                         command, 0, *p)
 
+    def set_speedup(self, speedup: float) -> None:
+        """Change the simulation speed now (SIM_SPEEDUP); e.g. :data:`TRANSFER_SPEEDUP` while
+        missions are transferred, the instance's own :attr:`speedup` to fly."""
+        if not (math.isfinite(speedup) and speedup > 0):
+            raise SitlError(f"speedup must be a positive number, got {speedup}")
+        self.set_params({"SIM_SPEEDUP": float(speedup)})
+
     def request_streams(self, streams=STREAMS) -> None:
         """Ask for each message at its rate (MAV_CMD_SET_MESSAGE_INTERVAL, flight time)."""
         for _name, msgid, hz in streams:
@@ -652,6 +794,7 @@ class SitlInstance:
             its name (an unknown name is never echoed).
         """
         todo = {str(k): float(v) for k, v in values.items()}
+        self.discard_pending()
         deadline = time.monotonic() + timeout_s
         last_sent = 0.0
         while todo:
@@ -683,6 +826,7 @@ class SitlInstance:
         if not mission.has_home:
             mission = with_home(mission, self.home.lat_deg, self.home.lon_deg, self.home.alt_m)
         cfg = config or TransferConfig()
+        self.discard_pending()
         for attempt in range(3):
             try:
                 upload_mission(self.link, mission, cfg, progress)
@@ -698,17 +842,45 @@ class SitlInstance:
         """The mission the vehicle holds (its download goes into the tlog: the held mission)."""
         from uavspline.transfer import TransferConfig, download_mission
 
+        self.discard_pending()
         return download_mission(self.link, config or TransferConfig()).mission
 
-    def drain(self, max_s: float = 0.5) -> int:
-        """Read (and record) what queued up while the link was idle; return the count."""
-        n = 0
+    def discard_pending(self, max_s: float = 0.5) -> int:
+        """Drop the telemetry that queued up while the link was idle, so that the next exchange
+        is answered at once: ArduPlane cancels an upload it has waited 8 s of flight time for
+        (1.6 s wall at speedup 5), and parsing a minute of stale telemetry takes longer. What the
+        hop holds and what waits in the link's socket are dropped unparsed (pymavlink's parser
+        restarts at the next frame); return the bytes dropped on the link's side."""
+        dropped = 0
+        sock = getattr(self.link.conn, "port", None)
+        if self._serial0 is None or not isinstance(sock, socket.socket):
+            end = time.monotonic() + max_s
+            while time.monotonic() < end and self.link.recv_match(blocking=False) is not None:
+                dropped += 1
+            return dropped
+        timeout = sock.gettimeout()
+        sock.setblocking(False)
         end = time.monotonic() + max_s
-        while time.monotonic() < end:
-            if self.link.recv_match(blocking=False) is None:
-                break
-            n += 1
-        return n
+        empty = 0
+        try:
+            while time.monotonic() < end and empty < 2:
+                self._serial0.discard()
+                try:
+                    data = sock.recv(1 << 20)
+                except (BlockingIOError, InterruptedError):
+                    empty += 1  # nothing now: the hop may still hand over what it was sending
+                    time.sleep(0.005)
+                    continue
+                if not data:
+                    break
+                empty = 0
+                dropped += len(data)
+        finally:
+            sock.settimeout(timeout)
+        mav = self.link.conn.mav
+        mav.buf = bytearray()  # a partial frame of the dropped bytes: start afresh
+        mav.buf_index = 0
+        return dropped
 
     def _wait(self, pred, timeout_s: float, what: str, on_msg=None, resend=None,
               resend_every_s: float = 1.0):
@@ -748,6 +920,7 @@ class SitlInstance:
         def has_home(msg):
             return msg.get_type() == "HOME_POSITION" and (msg.latitude != 0 or msg.longitude != 0)
 
+        self.discard_pending()
         msg = self._wait(has_home, timeout_s, "waiting for home", None,
                          lambda: self._command_long(MAV_CMD_REQUEST_MESSAGE, MSG_HOME_POSITION), 0.5)
         if msg is None:
@@ -813,7 +986,7 @@ class SitlInstance:
             Would not arm or take AUTO, stopped reporting, or exited.
         """
         ts, tc = self.link.target_system, self.link.target_component
-        self.drain(2.0)
+        self.discard_pending()
         self.arm()
         self.set_mode(ARDUPLANE_MODE_AUTO)
         texts: list[str] = []
@@ -911,10 +1084,12 @@ def fly_mission(mission: Mission, tlog: str | os.PathLike, *, binary=None, defau
                 wind_speed_m_s: float = 0.0, wind_dir_deg: float = 0.0,
                 time_limit_s: float | None = None, verify: bool = True,
                 prepare: Callable[[SitlInstance], object] | None = None, progress=None,
-                log: Callable[[str], None] | None = None, home: Home | None = None) -> SitlFlight:
+                log: Callable[[str], None] | None = None, home: Home | None = None,
+                on_instance: Callable[[SitlInstance], None] | None = None) -> SitlFlight:
     """Boot SITL at the mission's home, set parameters, wait for its home (GPS fix), upload,
     optionally ``prepare`` (e.g. run ``process`` over :attr:`SitlInstance.serial1_url`), download
-    the held mission, fly, stop.
+    the held mission, fly, stop. The transfers run at :data:`TRANSFER_SPEEDUP` at most, the flight
+    at ``speedup``.
 
     Parameters
     ----------
@@ -925,6 +1100,9 @@ def fly_mission(mission: Mission, tlog: str | os.PathLike, *, binary=None, defau
     prepare : callable(instance) -> object, optional
         Runs after the upload and before the held mission is read back; its result is kept in
         :attr:`SitlFlight.prepared`.
+    on_instance : callable(instance), optional
+        Gets the instance before it boots (so that another thread can :meth:`~SitlInstance.stop`
+        it, e.g. on Ctrl-C: the flight then ends with an error at once).
     Other parameters: see :class:`SitlInstance`, :func:`flight_params`, :meth:`SitlInstance.fly`.
 
     Raises
@@ -935,15 +1113,19 @@ def fly_mission(mission: Mission, tlog: str | os.PathLike, *, binary=None, defau
     t0 = time.monotonic()
     home = home or mission_home(mission)
     values = flight_params(params, wind_speed_m_s, wind_dir_deg)
-    with SitlInstance(binary, home=home, speedup=speedup, defaults=defaults, tlog=tlog, log=log) as sitl:
+    sitl = SitlInstance(binary, home=home, speedup=speedup, defaults=defaults, tlog=tlog, log=log)
+    if on_instance is not None:
+        on_instance(sitl)
+    with sitl:
         sitl.set_params(values)
         sitl.wait_home()
+        sitl.set_speedup(min(speedup, TRANSFER_SPEEDUP))  # transfers at a humane protocol timeout
         sitl.upload(mission, verify=verify)
         if log is not None:
             log(f"sitl: uploaded {len(mission)} items")
         prepared = prepare(sitl) if prepare is not None else None
-        sitl.drain(1.0)
         held = sitl.download()
+        sitl.set_speedup(speedup)
         record = sitl.fly(time_limit_s, progress)
         tlog_path = sitl.tlog_path
     return SitlFlight(mission, held, Path(tlog_path), record, home, values, speedup,
@@ -951,7 +1133,7 @@ def fly_mission(mission: Mission, tlog: str | os.PathLike, *, binary=None, defau
 
 
 __all__ = [
-    "FLIGHT_DEFAULTS", "FlightRecord", "Home", "InstanceLock", "SitlFlight", "SitlInstance",
-    "STREAMS", "TlogWriter", "allocate_instance", "find_binary", "find_defaults", "flight_params",
+    "FLIGHT_DEFAULTS", "TRANSFER_SPEEDUP", "FlightRecord", "Home", "InstanceLock", "SitlFlight", "SitlInstance",
+    "STREAMS", "Serial0Buffer", "TlogWriter", "allocate_instance", "find_binary", "find_defaults", "flight_params",
     "fly_mission", "mission_home", "serial0_port", "serial1_port",
 ]
