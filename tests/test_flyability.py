@@ -65,7 +65,6 @@ IDEAL_P95_MAX_M = 5.0
 _FIDELITY = "fidelity turns: model p95 {} m from the mission held, {} m from the path, roll {} deg"
 NOT_YET = {
     "circuit-sharp.waypoints": _FIDELITY.format(10.5, 8.1, 33),
-    "climb-steps.waypoints": _FIDELITY.format(12.9, 6.6, 44),
     "survey-short-lanes.waypoints": _FIDELITY.format(15.0, 14.7, 45),
     "CMAC-grid.waypoints": _FIDELITY.format(14.8, 14.1, 44),
     "Dalby-OBC2016.waypoints": _FIDELITY.format(13.5, 6.8, 40),
@@ -169,7 +168,6 @@ def test_smoothed_is_flyable_in_arduplane(path):
     assert p95 <= P95_PATH_M and roll <= ROLL_MAX_DEG, (p95, roll)
 
 
-@pytest.mark.xfail(strict=True, reason="fidelity turns: climb-steps with the lead is flown at p95 5.4 m (> 5 m) by the ideal model")
 def test_without_the_lead_the_turns_are_flown_wide():
     path = ROOT / "missions" / "climb-steps.waypoints"
     with_lead, without = flown(path, True, True), flown(path, True, False)

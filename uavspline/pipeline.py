@@ -480,6 +480,8 @@ def _smooth_mission(mission, limits, tolerance_m, max_items, pins, max_deviation
     if split.legs and turns != "inside":
         legs, climb_outs = _tangent_legs(mission, split, frame, lim["climb_rad"], entry=turns == "fidelity")
         split = with_leg_runs(split, legs, mission)
+        if turns == "fidelity":
+            split = _takeoff_legs_joined(mission, split, climb_outs)
     tangents = _end_tangents(mission, split, frame, entry=turns == "fidelity") if split.runs else {}
     built = [None] * len(split.runs)
     collapsed = []
@@ -975,6 +977,35 @@ def _tangent_legs(mission: Mission, split: RunSplit, frame, climb_rad: float, en
         if differs(start, leg) or differs(end, leg):
             legs.append((a, b))
     return legs, climb
+
+
+def _takeoff_legs_joined(mission: Mission, split: RunSplit, climb_outs: dict) -> RunSplit:
+    """``split`` with each takeoff's leg (a run of two nodes from the takeoff, flown from where
+    the aircraft takes off) joined to the run that starts at its first waypoint: that waypoint
+    becomes an interior node, its corner turned like any other (inside within its pass
+    distance, else beyond it), not a turn squeezed into the end of the climb-out."""
+    items = mission.items
+    starts = {r.nodes[0]: i for i, r in enumerate(split.runs)}
+    # a DO_JUMP's target or source stays an item of its own (the jump goes to it)
+    jumps = set(chain.from_iterable(jump_legs(mission, _node_set(split))))
+    drop, joined = set(), {}
+    for i, r in enumerate(split.runs):
+        if len(r.nodes) != 2 or r.nodes[0] not in climb_outs:
+            continue
+        a = r.nodes[1]
+        j = starts.get(a)
+        if j is None or j == i or split.anchors.get(a) != "after-takeoff" or items[a].command != NAV_WAYPOINT \
+                or a in jumps:
+            continue
+        nxt = split.runs[j]
+        if nxt.frame != r.frame or len(nxt.nodes) < 2:
+            continue
+        joined[i] = Run(nodes=(r.nodes[0],) + tuple(nxt.nodes), frame=nxt.frame)
+        drop.add(j)
+    if not joined:
+        return split
+    runs = tuple(joined.get(i, r) for i, r in enumerate(split.runs) if i not in drop)
+    return RunSplit(runs=runs, anchors=split.anchors, trailing=split.trailing, legs=split.legs)
 
 
 def _joined_tangents(split: RunSplit, built, r_i: int, t0, t1):

@@ -385,6 +385,14 @@ def plan_run(points, k_max_1_m: float, *, start_tangent=None, end_tangent=None, 
     if not np.all(ell > 0):
         raise InputError("plan_run: consecutive nodes must be distinct")
     tau, kind, need_in, need_out = corner_kinds(P, R, pm)
+    if start_straight_m > 0 and n >= 3 and kind[1] == FILLET and start_straight_m > ell[0] - need_in[1]:
+        # the climb-out runs past where the first corner's fillet would start: that corner is
+        # passed and turned beyond instead, the climb-out ending at its waypoint at the latest
+        kind[1] = BEYOND
+        need_in[1] = 0.0
+        _, beta1, need_out[1] = _beyond_geometry(u[0], u[1], R)
+    if start_straight_m > 0 and n >= 3:
+        start_straight_m = min(start_straight_m, ell[0] - need_in[1])
     h0 = u[0] if start_tangent is None else np.asarray(start_tangent, float) / float(np.hypot(*start_tangent))
     h1 = u[-1] if end_tangent is None else np.asarray(end_tangent, float) / float(np.hypot(*end_tangent))
     start_turn = float(np.dot(h0, u[0])) < math.cos(math.radians(1.0))
