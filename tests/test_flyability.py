@@ -60,12 +60,12 @@ IDEAL_P95_MAX_M = 5.0
 
 #: Measured with the fidelity turns (the default): planned at the bound all along each turn
 #: (the segment method's curve averaged half of it), they are flown by the SITL-fitted model
-#: further off the mission held (p95 10-15 m against 10) and on the lane-end bulbs at the roll
-#: limit (44-45 deg). Numbers: held-mission p95 / planned-path p95 / largest roll.
+#: further off the mission held (p95 10-15 m against 10), the lane-end bulbs at 40-44 deg of
+#: roll. Numbers: held-mission p95 / planned-path p95 / largest roll.
 _FIDELITY = "fidelity turns: model p95 {} m from the mission held, {} m from the path, roll {} deg"
 NOT_YET = {
     "circuit-sharp.waypoints": _FIDELITY.format(10.5, 8.1, 33),
-    "survey-short-lanes.waypoints": _FIDELITY.format(15.0, 14.7, 45),
+    "survey-short-lanes.waypoints": _FIDELITY.format(14.6, 14.0, 40),
     "CMAC-grid.waypoints": _FIDELITY.format(14.8, 14.1, 44),
     "Dalby-OBC2016.waypoints": _FIDELITY.format(13.5, 6.8, 40),
     "ap-terrain.waypoints": _FIDELITY.format(10.2, 5.5, 38),
@@ -200,8 +200,8 @@ def _after_takeoff(waypoints_en, **kw):
     return res, BSpline(np.array(H["knots"]), np.array(H["control_points"]), H["degree"])
 
 
-@pytest.mark.xfail(strict=True, reason="fidelity turns: the takeoff leg enters the first leg along it by "
-                                      "an S-bend, which the model flies up to 58 m off (max; p95 5.4 m)")
+@pytest.mark.xfail(strict=True, reason="fidelity turns: flown by the ideal model at p95 5.7 m, max 58 m "
+                                      "from the mission held (the limit: max 5 m)")
 def test_the_turn_after_a_takeoff_is_smoothed_from_where_the_aircraft_took_off():
     # climb-out north to the first waypoint, then a 56 degree turn there onto the next leg
     res, sp = _after_takeoff([(0, 1500), (1200, 2300), (2400, 2300), (3000, 1000), (3000, 0)])
