@@ -98,6 +98,12 @@ DISTINCT_M = 2.0
 MARKED_MIN_FRACTION = 0.25
 #: ``shortest`` is exact (Held-Karp over lane subsets and directions) up to this many lanes.
 EXACT_MAX_LANES = 10
+#: Above it, the next lane is the cheapest of at least this many nearest unflown ones.
+GREEDY_NEIGHBOURS = 12
+#: Up to this many lanes the greedy orders start from every lane (else from three).
+GREEDY_ALL_STARTS_MAX = 100
+#: Sets of more lanes are flown as drawn (the heuristic's turns grow with lanes x starts).
+MAX_ORDERED_LANES = 400
 #: A reordering must save at least this much (m) to replace the drawn order.
 MIN_SAVING_M = 1.0
 
@@ -380,11 +386,6 @@ def _axis(u) -> float:
     return math.atan2(u[1], u[0]) % math.pi
 
 
-def _axis_diff(a: float, b: float) -> float:
-    d = abs(a - b) % math.pi
-    return min(d, math.pi - d)
-
-
 def recognise_lanes(mission: Mission, turn_radius_m: float, frame=None) -> tuple:
     """The survey lane sets of a mission (see the module doc for the rules).
 
@@ -460,9 +461,9 @@ def _sets_of_chain(mission, chain, P, pieces, photographed, any_camera, in_regio
         if cand.size == 0:
             break
         # the dominant axis: the candidate with most candidate length parallel to it
-        weight = [length[cand][[_axis_diff(axis[q], axis[c]) <= tol for c in cand]].sum() for q in cand]
-        q0 = int(cand[int(np.argmax(weight))])
-        par = np.array([_axis_diff(axis[q], axis[q0]) <= tol for q in range(n_p)]) & free
+        q0 = int(cand[int(np.argmax(_parallel_length(axis[cand], length[cand], tol)))])
+        d = np.abs(axis - axis[q0]) % math.pi
+        par = (np.minimum(d, math.pi - d) <= tol) & free
         min_len = np.where(marked, min(LANE_MIN_TURN_RADII * R, MARKED_MIN_FRACTION * longest_marked),
                            LANE_MIN_TURN_RADII * R)
         lanes_q = np.flatnonzero(par & (length >= min_len)).tolist()
@@ -475,17 +476,32 @@ def _sets_of_chain(mission, chain, P, pieces, photographed, any_camera, in_regio
     return out
 
 
+def _parallel_length(axis, length, tol):
+    """For each axis (mod pi), the total length of those within ``tol`` of it (wrapping at pi):
+    sorted, with a cumulative sum, O(n log n)."""
+    order = np.argsort(axis)
+    a = axis[order]
+    w = length[order]
+    ext = np.concatenate([a - math.pi, a, a + math.pi])
+    cs = np.concatenate([[0.0], np.cumsum(np.concatenate([w, w, w]))])
+    hi = np.searchsorted(ext, axis + tol, side="right")
+    lo = np.searchsorted(ext, axis - tol, side="left")
+    return cs[hi] - cs[lo]
+
+
 def _group(mission, chain, P, pieces, lanes_q, source, length, R, axis_angle) -> list:
     """Lane sets from the candidate pieces ``lanes_q`` (piece indices, mission order)."""
     u_axis = np.array([math.cos(axis_angle), math.sin(axis_angle)])
     v_axis = np.array([-u_axis[1], u_axis[0]])
     distinct = DISTINCT_M
-    groups, cur = [], []
+    groups, cur, offs = [], [], []
     for q in lanes_q:
-        if cur and not _joins(P, pieces, cur, q, u_axis, v_axis, distinct, source):
+        off = float(np.dot(0.5 * (P[pieces[q][0]] + P[pieces[q][1]]), v_axis))
+        if cur and not _joins(P, pieces, cur, q, off, np.asarray(offs), distinct, source):
             groups.append(cur)
-            cur = []
+            cur, offs = [], []
         cur.append(q)
+        offs.append(off)
     if cur:
         groups.append(cur)
     out = []
@@ -497,7 +513,7 @@ def _group(mission, chain, P, pieces, lanes_q, source, length, R, axis_angle) ->
     return out
 
 
-def _joins(P, pieces, cur, q, u_axis, v_axis, distinct, source) -> bool:
+def _joins(P, pieces, cur, q, off_b, offsets, distinct, source) -> bool:
     """Whether piece ``q`` continues the set of pieces ``cur`` as its next lane."""
     a = pieces[cur[-1]]
     b = pieces[q]
@@ -518,13 +534,8 @@ def _joins(P, pieces, cur, q, u_axis, v_axis, distinct, source) -> bool:
     inner = min(LA, x(B0)) - lim
     if any(x(P[k]) < inner for k in range(a[1] + 1, b[0])):
         return False
-    # a new line across the axis
-    off_b = float(np.dot(0.5 * (B0 + B1), v_axis))
-    for c in cur:
-        pc = pieces[c]
-        if abs(float(np.dot(0.5 * (P[pc[0]] + P[pc[1]]), v_axis)) - off_b) < distinct:
-            return False
-    return True
+    # a new line across the axis (``offsets``: the set's lanes so far)
+    return bool(np.min(np.abs(offsets - off_b)) >= distinct)
 
 
 def _lane_set(mission, chain, P, pieces, g, source, u_axis, v_axis, axis_angle) -> LaneSet:
@@ -651,17 +662,40 @@ def _exit_cost(q1, hq, pt, R) -> float:
     return dubins_length_m(q1, hq, pt, math.atan2(d[1], d[0]), R)
 
 
-def _cost_matrices(ends, R, entry, exit_point):
-    m = len(ends)
-    C = np.full((m, m), np.inf)
-    for a in range(m):
-        for b in range(m):
-            if a // 2 != b // 2:
-                C[a, b] = dubins_length_m(ends[a][1], ends[a][2], ends[b][0], ends[b][2], R)
-    e = np.array([_entry_cost(entry, ends[b][0], ends[b][2], R) if entry is not None else 0.0 for b in range(m)])
-    x = np.array([_exit_cost(ends[a][1], ends[a][2], exit_point, R) if exit_point is not None else 0.0
-                  for a in range(m)])
-    return C, e, x
+class _Costs:
+    """Turn lengths between lane states (Dubins, each computed once, on demand), and from the
+    entry and to the exit."""
+
+    def __init__(self, ends, R, entry, exit_point):
+        self.ends, self.R = ends, R
+        m = len(ends)
+        self._turn: dict = {}
+        self.e = np.array([_entry_cost(entry, ends[b][0], ends[b][2], R) if entry is not None else 0.0
+                           for b in range(m)])
+        self.x = np.array([_exit_cost(ends[a][1], ends[a][2], exit_point, R) if exit_point is not None else 0.0
+                           for a in range(m)])
+        self.lanes_m = float(sum(ends[2 * i][3] for i in range(m // 2)))
+
+    def turn(self, a: int, b: int) -> float:
+        v = self._turn.get((a, b))
+        if v is None:
+            ea, eb = self.ends[a], self.ends[b]
+            v = self._turn[a, b] = dubins_length_m(ea[1], ea[2], eb[0], eb[2], self.R)
+        return v
+
+    def matrix(self) -> np.ndarray:
+        m = len(self.ends)
+        C = np.full((m, m), np.inf)
+        for a in range(m):
+            for b in range(m):
+                if a // 2 != b // 2:
+                    C[a, b] = self.turn(a, b)
+        return C
+
+    def length(self, states) -> float:
+        """Total length of flying the states in order (:func:`order_length_m`'s sum)."""
+        return float(self.e[states[0]] + self.lanes_m + sum(map(self.turn, states[:-1], states[1:]))
+                     + self.x[states[-1]])
 
 
 def _held_karp(C, e, x, n):
@@ -697,19 +731,36 @@ def _held_karp(C, e, x, n):
     return seq[::-1]
 
 
-def _greedy_orders(C, e, x, n):
-    """From every start state, the nearest unflown lane (either direction) next."""
-    m = 2 * n
+def _greedy_orders(costs: _Costs, lane_set: LaneSet, n: int, R: float) -> list:
+    """Greedy orders: the next lane the cheapest among the nearest unflown ones across the axis
+    (:data:`GREEDY_NEIGHBOURS`, or twice the lanes within two turn radii and 4 more) (either direction), O(n) turns per order, not O(n^2); started
+    from every lane either way up to :data:`GREEDY_ALL_STARTS_MAX` lanes, else from either
+    outermost lane and the lane drawn first."""
+    # the turn of least length may skip the lanes within two turn radii: look past them
+    k_near = int(max(GREEDY_NEIGHBOURS, 2 * math.ceil(2.0 * R / max(lane_set.spacing_m, 1e-9)) + 4))
+    rank_of = np.empty(n, dtype=int)
+    by_offset = np.argsort(np.asarray(lane_set.offsets_m), kind="stable")
+    rank_of[by_offset] = np.arange(n)
     out = []
-    for s0 in range(m):
+    starts = range(2 * n) if n <= GREEDY_ALL_STARTS_MAX else \
+        sorted({2 * int(i) + d for i in (by_offset[0], by_offset[-1], 0) for d in (0, 1)})
+    for s0 in starts:
         seq = [s0]
-        free = np.ones(m, dtype=bool)
-        free[[2 * (s0 // 2), 2 * (s0 // 2) + 1]] = False
+        free = np.ones(n, dtype=bool)
+        free[s0 // 2] = False
         for _ in range(n - 1):
-            row = np.where(free, C[seq[-1]], np.inf)
-            s = int(np.argmin(row))
-            seq.append(s)
-            free[[2 * (s // 2), 2 * (s // 2) + 1]] = False
+            r = rank_of[seq[-1] // 2]
+            lo, hi = r - 1, r + 1
+            near = []
+            # the nearest free ranks on both sides, k_near in all
+            while len(near) < k_near and (lo >= 0 or hi < n):
+                for q in (lo, hi):
+                    if 0 <= q < n and free[by_offset[q]]:
+                        near.append(int(by_offset[q]))
+                lo, hi = lo - 1, hi + 1
+            best = min(((costs.turn(seq[-1], 2 * i + d), 2 * i + d) for i in near for d in (0, 1)))
+            seq.append(best[1])
+            free[best[1] // 2] = False
         out.append(seq)
     return out
 
@@ -743,6 +794,11 @@ def _alternate_orders(lane_set: LaneSet, R: float) -> list:
 
 def _plan_set(mission, lane_set, frame, R, requested):
     """(states flown, order name, lengths by order, exact, note, alternate stride) for one set."""
+    n = len(lane_set.lanes)
+    if n > MAX_ORDERED_LANES and requested != "as-drawn":
+        lengths = {"as-drawn": None, "alternate": None, "shortest": None}
+        return ([2 * i for i in range(n)], "as-drawn", lengths, False,
+                f"{n} lanes, more than the {MAX_ORDERED_LANES} ordered: flown as drawn", 2)
     lat, lon = item_column(mission.items, "lat_deg"), item_column(mission.items, "lon_deg")
     P_nodes = []
     for ln in lane_set.lanes:
@@ -753,20 +809,18 @@ def _plan_set(mission, lane_set, frame, R, requested):
     entry, exit_point = _entry_exit(mission, lane_set, frame)
     n = len(lane_set.lanes)
     drawn = [2 * i for i in range(n)]
-    L = lambda st: order_length_m(st, ends, R, entry, exit_point)
+    costs = _Costs(ends, R, entry, exit_point)
+    L = costs.length
     lengths = {"as-drawn": L(drawn), "alternate": None, "shortest": None}
     alts = _alternate_orders(lane_set, R)
     stride, alt = min(alts, key=lambda t: L(t[1]))
     alts = [a for _, a in alts]
     lengths["alternate"] = L(alt)
-    C, e, x = _cost_matrices(ends, R, entry, exit_point)
     exact = n <= EXACT_MAX_LANES
     if exact:
-        short = _held_karp(C, e, x, n)
+        short = _held_karp(costs.matrix(), costs.e, costs.x, n)
     else:
-        # (ranked on the cost matrices: the same Dubins lengths, not recomputed per order)
-        cost = lambda st: e[st[0]] + x[st[-1]] + sum(C[a, b] for a, b in zip(st[:-1], st[1:]))
-        short = min(_greedy_orders(C, e, x, n) + alts + [drawn], key=cost)
+        short = min(_greedy_orders(costs, lane_set, n, R) + alts + [drawn], key=L)
     if L(short) > lengths["as-drawn"]:
         short = drawn
     lengths["shortest"] = L(short)
