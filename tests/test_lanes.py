@@ -39,8 +39,8 @@ def _item(command, e=None, n=None, alt=100.0, p1=0.0):
 
 
 @st.composite
-def lane_patterns(draw, max_lanes=7):
-    n = draw(st.integers(3, max_lanes))
+def lane_patterns(draw, max_lanes=7, min_lanes=3):
+    n = draw(st.integers(min_lanes, max_lanes))
     spacing = draw(st.floats(20.0, 250.0))
     length = draw(st.floats(5.2 * R, 900.0))
     axis = draw(st.floats(0.0, 2 * math.pi))
@@ -236,6 +236,36 @@ def test_shortest_is_the_least_of_every_order_and_direction(pat, radius):
     got = res.lengths_m[0]["shortest"]
     assert got <= best + 1e-6 * best
     assert got >= best - 1e-6 * best
+
+
+@settings(max_examples=10, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(lane_patterns(max_lanes=16, min_lanes=11), st.floats(20.0, 50.0))
+def test_many_lanes_take_the_best_of_the_heuristic_orders(pat, radius):
+    res = order_lanes(pat["mission"], radius, "shortest", FRAME)
+    assert not res.exact[0]
+    lens = res.lengths_m[0]
+    assert lens["shortest"] <= min(lens["as-drawn"], lens["alternate"]) + 1e-6
+    if res.orders[0] == "shortest":
+        _check_reordered(pat, res.mission)
+        s = res.sets[0]
+        states = [2 * i + int(r) for i, r in res.flown[0]]
+        entry, exit_point = _entry_exit(pat["mission"], s, FRAME)
+        assert math.isclose(order_length_m(states, _ends_of(pat["mission"], s), radius, entry, exit_point),
+                            lens["shortest"], rel_tol=1e-9)
+
+
+def test_sets_of_too_many_lanes_are_flown_as_drawn(monkeypatch):
+    import uavspline.lanes as lanes
+
+    items = [MissionItem(0, 16, 0, lat_deg=LAT0, lon_deg=LON0, alt_m=584.0)]
+    for k in range(5):
+        a, b = (300.0, 800.0) if k % 2 == 0 else (800.0, 300.0)
+        items += [_item(16, 30.0 * k, a), _item(16, 30.0 * k, b)]
+    m = Mission.from_items(items + [MissionItem(0, RTL, 3)])
+    assert order_lanes(m, 50.0, "alternate", FRAME).orders == ("alternate",)
+    monkeypatch.setattr(lanes, "MAX_ORDERED_LANES", 4)
+    res = order_lanes(m, 50.0, "alternate", FRAME)
+    assert res.orders == ("as-drawn",) and "more than the 4 ordered" in res.notes[0] and res.mission is m
 
 
 # --------------------------------------------------------------------------- real missions
