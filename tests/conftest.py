@@ -10,12 +10,10 @@ from _arduplane import SPEEDUP, require_sitl
 def _sitl_instance():
     """One ArduPlane SITL for the whole session (booted at CMAC, stopped at the end)."""
     binary = require_sitl()
-    from uavspline.sitl import TRANSFER_SPEEDUP, SitlInstance
+    from uavspline.sitl import SitlInstance
 
     with SitlInstance(binary, speedup=SPEEDUP) as sitl:
-        sitl.wait_home()  # as an aircraft on the field: GPS fix, item 0 is its home
-        sitl.set_speedup(TRANSFER_SPEEDUP)  # it only transfers missions: see TRANSFER_SPEEDUP
-        yield sitl
+        yield sitl  # booted with its home, at TRANSFER_SPEEDUP until a flight
 
 
 @pytest.fixture

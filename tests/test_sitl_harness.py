@@ -194,7 +194,13 @@ def test_home_at_0_0_falls_back_to_the_first_positioned_item():
 def test_session_instance_takes_params_and_missions_and_records_both_directions(sitl_session, tmp_path):
     from pymavlink import mavutil
 
+    from uavspline.params import read_params
+    from uavspline.sitl import TRANSFER_SPEEDUP
+
     sitl = sitl_session
+    # booted at SPEEDUP, waiting at the transfer speed (ArduPlane's protocol timeouts in flight time)
+    assert read_params(sitl.link, ["SIM_SPEEDUP"]).values == {"SIM_SPEEDUP": TRANSFER_SPEEDUP}
+    assert sitl.speedup == SPEEDUP > TRANSFER_SPEEDUP
     sitl.set_params({"WP_RADIUS": 40.0})
     m = Mission.from_items([_wp(-35.363262, 149.165237, 584.0, frame=FRAME_GLOBAL),
                             _wp(-35.36, 149.165237, 100.25), _wp(-35.36, 149.17, 120.0)])

@@ -15,7 +15,7 @@ import pytest
 from _arduplane import MISSIONS, REPO, SPEEDUP, require_sitl
 from uavspline.formats import read_mission
 from uavspline.mission import FRAME_GLOBAL, NAV_WAYPOINT, Mission, MissionItem
-from uavspline.sitl import TRANSFER_SPEEDUP, SitlInstance, mission_home
+from uavspline.sitl import SitlInstance, mission_home
 from tests.project_data import real_missions
 
 pytestmark = pytest.mark.sitl
@@ -50,8 +50,6 @@ def test_process_verifies_on_arduplane_and_the_vehicle_holds_what_it_saved(path,
     drawn = read_mission(path)
     out = tmp_path / "smoothed.waypoints"
     with SitlInstance(binary, home=mission_home(drawn), speedup=SPEEDUP) as sitl:
-        sitl.wait_home()
-        sitl.set_speedup(TRANSFER_SPEEDUP)  # ArduPlane's protocol timeouts run in flight time
         sitl.upload(drawn)
         r = _process(sitl.serial1_url, "-o", out, "--backup", tmp_path / "backup.waypoints")
         assert r.returncode == 0, r.stdout[-2000:] + r.stderr
@@ -120,8 +118,6 @@ def test_an_upload_cut_mid_way_is_restored_and_verified(tmp_path):
                 and msg.seq >= 10)
 
     with SitlInstance(binary, home=mission_home(drawn), speedup=SPEEDUP) as sitl:
-        sitl.wait_home()
-        sitl.set_speedup(TRANSFER_SPEEDUP)  # ArduPlane's protocol timeouts run in flight time
         sitl.upload(drawn)
         original = sitl.download()  # as the vehicle stores it (LAND's param4, its home)
         with TcpRelay(int(sitl.serial1_url.rsplit(":", 1)[1]), hook=cut) as relay:

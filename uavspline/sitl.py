@@ -22,10 +22,10 @@ model) as a context-managed :class:`SitlInstance`:
    a :class:`Serial0Buffer` that always reads it (SITL blocks on a full TCP socket); every
    frame both ways is written to a standard ``.tlog`` (8-byte big-endian µs wall-clock time, then
    the raw MAVLink 2 frame), readable by ``pymavlink.mavutil.mavlink_connection`` and
-   :func:`uavspline.logs.read_tlog`. Wait until the mission protocol answers; request the
-   streams of :data:`STREAMS` at 10 Hz (flight time).
-5. :meth:`SitlInstance.set_params`, :meth:`~SitlInstance.wait_home` (GPS fix: mission item 0
-   is the home from then on), :meth:`~SitlInstance.upload` (through
+   :func:`uavspline.logs.read_tlog`. Request the streams of :data:`STREAMS` at 10 Hz (flight
+   time); wait until the mission protocol answers and the vehicle has its home (GPS fix: mission
+   item 0 is the home from then on); slow down to :data:`TRANSFER_SPEEDUP` until a flight.
+5. :meth:`SitlInstance.set_params`, :meth:`~SitlInstance.upload` (through
    :mod:`uavspline.transfer`: the product's own upload and read-back verification),
    :meth:`~SitlInstance.arm` (retried until the EKF and GPS are ready), AUTO (custom mode 10),
    :meth:`~SitlInstance.fly` until the mission is over (AUTO left: ArduPlane switches to RTL at
@@ -546,7 +546,8 @@ class SitlInstance:
     home : Home or (lat, lon, alt_m, heading_deg)
         Where the aircraft boots; default ArduPilot's CMAC field.
     speedup : float
-        Simulation speed over the wall clock (20-40 for tests).
+        Simulation speed over the wall clock (20-40 for tests) at boot and in flight; while
+        missions are transferred in between, at most :data:`TRANSFER_SPEEDUP`.
     defaults : path or None
         The ``--defaults`` parameter file (see :func:`find_defaults`).
     instance : int or None
@@ -554,6 +555,7 @@ class SitlInstance:
     tlog : path or None
         Record the SERIAL0 traffic here; default ``flight.tlog`` in the working directory
         (removed with it).
+
     keep_workdir : bool
         Leave the temporary working directory in place at stop (for debugging).
     boot_timeout_s : float
@@ -713,6 +715,14 @@ class SitlInstance:
         self.tlog.attach(self.link.conn)
         self.request_streams()
         self._wait_mission_protocol(deadline)
+        # ready as an aircraft on the field: a GPS fix and a home (mission item 0), reached at full
+        # speed; then missions are transferred at TRANSFER_SPEEDUP until fly() speeds up again
+        try:
+            self.wait_home(max(1.0, deadline - time.monotonic()))
+        except SitlFlightError as exc:
+            raise SitlError(str(exc)) from None
+        if self.speedup > TRANSFER_SPEEDUP:
+            self.set_speedup(TRANSFER_SPEEDUP)
 
     def _wait_mission_protocol(self, deadline: float) -> None:
         from uavspline.errors import TransferError
@@ -986,7 +996,7 @@ class SitlInstance:
             Would not arm or take AUTO, stopped reporting, or exited.
         """
         ts, tc = self.link.target_system, self.link.target_component
-        self.discard_pending()
+        self.set_speedup(self.speedup)  # the instance waits at TRANSFER_SPEEDUP between flights
         self.arm()
         self.set_mode(ARDUPLANE_MODE_AUTO)
         texts: list[str] = []
@@ -1118,14 +1128,11 @@ def fly_mission(mission: Mission, tlog: str | os.PathLike, *, binary=None, defau
         on_instance(sitl)
     with sitl:
         sitl.set_params(values)
-        sitl.wait_home()
-        sitl.set_speedup(min(speedup, TRANSFER_SPEEDUP))  # transfers at a humane protocol timeout
         sitl.upload(mission, verify=verify)
         if log is not None:
             log(f"sitl: uploaded {len(mission)} items")
         prepared = prepare(sitl) if prepare is not None else None
         held = sitl.download()
-        sitl.set_speedup(speedup)
         record = sitl.fly(time_limit_s, progress)
         tlog_path = sitl.tlog_path
     return SitlFlight(mission, held, Path(tlog_path), record, home, values, speedup,
