@@ -120,6 +120,49 @@ def test_no_free_instance_is_an_error():
         a.release()
 
 
+def test_serial0_buffer_keeps_reading_a_peer_that_our_side_leaves_unread():
+    """SITL blocks on a full TCP socket (its whole simulation stops): the hop must keep its
+    writes flowing while our side reads nothing, keep the newest bytes, and pass ours through."""
+    import threading
+
+    from uavspline.sitl import Serial0Buffer
+
+    server = socket.socket()
+    server.bind(("127.0.0.1", 0))
+    server.listen(1)
+    hop = Serial0Buffer(server.getsockname()[1], cap_bytes=1 << 20)
+    hop.connect_upstream()
+    peer, _ = server.accept()
+    sent = []
+
+    def write():  # 16 MB, far beyond every socket buffer on the way
+        chunk = bytes(range(256)) * 256
+        for i in range(256):
+            peer.sendall(chunk)
+            sent.append(i)
+
+    writer = threading.Thread(target=write, daemon=True)
+    ours = socket.create_connection(("127.0.0.1", hop.port))
+    try:
+        writer.start()
+        writer.join(timeout=30)
+        assert not writer.is_alive() and len(sent) == 256  # never blocked on us
+        assert hop.dropped_bytes > 0
+        ours.sendall(b"to the vehicle")
+        peer.settimeout(5)
+        assert peer.recv(100) == b"to the vehicle"
+        ours.settimeout(5)
+        got = b""
+        while len(got) < (1 << 20) - (1 << 17):
+            got += ours.recv(1 << 16)
+        assert got[:256] in (bytes(range(256))[k:] + bytes(range(256))[:k] for k in range(256))
+    finally:
+        ours.close()
+        peer.close()
+        hop.stop()
+        server.close()
+
+
 # --- home -----------------------------------------------------------------------------------
 
 def _wp(lat, lon, alt=100.0, command=NAV_WAYPOINT, frame=3):
@@ -151,7 +194,13 @@ def test_home_at_0_0_falls_back_to_the_first_positioned_item():
 def test_session_instance_takes_params_and_missions_and_records_both_directions(sitl_session, tmp_path):
     from pymavlink import mavutil
 
+    from uavspline.params import read_params
+    from uavspline.sitl import TRANSFER_SPEEDUP
+
     sitl = sitl_session
+    # booted at SPEEDUP, waiting at the transfer speed (ArduPlane's protocol timeouts in flight time)
+    assert read_params(sitl.link, ["SIM_SPEEDUP"]).values == {"SIM_SPEEDUP": TRANSFER_SPEEDUP}
+    assert sitl.speedup == SPEEDUP > TRANSFER_SPEEDUP
     sitl.set_params({"WP_RADIUS": 40.0})
     m = Mission.from_items([_wp(-35.363262, 149.165237, 584.0, frame=FRAME_GLOBAL),
                             _wp(-35.36, 149.165237, 100.25), _wp(-35.36, 149.17, 120.0)])
@@ -244,7 +293,12 @@ def test_fly_mission_stops_at_the_flight_time_limit(tmp_path):
     from uavspline.sitl import fly_mission
 
     binary = require_sitl()
+    seen = []
     flight = fly_mission(short_mission(), tmp_path / "f.tlog", binary=binary, speedup=SPEEDUP,
-                         time_limit_s=20)
+                         time_limit_s=20, progress=lambda done, total: seen.append((done, total)))
     assert flight.record.end == "time limit"
     assert 20 <= flight.record.flight_time_s < 21
+    # the progress callback follows the flight time in AUTO, against the limit
+    done = [d for d, _ in seen]
+    assert done[0] == 0.0 and done == sorted(done) and done[-1] == flight.record.flight_time_s
+    assert {t for _, t in seen} == {20}

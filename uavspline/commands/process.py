@@ -75,7 +75,7 @@ def smooth_step(mission, limits, args, max_items, geofence=None):
         return smooth_mission(mission, limits, tolerance_m=args.tolerance, max_items=max_items,
                               pins=args.pin, max_deviation_m=args.max_deviation, strict=args.strict,
                               lead=getattr(args, "lead", True),
-                              turns=getattr(args, "turns", "outside"), geofence=geofence,
+                              turns=getattr(args, "turns", "fidelity"), geofence=geofence,
                               max_excursion_m=getattr(args, "max_excursion", None),
                               lane_order=getattr(args, "lane_order", "as-drawn"))
     except ImportError as exc:  # a partial build without the smoothing core
