@@ -50,7 +50,6 @@ def test_process_verifies_on_arduplane_and_the_vehicle_holds_what_it_saved(path,
     drawn = read_mission(path)
     out = tmp_path / "smoothed.waypoints"
     with SitlInstance(binary, home=mission_home(drawn), speedup=SPEEDUP) as sitl:
-        sitl.wait_home()
         sitl.upload(drawn)
         r = _process(sitl.serial1_url, "-o", out, "--backup", tmp_path / "backup.waypoints")
         assert r.returncode == 0, r.stdout[-2000:] + r.stderr
@@ -119,7 +118,6 @@ def test_an_upload_cut_mid_way_is_restored_and_verified(tmp_path):
                 and msg.seq >= 10)
 
     with SitlInstance(binary, home=mission_home(drawn), speedup=SPEEDUP) as sitl:
-        sitl.wait_home()
         sitl.upload(drawn)
         original = sitl.download()  # as the vehicle stores it (LAND's param4, its home)
         with TcpRelay(int(sitl.serial1_url.rsplit(":", 1)[1]), hook=cut) as relay:

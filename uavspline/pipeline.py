@@ -46,6 +46,10 @@ COARSEST_TOLERANCE_TURN_RADII = 0.5
 JUMP_TANGENTS = True
 #: ArduPlane stores the acceptance radius (param2) as a whole number of metres in one byte.
 ACCEPTANCE_MAX_M = 255
+#: Turn exits: the last EXIT_LEAD_WAYPOINTS dense waypoints before a straight leg complete
+#: EXIT_LEAD_L1 L1 distances early (param2), see :func:`exit_leads`.
+EXIT_LEAD_WAYPOINTS = 3
+EXIT_LEAD_L1 = 1.06
 #: The curvature that sets a dense waypoint's inward offset is read this far back along the
 #: path (uavspline.placement.place_waypoints).
 PLACEMENT_LAG_M = 0.0
@@ -153,6 +157,15 @@ class SmoothMissionResult:
         return rep
 
 
+def _pass_distances(items, nodes) -> np.ndarray:
+    """How close the fidelity turns must pass each node (m): a waypoint's acceptance radius
+    (param2) where it asks for less than :data:`uavspline.turnplan.PASS_M`, else that."""
+    from uavspline.turnplan import PASS_M
+
+    p2 = np.array([items[i].param2 if items[i].command == NAV_WAYPOINT else 0.0 for i in nodes], dtype=float)
+    return np.where(p2 > 0, np.minimum(p2, PASS_M), PASS_M)
+
+
 def _limit_values(limits) -> dict:
     """The numbers the pipeline needs from a :class:`uavspline.limits.Limits`."""
     def get(*names, default=None):
@@ -204,6 +217,46 @@ def acceptance_radii(points_en: np.ndarray) -> np.ndarray:
     return np.clip(np.floor(0.5 * shorter), 1, ACCEPTANCE_MAX_M)
 
 
+def exit_leads(s_m: np.ndarray, length_m: float, acc: np.ndarray, lead_m: float, exit_m: float,
+               attach: np.ndarray) -> np.ndarray:
+    """param2 of a run's dense waypoints with the turn exits completing earlier.
+
+    Where a curve ends in a straight leg ArduPlane, banked in the turn, keeps turning for the
+    time its roll and L1 take to unwind and overshoots the straight by 5-7 m (SITL, smoothed
+    missions at 22 m/s). Completing the last :data:`EXIT_LEAD_WAYPOINTS` dense waypoints before
+    the straight ``exit_m`` early instead of one lead starts the roll-out that much sooner:
+    measured in SITL (90 m on 3 waypoints at NAVL1_PERIOD 15) the p95 distance to the planned
+    path fell 5.4 -> 4.9, 5.8 -> 5.0 and 5.0 -> 4.4 m on survey-short-lanes, CMAC-grid and
+    flaps. A straight leg: longer than 3 times the one before it and than two leads. Waypoints
+    that carry DO items (``attach``) keep the lead, so those items still run where they did.
+
+    Parameters
+    ----------
+    s_m : along-track distance of the dense waypoints (k,).
+    length_m : the run's length (its end node follows the last dense waypoint).
+    acc : their acceptance radii (k,), the lead.
+    lead_m, exit_m : the lead and the exit lead, metres.
+    attach : index of the dense waypoint each interior node's DO items follow.
+    """
+    out = np.array(acc, dtype=float, copy=True)
+    k = s_m.size
+    if k < 2 or exit_m <= lead_m:
+        return out
+    legs = np.diff(np.concatenate([s_m, [length_m]]))  # leg after each dense waypoint
+    before = np.concatenate([[np.inf], legs[:-1]])
+    straight = np.nonzero((legs > 3.0 * before) & (legs > 2.0 * lead_m))[0]
+    if not straight.size:
+        return out
+    exit_acc = float(np.clip(round(exit_m), 1, ACCEPTANCE_MAX_M))
+    pick = (straight[:, None] - np.arange(EXIT_LEAD_WAYPOINTS)[None, :]).ravel()
+    pick = pick[pick >= 0]
+    keep = np.zeros(k, bool)
+    keep[np.asarray(attach, dtype=np.int64)[np.asarray(attach) >= 0]] = True
+    pick = pick[~keep[pick]]
+    out[pick] = exit_acc
+    return out
+
+
 def _without_gc(fn):
     """Run ``fn`` with the cyclic garbage collector paused (and restored after).
 
@@ -229,7 +282,7 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
                    strict: bool = False, *, tolerance_v_m: float | None = None,
                    min_spacing_m: float | None = None,
                    max_spacing_m: float = DEFAULT_MAX_SPACING_M,
-                   lead: bool = True, turns: str = "outside", place: bool = True,
+                   lead: bool = True, turns: str = "fidelity", place: bool = True,
                    geofence=None, max_excursion_m: float | None = None,
                    lane_order: str = "as-drawn") -> SmoothMissionResult:
     """Make a mission flyable: smooth every run of plain waypoints and densify it.
@@ -265,12 +318,14 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
     tolerance_v_m, min_spacing_m, max_spacing_m : float, optional
         Vertical tolerance; leg length bounds (defaults: 3 autopilot updates of flight at
         ground speed, at least 2 m; 2000 m).
-    turns : {"outside", "inside"}
-        ``"outside"`` (default): a U-turn too tight for the turn radius (two corners turning
-        the same way joined by a short leg, which the inside solution would cut across) is
-        flown as a bulb beyond the legs, through the lane ends along the lanes
-        (:mod:`uavspline.turns`); ``"inside"``: the curve always stays inside the hull of
-        the waypoints.
+    turns : {"fidelity", "outside", "inside"}
+        ``"fidelity"`` (default): every turn planned at the turn radius to keep to the drawn
+        mission (:mod:`uavspline.turnplan`: corners inside within 15 m of the waypoint, else a
+        tight turn beyond it; circuit U-turns as racetracks; survey lanes end to end with the
+        turns outside; the first leg after a takeoff entered along it) and the B-spline laid on
+        that plan (:mod:`uavspline.arcs`). The segment method: ``"outside"``, a U-turn too
+        tight for the turn radius is flown as a bulb beyond the legs (:mod:`uavspline.turns`);
+        ``"inside"``, the curve always stays inside the hull of the waypoints.
     lead : bool
         On ArduPilot missions (with a home item), give the dense waypoints an acceptance
         radius (param2) of ``limits.guidance_lead_m``, so ArduPlane's L1 guidance tracks a leg
@@ -332,7 +387,7 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
     try:
         check(result)
     except InfeasibleError as exc:
-        if turns == "inside" or not result.report.get("outside_turns"):
+        if turns == "inside" or (turns == "outside" and not result.report.get("outside_turns")):
             raise
         # the U-turns flown outside the lanes are what breaks the limit: fly them the other
         # way, inside the waypoints' hull, if that keeps to it
@@ -423,9 +478,9 @@ def _smooth_mission(mission, limits, tolerance_m, max_items, pins, max_deviation
     # --- legs between two anchors that must be flown as a curve, then geometry per run
     climb_outs = {}
     if split.legs and turns != "inside":
-        legs, climb_outs = _tangent_legs(mission, split, frame, lim["climb_rad"])
+        legs, climb_outs = _tangent_legs(mission, split, frame, lim["climb_rad"], entry=turns == "fidelity")
         split = with_leg_runs(split, legs, mission)
-    tangents = _end_tangents(mission, split, frame) if split.runs else {}
+    tangents = _end_tangents(mission, split, frame, entry=turns == "fidelity") if split.runs else {}
     built = [None] * len(split.runs)
     collapsed = []
     # runs of two nodes (legs between anchors) last: they join their neighbours' curves along
@@ -464,7 +519,8 @@ def _smooth_mission(mission, limits, tolerance_m, max_items, pins, max_deviation
             path = build_run_path(pts, lim["k_h_1_m"], lim["k_v_1_m"], sample_tol_m=min(tol_h, tol_v),
                                   min_step_m=max(0.02, min_spacing_m / 10.0),
                                   max_step_m=min(100.0, max_spacing_m / 8.0), seqs=seqs, timings=timings,
-                                  start_tangent=t0, end_tangent=t1, turns=turns, start_straight_m=straight)
+                                  start_tangent=t0, end_tangent=t1, turns=turns, start_straight_m=straight,
+                                  pass_m=_pass_distances(items, run.nodes))
         except CollapsedRun:
             collapsed.append(seqs)
             built[r_i] = (run, seqs, pts, None)
@@ -610,6 +666,9 @@ def _smooth_mission(mission, limits, tolerance_m, max_items, pins, max_deviation
             attach = np.maximum.accumulate(attach)
         else:
             attach = np.full(len(sc), -1)
+        if guidance is not None and d.count:
+            columns["param2"] = exit_leads(d.s_m, float(path.length_m), acc, lead_acc,
+                                           EXIT_LEAD_L1 * guidance.l1_m, attach)
         dense_runs.append(DenseRun(attach=attach.tolist(), template=template, columns=columns))
         start = items[climb_outs[run.nodes[0]][0]].seq if run.nodes[0] in climb_outs else None
         run_results.append(RunResult(run, seqs[0], seqs[-1], seqs, path, d, enu, start_seq=start))
@@ -635,7 +694,9 @@ def _smooth_mission(mission, limits, tolerance_m, max_items, pins, max_deviation
         "model": "ArduPlane L1 steady turn (uavspline.placement)", "acceptance_m": lead_acc,
         "ground_speed_m_s": guidance.ground_speed_m_s, "turn_efficiency": guidance.turn_efficiency,
         "l1_distance_m": guidance.l1_m, "lag_m": PLACEMENT_LAG_M,
-        "window_m": PLACEMENT_WINDOW_LEADS * lead_acc, "offset_max_m": offsets_max}
+        "window_m": PLACEMENT_WINDOW_LEADS * lead_acc, "offset_max_m": offsets_max,
+        "exit_acceptance_m": float(np.clip(round(EXIT_LEAD_L1 * guidance.l1_m), 1, ACCEPTANCE_MAX_M)),
+        "exit_waypoints": EXIT_LEAD_WAYPOINTS}
     report["outside_turns"] = _outside_turns_report(final_runs)
     report["outside_excursion_max_m"] = max((t["excursion_m"] for t in report["outside_turns"]), default=0.0)
     lap("report")
@@ -738,8 +799,11 @@ def cut_across(report: dict) -> tuple[float, int] | None:
     """
     radius = report["limits"]["turn_radius_m"]
     outside = {s for t in (report.get("outside_turns") or []) for s in t["seqs"]}
-    worst = max(((c["deviation_m"], c["seq"]) for r in report["runs"] for c in r.get("corner_deviation_m", ())
-                 if c["seq"] not in outside), default=(0.0, None))
+    # the fidelity turns leave the legs on purpose (beyond a corner, around a racetrack) and
+    # pass every waypoint: there a corner is cut when its waypoint is missed
+    key = "miss_m" if report.get("turns") == "fidelity" else "deviation_m"
+    worst = max(((c.get(key, c["deviation_m"]), c["seq"]) for r in report["runs"]
+                 for c in r.get("corner_deviation_m", ()) if c["seq"] not in outside), default=(0.0, None))
     return (float(worst[0]), int(worst[1])) if worst[0] > CUT_ACROSS_TURN_RADII * radius else None
 
 
@@ -822,7 +886,7 @@ def _node_set(split: RunSplit) -> set:
     return set(chain.from_iterable(split.legs)).union(*(r.nodes for r in split.runs))
 
 
-def _tangent_legs(mission: Mission, split: RunSplit, frame, climb_rad: float):
+def _tangent_legs(mission: Mission, split: RunSplit, frame, climb_rad: float, entry: bool = False):
     """Legs between two anchors (no run covers them) whose ends are flown along directions
     other than the leg's, so the straight leg would make a corner there.
 
@@ -832,6 +896,9 @@ def _tangent_legs(mission: Mission, split: RunSplit, frame, climb_rad: float):
     climb-out (the direction to the leg's end) and must arrive at a jump target or source
     along the jump leg. Returns the legs ``[(a, b), ...]`` and, for the takeoff legs among
     them, ``{a: (origin index, climb-out distance m)}``.
+
+    ``entry`` (the fidelity turns): the first waypoint after a takeoff is met along the leg
+    that follows it, so the turn onto that leg is made on the takeoff leg, before it.
     """
     items = mission.items
     after = _run_successors(split)
@@ -853,7 +920,12 @@ def _tangent_legs(mission: Mission, split: RunSplit, frame, climb_rad: float):
     for k, t in jump_legs(mission, node_set):
         depart.setdefault(k, t)
         arrive.setdefault(t, k)
-    wanted = set()
+    onward = {}  # the node after b, for the leg that follows a takeoff leg's end
+    if entry:
+        succ = dict(split.legs)
+        onward = {b: after.get(b, succ.get(b)) for _, b in free}
+        onward = {b: c for b, c in onward.items() if c is not None}
+    wanted = set(onward.values())
     for a, b in free:
         wanted.update((a, b))
         for d in (depart, arrive):
@@ -882,6 +954,9 @@ def _tangent_legs(mission: Mission, split: RunSplit, frame, climb_rad: float):
         end = None
         if items[b].command == NAV_WAYPOINT and JUMP_TANGENTS:
             end = unit(b, depart[b]) if b in depart else unit(arrive[b], b) if b in arrive else None
+        if end is None and entry and items[b].command == NAV_WAYPOINT and b in onward \
+                and items[a].command == NAV_TAKEOFF:
+            end = unit(b, onward[b])
         if items[a].command == NAV_TAKEOFF:
             if a in origins and differs(unit(origins[a][1], b), end):
                 o = origins[a][1]
@@ -923,7 +998,7 @@ def _joined_tangents(split: RunSplit, built, r_i: int, t0, t1):
     return t0, t1
 
 
-def _end_tangents(mission: Mission, split: RunSplit, frame) -> dict:
+def _end_tangents(mission: Mission, split: RunSplit, frame, entry: bool = False) -> dict:
     """Run index -> (start direction, end direction) for runs ending at a waypoint flown through.
 
     A run ends at an anchor; when the anchor is a plain NAV_WAYPOINT the aircraft flies
@@ -987,7 +1062,9 @@ def _end_tangents(mission: Mission, split: RunSplit, frame) -> dict:
                 # the exit after the last pass leaves the jump's source along the jump leg
                 t0 = unit(A, depart[A])
             elif A in took_off:
-                t0 = unit(took_off[A], A)
+                # after a takeoff: along the leg from where the aircraft took off, or (entry)
+                # along its own first leg, the takeoff leg's curve having turned onto it
+                t0 = None if entry else unit(took_off[A], A)
             elif A in pred:
                 p = pred[A]
                 t0 = bisector(unit(p, A), unit(A, second)) if after.get(p) == A else unit(p, A)
