@@ -15,7 +15,8 @@ the mission the vehicle held (p50 / p95 / max, the scoring window of ``logcheck`
 |roll| and the share of time at >= 95 % of the roll limit in that window, the flown track's
 worst distance to a drawn waypoint, the mean and worst share of the drawn legs >= 200 m flown
 along their line, the planned route's length over the drawn one and its excursion from the drawn
-legs. Issue 12's targets, for comparison: p95 <= 3 m, roll <= 40.5 deg, every waypoint within
+legs. A mission with terrain-relative items is not flown (row "not flown"): this SITL has no
+terrain data and ArduPlane will not arm for it. Issue 12's targets, for comparison: p95 <= 3 m, roll <= 40.5 deg, every waypoint within
 15 m, no long leg under 40 %, length <= x1.4, excursion <= 174 m.
 """
 from __future__ import annotations
@@ -84,7 +85,7 @@ def main(argv=None) -> int:
                 with contextlib.redirect_stdout(io.StringIO()):  # process's own step messages
                     cards = fly_and_score(mission, options, ["drawn", "smoothed"], tlogs)
             except Exception as exc:  # one mission's failure is a row, not the end of the table
-                print(f"| {path.name} | failed: {type(exc).__name__}: {exc} |", flush=True)
+                print(f"| {path.name} | not flown: {type(exc).__name__}: {exc} |", flush=True)
                 continue
         for c in cards:
             print(row(path.name, c), flush=True)

@@ -961,8 +961,14 @@ class SitlInstance:
                         lambda: self._command_long(MAV_CMD_COMPONENT_ARM_DISARM, 1.0), 0.5)
         if ok is None:
             why = next((t for t in reversed(texts) if "arm" in t.lower() or "prearm" in t.lower()), None)
+            hint = ""
+            if why is not None and "terrain" in why.lower():
+                # the mission has terrain-frame items (frame 10/11): ArduPlane needs terrain
+                # tiles in its terrain/ folder or served by the ground station; neither is here
+                hint = (" (the mission has terrain-relative items and this SITL has no terrain "
+                        "data: fly it with those items in another frame)")
             raise SitlFlightError(f"SITL would not arm within {timeout_s:g} s"
-                                  + (f": {why}" if why else ""))
+                                  + (f": {why}" if why else "") + hint)
 
     def set_mode(self, custom_mode: int = ARDUPLANE_MODE_AUTO, timeout_s: float = 10.0) -> None:
         """Switch flight mode (MAV_CMD_DO_SET_MODE) and wait for the heartbeat to show it."""
