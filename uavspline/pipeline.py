@@ -994,8 +994,10 @@ def _takeoff_legs_joined(mission: Mission, split: RunSplit, climb_outs: dict) ->
             continue
         a = r.nodes[1]
         j = starts.get(a)
-        if j is None or j == i or split.anchors.get(a) != "after-takeoff" or items[a].command != NAV_WAYPOINT \
-                or a in jumps:
+        # (a takeoff without a position makes its first waypoint a segment's first node: a
+        # run end for that reason only)
+        if j is None or j == i or split.anchors.get(a) not in ("after-takeoff", "run-end") \
+                or items[a].command != NAV_WAYPOINT or a in jumps:
             continue
         nxt = split.runs[j]
         if nxt.frame != r.frame or len(nxt.nodes) < 2:
