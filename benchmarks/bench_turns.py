@@ -24,6 +24,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from uavspline import InfeasibleError, Limits, read_mission, smooth_mission  # noqa: E402
+from uavspline.arcs import PEAK_FACTOR  # noqa: E402
 from uavspline.errors import UavsplineError  # noqa: E402
 
 DIRS = [("missions", ROOT / "missions"), ("missions-real", ROOT / ".." / "shared" / "missions-real")]
@@ -90,8 +91,11 @@ def main() -> None:
             if not rows:
                 continue
             ok = sum(1 for exc, ratio, *_ in rows if ratio <= 1.4 and exc <= 2.0)
+            # the fidelity turns plan at PEAK_FACTOR / k_max: two of those radii
+            ok_plan = sum(1 for exc, ratio, *_ in rows if ratio <= 1.4 and exc <= 2.0 * PEAK_FACTOR)
             print(f"test suite, --turns {t}: {ok} of {len(rows)} within x1.4 and 2 turn radii "
-                  f"({100 * ok / len(rows):.0f} %); median x{statistics.median(r[1] for r in rows):.2f}, "
+                  f"({100 * ok / len(rows):.0f} %; {ok_plan} within 2 planning radii of {PEAK_FACTOR:g} R); "
+                  f"median x{statistics.median(r[1] for r in rows):.2f}, "
                   f"{statistics.median(r[0] for r in rows):.1f} turn radii")
 
 
