@@ -6,7 +6,7 @@ one run each, flown at 22 m/s and 45° bank (turn radius 49 m), tolerance 1 m, n
 (``max_items=0``; 10,000 corners do not fit 700 items at any tolerance). Prints the best of a
 few repeats per size, the time of every stage, the dense waypoint count next to its lower bound,
 and the 10x-size ratios (10 = time grows linearly with the waypoint count), then the 10,000
-waypoints again with ``turns="inside"`` (no outside-turn planning). Target: 10,000 waypoints in
+waypoints again with ``turns="inside"`` (the segment method inside the hull: no turn planning). Target: 10,000 waypoints in
 under 1 s in-process.
 
 Measured on the shared 2-core machine under a load of 2-3 from other sessions (best of 3 runs,
@@ -87,7 +87,7 @@ def main() -> None:
     print(f"10,000 waypoints, --turns inside: {t_in:.3f} s  ({'PASS' if t_in < 1.0 else 'MISS'}: "
           f"target < 1 s; {rep['dense_item_count']} dense waypoints, "
           f"{rep['dense_item_count'] / max(rep['lower_bound_3d'], 1e-9):.2f}x the lower bound; "
-          f"outside turns cost {totals[10_000] / t_in:.2f}x)")
+          f"the default (fidelity) turns cost {totals[10_000] / t_in:.2f}x)")
 
 
 if __name__ == "__main__":
