@@ -34,6 +34,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from uavspline.formats import read_mission  # noqa: E402
+from uavspline.cli import build_parser  # noqa: E402
 from uavspline.sitlflights import FlightOptions, fly_and_score, tlog_paths  # noqa: E402
 
 DIRS = (ROOT / "missions", ROOT.parent / "shared" / "missions-real")
@@ -68,7 +69,8 @@ def main(argv=None) -> int:
         print(f"ArduPlane SITL not found at {args.binary}: nothing to fly", file=sys.stderr)
         return 2
     files = [Path(p) for p in args.missions] or [p for d in DIRS if d.is_dir() for p in sorted(d.glob("*.waypoints"))]
-    options = FlightOptions(binary=args.binary, speedup=args.speedup, time_limit_s=args.time_limit, quiet=True)
+    options = FlightOptions(binary=args.binary, speedup=args.speedup, time_limit_s=args.time_limit, quiet=True,
+                            cli_parser=build_parser())
     print(f"ArduPlane SITL {args.binary}, speedup {args.speedup:g}, time limit {args.time_limit:g} s of "
           f"flight, ROLL_LIMIT_DEG 45, no wind; drawn and smoothed flights in parallel")
     print(HEADER)

@@ -133,6 +133,11 @@ def test_every_subcommand_help_shows_examples_that_parse(name):
         assert args.command == name and callable(args.func)
 
 
+def _options(ns) -> dict:
+    """A parse's options, without the parser object each build_parser() hands its commands."""
+    return {k: v for k, v in vars(ns).items() if k != "root_parser"}
+
+
 def test_old_flag_spellings_are_hidden_but_still_accepted():
     subs = _subparsers()
     for name, sub in subs.items():
@@ -143,11 +148,11 @@ def test_old_flag_spellings_are_hidden_but_still_accepted():
                 ["process", "--connect", "sim"]):
         new = build_parser().parse_args(cmd + ["--roll-limit", "30", "--climb-max", "3", "--sink-max", "4"])
         old = build_parser().parse_args(cmd + ["--bank-max", "30", "--climb-rate", "3", "--sink-rate", "4"])
-        assert vars(new) == vars(old)
+        assert _options(new) == _options(old)
         assert (new.roll_limit, new.climb_max, new.sink_max) == (30.0, 3.0, 4.0)
     fly_new = build_parser().parse_args(["fly", str(SAMPLE), "--wind", "5"])
     fly_old = build_parser().parse_args(["fly", str(SAMPLE), "--wind-speed", "5"])
-    assert vars(fly_new) == vars(fly_old) and fly_new.wind == 5.0
+    assert _options(fly_new) == _options(fly_old) and fly_new.wind == 5.0
     assert build_parser().parse_args(["fly", str(SAMPLE)]).wind == 0.0
     # fly's flight-time limit is --time-limit, as in sitl
     assert (build_parser().parse_args(["fly", str(SAMPLE), "--max-time", "90"]).max_time

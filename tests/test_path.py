@@ -6,8 +6,8 @@ import pytest
 from scipy.interpolate import BSpline
 
 from uavspline.errors import InputError
-from uavspline.path import (CORNER_ROOM_SLACK, build_run_path, corner_room, spread_collapsed,
-                            subdivide_for_corners)
+from uavspline.corner import CORNER_ROOM_SLACK, corner_room, subdivide_for_corners
+from uavspline.path import build_run_path, spread_collapsed
 
 
 class _Res:
@@ -376,14 +376,14 @@ def test_chunked_arc_length_and_sample_spread_have_the_bits_of_the_whole_array(c
 def test_speed_curvature_in_place_has_the_bits_of_the_plain_formula():
     """Speed and curvature written in place, zeroed only where the speed (nearly) vanishes
     or is not a number: the same bits as the plain formula."""
-    from uavspline.path import _speed_curvature
+    from uavspline.ppoly import speed_curvature
 
     rng = np.random.default_rng(11)
     for n, chunk in ((0, 16384), (1, 16384), (50, 7), (40000, 16384)):
         d1, d2 = rng.normal(0, 3, (2, n)).T, rng.normal(0, 3, (2, n)).T
         if n > 3:
             d1[1], d1[2], d1[3, 0] = 0.0, 1e-13, np.nan
-        speed, k = _speed_curvature(d1, d2, chunk)
+        speed, k = speed_curvature(d1, d2, chunk)
         cross = d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]
         sp = np.sqrt(d1[:, 0] * d1[:, 0] + d1[:, 1] * d1[:, 1])
         with np.errstate(divide="ignore", invalid="ignore"):

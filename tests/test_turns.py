@@ -550,7 +550,7 @@ def test_without_the_straights_a_bulb_reverses_at_once():
     res = plan_outside_turns(P, 1 / R, reversal_straight_turn_radii=0.0)
     assert [t.words for t in res.turns] == [("RLR",), ("LRL",)]
     from uavspline.smooth import smooth_polyline
-    from uavspline.path import subdivide_for_corners
+    from uavspline.corner import subdivide_for_corners
 
     poly, _ = subdivide_for_corners(res.points, 1 / R)
     gaps = reversal_gaps(smooth_polyline(poly, 1 / R).spline, 1 / R)
@@ -667,7 +667,7 @@ def _inside_misses_loop(P, groups, k_max):
     """The batched inside check as a loop over the groups (the code before it was
     vectorised, verbatim but for the polygons, made one by one here)."""
     from uavspline.bound import bound_polyline
-    from uavspline.path import subdivide_for_corners
+    from uavspline.corner import subdivide_for_corners
     from uavspline.smooth import spline_from_polyline
 
     if not groups:
@@ -879,7 +879,7 @@ def test_dubins_points_written_out_is_the_advance_loop(seed, n_seg):
 
 def _candidate_groups_arrays(P, tau, k_max, min_corner, min_total, max_total):
     """_candidate_groups as it was (numpy arrays indexed one at a time; the sums again)."""
-    from uavspline.path import corner_room
+    from uavspline.corner import corner_room
 
     n = len(P)
     ell = np.hypot(*np.diff(P, axis=0).T)

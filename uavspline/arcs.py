@@ -241,7 +241,7 @@ def spline_on_plan(plan: PlannedPath, k_max_1_m: float, step_deg: float = STEP_D
         ``k_max_1_m`` not positive, or a plan with no length.
     """
     from uavspline.ppoly import CubicPieces
-    from uavspline.path import _speed_curvature
+    from uavspline.ppoly import speed_curvature
     from uavspline.smooth import SmoothResult
 
     k_max = float(k_max_1_m)
@@ -260,7 +260,7 @@ def spline_on_plan(plan: PlannedPath, k_max_1_m: float, step_deg: float = STEP_D
         frac = (np.arange(16) + 0.5) / 16
         u = ((np.arange(K)[:, None] + frac[None, :]) / K).ravel()
         _, d1, d2 = pp.derivs(u)
-        kk = _speed_curvature(d1, d2)[1]
+        kk = speed_curvature(d1, d2)[1]
     knot_u = np.arange(K + 1) / K
     vertex_u = np.interp(plan.node_s_m, S, knot_u)
     vertex_u[0], vertex_u[-1] = 0.0, 1.0

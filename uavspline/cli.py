@@ -59,6 +59,9 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=HelpFormatter,
     )
     parser.add_argument("--version", action="version", version=f"uavspline {__version__}")
+    # commands that need the whole command line (completion, sitl's run of `process`) get it
+    # from here rather than importing this module back
+    parser.set_defaults(root_parser=parser)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMANDS:
         module = importlib.import_module(f"uavspline.commands.{name}")

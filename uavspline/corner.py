@@ -55,6 +55,10 @@ __all__ = [
     "peak_u",
     "TABLE_SHAPE",
     "table_nbytes",
+    "CORNER_ROOM_SLACK",
+    "corner_geometry",
+    "corner_room",
+    "subdivide_for_corners",
 ]
 
 #: (n_log_r, n_alpha) of the u_peak lookup table.
@@ -346,3 +350,87 @@ def _corner_so(p):
         omc = 0.5 * (dx * dx + dy * dy)
         r = leg[1:] / leg[:-1]
     return leg[:-1], r, s, omc
+
+
+#: Room given to each corner, relative to the leg length at which its peak equals the bound.
+CORNER_ROOM_SLACK = 1.05
+
+
+def corner_geometry(points: np.ndarray):
+    """Each interior vertex's legs and angle: ``(la, lb, alpha, ok)``, all (n - 2,).
+
+    ``la`` / ``lb`` are the lengths of the legs before / after the vertex, ``alpha`` the angle
+    between them (pi: straight on; pi where a leg has length 0), ``ok`` where both legs have a
+    length.
+    """
+    P = np.asarray(points, dtype=float)
+    a = P[:-2] - P[1:-1]
+    b = P[2:] - P[1:-1]
+    la = np.hypot(a[:, 0], a[:, 1])
+    lb = np.hypot(b[:, 0], b[:, 1])
+    ok = (la > 0) & (lb > 0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cosang = np.where(ok, (a * b).sum(axis=1) / np.where(ok, la * lb, 1.0), -1.0)
+    return la, lb, np.arccos(np.clip(cosang, -1.0, 1.0)), ok
+
+
+def corner_room(points: np.ndarray, k_max: float, slack: float = CORNER_ROOM_SLACK) -> np.ndarray:
+    """For each vertex, the leg length L* at which its corner piece peaks at ``k_max``.
+
+    For the interior corner of the midpoint-inserted uniform cubic B-spline with equal legs
+    (r = 1), L·k_peak = 4·cos(α/2)/sin²(α/2), α the angle between the legs (π: straight on).
+    Ends and straight or degenerate vertices need no room (0).
+    """
+    P = np.asarray(points, dtype=float)
+    n = len(P)
+    room = np.zeros(n)
+    if n < 3:
+        return room
+    _, _, alpha, ok = corner_geometry(P)
+    half = 0.5 * alpha
+    with np.errstate(divide="ignore", invalid="ignore"):
+        g = np.where(np.sin(half) > 1e-9, 4.0 * np.cos(half) / np.sin(half) ** 2, np.inf)
+    # a vertex within rounding of straight (arccos loses half the digits near pi) needs no room:
+    # a point micrometres from it would only make a degenerate leg
+    room[1:-1] = np.where(ok & (alpha < np.pi - 1e-6), slack * g / k_max, 0.0)
+    return room
+
+
+def subdivide_for_corners(points, k_max: float) -> tuple[np.ndarray, np.ndarray]:
+    """Insert points on long legs so each corner turns at about the bound, near its vertex.
+
+    The midpoint construction rounds a corner over half of each adjacent leg: on long legs the
+    curve would be far gentler than the aircraft can fly and far from the legs. A point on the
+    leg at distance L* (:func:`corner_room`) from each vertex leaves the shape of the polygon
+    unchanged (it is collinear) but confines every corner to L* of its vertex, where its peak
+    is about ``k_max``. A leg too short to hold both its corners' L* is left alone; the
+    bounding loop of the smoother then widens those corners.
+
+    Returns
+    -------
+    points : ndarray (m, 2)
+        The subdivided polyline.
+    index : ndarray (n,)
+        Position of each input point in it.
+    """
+    P = np.asarray(points, dtype=float)
+    n = len(P)
+    if n < 3:
+        return P.copy(), np.arange(n)
+    room = corner_room(P, k_max)
+    d = P[1:] - P[:-1]
+    ell = np.hypot(d[:, 0], d[:, 1])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u = np.where(ell[:, None] > 0, d / np.where(ell > 0, ell, 1.0)[:, None], 0.0)
+    da, db = room[:-1], room[1:]
+    fits = np.isfinite(da) & np.isfinite(db) & (da + db < ell * (1.0 - 1e-6))
+    use_a = fits & (da > 0)
+    use_b = fits & (db > 0)
+    A = P[:-1] + np.where(np.isfinite(da), da, 0.0)[:, None] * u
+    B = P[1:] - np.where(np.isfinite(db), db, 0.0)[:, None] * u
+    stack = np.stack([P[:-1], A, B], axis=1)  # (n-1, 3, 2)
+    mask = np.stack([np.ones(n - 1, bool), use_a, use_b], axis=1)
+    out = np.concatenate([stack[mask], P[-1:]])
+    counts = mask.sum(axis=1)
+    index = np.concatenate([[0], np.cumsum(counts)])
+    return out, index

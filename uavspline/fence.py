@@ -264,22 +264,6 @@ def _check_item_position(it) -> None:
         raise MissionFormatError(f"fence item {it.seq}: position {lat!r}, {lon!r} out of range")
 
 
-def download_fence(link, config=None) -> Geofence:
-    """The vehicle's fence: its MAV_MISSION_TYPE_FENCE items downloaded and read.
-
-    Raises
-    ------
-    TransferError
-        The vehicle does not answer or refuses the fence download.
-    MissionFormatError
-        Items that are not a valid fence (see :func:`fence_from_items`).
-    """
-    from uavspline.transfer import MISSION_TYPE_FENCE, download_mission
-
-    got = download_mission(link, config, mission_type=MISSION_TYPE_FENCE)
-    return fence_from_items(got.mission.items)
-
-
 def fence_of_mission(mission) -> Geofence | None:
     """The geofence a mission read from a ``.plan`` carries (None when it has none)."""
     fence = (mission.meta or {}).get("geofence")

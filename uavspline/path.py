@@ -18,7 +18,8 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from uavspline.errors import InfeasibleError, InputError
-from uavspline.ppoly import CubicPieces, norm2
+from uavspline.corner import CORNER_ROOM_SLACK, subdivide_for_corners
+from uavspline.ppoly import CubicPieces, curvature, norm2, speed_curvature
 
 #: Sample spacing is ``SAMPLE_FACTOR * sqrt(tol / k)``: the sagitta between two samples is then
 #: k·h²/8 = tol/65, so chord deviations measured on the samples miss at most ~1.5 % of tol.
@@ -175,32 +176,6 @@ def _derivs(spline, u, span=None):
     return _as_pieces(spline).derivs(u, span=span)
 
 
-def _curvature(d1: np.ndarray, d2: np.ndarray, chunk: int = _CHUNK) -> np.ndarray:
-    return _speed_curvature(d1, d2, chunk)[1]
-
-
-def _speed_curvature(d1: np.ndarray, d2: np.ndarray, chunk: int = _CHUNK):
-    """Speed |d1| and curvature |d1 x d2| / |d1|^3 (0 where the speed vanishes)."""
-    n = len(d1)
-    speed, k = np.empty(n), np.empty(n)
-    for i in range(0, n, chunk):  # in chunks whose temporaries stay in cache
-        a, b = d1[i:i + chunk], d2[i:i + chunk]
-        cross = a[:, 0] * b[:, 1]
-        cross -= a[:, 1] * b[:, 0]
-        np.abs(cross, out=cross)
-        sp = speed[i:i + chunk]  # norm2, written in place
-        np.multiply(a[:, 0], a[:, 0], out=sp)
-        sp += a[:, 1] * a[:, 1]
-        np.sqrt(sp, out=sp)
-        kk = k[i:i + chunk]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            np.divide(cross, sp ** 3, out=kk)
-        slow = ~(sp > 1e-12)
-        if slow.any():
-            kk[slow] = 0.0
-    return speed, k
-
-
 def sample_parameters(spline, tol_m: float, h_min_m: float, h_max_m: float) -> np.ndarray:
     """Curve parameters u in [0, 1] spaced so neighbouring samples are close in arc length.
 
@@ -220,7 +195,7 @@ def _sample_parameters(pp: CubicPieces, tol_m: float, h_min_m: float, h_max_m: f
     def probe(spans):
         # each span's length and peak curvature from its probes
         d1, d2 = pp.derivs_at_fractions(frac, orders=(1, 2), spans=spans)
-        speed, k = _speed_curvature(d1, d2)
+        speed, k = speed_curvature(d1, d2)
         speed, k = speed.reshape(-1, _PROBES), k.reshape(-1, _PROBES)
         a, b = spans
         return speed.mean(axis=1) * (hi[a:b] - lo[a:b]), k.max(axis=1)
@@ -728,90 +703,6 @@ def nearest_parameters(spline, points: np.ndarray, vertex_u: np.ndarray, grid: i
     return np.maximum.accumulate(out)
 
 
-#: Room given to each corner, relative to the leg length at which its peak equals the bound.
-CORNER_ROOM_SLACK = 1.05
-
-
-def corner_geometry(points: np.ndarray):
-    """Each interior vertex's legs and angle: ``(la, lb, alpha, ok)``, all (n - 2,).
-
-    ``la`` / ``lb`` are the lengths of the legs before / after the vertex, ``alpha`` the angle
-    between them (pi: straight on; pi where a leg has length 0), ``ok`` where both legs have a
-    length.
-    """
-    P = np.asarray(points, dtype=float)
-    a = P[:-2] - P[1:-1]
-    b = P[2:] - P[1:-1]
-    la = np.hypot(a[:, 0], a[:, 1])
-    lb = np.hypot(b[:, 0], b[:, 1])
-    ok = (la > 0) & (lb > 0)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        cosang = np.where(ok, (a * b).sum(axis=1) / np.where(ok, la * lb, 1.0), -1.0)
-    return la, lb, np.arccos(np.clip(cosang, -1.0, 1.0)), ok
-
-
-def corner_room(points: np.ndarray, k_max: float, slack: float = CORNER_ROOM_SLACK) -> np.ndarray:
-    """For each vertex, the leg length L* at which its corner piece peaks at ``k_max``.
-
-    For the interior corner of the midpoint-inserted uniform cubic B-spline with equal legs
-    (r = 1), L·k_peak = 4·cos(α/2)/sin²(α/2), α the angle between the legs (π: straight on).
-    Ends and straight or degenerate vertices need no room (0).
-    """
-    P = np.asarray(points, dtype=float)
-    n = len(P)
-    room = np.zeros(n)
-    if n < 3:
-        return room
-    _, _, alpha, ok = corner_geometry(P)
-    half = 0.5 * alpha
-    with np.errstate(divide="ignore", invalid="ignore"):
-        g = np.where(np.sin(half) > 1e-9, 4.0 * np.cos(half) / np.sin(half) ** 2, np.inf)
-    # a vertex within rounding of straight (arccos loses half the digits near pi) needs no room:
-    # a point micrometres from it would only make a degenerate leg
-    room[1:-1] = np.where(ok & (alpha < np.pi - 1e-6), slack * g / k_max, 0.0)
-    return room
-
-
-def subdivide_for_corners(points, k_max: float) -> tuple[np.ndarray, np.ndarray]:
-    """Insert points on long legs so each corner turns at about the bound, near its vertex.
-
-    The midpoint construction rounds a corner over half of each adjacent leg: on long legs the
-    curve would be far gentler than the aircraft can fly and far from the legs. A point on the
-    leg at distance L* (:func:`corner_room`) from each vertex leaves the shape of the polygon
-    unchanged (it is collinear) but confines every corner to L* of its vertex, where its peak
-    is about ``k_max``. A leg too short to hold both its corners' L* is left alone; the
-    bounding loop of the smoother then widens those corners.
-
-    Returns
-    -------
-    points : ndarray (m, 2)
-        The subdivided polyline.
-    index : ndarray (n,)
-        Position of each input point in it.
-    """
-    P = np.asarray(points, dtype=float)
-    n = len(P)
-    if n < 3:
-        return P.copy(), np.arange(n)
-    room = corner_room(P, k_max)
-    d = P[1:] - P[:-1]
-    ell = np.hypot(d[:, 0], d[:, 1])
-    with np.errstate(divide="ignore", invalid="ignore"):
-        u = np.where(ell[:, None] > 0, d / np.where(ell > 0, ell, 1.0)[:, None], 0.0)
-    da, db = room[:-1], room[1:]
-    fits = np.isfinite(da) & np.isfinite(db) & (da + db < ell * (1.0 - 1e-6))
-    use_a = fits & (da > 0)
-    use_b = fits & (db > 0)
-    A = P[:-1] + np.where(np.isfinite(da), da, 0.0)[:, None] * u
-    B = P[1:] - np.where(np.isfinite(db), db, 0.0)[:, None] * u
-    stack = np.stack([P[:-1], A, B], axis=1)  # (n-1, 3, 2)
-    mask = np.stack([np.ones(n - 1, bool), use_a, use_b], axis=1)
-    out = np.concatenate([stack[mask], P[-1:]])
-    counts = mask.sum(axis=1)
-    index = np.concatenate([[0], np.cumsum(counts)])
-    return out, index
-
-
 #: A leg whose along-track length on the curve is below this fraction of its share of the
 #: curve (leg length / polyline length · curve length, at most the leg length) is "collapsed"
 #: (see spread_collapsed).
@@ -864,7 +755,7 @@ def with_end_tangents(points, k_max: float, start_tangent=None, end_tangent=None
     waypoint (a DO_JUMP target, a pinned waypoint) without a corner there, the runs on both
     sides must meet it along one direction: the bisector of its two legs, or the direction of
     the straight leg on its other side. A point at distance d along that direction makes the
-    first leg point that way; d is the corner room (:func:`corner_room`) of the turn from it
+    first leg point that way; d is the corner room (:func:`uavspline.corner.corner_room`) of the turn from it
     onto the original first leg, at most half of that leg. A turn back of more than 120
     degrees gets a bulb beyond the end instead (:func:`end_turn_polygon`), when ``turns_out``
     is a list: ``(node, EndTurn)`` is appended to it for each (None: the corner stays).
@@ -1230,7 +1121,7 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
     lap("smooth horizontal")
     uh, uh_span = _sample_parameters(hp, sample_tol_m, min_step_m, max_step_m)
     c0, c1, c2 = _derivs_in_halves(hp, uh, uh_span)
-    speed_h, kh = _speed_curvature(c1, c2)
+    speed_h, kh = speed_curvature(c1, c2)
     if H.method == "arcs":
         k_found = float(kh.max()) if kh.size else 0.0
         if not k_found <= k_h_1_m:
@@ -1241,7 +1132,7 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
             hp = _as_pieces(H)
             uh, uh_span = _sample_parameters(hp, sample_tol_m, min_step_m, max_step_m)
             c0, c1, c2 = _derivs_in_halves(hp, uh, uh_span)
-            speed_h, kh = _speed_curvature(c1, c2)
+            speed_h, kh = speed_curvature(c1, c2)
         else:
             import dataclasses
             H = dataclasses.replace(H, max_curvature=k_found)
@@ -1307,7 +1198,7 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
         add_v = (v2[:, 1] * v1[:, 0] - v1[:, 1] * v2[:, 0]) / S1 ** 3
     slope_v = np.nan_to_num(slope_v, nan=0.0, posinf=0.0, neginf=0.0)
     add_v = np.nan_to_num(add_v, nan=0.0, posinf=0.0, neginf=0.0)
-    kv = _curvature(v1, v2)
+    kv = curvature(v1, v2)
 
     # --- one grid of along-track samples for both planes
     # the horizontal samples are already evaluated; only the vertical grid's extra distances
@@ -1348,7 +1239,7 @@ def build_run_path(points, k_h_1_m: float, k_v_1_m: float, *, sample_tol_m: floa
     u_extra = u_at_s(hp, s_extra, sh, uh, speed_samples=speed_h, span_samples=uh_span, below=j - 1) \
         if s_extra.size else np.empty(0)
     x0, x1, x2 = hp.derivs(u_extra) if s_extra.size else (np.empty((0, 2)),) * 3
-    k_all = merged(kh, _curvature(x1, x2))
+    k_all = merged(kh, curvature(x1, x2))
     east, north = merged(c0[:, 0], x0[:, 0]), merged(c0[:, 1], x0[:, 1])
     s_all, (alt_all, kv_all, slope_all, add_all) = columns.result() if columns is not None else vertical_columns()
     samples = PathSamples(s_m=s_all, east_m=east, north_m=north, alt_m=alt_all, k_h_1_m=k_all,

@@ -18,7 +18,7 @@ import math
 
 import numpy as np
 
-__all__ = ["CubicPieces", "norm2"]
+__all__ = ["CubicPieces", "curvature", "norm2", "speed_curvature"]
 
 #: Points per chunk: the temporaries of 16k doubles stay in cache.
 _CHUNK = 16384
@@ -30,6 +30,33 @@ def norm2(x: np.ndarray, y: np.ndarray) -> np.ndarray:
     out = x * x
     out += y * y
     return np.sqrt(out, out=out)
+
+
+def curvature(d1: np.ndarray, d2: np.ndarray, chunk: int = _CHUNK) -> np.ndarray:
+    """Curvature |d1 x d2| / |d1|^3 of a planar curve from its first two derivatives, (n,)."""
+    return speed_curvature(d1, d2, chunk)[1]
+
+
+def speed_curvature(d1: np.ndarray, d2: np.ndarray, chunk: int = _CHUNK):
+    """Speed |d1| and curvature |d1 x d2| / |d1|^3 (0 where the speed vanishes)."""
+    n = len(d1)
+    speed, k = np.empty(n), np.empty(n)
+    for i in range(0, n, chunk):  # in chunks whose temporaries stay in cache
+        a, b = d1[i:i + chunk], d2[i:i + chunk]
+        cross = a[:, 0] * b[:, 1]
+        cross -= a[:, 1] * b[:, 0]
+        np.abs(cross, out=cross)
+        sp = speed[i:i + chunk]  # norm2, written in place
+        np.multiply(a[:, 0], a[:, 0], out=sp)
+        sp += a[:, 1] * a[:, 1]
+        np.sqrt(sp, out=sp)
+        kk = k[i:i + chunk]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            np.divide(cross, sp ** 3, out=kk)
+        slow = ~(sp > 1e-12)
+        if slow.any():
+            kk[slow] = 0.0
+    return speed, k
 
 
 class CubicPieces:

@@ -27,7 +27,7 @@ import tempfile
 import threading
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Mapping, Sequence
+from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
@@ -94,11 +94,13 @@ class ProcessRun:
     argv: tuple[str, ...]
 
 
-def run_process(url: str, output: str | os.PathLike, backup: str | os.PathLike,
+def run_process(parser, url: str, output: str | os.PathLike, backup: str | os.PathLike,
                 extra_args: Sequence[str] = (), verify: bool = True, quiet: bool = False) -> ProcessRun:
     """Run the product's main job, ``uavspline process --connect URL -o OUTPUT``, in this process.
 
-    The command's own parser and function are used (not a re-implementation): the options
+    ``parser`` is the product's command line (:func:`uavspline.cli.build_parser`), handed in by
+    the caller so this library module does not reach up into the command layer. The command's
+    own parser and function are used (not a re-implementation): the options
     and their defaults, the limit parameters read from the vehicle, the backup, the smoothing,
     the upload and its verification are those of ``process``.
 
@@ -109,7 +111,6 @@ def run_process(url: str, output: str | os.PathLike, backup: str | os.PathLike,
     SitlFlightError
         It returned a non-zero code without an error.
     """
-    from uavspline.cli import build_parser
     from uavspline.formats import read_mission
 
     argv = ["process", "--connect", url, "-o", str(output), "--backup", str(backup)]
@@ -118,7 +119,7 @@ def run_process(url: str, output: str | os.PathLike, backup: str | os.PathLike,
     if quiet:
         argv.append("-q")
     argv += list(extra_args)
-    args = build_parser().parse_args(argv)
+    args = parser.parse_args(argv)
     code = int(args.func(args) or 0)
     if code != 0:
         raise SitlFlightError(f"uavspline {' '.join(argv)} exited with code {code}")
@@ -148,6 +149,9 @@ class FlightOptions:
     verify: bool = True
     process_args: tuple[str, ...] = ()
     quiet: bool = False
+    #: the product's command line (:func:`uavspline.cli.build_parser`), whose ``process`` runs
+    #: the smoothing of a ``smooth=True`` flight
+    cli_parser: Any = None
 
 
 def fly(mission: Mission, tlog: str | os.PathLike, options: FlightOptions, smooth: bool = False,
@@ -158,14 +162,18 @@ def fly(mission: Mission, tlog: str | os.PathLike, options: FlightOptions, smoot
     docstring. The flight's :attr:`~uavspline.sitl.SitlFlight.prepared` is the
     :class:`ProcessRun` when smoothed."""
     prepare = None
+    if smooth and options.cli_parser is None:
+        raise InputError("a smoothed SITL flight runs the product's `process` command: "
+                         "FlightOptions.cli_parser must be uavspline.cli.build_parser()")
     if smooth:
         def prepare(sitl: SitlInstance) -> ProcessRun:
             out = Path(tlog).with_suffix(".waypoints")  # the mission flown, beside its log
             if log is not None:
                 log(f"sitl: running uavspline process --connect {sitl.serial1_url}")
             with tempfile.TemporaryDirectory(prefix="uavspline-process-") as tmp:
-                return run_process(sitl.serial1_url, out, Path(tmp) / "backup.waypoints",
-                                   options.process_args, options.verify, options.quiet)
+                return run_process(options.cli_parser, sitl.serial1_url, out,
+                                   Path(tmp) / "backup.waypoints", options.process_args,
+                                   options.verify, options.quiet)
 
     flight = fly_mission(mission, tlog, binary=options.binary, defaults=options.defaults,
                          speedup=options.speedup, params=options.params,

@@ -1653,3 +1653,20 @@ class VerificationInconclusive(TransferError):
 
     def __init__(self, message: str):
         super().__init__(message, code=None, seq=None)
+
+
+def download_fence(link, config: TransferConfig | None = None):
+    """The vehicle's fence: its MAV_MISSION_TYPE_FENCE items downloaded and read
+    (:class:`uavspline.fence.Geofence`).
+
+    Raises
+    ------
+    TransferError
+        The vehicle does not answer or refuses the fence download.
+    MissionFormatError
+        Items that are not a valid fence (see :func:`uavspline.fence.fence_from_items`).
+    """
+    from uavspline.fence import fence_from_items
+
+    got = download_mission(link, config, mission_type=MISSION_TYPE_FENCE)
+    return fence_from_items(got.mission.items)

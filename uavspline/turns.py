@@ -437,7 +437,7 @@ def _tangent_polygon(start, segments, rho, step_rad):
 def _corner_peaks(poly: np.ndarray) -> np.ndarray:
     """Exact peak curvature of each interior corner of the segment method's curve of ``poly``."""
     from uavspline.corner import peak_curvature_exact
-    from uavspline.path import corner_geometry
+    from uavspline.corner import corner_geometry
 
     if len(poly) < 3:
         return np.zeros(0)
@@ -528,12 +528,12 @@ def _candidate_groups(P, tau, k_max, min_corner, min_total, max_total, room=None
     """Groups (first, last vertex) of consecutive same-way corners joined by short legs.
 
     A leg is short when it cannot hold the corner rooms of its two corners
-    (:func:`uavspline.path.corner_room`). Short legs are merged shortest first, as long as
+    (:func:`uavspline.corner.corner_room`). Short legs are merged shortest first, as long as
     the merged group turns at most ``max_total`` in all (so a lane between two U-turns, itself
     short for a coarse radius, never joins them into one group); groups turning at least
     ``min_total`` are kept.
     """
-    from uavspline.path import corner_room
+    from uavspline.corner import corner_room
 
     n = len(P)
     ell = np.hypot(*np.diff(P, axis=0).T)
@@ -564,7 +564,7 @@ def _candidate_groups(P, tau, k_max, min_corner, min_total, max_total, room=None
 
 def _inside_misses_each(P, groups, k_max):
     """:func:`_inside_misses` one group at a time (the reference the batched one must match)."""
-    from uavspline.path import subdivide_for_corners
+    from uavspline.corner import subdivide_for_corners
     from uavspline.smooth import smooth_polyline
 
     out = []
@@ -770,7 +770,7 @@ def _local_polygons(P, groups, k_max, room=None):
     of the whole polygon (the same three points give the same bits) and each piece's two ends
     get none, as in a call per piece. Returns the pieces one after the other in one array
     (m, 2), and the number of rows of each."""
-    from uavspline.path import corner_room
+    from uavspline.corner import corner_room
 
     n = len(P)
     lo = np.array([max(a - 1, 0) for a, _ in groups], dtype=np.int64)
@@ -1081,7 +1081,7 @@ def plan_outside_turns(points, k_max: float, *, step_deg: float = STEP_DEG,
     if fixed is not None:
         # vertices of a turn planned already (an end bulb): flyable as they are, not corners
         tau = np.where(np.asarray(fixed, dtype=bool), 0.0, tau)
-    from uavspline.path import corner_room
+    from uavspline.corner import corner_room
 
     room = corner_room(P, k_max)  # of every vertex, for all the steps below
     groups = _candidate_groups(P, tau, k_max, math.radians(MIN_CORNER_TURN_DEG),

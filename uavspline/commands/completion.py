@@ -96,7 +96,5 @@ complete -o filenames -o bashdefault -F _uavspline uavspline
 
 
 def run(args: argparse.Namespace) -> int:
-    from uavspline.cli import build_parser
-
-    sys.stdout.write(bash_script(build_parser()))
+    sys.stdout.write(bash_script(args.root_parser))
     return 0

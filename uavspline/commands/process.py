@@ -83,10 +83,11 @@ def smooth_step(mission, limits, args, max_items, geofence=None):
 
 
 def vehicle_fence(link, cfg, log):
-    """The vehicle's fence (:func:`uavspline.fence.download_fence`), an empty one when it
+    """The vehicle's fence (:func:`uavspline.transfer.download_fence`), an empty one when it
     serves none; a vehicle that cannot be asked leaves the path unchecked, said in one line."""
     from uavspline.errors import TransferError
-    from uavspline.fence import Geofence, download_fence
+    from uavspline.fence import Geofence
+    from uavspline.transfer import download_fence
 
     try:
         fence = download_fence(link, cfg)

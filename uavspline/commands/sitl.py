@@ -107,7 +107,8 @@ def run(args) -> int:
     options = FlightOptions(binary=args.binary, defaults=args.defaults, speedup=args.speedup,
                             params=params, wind_speed_m_s=args.wind, wind_dir_deg=args.wind_from,
                             time_limit_s=args.time_limit, verify=not args.no_verify,
-                            process_args=split_process_args(args.process_args), quiet=args.quiet)
+                            process_args=split_process_args(args.process_args), quiet=args.quiet,
+                            cli_parser=args.root_parser)
     name = Path(args.mission).name
     with tempfile.TemporaryDirectory(prefix="uavspline-sitl-") as tmp:
         tlogs = tlog_paths(args.tlog, tmp, labels)
