@@ -161,8 +161,8 @@ def test_old_flag_spellings_are_hidden_but_still_accepted():
     # sitl's first spellings of --report and --wind-from
     sitl = build_parser().parse_args(["sitl", str(SAMPLE), "--json", "s.json", "--wind-dir", "270"])
     assert (sitl.json, sitl.wind_from) == ("s.json", 270.0)
-    assert vars(sitl) == vars(build_parser().parse_args(["sitl", str(SAMPLE), "--report", "s.json",
-                                                         "--wind-from", "270"]))
+    assert _options(sitl) == _options(build_parser().parse_args(["sitl", str(SAMPLE), "--report", "s.json",
+                                                                 "--wind-from", "270"]))
 
 
 def test_old_and_new_spelling_smooth_to_the_same_bytes(tmp_path, capsys):
