@@ -411,3 +411,47 @@ def test_the_leg_from_a_takeoff_to_a_jump_target_joins_the_circuit_without_a_cor
     jump = next(it for it in out if it.command == DO_JUMP)
     assert int(jump.param1) == t_out and jump.param2 == 2.0
     uavspline.validate_mission(res.mission)
+
+
+def test_an_options_record_smooths_as_the_same_options_by_name(tmp_path):
+    path = SAMPLES / "survey-short-lanes.waypoints"
+    m, by_name = _smooth(path, 22.0, turns="outside", max_items=100, tolerance_m=1.5, pins=[7])
+    lim = Limits(airspeed_m_s=22.0)
+    opts = uavspline.SmoothOptions(turns="outside", max_items=100, tolerance_m=1.5, pins=[7])
+    record = uavspline.smooth_mission(m, lim, opts)
+    # a record with some options replaced by name, and a generator of pins (read once)
+    mixed = uavspline.smooth_mission(m, lim, uavspline.SmoothOptions(turns="inside", max_items=100),
+                                     turns="outside", tolerance_m=1.5, pins=(p for p in [7]))
+    files = []
+    for i, res in enumerate((by_name, record, mixed)):
+        out = tmp_path / f"{i}.waypoints"
+        uavspline.write_mission(res.mission, out)
+        files.append(out.read_bytes())
+        assert json.dumps(res.report, sort_keys=True) == json.dumps(by_name.report, sort_keys=True)
+    assert files[0] == files[1] == files[2]
+    assert opts.pins == (7,) and by_name.report["turns"] == "outside"
+    assert by_name.tolerance_m > 1.5  # the budget coarsened it: the option was read
+
+
+@pytest.mark.parametrize("options, says", [
+    ({"tolerance_m": -1.0}, "tolerance_m must be a positive number of metres, got -1.0"),
+    ({"tolerance_v_m": float("nan")}, "tolerance_v_m must be a positive number of metres, got nan"),
+    ({"max_items": 2.5}, "max_items must be a whole number >= 0 (0 = unlimited), got 2.5"),
+    ({"turns": "sideways"}, "turns must be one of ('fidelity', 'outside', 'inside'), got 'sideways'"),
+    ({"max_deviation_m": 0.0}, "max_deviation_m must be a positive number of metres, got 0.0"),
+    ({"max_excursion_m": -3.0}, "max_excursion_m must be a positive number of metres, got -3.0"),
+    ({"lane_order": "random"}, "lane_order must be one of ('as-drawn', 'alternate', 'shortest'), got 'random'"),
+    ({"min_spacing_m": 50.0, "max_spacing_m": 10.0}, "need 0 <= min_spacing_m < max_spacing_m, got 50.0, 10.0"),
+])
+def test_bad_options_are_refused_when_made_naming_the_value(options, says):
+    from uavspline.errors import InputError
+
+    with pytest.raises(InputError) as made:
+        uavspline.SmoothOptions(**options)
+    assert str(made.value) == says
+    m = uavspline.read_mission(SAMPLES / "circuit-sharp.waypoints")
+    with pytest.raises(InputError) as by_name:
+        uavspline.smooth_mission(m, Limits(airspeed_m_s=22.0), **options)
+    assert str(by_name.value) == says
+    with pytest.raises(InputError, match="options must be a SmoothOptions"):
+        uavspline.smooth_mission(m, Limits(airspeed_m_s=22.0), 1.0)

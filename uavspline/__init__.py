@@ -38,6 +38,7 @@ _LAZY: dict[str, str] = {
     "Limits": "uavspline.limits",
     "read_param_file": "uavspline.limits",
     "SmoothMissionResult": "uavspline.pipeline",
+    "SmoothOptions": "uavspline.pipeline",
     "smooth_mission": "uavspline.pipeline",
     "peak_curvature": "uavspline.corner",
     "SmoothResult": "uavspline.smooth",
@@ -60,7 +61,7 @@ if TYPE_CHECKING:  # what type checkers and editors see; at run time __getattr__
     from uavspline.limits import Limits, read_param_file
     from uavspline.logs import FlightLog, read_dataflash, read_log, read_tlog
     from uavspline.mission import Mission, MissionItem
-    from uavspline.pipeline import SmoothMissionResult, smooth_mission
+    from uavspline.pipeline import SmoothMissionResult, SmoothOptions, smooth_mission
     from uavspline.score import FlightScore, score_flight
     from uavspline.smooth import SmoothResult, smooth_polyline
     from uavspline.validate import validate_mission

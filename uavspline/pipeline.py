@@ -1,9 +1,19 @@
 """``smooth_mission``: a mission in, a flyable dense mission out.
 
-Stages (see docs/DESIGN.md): validate → split into runs (:mod:`uavspline.runs`) → local frame
-(:mod:`uavspline.geo`) → per run: horizontal and vertical smoothing and the 3D path
-(:mod:`uavspline.path`) → densify under the tolerance and the item budget
-(:mod:`uavspline.densify`) → reassemble (DO items re-attached, DO_JUMP renumbered) → validate.
+The options are one record, :class:`SmoothOptions`, checked once. :func:`smooth_mission` reads
+top to bottom like the diagram of docs/DESIGN.md, one function per stage, each taking and
+returning plain records: lane order (:func:`lane_order_stage`) → validate
+(:func:`_validate_stage`) → split into runs (:func:`_split_stage`, :mod:`uavspline.runs`) →
+project to the local frame (:func:`_project_stage`, :mod:`uavspline.geo`) → horizontal curve,
+then vertical curve on its along-track distance (:func:`_curves_stage`, :mod:`uavspline.path`) →
+deviation limit and grades (:func:`_checks_stage`) → densify under the tolerance and the item
+budget (:func:`_densify_stage`, :mod:`uavspline.densify`) → dense items (:func:`_dense_items_stage`:
+placement, projection back to latitude/longitude, acceptance radii) → reassemble
+(:func:`_reassemble_stage`: DO items re-attached, DO_JUMP renumbered) → report
+(:func:`_report_stage`) → geofence and excursion limit (:func:`_constraints_stage`). The speed
+tricks live in the stage they serve: the garbage collector is paused where tens of thousands of
+objects are made (:func:`_without_gc`), the dense waypoints of long runs are projected in a worker
+thread while their altitudes are found (:func:`_project_in_background`).
 
 Pure: no I/O, no printing. The CLI writes files and prints the summary.
 """
@@ -16,7 +26,7 @@ import math
 import time
 from dataclasses import dataclass, field
 from itertools import chain
-from typing import Any, Iterable, Sequence
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -257,42 +267,12 @@ def exit_leads(s_m: np.ndarray, length_m: float, acc: np.ndarray, lead_m: float,
     return out
 
 
-def _without_gc(fn):
-    """Run ``fn`` with the cyclic garbage collector paused (and restored after).
+@dataclass(frozen=True)
+class SmoothOptions:
+    """How :func:`smooth_mission` smooths: every option, checked once when it is made.
 
-    A large mission makes tens of thousands of items, grades and report rows, none of them
-    garbage; each batch of new objects would trigger a collection that walks all the live
-    ones (about 10 % of the run time at 10,000 waypoints). Nothing here makes reference
-    cycles, so reference counting frees every temporary as before.
-    """
-    @functools.wraps(fn)
-    def wrapper(*args, **kwargs):
-        if not gc.isenabled():
-            return fn(*args, **kwargs)
-        gc.disable()
-        try:
-            return fn(*args, **kwargs)
-        finally:
-            gc.enable()
-    return wrapper
-
-
-def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items: int = 700,
-                   pins: Iterable[int] = (), max_deviation_m: float | None = None,
-                   strict: bool = False, *, tolerance_v_m: float | None = None,
-                   min_spacing_m: float | None = None,
-                   max_spacing_m: float = DEFAULT_MAX_SPACING_M,
-                   lead: bool = True, turns: str = "fidelity", place: bool = True,
-                   geofence=None, max_excursion_m: float | None = None,
-                   lane_order: str = "as-drawn") -> SmoothMissionResult:
-    """Make a mission flyable: smooth every run of plain waypoints and densify it.
-
-    Parameters
+    Attributes
     ----------
-    mission : Mission
-        Input mission (validated here).
-    limits : Limits
-        Vehicle limits (:class:`uavspline.limits.Limits`).
     tolerance_m : float
         Largest horizontal distance between a written leg and the curve (m). The vertical
         tolerance defaults to the same value.
@@ -348,6 +328,88 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
         one smoothed and scored) and the report's ``lane_order`` says which order each lane
         set was flown in, and the length of each order at the turn radius.
 
+    Raises
+    ------
+    InputError
+        An option out of its range (the message states the value).
+    """
+
+    tolerance_m: float = 1.0
+    max_items: int = 700
+    pins: tuple = ()
+    max_deviation_m: float | None = None
+    strict: bool = False
+    tolerance_v_m: float | None = None
+    min_spacing_m: float | None = None
+    max_spacing_m: float = DEFAULT_MAX_SPACING_M
+    lead: bool = True
+    turns: str = "fidelity"
+    place: bool = True
+    geofence: Any = None
+    max_excursion_m: float | None = None
+    lane_order: str = "as-drawn"
+
+    def __post_init__(self) -> None:
+        # a tuple, so a generator of pins serves the second pass (U-turns forced inside) too
+        object.__setattr__(self, "pins", tuple(self.pins))
+        tol_h = float(self.tolerance_m)
+        tol_v = tol_h if self.tolerance_v_m is None else float(self.tolerance_v_m)
+        for name, v in (("tolerance_m", tol_h), ("tolerance_v_m", tol_v)):
+            if not (math.isfinite(v) and v > 0):
+                raise InputError(f"{name} must be a positive number of metres, got {v}")
+        max_items = self.max_items
+        if not (isinstance(max_items, (int, np.integer)) and max_items >= 0):
+            raise InputError(f"max_items must be a whole number >= 0 (0 = unlimited), got {max_items!r}")
+        from uavspline.turns import TURN_MODES
+        if self.turns not in TURN_MODES:
+            raise InputError(f"turns must be one of {TURN_MODES}, got {self.turns!r}")
+        for name in ("max_deviation_m", "max_excursion_m"):
+            v = getattr(self, name)
+            if v is not None and not (math.isfinite(v) and v > 0):
+                raise InputError(f"{name} must be a positive number of metres, got {v}")
+        from uavspline.lanes import LANE_ORDERS
+        if self.lane_order not in LANE_ORDERS:
+            raise InputError(f"lane_order must be one of {LANE_ORDERS}, got {self.lane_order!r}")
+        if self.min_spacing_m is not None:
+            _check_spacing(self.min_spacing_m, self.max_spacing_m)
+
+    @classmethod
+    def of(cls, options: "SmoothOptions | None" = None, **kwargs) -> "SmoothOptions":
+        """``options`` (default: the defaults) with the options named in ``kwargs`` replaced."""
+        if options is None:
+            return cls(**kwargs)
+        if not isinstance(options, cls):
+            raise InputError(f"options must be a SmoothOptions, got {options!r}")
+        return dataclasses.replace(options, **kwargs) if kwargs else options
+
+
+def _check_spacing(min_spacing_m: float, max_spacing_m: float) -> None:
+    if not (0 <= min_spacing_m < max_spacing_m):
+        raise InputError(f"need 0 <= min_spacing_m < max_spacing_m, got {min_spacing_m}, {max_spacing_m}")
+
+
+def smooth_mission(mission: Mission, limits, options: SmoothOptions | None = None,
+                   **kwargs) -> SmoothMissionResult:
+    """Make a mission flyable: smooth every run of plain waypoints and densify it.
+
+    The stages, top to bottom (docs/DESIGN.md, docs/mission.md): lane order
+    (:func:`lane_order_stage`), then :func:`_smooth_stages` (validate → split into runs →
+    project to ENU → horizontal and vertical curves → deviation limit and grades → densify →
+    dense items → reassemble → report), then the constraints on the result
+    (:func:`_constraints_stage`: geofence and ``max_excursion_m``).
+
+    Parameters
+    ----------
+    mission : Mission
+        Input mission (validated here).
+    limits : Limits
+        Vehicle limits (:class:`uavspline.limits.Limits`).
+    options : SmoothOptions, optional
+        How to smooth (default: ``SmoothOptions()``).
+    **kwargs
+        Options by name (the fields of :class:`SmoothOptions`: ``tolerance_m``, ``max_items``,
+        ``pins``, ``turns``, ...), replacing those of ``options``.
+
     Returns
     -------
     SmoothMissionResult
@@ -365,139 +427,168 @@ def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items
         The smoothed path leaves an inclusion zone or enters an exclusion zone of ``geofence``
         (an :class:`InfeasibleError` with its own exit code).
     """
-    from uavspline.fence import GeofenceError, check_smoothed, fence_of_mission
+    from uavspline.fence import fence_of_mission
 
-    fence = fence_of_mission(mission) if geofence is None else geofence
-    if max_excursion_m is not None and not (math.isfinite(max_excursion_m) and max_excursion_m > 0):
-        raise InputError(f"max_excursion_m must be a positive number of metres, got {max_excursion_m}")
-    mission, lanes = lane_order_stage(mission, _limit_values(limits)["turn_radius_m"], lane_order)
-    args = (mission, limits, tolerance_m, max_items, pins, max_deviation_m, strict, tolerance_v_m,
-            min_spacing_m, max_spacing_m, lead, place)
-    result = _smooth_mission(*args, turns)
-    result.report["lane_order"] = {"requested": lane_order, "sets": None} if lanes is None else lanes.to_dict()
-    if not fence and max_excursion_m is None:
+    opts = SmoothOptions.of(options, **kwargs)
+    fence = fence_of_mission(mission) if opts.geofence is None else opts.geofence
+    mission, lanes = lane_order_stage(mission, _limit_values(limits)["turn_radius_m"], opts.lane_order)
+    result = _smooth_stages(mission, limits, opts)
+    result.report["lane_order"] = ({"requested": opts.lane_order, "sets": None} if lanes is None
+                                   else lanes.to_dict())
+    if not fence and opts.max_excursion_m is None:
         return result
-    t0 = time.perf_counter()
-
-    def check(r) -> None:
-        check_smoothed(r, fence)
-        if max_excursion_m is not None:
-            _check_excursion(r, max_excursion_m)
-
-    try:
-        check(result)
-    except InfeasibleError as exc:
-        if turns == "inside" or (turns == "outside" and not result.report.get("outside_turns")):
-            raise
-        # the U-turns flown outside the lanes are what breaks the limit: fly them the other
-        # way, inside the waypoints' hull, if that keeps to it
-        inside = _smooth_mission(*args, "inside")
-        try:
-            check(inside)
-        except InfeasibleError as exc_in:
-            suffix = (f" (with the U-turns flown inside the lanes, as --turns inside; flown outside, "
-                      f"near seq {exc.seq})")
-            if isinstance(exc_in, GeofenceError):
-                raise GeofenceError(exc_in.message + suffix, seq=exc_in.seq, zone=exc_in.zone) from None
-            raise InfeasibleError(exc_in.message + suffix, seq=exc_in.seq) from None
-        what = (f"the path left {exc.zone.name} near seq {exc.seq}" if isinstance(exc, GeofenceError)
-                else exc.message)
-        note = f"the U-turns are flown inside the lanes (as --turns inside): flown outside, {what}"
-        result = dataclasses.replace(inside, warnings=inside.warnings + (note,),
-                                     report=dict(inside.report, turns_forced="inside",
-                                                 lane_order=result.report["lane_order"]))
-    if fence:
-        result.report["geofence"] = {"source": fence.source, "zones": [z.name for z in fence.zones],
-                                     "inside": True, "turns": result.report.get("turns")}
-    result.timings_s["constraints"] = time.perf_counter() - t0
-    return result
+    return _constraints_stage(mission, limits, opts, fence, result)
 
 
-def _check_excursion(result, max_excursion_m: float) -> None:
-    """Raise :class:`InfeasibleError` when the smoothed mission leaves the drawn route by more
-    than ``max_excursion_m`` (the excursion of :mod:`uavspline.fidelity`: the largest distance
-    from the dense route, sampled every 2.5 m, to the drawn route's polyline); record it in the
-    report (``max_excursion``); it is :attr:`SmoothMissionResult.fidelity`'s, in the mission frame."""
-    from uavspline.fidelity import drawn_route
+def lane_order_stage(mission: Mission, turn_radius_m: float, lane_order: str = "as-drawn"):
+    """The mission with its survey lanes in ``lane_order`` (a mission → mission stage before the
+    smoothing, :func:`uavspline.lanes.order_lanes`), and the :class:`~uavspline.lanes.LaneOrderResult`
+    (None for ``"as-drawn"``: lanes are then not even looked for)."""
+    from uavspline.lanes import LANE_ORDERS, order_lanes
 
-    radius = result.report["limits"]["turn_radius_m"]
-    f = result.fidelity  # the one smooth prints and reports (computed once)
-    if f is None:
-        return  # nothing positioned: no path to leave the legs
-    frame = result.frame
-    result.report["max_excursion"] = {"limit_m": float(max_excursion_m), "excursion_m": f.excursion_m,
-                                      "excursion_turn_radii": f.excursion_turn_radii}
-    if f.excursion_m <= max_excursion_m:
-        return
-    route = drawn_route(result.original, frame)
-    at = np.asarray(f.excursion_en, dtype=float)
-    cand = np.arange(1 if route.from_home and len(route) > 1 else 0, len(route))
-    k = cand[int(np.argmin(np.hypot(*(route.points_en[cand] - at).T)))]
-    seq = int(route.seq[k])
-    lat, lon, _ = frame.enu_to_geodetic(np.array([at[0]]), np.array([at[1]]), np.zeros(1))
-    raise InfeasibleError(
-        f"seq {seq}: the smoothed path leaves the drawn legs by {f.excursion_m:.1f} m near "
-        f"{float(lat[0]):.6f}, {float(lon[0]):.6f} (--max-excursion {max_excursion_m:g} m) with a turn "
-        f"radius of {radius:.1f} m", seq=seq)
-
-
-@_without_gc
-def _smooth_mission(mission, limits, tolerance_m, max_items, pins, max_deviation_m, strict, tolerance_v_m,
-                    min_spacing_m, max_spacing_m, lead, place, turns) -> SmoothMissionResult:
-    """:func:`smooth_mission` without the geofence."""
-    from uavspline.geo import frame_for_mission
-    from uavspline.path import _Laps
+    if lane_order not in LANE_ORDERS:
+        raise InputError(f"lane_order must be one of {LANE_ORDERS}, got {lane_order!r}")
+    if lane_order == "as-drawn":
+        return mission, None
     from uavspline.validate import validate_mission
 
-    timings: dict = {}
-    lap = _Laps(timings)
+    validate_mission(mission)  # recognition reads the items as valid ones
+    result = order_lanes(mission, turn_radius_m, lane_order)
+    return result.mission, result
+
+
+def _smooth_stages(mission: Mission, limits, opts: SmoothOptions) -> SmoothMissionResult:
+    """:func:`smooth_mission` without the lane order and the constraints on the result: the
+    pipeline of docs/DESIGN.md, one function per stage, each taking and returning records."""
+    from uavspline.path import _Laps
+
+    lap = _Laps({})  # wall time per stage, into the result's timings_s
+    setup = _validate_stage(mission, limits, opts)
+    runs = _split_stage(mission, setup, opts)
+    lap("validate, split into runs")
+    points = _project_stage(mission, runs)
+    curves = _curves_stage(mission, runs, points, setup, opts, lap)
+    checks = _checks_stage(mission, runs, curves, setup, opts)
+    lap("deviation limit, grades")
+    dense = _densify_stage(mission, curves, setup, opts)
+    lap("densify")
+    items = _dense_items_stage(mission, runs, curves, dense, setup, opts)
+    new, final_runs = _reassemble_stage(mission, runs, items)
+    lap("dense items, reassemble")
+    return _report_stage(mission, limits, opts, setup, runs, dense, items, new, final_runs, checks, lap)
+
+
+def _without_gc(stage):
+    """The stage run with the cyclic garbage collector paused (and restored after): for the
+    stages that make many Python objects (the curves' grades, the dense items, the new
+    mission's items, the report rows).
+
+    A large mission makes tens of thousands of items, grades and report rows, none of them
+    garbage; each batch of new objects would trigger a collection that walks all the live
+    ones (about 10 % of the run time at 10,000 waypoints). Nothing here makes reference
+    cycles, so reference counting frees every temporary as before.
+    """
+    @functools.wraps(stage)
+    def wrapper(*args, **kwargs):
+        if not gc.isenabled():
+            return stage(*args, **kwargs)
+        gc.disable()
+        try:
+            return stage(*args, **kwargs)
+        finally:
+            gc.enable()
+    return wrapper
+
+
+@dataclass(frozen=True)
+class _Setup:
+    """The numbers every stage reads: the limits' values (:func:`_limit_values`), the
+    tolerances and the leg length bounds (the minimum defaulted from the ground speed)."""
+
+    lim: dict
+    tol_h: float
+    tol_v: float
+    min_spacing_m: float
+    max_spacing_m: float
+
+
+def _validate_stage(mission: Mission, limits, opts: SmoothOptions) -> _Setup:
+    """Validate the mission, read the limits; the leg length bounds."""
+    from uavspline.validate import validate_mission
+
     validate_mission(mission)
-    tol_h = float(tolerance_m)
-    tol_v = tol_h if tolerance_v_m is None else float(tolerance_v_m)
-    for name, v in (("tolerance_m", tol_h), ("tolerance_v_m", tol_v)):
-        if not (math.isfinite(v) and v > 0):
-            raise InputError(f"{name} must be a positive number of metres, got {v}")
-    if not (isinstance(max_items, (int, np.integer)) and max_items >= 0):
-        raise InputError(f"max_items must be a whole number >= 0 (0 = unlimited), got {max_items!r}")
-    from uavspline.turns import TURN_MODES
-    if turns not in TURN_MODES:
-        raise InputError(f"turns must be one of {TURN_MODES}, got {turns!r}")
-    if max_deviation_m is not None and not (math.isfinite(max_deviation_m) and max_deviation_m > 0):
-        raise InputError(f"max_deviation_m must be a positive number of metres, got {max_deviation_m}")
+    tol_h = float(opts.tolerance_m)
+    tol_v = tol_h if opts.tolerance_v_m is None else float(opts.tolerance_v_m)
     lim = _limit_values(limits)
+    min_spacing_m = opts.min_spacing_m
     if min_spacing_m is None:
         min_spacing_m = max(MIN_SPACING_FLOOR_M, MIN_LEG_UPDATES * NAV_UPDATE_PERIOD_S * lim["ground_speed_m_s"])
-    if not (0 <= min_spacing_m < max_spacing_m):
-        raise InputError(f"need 0 <= min_spacing_m < max_spacing_m, got {min_spacing_m}, {max_spacing_m}")
+        _check_spacing(min_spacing_m, opts.max_spacing_m)
+    return _Setup(lim=lim, tol_h=tol_h, tol_v=tol_v, min_spacing_m=min_spacing_m,
+                  max_spacing_m=opts.max_spacing_m)
 
-    items = mission.items
-    split = split_runs(mission, pins)
+
+@dataclass(frozen=True)
+class _Runs:
+    """The mission split into runs (:func:`uavspline.runs.split_runs`, with the legs flown as
+    curves), its local frame, the takeoff climb-outs and the runs' end directions."""
+
+    split: RunSplit
+    frame: Any
+    climb_outs: dict
+    tangents: dict
+
+
+@_without_gc  # the legs' and tangents' dicts
+def _split_stage(mission: Mission, setup: _Setup, opts: SmoothOptions) -> _Runs:
+    """Split into runs; the legs between two anchors that must be flown as a curve become runs
+    of two nodes (joined to the next run after a takeoff, with the fidelity turns); the end
+    direction of every run that ends at a waypoint flown through."""
+    from uavspline.geo import frame_for_mission
+
+    turns = opts.turns
+    split = split_runs(mission, opts.pins)
     frame = frame_for_mission(mission) if split.runs or split.legs else None
-    lap("validate, split into runs")
-
-    # --- legs between two anchors that must be flown as a curve, then geometry per run
     climb_outs = {}
     if split.legs and turns != "inside":
-        legs, climb_outs = _tangent_legs(mission, split, frame, lim["climb_rad"], entry=turns == "fidelity")
+        legs, climb_outs = _tangent_legs(mission, split, frame, setup.lim["climb_rad"], entry=turns == "fidelity")
         split = with_leg_runs(split, legs, mission)
         if turns == "fidelity":
             split = _takeoff_legs_joined(mission, split, climb_outs)
     tangents = _end_tangents(mission, split, frame, entry=turns == "fidelity") if split.runs else {}
-    built = [None] * len(split.runs)
-    collapsed = []
-    # runs of two nodes (legs between anchors) last: they join their neighbours' curves along
-    # the directions those really have at the shared node
-    order = sorted(range(len(split.runs)), key=lambda r: len(split.runs[r].nodes) == 2)
-    for r_i in order:
-        run = split.runs[r_i]
+    return _Runs(split=split, frame=frame, climb_outs=climb_outs, tangents=tangents)
+
+
+class RunPoints(NamedTuple):
+    """One run's nodes in the local frame (a plain tuple: the stages after unpack it)."""
+
+    run: Run
+    seqs: tuple
+    pts: np.ndarray
+
+
+class BuiltRun(NamedTuple):
+    """One run's nodes and its smoothed path (None: left as drawn)."""
+
+    run: Run
+    seqs: tuple
+    pts: np.ndarray
+    path: RunPath | None
+
+
+def _project_stage(mission: Mission, runs: _Runs) -> list:
+    """Every run's nodes in local east, north and altitude (:class:`RunPoints`, by run index)."""
+    items = mission.items
+    frame, climb_outs = runs.frame, runs.climb_outs
+    out = []
+    for run in runs.split.runs:
         # the nodes' fields from the item columns (read once for validation), copied
         at = np.asarray(run.nodes)
         lat, lon, alt = (item_column(items, name)[at] for name in ("lat_deg", "lon_deg", "alt_m"))
-        straight = 0.0
         if run.nodes[0] in climb_outs:
             # a takeoff's leg starts where the aircraft takes off (ArduPlane ignores the
             # takeoff's lat/lon), at the takeoff's altitude, and climbs out straight
-            origin, straight = climb_outs[run.nodes[0]]
+            origin, _ = climb_outs[run.nodes[0]]
             lat[0], lon[0] = items[origin].lat_deg, items[origin].lon_deg
         e, n, _ = frame.geodetic_to_enu(lat, lon, np.zeros(len(at)))
         if items[run.nodes[-1]].command == NAV_VTOL_LAND:
@@ -506,9 +597,38 @@ def _smooth_mission(mission, limits, tolerance_m, max_items, pins, max_deviation
             alt[-1] = alt[-2]
         pts = np.column_stack([e, n, alt])
         seqs = tuple(items[i].seq for i in run.nodes)
+        out.append(RunPoints(run, seqs, pts))
+    return out
+
+
+@dataclass(frozen=True)
+class _Curves:
+    """Per run (by index) its nodes and smoothed path; the seqs of the runs left as drawn
+    because the bound left no curve."""
+
+    built: list
+    collapsed: list
+
+
+@_without_gc  # the paths' grades: one record per leg
+def _curves_stage(mission: Mission, runs: _Runs, points: list, setup: _Setup, opts: SmoothOptions,
+                  lap) -> _Curves:
+    """The horizontal curve, then the vertical curve on its along-track distance, of every run
+    (:func:`uavspline.path.build_run_path`)."""
+    items = mission.items
+    split, climb_outs, tangents = runs.split, runs.climb_outs, runs.tangents
+    lim, tol_h, tol_v = setup.lim, setup.tol_h, setup.tol_v
+    built = [None] * len(split.runs)
+    collapsed = []
+    # runs of two nodes (legs between anchors) last: they join their neighbours' curves along
+    # the directions those really have at the shared node
+    order = sorted(range(len(split.runs)), key=lambda r: len(split.runs[r].nodes) == 2)
+    for r_i in order:
+        run, seqs, pts = points[r_i]
+        straight = climb_outs[run.nodes[0]][1] if run.nodes[0] in climb_outs else 0.0
         extent = float(np.max(np.hypot(pts[:, 0] - pts[0, 0], pts[:, 1] - pts[0, 1])))
         if extent < 1e-3:  # every node on one spot: nothing to smooth, keep as drawn
-            built[r_i] = (run, seqs, pts, None)
+            built[r_i] = BuiltRun(run, seqs, pts, None)
             continue
         lap("project")
         t0, t1 = tangents.get(r_i, (None, None))
@@ -519,20 +639,36 @@ def _smooth_mission(mission, limits, tolerance_m, max_items, pins, max_deviation
             t0 = d / float(np.hypot(*d))
         try:
             path = build_run_path(pts, lim["k_h_1_m"], lim["k_v_1_m"], sample_tol_m=min(tol_h, tol_v),
-                                  min_step_m=max(0.02, min_spacing_m / 10.0),
-                                  max_step_m=min(100.0, max_spacing_m / 8.0), seqs=seqs, timings=timings,
-                                  start_tangent=t0, end_tangent=t1, turns=turns, start_straight_m=straight,
-                                  pass_m=_pass_distances(items, run.nodes))
+                                  min_step_m=max(0.02, setup.min_spacing_m / 10.0),
+                                  max_step_m=min(100.0, setup.max_spacing_m / 8.0), seqs=seqs,
+                                  timings=lap.store, start_tangent=t0, end_tangent=t1, turns=opts.turns,
+                                  start_straight_m=straight, pass_m=_pass_distances(items, run.nodes))
         except CollapsedRun:
             collapsed.append(seqs)
-            built[r_i] = (run, seqs, pts, None)
+            built[r_i] = BuiltRun(run, seqs, pts, None)
             lap.t = lap._now()
             continue
         lap.t = lap._now()
-        built[r_i] = (run, seqs, pts, path)
+        built[r_i] = BuiltRun(run, seqs, pts, path)
     collapsed.sort()
+    return _Curves(built=built, collapsed=collapsed)
 
-    # --- deviation limit
+
+@dataclass(frozen=True)
+class _Checks:
+    """Warnings (climb/descent beyond the limits, runs left as drawn) and the report's grade rows."""
+
+    warnings: list
+    grade_rows: list
+
+
+@_without_gc  # the grade rows: one per leg
+def _checks_stage(mission: Mission, runs: _Runs, curves: _Curves, setup: _Setup,
+                  opts: SmoothOptions) -> _Checks:
+    """The deviation limit, then the grades per leg (smoothed profile inside runs, drawn legs
+    elsewhere); ``strict`` makes a warning an error."""
+    lim, built, collapsed = setup.lim, curves.built, curves.collapsed
+    max_deviation_m = opts.max_deviation_m
     if max_deviation_m is not None:
         worst = None
         for run, seqs, pts, path in built:
@@ -549,18 +685,31 @@ def _smooth_mission(mission, limits, tolerance_m, max_items, pins, max_deviation
                 f"{lim['turn_radius_m']:.1f} m; the legs there are too short for that radius",
                 seq=worst[1])
 
-    # --- grades, per leg (smoothed profile inside runs, drawn legs elsewhere)
-    warnings, grade_rows = _grades(mission, split, built, lim)
+    warnings, grade_rows = _grades(mission, runs.split, built, lim)
     for seqs in collapsed:
         warnings.insert(0, f"run {seqs[0]}-{seqs[-1]}: left as drawn, its turns are far tighter than the "
                            f"{lim['turn_radius_m']:.1f} m turn radius (the smoothed path would be a point)")
-    if strict and warnings:
+    if opts.strict and warnings:
         raise InfeasibleError(warnings[0] + (f" (and {len(warnings) - 1} more)" if len(warnings) > 1 else ""),
                               seq=collapsed[0][1] if collapsed else grade_rows[0]["from_seq"])
+    return _Checks(warnings=warnings, grade_rows=grade_rows)
 
-    lap("deviation limit, grades")
-    # --- densify under the item budget
-    kept = len(items) - sum(len(run.interior) for run, _, _, p in built if p is not None)
+
+@dataclass(frozen=True)
+class _Dense:
+    """Per run (by index) the densified waypoints (None: left as drawn) and the tolerance
+    factor that fits the item budget."""
+
+    dens: list
+    factor: float
+
+
+def _densify_stage(mission: Mission, curves: _Curves, setup: _Setup, opts: SmoothOptions) -> _Dense:
+    """Densify every run under the tolerance, coarsened (bisection in log tolerance) until the
+    whole mission fits ``max_items``."""
+    built, lim, tol_h, tol_v = curves.built, setup.lim, setup.tol_h, setup.tol_v
+    min_spacing_m, max_spacing_m, max_items = setup.min_spacing_m, setup.max_spacing_m, opts.max_items
+    kept = len(mission.items) - sum(len(run.interior) for run, _, _, p in built if p is not None)
 
     def run_all(factor: float):
         out = []
@@ -594,39 +743,41 @@ def _smooth_mission(mission, limits, tolerance_m, max_items, pins, max_deviation
             if hi / lo < 1.01:
                 break
         factor, dens, total = best
+    return _Dense(dens=dens, factor=factor)
 
-    lap("densify")
-    # --- dense items and reassembly
-    lead_m = lim["guidance_lead_m"] if (lead and mission.has_home) else 0.0
+
+@dataclass(frozen=True)
+class _DenseItems:
+    """The dense waypoints as items to reassemble (:class:`uavspline.runs.DenseRun`) and per
+    run its :class:`RunResult` (without the output seqs yet); the guidance model and lead
+    used, and the largest inward offset of the placement."""
+
+    dense_runs: list
+    run_results: list
+    guidance: Any
+    lead_acc: float | None
+    offsets_max: float
+
+
+@_without_gc  # the dense items: tens of thousands of them on a large mission
+def _dense_items_stage(mission: Mission, runs: _Runs, curves: _Curves, dense: _Dense, setup: _Setup,
+                       opts: SmoothOptions) -> _DenseItems:
+    """The dense waypoints as items: with the lead, moved inward by the L1 offset
+    (:func:`_placement_stage`); projected to latitude/longitude (in a worker thread for long
+    runs, :func:`_project_in_background`) and altitude, at the autopilots' precision; their
+    acceptance radii (param2); where each interior node's DO items go."""
+    items = mission.items
+    lim, frame, climb_outs = setup.lim, runs.frame, runs.climb_outs
+    built, dens = curves.built, dense.dens
+    lead_m = lim["guidance_lead_m"] if (opts.lead and mission.has_home) else 0.0
     lead_acc = float(np.clip(round(lead_m), 1, ACCEPTANCE_MAX_M)) if lead_m > 0 else None
-    guidance = None
-    if place and lead_acc is not None:
-        from uavspline.placement import GuidanceModel
-
-        guidance = GuidanceModel(ground_speed_m_s=lim["turn_speed_ratio"] * lim["airspeed_m_s"],
-                                 navl1_period_s=lim["navl1_period_s"], navl1_damping=lim["navl1_damping"],
-                                 acceptance_m=lead_acc, turn_efficiency=lim["turn_efficiency"])
-        # (no roll cap: the planned turns are flown below the limit, and bank_max_deg may be a
-        # planning bank below the vehicle's ROLL_LIMIT_DEG)
-    offsets_max = 0.0
+    guidance = _guidance_model(lim, lead_acc) if (opts.place and lead_acc is not None) else None
+    moved, offsets_max = _placement_stage(built, dens, guidance, lead_acc)
     dense_runs = []
     run_results = []
-    # a dense waypoint's latitude and longitude depend only on its east/north (its sample's):
-    # for long runs they are projected in a worker thread (PROJ releases the GIL) while the
-    # altitudes are found on the vertical curve
-    moved = {}
-    if guidance is not None:
-        # the placement moves only east/north: done first, so the moved points are projected
-        from uavspline.placement import place_waypoints
-
-        for r_i, ((_, _, _, path), d) in enumerate(zip(built, dens)):
-            if path is None or not d.count:
-                continue
-            idx = d.indices[1:-1]
-            en = np.column_stack([path.samples.east_m[idx], path.samples.north_m[idx]])
-            moved[r_i], off = place_waypoints(path.samples, d.indices, en, guidance, lag_m=PLACEMENT_LAG_M,
-                                              window_m=PLACEMENT_WINDOW_LEADS * lead_acc)
-            offsets_max = max(offsets_max, float(off.max(initial=0.0)))
+    # a dense waypoint's latitude and longitude depend only on its east/north (its sample's,
+    # or the moved one): for long runs they are projected in a worker thread (PROJ releases
+    # the GIL) while the altitudes are found on the vertical curve
     projected = _project_in_background(built, dens, frame, moved)
     for r_i, ((run, seqs, pts, path), d) in enumerate(zip(built, dens)):
         if path is None:
@@ -674,54 +825,41 @@ def _smooth_mission(mission, limits, tolerance_m, max_items, pins, max_deviation
         dense_runs.append(DenseRun(attach=attach.tolist(), template=template, columns=columns))
         start = items[climb_outs[run.nodes[0]][0]].seq if run.nodes[0] in climb_outs else None
         run_results.append(RunResult(run, seqs[0], seqs[-1], seqs, path, d, enu, start_seq=start))
-    new, origin = reassemble(mission, split, dense_runs)
-    # output seqs of each run's dense waypoints, in order
-    dense_out = np.nonzero(origin < 0)[0]
-    pos = 0
-    final_runs = []
-    for rr in run_results:
-        k = 0 if rr.dense is None else rr.dense.count
-        final_runs.append(RunResult(rr.run, rr.first_seq, rr.last_seq, rr.node_seqs, rr.path, rr.dense,
-                                    rr.dense_enu, tuple(dense_out[pos:pos + k].tolist()), rr.start_seq))
-        pos += k
-    # not validated again here: every writer and uploader validates what it sends, and the tests
-    # check that what smooth_mission returns passes
-    lap("dense items, reassemble")
-
-    report = _report(mission, new, split, final_runs, frame, lim, tol_h, tol_v, factor, max_items,
-                     min_spacing_m, max_spacing_m, grade_rows)
-    report["turns"] = turns
-    report["limits"]["turn_radius_source"] = getattr(limits, "turn_radius_source", "argument")
-    report["placement"] = None if guidance is None else {
-        "model": "ArduPlane L1 steady turn (uavspline.placement)", "acceptance_m": lead_acc,
-        "ground_speed_m_s": guidance.ground_speed_m_s, "turn_efficiency": guidance.turn_efficiency,
-        "l1_distance_m": guidance.l1_m, "lag_m": PLACEMENT_LAG_M,
-        "window_m": PLACEMENT_WINDOW_LEADS * lead_acc, "offset_max_m": offsets_max,
-        "exit_acceptance_m": float(np.clip(round(EXIT_LEAD_L1 * guidance.l1_m), 1, ACCEPTANCE_MAX_M)),
-        "exit_waypoints": EXIT_LEAD_WAYPOINTS}
-    report["outside_turns"] = _outside_turns_report(final_runs)
-    report["outside_excursion_max_m"] = max((t["excursion_m"] for t in report["outside_turns"]), default=0.0)
-    lap("report")
-    return SmoothMissionResult(mission=new, original=mission, runs=tuple(final_runs), split=split, frame=frame,
-                               tolerance_m=tol_h * factor, warnings=tuple(warnings), report=report,
-                               timings_s=timings)
+    return _DenseItems(dense_runs=dense_runs, run_results=run_results, guidance=guidance,
+                       lead_acc=lead_acc, offsets_max=offsets_max)
 
 
-def lane_order_stage(mission: Mission, turn_radius_m: float, lane_order: str = "as-drawn"):
-    """The mission with its survey lanes in ``lane_order`` (a mission → mission stage before the
-    smoothing, :func:`uavspline.lanes.order_lanes`), and the :class:`~uavspline.lanes.LaneOrderResult`
-    (None for ``"as-drawn"``: lanes are then not even looked for)."""
-    from uavspline.lanes import LANE_ORDERS, order_lanes
+def _guidance_model(lim: dict, lead_acc: float):
+    """ArduPlane's L1 guidance of the limits' airframe, at the acceptance radius ``lead_acc``
+    (:class:`uavspline.placement.GuidanceModel`)."""
+    from uavspline.placement import GuidanceModel
 
-    if lane_order not in LANE_ORDERS:
-        raise InputError(f"lane_order must be one of {LANE_ORDERS}, got {lane_order!r}")
-    if lane_order == "as-drawn":
-        return mission, None
-    from uavspline.validate import validate_mission
+    # (no roll cap: the planned turns are flown below the limit, and bank_max_deg may be a
+    # planning bank below the vehicle's ROLL_LIMIT_DEG)
+    return GuidanceModel(ground_speed_m_s=lim["turn_speed_ratio"] * lim["airspeed_m_s"],
+                         navl1_period_s=lim["navl1_period_s"], navl1_damping=lim["navl1_damping"],
+                         acceptance_m=lead_acc, turn_efficiency=lim["turn_efficiency"])
 
-    validate_mission(mission)  # recognition reads the items as valid ones
-    result = order_lanes(mission, turn_radius_m, lane_order)
-    return result.mission, result
+
+def _placement_stage(built, dens, guidance, lead_acc) -> tuple[dict, float]:
+    """Run index -> the east/north (k, 2) of its dense waypoints moved inward by the offset
+    ArduPlane's L1 flies outside them (:func:`uavspline.placement.place_waypoints`), and the
+    largest offset (m); ``({}, 0.0)`` without a guidance model. It moves only east/north, so
+    it comes before the projection of the moved points."""
+    moved, offsets_max = {}, 0.0
+    if guidance is None:
+        return moved, offsets_max
+    from uavspline.placement import place_waypoints
+
+    for r_i, ((_, _, _, path), d) in enumerate(zip(built, dens)):
+        if path is None or not d.count:
+            continue
+        idx = d.indices[1:-1]
+        en = np.column_stack([path.samples.east_m[idx], path.samples.north_m[idx]])
+        moved[r_i], off = place_waypoints(path.samples, d.indices, en, guidance, lag_m=PLACEMENT_LAG_M,
+                                          window_m=PLACEMENT_WINDOW_LEADS * lead_acc)
+        offsets_max = max(offsets_max, float(off.max(initial=0.0)))
+    return moved, offsets_max
 
 
 #: Runs with at least this many dense waypoints project them in a worker thread.
@@ -748,6 +886,123 @@ def _project_in_background(built, dens, frame, moved=None) -> dict:
         out[r_i] = pool.submit(frame.enu_to_geodetic, path.samples.east_m[idx], path.samples.north_m[idx])
     pool.shutdown(wait=False)  # the thread ends with its last job
     return out
+
+
+@_without_gc  # the new mission's items
+def _reassemble_stage(mission: Mission, runs: _Runs, items: _DenseItems) -> tuple:
+    """The new mission (:func:`uavspline.runs.reassemble`: DO items re-attached, DO_JUMP
+    renumbered) and the runs' results with the output seqs of their dense waypoints."""
+    new, origin = reassemble(mission, runs.split, items.dense_runs)
+    # output seqs of each run's dense waypoints, in order
+    dense_out = np.nonzero(origin < 0)[0]
+    pos = 0
+    final_runs = []
+    for rr in items.run_results:
+        k = 0 if rr.dense is None else rr.dense.count
+        final_runs.append(RunResult(rr.run, rr.first_seq, rr.last_seq, rr.node_seqs, rr.path, rr.dense,
+                                    rr.dense_enu, tuple(dense_out[pos:pos + k].tolist()), rr.start_seq))
+        pos += k
+    # not validated again here: every writer and uploader validates what it sends, and the tests
+    # check that what smooth_mission returns passes
+    return new, final_runs
+
+
+@_without_gc  # a row per run, corner and outside turn
+def _report_stage(mission, limits, opts, setup, runs, dense, items, new, final_runs, checks,
+                  lap) -> SmoothMissionResult:
+    """The JSON-ready report (schema in docs/mission.md), and the result that holds it."""
+    guidance, lead_acc = items.guidance, items.lead_acc
+    report = _report(mission, new, runs.split, final_runs, runs.frame, setup.lim, setup.tol_h, setup.tol_v,
+                     dense.factor, opts.max_items, setup.min_spacing_m, setup.max_spacing_m,
+                     checks.grade_rows)
+    report["turns"] = opts.turns
+    report["limits"]["turn_radius_source"] = getattr(limits, "turn_radius_source", "argument")
+    report["placement"] = None if guidance is None else {
+        "model": "ArduPlane L1 steady turn (uavspline.placement)", "acceptance_m": lead_acc,
+        "ground_speed_m_s": guidance.ground_speed_m_s, "turn_efficiency": guidance.turn_efficiency,
+        "l1_distance_m": guidance.l1_m, "lag_m": PLACEMENT_LAG_M,
+        "window_m": PLACEMENT_WINDOW_LEADS * lead_acc, "offset_max_m": items.offsets_max,
+        "exit_acceptance_m": float(np.clip(round(EXIT_LEAD_L1 * guidance.l1_m), 1, ACCEPTANCE_MAX_M)),
+        "exit_waypoints": EXIT_LEAD_WAYPOINTS}
+    report["outside_turns"] = _outside_turns_report(final_runs)
+    report["outside_excursion_max_m"] = max((t["excursion_m"] for t in report["outside_turns"]),
+                                            default=0.0)
+    lap("report")
+    # made before the collector resumes: the report's rows are collected once, by the caller
+    return SmoothMissionResult(mission=new, original=mission, runs=tuple(final_runs), split=runs.split,
+                               frame=runs.frame, tolerance_m=setup.tol_h * dense.factor,
+                               warnings=tuple(checks.warnings), report=report, timings_s=lap.store)
+
+
+def _constraints_stage(mission: Mission, limits, opts: SmoothOptions, fence, result) -> SmoothMissionResult:
+    """The geofence and ``max_excursion_m`` on the smoothed mission. When the U-turns flown
+    outside the lanes break one of them, the mission smoothed again with them inside, if that
+    keeps to both (with a warning); else the error."""
+    from uavspline.fence import GeofenceError, check_smoothed
+
+    t0 = time.perf_counter()
+    max_excursion_m, turns = opts.max_excursion_m, opts.turns
+
+    def check(r) -> None:
+        check_smoothed(r, fence)
+        if max_excursion_m is not None:
+            _check_excursion(r, max_excursion_m)
+
+    try:
+        check(result)
+    except InfeasibleError as exc:
+        if turns == "inside" or (turns == "outside" and not result.report.get("outside_turns")):
+            raise
+        # the U-turns flown outside the lanes are what breaks the limit: fly them the other
+        # way, inside the waypoints' hull, if that keeps to it
+        inside = _smooth_stages(mission, limits, dataclasses.replace(opts, turns="inside"))
+        try:
+            check(inside)
+        except InfeasibleError as exc_in:
+            suffix = (f" (with the U-turns flown inside the lanes, as --turns inside; flown outside, "
+                      f"near seq {exc.seq})")
+            if isinstance(exc_in, GeofenceError):
+                raise GeofenceError(exc_in.message + suffix, seq=exc_in.seq, zone=exc_in.zone) from None
+            raise InfeasibleError(exc_in.message + suffix, seq=exc_in.seq) from None
+        what = (f"the path left {exc.zone.name} near seq {exc.seq}" if isinstance(exc, GeofenceError)
+                else exc.message)
+        note = f"the U-turns are flown inside the lanes (as --turns inside): flown outside, {what}"
+        result = dataclasses.replace(inside, warnings=inside.warnings + (note,),
+                                     report=dict(inside.report, turns_forced="inside",
+                                                 lane_order=result.report["lane_order"]))
+    if fence:
+        result.report["geofence"] = {"source": fence.source, "zones": [z.name for z in fence.zones],
+                                     "inside": True, "turns": result.report.get("turns")}
+    result.timings_s["constraints"] = time.perf_counter() - t0
+    return result
+
+
+def _check_excursion(result, max_excursion_m: float) -> None:
+    """Raise :class:`InfeasibleError` when the smoothed mission leaves the drawn route by more
+    than ``max_excursion_m`` (the excursion of :mod:`uavspline.fidelity`: the largest distance
+    from the dense route, sampled every 2.5 m, to the drawn route's polyline); record it in the
+    report (``max_excursion``); it is :attr:`SmoothMissionResult.fidelity`'s, in the mission frame."""
+    from uavspline.fidelity import drawn_route
+
+    radius = result.report["limits"]["turn_radius_m"]
+    f = result.fidelity  # the one smooth prints and reports (computed once)
+    if f is None:
+        return  # nothing positioned: no path to leave the legs
+    frame = result.frame
+    result.report["max_excursion"] = {"limit_m": float(max_excursion_m), "excursion_m": f.excursion_m,
+                                      "excursion_turn_radii": f.excursion_turn_radii}
+    if f.excursion_m <= max_excursion_m:
+        return
+    route = drawn_route(result.original, frame)
+    at = np.asarray(f.excursion_en, dtype=float)
+    cand = np.arange(1 if route.from_home and len(route) > 1 else 0, len(route))
+    k = cand[int(np.argmin(np.hypot(*(route.points_en[cand] - at).T)))]
+    seq = int(route.seq[k])
+    lat, lon, _ = frame.enu_to_geodetic(np.array([at[0]]), np.array([at[1]]), np.zeros(1))
+    raise InfeasibleError(
+        f"seq {seq}: the smoothed path leaves the drawn legs by {f.excursion_m:.1f} m near "
+        f"{float(lat[0]):.6f}, {float(lon[0]):.6f} (--max-excursion {max_excursion_m:g} m) with a turn "
+        f"radius of {radius:.1f} m", seq=seq)
 
 
 def _outside_turns_report(runs) -> list:
