@@ -12,7 +12,7 @@ import time
 import numpy as np
 
 from uavspline import peak_curvature
-from uavspline.corner import corner_curvature, table_nbytes
+from uavspline.geometry.corner import corner_curvature, table_nbytes
 
 
 def best_of(f, rep=7):
@@ -44,7 +44,7 @@ def main(argv=None):
     t_dense = best_of(lambda: corner_curvature(L[:m, None], r[:m, None], a[:m, None], u[None, :]).max(axis=1), rep=3)
     # scipy-based dense baseline: evaluate a scipy BSpline of the corner at 2001 points
     from scipy.interpolate import BSpline
-    from uavspline.smooth import spline_from_polyline
+    from uavspline.geometry.smooth import spline_from_polyline
 
     def scipy_dense(k=200):
         for i in range(k):

@@ -19,7 +19,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from bench_formats import best_of as best  # noqa: E402
 from bench_pipeline import HOME, mission  # noqa: E402
 from uavspline import Limits, LocalFrame, Mission, smooth_mission  # noqa: E402
-from uavspline.fence import FenceZone, Geofence  # noqa: E402
+from uavspline.mission.fence import FenceZone, Geofence  # noqa: E402
 
 
 def fence_for(m: Mission) -> Geofence:

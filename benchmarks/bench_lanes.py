@@ -4,7 +4,7 @@ Run from the repo root: ``python benchmarks/bench_lanes.py [MISSION ...]``. For 
 ``missions/`` and ``../shared/missions-real/`` (an absent directory skipped), plus any given on
 the command line, and for two planning radii: the coordinated-turn radius of a 22 m/s aircraft
 at 45° (49.4 m, the ideal airframe) and the radius the CLI plans with by default (the default
-airframe of :mod:`uavspline.airframe`: 107 m), it prints the lane sets :mod:`uavspline.lanes`
+airframe of :mod:`uavspline.flight.airframe`: 107 m), it prints the lane sets :mod:`uavspline.mission.lanes`
 recognises (source, lanes, spacing in metres and turn radii), the total length at the turn
 radius of each order (as drawn, alternate, shortest; whether shortest is exact) and the time
 taken; then, smoothed with ``smooth_mission(..., lane_order=ORDER)``, the share of each lane
@@ -21,8 +21,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from uavspline import Limits, read_mission, smooth_mission  # noqa: E402
-from uavspline.airframe import DEFAULT_AIRFRAME  # noqa: E402
-from uavspline.lanes import LANE_ORDERS, order_lanes, recognise_lanes  # noqa: E402
+from uavspline.flight.airframe import DEFAULT_AIRFRAME  # noqa: E402
+from uavspline.mission.lanes import LANE_ORDERS, order_lanes, recognise_lanes  # noqa: E402
 
 DIRS = (ROOT / "missions", ROOT / ".." / "shared" / "missions-real")
 LIMITS = {"ideal": Limits(airspeed_m_s=22.0),

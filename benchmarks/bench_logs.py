@@ -16,8 +16,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from uavspline.logs import read_tlog  # noqa: E402
-from uavspline.score import score_flight  # noqa: E402
+from uavspline.mavlink.logs import read_tlog  # noqa: E402
+from uavspline.flight.score import score_flight  # noqa: E402
 
 
 def best_of(fn, repeat: int = 3):

@@ -9,7 +9,7 @@ makes: limits from the SITL vehicle's parameters AIRSPEED_CRUISE 22, ROLL_LIMIT_
 NAVL1_PERIOD 15, the default airframe), once in SITL (booted at the mission's home, plane.parm
 defaults, no wind) and once in the model (``FlyParams.arduplane_sitl`` with the same
 parameters, for SITL's flight time). Both flights are scored the same way
-(``uavspline.score.score_flight`` against the mission the vehicle held): p95 distance to the
+(``uavspline.flight.score.score_flight`` against the mission the vehicle held): p95 distance to the
 mission and the share of time at >= 95 % of the roll limit. Printed per flight: both values,
 their ratio, and whether they agree within max(3 m, 25 %) (p95) and max(0.03, 25 %) (roll
 share). Also the p95 distance of the smoothed flights to the *planned path*.
@@ -28,7 +28,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from uavspline.formats import read_mission  # noqa: E402
+from uavspline.mission.formats import read_mission  # noqa: E402
 
 #: The SITL vehicle's parameters that the smoothing and the model read (plane.parm + the flight's).
 VEHICLE = {"AIRSPEED_CRUISE": 22.0, "ROLL_LIMIT_DEG": 45.0, "NAVL1_PERIOD": 15.0, "NAVL1_DAMPING": 0.75,
@@ -41,8 +41,8 @@ def agree(a: float, b: float, floor: float) -> bool:
 
 def path_distance_p95(result, flight) -> float:
     """p95 distance of the flown track to the planned path, on the first pass through the
-    dense waypoints (uavspline.placement)."""
-    from uavspline.placement import first_pass_on_runs, track_to_path_m
+    dense waypoints (uavspline.geometry.placement)."""
+    from uavspline.geometry.placement import first_pass_on_runs, track_to_path_m
 
     m = first_pass_on_runs(result, flight.progress, flight.track.t_s)
     if m.sum() < 10:
@@ -52,12 +52,12 @@ def path_distance_p95(result, flight) -> float:
 
 def fly_both(path: Path, smoothed: bool, speedup: float, time_limit: float) -> dict:
     from uavspline import smooth_mission
-    from uavspline.airframe import DEFAULT_AIRFRAME
-    from uavspline.flysim import FlyParams, fly
-    from uavspline.limits import Limits
-    from uavspline.logs import read_tlog
-    from uavspline.score import score_flight
-    from uavspline.sitl import fly_mission
+    from uavspline.flight.airframe import DEFAULT_AIRFRAME
+    from uavspline.flight.flysim import FlyParams, fly
+    from uavspline.mission.limits import Limits
+    from uavspline.mavlink.logs import read_tlog
+    from uavspline.flight.score import score_flight
+    from uavspline.flight.sitl import fly_mission
 
     drawn = read_mission(path)
     result = None
@@ -101,7 +101,7 @@ def main(argv=None) -> int:
                                  + sorted((ROOT.parent / "shared" / "missions-real").glob("*.waypoints")))
     import os
 
-    from uavspline.sitl import find_binary
+    from uavspline.flight.sitl import find_binary
 
     shared = ROOT.parent / "shared" / "sitl" / "arduplane"
     if shared.exists():

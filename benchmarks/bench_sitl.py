@@ -3,7 +3,7 @@
 Run from the repo root: ``python benchmarks/bench_sitl.py [--speedup N] [--time-limit S]
 [--binary PATH] [--json OUT] [MISSION ...]``. For each mission of ``missions/`` and
 ``../shared/missions-real/`` (an absent directory is skipped; the binary defaults to
-``../shared/sitl/arduplane``) it runs ``uavspline.sitlflights.fly_and_score``: two SITL instances
+``../shared/sitl/arduplane``) it runs ``uavspline.flight.sitlflights.fly_and_score``: two SITL instances
 booted at the mission's home (``plane.parm`` defaults, ROLL_LIMIT_DEG 45, RTL_AUTOLAND 1, no
 wind), one flying the mission as drawn, the other flying it after the product's main job,
 ``uavspline process --connect`` on its SERIAL1 with the vehicle's own limits, in parallel. Each
@@ -33,9 +33,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from uavspline.formats import read_mission  # noqa: E402
+from uavspline.mission.formats import read_mission  # noqa: E402
 from uavspline.cli import build_parser  # noqa: E402
-from uavspline.sitlflights import FlightOptions, fly_and_score, tlog_paths  # noqa: E402
+from uavspline.flight.sitlflights import FlightOptions, fly_and_score, tlog_paths  # noqa: E402
 
 DIRS = (ROOT / "missions", ROOT.parent / "shared" / "missions-real")
 BINARY = ROOT.parent / "shared" / "sitl" / "arduplane"

@@ -14,8 +14,8 @@ import time
 import numpy as np
 
 from uavspline import smooth_polyline
-from uavspline.smooth import _deviation, _length, spline_from_polyline
-from uavspline.bound import _corner_k
+from uavspline.geometry.smooth import _deviation, _length, spline_from_polyline
+from uavspline.geometry.bound import _corner_k
 
 
 def mission_like(n, seed=0, turn_deg=90.0):

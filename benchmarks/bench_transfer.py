@@ -1,4 +1,4 @@
-"""Benchmark: mission upload + verify to the MAVSDK vehicle (uavspline.sim) over UDP loopback.
+"""Benchmark: mission upload + verify to the MAVSDK vehicle (uavspline.mavlink.sim) over UDP loopback.
 
 Prints, for 100 and 1,000 items:
 * ours: upload, then upload + verify (download and compare), seconds and items/s;
@@ -31,11 +31,11 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from uavspline.link import connect  # noqa: E402
-from uavspline.mission import Mission, MissionItem  # noqa: E402
-from uavspline.relay import Faults, Relay  # noqa: E402
-from uavspline.sim import SimVehicle, free_udp_port  # noqa: E402
-from uavspline.transfer import TransferConfig, upload_mission, verify_mission  # noqa: E402
+from uavspline.mavlink.link import connect  # noqa: E402
+from uavspline.mission.model import Mission, MissionItem  # noqa: E402
+from uavspline.mavlink.relay import Faults, Relay  # noqa: E402
+from uavspline.mavlink.sim import SimVehicle, free_udp_port  # noqa: E402
+from uavspline.mavlink.transfer import TransferConfig, upload_mission, verify_mission  # noqa: E402
 
 RADIO_BYTES_PER_S = 57600 / 10  # 8N1: 10 bits a byte
 
@@ -51,7 +51,7 @@ def make_mission(n: int) -> Mission:
 def mavsdk_items(mission: Mission):
     from mavsdk.plugins.mission_raw import MissionItem as MItem
 
-    from uavspline.transfer import item_to_wire
+    from uavspline.mavlink.transfer import item_to_wire
 
     out = []
     for it in mission.items:
@@ -162,7 +162,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     repeats = args.repeats or (3 if args.quick else 15)
     fast = TransferConfig.fast()
-    print(f"loopback UDP, MAVSDK vehicle (uavspline.sim); both clients connected to it at once, "
+    print(f"loopback UDP, MAVSDK vehicle (uavspline.mavlink.sim); both clients connected to it at once, "
           f"alternating, {repeats} runs each; milliseconds as min / median")
     print("ours up+verify = upload + download + item-by-item compare; MAVSDK up+down = upload + "
           "download (no compare)")

@@ -6,7 +6,7 @@ Run from the repo root: ``python benchmarks/bench_turns.py``. For every mission 
 kept there (``*.txt`` / ``*.waypoints``; the project does not ship them), smooths it with
 ``--turns outside`` (the segment method, the default before) and ``--turns fidelity`` (the
 default now), for a 22 m/s aircraft at two turn radii: the 45 degree formula (49.4 m) and the
-command line's default airframe (its real turn rate, :mod:`uavspline.airframe`), and prints the
+command line's default airframe (its real turn rate, :mod:`uavspline.flight.airframe`), and prints the
 fidelity of the planned mission to the drawn one (docs/fidelity.md): the excursion in turn
 radii, the length ratio, the worst drawn waypoint's distance, the mean and worst share of the
 legs >= 200 m followed along their line. For the test-suite directory it then prints issue 12's
@@ -24,7 +24,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from uavspline import InfeasibleError, Limits, read_mission, smooth_mission  # noqa: E402
-from uavspline.arcs import PEAK_FACTOR  # noqa: E402
+from uavspline.geometry.arcs import PEAK_FACTOR  # noqa: E402
 from uavspline.errors import UavsplineError  # noqa: E402
 
 DIRS = [("missions", ROOT / "missions"), ("missions-real", ROOT / ".." / "shared" / "missions-real")]
@@ -32,7 +32,7 @@ TURNS = ("outside", "fidelity")
 
 
 def limits_sets():
-    from uavspline.airframe import DEFAULT_AIRFRAME
+    from uavspline.flight.airframe import DEFAULT_AIRFRAME
 
     base = Limits(airspeed_m_s=22.0)
     return [("45 deg formula", base), ("default airframe", base.with_airframe(DEFAULT_AIRFRAME))]

@@ -7,7 +7,7 @@ import math
 from pathlib import Path
 
 from uavspline import Mission, MissionItem, write_mission
-from uavspline.geo import LocalFrame
+from uavspline.mission.geo import LocalFrame
 
 HOME = (-35.363262, 149.165237, 584.0)
 FRAME = LocalFrame(HOME[0], HOME[1])

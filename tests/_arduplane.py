@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from uavspline.mission import FRAME_GLOBAL, NAV_TAKEOFF, NAV_WAYPOINT, Mission, MissionItem
+from uavspline.mission.model import FRAME_GLOBAL, NAV_TAKEOFF, NAV_WAYPOINT, Mission, MissionItem
 
 REPO = Path(__file__).resolve().parents[1]
 SITL_DIR = REPO.parent / "shared" / "sitl"

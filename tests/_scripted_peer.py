@@ -34,7 +34,7 @@ import numpy as np
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 
-from uavspline.sim import free_udp_port  # noqa: E402
+from uavspline.mavlink.sim import free_udp_port  # noqa: E402
 
 
 #: ``AP_Mission::stored_in_location``: these keep their altitude as integer centimetres.

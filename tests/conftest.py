@@ -10,7 +10,7 @@ from _arduplane import SPEEDUP, require_sitl
 def _sitl_instance():
     """One ArduPlane SITL for the whole session (booted at CMAC, stopped at the end)."""
     binary = require_sitl()
-    from uavspline.sitl import SitlInstance
+    from uavspline.flight.sitl import SitlInstance
 
     with SitlInstance(binary, speedup=SPEEDUP) as sitl:
         yield sitl  # booted with its home, at TRANSFER_SPEEDUP until a flight

@@ -13,13 +13,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from uavspline.airframe import (DEFAULT_AIRFRAME, Airframe, AirframeFileError, fit_airframe, read_airframe,
+from uavspline.flight.airframe import (DEFAULT_AIRFRAME, Airframe, AirframeFileError, fit_airframe, read_airframe,
                                 turn_samples, write_airframe)
 from uavspline.cli import main
 from uavspline.errors import InputError
-from uavspline.geo import LocalFrame
-from uavspline.limits import Limits
-from uavspline.logs import read_tlog
+from uavspline.mission.geo import LocalFrame
+from uavspline.mission.limits import Limits
+from uavspline.mavlink.logs import read_tlog
 
 LOGS = Path(__file__).resolve().parent.parent / "sitl_logs"
 FLIGHTS = [LOGS / "flaps-original.tlog", LOGS / "CMAC-grid-original.tlog"]

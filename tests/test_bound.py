@@ -4,7 +4,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-import uavspline.bound as B
+import uavspline.geometry.bound as B
 
 
 def _arrays_only(a, v, c):

@@ -80,7 +80,7 @@ def test_public_api_calls_work_through_the_lazy_names():
     assert res.max_curvature <= 1 / 49 * (1 + 1e-9)
     assert uavspline.smooth_polyline is smooth_polyline
     # a submodule reached as an attribute, as when __init__ imported everything
-    assert uavspline.pipeline.smooth_mission is uavspline.smooth_mission
+    assert uavspline.mission.pipeline.smooth_mission is uavspline.smooth_mission
 
 
 def test_an_unknown_attribute_is_an_attribute_error():
@@ -197,7 +197,7 @@ def _help_of(sub: argparse.ArgumentParser, flag: str) -> str:
 
 @pytest.mark.parametrize("name", ["smooth", "check", "process"])
 def test_limit_helps_name_every_parameter_the_limits_read(name):
-    from uavspline.limits import PARAM_NAMES
+    from uavspline.mission.limits import PARAM_NAMES
 
     sub = _subparsers()[name]
     for flag, field in LIMIT_FLAGS.items():
@@ -210,7 +210,7 @@ def test_limit_helps_name_every_parameter_the_limits_read(name):
 def test_fly_reads_every_parameter_its_help_names():
     import re
 
-    from uavspline.flysim import FlyParams
+    from uavspline.flight.flysim import FlyParams
 
     sub = _subparsers()["fly"]
     fields = {"--airspeed": "airspeed_m_s", "--roll-limit": "roll_limit_deg", "--wp-radius": "wp_radius_m",

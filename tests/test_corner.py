@@ -6,9 +6,9 @@ from scipy.optimize import minimize_scalar
 
 from oracle import curvature_scipy
 from uavspline import InputError, peak_curvature
-from uavspline.corner import (TABLE_SHAPE, corner_curvature, corner_parameters,
+from uavspline.geometry.corner import (TABLE_SHAPE, corner_curvature, corner_parameters,
                               peak_curvature_exact, table_nbytes)
-from uavspline.smooth import spline_from_polyline
+from uavspline.geometry.smooth import spline_from_polyline
 
 
 def _interior_corner_spline(L, r, alpha):

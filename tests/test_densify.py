@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from uavspline.densify import densify
+from uavspline.geometry.densify import densify
 from uavspline.errors import InputError
-from uavspline.path import PathSamples
+from uavspline.geometry.path import PathSamples
 
 
 def _samples(s, e, n, alt, k, add):
@@ -36,7 +36,7 @@ def _oracle_leg_deviation(curve, s_pts):
 def method(request, monkeypatch):
     """Run each test with every placement: exact farthest reach (short runs), the vectorised
     probe reach and the equidistribution fallback (long runs)."""
-    import uavspline.densify as D
+    import uavspline.geometry.densify as D
     if request.param != "greedy":
         monkeypatch.setattr(D, "GREEDY_MAX_WAYPOINTS", 0)
     if request.param == "equidistribution":
@@ -157,7 +157,7 @@ def _reach_everywhere(samples, phi, lim_h, lim_v, min_sp, max_sp, stride):
 def test_probe_reach_follows_the_chain_of_every_candidates_reach(seed):
     """Following chains only from spaced starts must give exactly the chain computed from
     every candidate's reach (wiggly 3D paths, uneven sampling, both spacing limits active)."""
-    import uavspline.densify as D
+    import uavspline.geometry.densify as D
 
     rng = np.random.default_rng(seed)
     m = int(rng.integers(300, 900))
@@ -204,7 +204,7 @@ def _wiggly_samples(rng, m):
 def test_integrated_density_has_the_bits_of_the_whole_array_trapezoids(chunk, monkeypatch):
     """The chunked integration (running sums carried across chunks) against the plain
     whole-array formulas it replaces, to the bit."""
-    import uavspline.densify as D
+    import uavspline.geometry.densify as D
 
     monkeypatch.setattr(D, "_CHUNK", chunk)
     rng = np.random.default_rng(chunk)
@@ -229,7 +229,7 @@ def test_leg_deviations_have_the_bits_of_the_whole_array_measure(chunk, monkeypa
     """Legs measured in groups (and the root taken of each leg's largest square) against the
     whole-array measure, to the bit, and against a plain per-leg loop (np.hypot) to rounding;
     also the separate legs of :func:`_pair_deviations`."""
-    import uavspline.densify as D
+    import uavspline.geometry.densify as D
 
     monkeypatch.setattr(D, "_CHUNK", chunk)
     rng = np.random.default_rng(100 + chunk)

@@ -3,12 +3,12 @@ import doctest
 
 import pytest
 
-import uavspline.corner
-import uavspline.ppoly
-import uavspline.smooth
+import uavspline.geometry.corner
+import uavspline.geometry.ppoly
+import uavspline.geometry.smooth
 
 
-@pytest.mark.parametrize("module", [uavspline.corner, uavspline.smooth, uavspline.ppoly],
+@pytest.mark.parametrize("module", [uavspline.geometry.corner, uavspline.geometry.smooth, uavspline.geometry.ppoly],
                          ids=lambda m: m.__name__)
 def test_examples(module):
     result = doctest.testmod(module, optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)

@@ -1,6 +1,6 @@
 """Windowed downloads (TransferConfig.download_window): several MISSION_REQUEST_INT in flight.
 
-Against the MAVSDK vehicle (uavspline.sim) over 127.0.0.1, through the relay, whose hook sees every
+Against the MAVSDK vehicle (uavspline.mavlink.sim) over 127.0.0.1, through the relay, whose hook sees every
 packet in the order it passes: the requests in flight at any moment are the requests that went up
 minus the items that came back. One request at a time never has more than one in flight; the
 window has several. Loss, duplicates and reordering must still end with the vehicle's mission,
@@ -14,11 +14,11 @@ from dataclasses import replace
 
 import pytest
 
-from uavspline.link import connect
-from uavspline.mission import Mission, MissionItem
-from uavspline.relay import Faults, Relay
-from uavspline.sim import SimVehicle
-from uavspline.transfer import (
+from uavspline.mavlink.link import connect
+from uavspline.mission.model import Mission, MissionItem
+from uavspline.mavlink.relay import Faults, Relay
+from uavspline.mavlink.sim import SimVehicle
+from uavspline.mavlink.transfer import (
     DOWNLOAD_WINDOW_MODES,
     TransferConfig,
     compare_missions,
@@ -267,8 +267,8 @@ def test_items_read_from_raw_frames_are_the_items_pymavlink_messages_give():
     os.environ.setdefault("MAVLINK20", "1")
     from pymavlink import mavutil
 
-    from uavspline.transfer import _item_maker, item_from_msg
-    from uavspline.wire import FrameReader
+    from uavspline.mavlink.transfer import _item_maker, item_from_msg
+    from uavspline.mavlink.wire import FrameReader
 
     class Sink:
         def __init__(self):

@@ -10,11 +10,11 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from uavspline import InfeasibleError, read_mission
-from uavspline.fidelity import drawn_route, fidelity_frame
-from uavspline.geo import LocalFrame
-from uavspline.limits import Limits
-from uavspline.mission import Mission, MissionItem
-from uavspline.pipeline import smooth_mission
+from uavspline.mission.fidelity import drawn_route, fidelity_frame
+from uavspline.mission.geo import LocalFrame
+from uavspline.mission.limits import Limits
+from uavspline.mission.model import Mission, MissionItem
+from uavspline.mission.pipeline import smooth_mission
 
 REPO = Path(__file__).resolve().parents[1]
 CIRCUIT = REPO / "missions" / "circuit-sharp.waypoints"
@@ -115,9 +115,9 @@ def test_cli_max_excursion_exit_code_and_nothing_written(tmp_path, capsys):
 
 def test_process_max_excursion_uploads_nothing(tmp_path, capsys):
     from uavspline.cli import main
-    from uavspline.link import connect
-    from uavspline.sim import SimVehicle
-    from uavspline.transfer import TransferConfig, compare_missions, download_mission
+    from uavspline.mavlink.link import connect
+    from uavspline.mavlink.sim import SimVehicle
+    from uavspline.mavlink.transfer import TransferConfig, compare_missions, download_mission
 
     if not CIRCUIT.exists():
         pytest.skip("bundled sample missions absent")

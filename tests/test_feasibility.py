@@ -3,10 +3,10 @@ import math
 
 import pytest
 
-from uavspline.feasibility import check_mission
-from uavspline.geo import LocalFrame
-from uavspline.limits import Limits
-from uavspline.mission import NAV_TAKEOFF, NAV_VTOL_LAND, NAV_VTOL_TAKEOFF, NAV_WAYPOINT, Mission, MissionItem
+from uavspline.mission.feasibility import check_mission
+from uavspline.mission.geo import LocalFrame
+from uavspline.mission.limits import Limits
+from uavspline.mission.model import NAV_TAKEOFF, NAV_VTOL_LAND, NAV_VTOL_TAKEOFF, NAV_WAYPOINT, Mission, MissionItem
 
 HOME = (-35.363262, 149.165237)
 
@@ -63,7 +63,7 @@ def test_vtol_vertical_legs_are_not_grades():
 
 def test_check_cli_exit_codes(tmp_path, capsys):
     from uavspline.cli import main
-    from uavspline.formats import write_mission
+    from uavspline.mission.formats import write_mission
     p = tmp_path / "sq.waypoints"
     write_mission(_mission(_square()), p)
     assert main(["check", str(p), "--airspeed", "20", "--min-turn-radius", "40", "-q"]) == 0
@@ -77,7 +77,7 @@ def test_check_cli_exit_codes(tmp_path, capsys):
 
 
 def test_do_jump_legs_are_checked():
-    from uavspline.mission import DO_JUMP
+    from uavspline.mission.model import DO_JUMP
     m = _mission([(0, 0, 100), (1000, 0, 100), (1000, 100, 100)])
     items = list(m.items[:3]) + [MissionItem(seq=0, command=DO_JUMP, param1=1.0, param2=-1.0)] + list(m.items[3:])
     m = Mission.from_items(items)

@@ -1,4 +1,4 @@
-"""Geofences (uavspline.fence): reading them from a .plan and from fence items, the exact route
+"""Geofences (uavspline.mission.fence): reading them from a .plan and from fence items, the exact route
 check against a naive point-by-point oracle, and the smoothed mission refused when it leaves one."""
 from __future__ import annotations
 
@@ -11,12 +11,12 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from uavspline import MissionFormatError, read_mission
-from uavspline.fence import (FenceZone, Geofence, GeofenceError, check_route, fence_from_items,
+from uavspline.mission.fence import (FenceZone, Geofence, GeofenceError, check_route, fence_from_items,
                              fence_of_mission, points_in_polygon)
-from uavspline.geo import LocalFrame
-from uavspline.limits import Limits
-from uavspline.mission import Mission, MissionItem
-from uavspline.pipeline import smooth_mission
+from uavspline.mission.geo import LocalFrame
+from uavspline.mission.limits import Limits
+from uavspline.mission.model import Mission, MissionItem
+from uavspline.mission.pipeline import smooth_mission
 
 GOLDEN = Path(__file__).parent / "golden" / "formats"
 ORIGIN = (-35.363262, 149.165237)
@@ -313,7 +313,7 @@ CIRCUIT = REPO / "missions" / "circuit-sharp.waypoints"
 
 
 def _upload_fence(link, fence_items):
-    from uavspline.transfer import MISSION_TYPE_FENCE, TransferConfig, upload_mission
+    from uavspline.mavlink.transfer import MISSION_TYPE_FENCE, TransferConfig, upload_mission
 
     assert upload_mission(link, fence_items, TransferConfig(), mission_type=MISSION_TYPE_FENCE).acked
 
@@ -324,7 +324,7 @@ def _exclusion_on_the_planned_path(url, held, tmp_path):
     legs (radius 40 % of that distance, at most 15 m): the drawn legs stay clear of it, the
     smoothed path cannot."""
     from uavspline.cli import main
-    from uavspline.fidelity import fidelity_frame, mission_fidelity
+    from uavspline.mission.fidelity import fidelity_frame, mission_fidelity
 
     planned = tmp_path / "planned.waypoints"
     assert main(["process", "--connect", url, "--dry-run", "-q", "--turns", "inside", "-o", str(planned),
@@ -355,9 +355,9 @@ def _process_against(url, tmp_path, *extra):
 
 @pytest.mark.skipif(not CIRCUIT.exists(), reason="bundled sample missions absent")
 def test_process_against_the_mavsdk_vehicle_honours_its_fence(tmp_path, capsys):
-    from uavspline.link import connect
-    from uavspline.sim import SimVehicle
-    from uavspline.transfer import TransferConfig, compare_missions, download_mission
+    from uavspline.mavlink.link import connect
+    from uavspline.mavlink.sim import SimVehicle
+    from uavspline.mavlink.transfer import TransferConfig, compare_missions, download_mission
 
     original = read_mission(CIRCUIT)
     with SimVehicle(mission=original) as sim:
@@ -387,8 +387,8 @@ def test_process_against_the_mavsdk_vehicle_honours_its_fence(tmp_path, capsys):
 @pytest.mark.skipif(not CIRCUIT.exists(), reason="bundled sample missions absent")
 def test_process_against_arduplane_reads_its_fence_and_refuses_to_cross_it(tmp_path, capsys):
     from _arduplane import SPEEDUP, require_sitl
-    from uavspline.sitl import SitlInstance, mission_home
-    from uavspline.transfer import compare_missions
+    from uavspline.flight.sitl import SitlInstance, mission_home
+    from uavspline.mavlink.transfer import compare_missions
 
     binary = require_sitl()
     original = read_mission(CIRCUIT)
@@ -418,7 +418,7 @@ def _oracle_violates(result, zones_en, graze_m=0.3):
     """(violates, grazes): walk the dense route (home first after a takeoff, the takeoff's own
     position skipped) and every run's curve samples every 0.25 m, each point against each
     circle ``(centre, r, inclusion)`` on its own."""
-    from uavspline.fence import _positions_en, flown_route
+    from uavspline.mission.fence import _positions_en, flown_route
 
     en = _positions_en(result.mission, result.frame)
     polylines = [en[r] for r in flown_route(result.mission)[0]]
@@ -470,7 +470,7 @@ def test_smooth_mission_refuses_exactly_the_paths_the_oracle_sees_break_the_fenc
 
 
 def test_plan_geofence_version_1_is_ignored_as_qgc_does_and_others_refused():
-    from uavspline.fence import fence_from_plan
+    from uavspline.mission.fence import fence_from_plan
 
     v1 = {"version": 1, "polygon": [[-35.36, 149.16], [-35.37, 149.16], [-35.37, 149.17]]}
     assert fence_from_plan(v1).zones == () and fence_from_plan({"polygons": []}).zones == ()

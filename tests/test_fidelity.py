@@ -1,4 +1,4 @@
-"""uavspline.fidelity against a naive reference (plain Python loops, dense sampling), hypothesis
+"""uavspline.mission.fidelity against a naive reference (plain Python loops, dense sampling), hypothesis
 over random polylines, and cases checkable by hand."""
 import contextlib
 import doctest
@@ -9,7 +9,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-import uavspline.fidelity as fid
+import uavspline.mission.fidelity as fid
 from uavspline import LocalFrame, Mission, MissionItem
 from tests.project_data import real_mission
 

@@ -10,7 +10,7 @@ import pytest
 
 from uavspline import Limits, read_mission, smooth_mission
 from uavspline.cli import main
-from uavspline.fidelity import drawn_route, mission_fidelity, path_fidelity
+from uavspline.mission.fidelity import drawn_route, mission_fidelity, path_fidelity
 
 ROOT = Path(__file__).resolve().parents[1]
 SAMPLES = sorted((ROOT / "missions").glob("*.waypoints"))
@@ -83,7 +83,7 @@ def test_check_prints_and_writes_fidelity(tmp_path):
     assert rc == 1  # the lane ends cannot be flown as drawn
     data = json.loads(rep.read_text())
     assert data["findings"] and data["fidelity"]["length_ratio"] > 1.0
-    from uavspline.airframe import DEFAULT_AIRFRAME
+    from uavspline.flight.airframe import DEFAULT_AIRFRAME
 
     # check plans as smooth does: with the airframe the command line names, else the default one
     limits = Limits(airspeed_m_s=22.0).with_airframe(DEFAULT_AIRFRAME)
@@ -121,7 +121,7 @@ def test_plot_shows_the_fidelity(tmp_path):
     rc, _ = run_cli(["smooth", str(path), "-o", str(tmp_path / "o.waypoints"), "--airspeed", "22",
                      "--plot", str(png), "-q"])
     assert rc == 0 and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    from uavspline.plot import _draw_fidelity
+    from uavspline.mission.plot import _draw_fidelity
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt

@@ -5,7 +5,7 @@ smooths it for ArduPlane SITL's vehicle (AIRSPEED_CRUISE 22, ROLL_LIMIT_DEG 45, 
 the default airframe: turns planned at 0.8 × 45° for the SITL plane's real turn rate, dense
 waypoints placed for L1), then flown
 
-- by the flight model fitted to SITL (:meth:`uavspline.flysim.FlyParams.arduplane_sitl`; it agrees
+- by the flight model fitted to SITL (:meth:`uavspline.flight.flysim.FlyParams.arduplane_sitl`; it agrees
   with SITL within max(3 m, 25 %), ``benchmarks/bench_model_vs_sitl.py``), and
 - by real ArduPlane SITL where ``../shared/sitl/arduplane`` exists (skipped with the reason
   elsewhere): a few minutes of each mission at speedup 40.
@@ -30,9 +30,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from uavspline.flysim import FlyParams, fly
-from uavspline.formats import read_mission
-from uavspline.score import score_flight
+from uavspline.flight.flysim import FlyParams, fly
+from uavspline.mission.formats import read_mission
+from uavspline.flight.score import score_flight
 
 ROOT = Path(__file__).resolve().parent.parent
 MISSIONS = sorted((ROOT / "missions").glob("*.waypoints")) + \
@@ -74,8 +74,8 @@ NOT_YET = {
 
 
 def vehicle_limits():
-    from uavspline.airframe import DEFAULT_AIRFRAME
-    from uavspline.limits import Limits
+    from uavspline.flight.airframe import DEFAULT_AIRFRAME
+    from uavspline.mission.limits import Limits
 
     return Limits.from_params(VEHICLE).with_airframe(DEFAULT_AIRFRAME)
 
@@ -96,7 +96,7 @@ def flown(path: Path, smooth: bool, lead: bool = True):
 def on_path(result, flight):
     """p95 distance of the flown track to the planned path, and the largest roll, while the
     vehicle flies the dense waypoints (first pass)."""
-    from uavspline.placement import first_pass_on_runs, track_to_path_m
+    from uavspline.geometry.placement import first_pass_on_runs, track_to_path_m
 
     tr = flight.track
     m = first_pass_on_runs(result, flight.progress, tr.t_s)
@@ -126,7 +126,7 @@ def test_original_is_not_flyable_as_drawn(path):
 def test_smoothed_is_flyable(path):
     # flyable and still the mission: a path that cuts across the turns (a lane pattern or a
     # circuit collapsed to a line) is easy to fly and useless
-    from uavspline.pipeline import cut_across
+    from uavspline.mission.pipeline import cut_across
 
     r = smoothed(path)
     assert cut_across(r.report) is None, cut_across(r.report)
@@ -148,8 +148,8 @@ def test_smoothed_is_flyable_in_arduplane(path):
     from _arduplane import require_sitl
 
     binary = require_sitl()
-    from uavspline.logs import read_tlog
-    from uavspline.sitl import fly_mission
+    from uavspline.mavlink.logs import read_tlog
+    from uavspline.flight.sitl import fly_mission
 
     r = smoothed(path)
     mission = r.mission
@@ -182,9 +182,9 @@ def _after_takeoff(waypoints_en, **kw):
     from scipy.interpolate import BSpline
 
     from uavspline import smooth_mission
-    from uavspline.geo import LocalFrame
-    from uavspline.limits import Limits
-    from uavspline.mission import Mission, MissionItem
+    from uavspline.mission.geo import LocalFrame
+    from uavspline.mission.limits import Limits
+    from uavspline.mission.model import Mission, MissionItem
 
     f = LocalFrame(-35.0, 149.0)
     items = [MissionItem(seq=0, command=16, frame=0, lat_deg=-35.0, lon_deg=149.0, alt_m=0.0),
@@ -234,7 +234,7 @@ def test_a_two_waypoint_leg_that_reverses_the_climb_out_gets_a_bulb():
     # climb-out north to waypoint 2, then straight to the landing south-east: a leg between two
     # anchors (no waypoint in between) reversing the climb-out by 158 degrees; kept as drawn it
     # is a corner the aircraft overshoots by a turn diameter, here it is a Dubins bulb
-    from uavspline.mission import NAV_WAYPOINT
+    from uavspline.mission.model import NAV_WAYPOINT
 
     res, sp = _after_takeoff([(0, 1500), (600, 0)], turns="outside")  # the segment method's bulb
     run = res.report["runs"][0]

@@ -10,12 +10,12 @@ import pytest
 
 from uavspline.cli import main
 from uavspline.errors import InputError
-from uavspline.flysim import (SITL_PLANE_SPEED_RATIO, SITL_PLANE_TURN_EFFICIENCY, FlyParams, FlyStart, fly,
+from uavspline.flight.flysim import (SITL_PLANE_SPEED_RATIO, SITL_PLANE_TURN_EFFICIENCY, FlyParams, FlyStart, fly,
                               track_agreement)
-from uavspline.geo import LocalFrame
-from uavspline.logs import read_tlog
-from uavspline.mission import Mission, MissionItem
-from uavspline.score import score_flight
+from uavspline.mission.geo import LocalFrame
+from uavspline.mavlink.logs import read_tlog
+from uavspline.mission.model import Mission, MissionItem
+from uavspline.flight.score import score_flight
 
 LOGS = Path(__file__).resolve().parent.parent / "sitl_logs"
 # sitl_logs/README.md: the parameters of these flights
@@ -79,7 +79,7 @@ def test_model_switches_waypoints_like_arduplane():
 
 
 def test_mission_from_home_with_takeoff_reproduces_scores():
-    from uavspline.formats import read_mission
+    from uavspline.mission.formats import read_mission
 
     mission = read_mission(LOGS / "flaps.waypoints")
     flight = fly(mission, FlyParams.from_autopilot(LOG_PARAMS, turn_efficiency=SITL_PLANE_TURN_EFFICIENCY,
@@ -216,7 +216,7 @@ def test_fly_cli(tmp_path, capsys):
 
 
 def test_track_agreement_against_exact_distances():
-    from uavspline.score import nearest_on_polyline
+    from uavspline.flight.score import nearest_on_polyline
 
     rng = np.random.default_rng(5)
     a = np.cumsum(rng.normal(0, 5, (300, 2)), axis=0)
@@ -252,7 +252,7 @@ def test_l1_follows_a_dense_curve_outside_it_more_with_a_longer_period():
     assert off[0] > off[1] > off[2]
     assert off[0] > 10.0 and off[2] < 5.0
     # the steady-state formula bounds it, and is close where the integrator stays out
-    from uavspline.flysim import l1_arc_offset_m
+    from uavspline.flight.flysim import l1_arc_offset_m
 
     gs = 22.0 * fly(m, FlyParams(airspeed_m_s=22.0, max_time_s=1)).fly_params.eas2tas
     pred = [l1_arc_offset_m(R, gs, p) for p in (17.0, 12.0, 8.0)]

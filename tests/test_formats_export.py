@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from uavspline import InputError, Mission, MissionFormatError, MissionItem, read_mission, write_mission
-from uavspline.formats.geojson import write_geojson
-from uavspline.formats.kml import write_kml
-from uavspline.formats.wpl import parse_wpl
+from uavspline.mission.formats.geojson import write_geojson
+from uavspline.mission.formats.kml import write_kml
+from uavspline.mission.formats.wpl import parse_wpl
 from tests.project_data import real_missions
 
 NS = {"k": "http://www.opengis.net/kml/2.2"}

@@ -8,8 +8,8 @@ from pathlib import Path
 import pytest
 
 from uavspline import Mission, MissionFormatError, MissionItem, read_mission, write_mission
-from uavspline.formats.plan import format_plan, parse_plan
-from uavspline.formats.wpl import parse_wpl
+from uavspline.mission.formats.plan import format_plan, parse_plan
+from uavspline.mission.formats.wpl import parse_wpl
 from tests.project_data import real_missions
 
 GOLDEN = Path(__file__).parent / "golden" / "formats"

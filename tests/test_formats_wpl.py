@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from uavspline import Mission, MissionFormatError, MissionItem, read_mission, validate_mission, write_mission
-from uavspline.formats.wpl import format_wpl, parse_wpl
+from uavspline.mission.formats.wpl import format_wpl, parse_wpl
 from tests.project_data import real_missions
 
 GOLDEN = Path(__file__).parent / "golden" / "formats"
@@ -242,7 +242,7 @@ def test_write_replaces_file_and_keeps_mode(tmp_path):
 
 
 def test_comments_can_be_left_out_for_qgroundcontrol(tmp_path):
-    from uavspline.formats.wpl import write_wpl
+    from uavspline.mission.formats.wpl import write_wpl
     m = read_mission(GOLDEN / "hand.waypoints")
     write_wpl(m, tmp_path / "qgc.waypoints", comments=False)
     text = (tmp_path / "qgc.waypoints").read_text()
@@ -251,7 +251,7 @@ def test_comments_can_be_left_out_for_qgroundcontrol(tmp_path):
 
 
 def test_comments_follow_their_items_through_renumbering():
-    from uavspline.formats.wpl import place_comments
+    from uavspline.mission.formats.wpl import place_comments
     m = read_mission(GOLDEN / "hand.waypoints")
     # insert two dense waypoints after the takeoff, as smoothing does, and drop nothing else
     extra = [MissionItem(seq=0, command=16, lat_deg=-35.362, lon_deg=149.164, alt_m=70.0),

@@ -7,7 +7,7 @@ from hypothesis import example, given, settings, strategies as st
 from pyproj import Geod
 
 from uavspline import InputError, Mission, MissionItem
-from uavspline.geo import LocalFrame, enu2geodetic, frame_for_mission, geodetic2enu, origin_item
+from uavspline.mission.geo import LocalFrame, enu2geodetic, frame_for_mission, geodetic2enu, origin_item
 
 GEOD = Geod(ellps="WGS84")
 

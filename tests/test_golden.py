@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from uavspline.formats import read_mission
+from uavspline.mission.formats import read_mission
 
 HERE = Path(__file__).resolve().parent / "golden"
 _spec = importlib.util.spec_from_file_location("golden_regenerate", HERE / "regenerate.py")

@@ -2,8 +2,8 @@
 import pytest
 
 from uavspline import InputError, Mission, MissionItem
-from uavspline.formats.wpl import format_wpl, parse_wpl
-from uavspline.home import with_home, without_home
+from uavspline.mission.formats.wpl import format_wpl, parse_wpl
+from uavspline.mission.home import with_home, without_home
 
 TAKEOFF = MissionItem(seq=0, command=22, alt_m=30.0)
 WP1 = MissionItem(seq=0, command=16, lat_deg=-35.36, lon_deg=149.16, alt_m=100.0)

@@ -1,4 +1,4 @@
-"""uavspline.lanes: survey lanes recognised in generated lane patterns, real missions and a QGC
+"""uavspline.mission.lanes: survey lanes recognised in generated lane patterns, real missions and a QGC
 survey; lane orders checked on the missions they produce (every lane once, with its camera
 items, DO_JUMPs renumbered, valid), ``shortest`` against every order tried by brute force,
 the U-turn lengths the orders are compared with against their closed form; the planned path of a reordered
@@ -16,10 +16,10 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from project_data import real_mission
-from uavspline.geo import LocalFrame
-from uavspline.lanes import _ends, _entry_exit, lane_ends, order_lanes, order_length_m, recognise_lanes
-from uavspline.mission import Mission, MissionItem
-from uavspline.validate import validate_mission
+from uavspline.mission.geo import LocalFrame
+from uavspline.mission.lanes import _ends, _entry_exit, lane_ends, order_lanes, order_length_m, recognise_lanes
+from uavspline.mission.model import Mission, MissionItem
+from uavspline.mission.validate import validate_mission
 
 ROOT = Path(__file__).resolve().parents[1]
 R = 50.0
@@ -255,7 +255,7 @@ def test_many_lanes_take_the_best_of_the_heuristic_orders(pat, radius):
 
 
 def test_sets_of_too_many_lanes_are_flown_as_drawn(monkeypatch):
-    import uavspline.lanes as lanes
+    import uavspline.mission.lanes as lanes
 
     items = [MissionItem(0, 16, 0, lat_deg=LAT0, lon_deg=LON0, alt_m=584.0)]
     for k in range(5):
@@ -272,7 +272,7 @@ def test_sets_of_too_many_lanes_are_flown_as_drawn(monkeypatch):
 
 
 def _read(path):
-    from uavspline.formats import read_mission
+    from uavspline.mission.formats import read_mission
 
     if not Path(path).exists():
         pytest.skip(f"{path} is not here")
@@ -375,7 +375,7 @@ def _qgc_survey_plan(n=5, spacing=60.0, length=400.0, turnaround=40.0, axis_rad=
 
 
 def test_qgc_survey_lanes_and_alternate_transects(tmp_path):
-    from uavspline.formats import read_mission, write_mission
+    from uavspline.mission.formats import read_mission, write_mission
 
     p = tmp_path / "survey.plan"
     p.write_text(json.dumps(_qgc_survey_plan()))
@@ -406,7 +406,7 @@ def test_qgc_survey_lanes_and_alternate_transects(tmp_path):
        st.one_of(st.just(0.0), st.floats(1.0, 60.0)),
        st.floats(0.0, 2 * math.pi))
 def test_generated_qgc_surveys_are_recognised_exactly(tmp_path_factory, n, spacing, length, turnaround, axis):
-    from uavspline.formats import read_mission
+    from uavspline.mission.formats import read_mission
 
     p = tmp_path_factory.mktemp("plan") / "survey.plan"
     p.write_text(json.dumps(_qgc_survey_plan(n, spacing, length, turnaround, axis)))
@@ -430,8 +430,8 @@ def test_generated_qgc_surveys_are_recognised_exactly(tmp_path_factory, n, spaci
 
 def test_bad_arguments_are_input_errors():
     from uavspline.errors import InputError
-    from uavspline.limits import Limits
-    from uavspline.pipeline import smooth_mission
+    from uavspline.mission.limits import Limits
+    from uavspline.mission.pipeline import smooth_mission
 
     m = _read(ROOT / "missions" / "survey-short-lanes.waypoints")
     with pytest.raises(InputError, match="lane order must be one of"):
@@ -472,8 +472,8 @@ def test_two_lane_sets_are_reordered_each_with_the_jumps_renumbered():
 @pytest.mark.parametrize("order", ["alternate", "shortest"])
 def test_smooth_mission_flies_the_lane_order_and_scores_its_lanes(order):
     from uavspline.commands.smooth import summary_lines
-    from uavspline.limits import Limits
-    from uavspline.pipeline import smooth_mission
+    from uavspline.mission.limits import Limits
+    from uavspline.mission.pipeline import smooth_mission
 
     m = _read(ROOT / "missions" / "survey-short-lanes.waypoints")
     res = smooth_mission(m, Limits(airspeed_m_s=22.0), lane_order=order)
@@ -495,8 +495,8 @@ def test_smooth_mission_flies_the_lane_order_and_scores_its_lanes(order):
 
 
 def test_smooth_as_drawn_looks_for_no_lanes():
-    from uavspline.limits import Limits
-    from uavspline.pipeline import smooth_mission
+    from uavspline.mission.limits import Limits
+    from uavspline.mission.pipeline import smooth_mission
 
     m = _read(ROOT / "missions" / "survey-short-lanes.waypoints")
     res = smooth_mission(m, Limits(airspeed_m_s=22.0))
@@ -525,10 +525,10 @@ def test_process_flies_the_lane_order_on_the_vehicle(tmp_path, capsys):
     """``process --lane-order`` against the MAVSDK vehicle: the reordered, smoothed mission is what
     the vehicle holds, and the summary says which order was flown."""
     from uavspline.cli import main
-    from uavspline.formats import read_mission
-    from uavspline.link import connect
-    from uavspline.sim import SimVehicle
-    from uavspline.transfer import TransferConfig, compare_missions, download_mission
+    from uavspline.mission.formats import read_mission
+    from uavspline.mavlink.link import connect
+    from uavspline.mavlink.sim import SimVehicle
+    from uavspline.mavlink.transfer import TransferConfig, compare_missions, download_mission
 
     original = _read(ROOT / "missions" / "survey-short-lanes.waypoints")
     out, backup = tmp_path / "smoothed.waypoints", tmp_path / "backup.waypoints"

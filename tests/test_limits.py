@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from uavspline import InputError, Limits, ParamFormatError, read_param_file
-from uavspline.limits import parse_params
+from uavspline.mission.limits import parse_params
 
 
 def test_bounds_match_hand_computed_values():

@@ -12,8 +12,8 @@ import pytest
 from pymavlink import mavutil
 
 from uavspline.errors import LinkError
-from uavspline.link import VehicleState, connect, flavour_of, open_connection
-from uavspline.sim import free_udp_port
+from uavspline.mavlink.link import VehicleState, connect, flavour_of, open_connection
+from uavspline.mavlink.sim import free_udp_port
 
 
 def test_no_heartbeat_is_a_link_error_within_the_timeout():

@@ -1,4 +1,4 @@
-"""Tests of uavspline.logs against the real ArduPlane SITL logs in sitl_logs/.
+"""Tests of uavspline.mavlink.logs against the real ArduPlane SITL logs in sitl_logs/.
 
 The oracle for the fast decoder is pymavlink's own ``recv_match`` loop over the same file.
 """
@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from uavspline.errors import InputError
-from uavspline.logs import read_dataflash, read_log, read_tlog
+from uavspline.mavlink.logs import read_dataflash, read_log, read_tlog
 
 LOGS = Path(__file__).resolve().parent.parent / "sitl_logs"
 FLAPS = LOGS / "flaps-original.tlog"

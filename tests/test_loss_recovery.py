@@ -8,11 +8,11 @@ import time
 
 import pytest
 
-from uavspline.link import connect
-from uavspline.mission import Mission, MissionItem
-from uavspline.relay import Faults, Relay
-from uavspline.sim import SimVehicle
-from uavspline.transfer import (
+from uavspline.mavlink.link import connect
+from uavspline.mission.model import Mission, MissionItem
+from uavspline.mavlink.relay import Faults, Relay
+from uavspline.mavlink.sim import SimVehicle
+from uavspline.mavlink.transfer import (
     RetryTimer,
     TransferConfig,
     compare_missions,

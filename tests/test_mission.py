@@ -1,7 +1,7 @@
 import pytest
 
 from uavspline.errors import MissionFormatError, UavsplineError
-from uavspline.mission import (NAV_LAND, NAV_TAKEOFF, NAV_WAYPOINT, DO_JUMP, Mission, MissionItem,
+from uavspline.mission.model import (NAV_LAND, NAV_TAKEOFF, NAV_WAYPOINT, DO_JUMP, Mission, MissionItem,
                                is_nav_command)
 
 

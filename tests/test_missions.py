@@ -1,6 +1,6 @@
 """The sample missions: what make_samples.py writes, and what each is meant to exercise.
 
-Distances and bearings come from pyproj.Geod, independently of uavspline.geo."""
+Distances and bearings come from pyproj.Geod, independently of uavspline.mission.geo."""
 import importlib.util
 import math
 from pathlib import Path

@@ -6,8 +6,8 @@ import pytest
 from scipy.interpolate import BSpline
 
 from uavspline.errors import InputError
-from uavspline.corner import CORNER_ROOM_SLACK, corner_room, subdivide_for_corners
-from uavspline.path import build_run_path, spread_collapsed
+from uavspline.geometry.corner import CORNER_ROOM_SLACK, corner_room, subdivide_for_corners
+from uavspline.geometry.path import build_run_path, spread_collapsed
 
 
 class _Res:
@@ -131,7 +131,7 @@ def test_bad_input():
 
 
 def test_distance_to_polyline_against_brute_force():
-    from uavspline.path import _segment_distance, distance_to_polyline
+    from uavspline.geometry.path import _segment_distance, distance_to_polyline
     rng = np.random.default_rng(3)
     t = np.linspace(0, 6 * np.pi, 300)
     poly = np.column_stack([t * 40 * np.cos(t), t * 40 * np.sin(t)])  # a spiral: many near misses
@@ -155,7 +155,7 @@ def test_a_waypoint_the_curve_skips_counts_as_deviation():
 
 def _pose_curve(p0, t0, p1, t1, k_max, straight_m=0.0):
     from uavspline import smooth_polyline
-    from uavspline.path import pose_turn_polygon
+    from uavspline.geometry.path import pose_turn_polygon
 
     pt = pose_turn_polygon(p0, t0, p1, t1, k_max, straight_m=straight_m)
     assert pt is not None
@@ -189,12 +189,12 @@ def test_a_single_leg_flown_from_pose_to_pose(t1_deg, straight_m):
     first &= np.cumsum(~first) == 0  # up to the first point beyond it
     assert across[first].max(initial=0.0) < 1e-6 * max(straight_m, 1.0)
     # and the planned (Dubins) path is close to the smoothed one: within a tenth of its radius
-    from uavspline.path import distance_to_polyline
+    from uavspline.geometry.path import distance_to_polyline
     assert distance_to_polyline(pt.planned_en, pts).max() < 0.1 * pt.radius_m
 
 
 def test_pose_to_pose_needs_room():
-    from uavspline.path import pose_turn_polygon
+    from uavspline.geometry.path import pose_turn_polygon
 
     # two points 10 m apart: less than the room of the polygon's first and last vertex
     assert pose_turn_polygon([0.0, 0.0], [0.0, 1.0], [10.0, 0.0], [0.0, -1.0], 1 / 85.5) is None
@@ -203,7 +203,7 @@ def test_pose_to_pose_needs_room():
 def test_sampling_in_two_threads_gives_the_same_samples(monkeypatch):
     """Long runs sample and evaluate the horizontal curve in two halves, one per thread: the
     samples (parameters, spans, positions, derivatives) must be those of one pass."""
-    import uavspline.path as P
+    import uavspline.geometry.path as P
     from uavspline import smooth_polyline
 
     rng = np.random.default_rng(5)
@@ -235,7 +235,7 @@ def test_spread_collapsed_keeps_lanes_between_long_bulbs():
 def test_cubic_root_iterates_each_entry_only_until_it_settles():
     """The safeguarded Newton solver drops the entries whose t keeps its bits (later rounds
     would repeat them): the same bits as the plain loop over every entry until none moves."""
-    from uavspline.path import _safeguarded_cubic_root
+    from uavspline.geometry.path import _safeguarded_cubic_root
 
     def plain(f_coef, fp_coef, target, t, rounds):
         p1, p2, p3 = f_coef
@@ -305,7 +305,7 @@ def test_distance_to_polyline_measures_merged_windows_to_the_bit(seed):
     """Candidates whose windows leave no gap are measured on their union at once: the same
     bits as window by window (wiggly polylines that fold back, repeated vertices, points near
     the ends, every stride)."""
-    from uavspline.path import distance_to_polyline
+    from uavspline.geometry.path import distance_to_polyline
 
     rng = np.random.default_rng(seed)
     m = int(rng.integers(1, 4000))
@@ -321,7 +321,7 @@ def test_distance_to_polyline_measures_merged_windows_to_the_bit(seed):
 def test_corner_leg_distance_to_the_bit(seed):
     """The corner legs' distance with prefix/suffix ranges for the missing legs (sorted
     windows) or masks (unsorted), and zero-length legs: the same bits as the plain formula."""
-    from uavspline.path import _corner_leg_distance
+    from uavspline.geometry.path import _corner_leg_distance
 
     rng = np.random.default_rng(seed)
     n = int(rng.integers(2, 30))
@@ -348,7 +348,7 @@ def test_corner_leg_distance_to_the_bit(seed):
 def test_chunked_arc_length_and_sample_spread_have_the_bits_of_the_whole_array(chunk, monkeypatch):
     """Arc length and the evenly spread sample parameters, computed in chunks (running sum
     carried), against the whole-array formulas they replace."""
-    import uavspline.path as P
+    import uavspline.geometry.path as P
 
     monkeypatch.setattr(P, "_CHUNK", chunk)
     rng = np.random.default_rng(chunk)
@@ -376,7 +376,7 @@ def test_chunked_arc_length_and_sample_spread_have_the_bits_of_the_whole_array(c
 def test_speed_curvature_in_place_has_the_bits_of_the_plain_formula():
     """Speed and curvature written in place, zeroed only where the speed (nearly) vanishes
     or is not a number: the same bits as the plain formula."""
-    from uavspline.ppoly import speed_curvature
+    from uavspline.geometry.ppoly import speed_curvature
 
     rng = np.random.default_rng(11)
     for n, chunk in ((0, 16384), (1, 16384), (50, 7), (40000, 16384)):

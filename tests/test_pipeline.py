@@ -13,8 +13,8 @@ from scipy.interpolate import BSpline
 
 import uavspline
 from uavspline.errors import InfeasibleError
-from uavspline.limits import Limits
-from uavspline.mission import DO_CHANGE_SPEED, DO_JUMP, NAV_VTOL_LAND, NAV_WAYPOINT, Mission
+from uavspline.mission.limits import Limits
+from uavspline.mission.model import DO_CHANGE_SPEED, DO_JUMP, NAV_VTOL_LAND, NAV_WAYPOINT, Mission
 from tests.project_data import real_mission
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -337,7 +337,7 @@ def test_every_pass_through_a_do_jump_loop_is_flown_without_a_corner():
 def test_an_out_and_back_too_tight_to_smooth_is_kept_as_drawn():
     from uavspline import Mission, MissionItem
     # 15 m out and straight back: shorter than the straight an outside turn needs beyond the
-    # far waypoint (300 m out and back now gets a bulb there: uavspline.turns, single corners)
+    # far waypoint (300 m out and back now gets a bulb there: uavspline.geometry.turns, single corners)
     pts = [(-35.0, 149.0), (-35.000135, 149.0), (-35.0, 149.0)]
     items = [MissionItem(seq=0, command=NAV_WAYPOINT, frame=0, lat_deg=-35.0, lon_deg=149.0, alt_m=500.0)]
     items += [MissionItem(seq=0, command=NAV_WAYPOINT, lat_deg=a, lon_deg=b, alt_m=100.0) for a, b in pts]
@@ -361,8 +361,8 @@ def test_the_leg_from_a_takeoff_to_a_jump_target_joins_the_circuit_without_a_cor
     # the leg from the takeoff (a run of two nodes) climbs out straight towards T, then turns
     # to arrive at T along the direction the circuit's curve leaves T
     from uavspline import LocalFrame, Mission, MissionItem
-    from uavspline.mission import NAV_LAND, NAV_TAKEOFF
-    from uavspline.pipeline import climb_out_m
+    from uavspline.mission.model import NAV_LAND, NAV_TAKEOFF
+    from uavspline.mission.pipeline import climb_out_m
     f0 = LocalFrame(-35.363262, 149.165237)
     lim = Limits(airspeed_m_s=22.0, bank_max_deg=30.0)
 

@@ -1,8 +1,8 @@
 """Dense waypoints placed so that ArduPlane's L1 guidance flies the planned path.
 
-Oracles: the flight model (:func:`uavspline.flysim.fly`, a step-by-step simulation of the same
+Oracles: the flight model (:func:`uavspline.flight.flysim.fly`, a step-by-step simulation of the same
 L1 law and waypoint switching, independent of the phase-averaged formula in
-:mod:`uavspline.placement`), scipy's BSpline of the report for the geometry, and real
+:mod:`uavspline.geometry.placement`), scipy's BSpline of the report for the geometry, and real
 ArduPlane SITL where ``../shared/sitl/arduplane`` exists.
 """
 from __future__ import annotations
@@ -13,10 +13,10 @@ import numpy as np
 import pytest
 from scipy.interpolate import BSpline
 
-from uavspline.flysim import FlyParams, FlyStart, fly
-from uavspline.geo import LocalFrame
-from uavspline.mission import Mission, MissionItem
-from uavspline.placement import GuidanceModel, flown_radius_m, inward_offsets_m, placement_radius_m
+from uavspline.flight.flysim import FlyParams, FlyStart, fly
+from uavspline.mission.geo import LocalFrame
+from uavspline.mission.model import Mission, MissionItem
+from uavspline.geometry.placement import GuidanceModel, flown_radius_m, inward_offsets_m, placement_radius_m
 
 HOME = (-35.363262, 149.165237, 584.0)
 #: the SITL plane model's airframe as the flight model flies it (fitted in test_flysim)
@@ -87,9 +87,9 @@ def test_pipeline_moves_dense_waypoints_toward_the_centre_of_curvature():
     """On every run, each dense waypoint sits on the curve without placement, and with placement
     it is moved along the curve's normal, toward its centre, by no more than the L1 distance."""
     from uavspline import smooth_mission
-    from uavspline.airframe import DEFAULT_AIRFRAME
-    from uavspline.formats import read_mission
-    from uavspline.limits import Limits
+    from uavspline.flight.airframe import DEFAULT_AIRFRAME
+    from uavspline.mission.formats import read_mission
+    from uavspline.mission.limits import Limits
     from pathlib import Path
 
     path = Path(__file__).resolve().parent.parent / "sitl_logs" / "flaps.waypoints"
@@ -129,8 +129,8 @@ def test_sitl_flies_the_placed_circle_on_the_circle(tmp_path):
     from _arduplane import SPEEDUP, require_sitl
 
     binary = require_sitl()
-    from uavspline.logs import read_tlog
-    from uavspline.sitl import fly_mission
+    from uavspline.mavlink.logs import read_tlog
+    from uavspline.flight.sitl import fly_mission
 
     radius, acceptance = 100.0, 52.0
     placed = float(placement_radius_m(_model(acceptance), radius, 2 * math.pi * radius / 36))

@@ -7,8 +7,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.interpolate import BSpline
 
-from uavspline.ppoly import CubicPieces
-from uavspline.smooth import smooth_polyline, spline_from_polyline
+from uavspline.geometry.ppoly import CubicPieces
+from uavspline.geometry.smooth import smooth_polyline, spline_from_polyline
 
 SETTINGS = settings(max_examples=40, deadline=None)
 

@@ -15,15 +15,15 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from uavspline.mission import Mission, MissionItem
-from uavspline.precision import (
+from uavspline.mission.model import Mission, MissionItem
+from uavspline.mission.precision import (
     ardupilot_alt_cm_stored,
     ardupilot_wire_alt,
     byte_field,
     mission_to_vehicle_precision,
     snap_ardupilot_readback,
 )
-from uavspline.transfer import compare_missions, _item_diffs, _rows_surely_equal
+from uavspline.mavlink.transfer import compare_missions, _item_diffs, _rows_surely_equal
 
 
 def _f32(x: float) -> float:
@@ -120,8 +120,8 @@ def test_verification_catches_one_centimetre_and_accepts_the_read_back():
 def test_arduplane_holds_what_vehicle_precision_says(sitl_session):
     """Upload odd values to real ArduPlane, read them back: the held mission is the mission at
     ArduPilot precision, item for item; verification passes on it and fails on a 1 cm change."""
-    from uavspline.link import connect
-    from uavspline.transfer import VerificationError, download_mission, upload_mission, verify_mission
+    from uavspline.mavlink.link import connect
+    from uavspline.mavlink.transfer import VerificationError, download_mission, upload_mission, verify_mission
 
     home = sitl_session.home
     rng = np.random.default_rng(7)

@@ -7,9 +7,9 @@ from pathlib import Path
 import pytest
 
 from uavspline import cli, read_mission
-from uavspline.link import connect
-from uavspline.sim import SimVehicle
-from uavspline.transfer import TransferConfig, compare_missions, download_mission
+from uavspline.mavlink.link import connect
+from uavspline.mavlink.sim import SimVehicle
+from uavspline.mavlink.transfer import TransferConfig, compare_missions, download_mission
 
 REPO = Path(__file__).resolve().parents[1]
 SAMPLE = REPO / "missions" / "circuit-sharp.waypoints"
@@ -75,7 +75,7 @@ def test_params_command_prints_values_and_limits(capsys):
 
 
 def test_no_vehicle_is_one_line_link_error(capsys):
-    from uavspline.sim import free_udp_port
+    from uavspline.mavlink.sim import free_udp_port
 
     rc = cli.main(["download", "--connect", f"udpout:127.0.0.1:{free_udp_port()}", "-o", "x.waypoints",
                    "--heartbeat-timeout", "0.5"])

@@ -8,11 +8,11 @@ from pathlib import Path
 import pytest
 
 from uavspline.errors import TransferError
-from uavspline.logs import read_tlog
-from uavspline.mission import Mission
-from uavspline.replay import ReplayLink, mission_before, read_exchanges
-from uavspline.safeupload import safe_upload
-from uavspline.transfer import TransferConfig, download_mission, upload_mission
+from uavspline.mavlink.logs import read_tlog
+from uavspline.mission.model import Mission
+from uavspline.mavlink.replay import ReplayLink, mission_before, read_exchanges
+from uavspline.mavlink.safeupload import safe_upload
+from uavspline.mavlink.transfer import TransferConfig, download_mission, upload_mission
 
 REC = Path(__file__).resolve().parent.parent / "sitl_logs" / "protocol-exchanges.tlog"
 CFG = TransferConfig.fast()

@@ -8,12 +8,12 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from uavspline.errors import InputError
-from uavspline.mission import (DO_CHANGE_SPEED, DO_JUMP, DO_LAND_START, NAV_LAND, NAV_LOITER_TURNS,
+from uavspline.mission.model import (DO_CHANGE_SPEED, DO_JUMP, DO_LAND_START, NAV_LAND, NAV_LOITER_TURNS,
                                NAV_RETURN_TO_LAUNCH, NAV_TAKEOFF, NAV_VTOL_TAKEOFF, NAV_WAYPOINT, Mission,
                                MissionItem)
-from uavspline.runs import (DenseRun, Run, RunSplit, _is_positioned, jump_legs, jump_targets, reassemble,
+from uavspline.mission.runs import (DenseRun, Run, RunSplit, _is_positioned, jump_legs, jump_targets, reassemble,
                             split_runs, with_leg_runs)
-from uavspline.validate import validate_mission
+from uavspline.mission.validate import validate_mission
 from tests.project_data import real_mission
 
 CONDITION_DELAY = 112

@@ -7,12 +7,12 @@ import time
 import pytest
 
 from uavspline import cli, read_mission
-from uavspline.link import connect
-from uavspline.mission import Mission, MissionItem
-from uavspline.relay import Faults, Relay
-from uavspline.safeupload import EXIT_RESTORED, EXIT_STATE_UNKNOWN, safe_upload
-from uavspline.sim import SimVehicle
-from uavspline.transfer import TransferConfig, compare_missions, download_mission, upload_mission
+from uavspline.mavlink.link import connect
+from uavspline.mission.model import Mission, MissionItem
+from uavspline.mavlink.relay import Faults, Relay
+from uavspline.mavlink.safeupload import EXIT_RESTORED, EXIT_STATE_UNKNOWN, safe_upload
+from uavspline.mavlink.sim import SimVehicle
+from uavspline.mavlink.transfer import TransferConfig, compare_missions, download_mission, upload_mission
 
 # Longer than MAVSDK's own server session (5 requests 0.5 s apart), short enough for tests.
 LOSSY = TransferConfig(reply_timeout_s=0.25, retries=10, final_ack_timeout_s=1.0, max_repeats=20, restarts=3)
@@ -78,7 +78,7 @@ def test_blackout_mid_upload_reports_state_unknown_with_backup_path(tmp_path, ca
         return False
 
     new_file = tmp_path / "new.waypoints"
-    from uavspline.formats import write_mission
+    from uavspline.mission.formats import write_mission
     write_mission(NEW, new_file)
     backup = tmp_path / "bk.waypoints"
     with SimVehicle(mission=OLD) as sim, Relay(sim.port, hook=cut_after_five_items) as relay:
@@ -106,7 +106,7 @@ def test_upload_failure_with_link_back_restores_the_original(tmp_path, capsys):
         return False
 
     new_file = tmp_path / "new.waypoints"
-    from uavspline.formats import write_mission
+    from uavspline.mission.formats import write_mission
     write_mission(NEW, new_file)
     with SimVehicle(mission=OLD) as sim, Relay(sim.port, hook=lose_items_of_the_first_three_uploads) as relay:
         rc = cli.main(["upload", str(new_file), "--connect", relay.client_url,
@@ -178,7 +178,7 @@ def test_download_survives_lost_counts_duplicates_and_delay():
 
 def test_refuses_to_upload_while_flying_in_auto(tmp_path):
     from uavspline.errors import VehicleBusyError
-    from uavspline.link import VehicleState
+    from uavspline.mavlink.link import VehicleState
 
     with SimVehicle(mission=OLD) as sim, connect(sim.client_url) as link:
         link.state = VehicleState(autopilot=3, vehicle_type=1, base_mode=129, custom_mode=10, system_status=4)

@@ -1,4 +1,4 @@
-"""Tests of uavspline.score: the README table, and the geometry against independent oracles."""
+"""Tests of uavspline.flight.score: the README table, and the geometry against independent oracles."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -8,9 +8,9 @@ import pytest
 from pyproj import Geod
 
 from uavspline.errors import InputError
-from uavspline.logs import read_tlog
-from uavspline.mission import Mission, MissionItem
-from uavspline.score import (
+from uavspline.mavlink.logs import read_tlog
+from uavspline.mission.model import Mission, MissionItem
+from uavspline.flight.score import (
     LocalProjection,
     nearest_on_polyline,
     plan_path,

@@ -1,12 +1,12 @@
-"""The simulated vehicle's own bookkeeping (uavspline.sim), against real uploads over 127.0.0.1."""
+"""The simulated vehicle's own bookkeeping (uavspline.mavlink.sim), against real uploads over 127.0.0.1."""
 from __future__ import annotations
 
 import time
 
-from uavspline.link import connect
-from uavspline.mission import Mission, MissionItem
-from uavspline.sim import SimVehicle
-from uavspline.transfer import TransferConfig, upload_mission
+from uavspline.mavlink.link import connect
+from uavspline.mission.model import Mission, MissionItem
+from uavspline.mavlink.sim import SimVehicle
+from uavspline.mavlink.transfer import TransferConfig, upload_mission
 
 
 def _mission(n: int) -> Mission:

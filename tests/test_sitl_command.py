@@ -10,8 +10,8 @@ import sys
 import pytest
 
 from _arduplane import REPO, SPEEDUP, require_sitl, short_mission
-from uavspline.formats import read_mission, write_mission
-from uavspline.sitl import BINARY_ENV
+from uavspline.mission.formats import read_mission, write_mission
+from uavspline.flight.sitl import BINARY_ENV
 from tests.project_data import real_mission
 
 
@@ -90,7 +90,7 @@ def test_compare_flies_drawn_and_smoothed_and_scores_both(short_file, tmp_path):
     assert drawn["items_held"] == 5 and smoothed["items_held"] > 5
     # the smoothed flight flew what process saved with -o (at the vehicle's precision)
     saved = read_mission(tmp_path / "out-smoothed.waypoints")
-    from uavspline.logs import read_tlog
+    from uavspline.mavlink.logs import read_tlog
 
     log = read_tlog(tmp_path / "out-smoothed.tlog")
     held = [t.mission for t in log.downloads if t.mission is not None][-1]

@@ -1,4 +1,4 @@
-"""uavspline.sitl: finding the binary, claiming instances, booting, recording and stopping real
+"""uavspline.flight.sitl: finding the binary, claiming instances, booting, recording and stopping real
 ArduPlane SITL (the tests that boot it skip where ../shared/sitl/arduplane is absent)."""
 from __future__ import annotations
 
@@ -16,8 +16,8 @@ from pyproj import Geod
 
 from _arduplane import REPO, SPEEDUP, require_sitl, short_mission
 from uavspline.errors import SitlError
-from uavspline.mission import FRAME_GLOBAL, NAV_TAKEOFF, NAV_WAYPOINT, Mission, MissionItem
-from uavspline.sitl import (
+from uavspline.mission.model import FRAME_GLOBAL, NAV_TAKEOFF, NAV_WAYPOINT, Mission, MissionItem
+from uavspline.flight.sitl import (
     BINARY_ENV,
     SitlInstance,
     allocate_instance,
@@ -90,7 +90,7 @@ def test_an_instance_locked_by_another_process_or_whose_port_is_taken_is_skipped
     holder = subprocess.Popen(
         [sys.executable, "-c", textwrap.dedent("""
             import sys, time
-            from uavspline.sitl import allocate_instance
+            from uavspline.flight.sitl import allocate_instance
             lock = allocate_instance(range(210, 211))
             print(lock.instance, flush=True)
             time.sleep(30)
@@ -125,7 +125,7 @@ def test_serial0_buffer_keeps_reading_a_peer_that_our_side_leaves_unread():
     writes flowing while our side reads nothing, keep the newest bytes, and pass ours through."""
     import threading
 
-    from uavspline.sitl import Serial0Buffer
+    from uavspline.flight.sitl import Serial0Buffer
 
     server = socket.socket()
     server.bind(("127.0.0.1", 0))
@@ -194,8 +194,8 @@ def test_home_at_0_0_falls_back_to_the_first_positioned_item():
 def test_session_instance_takes_params_and_missions_and_records_both_directions(sitl_session, tmp_path):
     from pymavlink import mavutil
 
-    from uavspline.params import read_params
-    from uavspline.sitl import TRANSFER_SPEEDUP
+    from uavspline.mavlink.params import read_params
+    from uavspline.flight.sitl import TRANSFER_SPEEDUP
 
     sitl = sitl_session
     # booted at SPEEDUP, waiting at the transfer speed (ArduPlane's protocol timeouts in flight time)
@@ -244,7 +244,7 @@ def test_ctrl_c_or_sigterm_to_the_owner_stops_sitl(sig):
     owner = subprocess.Popen(
         [sys.executable, "-c", textwrap.dedent(f"""
             import time
-            from uavspline.sitl import SitlInstance
+            from uavspline.flight.sitl import SitlInstance
             with SitlInstance({str(binary)!r}, speedup={SPEEDUP}) as sitl:
                 print(sitl.pid, sitl.workdir, flush=True)
                 time.sleep(60)
@@ -269,8 +269,8 @@ def test_ctrl_c_or_sigterm_to_the_owner_stops_sitl(sig):
 
 @pytest.mark.sitl
 def test_fly_mission_flies_to_mission_complete_and_records_the_held_mission(tmp_path):
-    from uavspline.logs import read_tlog
-    from uavspline.sitl import fly_mission
+    from uavspline.mavlink.logs import read_tlog
+    from uavspline.flight.sitl import fly_mission
 
     binary = require_sitl()
     m = short_mission()
@@ -290,7 +290,7 @@ def test_fly_mission_flies_to_mission_complete_and_records_the_held_mission(tmp_
 
 @pytest.mark.sitl
 def test_fly_mission_stops_at_the_flight_time_limit(tmp_path):
-    from uavspline.sitl import fly_mission
+    from uavspline.flight.sitl import fly_mission
 
     binary = require_sitl()
     seen = []

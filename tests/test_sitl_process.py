@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 
 from _arduplane import MISSIONS, REPO, SPEEDUP, require_sitl
-from uavspline.formats import read_mission
-from uavspline.mission import FRAME_GLOBAL, NAV_WAYPOINT, Mission, MissionItem
-from uavspline.sitl import SitlInstance, mission_home
+from uavspline.mission.formats import read_mission
+from uavspline.mission.model import FRAME_GLOBAL, NAV_WAYPOINT, Mission, MissionItem
+from uavspline.flight.sitl import SitlInstance, mission_home
 from tests.project_data import real_missions
 
 pytestmark = pytest.mark.sitl
@@ -75,7 +75,7 @@ def _dense(n_items: int) -> Mission:
 
 @pytest.mark.parametrize("n_items", [1, 600])
 def test_round_trip_through_arduplane(sitl_session, n_items):
-    from uavspline.transfer import download_mission, upload_mission
+    from uavspline.mavlink.transfer import download_mission, upload_mission
 
     m = _dense(n_items)
     res = upload_mission(sitl_session.link, m)
@@ -88,7 +88,7 @@ def test_700_items_are_refused_at_once_and_the_vehicle_keeps_its_mission(sitl_se
     # this ArduPlane SITL build stores 625 items (HAL storage): a 700-item upload gets NO_SPACE
     # on MISSION_COUNT, before anything is truncated
     from uavspline.errors import TransferError
-    from uavspline.transfer import download_mission, upload_mission
+    from uavspline.mavlink.transfer import download_mission, upload_mission
 
     before = _dense(50)
     upload_mission(sitl_session.link, before)
@@ -102,7 +102,7 @@ def test_an_upload_cut_mid_way_is_restored_and_verified(tmp_path):
     """Every MISSION_ITEM_INT from seq 10 of the smoothed mission's uploads is lost on the link
     (the restore's upload, of another item count, goes through): process must put the original
     back, verified, and say so (exit 20)."""
-    from uavspline.relay import TcpRelay
+    from uavspline.mavlink.relay import TcpRelay
 
     binary = require_sitl()
     drawn = read_mission(MISSIONS / "circuit-sharp.waypoints")

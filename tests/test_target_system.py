@@ -24,10 +24,10 @@ from pymavlink import mavutil
 
 from uavspline import cli, read_mission
 from uavspline.errors import LinkError
-from uavspline.link import connect, open_connection, wait_vehicle
-from uavspline.mission import Mission, MissionItem
-from uavspline.sim import SimVehicle, free_udp_port
-from uavspline.transfer import TransferConfig, compare_missions, download_mission, upload_mission, verify_mission
+from uavspline.mavlink.link import connect, open_connection, wait_vehicle
+from uavspline.mission.model import Mission, MissionItem
+from uavspline.mavlink.sim import SimVehicle, free_udp_port
+from uavspline.mavlink.transfer import TransferConfig, compare_missions, download_mission, upload_mission, verify_mission
 
 REPO = Path(__file__).resolve().parents[1]
 # loopback timeouts, with retries enough to outlast a MAVSDK server's 2.5 s session hold (it

@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 
 from uavspline import read_mission
-from uavspline.link import connect
-from uavspline.mission import Mission, MissionItem
-from uavspline.params import read_params
-from uavspline.sim import DEFAULT_PARAMS, SimVehicle
-from uavspline.transfer import (
+from uavspline.mavlink.link import connect
+from uavspline.mission.model import Mission, MissionItem
+from uavspline.mavlink.params import read_params
+from uavspline.mavlink.sim import DEFAULT_PARAMS, SimVehicle
+from uavspline.mavlink.transfer import (
     TransferConfig,
     compare_missions,
     download_mission,
@@ -109,7 +109,7 @@ def test_verification_catches_a_different_mission(link):
 def test_verification_reports_exactly_what_compare_missions_reports(link):
     """verify_mission packs the compare's rows while the items arrive; the outcome must be the
     same as comparing the downloaded mission afterwards, difference for difference."""
-    from uavspline.transfer import VerificationError
+    from uavspline.mavlink.transfer import VerificationError
 
     sent = random_mission(40, seed=5)
     upload_mission(link, sent, CFG)
@@ -158,7 +158,7 @@ def test_preloaded_mission_is_served(tmp_path):
 from hypothesis import given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
-from uavspline.transfer import _item_diffs, _rows_surely_equal  # noqa: E402
+from uavspline.mavlink.transfer import _item_diffs, _rows_surely_equal  # noqa: E402
 
 _values = st.one_of(st.floats(-1e6, 1e6), st.sampled_from([0.0, 0.5, 10.5, 255.0, 300.0, -5.0, float("nan")]))
 _items = st.builds(
@@ -217,7 +217,7 @@ def test_items_from_messages_are_plain_mission_items():
     os.environ.setdefault("MAVLINK20", "1")
     from pymavlink import mavutil
 
-    from uavspline.transfer import item_from_msg
+    from uavspline.mavlink.transfer import item_from_msg
 
     enc = mavutil.mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
     msg = mavutil.mavlink.MAVLink(None).decode(bytearray(enc.mission_item_int_encode(

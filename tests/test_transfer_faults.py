@@ -7,9 +7,9 @@ import time
 import pytest
 
 from uavspline.errors import TransferError
-from uavspline.link import connect
-from uavspline.mission import Mission, MissionItem
-from uavspline.transfer import TransferConfig, download_mission, upload_mission
+from uavspline.mavlink.link import connect
+from uavspline.mission.model import Mission, MissionItem
+from uavspline.mavlink.transfer import TransferConfig, download_mission, upload_mission
 
 from _scripted_peer import ScriptedVehicle
 

@@ -1,7 +1,7 @@
-"""The fidelity turns (uavspline.turnplan, uavspline.arcs), checked on the planned path.
+"""The fidelity turns (uavspline.geometry.turnplan, uavspline.geometry.arcs), checked on the planned path.
 
 Oracles: scipy's BSpline derivatives on the assembled curve (tests/oracle.py) for the curvature
-bound, and the fidelity measures of :mod:`uavspline.fidelity` (another implementation of the
+bound, and the fidelity measures of :mod:`uavspline.mission.fidelity` (another implementation of the
 team's fidelity.md) for how well the planned path keeps to the drawn legs: the closest
 approach to every waypoint, the excursion, the length ratio and the share of every long leg
 followed along its line. Hypothesis draws corners, hairpins, narrow circuits and lane patterns.
@@ -15,9 +15,9 @@ from hypothesis import strategies as st
 
 from oracle import curvature_scipy, max_curvature_scipy
 from uavspline import turnplan
-from uavspline.arcs import PEAK_FACTOR, PathBuilder, spline_on_plan
-from uavspline.fidelity import DrawnRoute, path_fidelity
-from uavspline.path import build_run_path
+from uavspline.geometry.arcs import PEAK_FACTOR, PathBuilder, spline_on_plan
+from uavspline.mission.fidelity import DrawnRoute, path_fidelity
+from uavspline.geometry.path import build_run_path
 
 R_TURN = 49.4  # 1 / k_max: 22 m/s at 45 degrees of bank
 K = 1.0 / R_TURN

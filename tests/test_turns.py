@@ -1,6 +1,6 @@
 """Outside (bulb) U-turns, checked on the assembled curve by an independent oracle.
 
-The curve is the horizontal spline :func:`uavspline.path.build_run_path` returns; it is
+The curve is the horizontal spline :func:`uavspline.geometry.path.build_run_path` returns; it is
 sampled densely with scipy (positions, first and second derivatives) and compared with the
 lanes as drawn. Nothing here uses the module's own corner formulas.
 """
@@ -16,9 +16,9 @@ from scipy.spatial import cKDTree
 
 from oracle import max_curvature_scipy
 from uavspline.errors import InputError
-from uavspline.path import build_run_path
-from uavspline.turns import _TWO_PI, dubins_shortest, hull_excursion_m, plan_outside_turns
-from uavspline.turns import _advance as _advance_, _mod2pi as _mod2pi_, _words as _words_
+from uavspline.geometry.path import build_run_path
+from uavspline.geometry.turns import _TWO_PI, dubins_shortest, hull_excursion_m, plan_outside_turns
+from uavspline.geometry.turns import _advance as _advance_, _mod2pi as _mod2pi_, _words as _words_
 from tests.project_data import real_mission
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -324,9 +324,9 @@ def test_a_hairpin_in_a_mission_is_bounded_in_the_report_and_flown_close():
     from test_flyability import MODEL, P95_MAX_M, _after_takeoff
 
     from oracle import curvature_scipy
-    from uavspline.flysim import fly
-    from uavspline.pipeline import cut_across
-    from uavspline.score import score_flight
+    from uavspline.flight.flysim import fly
+    from uavspline.mission.pipeline import cut_across
+    from uavspline.flight.score import score_flight
 
     # climb-out north, on to 4 km north, then back south-east (a 169 degree hairpin at seq 3)
     res, sp = _after_takeoff([(0, 1500), (0, 4000), (500, 1500), (1500, 0)], turns="outside")
@@ -355,8 +355,8 @@ def test_planner_input_errors():
 
 def _smooth(path, turns="outside"):
     from uavspline import smooth_mission
-    from uavspline.formats import read_mission
-    from uavspline.limits import Limits
+    from uavspline.mission.formats import read_mission
+    from uavspline.mission.limits import Limits
 
     return smooth_mission(read_mission(path), Limits(airspeed_m_s=22.0, bank_max_deg=30.0), turns=turns)
 
@@ -408,7 +408,7 @@ FLIGHT_MISSIONS = [ROOT / "missions" / "survey-short-lanes.waypoints", real_miss
 def test_flown_track_passes_every_lane_end(mission_path):
     if not mission_path.exists():
         pytest.skip(f"{mission_path} not available")
-    from uavspline.flysim import FlyParams, fly
+    from uavspline.flight.flysim import FlyParams, fly
 
     model = FlyParams(airspeed_m_s=22.0, roll_limit_deg=45.0, max_time_s=1800.0)
     misses = {}
@@ -435,10 +435,10 @@ def test_do_items_at_lane_ends_stay_at_the_lane_ends():
     from dataclasses import replace
 
     from uavspline import smooth_mission
-    from uavspline.formats import read_mission
-    from uavspline.limits import Limits
-    from uavspline.mission import Mission, MissionItem
-    from uavspline.validate import validate_mission
+    from uavspline.mission.formats import read_mission
+    from uavspline.mission.limits import Limits
+    from uavspline.mission.model import Mission, MissionItem
+    from uavspline.mission.validate import validate_mission
 
     src = read_mission(ROOT / "missions" / "survey-short-lanes.waypoints")
     items, tagged = [], {}
@@ -482,7 +482,7 @@ def test_do_items_at_lane_ends_stay_at_the_lane_ends():
 def test_batched_inside_check_matches_one_group_at_a_time():
     """The inside solutions of all candidate groups are bounded in one polygon (speed); each
     must come out as its own polygon bounded alone."""
-    from uavspline.turns import (MAX_GROUP_TURN_DEG, MIN_CORNER_TURN_DEG, MIN_GROUP_TURN_DEG,
+    from uavspline.geometry.turns import (MAX_GROUP_TURN_DEG, MIN_CORNER_TURN_DEG, MIN_GROUP_TURN_DEG,
                                  _candidate_groups, _inside_misses, _inside_misses_each, _turn_angles)
 
     rng = np.random.default_rng(7)
@@ -528,7 +528,7 @@ def reversal_gaps(spline, k_max, n=200_001, floor=0.05):
 def test_a_bulb_flies_straight_between_its_opposite_arcs(spacing_R, heading, left, R):
     # RLR / LRL bulbs reverse their curvature twice: each reversal gets a straight of
     # REVERSAL_STRAIGHT_TURN_RADII so the guidance can roll from one bank to the other
-    from uavspline.turns import REVERSAL_STRAIGHT_TURN_RADII
+    from uavspline.geometry.turns import REVERSAL_STRAIGHT_TURN_RADII
 
     k = 1.0 / R
     P = serpentine(R, spacing_R, 8.0, heading, 3, left)
@@ -549,8 +549,8 @@ def test_without_the_straights_a_bulb_reverses_at_once():
     P = serpentine(R, 0.8, 8.0, 0.3, 3, True)
     res = plan_outside_turns(P, 1 / R, reversal_straight_turn_radii=0.0)
     assert [t.words for t in res.turns] == [("RLR",), ("LRL",)]
-    from uavspline.smooth import smooth_polyline
-    from uavspline.corner import subdivide_for_corners
+    from uavspline.geometry.smooth import smooth_polyline
+    from uavspline.geometry.corner import subdivide_for_corners
 
     poly, _ = subdivide_for_corners(res.points, 1 / R)
     gaps = reversal_gaps(smooth_polyline(poly, 1 / R).spline, 1 / R)
@@ -561,7 +561,7 @@ def test_without_the_straights_a_bulb_reverses_at_once():
 @given(st.floats(-3.0, 3.0), st.floats(-3.0, 3.0), st.floats(-math.pi, math.pi),
        st.floats(-math.pi, math.pi), st.just(0.0) | st.floats(0.05, 3.0), st.floats(5.0, 200.0))
 def test_reversal_straights_reach_the_end_pose_and_turn_as_the_ccc_path(x1, y1, th0, th1, X, radius):
-    from uavspline.turns import with_reversal_straights
+    from uavspline.geometry.turns import with_reversal_straights
 
     start, end = (0.0, 0.0, th0), (x1 * radius, y1 * radius, th1)
     word, segs = dubins_shortest(start, end, radius)
@@ -617,7 +617,7 @@ def test_an_end_bulb_is_not_merged_into_the_next_u_turn():
 def test_a_single_corner_bulb_flies_straight_between_its_opposite_arcs():
     # a 160 degree hairpin whose outgoing leg (200 m) leaves no room to join it with a
     # straight: its turn is CCC, flown with the straights between the arcs
-    from uavspline.turns import REVERSAL_STRAIGHT_TURN_RADII
+    from uavspline.geometry.turns import REVERSAL_STRAIGHT_TURN_RADII
 
     R = 60.0
     p1 = np.array([0.0, 0.0])
@@ -641,7 +641,7 @@ def test_survey_bulbs_in_the_report_are_bounded_and_straight_between_reversals(m
         pytest.skip(f"{mission_path} not available")
     from scipy.interpolate import BSpline
 
-    from uavspline.turns import REVERSAL_STRAIGHT_TURN_RADII
+    from uavspline.geometry.turns import REVERSAL_STRAIGHT_TURN_RADII
 
     res = _smooth(mission_path)
     k = res.report["limits"]["k_h_1_m"]
@@ -666,9 +666,9 @@ def test_survey_bulbs_in_the_report_are_bounded_and_straight_between_reversals(m
 def _inside_misses_loop(P, groups, k_max):
     """The batched inside check as a loop over the groups (the code before it was
     vectorised, verbatim but for the polygons, made one by one here)."""
-    from uavspline.bound import bound_polyline
-    from uavspline.corner import subdivide_for_corners
-    from uavspline.smooth import spline_from_polyline
+    from uavspline.geometry.bound import bound_polyline
+    from uavspline.geometry.corner import subdivide_for_corners
+    from uavspline.geometry.smooth import spline_from_polyline
 
     if not groups:
         return []
@@ -769,7 +769,7 @@ def _odd_polygon(rng, n):
 def test_vectorised_inside_check_is_the_loop_bit_for_bit(seed, n, radius):
     """``_inside_misses`` works on all groups at once; the misses (which decide every outside
     turn) must be exactly those of the loop it replaced, groups and single corners alike."""
-    from uavspline.turns import (MAX_GROUP_TURN_DEG, MIN_CORNER_TURN_DEG, MIN_GROUP_TURN_DEG,
+    from uavspline.geometry.turns import (MAX_GROUP_TURN_DEG, MIN_CORNER_TURN_DEG, MIN_GROUP_TURN_DEG,
                                  MIN_SINGLE_TURN_DEG, _candidate_groups, _inside_misses,
                                  _single_candidates, _turn_angles)
 
@@ -791,7 +791,7 @@ def test_vectorised_inside_check_is_the_loop_bit_for_bit(seed, n, radius):
 
 def test_vectorised_inside_check_on_the_benchmark_walk():
     """The same on a long random walk (hundreds of groups of every size in one batch)."""
-    from uavspline.turns import (MAX_GROUP_TURN_DEG, MIN_CORNER_TURN_DEG, MIN_GROUP_TURN_DEG,
+    from uavspline.geometry.turns import (MAX_GROUP_TURN_DEG, MIN_CORNER_TURN_DEG, MIN_GROUP_TURN_DEG,
                                  MIN_SINGLE_TURN_DEG, _candidate_groups, _inside_misses,
                                  _single_candidates, _turn_angles)
 
@@ -814,7 +814,7 @@ def test_farthest_flat_is_the_pairwise_loop(seed, nearest, special):
     """The distances behind the inside check, against a loop over every (point, other) pair:
     equal bits, with near ties (others on a circle around a point), repeated points, tiny and
     huge coordinates and, with ``special``, infinities and NaNs."""
-    from uavspline.turns import _farthest_flat
+    from uavspline.geometry.turns import _farthest_flat
 
     rng = np.random.default_rng(seed)
     G = int(rng.integers(1, 30))
@@ -849,7 +849,7 @@ def test_farthest_flat_is_the_pairwise_loop(seed, nearest, special):
 
 def _dubins_points_loop(start, segments, radius_m, step_m):
     """dubins_points as it was: one _advance call a point."""
-    from uavspline.turns import _advance
+    from uavspline.geometry.turns import _advance
 
     x, y, th = (float(v) for v in start)
     pts = [(x, y)]
@@ -864,7 +864,7 @@ def _dubins_points_loop(start, segments, radius_m, step_m):
 @settings(max_examples=200, deadline=None)
 @given(seed=st.integers(0, 2**32 - 1), n_seg=st.integers(1, 6))
 def test_dubins_points_written_out_is_the_advance_loop(seed, n_seg):
-    from uavspline.turns import dubins_points
+    from uavspline.geometry.turns import dubins_points
 
     rng = np.random.default_rng(seed)
     rho = float(10.0 ** rng.uniform(-1, 3))
@@ -879,7 +879,7 @@ def test_dubins_points_written_out_is_the_advance_loop(seed, n_seg):
 
 def _candidate_groups_arrays(P, tau, k_max, min_corner, min_total, max_total):
     """_candidate_groups as it was (numpy arrays indexed one at a time; the sums again)."""
-    from uavspline.corner import corner_room
+    from uavspline.geometry.corner import corner_room
 
     n = len(P)
     ell = np.hypot(*np.diff(P, axis=0).T)
@@ -913,7 +913,7 @@ def _candidate_groups_arrays(P, tau, k_max, min_corner, min_total, max_total):
 @given(seed=st.integers(0, 2**32 - 1), n=st.integers(3, 300), radius=st.sampled_from([20.0, 49.4, 85.5, 150.0]),
        min_total=st.sampled_from([90.0, 120.0, 160.0]), max_total=st.sampled_from([150.0, 200.0, 300.0]))
 def test_candidate_groups_on_lists_is_the_array_loop(seed, n, radius, min_total, max_total):
-    from uavspline.turns import _candidate_groups, _turn_angles
+    from uavspline.geometry.turns import _candidate_groups, _turn_angles
 
     P = _odd_polygon(np.random.default_rng(seed), n)
     tau = _turn_angles(P)

@@ -92,7 +92,7 @@ def test_vectorised_checks_agree_with_the_item_loop(monkeypatch):
     problem the first one is reported, as the loop does."""
     import random
 
-    import uavspline.validate as V
+    import uavspline.mission.validate as V
 
     rng = random.Random(7)
     for trial in range(300):

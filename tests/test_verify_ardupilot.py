@@ -7,8 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from uavspline.mission import Mission
-from uavspline.transfer import compare_missions, item_from_msg
+from uavspline.mission.model import Mission
+from uavspline.mavlink.transfer import compare_missions, item_from_msg
 
 TLOG = Path(__file__).resolve().parents[1] / "sitl_logs" / "protocol-exchanges.tlog"
 
@@ -62,7 +62,7 @@ def test_a_real_change_is_still_caught_with_the_ardupilot_rules(exchange2):
 def test_ardupilot_keeps_no_frame_for_items_without_a_location():
     # ArduPlane SITL reads a RETURN_TO_LAUNCH sent in frame 3 back in frame 0 (it stores no
     # Location for it); a position item's frame is its Location's and is still compared
-    from uavspline.mission import MissionItem
+    from uavspline.mission.model import MissionItem
 
     home = MissionItem(seq=0, command=16, frame=0, lat_deg=-35.36, lon_deg=149.16, alt_m=584.0)
     wp = MissionItem(seq=1, command=16, frame=3, lat_deg=-35.35, lon_deg=149.16, alt_m=80.0)

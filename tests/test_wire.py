@@ -1,4 +1,4 @@
-"""uavspline.wire against pymavlink as the oracle: the frames it writes are byte-identical to
+"""uavspline.mavlink.wire against pymavlink as the oracle: the frames it writes are byte-identical to
 pymavlink's, the messages it decodes equal pymavlink's decode, and everything it must not
 handle (bad CRC, signed, MAVLink 1, several frames per datagram, other messages) is left to
 pymavlink — also through a real UDP Link."""
@@ -18,8 +18,8 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 from pymavlink.dialects.v10 import ardupilotmega as v10  # noqa: E402
 
-from uavspline.link import Link, VehicleState, open_connection  # noqa: E402
-from uavspline.wire import MISSION_MESSAGES, FrameReader, FrameWriter  # noqa: E402
+from uavspline.mavlink.link import Link, VehicleState, open_connection  # noqa: E402
+from uavspline.mavlink.wire import MISSION_MESSAGES, FrameReader, FrameWriter  # noqa: E402
 
 D = mavutil.mavlink
 
@@ -148,7 +148,7 @@ def test_frames_for_pymavlink_are_left_to_it():
 
 def test_unknown_extension_bytes_are_kept_in_the_buffer():
     """A MISSION_ACK longer than this dialect's (MAVLink 2 opaque_id): fields decoded, raw kept."""
-    from uavspline.transfer import opaque_id_of
+    from uavspline.mavlink.transfer import opaque_id_of
 
     spec = D.MAVLink_mission_ack_message
     payload = struct.pack("<BBBB", 255, 190, 0, 0) + struct.pack("<I", 0xDEADBEEF)
@@ -204,7 +204,7 @@ def test_udp_link_receives_mixed_datagrams_in_order():
 
 
 def _free_port() -> int:
-    from uavspline.sim import free_udp_port
+    from uavspline.mavlink.sim import free_udp_port
 
     return free_udp_port()
 
@@ -213,8 +213,8 @@ def test_a_signing_link_sends_through_pymavlink():
     """With signing on, the transfer's senders fall back to pymavlink: frames carry valid signatures."""
     from types import SimpleNamespace
 
-    from uavspline.mission import MissionItem
-    from uavspline.transfer import _item_sender, _request_sender
+    from uavspline.mission.model import MissionItem
+    from uavspline.mavlink.transfer import _item_sender, _request_sender
 
     key = bytes(range(32))
     cap = Capture()
@@ -248,8 +248,8 @@ def test_item_payloads_of_the_transfer_match_pymavlink():
     """The upload's packed items (tuple_packer + _wire_tuple) equal pymavlink's frames."""
     from types import SimpleNamespace
 
-    from uavspline.mission import MissionItem
-    from uavspline.transfer import _item_sender, item_to_wire
+    from uavspline.mission.model import MissionItem
+    from uavspline.mavlink.transfer import _item_sender, item_to_wire
 
     items = (MissionItem(seq=9, command=16, frame=3, param1=1.5, param4=float("nan"), lat_deg=-35.123456789,
                          lon_deg=149.98765432, alt_m=584.09),
@@ -267,7 +267,7 @@ def test_transfer_control_messages_match_pymavlink():
     """The transfer's MISSION_COUNT / CLEAR_ALL / REQUEST_LIST / ACK frames equal pymavlink's."""
     from types import SimpleNamespace
 
-    from uavspline.transfer import _Control
+    from uavspline.mavlink.transfer import _Control
 
     pm, pa, fm, fb = twins((200, 190))
     fast = _Control(SimpleNamespace(mav=fm), 7, 1)
@@ -317,7 +317,7 @@ def test_cached_control_messages_follow_a_change_of_signing():
 
     from pymavlink.dialects.v20 import common as mavlink2
 
-    from uavspline.transfer import _control_for
+    from uavspline.mavlink.transfer import _control_for
 
     buf = io.BytesIO()
     mav = mavlink2.MAVLink(buf, srcSystem=255, srcComponent=190)
@@ -391,7 +391,7 @@ def test_upload_receiver_takes_the_same_messages_in_the_same_order_as_recv_match
     a real socket: a datagram of several frames, MAVLink 1, a bad CRC, another vehicle's
     request, one for another ground station, a fence request — the same messages come out, in
     order, as through recv_match and _Rx.get, and the heartbeat still updates the state."""
-    from uavspline.transfer import _UP_TYPES, _Rx, _up_value
+    from uavspline.mavlink.transfer import _UP_TYPES, _Rx, _up_value
 
     enc = D.MAVLink(None, srcSystem=1, srcComponent=1)
     other = D.MAVLink(None, srcSystem=2, srcComponent=1)
@@ -493,7 +493,7 @@ def test_upload_item_frames_equal_pymavlink_for_any_item(items):
     frames (x/y scaled 1e4), NaN and float32 extremes, every frame byte-identical."""
     from types import SimpleNamespace
 
-    from uavspline.transfer import _item_sender, item_to_wire
+    from uavspline.mavlink.transfer import _item_sender, item_to_wire
 
     items = tuple(items)
     pm, pa, fm, fb = twins()

@@ -1,4 +1,4 @@
-"""The vehicle-limit arguments shared by every command that needs :class:`~uavspline.limits.Limits`.
+"""The vehicle-limit arguments shared by every command that needs :class:`~uavspline.mission.limits.Limits`.
 
 ``add_limits_arguments(parser)`` adds ``--params --airspeed --wind --roll-limit --min-turn-radius
 --vert-accel --climb-max --sink-max --navl1-period --navl1-damping --no-lead``;
@@ -7,11 +7,11 @@ parameter file, else ArduPlane's default (``Limits.sources`` records which).
 
 The flag names are the CLI's one vocabulary for a limit, shared with ``fly`` and ``logcheck``;
 :data:`PARAMS` gives the autopilot parameters beside each in every help (the same names
-:data:`uavspline.limits.PARAM_NAMES` reads; a test keeps the two in step). Kept as text here, not
+:data:`uavspline.mission.limits.PARAM_NAMES` reads; a test keeps the two in step). Kept as text here, not
 imported from ``limits``, so that building the parser loads no numpy.
 
-``--airframe FILE`` (how the airframe really turns, :mod:`uavspline.airframe`): the Limits are
-planned for it, else for :data:`uavspline.airframe.DEFAULT_AIRFRAME`.
+``--airframe FILE`` (how the airframe really turns, :mod:`uavspline.flight.airframe`): the Limits are
+planned for it, else for :data:`uavspline.flight.airframe.DEFAULT_AIRFRAME`.
 """
 from __future__ import annotations
 
@@ -100,7 +100,7 @@ def add_limits_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def limits_from_args(args: argparse.Namespace):
-    """The :class:`~uavspline.limits.Limits` the arguments describe.
+    """The :class:`~uavspline.mission.limits.Limits` the arguments describe.
 
     Raises
     ------
@@ -109,7 +109,7 @@ def limits_from_args(args: argparse.Namespace):
     ParamFormatError
         A malformed parameter file.
     """
-    from uavspline.limits import Limits, read_param_file
+    from uavspline.mission.limits import Limits, read_param_file
 
     params = read_param_file(args.params) if getattr(args, "params", None) else {}
     return Limits.from_params(params, **limit_overrides(args)).with_airframe(airframe_from_args(args))
@@ -121,14 +121,14 @@ def limit_overrides(args: argparse.Namespace) -> dict:
 
 
 def airframe_from_args(args: argparse.Namespace):
-    """The :class:`~uavspline.airframe.Airframe` of ``--airframe FILE``, else the default one.
+    """The :class:`~uavspline.flight.airframe.Airframe` of ``--airframe FILE``, else the default one.
 
     Raises
     ------
     AirframeFileError
         A malformed airframe file.
     """
-    from uavspline.airframe import DEFAULT_AIRFRAME, read_airframe
+    from uavspline.flight.airframe import DEFAULT_AIRFRAME, read_airframe
 
     path = getattr(args, "airframe", None)
     return read_airframe(path) if path else DEFAULT_AIRFRAME

@@ -46,7 +46,7 @@ def progress_factory(args):
 
 
 def transfer_config(args, is_sim: bool):
-    from uavspline.transfer import TransferConfig
+    from uavspline.mavlink.transfer import TransferConfig
 
     base = TransferConfig.fast() if is_sim else TransferConfig()
     timeout = args.timeout if args.timeout is not None else base.reply_timeout_s
@@ -60,7 +60,7 @@ def bundled_sim_mission():
     From the repository's ``missions/`` in a checkout, else the copy shipped inside the package
     (``uavspline/data/``), so a plain (non-editable) install has it too.
     """
-    from uavspline.formats import read_mission
+    from uavspline.mission.formats import read_mission
 
     pkg = Path(__file__).resolve().parents[1]
     for here in (pkg.parent / "missions", pkg / "data"):
@@ -73,14 +73,14 @@ def bundled_sim_mission():
 @contextmanager
 def open_link(args, sim_mission=None, sim_mission_name: str | None = None):
     """Yield ``(link, transfer_config)``; with ``--connect sim`` run the simulator meanwhile."""
-    from uavspline.link import connect
+    from uavspline.mavlink.link import connect
 
     log = log_for(args)
     sim = None
     url = args.connect
     is_sim = url == "sim"
     if is_sim:
-        from uavspline.sim import SimVehicle
+        from uavspline.mavlink.sim import SimVehicle
 
         if sim_mission is None:
             sim_mission, sim_mission_name = bundled_sim_mission()

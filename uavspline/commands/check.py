@@ -32,8 +32,8 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from uavspline.feasibility import check_mission
-    from uavspline.formats import read_mission
+    from uavspline.mission.feasibility import check_mission
+    from uavspline.mission.formats import read_mission
 
     mission = read_mission(args.input)
     limits = limits_from_args(args)
@@ -68,7 +68,7 @@ def run(args: argparse.Namespace) -> int:
 def smoothed_fidelity(mission, limits):
     """(FidelityReport or None, reason or None) of ``mission`` smoothed with ``smooth``'s defaults."""
     from uavspline.errors import InfeasibleError
-    from uavspline.pipeline import smooth_mission
+    from uavspline.mission.pipeline import smooth_mission
 
     try:
         return smooth_mission(mission, limits).fidelity, None

@@ -31,8 +31,8 @@ def register(subparsers) -> None:
 def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from uavspline.formats import read_mission, write_mission
-    from uavspline.formats.wpl import write_wpl
+    from uavspline.mission.formats import read_mission, write_mission
+    from uavspline.mission.formats.wpl import write_wpl
 
     mission = read_mission(args.input)
     if args.no_comments and Path(args.output).suffix.lower() in (".waypoints", ".txt"):

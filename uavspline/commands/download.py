@@ -24,9 +24,9 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from uavspline.formats import write_mission
-    from uavspline.safeupload import write_backup
-    from uavspline.transfer import download_mission
+    from uavspline.mission.formats import write_mission
+    from uavspline.mavlink.safeupload import write_backup
+    from uavspline.mavlink.transfer import download_mission
 
     log = log_for(args)
     with open_link(args) as (link, cfg):

@@ -71,10 +71,10 @@ def register(subparsers) -> None:
 
 def run(args) -> int:
     from uavspline.commands.logcheck import check_thresholds, format_score, write_json
-    from uavspline.flysim import (SITL_FIT_NOTE, SITL_PLANE_SPEED_RATIO, SITL_PLANE_TURN_EFFICIENCY,
+    from uavspline.flight.flysim import (SITL_FIT_NOTE, SITL_PLANE_SPEED_RATIO, SITL_PLANE_TURN_EFFICIENCY,
                                   FlyParams, fly)
-    from uavspline.formats import read_mission
-    from uavspline.score import score_flight
+    from uavspline.mission.formats import read_mission
+    from uavspline.flight.score import score_flight
 
     mission = read_mission(args.mission)
     eff = args.turn_efficiency
@@ -84,7 +84,7 @@ def run(args) -> int:
     to = math.radians(args.wind_from + 180.0)
     base = {}
     if args.params:
-        from uavspline.limits import read_param_file
+        from uavspline.mission.limits import read_param_file
 
         base = FlyParams.from_autopilot(read_param_file(args.params)).__dict__
     explicit = {"airspeed_m_s": args.airspeed, "roll_limit_deg": args.roll_limit,
@@ -110,7 +110,7 @@ def run(args) -> int:
                                  "ended": flight.ended, **score.to_dict(),
                                  "failures": fails, "passed": not fails})
     if args.plot:
-        from uavspline.logplot import plot_flight
+        from uavspline.flight.logplot import plot_flight
 
         original = read_mission(args.original) if args.original else None
         plot_flight(score, args.plot, title=f"{name} flown by the model", original=original,

@@ -45,7 +45,7 @@ def register(subparsers) -> None:
 def run(args) -> int:
     from dataclasses import replace
 
-    from uavspline.airframe import DEFAULT_AIRFRAME, PLAN_BANK_FRACTION, fit_airframe, write_airframe
+    from uavspline.flight.airframe import DEFAULT_AIRFRAME, PLAN_BANK_FRACTION, fit_airframe, write_airframe
     from uavspline.errors import InputError
 
     frac = PLAN_BANK_FRACTION if args.plan_bank_fraction is None else args.plan_bank_fraction

@@ -1,7 +1,7 @@
 """``uavspline logcheck FLIGHT.tlog``: score a flight log; exit 1 when a threshold is exceeded.
 
 Every AUTO segment is scored against the mission the vehicle held while flying it
-(:func:`uavspline.score.score_log`); exit 23 (one line) when the log holds nothing to score.
+(:func:`uavspline.flight.score.score_log`); exit 23 (one line) when the log holds nothing to score.
 """
 from __future__ import annotations
 
@@ -168,9 +168,9 @@ def format_fidelity(seg_score) -> list[str]:
 
 
 def run(args) -> int:
-    from uavspline.formats import read_mission
-    from uavspline.logs import read_log
-    from uavspline.score import score_log
+    from uavspline.mission.formats import read_mission
+    from uavspline.mavlink.logs import read_log
+    from uavspline.flight.score import score_log
 
     log = read_log(args.log)
     if not log.report.clean:
@@ -209,7 +209,7 @@ def run(args) -> int:
                 "failures": fails, "passed": not fails}
         write_json(args.report, data)
     if args.plot:
-        from uavspline.logplot import plot_flight
+        from uavspline.flight.logplot import plot_flight
 
         best = max((s for s in scores if s.score is not None), key=lambda s: s.score.samples)
         title = name + (f", AUTO segment {best.segment.index}" if best.segment.from_modes else "")

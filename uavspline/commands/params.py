@@ -24,8 +24,8 @@ def register(subparsers) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from uavspline.errors import InputError
-    from uavspline.limits import Limits
-    from uavspline.params import read_params
+    from uavspline.mission.limits import Limits
+    from uavspline.mavlink.params import read_params
 
     with open_link(args) as (link, cfg):
         res = read_params(link, timeout_s=max(0.5, cfg.reply_timeout_s), retries=2)

@@ -83,11 +83,11 @@ def smooth_step(mission, limits, args, max_items, geofence=None):
 
 
 def vehicle_fence(link, cfg, log):
-    """The vehicle's fence (:func:`uavspline.transfer.download_fence`), an empty one when it
+    """The vehicle's fence (:func:`uavspline.mavlink.transfer.download_fence`), an empty one when it
     serves none; a vehicle that cannot be asked leaves the path unchecked, said in one line."""
     from uavspline.errors import TransferError
-    from uavspline.fence import Geofence
-    from uavspline.transfer import download_fence
+    from uavspline.mission.fence import Geofence
+    from uavspline.mavlink.transfer import download_fence
 
     try:
         fence = download_fence(link, cfg)
@@ -102,12 +102,12 @@ def vehicle_fence(link, cfg, log):
 def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from uavspline.formats import write_mission
+    from uavspline.mission.formats import write_mission
     from uavspline.commands.smooth import summary_lines
-    from uavspline.limits import Limits, read_param_file
-    from uavspline.params import read_params
-    from uavspline.precision import mission_to_vehicle_precision
-    from uavspline.safeupload import (
+    from uavspline.mission.limits import Limits, read_param_file
+    from uavspline.mavlink.params import read_params
+    from uavspline.mission.precision import mission_to_vehicle_precision
+    from uavspline.mavlink.safeupload import (
         check_not_flying_auto,
         default_backup_path,
         raise_for_outcome,

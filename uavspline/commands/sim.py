@@ -40,9 +40,9 @@ def _mavsdk_url(url: str) -> tuple[str, str, int]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from uavspline.formats import read_mission
-    from uavspline.limits import read_param_file
-    from uavspline.sim import DEFAULT_PARAMS, SimVehicle
+    from uavspline.mission.formats import read_mission
+    from uavspline.mission.limits import read_param_file
+    from uavspline.mavlink.sim import DEFAULT_PARAMS, SimVehicle
 
     mission = read_mission(args.mission) if args.mission else None
     if mission is None:

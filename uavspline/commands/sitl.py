@@ -1,7 +1,7 @@
 """``uavspline sitl MISSION``: fly a mission in real ArduPlane SITL and score the flight.
 
-Thin: parses the arguments and calls :mod:`uavspline.sitlflights` (which uses
-:mod:`uavspline.sitl`, the harness).
+Thin: parses the arguments and calls :mod:`uavspline.flight.sitlflights` (which uses
+:mod:`uavspline.flight.sitl`, the harness).
 """
 from __future__ import annotations
 
@@ -84,11 +84,11 @@ def run(args) -> int:
 
     from uavspline.commands._link import log_for
     from uavspline.commands.logcheck import write_json
-    from uavspline.formats import read_mission
-    from uavspline.limits import read_param_file
+    from uavspline.mission.formats import read_mission
+    from uavspline.mission.limits import read_param_file
     from uavspline.progress import Progress
-    from uavspline.sitl import find_binary
-    from uavspline.sitlflights import (
+    from uavspline.flight.sitl import find_binary
+    from uavspline.flight.sitlflights import (
         FlightOptions,
         check_flight_ends,
         comparison_lines,

@@ -165,7 +165,7 @@ def summary_lines(result) -> list[str]:
                        + ", ".join(f"{t['first_seq']}-{t['last_seq']}" for t in turned)
                        + f"), planned radius {max(t['radius_m'] for t in turned):.0f} m; the path leaves "
                        f"the waypoints' hull by up to {rep['outside_excursion_max_m']:.0f} m (--turns inside: never)")
-        from uavspline.pipeline import cut_across
+        from uavspline.mission.pipeline import cut_across
 
         cut = cut_across(rep)
         if cut is not None:
@@ -195,9 +195,9 @@ def fidelity_lines(fid, prefix: str = "fidelity") -> list[str]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from uavspline.formats import read_mission, write_mission
-    from uavspline.formats._io import atomic_write_text
-    from uavspline.pipeline import smooth_mission
+    from uavspline.mission.formats import read_mission, write_mission
+    from uavspline.mission.formats._io import atomic_write_text
+    from uavspline.mission.pipeline import smooth_mission
 
     _check_output_paths(args)
     mission = read_mission(args.input)
@@ -210,7 +210,7 @@ def run(args: argparse.Namespace) -> int:
     # everything that can fail is computed before the first file is written
     png = None
     if args.plot:
-        from uavspline.plot import render_smoothing_png
+        from uavspline.mission.plot import render_smoothing_png
         png = render_smoothing_png(result, title=os.path.basename(args.input))
     report_text = None
     if args.report:
@@ -221,10 +221,10 @@ def run(args: argparse.Namespace) -> int:
 
     ext = Path(args.output).suffix.lower()
     if ext == ".kml":
-        from uavspline.formats.kml import write_kml
+        from uavspline.mission.formats.kml import write_kml
         write_kml(result.original, args.output, smoothed_path=_smoothed_geodetic(result), dense_waypoints=result.mission)
     elif ext == ".geojson":
-        from uavspline.formats.geojson import write_geojson
+        from uavspline.mission.formats.geojson import write_geojson
         write_geojson(result.original, args.output, smoothed_path=_smoothed_geodetic(result),
                       dense_waypoints=result.mission)
     else:

@@ -47,8 +47,8 @@ def register(subparsers) -> None:
 def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from uavspline.formats import read_mission
-    from uavspline.safeupload import default_backup_path, raise_for_outcome, safe_upload
+    from uavspline.mission.formats import read_mission
+    from uavspline.mavlink.safeupload import default_backup_path, raise_for_outcome, safe_upload
 
     mission = read_mission(args.mission)  # bad file: error before touching the link
     backup = args.backup or default_backup_path(Path(args.mission).resolve().parent)

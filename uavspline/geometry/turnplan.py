@@ -1,0 +1,545 @@
+"""Turns chosen for fidelity: a run's drawn legs planned as straights and arcs of one radius.
+
+Each corner of a run gets the turn that keeps closest to what was drawn, then the whole run is
+one G1 path of straights along the drawn legs and arcs of the planning radius ``R``
+(:class:`uavspline.geometry.arcs.PlannedPath`), on which :func:`uavspline.geometry.arcs.spline_on_plan` lays the
+C2 B-spline. The kinds of turn:
+
+inside (fillet)
+    The arc of radius R tangent to both legs, where it passes the waypoint within the pass
+    distance (15 m, or the waypoint's acceptance radius param2 when smaller):
+    ``R (1 / cos(tau / 2) - 1) <= pass``, tau the turn. It takes ``R tan(tau / 2)`` of each leg.
+beyond
+    A sharper corner is flown through its waypoint along the incoming leg, then turned
+    towards the next leg at once and rejoined as early as the radius allows: an arc of
+    ``tau + beta`` and an arc of ``beta`` back the other way, tangent to each other
+    (``cos beta = cos^2(tau / 2)``); it rejoins the outgoing leg ``R (2 sin beta + sin tau)``
+    after the waypoint, having left the drawn legs by at most R. (A hairpin: beta = 90 deg,
+    a loop of one turn rejoining 2 R after the waypoint, at most 2 R out.)
+grouped (racetracks, U-turns, lane ends)
+    Corners whose turns do not fit on the leg between them (a circuit or lane spacing narrower
+    than the turn) are one turn: flown through the first waypoint along its incoming leg, then
+    the shortest Dubins path onto the line of the last corner's outgoing leg, joined a lead-in
+    (:data:`LEAD_IN_TURN_RADII`) before the last waypoint, so that leg is flown along its line
+    from its first waypoint. Survey lanes (parallel long legs joined by a short connector, the
+    two corners turning the same way by about 180 degrees in all) are always grouped this way,
+    so every lane is flown from its first to its last waypoint and the turns lie outside the
+    area.
+run ends
+    A run that must end along a direction other than its last leg's (the first waypoint after
+    a takeoff, a DO_JUMP's target: entered along the leg that follows) makes the turn onto that
+    direction before its end: the shortest Dubins path from its last leg onto the line through
+    the end, joined a lead-in before it. A run that must start along another direction (the
+    climb-out) starts with it: a straight, then the shortest Dubins path onto the first leg's
+    line, joined a lead-in before the first interior waypoint (or the run's end).
+
+Pure numpy: arrays in, arrays out, no I/O.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from uavspline.geometry.arcs import STEP_DEG, PathBuilder, PlannedPath, planning_radius_m
+from uavspline.errors import InputError
+
+__all__ = ["plan_run", "corner_kinds", "PASS_M", "LEAD_IN_TURN_RADII"]
+
+#: A drawn waypoint must be passed within this distance (m), or its param2 when smaller.
+PASS_M = 15.0
+#: Straight flown along a leg before its first waypoint after a grouped turn or an approach
+#: (turn radii): guidance coming off an arc settles on the line over about this distance.
+LEAD_IN_TURN_RADII = 1.0
+#: Straight at a run's end along its end direction, in steps of the control points
+#: (:data:`uavspline.geometry.arcs.STEP_DEG` of the planning radius).
+END_STRAIGHT_STEPS = 2.0
+#: Turns below this are straight on (rad).
+_STRAIGHT_RAD = 1e-6
+#: A lane: a leg at least this many turn radii long ...
+LANE_MIN_TURN_RADII = 4.0
+#: ... joined to the next lane by a connector at most this fraction of the shorter lane ...
+LANE_CONNECTOR_FRACTION = 0.75
+#: ... the two corners adding up to 180 degrees within this (degrees).
+LANE_TURN_TOLERANCE_DEG = 25.0
+
+FILLET, BEYOND, BEFORE = 1, 2, 3
+#: Plan runs without grouped or end turns all at once (:func:`_plan_simple`; False: corner by
+#: corner, the reference the tests compare it with).
+_VECTORISED = True
+
+
+def _unit_rows(d):
+    L = np.hypot(d[:, 0], d[:, 1])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u = np.where(L[:, None] > 0, d / np.where(L > 0, L, 1.0)[:, None], 0.0)
+    return u, L
+
+
+def corner_kinds(points, radius_m: float, pass_m):
+    """Per interior vertex: the signed turn (rad), the kind of turn, and how much of the incoming
+    and outgoing legs it takes (m), each (n,) with zeros at the ends.
+
+    ``pass_m`` (n,): the largest distance at which each waypoint may be passed (m).
+    """
+    P = np.asarray(points, dtype=float)
+    n = len(P)
+    tau = np.zeros(n)
+    kind = np.zeros(n, dtype=np.int8)
+    need_in = np.zeros(n)
+    need_out = np.zeros(n)
+    if n < 3:
+        return tau, kind, need_in, need_out
+    u, _ = _unit_rows(np.diff(P, axis=0))
+    cross = u[:-1, 0] * u[1:, 1] - u[:-1, 1] * u[1:, 0]
+    dot = np.sum(u[:-1] * u[1:], axis=1)
+    t = np.arctan2(cross, dot)
+    tau[1:-1] = t
+    a = np.abs(t)
+    R = float(radius_m)
+    half = 0.5 * a
+    with np.errstate(divide="ignore", invalid="ignore"):
+        miss = R * (1.0 / np.cos(half) - 1.0)
+    # the curve runs a little inside the planned arc (uavspline.geometry.arcs): that much less
+    inside = R * math.radians(STEP_DEG) ** 2 / 6.0 * 1.25
+    fillet = (a > _STRAIGHT_RAD) & (miss <= np.asarray(pass_m, float)[1:-1] - inside)
+    beyond = (a > _STRAIGHT_RAD) & ~fillet
+    k = np.zeros(n - 2, dtype=np.int8)
+    k[fillet] = FILLET
+    k[beyond] = BEYOND
+    kind[1:-1] = k
+    tan_half = np.tan(np.where(fillet, half, 0.0))
+    need_in[1:-1] = np.where(fillet, R * tan_half, 0.0)
+    beta = np.arccos(np.clip(np.cos(half) ** 2, -1.0, 1.0))
+    need_out[1:-1] = np.where(fillet, R * tan_half, np.where(beyond, R * (2.0 * np.sin(beta) + np.sin(a)), 0.0))
+    return tau, kind, need_in, need_out
+
+
+def _lanes(P, tau, R):
+    """Vertices i where legs i-1 and i+1 are survey lanes joined by the connector leg i (i and
+    i + 1 a pair): long parallel legs, turning the other way round by about 180 degrees over a
+    short connector, next to another such connector pointing the same way (the lanes progress
+    across the area)."""
+    n = len(P)
+    out = []
+    if n < 4:
+        return out
+    ell = np.hypot(*np.diff(P, axis=0).T)
+    tol = math.radians(LANE_TURN_TOLERANCE_DEG)
+    for i in range(1, n - 2):
+        a, c = ell[i - 1], ell[i + 1]
+        if min(a, c) < LANE_MIN_TURN_RADII * R or ell[i] > LANE_CONNECTOR_FRACTION * min(a, c):
+            continue
+        if tau[i] * tau[i + 1] <= 0 or abs(abs(tau[i] + tau[i + 1]) - math.pi) > tol:
+            continue
+        out.append(i)
+    # survey lanes progress across the area: consecutive connectors point the same way; a
+    # circuit's U-turns (out along one line, back along the other) point opposite ways
+    conn = {i: P[i + 1] - P[i] for i in out}
+    return [i for i in out if any(j in conn and float(np.dot(conn[i], conn[j])) > 0 for j in (i - 2, i + 2))]
+
+
+def _heading(v) -> float:
+    return math.atan2(v[1], v[0])
+
+
+#: Lead-ins tried for a grouped turn (fractions of :data:`LEAD_IN_TURN_RADII`), longest first.
+_LEAD_FRACTIONS = (1.0, 0.5, 0.25, 0.0)
+#: A grouped turn's cost: its length in turn radii, plus this per turn radius it leaves the
+#: drawn legs beyond two turn radii, less this per turn radius of lead-in.
+_EXCURSION_COST = 4.0
+_LEAD_BONUS = 0.5
+
+
+def _group_turn(b: PathBuilder, end, d_end, leads, R, drawn):
+    """The Dubins path from the builder's pose onto the line through ``end`` along ``d_end``,
+    joined a lead-in before ``end``: of every word and lead-in tried, the one of least cost
+    (its length, what it leaves the ``drawn`` polyline by beyond two turn radii, its lead-in)."""
+    from uavspline.geometry.turns import _words, dubins_points, dubins_shortest
+
+    h = _heading(d_end)
+    best = None
+    for li in leads:
+        q = np.asarray(end, float) - li * np.asarray(d_end, float)
+        for word in ("LSL", "RSR", "LSR", "RSL", "RLR", "LRL"):
+            try:
+                _, segs = dubins_shortest((b.p[0], b.p[1], b.h), (q[0], q[1], h), R, words=(word,))
+            except InputError:
+                continue
+            length = sum(s for _, s in segs)
+            if best is not None and length / R - _LEAD_BONUS * li / R > best[0]:
+                continue  # cannot beat the best even without excursion
+            pts = dubins_points((b.p[0], b.p[1], b.h), segs, R, 0.1 * R)
+            exc = float(_polyline_distance(pts, drawn).max())
+            cost = length / R + _EXCURSION_COST * max(0.0, exc / R - 2.0) - _LEAD_BONUS * li / R
+            if best is None or cost < best[0] - 1e-9:
+                best = (cost, q, segs)
+    b.dubins(best[2], R)
+    b.p = best[1].copy()
+    b.h = h
+
+
+#: Distances before / after a circuit's U-turn corners where its racetrack may leave and
+#: rejoin the legs (turn radii).
+_RACETRACK_STEPS = tuple(0.125 * i for i in range(0, 17))
+
+
+def _racetrack(pose_p, A, B, u_in, u_out, R, pass_m, room_in, room_out, drawn):
+    """A circuit's U-turn around its corners A, B: leave the incoming leg ``x_s`` before A,
+    the shortest Dubins path to the outgoing leg ``x_e`` after B (the same, or as close as the
+    legs allow), passing A and B within ``pass_m``. Of the candidates, the one that leaves the
+    ``drawn`` legs least (then the shortest); returns ``(x_s, segments, x_e)``, or None when no
+    candidate passes both corners close enough."""
+    from uavspline.geometry.turns import dubins_points, dubins_shortest
+
+    best = None
+    h_in, h_out = _heading(u_in), _heading(u_out)
+    for x in _RACETRACK_STEPS:
+        x_s = min(x * R, room_in)
+        x_e = min(x * R, room_out)
+        if x_e < 0:
+            continue
+        p = A - x_s * u_in
+        q = B + x_e * u_out
+        _, segs = dubins_shortest((p[0], p[1], h_in), (q[0], q[1], h_out), R)
+        pts = dubins_points((p[0], p[1], h_in), segs, R, 0.05 * R)
+        miss = max(float(np.min(np.hypot(*(pts - A).T))), float(np.min(np.hypot(*(pts - B).T))))
+        if miss > pass_m:
+            continue
+        exc = float(_polyline_distance(pts, drawn).max())
+        length = sum(s for _, s in segs) - x_s - x_e
+        key = (max(exc, 0.0) / R + 0.25 * length / R)
+        if best is None or key < best[0]:
+            best = (key, (x_s, segs, x_e))
+    return None if best is None else best[1]
+
+
+def _polyline_distance(Q, P):
+    """Distance from each point of Q (k, 2) to the polyline P (m, 2)."""
+    best = np.full(len(Q), np.inf)
+    for a, c in zip(P[:-1], P[1:]):
+        ab = c - a
+        L2 = float(ab @ ab)
+        t = np.clip(((Q - a) @ ab) / L2, 0.0, 1.0) if L2 > 0 else np.zeros(len(Q))
+        d = Q - a - t[:, None] * ab
+        best = np.minimum(best, np.hypot(d[:, 0], d[:, 1]))
+    return best
+
+
+def _dubins_onto(b: PathBuilder, target, heading, R):
+    """The shortest Dubins path from the builder's pose to ``target`` along ``heading``."""
+    from uavspline.geometry.turns import dubins_shortest
+
+    _, segs = dubins_shortest((b.p[0], b.p[1], b.h), (target[0], target[1], heading), R)
+    b.dubins(segs, R)
+    # the end pose exactly (rounding of the arcs)
+    b.p = np.asarray(target, dtype=float).copy()
+    b.h = heading
+
+
+_SEARCH_POINTS = 13
+
+
+def _turn(d_in, d_out) -> float:
+    """Signed turn (rad, left positive) from direction ``d_in`` to ``d_out``."""
+    return math.atan2(d_in[0] * d_out[1] - d_in[1] * d_out[0], d_in[0] * d_out[0] + d_in[1] * d_out[1])
+
+
+def _beyond_geometry(d_in, d_out, R):
+    """(turn, beta, rejoin distance) of a beyond turn from ``d_in`` onto ``d_out``."""
+    tau = _turn(d_in, d_out)
+    a = abs(tau)
+    beta = math.acos(min(1.0, math.cos(0.5 * a) ** 2))
+    return tau, beta, R * (2.0 * math.sin(beta) + math.sin(a))
+
+
+def _beyond(b: PathBuilder, at, d_in, d_out, R, line_point):
+    """Through ``at`` along ``d_in``, an arc of ``tau + beta`` towards the turn and one of
+    ``beta`` back, onto the line through ``line_point`` along ``d_out`` (module docstring)."""
+    b.straight_to(at)
+    tau, beta, rejoin = _beyond_geometry(d_in, d_out, R)
+    sgn = 1.0 if tau > 0 else -1.0
+    b.arc(sgn * (abs(tau) + beta), R)
+    b.arc(-sgn * beta, R)
+    # exactly on the line (the arcs' rounding); the rejoin is measured from ``at``
+    off = np.asarray(at, float) - np.asarray(line_point, float)
+    along = float(np.dot(off, d_out))
+    b.p = np.asarray(line_point, float) + (along + rejoin) * np.asarray(d_out, float)
+    b.h = _heading(d_out)
+
+
+def _before(b: PathBuilder, end, d_in, d_out, R):
+    """A beyond turn flown backwards: along ``d_in`` up to the rejoin distance before ``end``,
+    then arcs of ``beta`` away from the turn and ``tau + beta`` towards it, arriving at ``end``
+    along ``d_out``."""
+    tau, beta, rejoin = _beyond_geometry(d_in, d_out, R)
+    sgn = 1.0 if tau > 0 else -1.0
+    b.straight_to(np.asarray(end, float) - rejoin * np.asarray(d_in, float))
+    b.arc(-sgn * beta, R)
+    b.arc(sgn * (abs(tau) + beta), R)
+    b.p = np.asarray(end, float).copy()
+    b.h = _heading(d_out)
+
+
+def _plan_simple(P, u, tau, kind, need_in, need_out, R) -> PlannedPath:
+    """:func:`plan_run` of a run without grouped turns or end turns, all at once: straights
+    between the corners' turns, each corner's arcs in closed form (the same pieces the builder
+    makes one corner at a time)."""
+    n = len(P)
+    k = np.arange(1, n - 1)
+    kk = kind[k]
+    on = kk > 0
+    k, kk = k[on], kk[on]
+    t = tau[k]
+    a = np.abs(t)
+    sgn = np.where(t > 0, 1.0, -1.0)
+    beta = np.arccos(np.clip(np.cos(0.5 * a) ** 2, -1.0, 1.0))
+    u_in, u_out = u[k - 1], u[k]
+    entry = P[k] - need_in[k][:, None] * u_in
+    exit_ = P[k] + need_out[k][:, None] * u_out
+    # the arcs of each corner: fillet tau; beyond tau + beta then -beta; before -beta then tau + beta
+    sw1 = np.where(kk == FILLET, t, np.where(kk == BEYOND, sgn * (a + beta), -sgn * beta))
+    sw2 = np.where(kk == FILLET, 0.0, np.where(kk == BEYOND, -sgn * beta, sgn * (a + beta)))
+    h_in = np.arctan2(u_in[:, 1], u_in[:, 0])
+
+    def arc_rows(start, h, sw):
+        s = np.where(sw > 0, 1.0, -1.0)
+        c = start + (s * R)[:, None] * np.column_stack([-np.sin(h), np.cos(h)])
+        a0 = np.arctan2(start[:, 1] - c[:, 1], start[:, 0] - c[:, 0])
+        end = c + R * np.column_stack([np.cos(a0 + sw), np.sin(a0 + sw)])
+        rows = np.column_stack([np.ones(len(sw)), np.abs(sw) * R, start, c, np.full(len(sw), R), sw])
+        return rows, end, h + sw
+
+    arc1, end1, h1 = arc_rows(entry, h_in, sw1)
+    arc2, _, _ = arc_rows(end1, h1, sw2)
+    # straights: from the run start or the last corner's exit to each corner's entry, then on
+    # from the last exit to the run's end
+    s_from = np.vstack([P[:1], exit_])
+    s_to = np.vstack([entry, P[-1:]])
+    d = s_to - s_from
+    L = np.hypot(d[:, 0], d[:, 1])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        dirs = np.where(L[:, None] > 0, d / np.where(L > 0, L, 1.0)[:, None], 0.0)
+    straights = np.column_stack([np.zeros(len(L)), L, s_from, dirs, np.zeros((len(L), 2))])
+    m = len(k)
+    rows = np.empty((3 * m + 1, 8))
+    rows[0:3 * m + 1:3] = straights
+    rows[1:3 * m:3] = arc1
+    rows[2:3 * m:3] = arc2
+    keep = rows[:, 1] > 1e-9
+    rows_kept = rows[keep]
+    # each node's place: the corner's arc middle (fillet), its waypoint (beyond), the end of
+    # its arcs (before); a node with no turn lies on its straight
+    cum = np.concatenate([[0.0], np.cumsum(np.where(keep, rows[:, 1], 0.0))])
+    node_s = np.zeros(n)
+    corner_start = cum[1:3 * m:3]  # s where each corner's first arc starts
+    node_s[k] = np.where(kk == FILLET, corner_start + 0.5 * arc1[:, 1],
+                         np.where(kk == BEYOND, corner_start, corner_start + arc1[:, 1] + arc2[:, 1]))
+    # straight-on nodes: along their straight from its start
+    flat = np.flatnonzero(kind[1:-1] == 0) + 1
+    if flat.size:
+        # the straight holding node f starts at the exit of the last corner before it
+        before = np.searchsorted(k, flat) - 1
+        s0 = np.where(before >= 0, cum[np.maximum(3 * before + 3, 0)], 0.0)
+        starts = np.vstack([P[:1], exit_])  # the straights' starts: the run start, each exit
+        p0 = starts[before + 1]
+        node_s[flat] = s0 + np.hypot(*(P[flat] - p0).T)
+    node_s[-1] = cum[-1]
+    return PlannedPath(P[0].copy(), rows_kept, np.maximum.accumulate(node_s), True)
+
+
+def plan_run(points, k_max_1_m: float, *, start_tangent=None, end_tangent=None, pass_m=None,
+             start_straight_m: float = 0.0, radius_m: float | None = None) -> PlannedPath:
+    """The fidelity plan of one run (module docstring).
+
+    Parameters
+    ----------
+    points : array_like (n, 2)
+        The run's nodes, local east/north metres (consecutive nodes distinct).
+    k_max_1_m : float
+        Curvature bound (1/m); the plan's radius is :func:`uavspline.geometry.arcs.planning_radius_m`.
+    start_tangent, end_tangent : array_like (2,), optional
+        Directions the path must have at its first / last node (default: along the first /
+        last leg).
+    pass_m : array_like (n,), optional
+        Largest distance at which each node may be passed (default :data:`PASS_M`).
+    start_straight_m : float
+        Straight flown along ``start_tangent`` first (a takeoff's climb-out).
+    radius_m : float, optional
+        Planning radius (default from ``k_max_1_m``).
+
+    Returns
+    -------
+    PlannedPath
+        With ``node_s_m``: the distance along the path of each node's closest point.
+    """
+    P = np.asarray(points, dtype=float)
+    if P.ndim != 2 or P.shape[1] != 2 or len(P) < 2:
+        raise InputError(f"points must have shape (n >= 2, 2), got {P.shape}")
+    n = len(P)
+    R = float(radius_m) if radius_m is not None else planning_radius_m(k_max_1_m)
+    lead = LEAD_IN_TURN_RADII * R
+    pm = np.full(n, PASS_M) if pass_m is None else np.minimum(np.asarray(pass_m, float), PASS_M)
+    d = np.diff(P, axis=0)
+    u, ell = _unit_rows(d)
+    if not np.all(ell > 0):
+        raise InputError("plan_run: consecutive nodes must be distinct")
+    tau, kind, need_in, need_out = corner_kinds(P, R, pm)
+    if start_straight_m > 0 and n >= 3 and kind[1] == FILLET and start_straight_m > ell[0] - need_in[1]:
+        # the climb-out runs past where the first corner's fillet would start: that corner is
+        # passed and turned beyond instead, the climb-out ending at its waypoint at the latest
+        kind[1] = BEYOND
+        need_in[1] = 0.0
+        _, beta1, need_out[1] = _beyond_geometry(u[0], u[1], R)
+    if start_straight_m > 0 and n >= 3:
+        start_straight_m = min(start_straight_m, ell[0] - need_in[1])
+    h0 = u[0] if start_tangent is None else np.asarray(start_tangent, float) / float(np.hypot(*start_tangent))
+    h1 = u[-1] if end_tangent is None else np.asarray(end_tangent, float) / float(np.hypot(*end_tangent))
+    start_turn = float(np.dot(h0, u[0])) < math.cos(math.radians(1.0))
+    end_turn = float(np.dot(h1, u[-1])) < math.cos(math.radians(1.0))
+
+    # groups: corners whose turns do not fit the leg between them, and survey lane ends
+    join = np.zeros(max(n - 1, 0), dtype=bool)  # leg i joins vertex i and i+1 into one group
+    lane_joins = []
+    inside_m = R * math.radians(STEP_DEG) ** 2 / 6.0 * 1.25
+    lane_set = set()
+    if n >= 4:
+        lanes = _lanes(P, tau, R)
+        lane_set = set(lanes)
+        for i in lanes:
+            # a lane end: the next lane is entered along its line from its first waypoint,
+            # the turn onto it made before that waypoint (a beyond turn flown backwards) where
+            # the connector holds both turns, else one grouped turn
+            _, _, before = _beyond_geometry(u[i], u[i + 1], R)
+            if need_out[i] + before <= ell[i]:
+                kind[i + 1] = BEFORE
+                need_in[i + 1] = before
+                need_out[i + 1] = 0.0
+            else:
+                lane_joins.append(i)
+        inner = np.arange(1, n - 2)
+        join[inner] = need_out[inner] + need_in[inner + 1] > ell[inner] * (1.0 - 1e-9)
+        join[lane_joins] = True
+    # a turn that does not fit its leg next to a run end is grouped with the end
+    # a run's curve starts and ends on a straight of two steps of its control points along its
+    # end directions (the B-spline's end tangent is its first / last chord)
+    end_straight = END_STRAIGHT_STEPS * R * math.radians(STEP_DEG)
+    start_need = _beyond_geometry(h0, u[0], R)[2] + 2.0 * end_straight if start_turn and start_straight_m <= 0 else 0.0
+    end_need = _beyond_geometry(u[-1], h1, R)[2] + 2.0 * end_straight if end_turn else 0.0
+    if n >= 3:
+        if need_in[1] + start_need > ell[0] * (1.0 - 1e-9) or (start_turn and start_straight_m > 0):
+            join[0] = True
+        if need_out[n - 2] + end_need > ell[-1] * (1.0 - 1e-9):
+            join[n - 2] = True
+    if n == 2 and (start_need + end_need + start_straight_m > ell[0] * (1.0 - 1e-9)
+                   or (start_turn and start_straight_m > 0)):
+        join[0] = True
+
+    if _VECTORISED and not start_turn and not end_turn and start_straight_m <= 0 and not join.any():
+        return _plan_simple(P, u, tau, kind, need_in, need_out, R)
+    b = PathBuilder(P[0], _heading(h0))
+    node_s = np.zeros(n)
+    ranges = {}  # node -> (s from, s to) to look for its closest point in
+    if start_straight_m > 0 or start_turn:
+        b.straight(max(start_straight_m, end_straight if start_turn else 0.0))
+    if start_turn and not join[0]:
+        # from the start direction onto the first leg, rejoined where a beyond turn would
+        # (two steps later: the curve starts on a straight along the start direction)
+        _dubins_onto(b, P[0] + start_need * u[0], _heading(u[0]), R)
+    def group(i):
+        """The grouped turn from vertex i (passed along its incoming leg, or the run start)
+        to the vertex j where the joined legs end; returns j."""
+        j = i
+        while j < n - 1 and join[j]:
+            j += 1
+        s0 = b.s
+        if (j == i + 1 and 0 < i and j < n - 1 and i not in lane_set
+                and abs(abs(tau[i] + tau[j]) - math.pi) <= math.radians(LANE_TURN_TOLERANCE_DEG)
+                and tau[i] * tau[j] > 0):
+            # a U-turn of a circuit (not a survey lane): a racetrack around the two corners,
+            # passing each within its pass distance, where that is shorter or stays closer
+            here = float(np.dot(b.p - P[i - 1], u[i - 1]))
+            rt = _racetrack(b.p, P[i], P[j], u[i - 1], u[j], R, min(pm[i], pm[j]) - inside_m,
+                            max(0.0, ell[i - 1] - here), ell[j] - (need_in[j + 1] if j + 1 < n - 1 else end_straight),
+                            P[i - 1:j + 2])
+            if rt is not None:
+                x_s, segs, x_e = rt
+                b.straight_to(P[i] - x_s * u[i - 1])
+                b.dubins(segs, R)
+                b.p = P[j] + x_e * u[j]
+                b.h = _heading(u[j])
+                ranges[i] = ranges[j] = (s0, b.s)
+                return j
+        if i > 0:
+            b.straight_to(P[i])
+            node_s[i] = b.s
+        # a group of more than two corners (a cluster of short legs): through every waypoint,
+        # each entered along the leg that follows it
+        for m in range(i + 1, j):
+            _group_turn(b, P[m], u[m], [0.0], R, P[max(m - 1, 0):m + 2])
+            node_s[m] = b.s
+        if j > i + 1:
+            i = j - 1
+        # onto the line of leg j a lead-in before P[j], or onto the end direction
+        d_j = u[j] if j < n - 1 else h1
+        room = 0.5 * (ell[j] if j < n - 1 else ell[j - 1])
+        drawn = P[max(i - 1, 0):min(j + 2, n)]
+        leads = [f * lead for f in _LEAD_FRACTIONS if f * lead <= room] or [0.0]
+        if j == n - 1:  # the run's end: a straight along the end direction
+            leads = [max(v, min(end_straight, room)) for v in leads]
+        _group_turn(b, P[j], d_j, leads, R, drawn)
+        b.straight_to(P[j])
+        node_s[j] = b.s
+        return j
+
+    i = group(0) if join[0] else 0
+    while i < n - 1:
+        # on leg i, after vertex i, to vertex k
+        k = i + 1
+        if k == n - 1:
+            if end_turn:
+                # the turn onto the end direction made before the end: a beyond turn flown
+                # backwards, leaving the last leg as late as the radius allows
+                here = float(np.dot(b.p - P[i], u[i]))  # past a climb-out already
+                x = max(need_out[i] if i > 0 else 0.0, ell[i] - end_need, here)
+                b.straight_to(P[i] + x * u[i])
+                _dubins_onto(b, P[k] - end_straight * h1, _heading(h1), R)
+            b.straight_to(P[k])
+            node_s[k] = b.s
+            break
+        if join[k]:
+            i = group(k)
+            continue
+        if kind[k] == FILLET:
+            b.straight_to(P[k] - need_in[k] * u[i])
+            s_a = b.s
+            b.arc(tau[k], R)
+            node_s[k] = 0.5 * (s_a + b.s)
+            # exact: the tangent point on the outgoing leg
+            b.p = P[k] + need_in[k] * u[k]
+            b.h = _heading(u[k])
+        elif kind[k] == BEFORE:
+            _before(b, P[k], u[i], u[k], R)
+            node_s[k] = b.s
+        elif kind[k] == BEYOND:
+            b.straight_to(P[k])
+            node_s[k] = b.s
+            _beyond(b, P[k], u[i], u[k], R, P[k])
+        else:
+            b.straight_to(P[k])
+            node_s[k] = b.s
+        i = k
+    node_s[0] = 0.0
+    node_s[-1] = b.s
+    plan = b.build(node_s)
+    if ranges:
+        # nodes inside a grouped turn: their closest point on the planned path
+        pts = plan.sample(0.05 * R)
+        s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])
+        for m, (lo, hi) in ranges.items():
+            w = (s >= lo) & (s <= hi)
+            if w.any():
+                dd = np.hypot(*(pts[w] - P[m]).T)
+                node_s[m] = s[w][int(np.argmin(dd))]
+        plan = PlannedPath(plan.start, plan.pieces, np.maximum.accumulate(node_s), plan.g1)
+    return plan

@@ -1,0 +1,1223 @@
+"""``smooth_mission``: a mission in, a flyable dense mission out.
+
+Stages (see docs/DESIGN.md): validate → split into runs (:mod:`uavspline.mission.runs`) → local frame
+(:mod:`uavspline.mission.geo`) → per run: horizontal and vertical smoothing and the 3D path
+(:mod:`uavspline.geometry.path`) → densify under the tolerance and the item budget
+(:mod:`uavspline.geometry.densify`) → reassemble (DO items re-attached, DO_JUMP renumbered) → validate.
+
+Pure: no I/O, no printing. The CLI writes files and prints the summary.
+"""
+from __future__ import annotations
+
+import dataclasses
+import functools
+import gc
+import math
+import time
+from dataclasses import dataclass, field
+from itertools import chain
+from typing import Any, Iterable, Sequence
+
+import numpy as np
+
+from uavspline.geometry.densify import DensifyResult, densify
+from uavspline.errors import InfeasibleError, InputError
+from uavspline.mission.model import (DO_JUMP, DO_LAND_START, NAV_TAKEOFF, NAV_VTOL_LAND, NAV_VTOL_TAKEOFF,
+                               LOCAL_FRAMES, NAV_WAYPOINT, Mission, MissionItem, item_column)
+from uavspline.geometry.path import CollapsedRun, RunPath, build_run_path
+from uavspline.mission.runs import DenseRun, Run, RunSplit, jump_legs, reassemble, split_runs, with_leg_runs
+
+#: ArduPlane runs its mission update at 10 Hz and completes at most one waypoint per update;
+#: legs shorter than a few updates' worth of flight make it fall behind the mission.
+NAV_UPDATE_PERIOD_S = 0.1
+MIN_LEG_UPDATES = 3
+MIN_SPACING_FLOOR_M = 2.0
+#: Longest leg written (metres), even where the path is straight. The autopilot flies a leg as a
+#: straight line in its own flat-earth latitude/longitude approximation, which parts from the
+#: straight line of the local projection by about c²·tan(lat)/(8·R_earth): 0.1 m for a 2 km leg
+#: at 45°, growing with the square of the length.
+DEFAULT_MAX_SPACING_M = 2000.0
+#: The coarsest tolerance tried to fit ``max_items``, in turn radii: at R/2 a 90° turn already
+#: gets a single waypoint, anything coarser is no longer a curve.
+COARSEST_TOLERANCE_TURN_RADII = 0.5
+#: Shape run ends along the DO_JUMP legs: every run that meets a jump's source or target
+#: waypoint meets it along the jump leg, so the loop, the first arrival at the target and the
+#: exit after the last pass are all flown through without a corner.
+JUMP_TANGENTS = True
+#: ArduPlane stores the acceptance radius (param2) as a whole number of metres in one byte.
+ACCEPTANCE_MAX_M = 255
+#: Turn exits: the last EXIT_LEAD_WAYPOINTS dense waypoints before a straight leg complete
+#: EXIT_LEAD_L1 L1 distances early (param2), see :func:`exit_leads`.
+EXIT_LEAD_WAYPOINTS = 3
+EXIT_LEAD_L1 = 1.06
+#: The curvature that sets a dense waypoint's inward offset is read this far back along the
+#: path (uavspline.geometry.placement.place_waypoints).
+PLACEMENT_LAG_M = 0.0
+#: ... and the smallest curvature within this many acceptance radii either side is used.
+PLACEMENT_WINDOW_LEADS = 1.0
+
+
+@dataclass(frozen=True)
+class RunResult:
+    """One run of the result.
+
+    Attributes
+    ----------
+    run : Run
+        Node item indices in the *input* mission.
+    first_seq, last_seq : int
+        Input seq of the run's first and last node (its fixed ends).
+    node_seqs : tuple of int
+        Input seq of every node.
+    path : RunPath or None
+        The smoothed 3D path (None when the run was left as drawn: all nodes coincide).
+    dense : DensifyResult or None
+    dense_enu : ndarray (k, 3)
+        Dense waypoints in local east, north and altitude.
+    dense_seqs : tuple of int
+        Output seq of the dense waypoints.
+    start_seq : int or None
+        Input seq of the item whose position the curve starts at, when not the first node's:
+        the leg from a takeoff starts where the aircraft takes off (home, or where a quadplane
+        landed), not at the takeoff's own lat/lon.
+    """
+
+    run: Run
+    first_seq: int
+    last_seq: int
+    node_seqs: tuple
+    path: RunPath | None
+    dense: DensifyResult | None
+    dense_enu: np.ndarray
+    dense_seqs: tuple = ()
+    start_seq: int | None = None
+
+
+@dataclass(frozen=True)
+class SmoothMissionResult:
+    """Result of :func:`smooth_mission`.
+
+    Attributes
+    ----------
+    mission : Mission
+        The new, dense mission (validated).
+    original : Mission
+        The input mission.
+    runs : tuple of RunResult
+        Per-run curves and dense waypoints.
+    split : RunSplit
+        How the input was split (anchors, legs).
+    frame : LocalFrame or None
+        The local frame (None when the mission has no run).
+    tolerance_m : float
+        The tolerance used (may exceed the one asked for, to fit ``max_items``).
+    warnings : tuple of str
+        Climb/descent angles beyond the limits (errors under ``strict``).
+    report : dict
+        JSON-ready report (schema in the README).
+    timings_s : dict
+        Wall time per stage (for benchmarks; not part of the report).
+    """
+
+    mission: Mission
+    original: Mission
+    runs: tuple
+    split: RunSplit
+    frame: Any
+    tolerance_m: float
+    warnings: tuple
+    report: dict = field(repr=False)
+    timings_s: dict = field(default_factory=dict, repr=False, compare=False)
+
+    @functools.cached_property
+    def fidelity(self):
+        """How well the smoothed mission serves the drawn one (:mod:`uavspline.mission.fidelity`).
+
+        A :class:`~uavspline.mission.fidelity.FidelityReport` of the smoothed mission's route against
+        the input's drawn route, in :attr:`frame`, with the excursion also in turn radii; None
+        when the mission has no positioned nav item. Computed on first use, not by
+        :func:`smooth_mission` (a 10,000-waypoint mission takes about 0.9 s more).
+        """
+        from uavspline.mission.fidelity import mission_fidelity
+
+        if self.frame is None or not any(it.is_nav and it.has_position for it in self.mission.items[1:]):
+            return None
+        try:
+            return mission_fidelity(self.original, self.mission, self.frame,
+                                    turn_radius_m=self.report["limits"]["turn_radius_m"])
+        except InputError:
+            return None  # nothing positioned to score
+
+    def report_with_fidelity(self) -> dict:
+        """:attr:`report` with the ``fidelity`` block (:meth:`FidelityReport.to_dict`, or None):
+        the report ``smooth --report`` writes."""
+        rep = dict(self.report)
+        fid = self.fidelity
+        rep["fidelity"] = None if fid is None else fid.to_dict()
+        return rep
+
+
+def _pass_distances(items, nodes) -> np.ndarray:
+    """How close the fidelity turns must pass each node (m): a waypoint's acceptance radius
+    (param2) where it asks for less than :data:`uavspline.geometry.turnplan.PASS_M`, else that."""
+    from uavspline.geometry.turnplan import PASS_M
+
+    p2 = np.array([items[i].param2 if items[i].command == NAV_WAYPOINT else 0.0 for i in nodes], dtype=float)
+    return np.where(p2 > 0, np.minimum(p2, PASS_M), PASS_M)
+
+
+def _limit_values(limits) -> dict:
+    """The numbers the pipeline needs from a :class:`uavspline.mission.limits.Limits`."""
+    def get(*names, default=None):
+        for n in names:
+            v = getattr(limits, n, None)
+            if v is not None:
+                return float(v() if callable(v) else v)
+        if default is None:
+            raise InputError(f"limits has none of {names}")
+        return default
+
+    airspeed = get("airspeed_m_s")
+    wind = get("wind_m_s", default=0.0)
+    return {
+        "k_h_1_m": get("k_h_1_m"),
+        "k_v_1_m": get("k_v_1_m"),
+        "turn_radius_m": get("turn_radius_m"),
+        "airspeed_m_s": airspeed,
+        "ground_speed_m_s": get("ground_speed_m_s", default=airspeed + wind),
+        "climb_rad": math.radians(get("climb_angle_max_deg")),
+        "sink_rad": math.radians(get("sink_angle_max_deg")),
+        "guidance_lead_m": get("guidance_lead_m", default=0.0),
+        # the airframe and ArduPlane's L1 guidance, for the waypoint placement
+        "bank_max_deg": get("bank_max_deg", default=45.0),
+        "turn_efficiency": get("turn_efficiency", default=1.0),
+        "turn_speed_ratio": get("turn_speed_ratio", default=1.0),
+        "navl1_period_s": get("navl1_period_s", default=17.0),
+        "navl1_damping": get("navl1_damping", default=0.75),
+    }
+
+
+def _spline_dict(res) -> dict:
+    sp = res.spline
+    return {"degree": int(sp.k), "knots": np.asarray(sp.t, dtype=float).tolist(),
+            "control_points": np.asarray(sp.c, dtype=float).tolist(),
+            "k_max_1_m": float(res.k_max), "max_curvature_1_m": float(res.max_curvature)}
+
+
+def acceptance_radii(points_en: np.ndarray) -> np.ndarray:
+    """param2 for dense waypoints: half the shorter adjacent leg, whole metres in [1, 255].
+
+    ``points_en`` (k + 2, 2) holds the run start, the k dense waypoints and the run end. Half
+    the spacing keeps the acceptance circles of neighbouring waypoints apart, so reaching one
+    never also completes the next; a smaller radius costs nothing because ArduPlane also
+    completes a waypoint when the aircraft crosses its finish line.
+    """
+    leg = np.hypot(*np.diff(points_en, axis=0).T)
+    shorter = np.minimum(leg[:-1], leg[1:])
+    return np.clip(np.floor(0.5 * shorter), 1, ACCEPTANCE_MAX_M)
+
+
+def exit_leads(s_m: np.ndarray, length_m: float, acc: np.ndarray, lead_m: float, exit_m: float,
+               attach: np.ndarray) -> np.ndarray:
+    """param2 of a run's dense waypoints with the turn exits completing earlier.
+
+    Where a curve ends in a straight leg ArduPlane, banked in the turn, keeps turning for the
+    time its roll and L1 take to unwind and overshoots the straight by 5-7 m (SITL, smoothed
+    missions at 22 m/s). Completing the last :data:`EXIT_LEAD_WAYPOINTS` dense waypoints before
+    the straight ``exit_m`` early instead of one lead starts the roll-out that much sooner:
+    measured in SITL (90 m on 3 waypoints at NAVL1_PERIOD 15) the p95 distance to the planned
+    path fell 5.4 -> 4.9, 5.8 -> 5.0 and 5.0 -> 4.4 m on survey-short-lanes, CMAC-grid and
+    flaps. A straight leg: longer than 3 times the one before it and than two leads. Waypoints
+    that carry DO items (``attach``) keep the lead, so those items still run where they did.
+
+    Parameters
+    ----------
+    s_m : along-track distance of the dense waypoints (k,).
+    length_m : the run's length (its end node follows the last dense waypoint).
+    acc : their acceptance radii (k,), the lead.
+    lead_m, exit_m : the lead and the exit lead, metres.
+    attach : index of the dense waypoint each interior node's DO items follow.
+    """
+    out = np.array(acc, dtype=float, copy=True)
+    k = s_m.size
+    if k < 2 or exit_m <= lead_m:
+        return out
+    legs = np.diff(np.concatenate([s_m, [length_m]]))  # leg after each dense waypoint
+    before = np.concatenate([[np.inf], legs[:-1]])
+    straight = np.nonzero((legs > 3.0 * before) & (legs > 2.0 * lead_m))[0]
+    if not straight.size:
+        return out
+    exit_acc = float(np.clip(round(exit_m), 1, ACCEPTANCE_MAX_M))
+    pick = (straight[:, None] - np.arange(EXIT_LEAD_WAYPOINTS)[None, :]).ravel()
+    pick = pick[pick >= 0]
+    keep = np.zeros(k, bool)
+    keep[np.asarray(attach, dtype=np.int64)[np.asarray(attach) >= 0]] = True
+    pick = pick[~keep[pick]]
+    out[pick] = exit_acc
+    return out
+
+
+def _without_gc(fn):
+    """Run ``fn`` with the cyclic garbage collector paused (and restored after).
+
+    A large mission makes tens of thousands of items, grades and report rows, none of them
+    garbage; each batch of new objects would trigger a collection that walks all the live
+    ones (about 10 % of the run time at 10,000 waypoints). Nothing here makes reference
+    cycles, so reference counting frees every temporary as before.
+    """
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        if not gc.isenabled():
+            return fn(*args, **kwargs)
+        gc.disable()
+        try:
+            return fn(*args, **kwargs)
+        finally:
+            gc.enable()
+    return wrapper
+
+
+def smooth_mission(mission: Mission, limits, tolerance_m: float = 1.0, max_items: int = 700,
+                   pins: Iterable[int] = (), max_deviation_m: float | None = None,
+                   strict: bool = False, *, tolerance_v_m: float | None = None,
+                   min_spacing_m: float | None = None,
+                   max_spacing_m: float = DEFAULT_MAX_SPACING_M,
+                   lead: bool = True, turns: str = "fidelity", place: bool = True,
+                   geofence=None, max_excursion_m: float | None = None,
+                   lane_order: str = "as-drawn") -> SmoothMissionResult:
+    """Make a mission flyable: smooth every run of plain waypoints and densify it.
+
+    Parameters
+    ----------
+    mission : Mission
+        Input mission (validated here).
+    limits : Limits
+        Vehicle limits (:class:`uavspline.mission.limits.Limits`).
+    tolerance_m : float
+        Largest horizontal distance between a written leg and the curve (m). The vertical
+        tolerance defaults to the same value.
+    max_items : int
+        Largest number of items in the output, all included (0 = unlimited). When the
+        tolerance asked for gives more, the smallest larger tolerance that fits is used.
+    pins : iterable of int
+        Seqs of waypoints to keep exactly (run ends).
+    max_deviation_m : float, optional
+        Fail when the curve must leave the original legs by more than this, per corner: the
+        larger of the corner's waypoint's distance to the curve and the curve's distance (near
+        that corner) to the two legs that meet there (``corner_deviation_m`` of the report).
+    max_excursion_m : float, optional
+        Fail when the smoothed mission leaves the drawn legs by more than this: the excursion of
+        :mod:`uavspline.mission.fidelity` (the dense route's largest distance to the whole drawn route,
+        home after a takeoff included). On the smoothed runs it is at most the per-corner
+        deviation plus the tolerance (the nearest drawn leg is no further than the adjacent
+        ones, and the dense route keeps within the tolerance of the curve); it also covers
+        the legs between anchors. When the U-turns flown outside break it (or the geofence),
+        they are flown inside instead where that keeps to both, with a warning.
+    strict : bool
+        Make climb/descent angles beyond the limits an error.
+    tolerance_v_m, min_spacing_m, max_spacing_m : float, optional
+        Vertical tolerance; leg length bounds (defaults: 3 autopilot updates of flight at
+        ground speed, at least 2 m; 2000 m).
+    turns : {"fidelity", "outside", "inside"}
+        ``"fidelity"`` (default): every turn planned at the turn radius to keep to the drawn
+        mission (:mod:`uavspline.geometry.turnplan`: corners inside within 15 m of the waypoint, else a
+        tight turn beyond it; circuit U-turns as racetracks; survey lanes end to end with the
+        turns outside; the first leg after a takeoff entered along it) and the B-spline laid on
+        that plan (:mod:`uavspline.geometry.arcs`). The segment method: ``"outside"``, a U-turn too
+        tight for the turn radius is flown as a bulb beyond the legs (:mod:`uavspline.geometry.turns`);
+        ``"inside"``, the curve always stays inside the hull of the waypoints.
+    lead : bool
+        On ArduPilot missions (with a home item), give the dense waypoints an acceptance
+        radius (param2) of ``limits.guidance_lead_m``, so ArduPlane's L1 guidance tracks a leg
+        that far ahead and follows the curve instead of settling outside it; DO items then
+        follow the dense waypoint that lead beyond their corner, so they still run when the
+        aircraft is at the corner. False: half the spacing (no lead).
+    place : bool
+        With the lead: move the dense waypoints of curved stretches inward by the offset
+        ArduPlane's L1 guidance flies outside them (:mod:`uavspline.geometry.placement`, for the limits'
+        airframe), so the track flown, not the waypoint polygon, lies on the path. The report's
+        ``placement`` says by how much.
+    geofence : Geofence, optional
+        Zones the smoothed path must respect (:mod:`uavspline.mission.fence`): the dense route and
+        the curve, sampled at most 10 m apart, inside every inclusion zone and outside every
+        exclusion zone. Default: the mission's own (a ``.plan``'s ``geoFence``), if any; an
+        empty ``Geofence()`` checks nothing.
+    lane_order : {"as-drawn", "alternate", "shortest"}
+        Survey lanes flown in another order before smoothing (:func:`lane_order_stage`,
+        :mod:`uavspline.mission.lanes`); the result's ``original`` is then the reordered mission (the
+        one smoothed and scored) and the report's ``lane_order`` says which order each lane
+        set was flown in, and the length of each order at the turn radius.
+
+    Returns
+    -------
+    SmoothMissionResult
+
+    Raises
+    ------
+    MissionFormatError
+        Invalid input mission.
+    InputError
+        Invalid arguments (tolerance, pins, limits).
+    InfeasibleError
+        ``max_deviation_m`` or ``max_excursion_m`` exceeded, ``strict`` and a grade beyond the limits, or
+        ``max_items`` unreachable even at the coarsest tolerance.
+    GeofenceError
+        The smoothed path leaves an inclusion zone or enters an exclusion zone of ``geofence``
+        (an :class:`InfeasibleError` with its own exit code).
+    """
+    from uavspline.mission.fence import GeofenceError, check_smoothed, fence_of_mission
+
+    fence = fence_of_mission(mission) if geofence is None else geofence
+    if max_excursion_m is not None and not (math.isfinite(max_excursion_m) and max_excursion_m > 0):
+        raise InputError(f"max_excursion_m must be a positive number of metres, got {max_excursion_m}")
+    mission, lanes = lane_order_stage(mission, _limit_values(limits)["turn_radius_m"], lane_order)
+    args = (mission, limits, tolerance_m, max_items, pins, max_deviation_m, strict, tolerance_v_m,
+            min_spacing_m, max_spacing_m, lead, place)
+    result = _smooth_mission(*args, turns)
+    result.report["lane_order"] = {"requested": lane_order, "sets": None} if lanes is None else lanes.to_dict()
+    if not fence and max_excursion_m is None:
+        return result
+    t0 = time.perf_counter()
+
+    def check(r) -> None:
+        check_smoothed(r, fence)
+        if max_excursion_m is not None:
+            _check_excursion(r, max_excursion_m)
+
+    try:
+        check(result)
+    except InfeasibleError as exc:
+        if turns == "inside" or (turns == "outside" and not result.report.get("outside_turns")):
+            raise
+        # the U-turns flown outside the lanes are what breaks the limit: fly them the other
+        # way, inside the waypoints' hull, if that keeps to it
+        inside = _smooth_mission(*args, "inside")
+        try:
+            check(inside)
+        except InfeasibleError as exc_in:
+            suffix = (f" (with the U-turns flown inside the lanes, as --turns inside; flown outside, "
+                      f"near seq {exc.seq})")
+            if isinstance(exc_in, GeofenceError):
+                raise GeofenceError(exc_in.message + suffix, seq=exc_in.seq, zone=exc_in.zone) from None
+            raise InfeasibleError(exc_in.message + suffix, seq=exc_in.seq) from None
+        what = (f"the path left {exc.zone.name} near seq {exc.seq}" if isinstance(exc, GeofenceError)
+                else exc.message)
+        note = f"the U-turns are flown inside the lanes (as --turns inside): flown outside, {what}"
+        result = dataclasses.replace(inside, warnings=inside.warnings + (note,),
+                                     report=dict(inside.report, turns_forced="inside",
+                                                 lane_order=result.report["lane_order"]))
+    if fence:
+        result.report["geofence"] = {"source": fence.source, "zones": [z.name for z in fence.zones],
+                                     "inside": True, "turns": result.report.get("turns")}
+    result.timings_s["constraints"] = time.perf_counter() - t0
+    return result
+
+
+def _check_excursion(result, max_excursion_m: float) -> None:
+    """Raise :class:`InfeasibleError` when the smoothed mission leaves the drawn route by more
+    than ``max_excursion_m`` (the excursion of :mod:`uavspline.mission.fidelity`: the largest distance
+    from the dense route, sampled every 2.5 m, to the drawn route's polyline); record it in the
+    report (``max_excursion``); it is :attr:`SmoothMissionResult.fidelity`'s, in the mission frame."""
+    from uavspline.mission.fidelity import drawn_route
+
+    radius = result.report["limits"]["turn_radius_m"]
+    f = result.fidelity  # the one smooth prints and reports (computed once)
+    if f is None:
+        return  # nothing positioned: no path to leave the legs
+    frame = result.frame
+    result.report["max_excursion"] = {"limit_m": float(max_excursion_m), "excursion_m": f.excursion_m,
+                                      "excursion_turn_radii": f.excursion_turn_radii}
+    if f.excursion_m <= max_excursion_m:
+        return
+    route = drawn_route(result.original, frame)
+    at = np.asarray(f.excursion_en, dtype=float)
+    cand = np.arange(1 if route.from_home and len(route) > 1 else 0, len(route))
+    k = cand[int(np.argmin(np.hypot(*(route.points_en[cand] - at).T)))]
+    seq = int(route.seq[k])
+    lat, lon, _ = frame.enu_to_geodetic(np.array([at[0]]), np.array([at[1]]), np.zeros(1))
+    raise InfeasibleError(
+        f"seq {seq}: the smoothed path leaves the drawn legs by {f.excursion_m:.1f} m near "
+        f"{float(lat[0]):.6f}, {float(lon[0]):.6f} (--max-excursion {max_excursion_m:g} m) with a turn "
+        f"radius of {radius:.1f} m", seq=seq)
+
+
+@_without_gc
+def _smooth_mission(mission, limits, tolerance_m, max_items, pins, max_deviation_m, strict, tolerance_v_m,
+                    min_spacing_m, max_spacing_m, lead, place, turns) -> SmoothMissionResult:
+    """:func:`smooth_mission` without the geofence."""
+    from uavspline.mission.geo import frame_for_mission
+    from uavspline.geometry.path import _Laps
+    from uavspline.mission.validate import validate_mission
+
+    timings: dict = {}
+    lap = _Laps(timings)
+    validate_mission(mission)
+    tol_h = float(tolerance_m)
+    tol_v = tol_h if tolerance_v_m is None else float(tolerance_v_m)
+    for name, v in (("tolerance_m", tol_h), ("tolerance_v_m", tol_v)):
+        if not (math.isfinite(v) and v > 0):
+            raise InputError(f"{name} must be a positive number of metres, got {v}")
+    if not (isinstance(max_items, (int, np.integer)) and max_items >= 0):
+        raise InputError(f"max_items must be a whole number >= 0 (0 = unlimited), got {max_items!r}")
+    from uavspline.geometry.turns import TURN_MODES
+    if turns not in TURN_MODES:
+        raise InputError(f"turns must be one of {TURN_MODES}, got {turns!r}")
+    if max_deviation_m is not None and not (math.isfinite(max_deviation_m) and max_deviation_m > 0):
+        raise InputError(f"max_deviation_m must be a positive number of metres, got {max_deviation_m}")
+    lim = _limit_values(limits)
+    if min_spacing_m is None:
+        min_spacing_m = max(MIN_SPACING_FLOOR_M, MIN_LEG_UPDATES * NAV_UPDATE_PERIOD_S * lim["ground_speed_m_s"])
+    if not (0 <= min_spacing_m < max_spacing_m):
+        raise InputError(f"need 0 <= min_spacing_m < max_spacing_m, got {min_spacing_m}, {max_spacing_m}")
+
+    items = mission.items
+    split = split_runs(mission, pins)
+    frame = frame_for_mission(mission) if split.runs or split.legs else None
+    lap("validate, split into runs")
+
+    # --- legs between two anchors that must be flown as a curve, then geometry per run
+    climb_outs = {}
+    if split.legs and turns != "inside":
+        legs, climb_outs = _tangent_legs(mission, split, frame, lim["climb_rad"], entry=turns == "fidelity")
+        split = with_leg_runs(split, legs, mission)
+        if turns == "fidelity":
+            split = _takeoff_legs_joined(mission, split, climb_outs)
+    tangents = _end_tangents(mission, split, frame, entry=turns == "fidelity") if split.runs else {}
+    built = [None] * len(split.runs)
+    collapsed = []
+    # runs of two nodes (legs between anchors) last: they join their neighbours' curves along
+    # the directions those really have at the shared node
+    order = sorted(range(len(split.runs)), key=lambda r: len(split.runs[r].nodes) == 2)
+    for r_i in order:
+        run = split.runs[r_i]
+        # the nodes' fields from the item columns (read once for validation), copied
+        at = np.asarray(run.nodes)
+        lat, lon, alt = (item_column(items, name)[at] for name in ("lat_deg", "lon_deg", "alt_m"))
+        straight = 0.0
+        if run.nodes[0] in climb_outs:
+            # a takeoff's leg starts where the aircraft takes off (ArduPlane ignores the
+            # takeoff's lat/lon), at the takeoff's altitude, and climbs out straight
+            origin, straight = climb_outs[run.nodes[0]]
+            lat[0], lon[0] = items[origin].lat_deg, items[origin].lon_deg
+        e, n, _ = frame.geodetic_to_enu(lat, lon, np.zeros(len(at)))
+        if items[run.nodes[-1]].command == NAV_VTOL_LAND:
+            # a VTOL landing flies to its point at the altitude it has, then descends vertically:
+            # the fixed-wing profile ends level, not at the ground
+            alt[-1] = alt[-2]
+        pts = np.column_stack([e, n, alt])
+        seqs = tuple(items[i].seq for i in run.nodes)
+        extent = float(np.max(np.hypot(pts[:, 0] - pts[0, 0], pts[:, 1] - pts[0, 1])))
+        if extent < 1e-3:  # every node on one spot: nothing to smooth, keep as drawn
+            built[r_i] = (run, seqs, pts, None)
+            continue
+        lap("project")
+        t0, t1 = tangents.get(r_i, (None, None))
+        if len(run.nodes) == 2:
+            t0, t1 = _joined_tangents(split, built, r_i, t0, t1)
+        if run.nodes[0] in climb_outs and t0 is None:
+            d = pts[1, :2] - pts[0, :2]
+            t0 = d / float(np.hypot(*d))
+        try:
+            path = build_run_path(pts, lim["k_h_1_m"], lim["k_v_1_m"], sample_tol_m=min(tol_h, tol_v),
+                                  min_step_m=max(0.02, min_spacing_m / 10.0),
+                                  max_step_m=min(100.0, max_spacing_m / 8.0), seqs=seqs, timings=timings,
+                                  start_tangent=t0, end_tangent=t1, turns=turns, start_straight_m=straight,
+                                  pass_m=_pass_distances(items, run.nodes))
+        except CollapsedRun:
+            collapsed.append(seqs)
+            built[r_i] = (run, seqs, pts, None)
+            lap.t = lap._now()
+            continue
+        lap.t = lap._now()
+        built[r_i] = (run, seqs, pts, path)
+    collapsed.sort()
+
+    # --- deviation limit
+    if max_deviation_m is not None:
+        worst = None
+        for run, seqs, pts, path in built:
+            if path is None:
+                continue
+            dev = path.corner_deviation_m
+            k = int(np.argmax(dev))
+            if worst is None or dev[k] > worst[0]:
+                worst = (float(dev[k]), seqs[k])
+        if worst is not None and worst[0] > max_deviation_m:
+            raise InfeasibleError(
+                f"seq {worst[1]}: the flyable path passes {worst[0]:.1f} m from the original legs "
+                f"(--max-deviation {max_deviation_m:g} m) with a turn radius of "
+                f"{lim['turn_radius_m']:.1f} m; the legs there are too short for that radius",
+                seq=worst[1])
+
+    # --- grades, per leg (smoothed profile inside runs, drawn legs elsewhere)
+    warnings, grade_rows = _grades(mission, split, built, lim)
+    for seqs in collapsed:
+        warnings.insert(0, f"run {seqs[0]}-{seqs[-1]}: left as drawn, its turns are far tighter than the "
+                           f"{lim['turn_radius_m']:.1f} m turn radius (the smoothed path would be a point)")
+    if strict and warnings:
+        raise InfeasibleError(warnings[0] + (f" (and {len(warnings) - 1} more)" if len(warnings) > 1 else ""),
+                              seq=collapsed[0][1] if collapsed else grade_rows[0]["from_seq"])
+
+    lap("deviation limit, grades")
+    # --- densify under the item budget
+    kept = len(items) - sum(len(run.interior) for run, _, _, p in built if p is not None)
+
+    def run_all(factor: float):
+        out = []
+        for run, seqs, pts, path in built:
+            if path is None:
+                out.append(None)
+                continue
+            out.append(densify(path.samples, tol_h * factor, tol_v * factor,
+                               min_spacing_m=min_spacing_m, max_spacing_m=max_spacing_m))
+        return out, kept + sum(d.count for d in out if d is not None)
+
+    factor = 1.0
+    dens, total = run_all(factor)
+    if max_items and total > max_items:
+        f_max = max(1.0, COARSEST_TOLERANCE_TURN_RADII * lim["turn_radius_m"] / tol_h)
+        d_hi, t_hi = run_all(f_max)
+        if t_hi > max_items:
+            raise InfeasibleError(
+                f"the smoothed mission needs {t_hi} items even at the coarsest tolerance "
+                f"({tol_h * f_max:.1f} m, half the {lim['turn_radius_m']:.1f} m turn radius); "
+                f"--max-items is {max_items} ({kept} items are kept as they are)")
+        lo, hi, best = 1.0, f_max, (f_max, d_hi, t_hi)
+        # count ~ 1/sqrt(tolerance): start near the predicted factor, then bisect in log space
+        for _ in range(14):
+            mid = math.sqrt(lo * hi)
+            d_mid, t_mid = run_all(mid)
+            if t_mid <= max_items:
+                hi, best = mid, (mid, d_mid, t_mid)
+            else:
+                lo = mid
+            if hi / lo < 1.01:
+                break
+        factor, dens, total = best
+
+    lap("densify")
+    # --- dense items and reassembly
+    lead_m = lim["guidance_lead_m"] if (lead and mission.has_home) else 0.0
+    lead_acc = float(np.clip(round(lead_m), 1, ACCEPTANCE_MAX_M)) if lead_m > 0 else None
+    guidance = None
+    if place and lead_acc is not None:
+        from uavspline.geometry.placement import GuidanceModel
+
+        guidance = GuidanceModel(ground_speed_m_s=lim["turn_speed_ratio"] * lim["airspeed_m_s"],
+                                 navl1_period_s=lim["navl1_period_s"], navl1_damping=lim["navl1_damping"],
+                                 acceptance_m=lead_acc, turn_efficiency=lim["turn_efficiency"])
+        # (no roll cap: the planned turns are flown below the limit, and bank_max_deg may be a
+        # planning bank below the vehicle's ROLL_LIMIT_DEG)
+    offsets_max = 0.0
+    dense_runs = []
+    run_results = []
+    # a dense waypoint's latitude and longitude depend only on its east/north (its sample's):
+    # for long runs they are projected in a worker thread (PROJ releases the GIL) while the
+    # altitudes are found on the vertical curve
+    moved = {}
+    if guidance is not None:
+        # the placement moves only east/north: done first, so the moved points are projected
+        from uavspline.geometry.placement import place_waypoints
+
+        for r_i, ((_, _, _, path), d) in enumerate(zip(built, dens)):
+            if path is None or not d.count:
+                continue
+            idx = d.indices[1:-1]
+            en = np.column_stack([path.samples.east_m[idx], path.samples.north_m[idx]])
+            moved[r_i], off = place_waypoints(path.samples, d.indices, en, guidance, lag_m=PLACEMENT_LAG_M,
+                                              window_m=PLACEMENT_WINDOW_LEADS * lead_acc)
+            offsets_max = max(offsets_max, float(off.max(initial=0.0)))
+    projected = _project_in_background(built, dens, frame, moved)
+    for r_i, ((run, seqs, pts, path), d) in enumerate(zip(built, dens)):
+        if path is None:
+            dense_runs.append(DenseRun(items=[items[i] for i in run.interior],
+                                       attach=list(range(len(run.interior)))))
+            run_results.append(RunResult(run, seqs[0], seqs[-1], seqs, None, None, np.empty((0, 3))))
+            continue
+        enu = path.at_samples(d.indices[1:-1]) if d.count else np.empty((0, 3))
+        if r_i in moved:
+            enu[:, :2] = moved[r_i]
+        if r_i in projected and np.all(np.isfinite(enu[:, 2])):
+            lat, lon, _ = projected[r_i].result()
+            alt = enu[:, 2] + frame.alt0_m  # as enu_to_geodetic makes it
+        else:
+            lat, lon, alt = frame.enu_to_geodetic(enu[:, 0], enu[:, 1], enu[:, 2]) if d.count else ([], [], [])
+        ends = np.vstack([pts[:1, :2], enu[:, :2], pts[-1:, :2]])
+        if not d.count:
+            acc = np.empty(0)
+        elif lead_acc is not None:
+            acc = np.full(d.count, lead_acc)
+        else:
+            acc = acceptance_radii(ends)
+        template = MissionItem(seq=0, command=NAV_WAYPOINT, frame=run.frame)
+        # written at the precision autopilots store (lat/lon 1e-7 degrees, altitude whole
+        # centimetres: uavspline.mission.precision), so the file, the report and the verification
+        # hold what the vehicle flies
+        xy_scale = 1e4 if run.frame in LOCAL_FRAMES else 1e7
+        columns = {"lat_deg": np.rint(np.asarray(lat, dtype=float) * xy_scale) / xy_scale,
+                   "lon_deg": np.rint(np.asarray(lon, dtype=float) * xy_scale) / xy_scale,
+                   "alt_m": np.rint(np.asarray(alt, dtype=float) * 100.0) / 100.0, "param2": acc}
+        # each interior node's DO items go after the dense waypoint nearest its corner; with a
+        # lead that waypoint completes lead_m early, so the one lead_m further on is used
+        sc = np.minimum(path.s_corner_m[1:-1] + lead_m, path.length_m)
+        if d.count:
+            j = np.clip(np.searchsorted(d.s_m, sc), 1, max(d.count - 1, 1))
+            left = np.abs(sc - d.s_m[np.maximum(j - 1, 0)])
+            right = np.abs(d.s_m[np.minimum(j, d.count - 1)] - sc)
+            attach = np.where(left <= right, j - 1, np.minimum(j, d.count - 1))
+            attach = np.maximum.accumulate(attach)
+        else:
+            attach = np.full(len(sc), -1)
+        if guidance is not None and d.count:
+            columns["param2"] = exit_leads(d.s_m, float(path.length_m), acc, lead_acc,
+                                           EXIT_LEAD_L1 * guidance.l1_m, attach)
+        dense_runs.append(DenseRun(attach=attach.tolist(), template=template, columns=columns))
+        start = items[climb_outs[run.nodes[0]][0]].seq if run.nodes[0] in climb_outs else None
+        run_results.append(RunResult(run, seqs[0], seqs[-1], seqs, path, d, enu, start_seq=start))
+    new, origin = reassemble(mission, split, dense_runs)
+    # output seqs of each run's dense waypoints, in order
+    dense_out = np.nonzero(origin < 0)[0]
+    pos = 0
+    final_runs = []
+    for rr in run_results:
+        k = 0 if rr.dense is None else rr.dense.count
+        final_runs.append(RunResult(rr.run, rr.first_seq, rr.last_seq, rr.node_seqs, rr.path, rr.dense,
+                                    rr.dense_enu, tuple(dense_out[pos:pos + k].tolist()), rr.start_seq))
+        pos += k
+    # not validated again here: every writer and uploader validates what it sends, and the tests
+    # check that what smooth_mission returns passes
+    lap("dense items, reassemble")
+
+    report = _report(mission, new, split, final_runs, frame, lim, tol_h, tol_v, factor, max_items,
+                     min_spacing_m, max_spacing_m, grade_rows)
+    report["turns"] = turns
+    report["limits"]["turn_radius_source"] = getattr(limits, "turn_radius_source", "argument")
+    report["placement"] = None if guidance is None else {
+        "model": "ArduPlane L1 steady turn (uavspline.placement)", "acceptance_m": lead_acc,
+        "ground_speed_m_s": guidance.ground_speed_m_s, "turn_efficiency": guidance.turn_efficiency,
+        "l1_distance_m": guidance.l1_m, "lag_m": PLACEMENT_LAG_M,
+        "window_m": PLACEMENT_WINDOW_LEADS * lead_acc, "offset_max_m": offsets_max,
+        "exit_acceptance_m": float(np.clip(round(EXIT_LEAD_L1 * guidance.l1_m), 1, ACCEPTANCE_MAX_M)),
+        "exit_waypoints": EXIT_LEAD_WAYPOINTS}
+    report["outside_turns"] = _outside_turns_report(final_runs)
+    report["outside_excursion_max_m"] = max((t["excursion_m"] for t in report["outside_turns"]), default=0.0)
+    lap("report")
+    return SmoothMissionResult(mission=new, original=mission, runs=tuple(final_runs), split=split, frame=frame,
+                               tolerance_m=tol_h * factor, warnings=tuple(warnings), report=report,
+                               timings_s=timings)
+
+
+def lane_order_stage(mission: Mission, turn_radius_m: float, lane_order: str = "as-drawn"):
+    """The mission with its survey lanes in ``lane_order`` (a mission → mission stage before the
+    smoothing, :func:`uavspline.mission.lanes.order_lanes`), and the :class:`~uavspline.mission.lanes.LaneOrderResult`
+    (None for ``"as-drawn"``: lanes are then not even looked for)."""
+    from uavspline.mission.lanes import LANE_ORDERS, order_lanes
+
+    if lane_order not in LANE_ORDERS:
+        raise InputError(f"lane_order must be one of {LANE_ORDERS}, got {lane_order!r}")
+    if lane_order == "as-drawn":
+        return mission, None
+    from uavspline.mission.validate import validate_mission
+
+    validate_mission(mission)  # recognition reads the items as valid ones
+    result = order_lanes(mission, turn_radius_m, lane_order)
+    return result.mission, result
+
+
+#: Runs with at least this many dense waypoints project them in a worker thread.
+PARALLEL_PROJECT_MIN = 5000
+
+
+def _project_in_background(built, dens, frame, moved=None) -> dict:
+    """Run index -> future of ``frame.enu_to_geodetic`` of its dense waypoints' east/north
+    (``moved[r_i]`` (k, 2) where given, else their samples'), for the runs with at least
+    :data:`PARALLEL_PROJECT_MIN` of them (empty: none)."""
+    jobs = [(r_i, path, d) for r_i, ((_, _, _, path), d) in enumerate(zip(built, dens))
+            if path is not None and d is not None and d.count >= PARALLEL_PROJECT_MIN]
+    if not jobs:
+        return {}
+    from concurrent.futures import ThreadPoolExecutor
+
+    pool = ThreadPoolExecutor(max_workers=1)
+    out = {}
+    for r_i, path, d in jobs:
+        if moved and r_i in moved:
+            out[r_i] = pool.submit(frame.enu_to_geodetic, moved[r_i][:, 0].copy(), moved[r_i][:, 1].copy())
+            continue
+        idx = d.indices[1:-1]
+        out[r_i] = pool.submit(frame.enu_to_geodetic, path.samples.east_m[idx], path.samples.north_m[idx])
+    pool.shutdown(wait=False)  # the thread ends with its last job
+    return out
+
+
+def _outside_turns_report(runs) -> list:
+    """One row per group of corners turned outside: its seqs, the planned turn, and how far
+    the smoothed curve leaves the convex hull of the run's waypoints between its ends."""
+    from uavspline.geometry.turns import ConvexHullDistance
+
+    rows = []
+    for rr in runs:
+        p = rr.path
+        if p is None or not p.outside_turns:
+            continue
+        S = p.samples
+        hull = ConvexHullDistance(p.points[:, :2])  # one hull per run, not per turn
+        for t in p.outside_turns:
+            a, b = t.first_index, t.last_index
+            # the samples with s_vertex[a] <= s <= s_vertex[b] (s is sorted); a single corner's
+            # turn lies between it and the next node
+            end = b if b > a else min(a + 1, len(p.s_vertex_m) - 1)
+            i = int(np.searchsorted(S.s_m, p.s_vertex_m[a], side="left"))
+            j = int(np.searchsorted(S.s_m, p.s_vertex_m[end], side="right"))
+            exc = hull(np.column_stack([S.east_m[i:j], S.north_m[i:j]]))
+            # a turn on the leg from a takeoff starts where the aircraft takes off
+            first = rr.start_seq if (a == 0 and rr.start_seq is not None) else rr.node_seqs[a]
+            rows.append({"first_seq": first, "last_seq": rr.node_seqs[b],
+                         "seqs": list(rr.node_seqs[a:b + 1]), "words": list(t.words),
+                         "radius_m": t.radius_m, "planned_length_m": t.length_m,
+                         "inside_miss_m": t.inside_miss_m,
+                         "excursion_m": float(exc.max()) if exc.size else 0.0})
+    return rows
+
+
+#: A corner smoothed inside (not turned outside) whose curve passes further than this many
+#: turn radii from the drawn legs is "cut across": the path is no longer the mission drawn.
+CUT_ACROSS_TURN_RADII = 2.0
+
+
+def cut_across(report: dict) -> tuple[float, int] | None:
+    """The worst corner the smoothed path cuts across, from a :func:`smooth_mission` report.
+
+    Returns ``(deviation_m, seq)`` of the corner smoothed inside whose curve leaves the drawn
+    legs furthest, when that is more than :data:`CUT_ACROSS_TURN_RADII` turn radii; None when
+    every such corner stays closer. Corners of outside turns (bulbs beyond the lanes, which
+    leave the legs on purpose and pass through their waypoints) are not counted.
+
+    Examples
+    --------
+    >>> cut_across({"limits": {"turn_radius_m": 50.0}, "outside_turns": [],
+    ...             "runs": [{"corner_deviation_m": [{"seq": 3, "deviation_m": 120.0}]}]})
+    (120.0, 3)
+    """
+    radius = report["limits"]["turn_radius_m"]
+    outside = {s for t in (report.get("outside_turns") or []) for s in t["seqs"]}
+    # the fidelity turns leave the legs on purpose (beyond a corner, around a racetrack) and
+    # pass every waypoint: there a corner is cut when its waypoint is missed
+    key = "miss_m" if report.get("turns") == "fidelity" else "deviation_m"
+    worst = max(((c.get(key, c["deviation_m"]), c["seq"]) for r in report["runs"]
+                 for c in r.get("corner_deviation_m", ()) if c["seq"] not in outside), default=(0.0, None))
+    return (float(worst[0]), int(worst[1])) if worst[0] > CUT_ACROSS_TURN_RADII * radius else None
+
+
+def takeoff_origin(mission: Mission, index: int) -> int | None:
+    """Index of the item where the aircraft is when the takeoff at ``index`` starts: the last
+    positioned nav item before it (a quadplane taking off where it landed), else home (when it
+    has a position); None when neither is known. ArduPlane ignores a takeoff's own lat/lon."""
+    items = mission.items
+    j = index - 1
+    while j > 0 and not (items[j].is_nav and items[j].has_position):
+        j -= 1
+    if j > 0:
+        return j
+    home = items[0] if mission.has_home and items else None
+    if home is not None and home.has_position and (home.lat_deg, home.lon_deg) != (0.0, 0.0):
+        return 0
+    return None
+
+
+#: A leg between two anchors is flown as a curve when the direction an end must be met along
+#: differs from the leg's by more than this (degrees).
+LEG_TANGENT_MIN_DEG = 1.0
+
+
+def _origin_after_takeoff(mission: Mission, index: int) -> int | None:
+    """Where the aircraft took off (:func:`takeoff_origin`) when the nav item before ``index``
+    is a takeoff; else None."""
+    items = mission.items
+    k = index - 1
+    while k >= 0 and not items[k].is_nav:
+        k -= 1
+    if k >= 0 and items[k].command in (NAV_TAKEOFF, NAV_VTOL_TAKEOFF):
+        return takeoff_origin(mission, k)
+    return None
+
+
+def climb_out_m(mission: Mission, index: int, origin: int, climb_rad: float) -> float:
+    """Distance a NAV_TAKEOFF at ``index`` climbs straight from ``origin`` (an item index, from
+    :func:`takeoff_origin`) before it is done: its altitude above the origin at the climb
+    angle ``climb_rad``. ArduPlane holds the launch heading until the takeoff altitude."""
+    items = mission.items
+    to, at = items[index], items[origin]
+    if origin == 0 and mission.has_home:
+        # home's altitude is AMSL; relative and terrain frames count from it
+        gain = to.alt_m - at.alt_m if to.frame in (0, 5) else to.alt_m
+    else:
+        gain = to.alt_m - at.alt_m if to.frame == at.frame else to.alt_m
+    return max(0.0, float(gain)) / math.tan(climb_rad) if climb_rad > 0 else 0.0
+
+
+def _positions_en(items, indices, frame) -> dict:
+    """East/north (m) of the items at ``indices``, projected in one call, by item index."""
+    idx = sorted(indices)
+    e, n, _ = frame.geodetic_to_enu([items[i].lat_deg for i in idx], [items[i].lon_deg for i in idx],
+                                    [0.0] * len(idx))
+    return {i: np.array([x, y]) for i, x, y in zip(idx, e, n)}
+
+
+def _unit_between(pos: dict):
+    """``unit(a, b)``: the unit vector from item a to item b, None where they coincide."""
+    def unit(a, b):
+        d = pos[b] - pos[a]
+        L = float(np.hypot(*d))
+        return d / L if L > 0 else None
+    return unit
+
+
+def _run_successors(split: RunSplit) -> dict:
+    """Node -> the node after it in its run (a leg ``(a, b)`` lies in a run iff
+    ``after.get(a) == b``: nodes are in at most one run but as an end, and a run's last node
+    has no successor in it)."""
+    after = {}
+    for r in split.runs:
+        after.update(zip(r.nodes[:-1], r.nodes[1:]))
+    return after
+
+
+def _node_set(split: RunSplit) -> set:
+    """Every node of a leg or a run."""
+    return set(chain.from_iterable(split.legs)).union(*(r.nodes for r in split.runs))
+
+
+def _tangent_legs(mission: Mission, split: RunSplit, frame, climb_rad: float, entry: bool = False):
+    """Legs between two anchors (no run covers them) whose ends are flown along directions
+    other than the leg's, so the straight leg would make a corner there.
+
+    A leg's end must be met along a direction of its own when it is a DO_JUMP's target or
+    source (the jump leg, see :func:`_end_tangents`) or the first waypoint after a takeoff
+    (the climb-out); the leg from a NAV_TAKEOFF starts at the takeoff's origin along the
+    climb-out (the direction to the leg's end) and must arrive at a jump target or source
+    along the jump leg. Returns the legs ``[(a, b), ...]`` and, for the takeoff legs among
+    them, ``{a: (origin index, climb-out distance m)}``.
+
+    ``entry`` (the fidelity turns): the first waypoint after a takeoff is met along the leg
+    that follows it, so the turn onto that leg is made on the takeoff leg, before it.
+    """
+    items = mission.items
+    after = _run_successors(split)
+    free = [leg for leg in split.legs if after.get(leg[0]) != leg[1]]  # legs no run covers
+    node_set = _node_set(split)
+    # a takeoff without a position (0/0: ArduPlane ignores it anyway) is no node: its leg runs
+    # from the origin to the next nav item, when only DO items lie between
+    for k, it in enumerate(items):
+        if it.command != NAV_TAKEOFF or k in node_set:
+            continue
+        b = k + 1
+        while b < len(items) and not items[b].is_nav and items[b].command not in (DO_JUMP, DO_LAND_START):
+            b += 1
+        if b < len(items) and b in node_set:
+            free.append((k, b))
+    if not free:
+        return [], {}
+    depart, arrive = {}, {}
+    for k, t in jump_legs(mission, node_set):
+        depart.setdefault(k, t)
+        arrive.setdefault(t, k)
+    onward = {}  # the node after b, for the leg that follows a takeoff leg's end
+    if entry:
+        succ = dict(split.legs)
+        onward = {b: after.get(b, succ.get(b)) for _, b in free}
+        onward = {b: c for b, c in onward.items() if c is not None}
+    wanted = set(onward.values())
+    for a, b in free:
+        wanted.update((a, b))
+        for d in (depart, arrive):
+            for key in (a, b):
+                if key in d:
+                    wanted.add(d[key])
+    origins = {}
+    for a, b in free:
+        o = _origin_after_takeoff(mission, a)
+        if o is not None:
+            origins[a] = ("after", o)
+        if items[a].command == NAV_TAKEOFF:
+            o = takeoff_origin(mission, a)
+            if o is not None:
+                origins[a] = ("takeoff", o)
+        if a in origins:
+            wanted.add(origins[a][1])
+    unit = _unit_between(_positions_en(items, wanted, frame))
+
+    def differs(u, v):
+        return u is not None and v is not None and \
+            float(np.dot(u, v)) < math.cos(math.radians(LEG_TANGENT_MIN_DEG))
+
+    legs, climb = [], {}
+    for a, b in free:
+        end = None
+        if items[b].command == NAV_WAYPOINT and JUMP_TANGENTS:
+            end = unit(b, depart[b]) if b in depart else unit(arrive[b], b) if b in arrive else None
+        if end is None and entry and items[b].command == NAV_WAYPOINT and b in onward \
+                and items[a].command == NAV_TAKEOFF:
+            end = unit(b, onward[b])
+        if items[a].command == NAV_TAKEOFF:
+            if a in origins and differs(unit(origins[a][1], b), end):
+                o = origins[a][1]
+                legs.append((a, b))
+                climb[a] = (o, climb_out_m(mission, a, o, climb_rad))
+            continue
+        start = None
+        if items[a].command == NAV_WAYPOINT:
+            if JUMP_TANGENTS and a in arrive:
+                start = unit(arrive[a], a)
+            elif JUMP_TANGENTS and a in depart:
+                start = unit(a, depart[a])
+            elif a in origins and origins[a][0] == "after":
+                start = unit(origins[a][1], a)
+        leg = unit(a, b)
+        if differs(start, leg) or differs(end, leg):
+            legs.append((a, b))
+    return legs, climb
+
+
+def _takeoff_legs_joined(mission: Mission, split: RunSplit, climb_outs: dict) -> RunSplit:
+    """``split`` with each takeoff's leg (a run of two nodes from the takeoff, flown from where
+    the aircraft takes off) joined to the run that starts at its first waypoint: that waypoint
+    becomes an interior node, its corner turned like any other (inside within its pass
+    distance, else beyond it), not a turn squeezed into the end of the climb-out."""
+    items = mission.items
+    starts = {r.nodes[0]: i for i, r in enumerate(split.runs)}
+    # a DO_JUMP's target or source stays an item of its own (the jump goes to it)
+    jumps = set(chain.from_iterable(jump_legs(mission, _node_set(split))))
+    drop, joined = set(), {}
+    for i, r in enumerate(split.runs):
+        if len(r.nodes) != 2 or r.nodes[0] not in climb_outs:
+            continue
+        a = r.nodes[1]
+        j = starts.get(a)
+        # (a takeoff without a position makes its first waypoint a segment's first node: a
+        # run end for that reason only)
+        if j is None or j == i or split.anchors.get(a) not in ("after-takeoff", "run-end") \
+                or items[a].command != NAV_WAYPOINT or a in jumps:
+            continue
+        nxt = split.runs[j]
+        if nxt.frame != r.frame or len(nxt.nodes) < 2:
+            continue
+        joined[i] = Run(nodes=(r.nodes[0],) + tuple(nxt.nodes), frame=nxt.frame)
+        drop.add(j)
+    if not joined:
+        return split
+    runs = tuple(joined.get(i, r) for i, r in enumerate(split.runs) if i not in drop)
+    return RunSplit(runs=runs, anchors=split.anchors, trailing=split.trailing, legs=split.legs)
+
+
+def _joined_tangents(split: RunSplit, built, r_i: int, t0, t1):
+    """End directions of the two-node run ``r_i``: where another run's curve (already in
+    ``built``) ends at its first node or starts at its last one, the direction that curve
+    really has there (a run's curve may not meet its nominal end direction: the bounding
+    widens a turn that has no room), so the two join without a corner; else ``t0``, ``t1``."""
+    a, b = split.runs[r_i].nodes
+    # the neighbours are the runs just before and after it (runs are in mission order)
+    for k, node, u in ((r_i - 1, a, 1.0), (r_i + 1, b, 0.0)):
+        if not 0 <= k < len(split.runs) or built[k] is None or built[k][3] is None:
+            continue
+        other = split.runs[k]
+        if (other.nodes[-1] if u == 1.0 else other.nodes[0]) != node:
+            continue
+        d = np.asarray(built[k][3].horizontal.spline(u, 1), dtype=float)
+        if u == 1.0:
+            t0 = d / float(np.hypot(*d))
+        else:
+            t1 = d / float(np.hypot(*d))
+    return t0, t1
+
+
+def _end_tangents(mission: Mission, split: RunSplit, frame, entry: bool = False) -> dict:
+    """Run index -> (start direction, end direction) for runs ending at a waypoint flown through.
+
+    A run ends at an anchor; when the anchor is a plain NAV_WAYPOINT the aircraft flies
+    through it (a DO_JUMP target, a pinned waypoint, the waypoint a DO_JUMP leaves from), so
+    the curve should not make a corner there. Directions (unit east/north vectors, None to keep
+    the leg's): the bisector of the two legs when a run continues on the other side; the
+    direction of the straight leg flown on the other side otherwise (an unsmoothed leg between
+    two anchors; the DO_JUMP leg at its source and target, for the runs on both sides: a target
+    is arrived at from its predecessor once and along the jump leg on every repeat, a source is
+    left along the jump leg on every repeat and towards its successor once); after a takeoff,
+    the direction from where the aircraft took off (home, or where a quadplane landed before).
+    """
+    items = mission.items
+    if not split.runs:
+        return {}
+    succ = dict(split.legs)
+    pred = {b: a for a, b in split.legs}
+    after = _run_successors(split)
+    node_set = _node_set(split)
+    # DO_JUMP: the node it leaves from (the nav item right before it) and the node it arrives at
+    depart, arrive = {}, {}
+    for k, t in jump_legs(mission, node_set):
+        depart.setdefault(k, t)
+        arrive.setdefault(t, k)
+    # a run that starts right after a takeoff is flown from where the aircraft took off (ArduPlane
+    # ignores the takeoff's lat/lon): home, or the node before a quadplane's second takeoff
+    took_off = {}
+    for run in split.runs:
+        A = run.nodes[0]
+        origin = _origin_after_takeoff(mission, A)
+        if origin is not None:
+            took_off[A] = origin
+    # only the run ends and their neighbours are looked at: project just those
+    nodes = set()
+    for run in split.runs:
+        A, B = run.nodes[0], run.nodes[-1]
+        nodes.update((A, run.nodes[1], run.nodes[-2], B))
+        for d, key in ((pred, A), (arrive, A), (depart, A), (took_off, A), (succ, B), (depart, B),
+                       (arrive, B)):
+            if key in d:
+                nodes.add(d[key])
+    unit = _unit_between(_positions_en(items, nodes, frame))
+
+    def bisector(u, v):
+        if u is None or v is None:
+            return None
+        b = u + v
+        L = float(np.hypot(*b))
+        return b / L if L > 1e-6 else None
+
+    out = {}
+    for r_i, run in enumerate(split.runs):
+        A, second, before_last, B = run.nodes[0], run.nodes[1], run.nodes[-2], run.nodes[-1]
+        t0 = t1 = None
+        # a DO_JUMP's source or target is passed once per repeat along the jump leg: that
+        # direction wins over the bisector, which would fit only the one pass in seq order
+        if items[A].command == NAV_WAYPOINT:
+            if A in arrive and JUMP_TANGENTS:
+                t0 = unit(arrive[A], A)
+            elif A in depart and JUMP_TANGENTS:
+                # the exit after the last pass leaves the jump's source along the jump leg
+                t0 = unit(A, depart[A])
+            elif A in took_off:
+                # after a takeoff: along the leg from where the aircraft took off, or (entry)
+                # along its own first leg, the takeoff leg's curve having turned onto it
+                t0 = None if entry else unit(took_off[A], A)
+            elif A in pred:
+                p = pred[A]
+                t0 = bisector(unit(p, A), unit(A, second)) if after.get(p) == A else unit(p, A)
+        if items[B].command == NAV_WAYPOINT:
+            if B in depart and JUMP_TANGENTS:
+                t1 = unit(B, depart[B])
+            elif B in arrive and JUMP_TANGENTS:
+                # the first arrival at the jump's target comes in along the jump leg too
+                t1 = unit(arrive[B], B)
+            elif B in succ:
+                q = succ[B]
+                t1 = bisector(unit(before_last, B), unit(B, q)) if after.get(B) == q else unit(B, q)
+        if t0 is not None or t1 is not None:
+            out[r_i] = (t0, t1)
+    return out
+
+
+def _grades(mission: Mission, split: RunSplit, built, lim) -> tuple[list, list]:
+    """Legs whose climb or descent exceeds the limits: messages and report rows."""
+    from operator import attrgetter
+
+    items = mission.items
+    in_run = {}
+    within = set()  # legs inside runs whose smoothed grades are within the limits
+    for run, seqs, pts, path in built:
+        if path is None:
+            continue
+        grades = list(map(attrgetter("index", "climb_rad", "descent_rad"), path.grades))
+        g = np.array(grades, dtype=float).reshape(-1, 3)
+        ok = ~((g[:, 1] > lim["climb_rad"] + 1e-9) | (g[:, 2] > lim["sink_rad"] + 1e-9))
+        nodes = run.nodes
+        keys = [(nodes[i], nodes[i + 1]) for i, _, _ in grades]
+        within.update(k for k, good in zip(keys, ok.tolist()) if good)
+        in_run.update((k, (c, d)) for k, (_, c, d), good in zip(keys, grades, ok.tolist()) if not good)
+    frame = None
+    rows, msgs = [], []
+    for a, b in split.legs:
+        if (a, b) in within:
+            continue  # neither a row nor a message (the checks below would find nothing)
+        if items[b].command in (NAV_VTOL_LAND, NAV_VTOL_TAKEOFF) or items[a].command == NAV_VTOL_LAND:
+            continue  # flown vertically as a multicopter: no fixed-wing grade
+        if (a, b) in in_run:
+            climb, descent = in_run[(a, b)]
+            how = "smoothed"
+        else:
+            if frame is None:
+                from uavspline.mission.geo import frame_for_mission
+                frame = frame_for_mission(mission)
+            e, n, _ = frame.geodetic_to_enu([items[a].lat_deg, items[b].lat_deg],
+                                            [items[a].lon_deg, items[b].lon_deg], [0.0, 0.0])
+            dist = float(np.hypot(e[1] - e[0], n[1] - n[0]))
+            dalt = items[b].alt_m - items[a].alt_m
+            ang = math.atan2(abs(dalt), dist) if (dist > 0 or dalt != 0) else 0.0
+            climb, descent = (ang, 0.0) if dalt > 0 else (0.0, ang)
+            how = "as drawn"
+        for kind, ang, limit in (("climb", climb, lim["climb_rad"]), ("descent", descent, lim["sink_rad"])):
+            if ang > limit + 1e-9:
+                rows.append({"from_seq": items[a].seq, "to_seq": items[b].seq, "kind": kind,
+                             "angle_deg": math.degrees(ang), "limit_deg": math.degrees(limit),
+                             "path": how})
+                msgs.append(f"leg {items[a].seq}->{items[b].seq}: {kind} {math.degrees(ang):.1f}° "
+                            f"({how}) exceeds the {math.degrees(limit):.1f}° limit")
+    return msgs, rows
+
+
+def _report(mission, new, split, runs, frame, lim, tol_h, tol_v, factor, max_items, min_sp, max_sp,
+            grade_rows) -> dict:
+    run_rows = []
+    dev_max, dev_sum, dev_len = 0.0, 0.0, 0.0
+    len_in, len_out = 0.0, 0.0
+    bound, bound3, dense_total = 0.0, 0.0, 0
+    for rr in runs:
+        row = {"first_seq": rr.first_seq, "last_seq": rr.last_seq, "node_seqs": list(rr.node_seqs),
+               "frame": rr.run.frame, "dense_seqs": list(rr.dense_seqs),
+               "start_seq": rr.first_seq if rr.start_seq is None else rr.start_seq}
+        if rr.path is None:
+            row["smoothed"] = False
+            run_rows.append(row)
+            continue
+        p, d = rr.path, rr.dense
+        poly = float(np.sum(np.hypot(*np.diff(p.points[:, :2], axis=0).T)))
+        corner_dev = p.corner_deviation_m
+        row.update({
+            "smoothed": True,
+            "horizontal": _spline_dict(p.horizontal),
+            "vertical": _spline_dict(p.vertical),
+            "s_vertex_m": p.s_vertex_m.tolist(),
+            "length_m": p.length_m, "polyline_length_m": poly,
+            "deviation_max_m": float(corner_dev.max()), "deviation_mean_m": p.deviation_mean_m,
+            "corner_deviation_m": [{"seq": s, "deviation_m": v, "miss_m": w} for s, v, w in
+                                   zip(rr.node_seqs, np.asarray(corner_dev, dtype=float).tolist(),
+                                       np.asarray(p.miss_m, dtype=float).tolist())],
+            "dense_count": d.count, "lower_bound": d.lower_bound, "lower_bound_3d": d.lower_bound_3d,
+            "lower_bound_spacing": d.lower_bound_spacing,
+            "dense_deviation_h_max_m": d.deviation_h_max_m, "dense_deviation_v_max_m": d.deviation_v_max_m,
+            "spacing_min_m": d.spacing_min_m, "spacing_max_m": d.spacing_max_m,
+            "tolerance_met": d.tolerance_met,
+        })
+        run_rows.append(row)
+        dev_max = max(dev_max, float(corner_dev.max()))
+        dev_sum += p.deviation_mean_m * p.length_m
+        dev_len += p.length_m
+        len_in += poly
+        len_out += p.length_m
+        bound += d.lower_bound
+        bound3 += d.lower_bound_3d
+        dense_total += d.count
+    return {
+        "schema": "uavspline.smooth/1",  # the report format's name, not a module path
+        "frame": frame.to_dict() if frame is not None else None,
+        "limits": {(k[:-4] + "_deg" if k.endswith("_rad") else k): (math.degrees(v) if k.endswith("_rad") else v)
+                   for k, v in lim.items()},
+        "tolerance_m": tol_h * factor, "tolerance_v_m": tol_v * factor,
+        "tolerance_requested_m": tol_h, "max_items": int(max_items),
+        "min_spacing_m": float(min_sp), "max_spacing_m": float(max_sp),
+        "items_in": len(mission), "items_out": len(new),
+        "dense_item_count": dense_total, "lower_bound": bound, "lower_bound_3d": bound3,
+        "deviation_max_m": dev_max, "deviation_mean_m": (dev_sum / dev_len) if dev_len else 0.0,
+        "length_in_m": len_in, "length_out_m": len_out,
+        "anchors": [{"seq": mission.items[i].seq, "reason": r} for i, r in sorted(split.anchors.items())],
+        "grades": grade_rows,
+        "runs": run_rows,
+    }
