@@ -9,8 +9,8 @@ The library behind ``uavspline sitl`` (and ``benchmarks/bench_sitl.py``):
   a user's ``process --connect`` produces, with the vehicle's own limits), then flies what the
   vehicle holds.
 * :func:`score` scores the flight from its ``.tlog`` with the project's log scoring: tracking
-  against the mission the vehicle held (:func:`uavspline.flight.score.score_flight`: p50 / p95 / max,
-  roll at the limit), and the fidelity to the drawn mission (:mod:`uavspline.mission.fidelity`: the
+  against the mission the vehicle held, as ``logcheck`` scores it (:func:`uavspline.flight.score.score_log`:
+  p50 / p95 / max, roll at the limit), and the fidelity to the drawn mission (:mod:`uavspline.mission.fidelity`: the
   flown track's closest approach to each drawn waypoint and the share of each long drawn leg
   flown along its line; the held mission's planned length over the drawn length and its
   excursion from the drawn legs).
@@ -238,10 +238,15 @@ def score(flight: SitlFlight, label: str) -> ScoredFlight:
     """Score a SITL flight from its tlog (see :class:`ScoredFlight`)."""
     from uavspline.mission.fidelity import fidelity_frame, mission_fidelity, track_fidelity
     from uavspline.mavlink.logs import read_tlog
-    from uavspline.flight.score import score_flight
+    from uavspline.flight.score import score_flight, score_log
 
     log = read_tlog(flight.tlog_path)
-    tracking = score_flight(log, plan=flight.held)
+    # tracking as logcheck scores it (fidelity.md: the AUTO segment against the mission held,
+    # from the second positioned nav item to the landing); the longest scored segment
+    segments = [g.score for g in score_log(log, plan=flight.held, fidelity=False).segments
+                if g.score is not None]
+    tracking = (max(segments, key=lambda t: t.samples) if segments
+                else score_flight(log, plan=flight.held))  # no AUTO window in the log: all of it
     roll = np.abs(np.asarray(tracking.track_roll_deg, float))
     roll_max = float(np.nanmax(roll)) if roll.size else float("nan")
     frame = fidelity_frame(flight.drawn)
