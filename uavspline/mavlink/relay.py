@@ -50,7 +50,32 @@ def mavlink_msgid(data: bytes) -> int | None:
     return None
 
 
-class Relay:
+class _Threaded:
+    """The life of a relay: its ``_run`` loop in a daemon thread from :meth:`start` until
+    :meth:`stop` (``_stop`` set, the thread joined, then ``_close`` of its sockets); a
+    context manager."""
+
+    _thread_name = "uavspline-relay"
+
+    def start(self):
+        self._thread = threading.Thread(target=self._run, name=self._thread_name, daemon=True)
+        self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=2)
+        self._close()
+
+    def __enter__(self):
+        return self.start()
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+
+class Relay(_Threaded):
     """A UDP relay thread. Use as a context manager; clients send to ``127.0.0.1:port``.
 
     Parameters
@@ -163,26 +188,12 @@ class Relay:
                     continue  # the hook chose to drop this one packet
                 self._schedule(direction, data)
 
-    def start(self) -> "Relay":
-        self._thread = threading.Thread(target=self._run, name="uavspline-relay", daemon=True)
-        self._thread.start()
-        return self
-
-    def stop(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=2)
+    def _close(self) -> None:
         for s in (self._client_sock, self._vehicle_sock):
             s.close()
 
-    def __enter__(self) -> "Relay":
-        return self.start()
 
-    def __exit__(self, *exc) -> None:
-        self.stop()
-
-
-class TcpRelay:
+class TcpRelay(_Threaded):
     """A MAVLink-aware TCP relay between one client and a vehicle's TCP port (ArduPilot SITL's
     SERIAL ports), for fault injection where the link is a byte stream.
 
@@ -197,6 +208,8 @@ class TcpRelay:
     that are not a frame are passed on as they came. The vehicle connection is opened when the
     client connects and closed with it. 127.0.0.1 only.
     """
+
+    _thread_name = "uavspline-tcp-relay"
 
     def __init__(self, vehicle_port: int, hook: Callable | None = None, host: str = "127.0.0.1"):
         self.vehicle_addr = (host, int(vehicle_port))
@@ -269,19 +282,5 @@ class TcpRelay:
             client.close()
             vehicle.close()
 
-    def start(self) -> "TcpRelay":
-        self._thread = threading.Thread(target=self._run, name="uavspline-tcp-relay", daemon=True)
-        self._thread.start()
-        return self
-
-    def stop(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=2)
+    def _close(self) -> None:
         self._listen.close()
-
-    def __enter__(self) -> "TcpRelay":
-        return self.start()
-
-    def __exit__(self, *exc) -> None:
-        self.stop()
