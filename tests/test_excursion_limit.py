@@ -42,7 +42,6 @@ def _oracle_excursion(original: Mission, smoothed: Mission) -> float:
     return float(best.max())
 
 
-@pytest.mark.skipif(not CIRCUIT.exists(), reason="bundled sample missions absent")
 def test_max_excursion_refuses_exactly_beyond_the_oracle():
     m = read_mission(CIRCUIT)
     free = smooth_mission(m, LIMITS, turns="inside")
@@ -58,7 +57,6 @@ def test_max_excursion_refuses_exactly_beyond_the_oracle():
     assert ei.value.exit_code == 4
 
 
-@pytest.mark.skipif(not CIRCUIT.exists(), reason="bundled sample missions absent")
 def test_outside_u_turns_beyond_the_excursion_are_flown_inside():
     m = read_mission(CIRCUIT)
     out = smooth_mission(m, LIMITS, turns="outside")  # the segment method's U-turn bulbs
@@ -101,8 +99,6 @@ def test_excursion_never_exceeds_the_per_corner_deviation(points):
 def test_cli_max_excursion_exit_code_and_nothing_written(tmp_path, capsys):
     from uavspline.cli import main
 
-    if not CIRCUIT.exists():
-        pytest.skip("bundled sample missions absent")
     out = tmp_path / "o.waypoints"
     rc = main(["smooth", str(CIRCUIT), "-o", str(out), "--airspeed", "22", "--max-excursion", "10"])
     err = capsys.readouterr().err.strip().splitlines()
@@ -119,8 +115,6 @@ def test_process_max_excursion_uploads_nothing(tmp_path, capsys):
     from uavspline.mavlink.sim import SimVehicle
     from uavspline.mavlink.transfer import TransferConfig, compare_missions, download_mission
 
-    if not CIRCUIT.exists():
-        pytest.skip("bundled sample missions absent")
     original = read_mission(CIRCUIT)
     out = tmp_path / "s.waypoints"
     with SimVehicle(mission=original) as sim:

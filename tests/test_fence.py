@@ -353,7 +353,6 @@ def _process_against(url, tmp_path, *extra):
     return rc, out
 
 
-@pytest.mark.skipif(not CIRCUIT.exists(), reason="bundled sample missions absent")
 def test_process_against_the_mavsdk_vehicle_honours_its_fence(tmp_path, capsys):
     from uavspline.mavlink.link import connect
     from uavspline.mavlink.sim import SimVehicle
@@ -384,7 +383,6 @@ def test_process_against_the_mavsdk_vehicle_honours_its_fence(tmp_path, capsys):
 
 
 @pytest.mark.sitl
-@pytest.mark.skipif(not CIRCUIT.exists(), reason="bundled sample missions absent")
 def test_process_against_arduplane_reads_its_fence_and_refuses_to_cross_it(tmp_path, capsys):
     from _arduplane import SPEEDUP, require_sitl
     from uavspline.flight.sitl import SitlInstance, mission_home

@@ -274,7 +274,8 @@ def test_sets_of_too_many_lanes_are_flown_as_drawn(monkeypatch):
 def _read(path):
     from uavspline.mission.formats import read_mission
 
-    if not Path(path).exists():
+    # the project's own missions must be there (a missing one fails); shared ones may be absent
+    if not Path(path).exists() and ROOT not in Path(path).resolve().parents:
         pytest.skip(f"{path} is not here")
     return read_mission(path)
 

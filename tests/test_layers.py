@@ -144,7 +144,7 @@ def test_old_module_paths_still_import_the_same_module(old, new):
     assert importlib.import_module(new).__spec__.name == new
 
 
-def test_the_checker_sees_a_forbidden_arrow(tmp_path, monkeypatch):
+def test_the_checker_sees_a_forbidden_arrow(tmp_path):
     # the checker itself can fail: a geometry module importing the mission layer is caught
     fake = tmp_path / "uavspline"
     (fake / "geometry").mkdir(parents=True)
@@ -154,8 +154,7 @@ def test_the_checker_sees_a_forbidden_arrow(tmp_path, monkeypatch):
     (fake / "mission" / "__init__.py").write_text("")
     (fake / "mission" / "model.py").write_text("")
     (fake / "geometry" / "bad.py").write_text("def f():\n    from uavspline.mission.model import X\n")
-    monkeypatch.setattr(__import__(__name__), "PKG", fake, raising=False)
-    globals()["PKG"] = fake
+    globals()["PKG"] = fake  # the checker reads this module's PKG
     try:
         with pytest.raises(AssertionError, match="geometry.bad -> uavspline.mission"):
             test_layers_depend_one_way()

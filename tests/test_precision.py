@@ -52,8 +52,10 @@ def test_plain_centimetres_are_not_always_kept_but_wire_values_are():
     cm = np.arange(-200_000, 2_000_000, 7, dtype=np.int64)
     lost = ardupilot_alt_cm_stored(cm / 100.0) != cm
     assert lost.any()  # the reason ardupilot_wire_alt exists: cm / 100 itself loses some
-    wire = np.array([ardupilot_wire_alt(c / 100.0) for c in cm[::97]])
-    assert np.array_equal(ardupilot_alt_cm_stored(wire), cm[::97])
+    # every centimetre from -2 km to 20 km is kept exactly when sent as its wire value
+    every = np.arange(-200_000, 2_000_000, dtype=np.int64)
+    wire = np.array([ardupilot_wire_alt(c / 100.0) for c in every.tolist()])
+    assert np.array_equal(ardupilot_alt_cm_stored(wire), every)
 
 
 @settings(max_examples=500, deadline=None)

@@ -8,7 +8,6 @@ from __future__ import annotations
 import json
 import os
 import sys
-import tempfile
 from pathlib import Path
 
 from uavspline.errors import InputError
@@ -92,24 +91,15 @@ def format_score(score, name: str) -> str:
 
 
 def write_json(path: str | os.PathLike, data) -> None:
-    """Write JSON through a temporary file in the same directory, renamed into place."""
-    p = Path(path)
-    directory = p.parent if str(p.parent) else Path(".")
+    """Write JSON atomically (:func:`uavspline.mission.formats._io.atomic_write_text`); a path
+    that cannot be written is one InputError line."""
+    from uavspline.errors import MissionFormatError
+    from uavspline.mission.formats._io import atomic_write_text
+
     try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=directory)
-    except OSError as exc:
-        raise InputError(f"{p}: cannot write report: {exc.strerror or exc}") from None
-    try:
-        with os.fdopen(fd, "w") as fh:
-            json.dump(data, fh, indent=2)
-            fh.write("\n")
-        os.replace(tmp, p)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
+        atomic_write_text(path, json.dumps(data, indent=2) + "\n")
+    except MissionFormatError as exc:
+        raise InputError(f"{path}: cannot write report: {exc.message}") from None
 
 
 def format_segment(seg_score) -> str:

@@ -29,6 +29,7 @@ Examples
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 
@@ -80,6 +81,11 @@ def alt_cm(alt_m):
     return int(cm) if cm.ndim == 0 else cm
 
 
+def _nearest_cm_m(alt_m: float) -> float:
+    """``alt_m`` at its nearest whole centimetre, in metres (the decimal the vehicle holds)."""
+    return round(alt_m * 100.0) / 100.0
+
+
 def ardupilot_wire_alt(alt_m: float) -> float:
     """The ``z`` to send so that ArduPilot stores ``alt_m`` rounded to the nearest centimetre.
 
@@ -116,7 +122,7 @@ def item_to_vehicle_precision(it: MissionItem, flavour: str = "generic") -> Miss
                 changes[name] = q
     stored_alt = (it.command in ARDUPILOT_LOCATION_COMMANDS) if flavour == "ardupilot" else it.is_nav
     if stored_alt and math.isfinite(it.alt_m):
-        q = round(it.alt_m * 100.0) / 100.0
+        q = _nearest_cm_m(it.alt_m)
         if q != it.alt_m:
             changes["alt_m"] = q
     if flavour == "ardupilot":
@@ -166,7 +172,7 @@ def mission_to_vehicle_precision(mission: Mission, flavour: str = "generic") -> 
     items = tuple(item_to_vehicle_precision(it, flavour) for it in mission.items)
     if all(a is b for a, b in zip(items, mission.items)):
         return mission
-    return Mission(items, **{k: v for k, v in mission.__dict__.items() if k != "items"})
+    return replace(mission, items=items)
 
 
 def snap_ardupilot_readback(it: MissionItem) -> MissionItem:
@@ -174,7 +180,7 @@ def snap_ardupilot_readback(it: MissionItem) -> MissionItem:
     holds (the read-back's float32 of ``cm / 100`` is not the decimal; ``round(z * 100)``
     recovers the stored integer exactly)."""
     if it.command in ARDUPILOT_LOCATION_COMMANDS and math.isfinite(it.alt_m):
-        q = round(it.alt_m * 100.0) / 100.0
+        q = _nearest_cm_m(it.alt_m)
         if q != it.alt_m:
             return MissionItem(**{**it.__dict__, "alt_m": q})
     return it
