@@ -206,11 +206,20 @@ class Limits:
         instead (the dense waypoints' acceptance radius is ``a``: each completes ``a`` before
         the aircraft gets there), the heading error to that chord supplies the turn. On the
         arc, the lateral demand ``K V^2/L1 · sin(Nu1 + Nu2)`` with ``Nu2 = a/R`` and
-        cross-track ``-a^2/(2R)`` equals ``V^2/R`` when ``x - x^2/2 = 1/K``, ``x = a/L1``
-        (to first order in ``a/R``, so for every radius): ``a = L1 (1 - sqrt(1 - 2/K))``,
-        0.67 L1 at the default damping; ``a = L1`` when damping <= 0.707 has no root.
+        cross-track ``-a^2/(2R)``, of which the airframe makes ``turn_efficiency`` (eta),
+        equals ``V^2/R`` when ``x - x^2/2 = 1/(K eta)``, ``x = a/L1`` (to first order in
+        ``a/R``, so for every radius): ``a = L1 (1 - sqrt(1 - 2/(K eta)))``, 0.67 L1 for an
+        ideal airframe at the default damping. When ``K eta <= 2`` there is no root, and the
+        lead that supplies the most turn is the maximum of ``x - x^2/2``: ``a = L1``; the
+        placement of the dense waypoints (:mod:`uavspline.geometry.placement`) makes up the
+        rest. The ArduPlane SITL plane model (eta 0.74, K 2.25) is such an airframe: flown
+        there with ``process`` (NAVL1_PERIOD 15, 22 m/s), the lead L1 instead of 0.67 L1 took
+        the tracking p95 from 14.3 to 10.8 m (flaps), 14.0 to 12.8 m (survey-short-lanes),
+        13.9 to 11.8 m (CMAC-grid), 10.7 to 9.8 m (circuit-sharp) and 5.3 to 4.9 m
+        (climb-steps), and the roll peaks from 40.8-41.0 to 39.6-40.2 degrees; 1.35 L1
+        rolled to 46 degrees.
         """
-        K = 4.0 * self.navl1_damping ** 2
+        K = 4.0 * self.navl1_damping ** 2 * self.turn_efficiency
         x = 1.0 - math.sqrt(1.0 - 2.0 / K) if K > 2.0 else 1.0
         return x * self.l1_distance_m
 
