@@ -99,6 +99,43 @@ def test_guidance_lead_balances_the_l1_law_on_an_arc(damping, radius_m):
     assert lat_acc == pytest.approx(V ** 2 / R, rel=0.02 + 0.05 * a / R)
 
 
+def _arc_turn_m_s2(lim, a, R):
+    """Lateral acceleration the airframe makes on an arc of radius R, tracking the chord whose
+    midpoint is ``a`` ahead (ArduPlane's L1 law times the turn efficiency), exact geometry."""
+    V, L1, zeta = lim.airspeed_m_s, lim.l1_distance_m, lim.navl1_damping
+    half = 5.0 / R
+    th1, th2 = a / R - half, a / R + half
+    A = R * np.array([np.sin(th1), 1 - np.cos(th1)])
+    B = R * np.array([np.sin(th2), 1 - np.cos(th2)])
+    ab = (B - A) / np.linalg.norm(B - A)
+    xtrack = -(ab[0] * (0 - A[1]) - ab[1] * (0 - A[0]))
+    nu2 = math.atan2(ab[1], ab[0])
+    nu1 = math.asin(max(-0.7071, min(0.7071, xtrack / L1)))
+    return lim.turn_efficiency * 4 * zeta ** 2 * V ** 2 / L1 * math.sin(nu1 + nu2)
+
+
+@pytest.mark.parametrize("eta", [0.6, 0.74, 0.85])
+def test_guidance_lead_of_an_airframe_short_of_the_turn_is_the_most_turning_lead(eta):
+    # K*eta <= 2: no lead balances the law; the lead must be the one that turns most (a grid
+    # search on the exact geometry), and even that turns less than the arc needs
+    lim = Limits(22.0, turn_efficiency=eta)
+    assert 4 * lim.navl1_damping ** 2 * eta <= 2.0
+    R = 2000.0
+    grid = np.linspace(0.2, 2.0, 361) * lim.l1_distance_m
+    turn = np.array([_arc_turn_m_s2(lim, a, R) for a in grid])
+    best = grid[int(np.argmax(turn))]
+    assert lim.guidance_lead_m == pytest.approx(best, rel=0.02)
+    assert turn.max() < lim.airspeed_m_s ** 2 / R
+
+
+def test_guidance_lead_of_an_airframe_with_turn_to_spare_balances_the_arc():
+    lim = Limits(22.0, turn_efficiency=0.95)
+    assert 4 * lim.navl1_damping ** 2 * 0.95 > 2.0
+    R = 2000.0
+    assert _arc_turn_m_s2(lim, lim.guidance_lead_m, R) == pytest.approx(lim.airspeed_m_s ** 2 / R, rel=0.03)
+    assert lim.guidance_lead_m < lim.l1_distance_m
+
+
 def test_from_arduplane_params_old_names_scaled():
     lim = Limits.from_params({"trim_arspd_cm": 2200, "LIM_ROLL_CD": 4500})
     assert lim.airspeed_m_s == 22.0 and lim.bank_max_deg == 45.0
