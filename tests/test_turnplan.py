@@ -188,7 +188,64 @@ def test_a_tight_out_and_back_is_flown_as_a_loop_through_both_waypoints():
     P = np.array([[0.0, 0.0], [0.0, 15.0], [0.0, 0.0]])
     path, C = planned(P)
     check_bound(path)
-    assert np.min(np.hypot(*(C - P[1]).T)) <= 1.0
+    # the plan goes through the far waypoint (at the heading the grouped turn's search picks);
+    # the spline laid on the plan keeps within a couple of metres of it there
+    assert np.min(np.hypot(*(C - P[1]).T)) <= 1.5
+
+
+def _landing_pattern(base_r, final_r, turn1_deg, turn2_deg):
+    """Downwind, a base leg of ``base_r`` turn radii and a final of ``final_r`` (a circuit's
+    landing pattern), the corners turning ``turn1_deg`` and ``turn2_deg`` the same way."""
+    t1, t2 = math.radians(turn1_deg), math.radians(turn1_deg + turn2_deg)
+    a = np.array([0.0, 0.0])
+    b = a + 8.0 * R_PLAN * np.array([1.0, 0.0])
+    c = b + base_r * R_PLAN * np.array([math.cos(t1), math.sin(t1)])
+    d = c + final_r * R_PLAN * np.array([math.cos(t2), math.sin(t2)])
+    return np.array([a, b, c, d])
+
+
+def _cost(f, length_m):
+    """The grouped turn's cost, measured on a planned path: its length in planning radii plus 4
+    per radius it leaves the drawn legs beyond two."""
+    return length_m / R_PLAN + 4.0 * max(0.0, f.excursion_m / R_PLAN - 2.0)
+
+
+@SETTINGS
+@given(st.floats(0.8, 1.9), st.floats(1.2, 2.5), st.floats(70.0, 100.0), st.floats(70.0, 100.0))
+def test_a_short_base_and_final_are_turned_through_their_waypoints_no_worse_than_before(base_r, final_r, t1, t2):
+    # a base leg too short for two beyond turns and a final too short to rejoin: one grouped
+    # turn through both corners, onto the final before the run's end. The search's candidates
+    # include the old construction's (through each waypoint along its outgoing leg), so by
+    # the cost it minimises (length, excursion beyond two radii; less the lead-in's bonus of at
+    # most half a radius) it never does worse
+    P = _landing_pattern(base_r, final_r, t1, t2)
+    path, C = planned(P)
+    check_bound(path)
+    f = fidelity(P, C, path.length_m)
+    assert f.worst_waypoint.distance_m <= turnplan.PASS_M + 1.0
+    assert np.hypot(*(C[-1] - P[-1])) <= 1.0
+    turnplan.GROUP_SEARCH = False
+    try:
+        path_old, C_old = planned(P)
+    finally:
+        turnplan.GROUP_SEARCH = True
+    old = fidelity(P, C_old, path_old.length_m)
+    assert _cost(f, path.length_m) <= _cost(old, path_old.length_m) + 0.6
+
+
+def test_the_landing_pattern_of_flaps_keeps_closer_with_the_search(monkeypatch):
+    # the base leg of ArduPilot's flaps circuit, scaled to the planning radius: the old
+    # construction (through each waypoint along its outgoing leg) loops out 2.3 radii
+    P = _landing_pattern(1.25, 2.0, 85.0, 80.0)
+    path, C = planned(P)
+    new = fidelity(P, C, path.length_m)
+    monkeypatch.setattr(turnplan, "GROUP_SEARCH", False)
+    path_old, C_old = planned(P)
+    old = fidelity(P, C_old, path_old.length_m)
+    assert old.excursion_m > 2.06 * R_PLAN
+    assert new.excursion_m <= 2.06 * R_PLAN
+    assert new.length_ratio < old.length_ratio
+    assert new.worst_waypoint.distance_m <= turnplan.PASS_M + 1.0
 
 
 # ------------------------------------------------------------------ run ends

@@ -64,6 +64,9 @@ LANE_CONNECTOR_FRACTION = 0.75
 LANE_TURN_TOLERANCE_DEG = 25.0
 
 FILLET, BEYOND, BEFORE = 1, 2, 3
+#: Grouped turns by the pose search of :func:`_search_group` (False: the construction of
+#: :func:`_group_turn`, through every waypoint along its outgoing leg).
+GROUP_SEARCH = True
 #: Plan runs without grouped or end turns all at once (:func:`_plan_simple`; False: corner by
 #: corner, the reference the tests compare it with).
 _VECTORISED = True
@@ -177,6 +180,114 @@ def _group_turn(b: PathBuilder, end, d_end, leads, R, drawn):
     b.dubins(best[2], R)
     b.p = best[1].copy()
     b.h = h
+
+
+#: The grouped turns' search (:func:`_search_group`): headings tried at each waypoint inside a
+#: group, besides along its legs and their bisector.
+_GROUP_HEADINGS = 12
+#: ... where the incoming leg may be left before the group's first waypoint (turn radii) ...
+_GROUP_LEAVE_STEPS = (0.0, 0.25, 0.5)
+#: ... and where the last leg may be rejoined after its first waypoint (turn radii), when that
+#: waypoint is still passed within its pass distance.
+_GROUP_REJOIN_STEPS = (0.25, 0.5, 1.0)
+#: Cost per turn radius of a drawn leg not flown along its line (left early, rejoined late).
+_LEG_LOST_COST = 1.0
+
+
+def _search_group(pose, P, i, j, u, d_j, leads, rejoins, room_in, R, pm, drawn, lane):
+    """The grouped turn from ``pose`` (on the incoming leg before ``P[i]``, or the run start
+    when ``i == 0``) through the waypoints ``P[i+1:j]`` onto the line through ``P[j]`` along
+    ``d_j``, as a shortest-path search over poses: the incoming leg left up to
+    :data:`_GROUP_LEAVE_STEPS` before ``P[i]``, each waypoint inside the group passed at any of
+    :data:`_GROUP_HEADINGS` headings (and along its legs and their bisector), the last leg
+    joined a lead-in before ``P[j]`` (``leads``) or rejoined after it (``rejoins``), every two
+    consecutive poses joined by their shortest Dubins path. Cost: the length in turn radii, plus
+    :data:`_EXCURSION_COST` per turn radius the path leaves the ``drawn`` polyline beyond two,
+    plus :data:`_LEG_LOST_COST` per turn radius of drawn leg not flown along its line, less
+    :data:`_LEAD_BONUS` per turn radius of lead-in. A first or last waypoint not flown through
+    must still be passed within its pass distance ``pm``.
+
+    The old construction (through ``P[i]``, each inner waypoint along its outgoing leg, the
+    lead-ins) is among the candidates, so the search never does worse by its own cost.
+
+    Returns ``(x_s, edges, end_point, end_heading, x_e)``: the distance before ``P[i]`` the
+    turn starts, the Dubins segments of each edge, the end pose and where it joins the line
+    (negative: a lead-in before ``P[j]``; positive: rejoined after it).
+    """
+    from uavspline.geometry.turns import dubins_points, dubins_shortest
+
+    h_end = _heading(d_j)
+    starts = []  # (x_s, point, heading)
+    if i == 0:
+        starts.append((0.0, np.asarray(pose[0], float), float(pose[1])))
+    else:
+        h_in = _heading(u[i - 1])
+        for f in ((0.0,) if lane else _GROUP_LEAVE_STEPS):
+            x = f * R
+            if x <= room_in + 1e-9:
+                starts.append((x, P[i] - x * u[i - 1], h_in))
+    inner = []
+    for m in range(i + 1, j):
+        hs = {round(_heading(u[m]), 12), round(_heading(u[m - 1]), 12)}
+        b = u[m] + u[m - 1]
+        if float(np.hypot(*b)) > 1e-6:
+            hs.add(round(_heading(b), 12))
+        hs.update(round(-math.pi + 2.0 * math.pi * k / _GROUP_HEADINGS, 12) for k in range(_GROUP_HEADINGS))
+        inner.append([(P[m], h) for h in sorted(hs)])
+    ends = [(-li, np.asarray(P[j], float) - li * np.asarray(d_j, float)) for li in leads]
+    ends += [(x, np.asarray(P[j], float) + x * np.asarray(d_j, float)) for x in rejoins]
+    step = 0.1 * R
+    pass_i = pm[i] if i > 0 else np.inf
+    pass_j = pm[j]
+
+    def edge(a_pt, a_h, b_pt, b_h):
+        try:
+            _, segs = dubins_shortest((a_pt[0], a_pt[1], a_h), (b_pt[0], b_pt[1], b_h), R)
+        except InputError:
+            return None
+        pts = dubins_points((a_pt[0], a_pt[1], a_h), segs, R, step)
+        exc = float(_polyline_distance(pts, drawn).max())
+        length = sum(L for _, L in segs)
+        return length / R + _EXCURSION_COST * max(0.0, exc / R - 2.0), segs, pts
+
+    # layer by layer: best cost to each pose, with the edges taken
+    layer = []
+    for x_s, pt, h in starts:
+        layer.append((_LEG_LOST_COST * x_s / R - x_s / R, pt, h, x_s, []))
+    for poses in inner:
+        nxt = []
+        for pt, h in poses:
+            best = None
+            for cost, a_pt, a_h, x_s, edges in layer:
+                e = edge(a_pt, a_h, pt, h)
+                if e is None:
+                    continue
+                if not edges and x_s > 0 and float(np.min(np.hypot(*(e[2] - P[i]).T))) > pass_i:
+                    continue
+                c = cost + e[0]
+                if best is None or c < best[0]:
+                    best = (c, pt, h, x_s, edges + [e[1]])
+            if best is not None:
+                nxt.append(best)
+        layer = nxt
+    best = None
+    for x_e, q in ends:
+        for cost, a_pt, a_h, x_s, edges in layer:
+            e = edge(a_pt, a_h, q, h_end)
+            if e is None:
+                continue
+            pts = e[2]
+            if not edges and x_s > 0 and float(np.min(np.hypot(*(pts - P[i]).T))) > pass_i:
+                continue
+            if x_e > 0 and float(np.min(np.hypot(*(pts - P[j]).T))) > pass_j:
+                continue
+            c = cost + e[0] - x_e / R
+            c += _LEG_LOST_COST * max(x_e, 0.0) / R - _LEAD_BONUS * max(-x_e, 0.0) / R
+            if best is None or c < best[0] - 1e-9:
+                best = (c, x_s, edges + [e[1]], q, h_end, x_e)
+    if best is None:
+        return None
+    return best[1:]
 
 
 #: Distances before / after a circuit's U-turn corners where its racetrack may leave and
@@ -470,6 +581,45 @@ def plan_run(points, k_max_1_m: float, *, start_tangent=None, end_tangent=None, 
                 b.h = _heading(u[j])
                 ranges[i] = ranges[j] = (s0, b.s)
                 return j
+        # onto the line of leg j a lead-in before P[j] (or rejoined after it), or onto the end
+        # direction; the waypoints between passed at the headings that make it shortest
+        d_j = u[j] if j < n - 1 else h1
+        room = 0.5 * (ell[j] if j < n - 1 else ell[j - 1])
+        leads = [f * lead for f in _LEAD_FRACTIONS if f * lead <= room] or [0.0]
+        rejoins = []
+        if j == n - 1:  # the run's end: a straight along the end direction
+            leads = [max(v, min(end_straight, room)) for v in leads]
+        elif GROUP_SEARCH and (j - 1) not in lane_set:
+            after = ell[j] - (need_in[j + 1] if j + 1 < n - 1 else end_straight)
+            rejoins = [f * R for f in _GROUP_REJOIN_STEPS if f * R <= after - 1e-6]
+        if GROUP_SEARCH:
+            room_in = float(np.dot(P[i] - b.p, u[i - 1])) if i > 0 else 0.0
+            found = _search_group((b.p.copy(), b.h), P, i, j, u, d_j, leads, rejoins, max(room_in, 0.0), R,
+                                  pm - inside_m, P[max(i - 1, 0):min(j + 2, n)],
+                                  lane=i in lane_set or (i - 1) in lane_set)
+            if found is not None:
+                x_s, edges, q, h_q, x_e = found
+                if i > 0:
+                    b.straight_to(P[i] - x_s * u[i - 1])
+                    if x_s > 0:
+                        ranges[i] = (s0, None)
+                    else:
+                        node_s[i] = b.s
+                for m, segs in enumerate(edges):
+                    b.dubins(segs, R)
+                    if i + 1 + m < j:  # through the inner waypoint exactly
+                        b.p = P[i + 1 + m].copy()
+                        node_s[i + 1 + m] = b.s
+                b.p = np.asarray(q, float).copy()
+                b.h = h_q
+                if x_e > 0:
+                    ranges[j] = (s0, b.s)
+                else:
+                    b.straight_to(P[j])
+                    node_s[j] = b.s
+                if i in ranges and ranges[i][1] is None:
+                    ranges[i] = (s0, b.s)
+                return j
         if i > 0:
             b.straight_to(P[i])
             node_s[i] = b.s
@@ -480,13 +630,7 @@ def plan_run(points, k_max_1_m: float, *, start_tangent=None, end_tangent=None, 
             node_s[m] = b.s
         if j > i + 1:
             i = j - 1
-        # onto the line of leg j a lead-in before P[j], or onto the end direction
-        d_j = u[j] if j < n - 1 else h1
-        room = 0.5 * (ell[j] if j < n - 1 else ell[j - 1])
         drawn = P[max(i - 1, 0):min(j + 2, n)]
-        leads = [f * lead for f in _LEAD_FRACTIONS if f * lead <= room] or [0.0]
-        if j == n - 1:  # the run's end: a straight along the end direction
-            leads = [max(v, min(end_straight, room)) for v in leads]
         _group_turn(b, P[j], d_j, leads, R, drawn)
         b.straight_to(P[j])
         node_s[j] = b.s
