@@ -128,21 +128,53 @@ def test_param2_asks_for_a_closer_pass():
 
 
 @pytest.mark.parametrize("turn_deg", [90.0, 135.0, 179.0])
-def test_a_sharp_corner_is_passed_and_turned_beyond_rejoining_early(turn_deg):
+def test_a_sharp_corner_is_passed_close_and_turned_tight_rejoining_early(turn_deg):
     P = corner(turn_deg, 800.0, 800.0)
     path, C = planned(P)
-    assert np.min(np.hypot(*(C - P[1]).T)) <= 2.0
-    tau, beta, rejoin = turnplan._beyond_geometry(np.array([1.0, 0.0]), (P[2] - P[1]) / 800.0, R_PLAN)
-    # on the outgoing leg's line from the rejoin on (plus the spline's ramp of a step or two)
+    check_bound(path)
+    d_plan = turnplan.PASS_M - turnplan.PASS_FLIGHT_MARGIN_M
+    d = float(np.min(np.hypot(*(C - P[1]).T)))
+    # passed within the pass distance less the flight's margin, not through the waypoint (the
+    # spline runs within a metre or so of the plan)
+    assert d_plan - 2.0 <= d <= d_plan + 1.5
+    _, _, rejoin_beyond = turnplan._beyond_geometry(np.array([1.0, 0.0]), (P[2] - P[1]) / 800.0, R_PLAN)
     u = (P[2] - P[1]) / 800.0
     n = np.array([-u[1], u[0]])
     after = C[int(np.argmin(np.hypot(*(C - P[1]).T))):]  # the path from the corner on
     along = (after - P[1]) @ u
     off = np.abs((after - P[1]) @ n)
-    late = along > rejoin + 2 * R_PLAN * math.radians(15.0)
+    # on the outgoing leg's line before a turn through the waypoint would be (plus the
+    # spline's ramp of a step or two)
+    late = along > rejoin_beyond + 3 * R_PLAN * math.radians(15.0)
     assert late.any() and np.all(off[late & (along < 790.0)] < 0.5)
     # and it leaves the legs by at most a turn radius (a hairpin: two)
-    assert np.max(np.minimum(np.abs(C[:, 1]) + np.maximum(C[:, 0], 0.0) * 0, off.max())) <= 2.0 * R_PLAN
+    assert off.max() <= 2.0 * R_PLAN
+
+
+@SETTINGS
+@given(st.floats(20.0, 179.5), st.floats(0.0, 14.0), st.sampled_from([-1.0, 1.0]))
+def test_the_tight_turn_closed_form_lands_on_the_outgoing_leg(turn_deg, d_m, sign):
+    # independent of the closed form: fly its two arcs with the PathBuilder from x before the
+    # corner and check the end pose lies on the outgoing leg, along it, and that the closest
+    # approach to the corner (dense sampling) is d
+    R = 100.0
+    a = math.radians(turn_deg)
+    x = math.sqrt(d_m * d_m + 2 * R * d_m)
+    cb = (x * math.sin(a) / R + 1 + math.cos(a)) / 2
+    if not -1.0 <= cb <= 1.0 or x > R * math.tan(a / 2):
+        return  # a fillet passes closer than d: no tight turn
+    beta = math.acos(cb)
+    b = PathBuilder(np.array([-x - 50.0, 0.0]), 0.0)
+    b.straight(50.0)
+    b.arc(sign * (a + beta), R)
+    b.arc(-sign * beta, R)
+    out = np.array([math.cos(a), sign * math.sin(a)])
+    assert abs(out[0] * b.p[1] - out[1] * b.p[0]) < 1e-6 * R
+    assert math.cos(b.h - sign * a) == pytest.approx(1.0, abs=1e-9)
+    rejoin = R * (2 * math.sin(beta) + math.sin(a)) - x * math.cos(a)
+    assert float(b.p @ out) == pytest.approx(rejoin, abs=1e-6 * R)
+    pts = b.build(np.zeros(2)).sample(0.05)
+    assert float(np.min(np.hypot(*pts.T))) == pytest.approx(d_m, abs=0.03)
 
 
 # ------------------------------------------------------------------ circuits and lanes
@@ -236,7 +268,7 @@ def test_a_short_base_and_final_are_turned_through_their_waypoints_no_worse_than
 def test_the_landing_pattern_of_flaps_keeps_closer_with_the_search(monkeypatch):
     # the base leg of ArduPilot's flaps circuit, scaled to the planning radius: the old
     # construction (through each waypoint along its outgoing leg) loops out 2.3 radii
-    P = _landing_pattern(1.25, 2.0, 85.0, 80.0)
+    P = _landing_pattern(1.0, 1.5, 85.0, 80.0)
     path, C = planned(P)
     new = fidelity(P, C, path.length_m)
     monkeypatch.setattr(turnplan, "GROUP_SEARCH", False)

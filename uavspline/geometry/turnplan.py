@@ -9,6 +9,15 @@ inside (fillet)
     The arc of radius R tangent to both legs, where it passes the waypoint within the pass
     distance (15 m, or the waypoint's acceptance radius param2 when smaller):
     ``R (1 / cos(tau / 2) - 1) <= pass``, tau the turn. It takes ``R tan(tau / 2)`` of each leg.
+tight
+    A sharper corner is passed within the pass distance less :data:`PASS_FLIGHT_MARGIN_M`:
+    the turn starts ``x = sqrt(d^2 + 2 R d)`` before the waypoint (``d`` that distance), an
+    arc of ``tau + beta`` towards the turn and one of ``beta`` back onto the outgoing leg,
+    ``cos beta = (x sin tau / R + 1 + cos tau) / 2``, rejoining it
+    ``R (2 sin beta + sin tau) - x cos tau`` after the waypoint. Between the fillet (beta 0,
+    ``x = R tan(tau / 2)``) and the beyond turn (``x = 0``), so the family is continuous:
+    the sharper the corner, the further the loop, never through the waypoint when passing
+    it close enough will do.
 beyond
     A sharper corner is flown through its waypoint along the incoming leg, then turned
     towards the next leg at once and rejoined as early as the radius allows: an arc of
@@ -48,6 +57,10 @@ __all__ = ["plan_run", "corner_kinds", "PASS_M", "LEAD_IN_TURN_RADII"]
 
 #: A drawn waypoint must be passed within this distance (m), or its param2 when smaller.
 PASS_M = 15.0
+#: Corners are planned to pass their waypoint this much closer (m): ArduPlane, tracking the
+#: dense waypoints a lead ahead, starts a turn early and flies a few metres inside it (SITL,
+#: climb-steps: a corner planned 14.7 m away was passed 18.2 m away).
+PASS_FLIGHT_MARGIN_M = 3.5
 #: Straight flown along a leg before its first waypoint after a grouped turn or an approach
 #: (turn radii): guidance coming off an arc settles on the line over about this distance.
 LEAD_IN_TURN_RADII = 1.0
@@ -63,7 +76,7 @@ LANE_CONNECTOR_FRACTION = 0.75
 #: ... the two corners adding up to 180 degrees within this (degrees).
 LANE_TURN_TOLERANCE_DEG = 25.0
 
-FILLET, BEYOND, BEFORE = 1, 2, 3
+FILLET, BEYOND, BEFORE, TIGHT = 1, 2, 3, 4
 #: Grouped turns by the pose search of :func:`_search_group` (False: the construction of
 #: :func:`_group_turn`, through every waypoint along its outgoing leg).
 GROUP_SEARCH = True
@@ -79,11 +92,13 @@ def _unit_rows(d):
     return u, L
 
 
-def corner_kinds(points, radius_m: float, pass_m):
+def corner_kinds(points, radius_m: float, pass_m, with_beta: bool = False):
     """Per interior vertex: the signed turn (rad), the kind of turn, and how much of the incoming
-    and outgoing legs it takes (m), each (n,) with zeros at the ends.
+    and outgoing legs it takes (m), each (n,) with zeros at the ends; with ``with_beta`` also
+    each tight turn's return arc ``beta`` (rad, 0 elsewhere).
 
-    ``pass_m`` (n,): the largest distance at which each waypoint may be passed (m).
+    ``pass_m`` (n,): the largest distance at which each waypoint may be passed (m); corners
+    are planned :data:`PASS_FLIGHT_MARGIN_M` closer.
     """
     P = np.asarray(points, dtype=float)
     n = len(P)
@@ -91,8 +106,9 @@ def corner_kinds(points, radius_m: float, pass_m):
     kind = np.zeros(n, dtype=np.int8)
     need_in = np.zeros(n)
     need_out = np.zeros(n)
+    beta_t = np.zeros(n)
     if n < 3:
-        return tau, kind, need_in, need_out
+        return (tau, kind, need_in, need_out, beta_t) if with_beta else (tau, kind, need_in, need_out)
     u, _ = _unit_rows(np.diff(P, axis=0))
     cross = u[:-1, 0] * u[1:, 1] - u[:-1, 1] * u[1:, 0]
     dot = np.sum(u[:-1] * u[1:], axis=1)
@@ -105,17 +121,24 @@ def corner_kinds(points, radius_m: float, pass_m):
         miss = R * (1.0 / np.cos(half) - 1.0)
     # the curve runs a little inside the planned arc (uavspline.geometry.arcs): that much less
     inside = R * math.radians(STEP_DEG) ** 2 / 6.0 * 1.25
-    fillet = (a > _STRAIGHT_RAD) & (miss <= np.asarray(pass_m, float)[1:-1] - inside)
-    beyond = (a > _STRAIGHT_RAD) & ~fillet
+    d = np.maximum(np.asarray(pass_m, float)[1:-1] - inside - PASS_FLIGHT_MARGIN_M, 0.0)
+    fillet = (a > _STRAIGHT_RAD) & (miss <= d)
+    tight = (a > _STRAIGHT_RAD) & ~fillet
     k = np.zeros(n - 2, dtype=np.int8)
     k[fillet] = FILLET
-    k[beyond] = BEYOND
+    k[tight] = TIGHT
     kind[1:-1] = k
     tan_half = np.tan(np.where(fillet, half, 0.0))
-    need_in[1:-1] = np.where(fillet, R * tan_half, 0.0)
-    beta = np.arccos(np.clip(np.cos(half) ** 2, -1.0, 1.0))
-    need_out[1:-1] = np.where(fillet, R * tan_half, np.where(beyond, R * (2.0 * np.sin(beta) + np.sin(a)), 0.0))
-    return tau, kind, need_in, need_out
+    # the tight turn passing the waypoint at d: its first arc's centre sqrt(x^2 + R^2) = R + d
+    # from it (module docstring)
+    x = np.sqrt(d * d + 2.0 * R * d)
+    cb = np.clip((x * np.sin(a) / R + 1.0 + np.cos(a)) / 2.0, -1.0, 1.0)
+    beta = np.where(tight, np.arccos(cb), 0.0)
+    need_in[1:-1] = np.where(fillet, R * tan_half, np.where(tight, x, 0.0))
+    need_out[1:-1] = np.where(fillet, R * tan_half,
+                              np.where(tight, R * (2.0 * np.sin(beta) + np.sin(a)) - x * np.cos(a), 0.0))
+    beta_t[1:-1] = beta
+    return (tau, kind, need_in, need_out, beta_t) if with_beta else (tau, kind, need_in, need_out)
 
 
 def _lanes(P, tau, R):
@@ -392,7 +415,7 @@ def _before(b: PathBuilder, end, d_in, d_out, R):
     b.h = _heading(d_out)
 
 
-def _plan_simple(P, u, tau, kind, need_in, need_out, R) -> PlannedPath:
+def _plan_simple(P, u, tau, kind, need_in, need_out, R, beta_t=None) -> PlannedPath:
     """:func:`plan_run` of a run without grouped turns or end turns, all at once: straights
     between the corners' turns, each corner's arcs in closed form (the same pieces the builder
     makes one corner at a time)."""
@@ -405,12 +428,15 @@ def _plan_simple(P, u, tau, kind, need_in, need_out, R) -> PlannedPath:
     a = np.abs(t)
     sgn = np.where(t > 0, 1.0, -1.0)
     beta = np.arccos(np.clip(np.cos(0.5 * a) ** 2, -1.0, 1.0))
+    if beta_t is not None:
+        beta = np.where(kk == TIGHT, beta_t[k], beta)
     u_in, u_out = u[k - 1], u[k]
     entry = P[k] - need_in[k][:, None] * u_in
     exit_ = P[k] + need_out[k][:, None] * u_out
     # the arcs of each corner: fillet tau; beyond tau + beta then -beta; before -beta then tau + beta
-    sw1 = np.where(kk == FILLET, t, np.where(kk == BEYOND, sgn * (a + beta), -sgn * beta))
-    sw2 = np.where(kk == FILLET, 0.0, np.where(kk == BEYOND, -sgn * beta, sgn * (a + beta)))
+    two = (kk == BEYOND) | (kk == TIGHT)
+    sw1 = np.where(kk == FILLET, t, np.where(two, sgn * (a + beta), -sgn * beta))
+    sw2 = np.where(kk == FILLET, 0.0, np.where(two, -sgn * beta, sgn * (a + beta)))
     h_in = np.arctan2(u_in[:, 1], u_in[:, 0])
 
     def arc_rows(start, h, sw):
@@ -445,7 +471,9 @@ def _plan_simple(P, u, tau, kind, need_in, need_out, R) -> PlannedPath:
     node_s = np.zeros(n)
     corner_start = cum[1:3 * m:3]  # s where each corner's first arc starts
     node_s[k] = np.where(kk == FILLET, corner_start + 0.5 * arc1[:, 1],
-                         np.where(kk == BEYOND, corner_start, corner_start + arc1[:, 1] + arc2[:, 1]))
+                         np.where(kk == BEYOND, corner_start,
+                                  np.where(kk == TIGHT, corner_start + R * np.arctan2(need_in[k], R),
+                                           corner_start + arc1[:, 1] + arc2[:, 1])))
     # straight-on nodes: along their straight from its start
     flat = np.flatnonzero(kind[1:-1] == 0) + 1
     if flat.size:
@@ -495,8 +523,8 @@ def plan_run(points, k_max_1_m: float, *, start_tangent=None, end_tangent=None, 
     u, ell = _unit_rows(d)
     if not np.all(ell > 0):
         raise InputError("plan_run: consecutive nodes must be distinct")
-    tau, kind, need_in, need_out = corner_kinds(P, R, pm)
-    if start_straight_m > 0 and n >= 3 and kind[1] == FILLET and start_straight_m > ell[0] - need_in[1]:
+    tau, kind, need_in, need_out, beta_t = corner_kinds(P, R, pm, with_beta=True)
+    if start_straight_m > 0 and n >= 3 and kind[1] in (FILLET, TIGHT) and start_straight_m > ell[0] - need_in[1]:
         # the climb-out runs past where the first corner's fillet would start: that corner is
         # passed and turned beyond instead, the climb-out ending at its waypoint at the latest
         kind[1] = BEYOND
@@ -547,7 +575,7 @@ def plan_run(points, k_max_1_m: float, *, start_tangent=None, end_tangent=None, 
         join[0] = True
 
     if _VECTORISED and not start_turn and not end_turn and start_straight_m <= 0 and not join.any():
-        return _plan_simple(P, u, tau, kind, need_in, need_out, R)
+        return _plan_simple(P, u, tau, kind, need_in, need_out, R, beta_t)
     b = PathBuilder(P[0], _heading(h0))
     node_s = np.zeros(n)
     ranges = {}  # node -> (s from, s to) to look for its closest point in
@@ -661,6 +689,15 @@ def plan_run(points, k_max_1_m: float, *, start_tangent=None, end_tangent=None, 
             node_s[k] = 0.5 * (s_a + b.s)
             # exact: the tangent point on the outgoing leg
             b.p = P[k] + need_in[k] * u[k]
+            b.h = _heading(u[k])
+        elif kind[k] == TIGHT:
+            b.straight_to(P[k] - need_in[k] * u[i])
+            node_s[k] = b.s + R * math.atan2(need_in[k], R)
+            sgn = 1.0 if tau[k] > 0 else -1.0
+            b.arc(sgn * (abs(tau[k]) + beta_t[k]), R)
+            b.arc(-sgn * beta_t[k], R)
+            # exactly on the outgoing leg (the arcs' rounding)
+            b.p = P[k] + need_out[k] * u[k]
             b.h = _heading(u[k])
         elif kind[k] == BEFORE:
             _before(b, P[k], u[i], u[k], R)
