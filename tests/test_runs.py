@@ -35,9 +35,11 @@ def _runs(m, pins=()):
 def test_cmac_grid_runs_end_at_the_jump_and_start_at_its_target():
     m = _read("CMAC-grid.waypoints")
     runs, split = _runs(m)
-    # takeoff at 0/0 is not a point; WP2 is the DO_JUMP target; WP15 precedes the DO_JUMP
+    # takeoff at 0/0 is not a point; WP2 is the DO_JUMP target; WP15 precedes the DO_JUMP,
+    # which repeats forever: WP17 after it is never flown, no leg crosses it
     assert runs == [(2, 15)]
-    assert split.anchors[2] == "jump-target"
+    assert split.anchors[2] == "jump-target" and split.anchors[15] == "jump-source"
+    assert (15, 17) not in split.legs
 
 
 def test_dalby_runs_vtol_jump_and_speed_change():
@@ -45,18 +47,39 @@ def test_dalby_runs_vtol_jump_and_speed_change():
     runs, split = _runs(m)
     # the first waypoint after each VTOL takeoff (1, 20) starts a run: it is flown to direct
     # from wherever the climb ends, the takeoff's own lat/lon is ignored
-    assert runs == [(2, 9), (9, 13), (15, 19), (22, 34)]
+    # the exit after the jump's last repeat (13, DO_JUMP 14, 15) starts a run at the jump's source
+    assert runs == [(2, 9), (9, 13), (13, 19), (22, 34)]
     assert split.anchors[2] == split.anchors[22] == "after-takeoff"
+    assert split.anchors[13] == "jump-source" and split.anchors[9] == "jump-target"
     # DO_CHANGE_SPEED 31 follows interior waypoint 30: it is carried with the run
     assert split.trailing[30] == (31,)
-    # DO_CHANGE_SPEED 16 follows run start 15: it stays where it is
-    assert 15 not in split.trailing
+    # DO_CHANGE_SPEED 16 follows waypoint 15, now interior to the exit's run: carried with it
+    assert split.trailing[15] == (16,)
 
 
-def test_flaps_land_start_breaks_the_run():
+def test_flaps_exit_crosses_the_jump_and_the_land_start():
+    # 5, DO_JUMP 6 (to 2, three times), DO_LAND_START 7, 8: after the last lap ArduPlane flies
+    # from 5 straight on to 8 (a DO_LAND_START is no nav target): that exit is a leg, the curve
+    # of the landing approach starts at the jump's source
     m = _read("flaps.waypoints")
-    runs, _ = _runs(m)
-    assert runs == [(2, 5), (8, 11)]
+    runs, split = _runs(m)
+    assert runs == [(2, 5), (5, 11)]
+    assert split.anchors[5] == "jump-source"
+    assert (5, 8) in split.legs
+    assert 5 not in split.trailing  # the DO_JUMP stays right after its source
+
+
+def test_circuit_sharp_exit_and_land_start_are_one_run():
+    # 12, DO_JUMP 13 (to 3, once), 14, DO_LAND_START 15 (with a position), 16 .. LAND 19
+    from tests.project_data import ROOT
+    from uavspline import read_mission
+    m = read_mission(ROOT / "missions" / "circuit-sharp.waypoints")
+    runs, split = _runs(m)
+    assert runs == [(3, 12), (12, 19)]
+    assert split.runs[1].nodes == (12, 14, 16, 17, 18, 19)
+    assert split.anchors[12] == "jump-source" and split.anchors[3] == "after-takeoff"  # and jump target
+    assert {(12, 14), (14, 16)} <= set(split.legs)
+    assert split.trailing[14] == (15,)  # the DO_LAND_START goes with the corner at 14
 
 
 def test_ap_terrain_frame_change_and_takeoff_here():
@@ -218,7 +241,8 @@ def missions(draw):
             if not choices:
                 it = MissionItem(seq=0, command=DO_CHANGE_SPEED, param2=1.0)
             else:
-                it = MissionItem(seq=0, command=DO_JUMP, param1=float(draw(st.sampled_from(choices))), param2=2.0)
+                it = MissionItem(seq=0, command=DO_JUMP, param1=float(draw(st.sampled_from(choices))),
+                                 param2=draw(st.sampled_from([2.0, 2.0, -1.0, 0.0])))
         fixed.append(it)
     pins = []
     m = Mission.from_items(fixed, has_home=has_home)
@@ -270,11 +294,28 @@ def test_property_items_survive_in_order_and_jumps_keep_their_target(case):
 
 
 def _breaks_between(m, a, b, targets):
-    """Independent restatement of what must not lie inside a run between nodes a and b."""
+    """Independent restatement of what must not lie inside a run between nodes a and b: a nav
+    item, a jump target, a DO_JUMP that repeats forever, or two DO_JUMPs (a DO_LAND_START and a
+    DO_JUMP with an exit are crossed)."""
+    jumps = 0
     for j in range(a + 1, b):
         it = m.items[j]
-        if it.is_nav or it.command in (DO_JUMP, DO_LAND_START) or j in targets:
+        if it.is_nav or j in targets:
             return True
+        if it.command == DO_JUMP:
+            jumps += 1
+            if it.param2 == -1 or jumps > 1:
+                return True
+    return False
+
+
+def _is_jump_source(m, i):
+    """Whether a DO_JUMP follows item i with only DO/CONDITION items between."""
+    j = i + 1
+    while j < len(m.items) and not m.items[j].is_nav:
+        if m.items[j].command == DO_JUMP:
+            return True
+        j += 1
     return False
 
 
@@ -294,6 +335,7 @@ def test_property_runs_are_plain_waypoints_between_anchors(case):
             it = m.items[i]
             assert it.command == NAV_WAYPOINT and it.param1 == 0 and it.has_position
             assert i not in targets and i not in pins and i not in split.anchors
+            assert not _is_jump_source(m, i)  # a DO_JUMP follows its source, never a dense waypoint
             interior_all.add(i)
         for end in (run.nodes[0], run.nodes[-1]):
             assert end in split.anchors
@@ -303,7 +345,7 @@ def test_property_runs_are_plain_waypoints_between_anchors(case):
     for p, i, q in zip(nodes, nodes[1:], nodes[2:]):
         it = m.items[i]
         eligible = (it.command == NAV_WAYPOINT and it.param1 == 0 and i not in targets and i not in pins
-                    and m.items[p].frame == it.frame == m.items[q].frame
+                    and not _is_jump_source(m, i) and m.items[p].frame == it.frame == m.items[q].frame
                     and m.items[p].command not in (22, 84))  # the first waypoint after a takeoff ends runs
         joined = not _breaks_between(m, p, i, targets) and not _breaks_between(m, i, q, targets) \
             and i not in targets
@@ -327,7 +369,8 @@ def _jump_targets_loop(mission: Mission) -> set[int]:
 
 
 def _split_runs_loop(mission, pins=()):
-    """The run split as a loop over the items (the code before it was vectorised, verbatim)."""
+    """The run split as a loop over the items (the code before it was vectorised, with the
+    DO_JUMP exits and DO_LAND_START crossings since added)."""
     items = mission.items
     n = len(items)
     pins = {int(p) for p in pins}
@@ -346,6 +389,8 @@ def _split_runs_loop(mission, pins=()):
     gap_before: list[bool] = []
     gap = True
     anchors: dict[int, str] = {}
+    jumps = 0  # DO_JUMPs since the last node
+    last_nav_is_node = False
     for i in range(first, n):
         it = items[i]
         if i in targets and not _is_positioned(it):
@@ -353,12 +398,17 @@ def _split_runs_loop(mission, pins=()):
         if it.is_nav:
             if not _is_positioned(it):
                 gap = True
+                last_nav_is_node = False
                 continue
             if nodes and items[nodes[-1]].frame != it.frame:
+                gap = True
+            if jumps > 1:
                 gap = True
             nodes.append(i)
             gap_before.append(gap)
             gap = False
+            jumps = 0
+            last_nav_is_node = True
             if it.command != NAV_WAYPOINT:
                 anchors[i] = "nav-command"
             elif len(nodes) >= 2 and items[nodes[-2]].command in (NAV_TAKEOFF, NAV_VTOL_TAKEOFF):
@@ -373,8 +423,13 @@ def _split_runs_loop(mission, pins=()):
                 anchors[i] = "jump-target"
             elif i in pins:
                 anchors[i] = "pinned"
-        elif it.command in (DO_JUMP, DO_LAND_START):
-            gap = True
+        elif it.command == DO_JUMP:
+            # (the loop before the exits were smoothed broke at every DO_JUMP and DO_LAND_START)
+            jumps += 1
+            if not (math.isfinite(it.param1) and math.isfinite(it.param2)) or math.trunc(it.param2) == -1:
+                gap = True  # repeats forever: the leg after it is never flown
+            if last_nav_is_node and anchors.get(nodes[-1]) in (None, "pinned"):
+                anchors[nodes[-1]] = "jump-source"
 
     # Segments: consecutive nodes without a gap; their ends are fixed.
     runs: list[Run] = []

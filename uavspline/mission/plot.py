@@ -15,6 +15,7 @@ _ANCHOR_STYLE = {
     "no-autocontinue": ("D", "#9467bd", "hold"),
     "after-takeoff": ("^", "#17becf", "first waypoint after takeoff"),
     "jump-target": ("*", "#ff7f0e", "DO_JUMP target"),
+    "jump-source": ("v", "#ff7f0e", "DO_JUMP source"),
     "pinned": ("P", "#8c564b", "pinned"),
     "run-end": ("o", "#2ca02c", "run end"),
 }

@@ -13,16 +13,27 @@ Anchors (the path passes through them exactly, runs end there):
 - the first waypoint after a takeoff: the aircraft flies to it direct from wherever its
   climb-out ends (ArduPlane ignores the takeoff's lat/lon), so the curve starts there, along
   the climb-out (``pipeline``'s end tangents);
-- DO_JUMP targets and the items the user pins (``pins``, by seq).
+- DO_JUMP targets and the items the user pins (``pins``, by seq);
+- DO_JUMP sources, the NAV item right before a DO_JUMP: the jump must follow that item
+  directly (a dense waypoint between them would be flown on every lap), so a curve ends there
+  and the curve of the exit starts there.
 
 Breaks (no curve crosses them; the nodes on both sides become run ends):
 
 - a NAV item without a position (lat = lon = 0, RTL, NAV_DELAY, local frames, ...);
-- a DO_JUMP item (the leg after it is only flown once the jump is exhausted, so the curve
-  before it must end at the waypoint the jump leaves from);
+- a DO_JUMP that repeats forever (param2 = -1; or whose target or count is not a number): the
+  leg after it is never flown;
+- two DO_JUMPs or more between the same two nodes (which exit is flown when depends on their
+  counters);
 - a DO_JUMP target that is not itself a waypoint (the jump arrives *between* two nodes);
-- a DO_LAND_START item (the autopilot jumps to it on RTL: it is a jump target too);
 - a frame change between two consecutive nodes.
+
+Not breaks: a DO_JUMP with an exit (the leg from its source to the next node is flown once,
+after the last repeat: it is smoothed like any other, the curve starting at the source) and a
+DO_LAND_START (a DO command, not a nav target: ArduPlane flies from the node before it to the
+node after it; its position only picks the landing sequence an RTL jumps to). The DO items of
+a crossing stay between the two nodes' items: after the source, before the exit's dense
+waypoints (:func:`reassemble`).
 
 ``ArduPilot``'s home (seq 0 when ``mission.has_home``) is never part of a run.
 """
@@ -38,12 +49,12 @@ from typing import Iterable, Sequence
 import numpy as np
 
 from uavspline.errors import InputError
-from uavspline.mission.model import (DO_JUMP, DO_LAND_START, FRAME_ALT_REFERENCE, FRAME_MISSION, NAV_LAST, NAV_TAKEOFF,
+from uavspline.mission.model import (DO_JUMP, FRAME_ALT_REFERENCE, FRAME_MISSION, NAV_LAST, NAV_TAKEOFF,
                                NAV_VTOL_TAKEOFF, NAV_WAYPOINT, Mission, MissionItem, item_column)
 
 #: Anchor reasons, as they appear in reports and plots.
-ANCHOR_REASONS = ("nav-command", "hold-time", "no-autocontinue", "after-takeoff", "jump-target", "pinned",
-                  "run-end")
+ANCHOR_REASONS = ("nav-command", "hold-time", "no-autocontinue", "after-takeoff", "jump-target", "jump-source",
+                  "pinned", "run-end")
 
 
 @dataclass(frozen=True)
@@ -120,6 +131,15 @@ def jump_targets(mission: Mission) -> set[int]:
     return out
 
 
+def _jump_has_exit(target, repeat):
+    """Whether DO_JUMPs with these targets (param1) and repeat counts (param2) are ever passed,
+    elementwise: ArduPlane jumps forever when the count, cut to a whole number, is -1
+    (AP_MISSION_JUMP_REPEAT_FOREVER), and then never flies the leg after the jump."""
+    target, repeat = np.asarray(target, dtype=float), np.asarray(repeat, dtype=float)
+    ok = np.isfinite(target) & np.isfinite(repeat)
+    return ok & (np.trunc(np.where(ok, repeat, 0.0)) != -1.0)
+
+
 def jump_legs(mission: Mission, nodes: Iterable[int]) -> list[tuple[int, int]]:
     """(from, to) node pairs the aircraft flies because of a DO_JUMP: from the NAV item right
     before the jump to the first NAV item at or after its target (both in ``nodes``)."""
@@ -172,22 +192,35 @@ def split_runs(mission: Mission, pins: Iterable[int] = ()) -> RunSplit:
     targets = jump_targets(mission)
     first = 1 if mission.has_home else 0
 
-    # Nodes are positioned NAV items; a break (a NAV item without a position, a DO_JUMP or
-    # DO_LAND_START, a jump target that is no node) between two nodes, or a frame change,
-    # means that no curve may join them. All on the item columns, no loop over the items.
+    # Nodes are positioned NAV items; a break (a NAV item without a position, a DO_JUMP that
+    # repeats forever, a jump target that is no node) between two nodes, two DO_JUMPs between
+    # them, or a frame change, means that no curve may join them. All on the item columns, no
+    # loop over the items.
     cmd, frame = item_column(items, "command"), item_column(items, "frame")
     nav = np.trunc(cmd) < NAV_LAST
     positioned = _positioned_mask(items)
     target = np.zeros(n, dtype=bool)
     target[sorted(targets)] = True
-    breaks = (~positioned & (nav | target)) | (~nav & ((cmd == DO_JUMP) | (cmd == DO_LAND_START)))
+    jump = cmd == DO_JUMP
+    endless = jump & ~_jump_has_exit(item_column(items, "param1"), item_column(items, "param2"))
+    breaks = (~positioned & (nav | target)) | endless
     breaks[:first] = False
+    jump[:first] = False
     node = np.flatnonzero(positioned)
     node = node[node >= first]
     before = np.cumsum(breaks)  # breaks up to and including each item
+    jumps = np.cumsum(jump)  # DO_JUMPs likewise
     gap = np.ones(len(node), dtype=bool)  # gap_before of each node (the first has one)
-    gap[1:] = (before[node[1:] - 1] > before[node[:-1]]) | (frame[node[1:]] != frame[node[:-1]])
+    gap[1:] = (before[node[1:] - 1] > before[node[:-1]]) | (frame[node[1:]] != frame[node[:-1]]) \
+        | (jumps[node[1:] - 1] - jumps[node[:-1]] > 1)
     nodes: list[int] = node.tolist()
+    # the NAV item right before each DO_JUMP (its source)
+    last_nav = np.maximum.accumulate(np.where(nav, np.arange(n), -1)) if n else np.zeros(0, dtype=int)
+    at = np.flatnonzero(jump)
+    at = at[at > 0]
+    src = last_nav[at - 1] if at.size else np.zeros(0, dtype=int)
+    source = np.zeros(n, dtype=bool)
+    source[src[src >= 0]] = True
 
     # Anchors, in node order, the first reason that applies.
     p1, auto = item_column(items, "param1")[node], item_column(items, "autocontinue")[node]
@@ -195,8 +228,9 @@ def split_runs(mission: Mission, pins: Iterable[int] = ()) -> RunSplit:
     prev_takeoff[1:] = np.isin(cmd[node[:-1]], (NAV_TAKEOFF, NAV_VTOL_TAKEOFF))
     pinned = np.isin(node, sorted(pins))
     reasons = (cmd[node] != NAV_WAYPOINT, prev_takeoff, np.isfinite(p1) & (p1 > 0), auto == 0,
-               target[node], pinned)
-    names = ("nav-command", "after-takeoff", "hold-time", "no-autocontinue", "jump-target", "pinned")
+               target[node], source[node], pinned)
+    names = ("nav-command", "after-takeoff", "hold-time", "no-autocontinue", "jump-target", "jump-source",
+             "pinned")
     code = np.select(reasons, list(range(len(names))), -1)
     anchors: dict[int, str] = {i: names[c] for i, c in zip(node[code >= 0].tolist(), code[code >= 0].tolist())}
 
