@@ -322,12 +322,14 @@ def test_every_pass_through_a_do_jump_loop_is_flown_without_a_corner():
     # once per pass; all along the jump leg
     assert np.dot(tangent(by_last[3], 1.0), jump) > 1 - 1e-6
     assert np.dot(tangent(by_first[3], 0.0), jump) > 1 - 1e-6
-    # the source: arrived at on every pass and left along the jump leg on the repeats (the exit
-    # after the last pass, across the DO_JUMP item, is a straight leg to 8)
+    # the source: arrived at on every pass and left along the jump leg on the repeats; the exit
+    # after the last pass, across the DO_JUMP item, is a run from the source (it leaves the
+    # source along the jump leg too, as the lap arrived there, then turns on to 8)
     assert np.dot(tangent(by_last[6], 1.0), jump) > 1 - 1e-6
-    assert 6 not in by_first
+    assert by_first[6]["node_seqs"][:2] == [6, 8]
+    assert np.dot(tangent(by_first[6], 0.0), jump) > 1 - 1e-6
     # and the curvature bound holds on those runs all the same (scipy, dense sampling)
-    for run in (by_last[3], by_first[3], by_last[6]):
+    for run in (by_last[3], by_first[3], by_last[6], by_first[6]):
         H = run["horizontal"]
         sp = BSpline(np.array(H["knots"]), np.array(H["control_points"]), H["degree"])
         u = np.linspace(0, 1, 20001)
