@@ -161,7 +161,8 @@ def inward_offsets_m(model: GuidanceModel, k_1_m: np.ndarray, spacing_m: np.ndar
 
 
 def place_waypoints(samples, indices: np.ndarray, enu: np.ndarray, model: GuidanceModel,
-                    lag_m: float = 0.0, window_m: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+                    lag_m: float = 0.0, window_m: float = 0.0, keep_s_m=None,
+                    keep_m: tuple[float, float] = (0.0, 0.0)) -> tuple[np.ndarray, np.ndarray]:
     """Move dense waypoints inward by the offset ArduPlane's L1 flies outside their curve.
 
     Parameters
@@ -179,6 +180,12 @@ def place_waypoints(samples, indices: np.ndarray, enu: np.ndarray, model: Guidan
     window_m : float
         The curvature used is the smallest (same turn direction) within this distance along
         the path either side (0 across a reversal).
+    keep_s_m : array_like, optional
+        Along-path distances (the drawn waypoints' closest points) near which the waypoints
+        stay on the path: no offset within ``keep_m[0]`` of one, the full offset from
+        ``keep_m[0] + keep_m[1]`` on, linear between. A drawn waypoint lies outside the turn
+        that passes it, so the few metres ArduPlane flies outside an unplaced turn bring the
+        track closer to it, where the placement would take it further away.
 
     Returns
     -------
@@ -212,6 +219,12 @@ def place_waypoints(samples, indices: np.ndarray, enu: np.ndarray, model: Guidan
         k[step:] = np.minimum(k[step:], cap)
         k[:-step] = np.minimum(k[:-step], cap)
     off = inward_offsets_m(model, k, spacing)
+    if keep_s_m is not None and len(np.atleast_1d(keep_s_m)) and (keep_m[0] > 0 or keep_m[1] > 0):
+        ks = np.sort(np.asarray(keep_s_m, dtype=float).ravel())
+        j2 = np.clip(np.searchsorted(ks, sc), 1, max(ks.size - 1, 1))
+        near = np.minimum(np.abs(sc - ks[np.minimum(j2 - 1, ks.size - 1)]), np.abs(ks[np.minimum(j2, ks.size - 1)] - sc))
+        ramp = max(float(keep_m[1]), 1e-9)
+        off = off * np.clip((near - float(keep_m[0])) / ramp, 0.0, 1.0)
     w = idx[1:-1]
     a, b = np.clip(w - 1, 0, s.size - 1), np.clip(w + 1, 0, s.size - 1)
     tx, ty = E[b] - E[a], N[b] - N[a]

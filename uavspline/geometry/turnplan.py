@@ -59,8 +59,11 @@ __all__ = ["plan_run", "corner_kinds", "PASS_M", "LEAD_IN_TURN_RADII"]
 PASS_M = 15.0
 #: Corners are planned to pass their waypoint this much closer (m): ArduPlane, tracking the
 #: dense waypoints a lead ahead, starts a turn early and flies a few metres inside it (SITL,
-#: climb-steps: a corner planned 14.7 m away was passed 18.2 m away).
-PASS_FLIGHT_MARGIN_M = 3.5
+#: climb-steps: a corner planned 14.7 m away was passed 18.2 m away; planned 8 m, 14.4 m) ...
+PASS_FLIGHT_MARGIN_M = 7.0
+#: ... or this much, where the turn planned with the full margin would take more than half of
+#: a leg next to it (the tighter plan would then crowd its neighbours into a grouped turn).
+PASS_FLIGHT_MARGIN_MIN_M = 3.5
 #: Straight flown along a leg before its first waypoint after a grouped turn or an approach
 #: (turn radii): guidance coming off an arc settles on the line over about this distance.
 LEAD_IN_TURN_RADII = 1.0
@@ -121,7 +124,10 @@ def corner_kinds(points, radius_m: float, pass_m, with_beta: bool = False):
         miss = R * (1.0 / np.cos(half) - 1.0)
     # the curve runs a little inside the planned arc (uavspline.geometry.arcs): that much less
     inside = R * math.radians(STEP_DEG) ** 2 / 6.0 * 1.25
-    d = np.maximum(np.asarray(pass_m, float)[1:-1] - inside - PASS_FLIGHT_MARGIN_M, 0.0)
+    pm_in = np.asarray(pass_m, float)[1:-1] - inside
+    ell = np.hypot(*np.diff(P, axis=0).T)
+    d = _tight_pass(a, half, miss, np.maximum(pm_in - PASS_FLIGHT_MARGIN_M, 0.0), R, ell)
+    d = np.where(np.isnan(d), np.maximum(pm_in - PASS_FLIGHT_MARGIN_MIN_M, 0.0), d)
     fillet = (a > _STRAIGHT_RAD) & (miss <= d)
     tight = (a > _STRAIGHT_RAD) & ~fillet
     k = np.zeros(n - 2, dtype=np.int8)
@@ -139,6 +145,20 @@ def corner_kinds(points, radius_m: float, pass_m, with_beta: bool = False):
                               np.where(tight, R * (2.0 * np.sin(beta) + np.sin(a)) - x * np.cos(a), 0.0))
     beta_t[1:-1] = beta
     return (tau, kind, need_in, need_out, beta_t) if with_beta else (tau, kind, need_in, need_out)
+
+
+def _tight_pass(a, half, miss, d, R, ell):
+    """The pass distances ``d`` where the corner's turn planned with them (fillet or tight)
+    takes at most half of each leg next to it, NaN elsewhere."""
+    x = np.sqrt(d * d + 2.0 * R * d)
+    cb = np.clip((x * np.sin(a) / R + 1.0 + np.cos(a)) / 2.0, -1.0, 1.0)
+    beta = np.arccos(cb)
+    fil = miss <= d
+    with np.errstate(invalid="ignore"):
+        n_in = np.where(fil, R * np.tan(np.where(fil, half, 0.0)), x)
+        n_out = np.where(fil, n_in, R * (2.0 * np.sin(beta) + np.sin(a)) - x * np.cos(a))
+    fits = (n_in <= 0.5 * ell[:-1]) & (n_out <= 0.5 * ell[1:])
+    return np.where(fits, d, np.nan)
 
 
 def _lanes(P, tau, R):

@@ -65,6 +65,10 @@ EXIT_LEAD_L1 = 1.06
 PLACEMENT_LAG_M = 0.0
 #: ... and the smallest curvature within this many acceptance radii either side is used.
 PLACEMENT_WINDOW_LEADS = 1.0
+#: Dense waypoints within the first of these (acceptance radii) of a drawn waypoint's closest
+#: point stay on the path, the placement ramping in over the second (see
+#: :func:`uavspline.geometry.placement.place_waypoints`, ``keep_s_m``).
+PLACEMENT_KEEP_LEADS = (0.5, 1.0)
 
 
 @dataclass(frozen=True)
@@ -857,7 +861,9 @@ def _placement_stage(built, dens, guidance, lead_acc) -> tuple[dict, float]:
         idx = d.indices[1:-1]
         en = np.column_stack([path.samples.east_m[idx], path.samples.north_m[idx]])
         moved[r_i], off = place_waypoints(path.samples, d.indices, en, guidance, lag_m=PLACEMENT_LAG_M,
-                                          window_m=PLACEMENT_WINDOW_LEADS * lead_acc)
+                                          window_m=PLACEMENT_WINDOW_LEADS * lead_acc,
+                                          keep_s_m=np.asarray(path.s_vertex_m)[1:-1],
+                                          keep_m=(PLACEMENT_KEEP_LEADS[0] * lead_acc, PLACEMENT_KEEP_LEADS[1] * lead_acc))
         offsets_max = max(offsets_max, float(off.max(initial=0.0)))
     return moved, offsets_max
 
