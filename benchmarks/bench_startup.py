@@ -2,15 +2,23 @@
 
 Run from the repo root: ``python benchmarks/bench_startup.py [--repeats N] [--importtime]``.
 Each command runs as a fresh ``python -m uavspline ...`` process (the checkout's package), N times;
-prints min / median wall seconds for ``--help``, ``check -q`` (the findings only), ``check``
-(which also smooths the mission to print the fidelity ``smooth`` would give) and ``smooth`` on a
-10-waypoint mission, and the heavy libraries each one loaded. ``--importtime`` also prints the ten slowest
-imports of each (``python -X importtime``, cumulative).
+prints min / median wall seconds and the min CPU seconds (user + system: less moved by the load
+of a shared machine) for ``--help``, ``check -q`` (the findings only), ``check`` (which also
+smooths the mission to print the fidelity ``smooth`` would give) and ``smooth`` on a 10-waypoint
+mission, and the heavy libraries each one loaded; then whether ``--help`` and ``check`` meet
+issue 13's 0.3 s (best of the runs).
+
+Two settings of Python's bytecode cache: ``cached`` (the modules' ``.pyc`` written by a first
+run into a temporary ``PYTHONPYCACHEPREFIX``, as any installed package has them) and
+``compiled`` (``PYTHONDONTWRITEBYTECODE=1``, as this project's sandbox sets it: every
+uavspline module is compiled from source at each start). ``--importtime`` also prints the ten
+slowest imports of each command (``python -X importtime``, cumulative, cached).
 """
 from __future__ import annotations
 
 import argparse
 import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -33,11 +41,32 @@ def ten_waypoint_mission(path: Path) -> None:
     path.write_text("\n".join(rows) + "\n")
 
 
-def run_once(args: list[str]) -> float:
+#: issue 13: ``uavspline --help`` and ``uavspline check`` on a small mission, wall seconds
+TARGET_S = 0.3
+
+
+def child_env(mode: str, cache_dir: Path) -> dict:
+    """The environment of the timed children: bytecode ``cached`` in ``cache_dir`` or
+    ``compiled`` at every start."""
+    env = dict(os.environ)
+    env.pop("PYTHONPYCACHEPREFIX", None)
+    if mode == "cached":
+        env.pop("PYTHONDONTWRITEBYTECODE", None)
+        env["PYTHONPYCACHEPREFIX"] = str(cache_dir)
+    else:
+        env["PYTHONDONTWRITEBYTECODE"] = "1"
+    return env
+
+
+def run_once(args: list[str], env: dict) -> tuple[float, float]:
+    """(wall s, CPU s) of one fresh ``python -m uavspline ARGS``."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     subprocess.run([sys.executable, "-m", "uavspline", *args], cwd=ROOT, stdout=subprocess.DEVNULL,
-                   stderr=subprocess.DEVNULL, check=False)
-    return time.perf_counter() - t0
+                   stderr=subprocess.DEVNULL, check=False, env=env)
+    wall = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
 
 
 def loaded_heavy(args: list[str]) -> list[str]:
@@ -50,9 +79,9 @@ def loaded_heavy(args: list[str]) -> list[str]:
     return out.stdout.split()
 
 
-def slowest_imports(args: list[str], n: int = 10) -> list[str]:
+def slowest_imports(args: list[str], env: dict, n: int = 10) -> list[str]:
     err = subprocess.run([sys.executable, "-X", "importtime", "-m", "uavspline", *args], cwd=ROOT,
-                         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True).stderr
+                         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=env).stderr
     rows = []
     for line in err.splitlines():
         parts = line.split("|")
@@ -78,16 +107,26 @@ def main() -> None:
             "smooth (10 wp)": ["smooth", str(mission), "-o", str(out), "--airspeed", "22", "-q"],
         }
         print(f"python {sys.version.split()[0]}, load average {os.getloadavg()[0]:.2f}, "
-              f"{opts.repeats} runs each (seconds, wall)")
-        print(f"{'command':<17} {'min':>7} {'median':>7}  heavy libraries loaded")
+              f"{opts.repeats} runs each (seconds)")
+        print(f"{'command':<17} {'bytecode':<9} {'wall min':>8} {'median':>7} {'cpu min':>7}  heavy libraries loaded")
+        best = {}
         for name, args in cases.items():
-            run_once(args)  # warm the file cache
-            times = [run_once(args) for _ in range(opts.repeats)]
-            print(f"{name:<17} {min(times):7.3f} {statistics.median(times):7.3f}  "
-                  + (" ".join(loaded_heavy(args)) or "none"))
+            for mode in ("cached", "compiled"):
+                env = child_env(mode, Path(d) / "pycache")
+                run_once(args, env)  # warm the file cache (and write the bytecode cache)
+                runs = [run_once(args, env) for _ in range(opts.repeats)]
+                walls = [w for w, _ in runs]
+                best[name, mode] = min(walls)
+                print(f"{name:<17} {mode:<9} {min(walls):8.3f} {statistics.median(walls):7.3f} "
+                      f"{min(c for _, c in runs):7.3f}  " + (" ".join(loaded_heavy(args)) or "none"))
             if opts.importtime:
-                for line in slowest_imports(args):
+                for line in slowest_imports(args, child_env("cached", Path(d) / "pycache")):
                     print("      " + line)
+        print(f"load average {os.getloadavg()[0]:.2f} at the end")
+        for name in ("--help", "check (10 wp)"):
+            for mode in ("cached", "compiled"):
+                verdict = "meets" if best[name, mode] < TARGET_S else "misses"
+                print(f"issue 13: {name:<14} {mode:<9} best {best[name, mode]:.3f} s {verdict} the {TARGET_S} s target")
 
 
 if __name__ == "__main__":

@@ -29,19 +29,52 @@ def test_building_the_parser_imports_no_heavy_library():
     assert not loaded & set(HEAVY), sorted(loaded & set(HEAVY))
 
 
-def test_check_imports_neither_scipy_nor_matplotlib():
-    # `check -q` (the findings only) stays light; without -q it also smooths the mission to
-    # print the fidelity `smooth` would give (issue 12), which needs scipy but no plotting or link
-    mission = ROOT / "missions" / "circuit-sharp.waypoints"
-    for quiet, heavy in ((["-q"], {"scipy", "matplotlib", "pymavlink", "mavsdk"}),
-                         ([], {"matplotlib", "pymavlink", "mavsdk"})):
-        loaded = _modules_after(
-            "import contextlib, io\nfrom uavspline.cli import main\n"
-            "with contextlib.redirect_stdout(io.StringIO()):\n"
-            f"    rc = main(['check', {str(mission)!r}, '--airspeed', '22'] + {quiet!r})\n"
-            "assert rc in (0, 1), rc")
-        assert "numpy" in loaded  # it really ran the check
-        assert not loaded & heavy, sorted(loaded & heavy)
+def _ten_waypoints(path: Path) -> Path:
+    """A home and 10 waypoints zigzagging north, corners a 22 m/s aircraft cannot fly as drawn."""
+    lat0, lon0 = -35.363262, 149.165237
+    rows = ["QGC WPL 110", f"0\t1\t0\t16\t0\t0\t0\t0\t{lat0:.8f}\t{lon0:.8f}\t584\t1"]
+    for i in range(10):
+        rows.append(f"{i + 1}\t0\t3\t16\t0\t0\t0\t0\t{lat0 + 0.002 * (i + 1):.8f}\t"
+                    f"{lon0 + (0.003 if i % 2 else 0.0):.8f}\t{100 + 5 * (i % 3)}\t1")
+    path.write_text("\n".join(rows) + "\n")
+    return path
+
+
+# check smooths the mission to print the fidelity `smooth` would give (issue 12): the curves are
+# evaluated by the project's numpy B-spline and small point sets are searched without k-d
+# trees, so neither it nor a small `smooth` pays scipy's ~0.3 s import (issue 13: check under
+# 0.3 s); plotting and the vehicle link are never needed
+LIGHT_COMMANDS = {
+    "check -q": (["check", "{m}", "--airspeed", "22", "-q"], None),
+    "check": (["check", "{m}", "--airspeed", "22"], "fidelity after `smooth` (defaults)"),
+    "check --report": (["check", "{m}", "--airspeed", "22", "--report", "{d}/check.json"], "fidelity after"),
+    "smooth": (["smooth", "{m}", "--airspeed", "22", "-o", "{d}/out.waypoints", "--report", "{d}/r.json"], None),
+}
+
+
+@pytest.mark.parametrize("mission", ["ten", "circuit-sharp", "climb-steps"])
+@pytest.mark.parametrize("command", LIGHT_COMMANDS)
+def test_check_and_small_smooth_import_neither_scipy_nor_matplotlib(command, mission, tmp_path):
+    path = (_ten_waypoints(tmp_path / "ten.waypoints") if mission == "ten"
+            else ROOT / "missions" / f"{mission}.waypoints")
+    argv, expect = LIGHT_COMMANDS[command]
+    argv = [a.format(m=path, d=tmp_path) for a in argv]
+    probe = ("import contextlib, io, sys\nfrom uavspline.cli import main\nout = io.StringIO()\n"
+             "with contextlib.redirect_stdout(out):\n"
+             f"    rc = main({argv!r})\n"
+             "assert rc in (0, 1), rc\n"
+             "print(out.getvalue())\n"
+             "print('LOADED', ' '.join(sorted(sys.modules)))")
+    run = subprocess.run([sys.executable, "-c", probe], cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert run.returncode == 0, run.stderr
+    text, loaded = run.stdout.rsplit("LOADED", 1)
+    loaded = set(loaded.split())
+    assert "numpy" in loaded  # it really ran
+    if expect:
+        assert expect in text  # and printed the fidelity it smoothed for
+    heavy = {m for m in loaded if m.split(".")[0] in {"matplotlib", "pymavlink", "mavsdk"}
+             or m.startswith(("scipy.interpolate", "scipy.spatial", "scipy.optimize", "scipy.special"))}
+    assert not heavy, sorted(heavy)
 
 
 def test_import_uavspline_is_light_and_public_names_load_on_access():
@@ -49,7 +82,13 @@ def test_import_uavspline_is_light_and_public_names_load_on_access():
     assert not loaded & set(HEAVY)
     loaded = _modules_after("import uavspline\nuavspline.read_mission")
     assert "scipy" not in loaded  # reading a mission needs no splines
-    loaded = _modules_after("from uavspline import smooth_polyline")
+    # smoothing needs no scipy (the curves are the project's numpy B-splines); the result's
+    # scipy BSpline is made when asked for
+    loaded = _modules_after("from uavspline import smooth_polyline\n"
+                            "r = smooth_polyline([[0, 0], [100, 0], [100, 100]], 1 / 20)")
+    assert "numpy" in loaded and "scipy" not in loaded
+    loaded = _modules_after("from uavspline import smooth_polyline\n"
+                            "smooth_polyline([[0, 0], [100, 0], [100, 100]], 1 / 20).spline(0.5)")
     assert "scipy" in loaded
 
 

@@ -380,3 +380,46 @@ def test_invariant_under_rigid_motion_and_path_reversal(route, seed, angle, shif
                                    rtol=1e-6, atol=1e-6)
         # a midpoint exactly on a bin edge or the 10 m line may fall either way after rounding
         assert all(abs(a.bins_followed - b.bins_followed) <= 1 for a, b in zip(f.legs, f0.legs))
+
+
+# --------------------------------------------------------------------------- pairs without a tree
+
+def _tree_pairs(X, Y, r):
+    """The oracle: scipy's k-d trees, as _segment_pairs used them for every input."""
+    from scipy.spatial import cKDTree
+
+    pairs = cKDTree(X).sparse_distance_matrix(cKDTree(Y), r, output_type="ndarray")
+    return set(zip(pairs["i"].tolist(), pairs["j"].tolist()))
+
+
+@settings(max_examples=80, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), n=st.integers(1, 60), m=st.integers(1, 60),
+       r=st.floats(0.1, 600.0), on_circle=st.booleans())
+def test_pairs_within_are_the_k_d_trees_pairs(seed, n, m, r, on_circle):
+    """The all-pairs search that spares a small mission's fidelity the import of scipy.spatial
+    finds the trees' pairs, or gives way to them (None) where a pair lies at ``r`` to rounding."""
+    rng = np.random.default_rng(seed)
+    X, Y = rng.uniform(-500, 500, (n, 2)), rng.uniform(-500, 500, (m, 2))
+    if on_circle:  # some pairs exactly r apart along an axis: ties the trees settle their way
+        k = min(n, m)
+        Y[:k] = X[:k] + np.column_stack([np.full(k, r), np.zeros(k)])
+    got = fid._pairs_within(X, Y, r)
+    if got is None:
+        d = np.hypot(X[:, None, 0] - Y[None, :, 0], X[:, None, 1] - Y[None, :, 1])
+        assert np.any(np.abs(d - r) <= 1e-6 * r)  # only for a pair at r
+        return
+    assert set(zip(got[0].tolist(), got[1].tolist())) == _tree_pairs(X, Y, r)
+
+
+def test_segment_pairs_same_with_and_without_the_trees(monkeypatch):
+    """_segment_pairs on a noisy path along random legs: the same pairs by the all-pairs
+    search as by the trees (forced)."""
+    rng = np.random.default_rng(5)
+    legs = np.cumsum(rng.uniform(-400, 400, (12, 2)), axis=0)
+    path = np.repeat(legs, 20, axis=0)[:-19] + rng.normal(0, 3, (12 * 20 - 19, 2))
+    path = np.vstack([legs[0], path, legs[-1]])
+    small = fid._segment_pairs(path[:-1], path[1:], legs[:-1], legs[1:], 10.0)
+    monkeypatch.setattr(fid, "_BRUTE_PIECE_PAIRS", 0)  # the trees, as for a large input
+    tree = fid._segment_pairs(path[:-1], path[1:], legs[:-1], legs[1:], 10.0)
+    assert small[0].size > 0
+    assert np.array_equal(small[0], tree[0]) and np.array_equal(small[1], tree[1])

@@ -389,3 +389,43 @@ def test_speed_curvature_in_place_has_the_bits_of_the_plain_formula():
         with np.errstate(divide="ignore", invalid="ignore"):
             want_k = np.where(sp > 1e-12, np.abs(cross) / sp ** 3, 0.0)
         assert np.array_equal(speed, sp, equal_nan=True) and np.array_equal(k, want_k)
+
+
+def _tree_nearest_sets(P, A, k):
+    from scipy.spatial import cKDTree
+
+    nn = cKDTree(A).query(P, k=k)[1]
+    return [set(row) for row in np.asarray(nn).reshape(len(P), k).tolist()]
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_nearest_anchors_are_the_k_d_trees(seed):
+    """The all-pairs nearest anchors (no scipy.spatial on a small mission) are the k-d tree's,
+    ties included (there the tree itself answers)."""
+    import uavspline.geometry.path as P_
+
+    rng = np.random.default_rng(seed)
+    A = rng.uniform(-300, 300, (int(rng.integers(1, 40)), 2))
+    if seed % 3 == 0:
+        A = np.round(A / 50) * 50  # a lattice: many points equally far from several anchors
+    P = np.vstack([rng.uniform(-350, 350, (50, 2)), A[:3] + 25.0, np.zeros((1, 2))])
+    k = min(4, len(A))
+    got = [set(row) for row in np.asarray(P_._nearest_anchors(P, A, k)).reshape(len(P), k).tolist()]
+    want = _tree_nearest_sets(P, A, k)
+    for g, w, p in zip(got, want, P):
+        if g != w:  # only a tie may be broken differently (and then the tree was asked)
+            d = np.hypot(*(A - p).T)
+            assert sorted(d[list(g)]) == pytest.approx(sorted(d[list(w)]), rel=1e-9)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_distance_to_polyline_same_bits_without_the_tree(seed, monkeypatch):
+    """The corner misses of a run: the same bits by the all-pairs candidates as by the tree."""
+    import uavspline.geometry.path as P_
+
+    rng = np.random.default_rng(seed)
+    poly = np.cumsum(rng.normal(0, 20, (int(rng.integers(2, 400)), 2)), axis=0)
+    pts = poly[rng.integers(0, len(poly), 30)] + rng.normal(0, 40, (30, 2))
+    small = P_.distance_to_polyline(pts, poly)
+    monkeypatch.setattr(P_, "_BRUTE_PAIRS", 0)
+    assert np.array_equal(small, P_.distance_to_polyline(pts, poly))

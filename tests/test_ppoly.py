@@ -1,14 +1,15 @@
-"""CubicPieces against scipy's BSpline (the oracle): values and derivatives everywhere."""
+"""CubicPieces and BSplineCurve against scipy's BSpline (the oracle): values and derivatives
+everywhere; BSplineCurve to the bit."""
 from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from scipy.interpolate import BSpline
 
-from uavspline.geometry.ppoly import CubicPieces
-from uavspline.geometry.smooth import smooth_polyline, spline_from_polyline
+from uavspline.geometry.ppoly import BSplineCurve, CubicPieces
+from uavspline.geometry.smooth import midpoint_curve, smooth_polyline, spline_from_polyline
 
 SETTINGS = settings(max_examples=40, deadline=None)
 
@@ -173,3 +174,87 @@ def test_first_derivative_rows_is_derivs_with_the_span_given(case, per_row):
     for j, g in enumerate(got):
         assert g.shape == u.shape
         assert np.array_equal(g.ravel(), want[:, j], equal_nan=True)
+
+
+def _same_bits(got, want):
+    """Equal shapes and bytes: the same doubles, signed zeros and NaNs included."""
+    got, want = np.asarray(got), np.asarray(want)
+    assert got.shape == want.shape and got.dtype == want.dtype
+    assert got.tobytes() == want.tobytes(), np.argwhere(~((got == want) | (np.isnan(got) & np.isnan(want))))[:5]
+
+
+@st.composite
+def any_splines(draw):
+    """B-splines of degree 0 to 5 on random, sometimes repeated or unclamped knots, with
+    coefficients of 1 to 3 coordinates (zeros among them), extrapolating or not."""
+    seed = draw(st.integers(0, 2**32 - 1))
+    rng = np.random.default_rng(seed)
+    k = draw(st.integers(0, 5))
+    n = k + 1 + draw(st.integers(0, 10))
+    t = np.sort(rng.uniform(-3.0, 5.0, n + k + 1))
+    uniform = draw(st.booleans())  # evenly spaced (the interval is then computed, not searched)
+    if uniform:
+        t = draw(st.floats(-1e3, 1e3)) + draw(st.floats(1e-3, 1e3)) * np.arange(n + k + 1.0)
+    if draw(st.booleans()):  # clamped ends
+        t[:k + 1], t[n:] = t[k], t[n]
+    if not uniform and n + k > 2 and draw(st.booleans()):  # repeated interior knots (multiplicity <= k + 1)
+        i = draw(st.integers(1, n + k - 1))
+        t[i:i + draw(st.integers(1, k + 1))] = t[i]
+        t = np.sort(t)
+    if not uniform and draw(st.booleans()):
+        t = np.round(t)  # many coincident knots
+    dim = draw(st.integers(0, 3))
+    c = rng.normal(0.0, draw(st.floats(1e-3, 1e6)), (n,) if dim == 0 else (n, dim))
+    c[rng.random(c.shape) < 0.2] = 0.0
+    assume(t[n] > t[k])  # scipy's own condition: a base interval of some length
+    return t, c, k, draw(st.booleans()), rng
+
+
+@settings(max_examples=300, deadline=None)
+@given(any_splines())
+def test_bspline_curve_is_scipy_to_the_bit(case):
+    """The numpy de Boor evaluation the pipeline uses instead of scipy (so smoothing imports no
+    scipy.interpolate) gives scipy's bits: every derivative order, at random points, on and
+    just beside every knot, outside the base interval, at NaN, for 0-d and 2-d inputs."""
+    t, c, k, extrapolate, rng = case
+    ours, theirs = BSplineCurve(t, c, k, extrapolate=extrapolate), BSpline(t, c, k, extrapolate=extrapolate)
+    span = t[-1] - t[0]
+    x = np.concatenate([rng.uniform(t[0] - 0.3 * span, t[-1] + 0.3 * span, 60), t, np.nextafter(t, np.inf),
+                        np.nextafter(t, -np.inf), [np.nan, -0.0, 0.0, np.inf, -np.inf]])
+    got = ours.derivatives(x, range(k + 1))
+    for nu in range(k + 1):
+        _same_bits(got[nu], theirs(x, nu))
+        _same_bits(ours(x, nu), theirs(x, nu))
+        _same_bits(ours(x[:60].reshape(6, 10), nu), theirs(x[:60].reshape(6, 10), nu))
+        _same_bits(ours(float(x[0]), nu), theirs(float(x[0]), nu))
+        _same_bits(ours(x, nu, extrapolate=not extrapolate), theirs(x, nu, extrapolate=not extrapolate))
+
+
+def test_bspline_curve_many_points_and_the_smoothers_curves():
+    """Over several internal chunks, and on the curves the smoother builds (the midpoint
+    spline; SmoothResult.curve and its scipy twin .spline)."""
+    rng = np.random.default_rng(7)
+    pts = np.cumsum(rng.normal(0, 80, (40, 2)), axis=0)
+    curve = midpoint_curve(pts)
+    sp = spline_from_polyline(pts)
+    assert isinstance(sp, BSpline) and not curve.extrapolate
+    assert np.array_equal(sp.t, curve.t) and np.array_equal(sp.c, curve.c) and sp.k == curve.k == 3
+    u = np.concatenate([rng.uniform(-0.1, 1.1, 50_000), np.unique(curve.t)])
+    for nu in range(4):
+        _same_bits(curve(u, nu), sp(u, nu))
+    res = smooth_polyline(pts, k_max=1 / 60)
+    assert isinstance(res.spline, BSpline)
+    assert np.array_equal(res.spline.t, res.curve.t) and np.array_equal(res.spline.c, res.curve.c)
+    _same_bits(res.curve(u, 1), res.spline(u, 1))
+
+
+def test_bspline_curve_rejects_what_is_no_spline():
+    with pytest.raises(ValueError):
+        BSplineCurve([0.0, 1.0], [1.0, 2.0], 3)  # too few knots for degree 3
+    with pytest.raises(ValueError):
+        BSplineCurve([0, 0, 0, 0, 0, 0, 0, 0], np.eye(4), 3)  # a base interval of no length
+    curve = BSplineCurve([0, 0, 0, 0, 1, 1, 1, 1], np.eye(4), 3)
+    with pytest.raises(ValueError):
+        curve(0.5, 4)
+    with pytest.raises(ValueError):
+        curve(0.5, -1)

@@ -23,7 +23,7 @@ The ends are clamped as in :func:`uavspline.geometry.smooth.spline_from_polyline
 point, inserted as ``(2 Q0 + Q1) / 3``): the curve starts and ends exactly at the run's ends,
 along the plan, with zero curvature.
 
-Pure numpy/scipy: arrays in, arrays out.
+Pure numpy: arrays in, arrays out.
 """
 from __future__ import annotations
 
@@ -31,9 +31,9 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.interpolate import BSpline
 
 from uavspline.errors import InputError
+from uavspline.geometry.ppoly import BSplineCurve
 
 __all__ = ["PlannedPath", "PathBuilder", "spline_on_plan", "planning_radius_m", "STEP_DEG", "PEAK_FACTOR"]
 
@@ -212,7 +212,7 @@ def _control_sequence(plan: PlannedPath, step_rad: float, radius_m: float):
     return plan.at(S), S
 
 
-def clamped_spline(Q: np.ndarray) -> BSpline:
+def clamped_spline(Q: np.ndarray) -> BSplineCurve:
     """The uniform cubic B-spline of ``Q`` (k >= 2) clamped at its ends by the reflected phantom
     point (:func:`uavspline.geometry.smooth.spline_from_polyline`'s ends): starts at Q[0] along Q[0]->Q[1]
     and ends at Q[-1]; domain [0, 1], point j at knot j / (k - 1)."""
@@ -224,7 +224,7 @@ def clamped_spline(Q: np.ndarray) -> BSpline:
     c[K + 1] = (2.0 * Q[K] + Q[K - 1]) / 3.0
     c[K + 2] = Q[K]
     t = np.concatenate((np.zeros(3), np.arange(K + 1), np.full(3, K))) / K
-    return BSpline(t, c, 3, extrapolate=False)
+    return BSplineCurve(t, c, 3, extrapolate=False)
 
 
 def spline_on_plan(plan: PlannedPath, k_max_1_m: float, step_deg: float = STEP_DEG, measure: bool = True):
@@ -265,7 +265,7 @@ def spline_on_plan(plan: PlannedPath, k_max_1_m: float, step_deg: float = STEP_D
     vertex_u = np.interp(plan.node_s_m, S, knot_u)
     vertex_u[0], vertex_u[-1] = 0.0, 1.0
     vertex_u = np.maximum.accumulate(vertex_u)
-    res = SmoothResult(spline=spline, control_points=spline.c, polygon=Q, k_max=k_max,
+    res = SmoothResult(curve=spline, control_points=spline.c, polygon=Q, k_max=k_max,
                        max_curvature=float(np.max(kk)) if kk.size else 0.0,
                        polyline_length_m=float(np.sum(np.hypot(*np.diff(Q, axis=0).T))),
                        vertex_u=vertex_u, method="arcs",

@@ -601,6 +601,39 @@ def _leg_grades(climb_rad: list, descent_rad: list) -> tuple:
     return tuple(out)
 
 
+#: Point-anchor pairs up to which the nearest anchors are found by comparing every pair
+#: (numpy, ~1 ms at the limit; a 20-waypoint run has ~5,000); beyond, a k-d tree (importing
+#: scipy.spatial costs ~0.3 s of start-up, more than a small mission's whole smoothing).
+_BRUTE_PAIRS = 100_000
+
+
+def _nearest_anchors(P: np.ndarray, A: np.ndarray, k: int) -> np.ndarray:
+    """Indices (n, k) of the ``k`` anchors ``A`` nearest each point of ``P``, in any order.
+
+    The set is what a k-d tree finds (distances have no rounding that could reorder them,
+    checked here): on small inputs by comparing all pairs; where the k-th and the next
+    anchor are as near as rounding allows (a tie, which the tree breaks its own way), on
+    large inputs and for non-finite points, by the tree itself.
+    """
+    n, a = len(P), len(A)
+    if 0 < n * a <= _BRUTE_PAIRS and np.isfinite(P).all() and np.isfinite(A).all():
+        dx = P[:, None, 0] - A[None, :, 0]
+        dy = P[:, None, 1] - A[None, :, 1]
+        d2 = dx * dx + dy * dy
+        if a <= k:
+            return np.broadcast_to(np.arange(a), (n, a))
+        part = np.argpartition(d2, k, axis=1)  # the k nearest first, then the (k+1)-th
+        rows = np.arange(n)[:, None]
+        near, nxt = d2[rows, part[:, :k]], d2[rows[:, 0], part[:, k]]
+        # a clear gap between the k-th and the (k+1)-th: no rounding of either makes them swap
+        if np.all(nxt > near.max(axis=1) * (1.0 + 1e-9) + 1e-12):
+            return part[:, :k]
+    from scipy.spatial import cKDTree
+
+    # an unbalanced tree builds in half the time and finds the same neighbours
+    return cKDTree(A, balanced_tree=False, compact_nodes=False).query(P, k=k)[1]
+
+
 def distance_to_polyline(points: np.ndarray, poly: np.ndarray, stride: int = 8) -> np.ndarray:
     """Distance from each of ``points`` (n, 2) to the polyline through ``poly`` (m, 2).
 
@@ -609,8 +642,6 @@ def distance_to_polyline(points: np.ndarray, poly: np.ndarray, stride: int = 8) 
     candidate. Exact unless the polyline's nearest part lies further along it than that from
     every candidate, which takes a polyline folding back within a few samples.
     """
-    from scipy.spatial import cKDTree
-
     P = np.asarray(points, dtype=float)
     Q = np.asarray(poly, dtype=float)
     m = len(Q)
@@ -620,8 +651,7 @@ def distance_to_polyline(points: np.ndarray, poly: np.ndarray, stride: int = 8) 
     if anchors[-1] != m - 1:
         anchors = np.append(anchors, m - 1)
     k = min(4, anchors.size)
-    # an unbalanced tree builds in half the time and finds the same neighbours
-    _, nn = cKDTree(Q[anchors], balanced_tree=False, compact_nodes=False).query(P, k=k)
+    nn = _nearest_anchors(P, Q[anchors], k)
     nn = anchors[np.asarray(nn).reshape(len(P), k)]
     best = np.full(len(P), np.inf)  # squared distances
     Qx, Qy = np.ascontiguousarray(Q[:, 0]), np.ascontiguousarray(Q[:, 1])

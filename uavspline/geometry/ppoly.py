@@ -10,6 +10,13 @@ once per point. The interval lookup is a multiplication where the breaks are uni
 midpoint spline of :mod:`uavspline.geometry.smooth`) and skipped altogether when the caller knows the
 span. Results agree with scipy to rounding (about 1e-15 relative to the coordinates).
 
+:class:`BSplineCurve` is the B-spline itself, knots and coefficients, evaluated by de Boor's
+recursion with the very arithmetic of ``scipy.interpolate.BSpline.__call__`` (the same bits):
+the pipeline builds and evaluates its curves with it, so smoothing a mission never imports
+``scipy.interpolate`` (~0.3 s of start-up, most of ``uavspline check``'s wall time on a small
+mission). The public ``SmoothResult.spline`` and ``spline_from_polyline`` still hand out
+scipy BSplines, made on first use.
+
 Pure numpy.
 """
 from __future__ import annotations
@@ -18,7 +25,7 @@ import math
 
 import numpy as np
 
-__all__ = ["CubicPieces", "curvature", "norm2", "speed_curvature"]
+__all__ = ["BSplineCurve", "CubicPieces", "curvature", "norm2", "speed_curvature"]
 
 #: Points per chunk: the temporaries of 16k doubles stay in cache.
 _CHUNK = 16384
@@ -59,13 +66,161 @@ def speed_curvature(d1: np.ndarray, d2: np.ndarray, chunk: int = _CHUNK):
     return speed, k
 
 
-class CubicPieces:
-    """A degree-3 ``scipy.interpolate.BSpline`` as per-span cubic polynomials.
+class BSplineCurve:
+    """A B-spline (knots, coefficients, degree) evaluated as ``scipy.interpolate.BSpline`` is.
+
+    ``__call__`` runs scipy's own algorithm (``_find_interval`` and ``_deBoor_D`` of its
+    ``__fitpack.cc``, then the sum of the k + 1 coefficient terms, lowest first) on numpy
+    arrays, one operation of that arithmetic per array operation in the same order, so every
+    value, derivative, NaN and signed zero is the bit scipy gives (``tests/test_ppoly.py``
+    compares them on random knots, repeated knots, derivative orders and points outside).
 
     Parameters
     ----------
-    spline : scipy.interpolate.BSpline
-        Degree 3; coefficients of shape (n,) or (n, d).
+    t : array_like, shape (n + k + 1,)
+        Knots, non-decreasing.
+    c : array_like, shape (n,) or (n, d)
+        Coefficients.
+    k : int
+        Degree.
+    extrapolate : bool
+        Outside ``[t[k], t[n]]``: continue the end polynomials (True) or give NaN (False).
+
+    Examples
+    --------
+    >>> sp = BSplineCurve([0, 0, 0, 0, 1, 1, 1, 1], [[0, 0], [1, 0], [2, 1], [3, 3]], 3)
+    >>> sp(np.array([0.0, 1.0])).tolist(), sp(1.0, 1).tolist()
+    ([[0.0, 0.0], [3.0, 3.0]], [3.0, 6.0])
+    """
+
+    def __init__(self, t, c, k: int, extrapolate: bool = True):
+        self.t = np.ascontiguousarray(t, dtype=float)
+        self.c = np.ascontiguousarray(c, dtype=float)
+        self.k = int(k)
+        self.extrapolate = bool(extrapolate)
+        n = self.t.size - self.k - 1
+        if self.k < 0 or n < self.k + 1 or self.c.shape[0] < n or not self.t[n] > self.t[self.k]:
+            raise ValueError(f"BSplineCurve: {self.t.size} knots, {self.c.shape[0]} coefficients "
+                             f"and degree {self.k} do not make a spline")
+        # each coefficient column contiguous: the per-point gathers are 1-D takes
+        cc = self.c.reshape(self.c.shape[0], -1)
+        self._columns = [np.ascontiguousarray(cc[:, j]) for j in range(cc.shape[1])]
+        # knots evenly spaced over the base interval (every curve the smoother makes): the
+        # interval is then a multiplication and a correction, not a binary search
+        inner = self.t[self.k:n + 1]
+        step = (inner[-1] - inner[0]) / (n - self.k)
+        self._inv_step = 1.0 / step if np.all(np.abs(np.diff(inner) - step) <= 1e-9 * step) else None
+
+    def to_scipy(self):
+        """The same spline as a ``scipy.interpolate.BSpline`` (imports scipy.interpolate)."""
+        from scipy.interpolate import BSpline
+
+        return BSpline(self.t, self.c, self.k, extrapolate=self.extrapolate)
+
+    def __call__(self, x, nu: int = 0, extrapolate=None) -> np.ndarray:
+        """Value (``nu`` = 0) or derivative ``nu`` at ``x``: shape ``x.shape + c.shape[1:]``."""
+        return self.derivatives(x, (nu,), extrapolate)[0]
+
+    def derivatives(self, x, orders=(0, 1, 2), extrapolate=None) -> list:
+        """``[self(x, nu) for nu in orders]``, the interval search, knot differences and the
+        de Boor rounds all orders share done once (the same operations, so the same bits)."""
+        orders = tuple(int(nu) for nu in orders)
+        for nu in orders:
+            if not 0 <= nu <= self.k:
+                # scipy's recursion needs nu <= k too (higher derivatives of a degree-k spline are 0)
+                raise ValueError(f"derivative order {nu} not in 0..{self.k}")
+        ext = self.extrapolate if extrapolate is None else bool(extrapolate)
+        x = np.asarray(x)
+        xf = np.ascontiguousarray(x.ravel(), dtype=np.float64)
+        m = len(self._columns)
+        outs = [np.empty((m, xf.size)) for _ in orders]
+        for lo in range(0, xf.size, _CHUNK):
+            self._eval_chunk(xf[lo:lo + _CHUNK], orders, ext, [o[:, lo:lo + _CHUNK] for o in outs])
+        return [o.T.reshape(x.shape + self.c.shape[1:]) for o in outs]
+
+    def interval(self, x: np.ndarray) -> np.ndarray:
+        """The interval l of each x with t[l] <= x < t[l + 1], within [k, n - 1]: where scipy's
+        search from any start ends (the last such l where knots repeat; NaN: n - 1)."""
+        t, k = self.t, self.k
+        n = t.size - k - 1
+        if self._inv_step is None:
+            ell = np.searchsorted(t, x, side="right") - 1
+            return np.clip(ell, k, n - 1, out=ell)
+        with np.errstate(invalid="ignore"):
+            g = np.floor((x - t[k]) * self._inv_step)
+        ell = np.clip(np.nan_to_num(g, nan=n - 1 - k), 0, n - 1 - k).astype(np.intp) + k
+        # the guess is off where rounding puts x on the wrong side of a knot: step to the
+        # last l with t[l] <= x (knots non-decreasing, so each step is toward it)
+        while True:
+            down = (ell > k) & (t.take(ell) > x)
+            up = (ell < n - 1) & (t.take(np.minimum(ell + 1, n - 1)) <= x)
+            if not (down.any() or up.any()):
+                return ell
+            ell -= down
+            ell += up
+
+    def _eval_chunk(self, x, orders, ext, outs):
+        t, k = self.t, self.k
+        n = t.size - k - 1
+        ell = self.interval(x)
+        # scipy's _deBoor_D, round j, term i reads xb = t[l + i] and xa = t[l + i - j]; the
+        # differences it forms (xb - xa, xb - x, x - xa) are formed here once per point
+        knot = {q: t.take(ell + q) for q in range(1 - k, k + 1)}
+        right = {i: knot[i] - x for i in range(1, k + 1)}   # xb - x
+        left = {q: x - knot[q] for q in range(1 - k, 1)}    # x - xa
+        den, same = {}, {}
+        for j in range(1, k + 1):
+            for i in range(1, j + 1):
+                den[j, i] = knot[i] - knot[i - j]
+                eq = knot[i] == knot[i - j]  # a repeated knot: scipy skips the term
+                same[j, i] = eq if eq.any() else None
+        with np.errstate(divide="ignore", invalid="ignore"):
+            # h after m "standard" rounds (the basis of degree m), m = 0 .. k - min(orders)
+            basis = [[np.ones(x.size)]]
+            for j in range(1, k - min(orders) + 1):
+                h, saved = list(basis[-1]), 0.0
+                for i in range(1, j + 1):  # w = h / (xb - xa); h[i-1] = saved + w (xb - x); saved = w (x - xa)
+                    w = h[i - 1] / den[j, i]
+                    prev, nxt = saved + w * right[i], w * left[i - j]
+                    if same[j, i] is not None:
+                        prev, nxt = np.where(same[j, i], saved, prev), np.where(same[j, i], 0.0, nxt)
+                    h[i - 1], saved = prev, nxt
+                basis.append(h + [saved])
+            for nu, out in zip(orders, outs):
+                h = list(basis[k - nu])
+                for j in range(k - nu + 1, k + 1):  # the nu derivative rounds
+                    saved = 0.0
+                    for i in range(1, j + 1):  # w = j h / (xb - xa); h[i-1] = saved - w; saved = w
+                        w = (j * h[i - 1]) / den[j, i]
+                        prev, nxt = saved - w, w
+                        if same[j, i] is not None:
+                            prev, nxt = np.where(same[j, i], saved, prev), np.where(same[j, i], 0.0, nxt)
+                        h[i - 1], saved = prev, nxt
+                    if j < len(h):
+                        h[j] = saved
+                    else:
+                        h.append(saved)
+                base = ell - k
+                for col, o in zip(self._columns, out):  # o = sum of c[l + a - k] h[a], a = 0..k, from 0.0
+                    o[:] = 0.0
+                    for a in range(k + 1):
+                        o += col.take(base + a) * h[a]
+        bad = np.isnan(x)
+        if not ext:
+            bad |= (x < t[k]) | (x > t[n])
+        if bad.any():
+            for out in outs:
+                out[:, bad] = np.nan
+
+
+class CubicPieces:
+    """A degree-3 B-spline as per-span cubic polynomials.
+
+    Parameters
+    ----------
+    spline : BSplineCurve or scipy.interpolate.BSpline
+        Degree 3; coefficients of shape (n,) or (n, d). The spans' coefficients are taken
+        from its own evaluation at the breaks.
 
     Notes
     -----
@@ -97,7 +252,9 @@ class CubicPieces:
         self.n_int = x0.size
         # derivatives at each span's left break; scipy takes the span starting there
         # (right-continuous), which is the one whose third derivative we need
-        d = [np.asarray(spline(x0, nu), dtype=float).reshape(x0.size, -1) for nu in range(4)]
+        many = getattr(spline, "derivatives", None)  # a BSplineCurve: the four orders at once
+        d = many(x0, (0, 1, 2, 3)) if many is not None else [spline(x0, nu) for nu in range(4)]
+        d = [np.asarray(v, dtype=float).reshape(x0.size, -1) for v in d]
         self.dim = d[0].shape[1]
         # one contiguous array per (power, coordinate): gathers and Horner steps then run on
         # contiguous memory
@@ -105,8 +262,9 @@ class CubicPieces:
                    for p in range(4)]
         # Horner's rule at the far end of the last span rounds: the curve's end point (where
         # a clamped spline ends exactly at its last control point) is taken from scipy
-        self._end = [np.asarray(spline(np.array([self.b]), nu), dtype=float).reshape(self.dim)
-                     for nu in range(4)]
+        end = (many(np.array([self.b]), (0, 1, 2, 3)) if many is not None
+               else [spline(np.array([self.b]), nu) for nu in range(4)])
+        self._end = [np.asarray(v, dtype=float).reshape(self.dim) for v in end]
         self.extrapolate = bool(getattr(spline, "extrapolate", True))
         h = np.diff(breaks)
         step = (self.b - self.a) / self.n_int

@@ -1,7 +1,9 @@
 """``smooth_polyline``: one curvature-bounded, C2 cubic B-spline through a whole polyline.
 
 Pipeline: validate once here → merge repeated points → bound the corners
-(:mod:`uavspline.geometry.bound`) → insert midpoints → one clamped cubic ``scipy.interpolate.BSpline``.
+(:mod:`uavspline.geometry.bound`) → insert midpoints → one clamped cubic B-spline
+(:class:`uavspline.geometry.ppoly.BSplineCurve`; ``SmoothResult.spline`` is it as a
+``scipy.interpolate.BSpline``, made on first use).
 
 The spline
 ----------
@@ -23,13 +25,12 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from scipy.interpolate import BSpline
 
 from uavspline.geometry.bound import bound_polyline
 from uavspline.errors import InputError
-from uavspline.geometry.ppoly import CubicPieces, norm2
+from uavspline.geometry.ppoly import BSplineCurve, CubicPieces, norm2
 
-__all__ = ["SmoothResult", "smooth_polyline", "spline_from_polyline", "curvature"]
+__all__ = ["SmoothResult", "smooth_polyline", "spline_from_polyline", "midpoint_curve", "curvature"]
 
 _METHODS = ("auto", "single", "double")
 _DUP_REL = 1e-9  # points closer than this fraction of the polyline's extent are one point
@@ -41,8 +42,11 @@ class SmoothResult:
 
     Attributes
     ----------
-    spline : scipy.interpolate.BSpline
+    curve : uavspline.geometry.ppoly.BSplineCurve
         Degree 3, clamped, parameter u in [0, 1], coefficients of shape (m, 2) in metres.
+    spline : scipy.interpolate.BSpline
+        ``curve`` as a scipy BSpline (made on first access: the library itself evaluates
+        ``curve``, which gives the same bits without importing scipy.interpolate).
     control_points : ndarray, shape (m, 2)
         The spline's coefficients (m).
     polygon : ndarray, shape (p, 2)
@@ -64,10 +68,10 @@ class SmoothResult:
     n_single, n_double, n_deleted : int
         Corner fixes applied by the bounding loop.
     pieces : uavspline.geometry.ppoly.CubicPieces
-        ``spline`` in piecewise-polynomial form, for fast evaluation.
+        ``curve`` in piecewise-polynomial form, for fast evaluation.
     """
 
-    spline: BSpline
+    curve: BSplineCurve
     control_points: np.ndarray
     polygon: np.ndarray
     k_max: float
@@ -99,9 +103,14 @@ class SmoothResult:
         return _length(self._pieces(), self._measure_args[0])
 
     @functools.cached_property
+    def spline(self):
+        """``curve`` as a ``scipy.interpolate.BSpline`` (imports scipy.interpolate)."""
+        return self.curve.to_scipy()
+
+    @functools.cached_property
     def pieces(self) -> CubicPieces:
-        """``spline`` in piecewise-polynomial form (built on first access)."""
-        return CubicPieces(self.spline)
+        """``curve`` in piecewise-polynomial form (built on first access)."""
+        return CubicPieces(self.curve)
 
     def _pieces(self) -> CubicPieces:
         return self.pieces
@@ -155,6 +164,8 @@ def _merge_repeats(p):
 def spline_from_polyline(polygon):
     """The clamped midpoint cubic B-spline of a polygon (no bounding), domain [0, 1].
 
+    As a ``scipy.interpolate.BSpline``: :func:`midpoint_curve` as one.
+
     Parameters
     ----------
     polygon : array_like, shape (m, 2), m >= 2
@@ -170,6 +181,22 @@ def spline_from_polyline(polygon):
     >>> s(0.0).tolist(), s(1.0).tolist()
     ([0.0, 0.0], [10.0, 10.0])
     """
+    return midpoint_curve(polygon).to_scipy()
+
+
+def midpoint_curve(polygon) -> BSplineCurve:
+    """The clamped midpoint cubic B-spline of a polygon (no bounding), domain [0, 1], as the
+    numpy :class:`uavspline.geometry.ppoly.BSplineCurve` (what the library evaluates).
+
+    Parameters
+    ----------
+    polygon : array_like, shape (m, 2), m >= 2
+        Vertices; consecutive vertices distinct.
+
+    Returns
+    -------
+    uavspline.geometry.ppoly.BSplineCurve
+    """
     v = np.asarray(polygon, dtype=np.float64)
     m = len(v)
     mids = 0.5 * (v[:-1] + v[1:])
@@ -182,7 +209,7 @@ def spline_from_polyline(polygon):
     c[-2] = (2.0 * v[-1] + mids[-1]) / 3.0
     n_span = 2 * m - 2
     t = np.concatenate((np.zeros(3), np.arange(n_span + 1), np.full(3, n_span))) / n_span
-    return BSpline(t, c, 3, extrapolate=False)
+    return BSplineCurve(t, c, 3, extrapolate=False)
 
 
 def curvature(spline, u):
@@ -339,7 +366,7 @@ def smooth_polyline(points, k_max, method="auto"):
     poly = bounded.points + origin_xy
     poly[0] = raw[0]
     poly[-1] = raw[-1]
-    spline = spline_from_polyline(poly)
+    curve = midpoint_curve(poly)
     n_span = 2 * len(poly) - 2
     vertex_knot = np.arange(len(poly), dtype=np.float64) * 2.0 / n_span
     # Input vertex i -> merged vertex group[i] -> bounded vertex standing for it.
@@ -349,8 +376,8 @@ def smooth_polyline(points, k_max, method="auto"):
     # user drew them.
     kmax_found = float(bounded.corner_k.max()) if bounded.corner_k.size else 0.0
     return SmoothResult(
-        spline=spline,
-        control_points=spline.c,
+        curve=curve,
+        control_points=curve.c,
         polygon=poly,
         k_max=k_max,
         max_curvature=kmax_found,

@@ -571,7 +571,7 @@ def _inside_misses_each(P, groups, k_max):
     for a, b in groups:
         lo, hi = max(a - 1, 0), min(b + 1, len(P) - 1)
         poly, _ = subdivide_for_corners(P[lo:hi + 1], k_max)
-        q = smooth_polyline(poly, k_max).spline(np.linspace(0.0, 1.0, max(16, 40 * len(poly)) + 1))
+        q = smooth_polyline(poly, k_max).curve(np.linspace(0.0, 1.0, max(16, 40 * len(poly)) + 1))
         d = np.hypot(q[None, :, 0] - P[a:b + 1, None, 0], q[None, :, 1] - P[a:b + 1, None, 1])
         out.append(float(d.min(axis=1).max()))
     return out
@@ -600,7 +600,7 @@ def _inside_misses(P, groups, k_max, room=None):
     values are those of a loop over the groups, bit for bit (checked in tests/test_turns.py).
     """
     from uavspline.geometry.bound import bound_polyline
-    from uavspline.geometry.smooth import spline_from_polyline
+    from uavspline.geometry.smooth import midpoint_curve
 
     if not groups:
         return []
@@ -671,14 +671,14 @@ def _inside_misses(P, groups, k_max, room=None):
     res = bound_polyline(batch - origin_xy, k_max)
     pts = res.points + origin_xy
     pts[0], pts[-1] = batch[0], batch[-1]
-    spline = spline_from_polyline(pts)
+    spline = midpoint_curve(pts)
     n_span = 2 * len(pts) - 2
     orig = np.asarray(res.origin, dtype=float)
     s0 = piece_start.astype(float)
     s1 = (piece_start + n_q - 1).astype(float)
     j0 = np.searchsorted(orig, s0 - 0.5, side="left")
     j1 = np.searchsorted(orig, s1 + 0.5, side="right") - 1
-    # every group's curve samples in one evaluation (scipy evaluates point by point: the
+    # every group's curve samples in one evaluation (de Boor point by point, as scipy: the
     # same values as one call per group), on the grids np.linspace would make
     lo = np.maximum(0.0, 2.0 * (j0 - 1) / n_span)
     hi = np.minimum(1.0, 2.0 * (j1 + 1) / n_span)

@@ -45,6 +45,10 @@ STEP_M = 2.5
 
 #: Point x segment pairs below which distances are found by brute force.
 _BRUTE_PAIRS = 2_000_000
+#: Piece pairs up to which :func:`_segment_pairs` compares every pair (a few ms at the limit;
+#: a 10-waypoint mission has ~50,000, the real missions of ../shared up to ~300,000) instead of
+#: building k-d trees, whose import (scipy.spatial, ~0.3 s) a small mission's fidelity need not pay.
+_BRUTE_PIECE_PAIRS = 400_000
 
 
 # --------------------------------------------------------------------------- routes
@@ -468,9 +472,8 @@ def _clip_range(lo, hi, v0, dv, vmin, vmax):
 
 def _segment_pairs(P0, P1, A, B, radius_m):
     """All (path segment, leg) index pairs whose segments come within ``radius_m`` (a superset:
-    pieces of both near each other, found with a k-d tree)."""
-    from scipy.spatial import cKDTree
-
+    pieces of both near each other, found by comparing every pair of pieces when there are
+    few, else with a k-d tree)."""
     def pieces(S0, S1, size):
         L = np.hypot(*(S1 - S0).T)
         k = np.maximum(1, np.ceil(L / size)).astype(int)
@@ -482,9 +485,32 @@ def _segment_pairs(P0, P1, A, B, radius_m):
     size = max(20.0, total / 400_000.0)  # at most a few hundred thousand pieces
     m1, of1, h1 = pieces(P0, P1, size)
     m2, of2, h2 = pieces(A, B, size)
-    pairs = cKDTree(m1).sparse_distance_matrix(cKDTree(m2), radius_m + h1 + h2 + 1e-6, output_type="ndarray")
-    key = np.unique(of1[pairs["i"].astype(np.int64)].astype(np.int64) * len(A) + of2[pairs["j"].astype(np.int64)])
+    r = radius_m + h1 + h2 + 1e-6
+    ij = _pairs_within(m1, m2, r)
+    if ij is None:
+        from scipy.spatial import cKDTree
+
+        pairs = cKDTree(m1).sparse_distance_matrix(cKDTree(m2), r, output_type="ndarray")
+        ij = pairs["i"].astype(np.int64), pairs["j"].astype(np.int64)
+    key = np.unique(of1[ij[0]].astype(np.int64) * len(A) + of2[ij[1]])
     return key // len(A), key % len(A)
+
+
+def _pairs_within(X, Y, r):
+    """Index arrays (i, j) of the point pairs ``X[i]``, ``Y[j]`` at most ``r`` apart, in any
+    order, by comparing every pair (importing scipy.spatial costs ~0.3 s of start-up, more than
+    a small mission's fidelity); None when there are too many pairs or a pair lies so near
+    ``r`` that rounding could put it on either side (the k-d tree then decides, as it did)."""
+    if not len(X) * len(Y) <= _BRUTE_PIECE_PAIRS or not (np.isfinite(X).all() and np.isfinite(Y).all()):
+        return None
+    dx = X[:, None, 0] - Y[None, :, 0]
+    dy = X[:, None, 1] - Y[None, :, 1]
+    d2 = dx * dx + dy * dy
+    r2 = r * r
+    if np.any((d2 > r2 * (1.0 - 1e-9)) & (d2 <= r2 * (1.0 + 1e-9))):
+        return None
+    i, j = np.nonzero(d2 <= r2)
+    return i.astype(np.int64), j.astype(np.int64)
 
 
 def _max_sampled_distance(V, step_m, drawn_en):

@@ -208,7 +208,7 @@ def _limit_values(limits) -> dict:
 
 
 def _spline_dict(res) -> dict:
-    sp = res.spline
+    sp = res.curve  # knots and coefficients: no scipy BSpline needed
     return {"degree": int(sp.k), "knots": np.asarray(sp.t, dtype=float).tolist(),
             "control_points": np.asarray(sp.c, dtype=float).tolist(),
             "k_max_1_m": float(res.k_max), "max_curvature_1_m": float(res.max_curvature)}
@@ -1278,7 +1278,7 @@ def _joined_tangents(split: RunSplit, built, r_i: int, t0, t1):
         other = split.runs[k]
         if (other.nodes[-1] if u == 1.0 else other.nodes[0]) != node:
             continue
-        d = np.asarray(built[k][3].horizontal.spline(u, 1), dtype=float)
+        d = np.asarray(built[k][3].horizontal.curve(u, 1), dtype=float)
         if u == 1.0:
             t0 = d / float(np.hypot(*d))
         else:
