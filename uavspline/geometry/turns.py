@@ -64,13 +64,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from uavspline.errors import InputError
+from uavspline.geometry import TURN_MODES  # defined with the package (a light import), named here too
 
 __all__ = ["OutsideTurn", "TurnsResult", "plan_outside_turns", "turns_by_node", "dubins_shortest",
            "dubins_points", "planned_dubins", "with_reversal_straights", "hull_excursion_m",
            "ConvexHullDistance", "TURN_MODES"]
 
-#: Accepted values of the ``turns`` switch of :func:`uavspline.smooth_mission`.
-TURN_MODES = ("fidelity", "outside", "inside")
 #: Largest turn between two vertices of a planned arc's polygon (degrees).
 STEP_DEG = 22.5
 #: Interior vertices turning less than this are not corners (degrees).

@@ -57,6 +57,7 @@ from itertools import product
 import numpy as np
 
 from uavspline.errors import InputError
+from uavspline.mission import LANE_ORDERS  # defined with the package (a light import), named here too
 from uavspline.mission.model import (DO_JUMP, DO_LAND_START, NAV_LAST, NAV_RETURN_TO_LAUNCH, NAV_TAKEOFF, NAV_WAYPOINT,
                                Mission, item_column)
 
@@ -68,8 +69,6 @@ DO_DIGICAM_CONTROL = 203
 DO_SET_CAM_TRIGG_DIST = 206
 CAMERA_COMMANDS = frozenset({DO_DIGICAM_CONTROL, DO_SET_CAM_TRIGG_DIST})
 
-#: The lane orders :func:`order_lanes` knows (the CLI's ``--lane-order``).
-LANE_ORDERS = ("as-drawn", "alternate", "shortest")
 
 #: A geometric lane is at least this many turn radii long (a shorter leg is a connector).
 LANE_MIN_TURN_RADII = 4.0

@@ -360,14 +360,14 @@ class SmoothOptions:
         max_items = self.max_items
         if not (isinstance(max_items, (int, np.integer)) and max_items >= 0):
             raise InputError(f"max_items must be a whole number >= 0 (0 = unlimited), got {max_items!r}")
-        from uavspline.geometry.turns import TURN_MODES
+        from uavspline.geometry import TURN_MODES
         if self.turns not in TURN_MODES:
             raise InputError(f"turns must be one of {TURN_MODES}, got {self.turns!r}")
         for name in ("max_deviation_m", "max_excursion_m"):
             v = getattr(self, name)
             if v is not None and not (math.isfinite(v) and v > 0):
                 raise InputError(f"{name} must be a positive number of metres, got {v}")
-        from uavspline.mission.lanes import LANE_ORDERS
+        from uavspline.mission import LANE_ORDERS
         if self.lane_order not in LANE_ORDERS:
             raise InputError(f"lane_order must be one of {LANE_ORDERS}, got {self.lane_order!r}")
         if self.min_spacing_m is not None:
@@ -427,10 +427,12 @@ def smooth_mission(mission: Mission, limits, options: SmoothOptions | None = Non
         The smoothed path leaves an inclusion zone or enters an exclusion zone of ``geofence``
         (an :class:`InfeasibleError` with its own exit code).
     """
-    from uavspline.mission.fence import fence_of_mission
-
     opts = SmoothOptions.of(options, **kwargs)
-    fence = fence_of_mission(mission) if opts.geofence is None else opts.geofence
+    fence = opts.geofence
+    if fence is None and (mission.meta or {}).get("geofence"):  # fence.py only for a mission carrying one
+        from uavspline.mission.fence import fence_of_mission
+
+        fence = fence_of_mission(mission)
     mission, lanes = lane_order_stage(mission, _limit_values(limits)["turn_radius_m"], opts.lane_order)
     result = _smooth_stages(mission, limits, opts)
     result.report["lane_order"] = ({"requested": opts.lane_order, "sets": None} if lanes is None
@@ -444,12 +446,13 @@ def lane_order_stage(mission: Mission, turn_radius_m: float, lane_order: str = "
     """The mission with its survey lanes in ``lane_order`` (a mission → mission stage before the
     smoothing, :func:`uavspline.mission.lanes.order_lanes`), and the :class:`~uavspline.mission.lanes.LaneOrderResult`
     (None for ``"as-drawn"``: lanes are then not even looked for)."""
-    from uavspline.mission.lanes import LANE_ORDERS, order_lanes
+    from uavspline.mission import LANE_ORDERS
 
     if lane_order not in LANE_ORDERS:
         raise InputError(f"lane_order must be one of {LANE_ORDERS}, got {lane_order!r}")
     if lane_order == "as-drawn":
         return mission, None
+    from uavspline.mission.lanes import order_lanes
     from uavspline.mission.validate import validate_mission
 
     validate_mission(mission)  # recognition reads the items as valid ones
@@ -1008,13 +1011,13 @@ def _check_excursion(result, max_excursion_m: float) -> None:
 def _outside_turns_report(runs) -> list:
     """One row per group of corners turned outside: its seqs, the planned turn, and how far
     the smoothed curve leaves the convex hull of the run's waypoints between its ends."""
-    from uavspline.geometry.turns import ConvexHullDistance
-
     rows = []
     for rr in runs:
         p = rr.path
         if p is None or not p.outside_turns:
             continue
+        from uavspline.geometry.turns import ConvexHullDistance  # only for runs turned outside
+
         S = p.samples
         hull = ConvexHullDistance(p.points[:, :2])  # one hull per run, not per turn
         for t in p.outside_turns:
