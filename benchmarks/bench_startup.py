@@ -1,7 +1,8 @@
 """Wall time of short ``uavspline`` commands, start to exit: what a user waits for.
 
-Run from the repo root: ``python benchmarks/bench_startup.py [--repeats N] [--importtime]``.
-Each command runs as a fresh ``python -m uavspline ...`` process (the checkout's package), N times;
+Run from the repo root: ``python benchmarks/bench_startup.py [--repeats N] [--importtime] [--tree DIR]``.
+Each command runs as a fresh ``python -m uavspline ...`` process (the checkout's package, or that
+of the checkout ``--tree DIR``, e.g. ``/work/main`` for a before/after under the same load), N times;
 prints min / median wall seconds and the min CPU seconds (user + system: less moved by the load
 of a shared machine) for ``--help``, ``check -q`` (the findings only), ``check`` (which also
 smooths the mission to print the fidelity ``smooth`` would give) and ``smooth`` on a 10-waypoint
@@ -26,7 +27,7 @@ import tempfile
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[1]  # the checkout timed (--tree changes it)
 HEAVY = ("numpy", "scipy", "matplotlib", "pyproj", "pymavlink", "mavsdk")
 
 
@@ -95,7 +96,11 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=7)
     ap.add_argument("--importtime", action="store_true")
+    ap.add_argument("--tree", type=Path, default=None, help="time the checkout at DIR instead of this one")
     opts = ap.parse_args()
+    if opts.tree is not None:
+        global ROOT
+        ROOT = opts.tree.resolve()
     with tempfile.TemporaryDirectory() as d:
         mission = Path(d) / "ten.waypoints"
         ten_waypoint_mission(mission)
@@ -106,7 +111,7 @@ def main() -> None:
             "check (10 wp)": ["check", str(mission), "--airspeed", "22"],
             "smooth (10 wp)": ["smooth", str(mission), "-o", str(out), "--airspeed", "22", "-q"],
         }
-        print(f"python {sys.version.split()[0]}, load average {os.getloadavg()[0]:.2f}, "
+        print(f"{ROOT}: python {sys.version.split()[0]}, load average {os.getloadavg()[0]:.2f}, "
               f"{opts.repeats} runs each (seconds)")
         print(f"{'command':<17} {'bytecode':<9} {'wall min':>8} {'median':>7} {'cpu min':>7}  heavy libraries loaded")
         best = {}
