@@ -162,18 +162,7 @@ def _merge_repeats(p):
 
 
 def spline_from_polyline(polygon):
-    """The clamped midpoint cubic B-spline of a polygon (no bounding), domain [0, 1].
-
-    As a ``scipy.interpolate.BSpline``: :func:`midpoint_curve` as one.
-
-    Parameters
-    ----------
-    polygon : array_like, shape (m, 2), m >= 2
-        Vertices; consecutive vertices distinct.
-
-    Returns
-    -------
-    scipy.interpolate.BSpline
+    """:func:`midpoint_curve` of ``polygon`` as a ``scipy.interpolate.BSpline``.
 
     Examples
     --------
