@@ -258,3 +258,19 @@ def test_bspline_curve_rejects_what_is_no_spline():
         curve(0.5, 4)
     with pytest.raises(ValueError):
         curve(0.5, -1)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.integers(-5, 5), max_size=30), st.booleans(), st.booleans(), st.booleans())
+def test_unique_sorted_is_np_unique(values, as_float, negative_zero, nan):
+    """What the knots' breaks and the pipeline's chunk bounds use instead of np.unique (which
+    imports numpy.ma): the same array, dtype and bytes, zeros of both signs and NaN included."""
+    from uavspline.geometry.ppoly import unique_sorted
+
+    a = np.array(values, dtype=float if as_float else np.int64)
+    if as_float and negative_zero and a.size:
+        a[0] = -0.0
+    if as_float and nan:
+        a = np.append(a, np.nan)
+    a = np.sort(a)
+    _same_bits(unique_sorted(a), np.unique(a))

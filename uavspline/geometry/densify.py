@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from uavspline.errors import InputError
+from uavspline.geometry.ppoly import unique_sorted
 
 #: Leg deviations are measured on samples; between two samples the true deviation may exceed
 #: the sampled one by about tol/65 (see path.SAMPLE_FACTOR), so legs are accepted only below
@@ -169,7 +170,7 @@ def _span_deviations(samples, a, b, counts, Ej, Nj, Aj):
     total = int(ends[-1])
     # first leg of each group: the one holding every _CHUNK-th sample (a longer leg alone)
     cuts = np.searchsorted(ends, np.arange(_CHUNK, total, _CHUNK), side="right")
-    bounds = np.unique(np.concatenate([[0], np.minimum(cuts, n_legs), [n_legs]])).tolist()
+    bounds = unique_sorted(np.concatenate([[0], np.minimum(cuts, n_legs), [n_legs]])).tolist()
     for l0, l1 in zip(bounds[:-1], bounds[1:]):
         cnt = counts[l0:l1]
         j0, j1 = int(ends[l0] - counts[l0]), int(ends[l1 - 1])

@@ -19,7 +19,7 @@ import numpy as np
 
 from uavspline.errors import InfeasibleError, InputError
 from uavspline.geometry.corner import CORNER_ROOM_SLACK, subdivide_for_corners
-from uavspline.geometry.ppoly import CubicPieces, curvature, norm2, speed_curvature
+from uavspline.geometry.ppoly import CubicPieces, curvature, norm2, speed_curvature, unique_sorted
 
 #: Sample spacing is ``SAMPLE_FACTOR * sqrt(tol / k)``: the sagitta between two samples is then
 #: k·h²/8 = tol/65, so chord deviations measured on the samples miss at most ~1.5 % of tol.
@@ -220,7 +220,7 @@ def _spread_in_spans(lo: np.ndarray, hi: np.ndarray, n_span: np.ndarray):
     u[total], span_id[total] = hi[-1], lo.size - 1
     width = hi - lo
     cuts = np.searchsorted(ends, np.arange(_CHUNK, total, _CHUNK), side="right")
-    bounds = np.unique(np.concatenate([[0], np.minimum(cuts, lo.size), [lo.size]])).tolist()
+    bounds = unique_sorted(np.concatenate([[0], np.minimum(cuts, lo.size), [lo.size]])).tolist()
     for a, b in zip(bounds[:-1], bounds[1:]):
         cnt = n_span[a:b]
         j0, j1 = int(ends[a] - cnt[0]), int(ends[b - 1])

@@ -25,10 +25,24 @@ import math
 
 import numpy as np
 
-__all__ = ["BSplineCurve", "CubicPieces", "curvature", "norm2", "speed_curvature"]
+__all__ = ["BSplineCurve", "CubicPieces", "curvature", "norm2", "speed_curvature", "unique_sorted"]
 
 #: Points per chunk: the temporaries of 16k doubles stay in cache.
 _CHUNK = 16384
+
+
+def unique_sorted(a) -> np.ndarray:
+    """``np.unique`` of an array already sorted (non-decreasing): the first of each run of equal
+    values. Plain ``np.unique`` imports ``numpy.ma`` on its first call (~6 ms of a small
+    ``uavspline check``'s start)."""
+    a = np.asarray(a).ravel()
+    if a.dtype.kind == "f":
+        zero_sign = np.signbit(a[a == 0])
+        if np.isnan(a).any() or (zero_sign.any() and not zero_sign.all()):
+            return np.unique(a)  # NaNs, or zeros of both signs: which one np.unique keeps is its own
+    keep = np.ones(a.size, dtype=bool)
+    np.not_equal(a[1:], a[:-1], out=keep[1:])
+    return a[keep]
 
 
 def norm2(x: np.ndarray, y: np.ndarray) -> np.ndarray:
@@ -243,7 +257,7 @@ class CubicPieces:
         self._scalar = c.ndim == 1
         n = len(t) - 4
         self.a, self.b = float(t[3]), float(t[n])
-        breaks = np.unique(t[3:n + 1])
+        breaks = unique_sorted(t[3:n + 1])  # knots are sorted
         if breaks.size < 2:
             raise ValueError("CubicPieces: the spline's base interval is empty")
         self.breaks = breaks

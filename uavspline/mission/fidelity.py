@@ -26,6 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from uavspline.errors import InputError
+from uavspline.geometry.ppoly import unique_sorted
 
 #: MAV_CMD numbers whose item is a position on the map (when lat/lon are not both 0).
 POSITIONED_NAV = frozenset({16, 17, 18, 19, 21, 22, 31, 189})
@@ -492,7 +493,7 @@ def _segment_pairs(P0, P1, A, B, radius_m):
 
         pairs = cKDTree(m1).sparse_distance_matrix(cKDTree(m2), r, output_type="ndarray")
         ij = pairs["i"].astype(np.int64), pairs["j"].astype(np.int64)
-    key = np.unique(of1[ij[0]].astype(np.int64) * len(A) + of2[ij[1]])
+    key = unique_sorted(np.sort(of1[ij[0]].astype(np.int64) * len(A) + of2[ij[1]]))
     return key // len(A), key % len(A)
 
 
