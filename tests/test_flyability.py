@@ -216,8 +216,6 @@ def test_the_turn_after_a_takeoff_is_smoothed_from_where_the_aircraft_took_off()
     assert s.roll_saturation == 0.0, s.to_dict()
 
 
-@pytest.mark.xfail(strict=True, reason="fidelity turns: the loop onto the reversed first leg is flown at p95 "
-                                      "5.7 m (> 5 m) by the ideal model")
 def test_a_first_waypoint_that_reverses_the_climb_out_gets_a_bulb_not_a_corner():
     # climb-out north to waypoint 2, then back south-east: a 158 degree turn at a run start,
     # flown as a Dubins bulb beyond waypoint 2 (path.end_turn_polygon)

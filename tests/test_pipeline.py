@@ -183,14 +183,19 @@ def test_dense_waypoints_carry_the_guidance_lead():
     # the turn exits complete earlier: 1.06 L1 (at the ground speed) on the last 3 dense
     # waypoints before a straight leg (3x the leg before it and 2 leads long)
     exit_acc = float(round(1.06 * 0.75 * 12.0 * 22.0 / math.pi))
-    assert {res.mission.items[s].param2 for s in dense} == {float(want), exit_acc}
+    # and the dense waypoints up to one lead before a drawn waypoint a turn passes, a shorter
+    # lead (pipeline.entry_leads; tests/test_entry_leads.py walks them)
+    from uavspline.mission import pipeline
+    entry_acc = float(round(pipeline.ENTRY_LEAD_FRACTION * want))
+    seen = {res.mission.items[s].param2 for s in dense}
+    assert seen <= {float(want), exit_acc, entry_acc} and {float(want), entry_acc} <= seen
     for rr in res.runs:
         P = rr.dense_enu[:, :2]
         end = np.array(res.frame.geodetic_to_enu(res.original.items[rr.last_seq].lat_deg,
                                                  res.original.items[rr.last_seq].lon_deg, 0.0)[:2], dtype=float)
         legs = np.hypot(*np.diff(np.vstack([P, end]), axis=0).T)
         for k, seq in enumerate(rr.dense_seqs):
-            if res.mission.items[seq].param2 == exit_acc:
+            if res.mission.items[seq].param2 == exit_acc and exit_acc != entry_acc:
                 ahead = legs[k:k + 3]
                 assert any(ahead[j] > 2 * want and ahead[j] > 2.9 * legs[k + j - 1]
                            for j in range(len(ahead)) if k + j >= 1), (seq, legs[max(k - 1, 0):k + 3])

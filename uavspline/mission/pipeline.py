@@ -271,6 +271,42 @@ def exit_leads(s_m: np.ndarray, length_m: float, acc: np.ndarray, lead_m: float,
     return out
 
 
+def entry_leads(s_m: np.ndarray, acc: np.ndarray, path, lead_m: float, attach: np.ndarray) -> np.ndarray:
+    """param2 of a run's dense waypoints with a shorter lead before each drawn waypoint that a
+    turn passes.
+
+    With the full lead ArduPlane tracks a chord one L1 distance ahead and starts a turn that
+    early: where the turn passes a drawn waypoint (a fillet's middle, a tight turn's first arc)
+    it cuts inside and passes the waypoint 3-12 m further than planned (SITL). The dense
+    waypoints from :data:`ENTRY_LEAD_SPAN_LEADS` leads before that point to it complete
+    :data:`ENTRY_LEAD_FRACTION` of a lead early instead. Waypoints that carry DO items keep the
+    lead. Only where the path is curved at the waypoint's closest point.
+    """
+    out = np.array(acc, dtype=float, copy=True)
+    if not s_m.size:
+        return out
+    sv = np.asarray(path.s_vertex_m, dtype=float)[1:-1]
+    if not sv.size:
+        return out
+    smp = path.samples
+    j = np.clip(np.searchsorted(smp.s_m, sv), 0, smp.s_m.size - 1)
+    curved = np.abs(smp.k_h_1_m[j]) > 0.25 / max(float(path.length_m), 1.0) + 1e-4
+    short = float(np.clip(round(ENTRY_LEAD_FRACTION * lead_m), 1, ACCEPTANCE_MAX_M))
+    keep = np.zeros(s_m.size, bool)
+    a = np.asarray(attach, dtype=np.int64)
+    keep[a[(a >= 0) & (a < s_m.size)]] = True
+    for s_pass in sv[curved]:
+        pick = (s_m >= s_pass - ENTRY_LEAD_SPAN_LEADS * lead_m) & (s_m <= s_pass) & ~keep
+        out[pick] = np.minimum(out[pick], short)
+    return out
+
+
+#: Before a drawn waypoint a turn passes, the dense waypoints over this many leads complete
+#: this fraction of a lead early (:func:`entry_leads`; 1.0: off).
+ENTRY_LEAD_SPAN_LEADS = 1.0
+ENTRY_LEAD_FRACTION = 0.7
+
+
 @dataclass(frozen=True)
 class SmoothOptions:
     """How :func:`smooth_mission` smooths: every option, checked once when it is made.
@@ -829,6 +865,8 @@ def _dense_items_stage(mission: Mission, runs: _Runs, curves: _Curves, dense: _D
         if guidance is not None and d.count:
             columns["param2"] = exit_leads(d.s_m, float(path.length_m), acc, lead_acc,
                                            EXIT_LEAD_L1 * guidance.l1_m, attach)
+            if ENTRY_LEAD_FRACTION < 1.0:
+                columns["param2"] = entry_leads(d.s_m, columns["param2"], path, lead_acc, attach)
         dense_runs.append(DenseRun(attach=attach.tolist(), template=template, columns=columns))
         start = items[climb_outs[run.nodes[0]][0]].seq if run.nodes[0] in climb_outs else None
         run_results.append(RunResult(run, seqs[0], seqs[-1], seqs, path, d, enu, start_seq=start))

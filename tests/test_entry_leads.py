@@ -1,0 +1,48 @@
+"""The shorter lead before a drawn waypoint that a turn passes (pipeline.entry_leads), checked on
+a real run path against a direct walk of the dense waypoints."""
+import math
+
+import numpy as np
+import pytest
+
+from uavspline.geometry.path import build_run_path
+from uavspline.mission import pipeline
+
+K = 1.0 / 107.0
+LEAD = 85.0
+
+
+def _path(turn_deg):
+    t = math.radians(turn_deg)
+    P = np.array([[-800.0, 0.0, 100.0], [0.0, 0.0, 100.0], [800.0 * math.cos(t), 800.0 * math.sin(t), 100.0],
+                  [800.0 * math.cos(t) + 800.0, 800.0 * math.sin(t), 100.0]])
+    return build_run_path(P, K, 0.01, turns="fidelity")
+
+
+@pytest.mark.parametrize("turn_deg", [40.0, 120.0])
+def test_the_dense_waypoints_before_a_turned_waypoint_get_the_shorter_lead(turn_deg):
+    path = _path(turn_deg)
+    s = np.linspace(5.0, float(path.length_m) - 5.0, 200)
+    acc = np.full(s.size, LEAD)
+    out = pipeline.entry_leads(s, acc, path, LEAD, np.full(2, -1))
+    short = float(round(pipeline.ENTRY_LEAD_FRACTION * LEAD))
+    sv = np.asarray(path.s_vertex_m)[1:-1]
+    # walk every waypoint: shorter exactly where it lies at most one lead before a drawn
+    # waypoint's closest point on a curved stretch of the path
+    j = np.clip(np.searchsorted(path.samples.s_m, sv), 0, path.samples.s_m.size - 1)
+    curved = np.abs(path.samples.k_h_1_m[j]) > 1e-4
+    assert curved.any()
+    for i, si in enumerate(s):
+        before = any(c and sp - pipeline.ENTRY_LEAD_SPAN_LEADS * LEAD <= si <= sp for sp, c in zip(sv, curved))
+        assert out[i] == (short if before else LEAD), (i, si)
+
+
+def test_waypoints_carrying_do_items_keep_the_lead():
+    path = _path(40.0)
+    s = np.linspace(5.0, float(path.length_m) - 5.0, 200)
+    acc = np.full(s.size, LEAD)
+    sv = float(np.asarray(path.s_vertex_m)[1])
+    i = int(np.argmin(np.abs(s - (sv - 10.0))))
+    out = pipeline.entry_leads(s, acc, path, LEAD, np.array([i, -1]))
+    assert out[i] == LEAD
+    assert out[i - 1] < LEAD
