@@ -1,8 +1,9 @@
 """The product's main job against real ArduPlane SITL: ``uavspline process --connect tcp:...``
 verifies on every mission of ``missions/`` and ``../shared/missions-real/`` (SITL booted at the
 mission's home, the mission preloaded), the vehicle then holds what ``-o`` saved, item for item at
-the vehicle's precision; round trips of 1 and 600 items, 700 refused (this SITL stores 625); an upload cut mid-way is restored and
-verified. Skipped with the reason where ../shared/sitl/arduplane is absent."""
+the vehicle's precision; round trips of 1 and 600 items, 700 refused (this SITL stores 625), and
+``process`` smoothing again for fewer items when the vehicle has no room; an upload cut mid-way is
+restored and verified. Skipped with the reason where ../shared/sitl/arduplane is absent."""
 from __future__ import annotations
 
 import os
@@ -128,3 +129,54 @@ def test_an_upload_cut_mid_way_is_restored_and_verified(tmp_path):
     assert "the original mission was restored and verified" in r.stderr
     assert relay.counts["up"]["dropped"] > 0
     assert held.items[1:] == original.items[1:]  # item 0: the vehicle's home, its own to move
+
+
+def _zigzag(n_legs: int, leg_m: float = 250.0) -> Mission:
+    """Home at CMAC, then waypoints zig-zagging +-34 degrees about east (68 degree corners)."""
+    import math
+
+    from uavspline.mission.geo import LocalFrame
+
+    f = LocalFrame(-35.363262, 149.165237)
+    e = n = 0.0
+    items = [MissionItem(seq=0, command=NAV_WAYPOINT, frame=FRAME_GLOBAL, lat_deg=-35.363262,
+                         lon_deg=149.165237, alt_m=584.0)]
+    for k in range(n_legs):
+        h = 0.6 if k % 2 == 0 else -0.6
+        e, n = e + leg_m * math.cos(h), n + leg_m * math.sin(h)
+        la, lo, _ = f.enu_to_geodetic(e, n, 0.0)
+        items.append(MissionItem(seq=0, command=NAV_WAYPOINT, frame=3, lat_deg=round(float(la), 7),
+                                 lon_deg=round(float(lo), 7), alt_m=100.0))
+    return Mission.from_items(items)
+
+
+def test_process_smooths_again_for_fewer_items_when_the_vehicle_has_no_room(tmp_path):
+    # 120 sharp corners smooth to ~950 items; process assumes ArduPilot's 700, this SITL holds
+    # 625: NO_SPACE (the vehicle keeps its mission), then again for fewer, until it fits
+    binary = require_sitl()
+    drawn = _zigzag(120)
+    out = tmp_path / "smoothed.waypoints"
+    with SitlInstance(binary, home=mission_home(drawn), speedup=SPEEDUP) as sitl:
+        sitl.upload(drawn)
+        r = _process(sitl.serial1_url, "-o", out, "--backup", tmp_path / "backup.waypoints", timeout=420)
+        assert r.returncode == 0, r.stdout[-3000:] + r.stderr
+        assert "verified" in r.stdout.splitlines()[-1]
+        assert (r.stdout + r.stderr).count("no room for") >= 1, r.stdout[-3000:] + r.stderr[-2000:]
+        held = sitl.download()
+    saved = read_mission(out)
+    assert 400 < len(saved) <= 625
+    assert_holds(held, saved)
+
+
+def test_process_with_an_explicit_budget_does_not_shrink_it(tmp_path):
+    # --max-items is the user's word: a NO_SPACE then is the error (restored, exit 20), not a retry
+    binary = require_sitl()
+    drawn = _zigzag(120)
+    with SitlInstance(binary, home=mission_home(drawn), speedup=SPEEDUP) as sitl:
+        sitl.upload(drawn)
+        r = _process(sitl.serial1_url, "--max-items", 700, "--backup", tmp_path / "backup.waypoints", timeout=300)
+        held = sitl.download()
+    assert r.returncode == 20, r.stdout[-2000:] + r.stderr
+    assert "no room for" not in r.stdout + r.stderr
+    assert "NO_SPACE" in r.stdout + r.stderr
+    assert len(held) == len(drawn)  # the original, restored

@@ -24,6 +24,12 @@ HELP = "smooth the vehicle's mission in place: download, backup, smooth, upload,
 
 #: Items the vehicle can hold when the user gives no --max-items (docs/fixed-wing-facts.md).
 CAPACITY = {"ardupilot": 700, "px4": 500, "generic": 700}
+#: When the vehicle answers NO_SPACE to a budget it was not given (no --max-items), the mission
+#: is smoothed again for this share of the items it refused, up to NO_SPACE_RETRIES times; the
+#: vehicle holds its original mission (restored and verified) between the attempts.
+NO_SPACE_SHRINK = 0.9
+NO_SPACE_RETRIES = 3
+MIN_ITEMS_BUDGET = 20
 
 
 #: (what it does, command line) shown under 'examples:' in the help; tests parse each one
@@ -162,6 +168,24 @@ def run(args: argparse.Namespace) -> int:
         log("5/5 upload + verify")
         outcome = safe_upload(link, smoothed, None, cfg, verify=not args.no_verify, force=args.force,
                               backup=original, progress_factory=progress_factory(args), log=log)
+        tries = 0
+        # the capacity was assumed (ArduPilot's depends on the board's storage: this SITL holds
+        # 625): a NO_SPACE answer to an assumed budget means smoothing for fewer items
+        while (outcome.status == "restored" and outcome.error_code == 4 and args.max_items is None
+               and tries < NO_SPACE_RETRIES and len(smoothed) > MIN_ITEMS_BUDGET):
+            tries += 1
+            budget = max(MIN_ITEMS_BUDGET, int(len(smoothed) * NO_SPACE_SHRINK))
+            log(f"      the vehicle has no room for {len(smoothed)} items (NO_SPACE; its original mission "
+                f"is back and verified): smoothing again for at most {budget}")
+            result = smooth_step(original, limits, args, budget, fence)
+            smoothed = mission_to_vehicle_precision(result.mission, link.flavour)
+            for line in summary_lines(result):
+                log("      " + line)
+            if args.output:
+                write_mission(smoothed, args.output)
+                log(f"      saved to {args.output}")
+            outcome = safe_upload(link, smoothed, None, cfg, verify=not args.no_verify, force=args.force,
+                                  backup=original, progress_factory=progress_factory(args), log=log)
     outcome = type(outcome)(**{**outcome.__dict__, "backup_path": str(backup_path)})
     print_outcome_banner(outcome)
     raise_for_outcome(outcome)

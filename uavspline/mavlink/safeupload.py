@@ -55,7 +55,8 @@ class SafeUploadOutcome:
     """What :func:`safe_upload` did.
 
     ``status`` is ``"verified"``, ``"restored"`` or ``"unknown"``; ``error`` is the failure
-    of the new upload (None when verified); ``restore_error`` the failure of the restore.
+    of the new upload (None when verified), ``error_code`` its MAV_MISSION_RESULT when the
+    vehicle sent one (4: NO_SPACE); ``restore_error`` the failure of the restore.
     """
 
     status: str
@@ -64,6 +65,7 @@ class SafeUploadOutcome:
     error: str | None = None
     restore_error: str | None = None
     seconds: float = 0.0
+    error_code: int | None = None
 
     @property
     def exit_code(self) -> int:
@@ -219,6 +221,7 @@ def safe_upload(link, mission: Mission, backup_path: str | os.PathLike | None,
     bpath = None if backup_path is None else str(backup_path)
 
     error: str | None = None
+    error_code: int | None = None
     try:
         b, cb = bar("upload", len(mission))
         try:
@@ -246,6 +249,7 @@ def safe_upload(link, mission: Mission, backup_path: str | os.PathLike | None,
         error = "interrupted (Ctrl-C)"
     except TransferError as exc:
         error = str(exc)
+        error_code = exc.code
     except OSError as exc:  # the link itself broke (device unplugged, network down)
         error = f"link error: {exc}"
     _say(log, f"upload failed: {error}; restoring the vehicle's original mission from the backup")
@@ -256,7 +260,7 @@ def safe_upload(link, mission: Mission, backup_path: str | os.PathLike | None,
     status = "restored" if restore_error is None else "unknown"
     if status == "restored":
         _say(log, f"restore: original mission ({len(backup)} items) back on the vehicle and verified")
-    return SafeUploadOutcome(status, bpath, backup, error, restore_error, time.monotonic() - t0)
+    return SafeUploadOutcome(status, bpath, backup, error, restore_error, time.monotonic() - t0, error_code)
 
 
 def raise_for_outcome(outcome: SafeUploadOutcome) -> None:
