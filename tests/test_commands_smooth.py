@@ -124,3 +124,29 @@ def test_rounded_turns_are_not_warned_about(tmp_path, capsys):
     text = capsys.readouterr()
     assert rc == 0
     assert "cuts across" not in text.out + text.err
+
+
+def test_lanes_closer_than_two_turn_radii_get_a_lane_order_hint_with_the_lengths_flown(tmp_path, capsys):
+    import re
+
+    lanes = ROOT / "missions" / "survey-short-lanes.waypoints"
+    assert main(["smooth", str(lanes), "-o", str(tmp_path / "a.waypoints"), "--airspeed", "22"]) == 0
+    hint = [ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("hint: ")]
+    assert len(hint) == 1, hint
+    got = {k: float(v) for k, v in re.findall(r"--lane-order (\w+) flies (\d+) m", hint[0])}
+    drawn = float(re.search(r"instead of (\d+) m", hint[0]).group(1))
+    # the same lengths the reordered smoothing reports for that lane set
+    assert main(["smooth", str(lanes), "-o", str(tmp_path / "b.waypoints"), "--airspeed", "22",
+                 "--lane-order", "alternate"]) == 0
+    text = capsys.readouterr().out
+    line = [ln for ln in text.splitlines() if ln.startswith("lanes: ")][0]
+    lengths = {k: float(v) for k, v in re.findall(r"(as-drawn|alternate|shortest) (\d+) m", line)}
+    assert got == {"alternate": lengths["alternate"], "shortest": lengths["shortest"]}
+    assert drawn == lengths["as-drawn"] and max(got.values()) < drawn
+    assert "hint: " not in text  # an order was asked for
+
+
+def test_no_lane_hint_without_close_lanes(tmp_path, capsys):
+    assert main(["smooth", str(ROOT / "missions" / "climb-steps.waypoints"), "-o", str(tmp_path / "a.waypoints"),
+                 "--airspeed", "22"]) == 0
+    assert "hint: " not in capsys.readouterr().out

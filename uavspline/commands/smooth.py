@@ -96,6 +96,43 @@ def lane_order_lines(report: dict) -> list[str]:
     return out
 
 
+#: Missions up to this many items are searched for survey lanes to suggest a lane order.
+LANE_HINT_MAX_ITEMS = 3000
+#: ... suggested when it is at least this much shorter than the order drawn.
+LANE_HINT_GAIN = 0.9
+
+
+def lane_hint_lines(result) -> list[str]:
+    """A suggestion when the lanes were left as drawn unasked and are closer than two turn
+    radii: the lengths ``--lane-order alternate`` and ``shortest`` would fly (none otherwise)."""
+    lo = result.report.get("lane_order") or {}
+    if lo.get("sets") is not None or len(result.original) > LANE_HINT_MAX_ITEMS:
+        return []
+    from uavspline.errors import UavsplineError
+    from uavspline.mission.lanes import order_lanes
+
+    radius = float(result.report["limits"]["turn_radius_m"])
+    try:
+        lr = order_lanes(result.original, radius, "alternate")
+    except UavsplineError:
+        return []
+    out = []
+    for ls, lengths in zip(lr.sets, lr.lengths_m):
+        drawn, alt, best = (lengths.get(k) for k in ("as-drawn", "alternate", "shortest"))
+        if ls.spacing_m >= 2.0 * radius or not drawn or not (alt or best):
+            continue
+        gain = min(v for v in (alt, best) if v)
+        if gain > LANE_HINT_GAIN * drawn:
+            continue
+        seqs = f"{ls.lanes[0].first_seq}-{ls.lanes[-1].last_seq}"
+        out.append(f"hint: the {len(ls.lanes)} lanes at seqs {seqs} are {ls.spacing_m:.0f} m apart "
+                   f"({ls.spacing_m / radius:.2f} turn radii): flown as drawn each lane end is a loop; "
+                   + " or ".join(f"--lane-order {k} flies {v:.0f} m" for k, v in (("alternate", alt), ("shortest", best))
+                                 if v)
+                   + f" instead of {drawn:.0f} m at the {radius:.0f} m turn radius")
+    return out
+
+
 def _check_output_paths(args) -> None:
     ext = Path(args.output).suffix.lower()
     if ext not in OUTPUT_EXTENSIONS:
@@ -136,7 +173,7 @@ def summary_lines(result) -> list[str]:
     """The short summary printed after smoothing."""
     rep = result.report
     runs = [r for r in rep["runs"] if r.get("smoothed")]
-    out = lane_order_lines(rep)
+    out = lane_order_lines(rep) + lane_hint_lines(result)
     out += [f"runs: {len(rep['runs'])} ("
            + ", ".join(f"{r['first_seq']}-{r['last_seq']}" for r in rep["runs"]) + ")" if rep["runs"]
            else "runs: none (nothing to smooth: no two plain waypoints between anchors)"]
