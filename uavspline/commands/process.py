@@ -152,22 +152,31 @@ def run(args: argparse.Namespace) -> int:
         log(f"      {len(original)} items on the vehicle")
         fence = vehicle_fence(link, cfg, log)
         max_items = args.max_items if args.max_items is not None else CAPACITY.get(link.flavour)
+
+        def smoothed_for(budget):
+            """Smooth for at most ``budget`` items; what is saved, uploaded and verified is what
+            this vehicle will hold (ArduPilot: whole centimetres, one-byte radii), so -o equals
+            the held mission item for item."""
+            result = smooth_step(original, limits, args, budget, fence)
+            out = mission_to_vehicle_precision(result.mission, link.flavour)
+            for line in summary_lines(result):
+                log("      " + line)
+            if args.output:
+                write_mission(out, args.output)
+                log(f"      saved to {args.output}")
+            return out
+
+        def upload(mission):
+            return safe_upload(link, mission, None, cfg, verify=not args.no_verify, force=args.force,
+                               backup=original, progress_factory=progress_factory(args), log=log)
+
         log("4/5 smooth")
-        result = smooth_step(original, limits, args, max_items, fence)
-        # what is saved, uploaded and verified is what this vehicle will hold (ArduPilot: whole
-        # centimetres, one-byte radii), so -o equals the held mission item for item
-        smoothed = mission_to_vehicle_precision(result.mission, link.flavour)
-        for line in summary_lines(result):
-            log("      " + line)
-        if args.output:
-            write_mission(smoothed, args.output)
-            log(f"      saved to {args.output}")
+        smoothed = smoothed_for(max_items)
         if args.dry_run:
             log("dry run: nothing uploaded; the vehicle still holds its original mission")
             return 0
         log("5/5 upload + verify")
-        outcome = safe_upload(link, smoothed, None, cfg, verify=not args.no_verify, force=args.force,
-                              backup=original, progress_factory=progress_factory(args), log=log)
+        outcome = upload(smoothed)
         tries = 0
         # the capacity was assumed (ArduPilot's depends on the board's storage: this SITL holds
         # 625): a NO_SPACE answer to an assumed budget means smoothing for fewer items
@@ -177,15 +186,8 @@ def run(args: argparse.Namespace) -> int:
             budget = max(MIN_ITEMS_BUDGET, int(len(smoothed) * NO_SPACE_SHRINK))
             log(f"      the vehicle has no room for {len(smoothed)} items (NO_SPACE; its original mission "
                 f"is back and verified): smoothing again for at most {budget}")
-            result = smooth_step(original, limits, args, budget, fence)
-            smoothed = mission_to_vehicle_precision(result.mission, link.flavour)
-            for line in summary_lines(result):
-                log("      " + line)
-            if args.output:
-                write_mission(smoothed, args.output)
-                log(f"      saved to {args.output}")
-            outcome = safe_upload(link, smoothed, None, cfg, verify=not args.no_verify, force=args.force,
-                                  backup=original, progress_factory=progress_factory(args), log=log)
+            smoothed = smoothed_for(budget)
+            outcome = upload(smoothed)
     outcome = type(outcome)(**{**outcome.__dict__, "backup_path": str(backup_path)})
     print_outcome_banner(outcome)
     raise_for_outcome(outcome)
