@@ -295,9 +295,16 @@ def entry_leads(s_m: np.ndarray, acc: np.ndarray, path, lead_m: float, attach: n
     keep = np.zeros(s_m.size, bool)
     a = np.asarray(attach, dtype=np.int64)
     keep[a[(a >= 0) & (a < s_m.size)]] = True
-    for s_pass in sv[curved]:
-        pick = (s_m >= s_pass - ENTRY_LEAD_SPAN_LEADS * lead_m) & (s_m <= s_pass) & ~keep
-        out[pick] = np.minimum(out[pick], short)
+    # every dense waypoint in [s_pass - span, s_pass] of some pass point: a difference array over
+    # the index ranges (s_m is increasing), not a scan per pass point (10,000 of them on a long run)
+    sp = sv[curved]
+    lo = np.searchsorted(s_m, sp - ENTRY_LEAD_SPAN_LEADS * lead_m, side="left")
+    hi = np.searchsorted(s_m, sp, side="right")
+    marks = np.zeros(s_m.size + 1, dtype=np.int64)
+    np.add.at(marks, lo, 1)
+    np.add.at(marks, hi, -1)
+    pick = (np.cumsum(marks[:-1]) > 0) & ~keep
+    out[pick] = np.minimum(out[pick], short)
     return out
 
 
