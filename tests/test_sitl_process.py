@@ -180,3 +180,4 @@ def test_process_with_an_explicit_budget_does_not_shrink_it(tmp_path):
     assert "no room for" not in r.stdout + r.stderr
     assert "NO_SPACE" in r.stdout + r.stderr
     assert len(held) == len(drawn)  # the original, restored
+

@@ -111,6 +111,7 @@ def run(args: argparse.Namespace) -> int:
     from uavspline.mission.formats import write_mission
     from uavspline.commands.smooth import summary_lines
     from uavspline.mission.limits import Limits, read_param_file
+    from uavspline.errors import InfeasibleError
     from uavspline.mavlink.params import read_params
     from uavspline.mission.precision import mission_to_vehicle_precision
     from uavspline.mavlink.safeupload import (
@@ -186,7 +187,13 @@ def run(args: argparse.Namespace) -> int:
             budget = max(MIN_ITEMS_BUDGET, int(len(smoothed) * NO_SPACE_SHRINK))
             log(f"      the vehicle has no room for {len(smoothed)} items (NO_SPACE; its original mission "
                 f"is back and verified): smoothing again for at most {budget}")
-            smoothed = smoothed_for(budget)
+            try:
+                fewer = smoothed_for(budget)
+            except InfeasibleError as exc:
+                # not possible in fewer items: the refusal stands (exit 20, original restored)
+                log(f"      cannot smooth for {budget} items: {exc}")
+                break
+            smoothed = fewer
             outcome = upload(smoothed)
     outcome = type(outcome)(**{**outcome.__dict__, "backup_path": str(backup_path)})
     print_outcome_banner(outcome)

@@ -179,7 +179,7 @@ def summary_lines(result) -> list[str]:
            else "runs: none (nothing to smooth: no two plain waypoints between anchors)"]
     tol = rep["tolerance_m"]
     tol_note = "" if math.isclose(tol, rep["tolerance_requested_m"]) else \
-        f", coarsened from {rep['tolerance_requested_m']:g} m to fit --max-items {rep['max_items']}"
+        f", coarsened from {rep['tolerance_requested_m']:g} m to fit the budget of {rep['max_items']} items"
     out.append(f"items: {rep['items_in']} in -> {rep['items_out']} out; {rep['dense_item_count']} dense waypoints "
                f"(lower bound {rep['lower_bound']:.1f} at tolerance {tol:.3g} m{tol_note})")
     if runs:

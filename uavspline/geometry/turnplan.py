@@ -81,8 +81,12 @@ LANE_TURN_TOLERANCE_DEG = 25.0
 
 FILLET, BEYOND, BEFORE, TIGHT = 1, 2, 3, 4
 #: Grouped turns by the pose search of :func:`_search_group` (False: the construction of
-#: :func:`_group_turn`, through every waypoint along its outgoing leg).
+#: :func:`_group_turn`, through every waypoint along its outgoing leg) ...
 GROUP_SEARCH = True
+#: ... for groups of at most this many waypoints between their first and last (a long chain of
+#: legs shorter than the turn, a whole mission sometimes, keeps the construction: the search
+#: costs ~15 x 15 Dubins edges per waypoint).
+GROUP_SEARCH_MAX_INNER = 6
 #: Plan runs without grouped or end turns all at once (:func:`_plan_simple`; False: corner by
 #: corner, the reference the tests compare it with).
 _VECTORISED = True
@@ -237,7 +241,7 @@ _GROUP_REJOIN_STEPS = (0.25, 0.5, 1.0)
 _LEG_LOST_COST = 1.0
 
 
-def _search_group(pose, P, i, j, u, d_j, leads, rejoins, room_in, R, pm, drawn, lane):
+def _search_group(pose, P, i, j, u, d_j, leads, rejoins, room_in, R, pm, lane):
     """The grouped turn from ``pose`` (on the incoming leg before ``P[i]``, or the run start
     when ``i == 0``) through the waypoints ``P[i+1:j]`` onto the line through ``P[j]`` along
     ``d_j``, as a shortest-path search over poses: the incoming leg left up to
@@ -245,7 +249,8 @@ def _search_group(pose, P, i, j, u, d_j, leads, rejoins, room_in, R, pm, drawn, 
     :data:`_GROUP_HEADINGS` headings (and along its legs and their bisector), the last leg
     joined a lead-in before ``P[j]`` (``leads``) or rejoined after it (``rejoins``), every two
     consecutive poses joined by their shortest Dubins path. Cost: the length in turn radii, plus
-    :data:`_EXCURSION_COST` per turn radius the path leaves the ``drawn`` polyline beyond two,
+    :data:`_EXCURSION_COST` per turn radius an edge leaves the drawn legs next to its two
+    waypoints beyond two,
     plus :data:`_LEG_LOST_COST` per turn radius of drawn leg not flown along its line, less
     :data:`_LEAD_BONUS` per turn radius of lead-in. A first or last waypoint not flown through
     must still be passed within its pass distance ``pm``.
@@ -283,26 +288,33 @@ def _search_group(pose, P, i, j, u, d_j, leads, rejoins, room_in, R, pm, drawn, 
     pass_i = pm[i] if i > 0 else np.inf
     pass_j = pm[j]
 
-    def edge(a_pt, a_h, b_pt, b_h):
+    def edge(a_pt, a_h, b_pt, b_h, m_a, bound=np.inf):
+        """The Dubins edge from a pose at node ``m_a`` to one at node ``m_a + 1``; its
+        excursion measured from the drawn legs next to those two nodes (a whole long group's
+        polyline would make the search quadratic in its size). None when there is none, or
+        when its length alone costs ``bound`` or more (it cannot beat the best found)."""
         try:
             _, segs = dubins_shortest((a_pt[0], a_pt[1], a_h), (b_pt[0], b_pt[1], b_h), R)
         except InputError:
             return None
-        pts = dubins_points((a_pt[0], a_pt[1], a_h), segs, R, step)
-        exc = float(_polyline_distance(pts, drawn).max())
         length = sum(L for _, L in segs)
+        if length / R >= bound:
+            return None
+        pts = dubins_points((a_pt[0], a_pt[1], a_h), segs, R, step)
+        exc = float(_polyline_distance(pts, P[max(m_a - 1, 0):min(m_a + 3, len(P))]).max())
         return length / R + _EXCURSION_COST * max(0.0, exc / R - 2.0), segs, pts
 
     # layer by layer: best cost to each pose, with the edges taken
     layer = []
     for x_s, pt, h in starts:
         layer.append((_LEG_LOST_COST * x_s / R - x_s / R, pt, h, x_s, []))
-    for poses in inner:
+    for m_a, poses in enumerate(inner, start=i):
         nxt = []
+        layer.sort(key=lambda state: state[0])  # cheapest first: the bound prunes the rest
         for pt, h in poses:
             best = None
             for cost, a_pt, a_h, x_s, edges in layer:
-                e = edge(a_pt, a_h, pt, h)
+                e = edge(a_pt, a_h, pt, h, m_a, np.inf if best is None else best[0] - cost)
                 if e is None:
                     continue
                 if not edges and x_s > 0 and float(np.min(np.hypot(*(e[2] - P[i]).T))) > pass_i:
@@ -314,9 +326,11 @@ def _search_group(pose, P, i, j, u, d_j, leads, rejoins, room_in, R, pm, drawn, 
                 nxt.append(best)
         layer = nxt
     best = None
+    layer.sort(key=lambda state: state[0])
     for x_e, q in ends:
+        extra = -x_e / R + _LEG_LOST_COST * max(x_e, 0.0) / R - _LEAD_BONUS * max(-x_e, 0.0) / R
         for cost, a_pt, a_h, x_s, edges in layer:
-            e = edge(a_pt, a_h, q, h_end)
+            e = edge(a_pt, a_h, q, h_end, j - 1, np.inf if best is None else best[0] - cost - extra + 1e-9)
             if e is None:
                 continue
             pts = e[2]
@@ -324,8 +338,7 @@ def _search_group(pose, P, i, j, u, d_j, leads, rejoins, room_in, R, pm, drawn, 
                 continue
             if x_e > 0 and float(np.min(np.hypot(*(pts - P[j]).T))) > pass_j:
                 continue
-            c = cost + e[0] - x_e / R
-            c += _LEG_LOST_COST * max(x_e, 0.0) / R - _LEAD_BONUS * max(-x_e, 0.0) / R
+            c = cost + e[0] + extra
             if best is None or c < best[0] - 1e-9:
                 best = (c, x_s, edges + [e[1]], q, h_end, x_e)
     if best is None:
@@ -370,14 +383,16 @@ def _racetrack(pose_p, A, B, u_in, u_out, R, pass_m, room_in, room_out, drawn):
 
 def _polyline_distance(Q, P):
     """Distance from each point of Q (k, 2) to the polyline P (m, 2)."""
-    best = np.full(len(Q), np.inf)
-    for a, c in zip(P[:-1], P[1:]):
-        ab = c - a
-        L2 = float(ab @ ab)
-        t = np.clip(((Q - a) @ ab) / L2, 0.0, 1.0) if L2 > 0 else np.zeros(len(Q))
-        d = Q - a - t[:, None] * ab
-        best = np.minimum(best, np.hypot(d[:, 0], d[:, 1]))
-    return best
+    Q = np.asarray(Q, dtype=float)
+    P = np.asarray(P, dtype=float)
+    a, ab = P[:-1], np.diff(P, axis=0)  # (s, 2)
+    L2 = np.einsum("ij,ij->i", ab, ab)
+    w = Q[:, None, :] - a[None, :, :]  # (k, s, 2)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where(L2 > 0, np.einsum("ksj,sj->ks", w, ab) / np.where(L2 > 0, L2, 1.0), 0.0)
+    t = np.clip(t, 0.0, 1.0)
+    d = w - t[..., None] * ab[None, :, :]
+    return np.sqrt(np.min(np.einsum("ksj,ksj->ks", d, d), axis=1))
 
 
 def _dubins_onto(b: PathBuilder, target, heading, R):
@@ -640,11 +655,10 @@ def plan_run(points, k_max_1_m: float, *, start_tangent=None, end_tangent=None, 
         elif GROUP_SEARCH and (j - 1) not in lane_set:
             after = ell[j] - (need_in[j + 1] if j + 1 < n - 1 else end_straight)
             rejoins = [f * R for f in _GROUP_REJOIN_STEPS if f * R <= after - 1e-6]
-        if GROUP_SEARCH:
+        if GROUP_SEARCH and j - i - 1 <= GROUP_SEARCH_MAX_INNER:
             room_in = float(np.dot(P[i] - b.p, u[i - 1])) if i > 0 else 0.0
             found = _search_group((b.p.copy(), b.h), P, i, j, u, d_j, leads, rejoins, max(room_in, 0.0), R,
-                                  pm - inside_m, P[max(i - 1, 0):min(j + 2, n)],
-                                  lane=i in lane_set or (i - 1) in lane_set)
+                                  pm - inside_m, lane=i in lane_set or (i - 1) in lane_set)
             if found is not None:
                 x_s, edges, q, h_q, x_e = found
                 if i > 0:
