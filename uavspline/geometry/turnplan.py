@@ -130,39 +130,37 @@ def corner_kinds(points, radius_m: float, pass_m, with_beta: bool = False):
     inside = R * math.radians(STEP_DEG) ** 2 / 6.0 * 1.25
     pm_in = np.asarray(pass_m, float)[1:-1] - inside
     ell = np.hypot(*np.diff(P, axis=0).T)
-    d = _tight_pass(a, half, miss, np.maximum(pm_in - PASS_FLIGHT_MARGIN_M, 0.0), R, ell)
-    d = np.where(np.isnan(d), np.maximum(pm_in - PASS_FLIGHT_MARGIN_MIN_M, 0.0), d)
-    fillet = (a > _STRAIGHT_RAD) & (miss <= d)
-    tight = (a > _STRAIGHT_RAD) & ~fillet
+    # the full flight margin where the turn it makes still takes at most half of each leg next
+    # to it, else the smaller one (the tighter plan would crowd its neighbours into a group)
+    full = _corner_turns(a, half, miss, np.maximum(pm_in - PASS_FLIGHT_MARGIN_M, 0.0), R)
+    less = _corner_turns(a, half, miss, np.maximum(pm_in - PASS_FLIGHT_MARGIN_MIN_M, 0.0), R)
+    fits = (full[2] <= 0.5 * ell[:-1]) & (full[3] <= 0.5 * ell[1:])
+    fil, beta, n_in, n_out = (np.where(fits, f, g) for f, g in zip(full, less))
+    turned = a > _STRAIGHT_RAD
+    fillet = turned & fil
+    tight = turned & ~fil
     k = np.zeros(n - 2, dtype=np.int8)
     k[fillet] = FILLET
     k[tight] = TIGHT
     kind[1:-1] = k
-    tan_half = np.tan(np.where(fillet, half, 0.0))
-    # the tight turn passing the waypoint at d: its first arc's centre sqrt(x^2 + R^2) = R + d
-    # from it (module docstring)
-    x = np.sqrt(d * d + 2.0 * R * d)
-    cb = np.clip((x * np.sin(a) / R + 1.0 + np.cos(a)) / 2.0, -1.0, 1.0)
-    beta = np.where(tight, np.arccos(cb), 0.0)
-    need_in[1:-1] = np.where(fillet, R * tan_half, np.where(tight, x, 0.0))
-    need_out[1:-1] = np.where(fillet, R * tan_half,
-                              np.where(tight, R * (2.0 * np.sin(beta) + np.sin(a)) - x * np.cos(a), 0.0))
-    beta_t[1:-1] = beta
+    need_in[1:-1] = np.where(turned, n_in, 0.0)
+    need_out[1:-1] = np.where(turned, n_out, 0.0)
+    beta_t[1:-1] = np.where(tight, beta, 0.0)
     return (tau, kind, need_in, need_out, beta_t) if with_beta else (tau, kind, need_in, need_out)
 
 
-def _tight_pass(a, half, miss, d, R, ell):
-    """The pass distances ``d`` where the corner's turn planned with them (fillet or tight)
-    takes at most half of each leg next to it, NaN elsewhere."""
-    x = np.sqrt(d * d + 2.0 * R * d)
-    cb = np.clip((x * np.sin(a) / R + 1.0 + np.cos(a)) / 2.0, -1.0, 1.0)
-    beta = np.arccos(cb)
+def _corner_turns(a, half, miss, d, R):
+    """Each corner's turn passing its waypoint within ``d`` (arrays): ``(fillet, beta, need_in,
+    need_out)``: a fillet where it passes that close (``miss <= d``), else the tight turn whose
+    first arc's centre is ``sqrt(x^2 + R^2) = R + d`` from the waypoint (module docstring)."""
     fil = miss <= d
+    x = np.sqrt(d * d + 2.0 * R * d)
+    beta = np.where(fil, 0.0, np.arccos(np.clip((x * np.sin(a) / R + 1.0 + np.cos(a)) / 2.0, -1.0, 1.0)))
     with np.errstate(invalid="ignore"):
-        n_in = np.where(fil, R * np.tan(np.where(fil, half, 0.0)), x)
-        n_out = np.where(fil, n_in, R * (2.0 * np.sin(beta) + np.sin(a)) - x * np.cos(a))
-    fits = (n_in <= 0.5 * ell[:-1]) & (n_out <= 0.5 * ell[1:])
-    return np.where(fits, d, np.nan)
+        fillet_need = R * np.tan(np.where(fil, half, 0.0))
+    n_in = np.where(fil, fillet_need, x)
+    n_out = np.where(fil, fillet_need, R * (2.0 * np.sin(beta) + np.sin(a)) - x * np.cos(a))
+    return fil, beta, n_in, n_out
 
 
 def _lanes(P, tau, R):
@@ -288,6 +286,10 @@ def _search_group(pose, P, i, j, u, d_j, leads, rejoins, room_in, R, pm, lane):
     pass_i = pm[i] if i > 0 else np.inf
     pass_j = pm[j]
 
+    def misses(pts, m, limit) -> bool:
+        """The edge's points pass waypoint ``m`` further than ``limit``."""
+        return float(np.min(np.hypot(*(pts - P[m]).T))) > limit
+
     def edge(a_pt, a_h, b_pt, b_h, m_a, bound=np.inf):
         """The Dubins edge from a pose at node ``m_a`` to one at node ``m_a + 1``; its
         excursion measured from the drawn legs next to those two nodes (a whole long group's
@@ -317,7 +319,7 @@ def _search_group(pose, P, i, j, u, d_j, leads, rejoins, room_in, R, pm, lane):
                 e = edge(a_pt, a_h, pt, h, m_a, np.inf if best is None else best[0] - cost)
                 if e is None:
                     continue
-                if not edges and x_s > 0 and float(np.min(np.hypot(*(e[2] - P[i]).T))) > pass_i:
+                if not edges and x_s > 0 and misses(e[2], i, pass_i):
                     continue
                 c = cost + e[0]
                 if best is None or c < best[0]:
@@ -334,9 +336,9 @@ def _search_group(pose, P, i, j, u, d_j, leads, rejoins, room_in, R, pm, lane):
             if e is None:
                 continue
             pts = e[2]
-            if not edges and x_s > 0 and float(np.min(np.hypot(*(pts - P[i]).T))) > pass_i:
+            if not edges and x_s > 0 and misses(pts, i, pass_i):
                 continue
-            if x_e > 0 and float(np.min(np.hypot(*(pts - P[j]).T))) > pass_j:
+            if x_e > 0 and misses(pts, j, pass_j):
                 continue
             c = cost + e[0] + extra
             if best is None or c < best[0] - 1e-9:

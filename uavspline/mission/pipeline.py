@@ -290,7 +290,7 @@ def entry_leads(s_m: np.ndarray, acc: np.ndarray, path, lead_m: float, attach: n
         return out
     smp = path.samples
     j = np.clip(np.searchsorted(smp.s_m, sv), 0, smp.s_m.size - 1)
-    curved = np.abs(smp.k_h_1_m[j]) > 0.25 / max(float(path.length_m), 1.0) + 1e-4
+    curved = np.abs(smp.k_h_1_m[j]) > ENTRY_LEAD_MIN_K_1_M
     short = float(np.clip(round(ENTRY_LEAD_FRACTION * lead_m), 1, ACCEPTANCE_MAX_M))
     keep = np.zeros(s_m.size, bool)
     a = np.asarray(attach, dtype=np.int64)
@@ -312,6 +312,8 @@ def entry_leads(s_m: np.ndarray, acc: np.ndarray, path, lead_m: float, attach: n
 #: this fraction of a lead early (:func:`entry_leads`; 1.0: off).
 ENTRY_LEAD_SPAN_LEADS = 1.0
 ENTRY_LEAD_FRACTION = 0.7
+#: ... where the path's curvature at the waypoint's closest point exceeds this (a radius under 10 km).
+ENTRY_LEAD_MIN_K_1_M = 1e-4
 
 
 @dataclass(frozen=True)
