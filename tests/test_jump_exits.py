@@ -3,8 +3,13 @@ smoothed like any other, and the items that make them keep their meaning.
 
 Checked by walking the written items, independently of the pipeline's own records:
 
-- every DO_JUMP directly follows the item it followed as drawn (no dense waypoint between its
-  source and it: that one would be flown on every lap) and targets the item it targeted;
+- every DO_JUMP with an exit directly follows the item it followed as drawn (no dense waypoint
+  between its source and it: that one would be flown on every lap, the last one too) and targets
+  the item it targeted;
+- a DO_JUMP that repeats forever is preceded by its source, the DO items after it, then the
+  dense waypoints of the curve that closes the loop (flown on every lap, and only there): from
+  the source along the leg that reaches it to the target along the leg that leaves it, without
+  a corner at either;
 - every DO and CONDITION item is kept, in order, with its fields (a DO_LAND_START at its position);
 - the nav items after a DO_LAND_START pass every drawn waypoint of the landing that follows it,
   so an RTL/autoland jump to it flies the approach;
@@ -70,14 +75,24 @@ def _fields(it):
             it.autocontinue)
 
 
-def _source_of(items, j):
-    """The nav item a DO_JUMP at ``j`` follows, and the DO items between them (walking back)."""
+def _source_of(items, j, skip=0):
+    """The nav item a DO_JUMP at ``j`` follows, and the DO items between them (walking back),
+    after ``skip`` nav items right before the jump (a forever jump's connector)."""
     between = []
-    k = j - 1
+    k = j - 1 - skip
     while k >= 0 and not _is_nav(items[k]):
         between.append(_fields(items[k]))
         k -= 1
     return k, between
+
+
+def _connector_length(items, jo):
+    """How many dense waypoints right before the forever DO_JUMP at ``jo`` (written) close its
+    loop: the plain waypoints between it and the last DO item or drawn node before it."""
+    k = jo - 1
+    while k >= 0 and items[k].command == NAV_WAYPOINT and items[k].param1 == 0.0 and _positioned(items[k]):
+        k -= 1
+    return jo - 1 - k
 
 
 def _check_items(m_in, m_out):
@@ -89,7 +104,14 @@ def _check_items(m_in, m_out):
     jumps_out = [j for j, it in enumerate(b) if it.command == DO_JUMP]
     for ji, jo in zip(jumps_in, jumps_out):
         si, between_in = _source_of(a, ji)
-        so, between_out = _source_of(b, jo)
+        skip = 0
+        if a[ji].param2 == -1:
+            # the connector: dense waypoints right before the jump, after the source and its DO
+            # items (all of one run: as many as make the written source match the drawn one)
+            skip = next(k for k in range(_connector_length(b, jo) + 1)
+                        if _fields(b[_source_of(b, jo, k)[0]]) == _fields(a[si])
+                        and _source_of(b, jo, k)[1] == between_in)
+        so, between_out = _source_of(b, jo, skip)
         # right after its source (the same item, no dense waypoint between) ...
         assert between_in == between_out
         assert si >= 0 and so >= 0 and _fields(a[si]) == _fields(b[so]), (ji, jo)
@@ -200,6 +222,43 @@ def test_a_jump_to_the_land_start_flies_the_approach(path):
         assert dist <= PASS_M + res.report["tolerance_m"] + 1e-6, dist
 
 
+def _loop_polyline(m, res):
+    """The written polyline a forever DO_JUMP's lap is flown along across the jump: from the nav
+    item before its source, through the source and the connector's dense waypoints, to the
+    target and the nav item after it."""
+    b = res.mission.items
+    jo = next(j for j, it in enumerate(b) if it.command == DO_JUMP)
+    nav = [j for j in range(jo) if _positioned(b[j])]
+    ji = next(j for j, it in enumerate(m.items) if it.command == DO_JUMP)
+    n_conn = next(k for k in range(_connector_length(b, jo) + 1)
+                  if _fields(b[_source_of(b, jo, k)[0]]) == _fields(m.items[_source_of(m.items, ji)[0]]))
+    so = _source_of(b, jo, n_conn)[0]
+    t = int(b[jo].param1)
+    after_t = next(j for j in range(t + 1, len(b)) if _positioned(b[j]))
+    before_s = max(j for j in nav if j < so)
+    seq = [before_s, so] + nav[len(nav) - n_conn:] + [t, after_t]
+    return _en(res.frame, [b[j] for j in seq])
+
+
+def test_a_forever_jump_closes_its_loop_with_a_curve_and_the_lanes_are_flown():
+    # CMAC-grid: the last lane (14 -> 15, north) and the first (2 -> 3, north) are flown along
+    # their lines to the jump and from it; the turns of the jump are made between them, by the
+    # dense waypoints before the DO_JUMP (before this connector they were made in the lanes:
+    # 14 -> 15 followed 0 %, 2 -> 3 38 %)
+    from uavspline.mission.fidelity import mission_fidelity
+
+    m = _read(real_mission("CMAC-grid.waypoints"))
+    res = uavspline.smooth_mission(m, LIM, place=False)
+    _check_items(m, res.mission)
+    b = res.mission.items
+    jo = next(j for j, it in enumerate(b) if it.command == DO_JUMP)
+    assert _connector_length(b, jo) >= 3
+    assert _turns_deg(_loop_polyline(m, res)).max() <= _corner_bound_deg(res) * (1 + 1e-6)
+    fid = mission_fidelity(m, res.mission, turn_radius_m=LIM.turn_radius_m)
+    share = {(leg.from_seq, leg.to_seq): leg.share for leg in fid.legs}
+    assert share[(14, 15)] >= 0.9 and share[(2, 3)] >= 0.9, share
+
+
 def test_a_jump_that_repeats_forever_has_no_exit():
     # CMAC-grid: DO_JUMP to 2 forever, then waypoint 17, never flown: kept as drawn, no dense
     # waypoint after the jump
@@ -268,10 +327,12 @@ def test_property_every_exit_is_flown_without_a_corner(case):
     jo = next(j for j, it in enumerate(b) if it.command == DO_JUMP)
     if m.items[jump].param2 == -1:
         # forever: no curve crosses the jump, the nav item after it is the drawn one (what
-        # follows it is never flown)
+        # follows it is never flown) ...
         first_in = next(it for it in m.items[jump + 1:] if _is_nav(it))
         first_out = next(it for it in b[jo + 1:] if _is_nav(it))
         assert _fields(first_out) == _fields(first_in)
+        # ... and the loop is flown without a corner: the source, the connector, the target
+        assert _turns_deg(_loop_polyline(m, res)).max() <= _corner_bound_deg(res) * (1 + 1e-6)
         return
     assert all(r.dense.tolerance_met for r in res.runs if r.dense is not None)
     P, _ = _exit_polyline(m, res, jump)

@@ -35,7 +35,8 @@ from uavspline.errors import InfeasibleError, InputError
 from uavspline.mission.model import (DO_JUMP, DO_LAND_START, NAV_TAKEOFF, NAV_VTOL_LAND, NAV_VTOL_TAKEOFF,
                                LOCAL_FRAMES, NAV_WAYPOINT, Mission, MissionItem, item_column)
 from uavspline.geometry.path import CollapsedRun, RunPath, build_run_path
-from uavspline.mission.runs import DenseRun, Run, RunSplit, jump_legs, reassemble, split_runs, with_leg_runs
+from uavspline.mission.runs import (DenseRun, Run, RunSplit, jump_connectors, jump_legs, reassemble, split_runs,
+                                   with_jump_connectors, with_leg_runs)
 
 #: ArduPlane runs its mission update at 10 Hz and completes at most one waypoint per update;
 #: legs shorter than a few updates' worth of flight make it fall behind the mission.
@@ -602,11 +603,16 @@ def _split_stage(mission: Mission, setup: _Setup, opts: SmoothOptions) -> _Runs:
     split = split_runs(mission, opts.pins)
     frame = frame_for_mission(mission) if split.runs or split.legs else None
     climb_outs = {}
+    # the fidelity turns close a forever DO_JUMP's loop with a curve of its own, so the drawn
+    # legs on both sides of the jump are flown along their lines
+    connectors = jump_connectors(mission, split) if turns == "fidelity" and split.legs else []
     if split.legs and turns != "inside":
-        legs, climb_outs = _tangent_legs(mission, split, frame, setup.lim["climb_rad"], entry=turns == "fidelity")
+        legs, climb_outs = _tangent_legs(mission, split, frame, setup.lim["climb_rad"], entry=turns == "fidelity",
+                                         connectors=connectors)
         split = with_leg_runs(split, legs, mission)
         if turns == "fidelity":
             split = _takeoff_legs_joined(mission, split, climb_outs)
+    split = with_jump_connectors(split, connectors, mission)
     tangents = _end_tangents(mission, split, frame, entry=turns == "fidelity") if split.runs else {}
     return _Runs(split=split, frame=frame, climb_outs=climb_outs, tangents=tangents)
 
@@ -1199,7 +1205,8 @@ def _node_set(split: RunSplit) -> set:
     return set(chain.from_iterable(split.legs)).union(*(r.nodes for r in split.runs))
 
 
-def _tangent_legs(mission: Mission, split: RunSplit, frame, climb_rad: float, entry: bool = False):
+def _tangent_legs(mission: Mission, split: RunSplit, frame, climb_rad: float, entry: bool = False,
+                  connectors=()):
     """Legs between two anchors (no run covers them) whose ends are flown along directions
     other than the leg's, so the straight leg would make a corner there.
 
@@ -1212,6 +1219,9 @@ def _tangent_legs(mission: Mission, split: RunSplit, frame, climb_rad: float, en
 
     ``entry`` (the fidelity turns): the first waypoint after a takeoff is met along the leg
     that follows it, so the turn onto that leg is made on the takeoff leg, before it.
+    ``connectors`` (:func:`uavspline.mission.runs.jump_connectors`): their targets are met
+    along the leg that leaves them (the connector arrives that way), their sources along the
+    leg that reaches them.
     """
     items = mission.items
     after = _run_successors(split)
@@ -1229,12 +1239,10 @@ def _tangent_legs(mission: Mission, split: RunSplit, frame, climb_rad: float, en
             free.append((k, b))
     if not free:
         return [], {}
-    depart, arrive = {}, {}
-    for k, t in jump_legs(mission, node_set):
-        depart.setdefault(k, t)
-        arrive.setdefault(t, k)
+    depart, arrive = _jump_ends(mission, node_set, connectors)
+    entered = {t for _, t, _ in connectors}  # targets met along their own next leg
     onward = {}  # the node after b, for the leg that follows a takeoff leg's end
-    if entry:
+    if entry or entered:
         succ = dict(split.legs)
         onward = {b: after.get(b, succ.get(b)) for _, b in free}
         onward = {b: c for b, c in onward.items() if c is not None}
@@ -1267,8 +1275,8 @@ def _tangent_legs(mission: Mission, split: RunSplit, frame, climb_rad: float, en
         end = None
         if items[b].command == NAV_WAYPOINT and JUMP_TANGENTS:
             end = unit(b, depart[b]) if b in depart else unit(arrive[b], b) if b in arrive else None
-        if end is None and entry and items[b].command == NAV_WAYPOINT and b in onward \
-                and items[a].command == NAV_TAKEOFF:
+        if end is None and items[b].command == NAV_WAYPOINT and b in onward \
+                and (b in entered or (entry and items[a].command == NAV_TAKEOFF)):
             end = unit(b, onward[b])
         if items[a].command == NAV_TAKEOFF:
             if a in origins and differs(unit(origins[a][1], b), end):
@@ -1363,10 +1371,9 @@ def _end_tangents(mission: Mission, split: RunSplit, frame, entry: bool = False)
     after = _run_successors(split)
     node_set = _node_set(split)
     # DO_JUMP: the node it leaves from (the nav item right before it) and the node it arrives at
-    depart, arrive = {}, {}
-    for k, t in jump_legs(mission, node_set):
-        depart.setdefault(k, t)
-        arrive.setdefault(t, k)
+    connectors = [(r.nodes[0], r.nodes[1], r.before) for r in split.runs if r.before is not None]
+    depart, arrive = _jump_ends(mission, node_set, connectors)
+    entered = {t for _, t, _ in connectors}
     # a run that starts right after a takeoff is flown from where the aircraft took off (ArduPlane
     # ignores the takeoff's lat/lon): home, or the node before a quadplane's second takeoff
     took_off = {}
@@ -1381,7 +1388,7 @@ def _end_tangents(mission: Mission, split: RunSplit, frame, entry: bool = False)
         A, B = run.nodes[0], run.nodes[-1]
         nodes.update((A, run.nodes[1], run.nodes[-2], B))
         for d, key in ((pred, A), (arrive, A), (depart, A), (took_off, A), (succ, B), (depart, B),
-                       (arrive, B)):
+                       (arrive, B), (after, B)):
             if key in d:
                 nodes.add(d[key])
     unit = _unit_between(_positions_en(items, nodes, frame))
@@ -1397,6 +1404,16 @@ def _end_tangents(mission: Mission, split: RunSplit, frame, entry: bool = False)
     for r_i, run in enumerate(split.runs):
         A, second, before_last, B = run.nodes[0], run.nodes[1], run.nodes[-2], run.nodes[-1]
         t0 = t1 = None
+        if run.before is not None:
+            # a jump connector: leaves its source along the leg that reached it, arrives at its
+            # target along the leg that leaves it
+            nxt = after.get(B, succ.get(B))
+            out[r_i] = (unit(pred[A], A) if A in pred else None, unit(B, nxt) if nxt is not None else None)
+            continue
+        if A in entered and items[A].command == NAV_WAYPOINT:
+            out[r_i] = (unit(A, second), _end_direction(items, run, B, depart, arrive, succ, after, entered, unit,
+                                                          bisector, before_last))
+            continue
         # a DO_JUMP's source or target is passed once per repeat along the jump leg: that
         # direction wins over the bisector, which would fit only the one pass in seq order
         if items[A].command == NAV_WAYPOINT:
@@ -1412,18 +1429,44 @@ def _end_tangents(mission: Mission, split: RunSplit, frame, entry: bool = False)
             elif A in pred:
                 p = pred[A]
                 t0 = bisector(unit(p, A), unit(A, second)) if after.get(p) == A else unit(p, A)
-        if items[B].command == NAV_WAYPOINT:
-            if B in depart and JUMP_TANGENTS:
-                t1 = unit(B, depart[B])
-            elif B in arrive and JUMP_TANGENTS:
-                # the first arrival at the jump's target comes in along the jump leg too
-                t1 = unit(arrive[B], B)
-            elif B in succ:
-                q = succ[B]
-                t1 = bisector(unit(before_last, B), unit(B, q)) if after.get(B) == q else unit(B, q)
+        t1 = _end_direction(items, run, B, depart, arrive, succ, after, entered, unit, bisector, before_last)
         if t0 is not None or t1 is not None:
             out[r_i] = (t0, t1)
     return out
+
+
+def _end_direction(items, run, B, depart, arrive, succ, after, entered, unit, bisector, before_last):
+    """The direction a run (not a connector) ends along at its last node ``B`` (see
+    :func:`_end_tangents`), None to keep its last leg's."""
+    if items[B].command != NAV_WAYPOINT:
+        return None
+    if B in depart and JUMP_TANGENTS:
+        return unit(B, depart[B])
+    if B in arrive and JUMP_TANGENTS:
+        # the first arrival at the jump's target comes in along the jump leg too
+        return unit(arrive[B], B)
+    if B in entered:
+        # a connector's target: met along the leg that leaves it, on the first arrival too
+        q = after.get(B, succ.get(B))
+        return unit(B, q) if q is not None else None
+    if B in succ:
+        q = succ[B]
+        return bisector(unit(before_last, B), unit(B, q)) if after.get(B) == q else unit(B, q)
+    return None
+
+
+def _jump_ends(mission: Mission, node_set, connectors) -> tuple[dict, dict]:
+    """The DO_JUMP legs' ends: {source: target}, {target: source}, first jump of each, without
+    the jumps ``connectors`` close with a curve of their own (their ends are met along the
+    drawn legs)."""
+    closed = {(k, t) for k, t, _ in connectors}
+    depart, arrive = {}, {}
+    for k, t in jump_legs(mission, node_set):
+        if (k, t) in closed:
+            continue
+        depart.setdefault(k, t)
+        arrive.setdefault(t, k)
+    return depart, arrive
 
 
 def _grades(mission: Mission, split: RunSplit, built, lim) -> tuple[list, list]:

@@ -16,7 +16,9 @@ Anchors (the path passes through them exactly, runs end there):
 - DO_JUMP targets and the items the user pins (``pins``, by seq);
 - DO_JUMP sources, the NAV item right before a DO_JUMP: the jump must follow that item
   directly (a dense waypoint between them would be flown on every lap), so a curve ends there
-  and the curve of the exit starts there.
+  and the curve of the exit starts there. A jump that repeats forever has no exit and wants
+  exactly that: its loop may be closed by a connector between source and DO_JUMP
+  (:func:`jump_connectors`).
 
 Breaks (no curve crosses them; the nodes on both sides become run ends):
 
@@ -68,10 +70,15 @@ class Run:
         ``nodes[-1]`` are fixed ends (kept as they are), the others are replaced.
     frame : int
         The MAV_FRAME shared by all nodes.
+    before : int or None
+        For a DO_JUMP connector (:func:`jump_connectors`): the DO_JUMP's item index, before
+        which its dense waypoints go (after its source's DO items); None: before the run's
+        first interior node, or its last node when it has none.
     """
 
     nodes: tuple[int, ...]
     frame: int
+    before: int | None = None
 
     @property
     def interior(self) -> tuple[int, ...]:
@@ -159,6 +166,55 @@ def jump_legs(mission: Mission, nodes: Iterable[int]) -> list[tuple[int, int]]:
         if k in node_set and t in node_set and t != k and (k, t) not in out:
             out.append((k, t))
     return out
+
+
+def jump_connectors(mission: Mission, split: RunSplit) -> list[tuple[int, int, int]]:
+    """DO_JUMPs that repeat forever whose loop is closed by a curve of its own: (source, target,
+    DO_JUMP item index), item indices.
+
+    Such a jump is passed on every lap and never left, so dense waypoints between its source
+    and the DO_JUMP item are flown on every lap and only there: the curve from the source,
+    along the leg that reaches it, to the target, along the leg that leaves it, makes the turns
+    of the jump after the source and before the target, not in the drawn legs on either side
+    (issue 12: "DO_JUMP targets entered along the leg"). Source and target must be plain
+    waypoints of one frame, nodes of ``split``, each with a drawn leg on its side of the loop.
+    A jump with an exit keeps its straight jump leg: its dense waypoints would be flown on the
+    last lap too, and the exit would start from them.
+    """
+    items = mission.items
+    node_set = set(chain.from_iterable(r.nodes for r in split.runs)) | set(chain.from_iterable(split.legs))
+    pred = {b: a for a, b in split.legs}
+    succ = dict(split.legs)
+    out = []
+    seen = set()
+    for j in np.flatnonzero(item_column(items, "command") == DO_JUMP).tolist():
+        it = items[j]
+        if bool(_jump_has_exit([it.param1], [it.param2])[0]) or not math.isfinite(it.param1):
+            continue
+        k = j - 1
+        while k >= 0 and not items[k].is_nav:
+            k -= 1
+        t = int(round(it.param1))
+        while 0 <= t < len(items) and not items[t].is_nav:
+            t += 1
+        if not (k in node_set and t in node_set and t != k) or k in seen:
+            continue
+        if items[k].command != NAV_WAYPOINT or items[t].command != NAV_WAYPOINT \
+                or items[k].frame != items[t].frame or k not in pred or t not in succ:
+            continue
+        seen.add(k)
+        out.append((k, t, j))
+    return out
+
+
+def with_jump_connectors(split: RunSplit, connectors, mission: Mission) -> RunSplit:
+    """``split`` with a run of two nodes (source, target) for each of ``connectors``
+    (:func:`jump_connectors`), its dense waypoints before the DO_JUMP item."""
+    if not connectors:
+        return split
+    extra = tuple(Run(nodes=(k, t), frame=mission.items[t].frame, before=j) for k, t, j in connectors)
+    runs = tuple(sorted(split.runs + extra, key=lambda r: (r.nodes[0], r.before is not None)))
+    return RunSplit(runs=runs, anchors=split.anchors, trailing=split.trailing, legs=split.legs)
 
 
 def split_runs(mission: Mission, pins: Iterable[int] = ()) -> RunSplit:
@@ -403,7 +459,8 @@ def reassemble(mission: Mission, split: RunSplit, dense: Sequence[DenseRun]) -> 
     for r, run in enumerate(split.runs):
         # a single leg's dense waypoints go right before its last node: the DO items after
         # its first node still run when the aircraft leaves it
-        block_at[run.interior[0] if run.interior else run.nodes[-1]] = r
+        block_at[run.before if run.before is not None else run.interior[0] if run.interior
+                 else run.nodes[-1]] = r
         replaced.update(run.interior)
         replaced.update(chain.from_iterable(map(split.trailing.get, run.interior, repeat(()))))
         if len(dense[r].attach) != len(run.interior):
@@ -440,7 +497,7 @@ def reassemble(mission: Mission, split: RunSplit, dense: Sequence[DenseRun]) -> 
                 out.extend(d.make(len(out)))
                 origin.extend([-1] * n_dense)
                 if not run.interior:
-                    emit_original(i)  # the leg's last node, after its dense waypoints
+                    emit_original(i)  # the leg's last node (a connector's DO_JUMP), after its dense waypoints
                 continue
             # each dense waypoint's seq counts the trailing items emitted before it
             before = np.zeros(n_dense, dtype=np.int64)
