@@ -338,3 +338,26 @@ def test_property_every_exit_is_flown_without_a_corner(case):
     P, _ = _exit_polyline(m, res, jump)
     bound = _corner_bound_deg(res)
     assert _turns_deg(P).max() <= bound * (1 + 1e-6)
+
+
+def test_a_takeoff_leg_turning_onto_a_jump_targets_leg_turns_wider_while_it_climbs():
+    # CMAC-grid: the takeoff's leg ends along the first lane (2 -> 3, the loop's target), a
+    # turn of ~170 deg made while still climbing from 50 to 100 m: ArduPlane flies it faster
+    # than level and rolled to 41.2 deg in SITL at the level radius. It is planned at
+    # CLIMB_TURN_RADIUS_FACTOR times the radius; the level runs at the radius itself
+    from oracle import max_curvature_scipy
+    from uavspline.mission import pipeline
+
+    m = _read(real_mission("CMAC-grid.waypoints"))
+    res = uavspline.smooth_mission(m, LIM, place=False)
+    k = res.report["limits"]["k_h_1_m"]
+    peaks = {}
+    for r in res.runs:
+        if r.path is None:
+            continue
+        first = m.items[r.run.nodes[0]].command
+        peaks.setdefault(first == NAV_TAKEOFF, []).append(max_curvature_scipy(r.path.horizontal.spline))
+    (climb,) = peaks[True]
+    assert climb <= k / pipeline.CLIMB_TURN_RADIUS_FACTOR * (1 + 1e-6)
+    assert climb >= 0.9 * k / pipeline.CLIMB_TURN_RADIUS_FACTOR  # a turn at that radius, not straight
+    assert max(peaks[False]) > k / pipeline.CLIMB_TURN_RADIUS_FACTOR

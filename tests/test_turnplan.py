@@ -108,6 +108,33 @@ def test_a_corner_keeps_to_its_legs(turn_deg, sign, a, b):
     assert min(g.share for g in f.legs) >= 0.4
 
 
+#: Where a planned path may pass a drawn waypoint: the pass distance less the flight margin,
+#: plus the spline's own distance from the plan (about a metre).
+FLOWN_PASS_PLAN_M = turnplan.PASS_M - turnplan.PASS_FLIGHT_MARGIN_M + 1.5
+
+
+@pytest.mark.parametrize("turn_deg", [90.0, 120.0])
+def test_the_full_flight_margin_where_both_turns_of_a_leg_still_fit(turn_deg):
+    # a zig-zag: two sharp corners turning opposite ways, the leg between them just long enough
+    # for both tight turns planned with the full margin. One turn takes more than half of it
+    # (a tight turn leaves late and rejoins far), which alone used to drop to the smaller margin
+    # (CMAC-grid's bottom corners: planned 12 m away, flown 18.7 m in SITL)
+    a = math.radians(turn_deg)
+    R = R_PLAN
+    inside = R * math.radians(turnplan.STEP_DEG) ** 2 / 6.0 * 1.25
+    d = turnplan.PASS_M - inside - turnplan.PASS_FLIGHT_MARGIN_M
+    _, _, n_in, n_out = turnplan._corner_turns(np.array([a]), np.array([a / 2]),
+                                                 np.array([R * (1 / math.cos(a / 2) - 1)]), np.array([d]), R)
+    base = 1.05 * float(n_in[0] + n_out[0])
+    assert max(n_in[0], n_out[0]) > 0.5 * base  # the old rule's case
+    h = np.array([math.cos(a), math.sin(a)])
+    P = np.array([[-1000.0, 0.0], [0.0, 0.0], base * h, base * h + [1000.0, 0.0]])
+    path, C = planned(P)
+    check_bound(path)
+    for k in (1, 2):
+        assert float(np.min(np.hypot(*(C - P[k]).T))) <= FLOWN_PASS_PLAN_M
+
+
 @pytest.mark.parametrize("turn_deg", [20.0, 50.0, 60.0])
 def test_a_gentle_corner_is_flown_inside_within_the_pass_distance(turn_deg):
     P = corner(turn_deg, 600.0, 600.0)
@@ -187,7 +214,8 @@ def test_a_narrow_circuit_is_flown_as_a_racetrack_close_to_its_legs(width, lengt
     path, C = planned(P)
     check_bound(path)
     f = fidelity(P, C, path.length_m)
-    assert f.worst_waypoint.distance_m <= turnplan.PASS_M
+    # the racetrack passes its corners with the flight margin, as a single corner does
+    assert f.worst_waypoint.distance_m <= FLOWN_PASS_PLAN_M
     assert f.excursion_m <= 2.1 * R_TURN
     assert min(g.share for g in f.legs) >= 0.4
 
@@ -277,7 +305,7 @@ def test_the_landing_pattern_of_flaps_keeps_closer_with_the_search(monkeypatch):
     assert old.excursion_m > 2.06 * R_PLAN
     assert new.excursion_m <= 2.06 * R_PLAN
     assert new.length_ratio < old.length_ratio
-    assert new.worst_waypoint.distance_m <= turnplan.PASS_M + 1.0
+    assert new.worst_waypoint.distance_m <= FLOWN_PASS_PLAN_M
 
 
 # ------------------------------------------------------------------ run ends

@@ -130,11 +130,14 @@ def corner_kinds(points, radius_m: float, pass_m, with_beta: bool = False):
     inside = R * math.radians(STEP_DEG) ** 2 / 6.0 * 1.25
     pm_in = np.asarray(pass_m, float)[1:-1] - inside
     ell = np.hypot(*np.diff(P, axis=0).T)
-    # the full flight margin where the turn it makes still takes at most half of each leg next
-    # to it, else the smaller one (the tighter plan would crowd its neighbours into a group)
+    # the full flight margin where the turns it makes still fit the legs between them, else
+    # the smaller one (the tighter plan would crowd its neighbours into a group)
     full = _corner_turns(a, half, miss, np.maximum(pm_in - PASS_FLIGHT_MARGIN_M, 0.0), R)
     less = _corner_turns(a, half, miss, np.maximum(pm_in - PASS_FLIGHT_MARGIN_MIN_M, 0.0), R)
-    fits = (full[2] <= 0.5 * ell[:-1]) & (full[3] <= 0.5 * ell[1:])
+    f_in = np.concatenate([[0.0], np.where(a > _STRAIGHT_RAD, full[2], 0.0), [0.0]])
+    f_out = np.concatenate([[0.0], np.where(a > _STRAIGHT_RAD, full[3], 0.0), [0.0]])
+    room = f_out[:-1] + f_in[1:] <= ell * (1.0 - 1e-9)  # per leg: both its turns fit
+    fits = room[:-1] & room[1:]
     fil, beta, n_in, n_out = (np.where(fits, f, g) for f, g in zip(full, less))
     turned = a > _STRAIGHT_RAD
     fillet = turned & fil
@@ -284,7 +287,7 @@ def _search_group(pose, P, i, j, u, d_j, leads, rejoins, room_in, R, pm, lane):
     ends += [(x, np.asarray(P[j], float) + x * np.asarray(d_j, float)) for x in rejoins]
     step = 0.1 * R
     pass_i = pm[i] if i > 0 else np.inf
-    pass_j = pm[j]
+    pass_j = pm[j] - 5
 
     def misses(pts, m, limit) -> bool:
         """The edge's points pass waypoint ``m`` further than ``limit``."""
@@ -578,6 +581,9 @@ def plan_run(points, k_max_1_m: float, *, start_tangent=None, end_tangent=None, 
     join = np.zeros(max(n - 1, 0), dtype=bool)  # leg i joins vertex i and i+1 into one group
     lane_joins = []
     inside_m = R * math.radians(STEP_DEG) ** 2 / 6.0 * 1.25
+    # grouped turns pass their waypoints with the corners' flight margin too: ArduPlane flies
+    # a turn that leaves a leg early, or rejoins one late, further from the waypoint than planned
+    pm_flown = np.maximum(pm - inside_m - PASS_FLIGHT_MARGIN_M, 0.0)
     lane_set = set()
     if n >= 4:
         lanes = _lanes(P, tau, R)
@@ -635,7 +641,7 @@ def plan_run(points, k_max_1_m: float, *, start_tangent=None, end_tangent=None, 
             # a U-turn of a circuit (not a survey lane): a racetrack around the two corners,
             # passing each within its pass distance, where that is shorter or stays closer
             here = float(np.dot(b.p - P[i - 1], u[i - 1]))
-            rt = _racetrack(b.p, P[i], P[j], u[i - 1], u[j], R, min(pm[i], pm[j]) - inside_m,
+            rt = _racetrack(b.p, P[i], P[j], u[i - 1], u[j], R, min(pm_flown[i], pm_flown[j]),
                             max(0.0, ell[i - 1] - here), ell[j] - (need_in[j + 1] if j + 1 < n - 1 else end_straight),
                             P[i - 1:j + 2])
             if rt is not None:
@@ -660,7 +666,7 @@ def plan_run(points, k_max_1_m: float, *, start_tangent=None, end_tangent=None, 
         if GROUP_SEARCH and j - i - 1 <= GROUP_SEARCH_MAX_INNER:
             room_in = float(np.dot(P[i] - b.p, u[i - 1])) if i > 0 else 0.0
             found = _search_group((b.p.copy(), b.h), P, i, j, u, d_j, leads, rejoins, max(room_in, 0.0), R,
-                                  pm - inside_m, lane=i in lane_set or (i - 1) in lane_set)
+                                  pm_flown, lane=i in lane_set or (i - 1) in lane_set)
             if found is not None:
                 x_s, edges, q, h_q, x_e = found
                 if i > 0:

@@ -55,6 +55,12 @@ COARSEST_TOLERANCE_TURN_RADII = 0.5
 #: waypoint meets it along the jump leg, so the loop, the first arrival at the target and the
 #: exit after the last pass are all flown through without a corner.
 JUMP_TANGENTS = True
+#: A takeoff's leg that must end along another direction (a DO_JUMP target's leg) makes its
+#: turn while still climbing, with the throttle up: ArduPlane flew CMAC-grid's at 24.4 m/s over
+#: the ground against 23.4 m/s level (SITL, no wind) and rolled to 41.2 deg where level turns of
+#: the same radius peaked at 38.8; the bank a radius needs grows with the speed squared, so
+#: that turn is planned this much wider ((24.4 / 23.4)^2 = 1.09).
+CLIMB_TURN_RADIUS_FACTOR = 1.1
 #: ArduPlane stores the acceptance radius (param2) as a whole number of metres in one byte.
 ACCEPTANCE_MAX_M = 255
 #: Turn exits: the last EXIT_LEAD_WAYPOINTS dense waypoints before a straight leg complete
@@ -695,8 +701,12 @@ def _curves_stage(mission: Mission, runs: _Runs, points: list, setup: _Setup, op
         if run.nodes[0] in climb_outs and t0 is None:
             d = pts[1, :2] - pts[0, :2]
             t0 = d / float(np.hypot(*d))
+        k_h = lim["k_h_1_m"]
+        if run.nodes[0] in climb_outs and len(run.nodes) == 2 and pts[-1, 2] > pts[0, 2]:
+            # a takeoff's leg turning onto its end's direction turns while still climbing, faster
+            k_h = k_h / CLIMB_TURN_RADIUS_FACTOR
         try:
-            path = build_run_path(pts, lim["k_h_1_m"], lim["k_v_1_m"], sample_tol_m=min(tol_h, tol_v),
+            path = build_run_path(pts, k_h, lim["k_v_1_m"], sample_tol_m=min(tol_h, tol_v),
                                   min_step_m=max(0.02, setup.min_spacing_m / 10.0),
                                   max_step_m=min(100.0, setup.max_spacing_m / 8.0), seqs=seqs,
                                   timings=lap.store, start_tangent=t0, end_tangent=t1, turns=opts.turns,
