@@ -423,3 +423,71 @@ def test_segment_pairs_same_with_and_without_the_trees(monkeypatch):
     tree = fid._segment_pairs(path[:-1], path[1:], legs[:-1], legs[1:], 10.0)
     assert small[0].size > 0
     assert np.array_equal(small[0], tree[0]) and np.array_equal(small[1], tree[1])
+
+
+# ------------------------------------------------------------------ forever DO_JUMP connectors
+
+def _forever_lap(n_lap=4, side_m=700.0, seed=0):
+    """Home, a takeoff, a square lap of ``n_lap`` waypoints flown again forever by a DO_JUMP to
+    its first, then a waypoint after the jump (never flown)."""
+    from uavspline.mission.model import DO_JUMP, NAV_TAKEOFF
+
+    f0 = LocalFrame(-35.363262, 149.165237)
+    rng = np.random.default_rng(seed)
+    corners = np.array([[0.0, 300.0], [side_m, 300.0], [side_m, 300.0 + side_m], [0.0, 300.0 + side_m]])[:n_lap]
+    corners = corners + rng.uniform(-60.0, 60.0, corners.shape)
+    lat, lon, _ = f0.enu_to_geodetic(corners[:, 0], corners[:, 1])
+    items = [MissionItem(0, 16, 0, lat_deg=-35.363262, lon_deg=149.165237, alt_m=584.0),
+             MissionItem(0, NAV_TAKEOFF, 3, param1=15.0, alt_m=100.0)]
+    items += [MissionItem(0, 16, 3, lat_deg=float(a), lon_deg=float(b), alt_m=100.0) for a, b in zip(lat, lon)]
+    items.append(MissionItem(0, DO_JUMP, 0, param1=2.0, param2=-1.0))
+    items.append(MissionItem(0, 16, 3, lat_deg=float(lat[0]), lon_deg=float(lon[0]), alt_m=100.0))
+    return Mission.from_items(items), f0
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_the_connector_of_a_forever_jump_is_found_on_the_items_and_stands_for_the_jump_leg(seed):
+    import uavspline
+    from uavspline.flight.airframe import DEFAULT_AIRFRAME
+    from uavspline.mission.limits import Limits
+
+    m, _ = _forever_lap(seed=seed)
+    res = uavspline.smooth_mission(m, Limits(airspeed_m_s=22.0).with_airframe(DEFAULT_AIRFRAME), place=False)
+    # the pipeline's own record of the connector's dense waypoints (output seqs) ...
+    (rec,) = [r for r in res.runs if r.run.before is not None]
+    # ... is what the items alone say
+    (found,) = fid.jump_connector_items(m, res.mission)
+    assert list(found[0]) == list(rec.dense_seqs) and len(found[0]) >= 3
+    assert res.mission.items[found[2]].seq == int(res.mission.items[[it.command for it in res.mission.items].index(177)].param1)
+    # the planned route leaves the connector out, as the drawn route leaves the jump leg out:
+    # its length is the route without those items
+    frame = fid.fidelity_frame(m)
+    full = fid.drawn_route(res.mission, frame)
+    keep = ~np.isin(full.item_index, list(found[0]))
+    rep = fid.mission_fidelity(m, res.mission, frame)
+    want = float(np.hypot(*np.diff(full.points_en[keep], axis=0).T).sum())
+    assert rep.planned_length_m == pytest.approx(want, rel=1e-12)
+    # the excursion covers the connector, measured from the drawn legs and its jump leg
+    b = res.mission.items
+    seq = [found[1], *found[0], found[2]]
+    e, n, _ = frame.geodetic_to_enu([b[k].lat_deg for k in seq], [b[k].lon_deg for k in seq], 0.0)
+    C = fid.resample_polyline(np.column_stack([e, n]), 1.0)
+    drawn = fid.drawn_route(m, frame).points_en
+    lines = [drawn, C[[0, -1]]]
+    d = np.min([_brute_distance(C, L) for L in lines], axis=0)
+    assert rep.excursion_m >= d.max() - 1e-6
+
+
+def _brute_distance(Q, P):
+    """Distance of every point of Q to the polyline P, by every segment (the reference)."""
+    out = np.full(len(Q), np.inf)
+    for a, b in zip(P[:-1], P[1:]):
+        ab = b - a
+        t = np.clip(((Q - a) @ ab) / max(float(ab @ ab), 1e-12), 0.0, 1.0)
+        out = np.minimum(out, np.hypot(*(a + t[:, None] * ab - Q).T))
+    return out
+
+
+def test_a_mission_without_connectors_has_none():
+    m, _ = _forever_lap()
+    assert fid.jump_connector_items(m, m) == []

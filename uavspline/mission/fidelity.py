@@ -22,7 +22,8 @@ a k-d tree (scipy) so a 10,000-waypoint mission takes well under a second. Pure:
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from itertools import chain
 import numpy as np
 
 from uavspline.errors import InputError
@@ -811,10 +812,81 @@ def mission_fidelity(original, planned, frame=None, *, turn_radius_m: float | No
         frame = fidelity_frame(original)
     drawn = drawn_route(original, frame)
     route = drawn_route(planned, frame)
+    connectors = jump_connector_items(original, planned)
+    if connectors:
+        # a forever DO_JUMP's connector stands for its jump leg, which the drawn route leaves
+        # out (repeats are not unrolled): the planned route leaves it out too, so both routes
+        # run the same way (to the item after the jump), and the connector is measured against
+        # the drawn legs and its jump leg, the line drawn for it
+        skip = np.isin(route.item_index, sorted(chain.from_iterable(c for c, _, _ in connectors)))
+        keep = ~skip
+        route = DrawnRoute(points_en=route.points_en[keep], item_index=route.item_index[keep],
+                           seq=route.seq[keep], command=route.command[keep], from_home=route.from_home)
     if len(route) == 0:
         raise InputError("the planned mission has no positioned nav item: no path to score")
-    return path_fidelity(drawn, route.points_en, planned_length_m=route.length_m, turn_radius_m=turn_radius_m,
-                         min_leg_m=min_leg_m, step_m=step_m)
+    rep = path_fidelity(drawn, route.points_en, planned_length_m=route.length_m, turn_radius_m=turn_radius_m,
+                        min_leg_m=min_leg_m, step_m=step_m)
+    for items, s_i, t_i in connectors:
+        rep = _with_connector_excursion(rep, drawn, planned, frame, items, s_i, t_i, step_m)
+    return rep
+
+
+def jump_connector_items(original, planned) -> list:
+    """The dense waypoints of ``planned`` that close a forever DO_JUMP's loop (the pipeline's
+    connectors, ``uavspline.mission.runs.jump_connectors``), found on the items alone: the
+    plain waypoints right before a DO_JUMP that repeats forever, back to the DO items after
+    the jump's drawn source (the nav item before the same DO_JUMP in ``original``). Returns
+    ``[(planned item indices, source index, target index), ...]`` (indices into
+    ``planned.items``); none for a mission whose jumps directly follow their sources.
+    """
+    from uavspline.mission.model import DO_JUMP, NAV_WAYPOINT
+
+    def forever_jumps(items):
+        return [j for j, it in enumerate(items) if it.command == DO_JUMP and math.isfinite(it.param2)
+                and math.trunc(it.param2) == -1 and math.isfinite(it.param1)]
+
+    a, b = original.items, planned.items
+    ja, jb = forever_jumps(a), forever_jumps(b)
+    if not ja or len(ja) != len(jb):
+        return []
+    where = lambda it: (it.lat_deg, it.lon_deg, it.alt_m, it.command)  # noqa: E731
+    out = []
+    for j_in, j_out in zip(ja, jb):
+        k = j_in - 1
+        while k >= 0 and not a[k].is_nav:
+            k -= 1
+        if k < 0:
+            continue
+        m = j_out - 1
+        dense = []
+        while m >= 0 and b[m].command == NAV_WAYPOINT and where(b[m]) != where(a[k]):
+            dense.append(m)
+            m -= 1
+        while m >= 0 and not b[m].is_nav:
+            m -= 1
+        t = int(round(b[j_out].param1))
+        if dense and m >= 0 and where(b[m]) == where(a[k]) and 0 <= t < len(b):
+            out.append((tuple(reversed(dense)), m, t))
+    return out
+
+
+def _with_connector_excursion(rep, drawn, planned, frame, items, s_i, t_i, step_m):
+    """``rep`` with its excursion the connector's where that leaves the drawn legs and its
+    jump leg (source to target) further."""
+    b = planned.items
+    seq = [s_i, *items, t_i]
+    e, n, _ = frame.geodetic_to_enu([b[k].lat_deg for k in seq], [b[k].lon_deg for k in seq], 0.0)
+    conn = resample_polyline(np.column_stack([e, n]), step_m)
+    d_route, near_route = distance_to_polyline(conn, drawn.points_en, return_nearest=True) \
+        if len(drawn) else (np.full(len(conn), np.inf), np.zeros((len(conn), 2)))
+    d_jump, near_jump = distance_to_polyline(conn, conn[[0, -1]], return_nearest=True)
+    d = np.minimum(d_route, d_jump)
+    i = int(np.argmax(d))
+    if d[i] <= rep.excursion_m:
+        return rep
+    nearest = near_route[i] if d_route[i] <= d_jump[i] else near_jump[i]
+    return replace(rep, excursion_m=float(d[i]), excursion_en=tuple(map(float, conn[i])),
+                   excursion_nearest_en=tuple(map(float, nearest)))
 
 
 def track_fidelity(original, track_en, frame, *, turn_radius_m: float | None = None,
@@ -826,5 +898,5 @@ def track_fidelity(original, track_en, frame, *, turn_radius_m: float | None = N
 
 
 __all__ = ["DrawnRoute", "FidelityReport", "LegFidelity", "WaypointFidelity", "distance_to_polyline",
-           "drawn_route", "fidelity_frame", "leg_shares", "mission_fidelity", "path_fidelity",
+           "drawn_route", "fidelity_frame", "jump_connector_items", "leg_shares", "mission_fidelity", "path_fidelity",
            "resample_polyline", "track_fidelity", "POSITIONED_NAV", "SCORED_WAYPOINTS"]
