@@ -33,7 +33,8 @@ grouped (racetracks, U-turns, lane ends)
     from its first waypoint. Survey lanes (parallel long legs joined by a short connector, the
     two corners turning the same way by about 180 degrees in all) are always grouped this way,
     so every lane is flown from its first to its last waypoint and the turns lie outside the
-    area.
+    area. A grouped turn's waypoints not flown through are passed within the pass distance less
+    :data:`PASS_FLIGHT_MARGIN_M`, like a tight corner's.
 run ends
     A run that must end along a direction other than its last leg's (the first waypoint after
     a takeoff, a DO_JUMP's target: entered along the leg that follows) makes the turn onto that
