@@ -812,23 +812,40 @@ def mission_fidelity(original, planned, frame=None, *, turn_radius_m: float | No
         frame = fidelity_frame(original)
     drawn = drawn_route(original, frame)
     route = drawn_route(planned, frame)
-    connectors = jump_connector_items(original, planned)
-    if connectors:
-        # a forever DO_JUMP's connector stands for its jump leg, which the drawn route leaves
-        # out (repeats are not unrolled): the planned route leaves it out too, so both routes
-        # run the same way (to the item after the jump), and the connector is measured against
-        # the drawn legs and its jump leg, the line drawn for it
-        skip = np.isin(route.item_index, sorted(chain.from_iterable(c for c, _, _ in connectors)))
-        keep = ~skip
-        route = DrawnRoute(points_en=route.points_en[keep], item_index=route.item_index[keep],
-                           seq=route.seq[keep], command=route.command[keep], from_home=route.from_home)
     if len(route) == 0:
         raise InputError("the planned mission has no positioned nav item: no path to score")
-    rep = path_fidelity(drawn, route.points_en, planned_length_m=route.length_m, turn_radius_m=turn_radius_m,
-                        min_leg_m=min_leg_m, step_m=step_m)
+    connectors = jump_connector_items(original, planned)
+    if not connectors:
+        return path_fidelity(drawn, route.points_en, planned_length_m=route.length_m, turn_radius_m=turn_radius_m,
+                             min_leg_m=min_leg_m, step_m=step_m)
+    # A forever DO_JUMP's connector stands for its jump leg, which the drawn route leaves out
+    # (repeats are not unrolled). The length: the planned route without it, so both routes run
+    # alike (from the source to the item after the jump). The waypoints and legs: on the path
+    # as flown, the connector ending at its target (not at the item after the jump, which the
+    # route would join it to). The excursion: the route without it from the drawn legs, and the
+    # connector from the drawn legs and its jump leg, the line the user drew for it.
+    conn = sorted(chain.from_iterable(c for c, _, _ in connectors))
+    keep = ~np.isin(route.item_index, conn)
+    bare = route.points_en[keep]
+    rep = path_fidelity(drawn, bare, planned_length_m=float(np.hypot(*np.diff(bare, axis=0).T).sum()),
+                        turn_radius_m=turn_radius_m, min_leg_m=min_leg_m, step_m=step_m)
+    flown = path_fidelity(drawn, _with_targets(route, planned, frame, connectors), turn_radius_m=turn_radius_m,
+                          min_leg_m=min_leg_m, step_m=step_m)
+    rep = replace(rep, waypoints=flown.waypoints, legs=flown.legs)
     for items, s_i, t_i in connectors:
         rep = _with_connector_excursion(rep, drawn, planned, frame, items, s_i, t_i, step_m)
     return rep
+
+
+def _with_targets(route, planned, frame, connectors) -> np.ndarray:
+    """The planned route's points with each connector's target right after its last point."""
+    b = planned.items
+    pts = list(route.points_en)
+    at = {int(k): i for i, k in enumerate(route.item_index)}
+    for items, _, t_i in sorted(connectors, key=lambda c: -c[0][-1]):
+        e, n, _ = frame.geodetic_to_enu([b[t_i].lat_deg], [b[t_i].lon_deg], 0.0)
+        pts.insert(at[items[-1]] + 1, np.array([float(e[0]), float(n[0])]))
+    return np.asarray(pts, dtype=float)
 
 
 def jump_connector_items(original, planned) -> list:
