@@ -339,3 +339,34 @@ def test_the_vectorised_plan_is_the_corner_by_corner_plan():
         s = np.linspace(0.0, b.length_m, 3000)
         assert np.hypot(*(a.at(s) - b.at(s)).T).max() < 1e-6
         np.testing.assert_allclose(a.node_s_m, b.node_s_m, atol=1e-6)
+
+
+# ------------------------------------------------------------------ after a takeoff
+
+@pytest.mark.parametrize("overrun", [0.05, 0.3])
+def test_a_climb_out_a_little_past_the_fillet_keeps_the_first_leg_flown_from_its_start(overrun):
+    # the takeoff leg (climb-out straight from the origin) ends at the first waypoint, a 37 deg
+    # corner whose fillet starts R tan(tau / 2) before it; the estimated climb-out runs past that
+    # start by ``overrun`` times the distance to it. ArduPlane climbs out in ~0.55 of the estimate (SITL), so the
+    # fillet is kept and the straight cut: the first leg is flown along its line from the
+    # fillet's end (it was flown through along the climb-out, then an S-turn in the first leg)
+    P = np.array([[0.0, 0.0], [-150.0, 200.0], [-150.0, 1200.0]])
+    u0 = P[1] / np.hypot(*P[1])
+    tau = math.acos(float(u0 @ np.array([0.0, 1.0])))
+    start = np.hypot(*P[1]) - R_PLAN * math.tan(tau / 2)
+    path, C = planned(P, start_tangent=u0, start_straight_m=start * (1.0 + overrun))
+    check_bound(path)
+    on_leg = C[:, 1] >= P[1, 1] + R_PLAN * math.tan(tau / 2) + 2.0
+    assert np.max(np.abs(C[on_leg, 0] - P[1, 0])) <= 1.0
+    assert float(np.min(np.hypot(*(C - P[1]).T))) <= turnplan.PASS_M
+
+
+def test_a_climb_out_far_past_the_first_corner_still_flies_through_it():
+    # an estimate 2.5 x past the fillet's start: the aircraft is still climbing at the corner,
+    # the corner is flown through along the climb-out and turned beyond it
+    P = np.array([[0.0, 0.0], [-150.0, 200.0], [-150.0, 1200.0]])
+    u0 = P[1] / np.hypot(*P[1])
+    path, C = planned(P, start_tangent=u0, start_straight_m=2.5 * np.hypot(*P[1]))
+    check_bound(path)
+    assert float(np.min(np.hypot(*(C - P[1]).T))) <= 1.0
+    assert np.max(C[:, 0]) > P[1, 0] + 5.0 or np.min(C[:, 0]) < P[1, 0] - 5.0  # the turn beyond it

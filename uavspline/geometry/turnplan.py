@@ -65,6 +65,13 @@ PASS_FLIGHT_MARGIN_M = 7.0
 #: ... or this much, where the turn planned with the full margin would take more than half of
 #: a leg next to it (the tighter plan would then crowd its neighbours into a grouped turn).
 PASS_FLIGHT_MARGIN_MIN_M = 3.5
+#: The climb-out is an estimate (the takeoff altitude at the sustained climb angle,
+#: asin(climb rate / V)); ArduPlane climbs out at full throttle, steeper: in SITL it reached the
+#: takeoff altitude after 0.5-0.6 of that distance (21-23 deg, not 13.1). The first corner keeps
+#: its turn inside or tight while the estimate overruns the turn's start by at most this share of
+#: the climb-out (the straight is cut to end there), instead of being flown through along the
+#: climb-out and turned in the first leg.
+CLIMB_OUT_SLACK = 0.4
 #: Straight flown along a leg before its first waypoint after a grouped turn or an approach
 #: (turn radii): guidance coming off an arc settles on the line over about this distance.
 LEAD_IN_TURN_RADII = 1.0
@@ -565,7 +572,8 @@ def plan_run(points, k_max_1_m: float, *, start_tangent=None, end_tangent=None, 
     if not np.all(ell > 0):
         raise InputError("plan_run: consecutive nodes must be distinct")
     tau, kind, need_in, need_out, beta_t = corner_kinds(P, R, pm, with_beta=True)
-    if start_straight_m > 0 and n >= 3 and kind[1] in (FILLET, TIGHT) and start_straight_m > ell[0] - need_in[1]:
+    if start_straight_m > 0 and n >= 3 and kind[1] in (FILLET, TIGHT) \
+            and start_straight_m * (1.0 - CLIMB_OUT_SLACK) > ell[0] - need_in[1]:
         # the climb-out runs past where the first corner's fillet would start: that corner is
         # passed and turned beyond instead, the climb-out ending at its waypoint at the latest
         kind[1] = BEYOND
