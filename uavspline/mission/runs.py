@@ -154,18 +154,24 @@ def jump_legs(mission: Mission, nodes: Iterable[int]) -> list[tuple[int, int]]:
     node_set = nodes if isinstance(nodes, (set, frozenset)) else set(nodes)
     out = []
     for j in np.flatnonzero(item_column(items, "command") == DO_JUMP).tolist():
-        it = items[j]
-        if not math.isfinite(it.param1):
+        if not math.isfinite(items[j].param1):
             continue
-        k = j - 1
-        while k >= 0 and not items[k].is_nav:
-            k -= 1
-        t = int(round(it.param1))
-        while 0 <= t < len(items) and not items[t].is_nav:
-            t += 1
+        k, t = _jump_ends_at(items, j)
         if k in node_set and t in node_set and t != k and (k, t) not in out:
             out.append((k, t))
     return out
+
+
+def _jump_ends_at(items, j) -> tuple[int, int]:
+    """The DO_JUMP at ``j``'s source (the NAV item right before it, -1: none) and target (the
+    first NAV item at or after its param1, past the end: none)."""
+    k = j - 1
+    while k >= 0 and not items[k].is_nav:
+        k -= 1
+    t = int(round(items[j].param1))
+    while 0 <= t < len(items) and not items[t].is_nav:
+        t += 1
+    return k, t
 
 
 def jump_connectors(mission: Mission, split: RunSplit) -> list[tuple[int, int, int]]:
@@ -191,12 +197,7 @@ def jump_connectors(mission: Mission, split: RunSplit) -> list[tuple[int, int, i
         it = items[j]
         if bool(_jump_has_exit([it.param1], [it.param2])[0]) or not math.isfinite(it.param1):
             continue
-        k = j - 1
-        while k >= 0 and not items[k].is_nav:
-            k -= 1
-        t = int(round(it.param1))
-        while 0 <= t < len(items) and not items[t].is_nav:
-            t += 1
+        k, t = _jump_ends_at(items, j)
         if not (k in node_set and t in node_set and t != k) or k in seen:
             continue
         if items[k].command != NAV_WAYPOINT or items[t].command != NAV_WAYPOINT \
