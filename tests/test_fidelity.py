@@ -491,3 +491,34 @@ def _brute_distance(Q, P):
 def test_a_mission_without_connectors_has_none():
     m, _ = _forever_lap()
     assert fid.jump_connector_items(m, m) == []
+
+
+def test_a_connector_whose_jump_names_a_do_item_ends_at_the_waypoint_the_jump_reaches():
+    # param1 names the DO item before the loop's first waypoint: ArduPlane runs it and flies on to
+    # that waypoint, the connector's end. Scored as ending at the DO item (lat/lon 0, 0) the
+    # excursion was measured to a point ~10,000 km away
+    import uavspline
+    from uavspline.flight.airframe import DEFAULT_AIRFRAME
+    from uavspline.mission.limits import Limits
+    from uavspline.mission.model import DO_CHANGE_SPEED, DO_JUMP
+
+    f0 = LocalFrame(-35.363262, 149.165237)
+
+    def wp(e, n, cmd=16):
+        la, lo, _ = f0.enu_to_geodetic([e], [n], 0.0)
+        return MissionItem(0, cmd, 3, lat_deg=float(la[0]), lon_deg=float(lo[0]), alt_m=100.0)
+
+    def mission(target):
+        return Mission.from_items([MissionItem(0, 16, 0, lat_deg=-35.363262, lon_deg=149.165237, alt_m=584.0),
+                                   MissionItem(0, 22, 3, param1=15.0, alt_m=50.0), wp(400.0, 0.0),
+                                   MissionItem(0, DO_CHANGE_SPEED, 0, param1=1.0, param2=20.0),
+                                   wp(800.0, 0.0), wp(800.0, 400.0), wp(400.0, 400.0), wp(0.0, 500.0),
+                                   MissionItem(0, DO_JUMP, 0, param1=float(target), param2=-1.0)])
+    lim = Limits(airspeed_m_s=22.0).with_airframe(DEFAULT_AIRFRAME)
+    via_do, direct = mission(3), mission(4)
+    res_do, res_direct = uavspline.smooth_mission(via_do, lim), uavspline.smooth_mission(direct, lim)
+    ((_, _, t),) = fid.jump_connector_items(via_do, res_do.mission)
+    assert res_do.mission.items[t].command == 16
+    a = fid.mission_fidelity(via_do, res_do.mission)
+    b = fid.mission_fidelity(direct, res_direct.mission)
+    assert a.excursion_m == pytest.approx(b.excursion_m, abs=1e-6) and a.excursion_m < 500.0

@@ -361,3 +361,31 @@ def test_a_takeoff_leg_turning_onto_a_jump_targets_leg_turns_wider_while_it_clim
     assert climb <= k / pipeline.CLIMB_TURN_RADIUS_FACTOR * (1 + 1e-6)
     assert climb >= 0.9 * k / pipeline.CLIMB_TURN_RADIUS_FACTOR  # a turn at that radius, not straight
     assert max(peaks[False]) > k / pipeline.CLIMB_TURN_RADIUS_FACTOR
+
+
+def test_a_forever_jump_to_a_do_item_after_a_takeoff_flies_no_takeoff_leg_on_every_lap():
+    # the takeoff has no position (CMAC-grid's kind) and the jump lands on the DO item between it
+    # and the first waypoint: the takeoff leg's dense waypoints came after that DO item, so every
+    # lap flew them (a loop back towards home) before the first waypoint
+    from uavspline import LocalFrame
+
+    f0 = LocalFrame(-35.363262, 149.165237)
+
+    def wp(e, n):
+        la, lo, _ = f0.enu_to_geodetic([e], [n], 0.0)
+        return MissionItem(0, NAV_WAYPOINT, 3, lat_deg=float(la[0]), lon_deg=float(lo[0]), alt_m=100.0)
+
+    items = [MissionItem(0, NAV_WAYPOINT, 0, lat_deg=-35.363262, lon_deg=149.165237, alt_m=584.0),
+             MissionItem(0, NAV_TAKEOFF, 3, param1=15.0, alt_m=50.0),
+             MissionItem(0, DO_CHANGE_SPEED, 0, param1=1.0, param2=20.0),
+             wp(400.0, 300.0), wp(800.0, 300.0), wp(800.0, 700.0), wp(400.0, 700.0),
+             MissionItem(0, DO_JUMP, 0, param1=2.0, param2=-1.0)]
+    m = Mission.from_items(items)
+    res = uavspline.smooth_mission(m, LIM)
+    _check_items(m, res.mission)
+    b = res.mission.items
+    jo = next(j for j, it in enumerate(b) if it.command == DO_JUMP)
+    t = int(b[jo].param1)
+    assert b[t].command == DO_CHANGE_SPEED
+    # from where the jump lands, the next nav item is the drawn first waypoint
+    assert _fields(b[t + 1]) == _fields(items[3])

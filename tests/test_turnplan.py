@@ -370,3 +370,31 @@ def test_a_climb_out_far_past_the_first_corner_still_flies_through_it():
     check_bound(path)
     assert float(np.min(np.hypot(*(C - P[1]).T))) <= 1.0
     assert np.max(C[:, 0]) > P[1, 0] + 5.0 or np.min(C[:, 0]) < P[1, 0] - 5.0  # the turn beyond it
+
+
+#: ArduPilot's quadplane-gyro-mission.txt (Tools/autotest/ArduPlane_Tests), verbatim.
+QUADPLANE_GYRO = """QGC WPL 110
+0\t0\t3\t16\t0.000000\t0.000000\t0.000000\t0.000000\t-27.274439\t151.29006\t343.000000\t1
+1\t0\t3\t84\t0.000000\t0.000000\t0.000000\t0.000000\t0.000000\t0.000000\t10.000000\t1
+2\t0\t3\t16\t0.000000\t0.000000\t0.000000\t0.000000\t-27.274801\t151.291724\t50.000000\t1
+3\t0\t3\t16\t0.000000\t0.000000\t0.000000\t0.000000\t-27.273847\t151.292076\t50.000000\t1
+4\t0\t3\t16\t0.000000\t0.000000\t0.000000\t0.000000\t-27.27305\t151.288882\t30.000000\t1
+5\t0\t3\t16\t0.000000\t0.000000\t0.000000\t0.000000\t-27.273975\t151.288543\t20.000000\t1
+6\t0\t3\t16\t0.000000\t0.000000\t0.000000\t0.000000\t-27.274185\t151.288958\t10.000000\t1
+7\t0\t3\t85\t0.000000\t0.000000\t0.000000\t0.000000\t-27.274468\t151.290233\t10.000000\t1
+"""
+
+
+def test_a_cluster_of_short_legs_passes_every_waypoint_within_the_pass_distance(tmp_path):
+    # quadplane-gyro at the product's 107 m: legs of 47-330 m before a VTOL landing, one grouped
+    # turn through the last corners. A stray 5 m taken off the group end's pass distance left it
+    # no candidate, and the fallback missed waypoint 6 by 47 m
+    import uavspline
+    from uavspline.flight.airframe import DEFAULT_AIRFRAME
+    from uavspline.mission.limits import Limits
+
+    f = tmp_path / "quadplane-gyro.txt"
+    f.write_text(QUADPLANE_GYRO)
+    res = uavspline.smooth_mission(uavspline.read_mission(f), Limits(airspeed_m_s=22.0).with_airframe(DEFAULT_AIRFRAME))
+    worst = max(res.fidelity.waypoints, key=lambda w: w.distance_m)
+    assert worst.distance_m <= turnplan.PASS_M + res.report["tolerance_m"], worst

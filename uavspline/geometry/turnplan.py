@@ -295,7 +295,7 @@ def _search_group(pose, P, i, j, u, d_j, leads, rejoins, room_in, R, pm, lane):
     ends += [(x, np.asarray(P[j], float) + x * np.asarray(d_j, float)) for x in rejoins]
     step = 0.1 * R
     pass_i = pm[i] if i > 0 else np.inf
-    pass_j = pm[j] - 5
+    pass_j = pm[j]
 
     def misses(pts, m, limit) -> bool:
         """The edge's points pass waypoint ``m`` further than ``limit``."""

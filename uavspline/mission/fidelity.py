@@ -882,6 +882,8 @@ def jump_connector_items(original, planned) -> list:
         while m >= 0 and not b[m].is_nav:
             m -= 1
         t = int(round(b[j_out].param1))
+        while 0 <= t < len(b) and not b[t].is_nav:  # the jump reaches the first nav item from there
+            t += 1
         if dense and m >= 0 and where(b[m]) == where(a[k]) and 0 <= t < len(b):
             out.append((tuple(reversed(dense)), m, t))
     return out

@@ -35,8 +35,8 @@ from uavspline.errors import InfeasibleError, InputError
 from uavspline.mission.model import (DO_JUMP, DO_LAND_START, NAV_TAKEOFF, NAV_VTOL_LAND, NAV_VTOL_TAKEOFF,
                                LOCAL_FRAMES, NAV_WAYPOINT, Mission, MissionItem, item_column)
 from uavspline.geometry.path import CollapsedRun, RunPath, build_run_path
-from uavspline.mission.runs import (DenseRun, Run, RunSplit, jump_connectors, jump_legs, reassemble, split_runs,
-                                   with_jump_connectors, with_leg_runs)
+from uavspline.mission.runs import (DenseRun, Run, RunSplit, jump_connectors, jump_legs, jump_targets, reassemble,
+                                   split_runs, with_jump_connectors, with_leg_runs)
 
 #: ArduPlane runs its mission update at 10 Hz and completes at most one waypoint per update;
 #: legs shorter than a few updates' worth of flight make it fall behind the mission.
@@ -1239,11 +1239,17 @@ def _tangent_legs(mission: Mission, split: RunSplit, frame, climb_rad: float, en
     node_set = _node_set(split)
     # a takeoff without a position (0/0: ArduPlane ignores it anyway) is no node: its leg runs
     # from the origin to the next nav item, when only DO items lie between
+    targets = None
     for k, it in enumerate(items):
         if it.command != NAV_TAKEOFF or k in node_set:
             continue
+        if targets is None:
+            targets = jump_targets(mission)
         b = k + 1
-        while b < len(items) and not items[b].is_nav and items[b].command not in (DO_JUMP, DO_LAND_START):
+        # a DO item a DO_JUMP targets is where the jump arrives: the leg's dense waypoints would
+        # come after it and be flown on every jump, so no curve crosses it (as split_runs does)
+        while b < len(items) and not items[b].is_nav and items[b].command not in (DO_JUMP, DO_LAND_START) \
+                and b not in targets:
             b += 1
         if b < len(items) and b in node_set:
             free.append((k, b))
