@@ -857,6 +857,7 @@ def jump_connector_items(original, planned) -> list:
     ``planned.items``); none for a mission whose jumps directly follow their sources.
     """
     from uavspline.mission.model import DO_JUMP, NAV_WAYPOINT
+    from uavspline.mission.runs import jump_ends_at
 
     def forever_jumps(items):
         return [j for j, it in enumerate(items) if it.command == DO_JUMP and math.isfinite(it.param2)
@@ -869,9 +870,7 @@ def jump_connector_items(original, planned) -> list:
     where = lambda it: (it.lat_deg, it.lon_deg, it.alt_m, it.command)  # noqa: E731
     out = []
     for j_in, j_out in zip(ja, jb):
-        k = j_in - 1
-        while k >= 0 and not a[k].is_nav:
-            k -= 1
+        k = jump_ends_at(a, j_in)[0]
         if k < 0:
             continue
         m = j_out - 1
@@ -881,9 +880,7 @@ def jump_connector_items(original, planned) -> list:
             m -= 1
         while m >= 0 and not b[m].is_nav:
             m -= 1
-        t = int(round(b[j_out].param1))
-        while 0 <= t < len(b) and not b[t].is_nav:  # the jump reaches the first nav item from there
-            t += 1
+        t = jump_ends_at(b, j_out)[1]  # the first nav item at or after param1
         if dense and m >= 0 and where(b[m]) == where(a[k]) and 0 <= t < len(b):
             out.append((tuple(reversed(dense)), m, t))
     return out

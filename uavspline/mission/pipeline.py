@@ -37,6 +37,7 @@ from uavspline.mission.model import (DO_JUMP, DO_LAND_START, NAV_TAKEOFF, NAV_VT
 from uavspline.geometry.path import CollapsedRun, RunPath, build_run_path
 from uavspline.mission.runs import (DenseRun, Run, RunSplit, jump_connectors, jump_legs, jump_targets, reassemble,
                                    split_runs, with_jump_connectors, with_leg_runs)
+from uavspline.mission.runs import node_set as _node_set
 
 #: ArduPlane runs its mission update at 10 Hz and completes at most one waypoint per update;
 #: legs shorter than a few updates' worth of flight make it fall behind the mission.
@@ -1210,11 +1211,6 @@ def _run_successors(split: RunSplit) -> dict:
     return after
 
 
-def _node_set(split: RunSplit) -> set:
-    """Every node of a leg or a run."""
-    return set(chain.from_iterable(split.legs)).union(*(r.nodes for r in split.runs))
-
-
 def _tangent_legs(mission: Mission, split: RunSplit, frame, climb_rad: float, entry: bool = False,
                   connectors=()):
     """Legs between two anchors (no run covers them) whose ends are flown along directions
@@ -1426,14 +1422,14 @@ def _end_tangents(mission: Mission, split: RunSplit, frame, entry: bool = False)
             nxt = after.get(B, succ.get(B))
             out[r_i] = (unit(pred[A], A) if A in pred else None, unit(B, nxt) if nxt is not None else None)
             continue
-        if A in entered and items[A].command == NAV_WAYPOINT:
-            out[r_i] = (unit(A, second), _end_direction(items, run, B, depart, arrive, succ, after, entered, unit,
-                                                          bisector, before_last))
-            continue
         # a DO_JUMP's source or target is passed once per repeat along the jump leg: that
         # direction wins over the bisector, which would fit only the one pass in seq order
         if items[A].command == NAV_WAYPOINT:
-            if A in arrive and JUMP_TANGENTS:
+            if A in entered:
+                # a connector's target: every arrival (the connector's, the first) comes along
+                # the leg that leaves it
+                t0 = unit(A, second)
+            elif A in arrive and JUMP_TANGENTS:
                 t0 = unit(arrive[A], A)
             elif A in depart and JUMP_TANGENTS:
                 # the exit after the last pass leaves the jump's source along the jump leg
@@ -1445,30 +1441,22 @@ def _end_tangents(mission: Mission, split: RunSplit, frame, entry: bool = False)
             elif A in pred:
                 p = pred[A]
                 t0 = bisector(unit(p, A), unit(A, second)) if after.get(p) == A else unit(p, A)
-        t1 = _end_direction(items, run, B, depart, arrive, succ, after, entered, unit, bisector, before_last)
+        if items[B].command == NAV_WAYPOINT:
+            if B in depart and JUMP_TANGENTS:
+                t1 = unit(B, depart[B])
+            elif B in arrive and JUMP_TANGENTS:
+                # the first arrival at the jump's target comes in along the jump leg too
+                t1 = unit(arrive[B], B)
+            elif B in entered:
+                # a connector's target, first arrival: along the leg that leaves it, too
+                q = after.get(B, succ.get(B))
+                t1 = unit(B, q) if q is not None else None
+            elif B in succ:
+                q = succ[B]
+                t1 = bisector(unit(before_last, B), unit(B, q)) if after.get(B) == q else unit(B, q)
         if t0 is not None or t1 is not None:
             out[r_i] = (t0, t1)
     return out
-
-
-def _end_direction(items, run, B, depart, arrive, succ, after, entered, unit, bisector, before_last):
-    """The direction a run (not a connector) ends along at its last node ``B`` (see
-    :func:`_end_tangents`), None to keep its last leg's."""
-    if items[B].command != NAV_WAYPOINT:
-        return None
-    if B in depart and JUMP_TANGENTS:
-        return unit(B, depart[B])
-    if B in arrive and JUMP_TANGENTS:
-        # the first arrival at the jump's target comes in along the jump leg too
-        return unit(arrive[B], B)
-    if B in entered:
-        # a connector's target: met along the leg that leaves it, on the first arrival too
-        q = after.get(B, succ.get(B))
-        return unit(B, q) if q is not None else None
-    if B in succ:
-        q = succ[B]
-        return bisector(unit(before_last, B), unit(B, q)) if after.get(B) == q else unit(B, q)
-    return None
 
 
 def _jump_ends(mission: Mission, node_set, connectors) -> tuple[dict, dict]:

@@ -156,13 +156,18 @@ def jump_legs(mission: Mission, nodes: Iterable[int]) -> list[tuple[int, int]]:
     for j in np.flatnonzero(item_column(items, "command") == DO_JUMP).tolist():
         if not math.isfinite(items[j].param1):
             continue
-        k, t = _jump_ends_at(items, j)
+        k, t = jump_ends_at(items, j)
         if k in node_set and t in node_set and t != k and (k, t) not in out:
             out.append((k, t))
     return out
 
 
-def _jump_ends_at(items, j) -> tuple[int, int]:
+def node_set(split: RunSplit) -> set:
+    """Every node of ``split``: the runs' and the legs' between anchors."""
+    return set(chain.from_iterable(split.legs)).union(*(r.nodes for r in split.runs))
+
+
+def jump_ends_at(items, j) -> tuple[int, int]:
     """The DO_JUMP at ``j``'s source (the NAV item right before it, -1: none) and target (the
     first NAV item at or after its param1, past the end: none)."""
     k = j - 1
@@ -188,7 +193,7 @@ def jump_connectors(mission: Mission, split: RunSplit) -> list[tuple[int, int, i
     last lap too, and the exit would start from them.
     """
     items = mission.items
-    node_set = set(chain.from_iterable(r.nodes for r in split.runs)) | set(chain.from_iterable(split.legs))
+    nodes = node_set(split)
     pred = {b: a for a, b in split.legs}
     succ = dict(split.legs)
     out = []
@@ -197,8 +202,8 @@ def jump_connectors(mission: Mission, split: RunSplit) -> list[tuple[int, int, i
         it = items[j]
         if bool(_jump_has_exit([it.param1], [it.param2])[0]) or not math.isfinite(it.param1):
             continue
-        k, t = _jump_ends_at(items, j)
-        if not (k in node_set and t in node_set and t != k) or k in seen:
+        k, t = jump_ends_at(items, j)
+        if not (k in nodes and t in nodes and t != k) or k in seen:
             continue
         if items[k].command != NAV_WAYPOINT or items[t].command != NAV_WAYPOINT \
                 or items[k].frame != items[t].frame or k not in pred or t not in succ:
