@@ -1,5 +1,6 @@
-"""The shorter lead before a drawn waypoint that a turn passes (pipeline.entry_leads), checked on
-a real run path against a direct walk of the dense waypoints."""
+"""The shorter lead around a drawn waypoint that a turn passes (pipeline.entry_leads): from one
+lead before its closest point on the path to half a lead after it, checked on a real run path
+against a direct walk of the dense waypoints."""
 import math
 
 import numpy as np
@@ -27,14 +28,17 @@ def test_the_dense_waypoints_before_a_turned_waypoint_get_the_shorter_lead(turn_
     out = pipeline.entry_leads(s, acc, path, LEAD, np.full(2, -1))
     short = float(round(pipeline.ENTRY_LEAD_FRACTION * LEAD))
     sv = np.asarray(path.s_vertex_m)[1:-1]
-    # walk every waypoint: shorter exactly where it lies at most one lead before a drawn
-    # waypoint's closest point on a curved stretch of the path
+    # walk every waypoint: shorter exactly where it lies from one lead before a drawn
+    # waypoint's closest point on a curved stretch of the path to half a lead after it
     j = np.clip(np.searchsorted(path.samples.s_m, sv), 0, path.samples.s_m.size - 1)
     curved = np.abs(path.samples.k_h_1_m[j]) > 1e-4
     assert curved.any()
     for i, si in enumerate(s):
-        before = any(c and sp - pipeline.ENTRY_LEAD_SPAN_LEADS * LEAD <= si <= sp for sp, c in zip(sv, curved))
-        assert out[i] == (short if before else LEAD), (i, si)
+        near = any(c and sp - pipeline.ENTRY_LEAD_SPAN_LEADS * LEAD <= si <= sp + pipeline.ENTRY_LEAD_AFTER_LEADS * LEAD
+                   for sp, c in zip(sv, curved))
+        assert out[i] == (short if near else LEAD), (i, si)
+    # the span reaches past the pass point: a tight turn's first arc goes on after its waypoint
+    assert any(out[i] == short and si > sv.max() for i, si in enumerate(s))
 
 
 def test_waypoints_carrying_do_items_keep_the_lead():

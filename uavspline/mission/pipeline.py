@@ -286,9 +286,10 @@ def entry_leads(s_m: np.ndarray, acc: np.ndarray, path, lead_m: float, attach: n
     With the full lead ArduPlane tracks a chord one L1 distance ahead and starts a turn that
     early: where the turn passes a drawn waypoint (a fillet's middle, a tight turn's first arc)
     it cuts inside and passes the waypoint 3-12 m further than planned (SITL). The dense
-    waypoints from :data:`ENTRY_LEAD_SPAN_LEADS` leads before that point to it complete
-    :data:`ENTRY_LEAD_FRACTION` of a lead early instead. Waypoints that carry DO items keep the
-    lead. Only where the path is curved at the waypoint's closest point.
+    waypoints from :data:`ENTRY_LEAD_SPAN_LEADS` leads before that point to
+    :data:`ENTRY_LEAD_AFTER_LEADS` after it complete :data:`ENTRY_LEAD_FRACTION` of a lead early
+    instead. Waypoints that carry DO items keep the lead. Only where the path is curved at the
+    waypoint's closest point.
     """
     out = np.array(acc, dtype=float, copy=True)
     if not s_m.size:
@@ -307,7 +308,7 @@ def entry_leads(s_m: np.ndarray, acc: np.ndarray, path, lead_m: float, attach: n
     # the index ranges (s_m is increasing), not a scan per pass point (10,000 of them on a long run)
     sp = sv[curved]
     lo = np.searchsorted(s_m, sp - ENTRY_LEAD_SPAN_LEADS * lead_m, side="left")
-    hi = np.searchsorted(s_m, sp, side="right")
+    hi = np.searchsorted(s_m, sp + ENTRY_LEAD_AFTER_LEADS * lead_m, side="right")
     marks = np.zeros(s_m.size + 1, dtype=np.int64)
     np.add.at(marks, lo, 1)
     np.add.at(marks, hi, -1)
@@ -320,6 +321,12 @@ def entry_leads(s_m: np.ndarray, acc: np.ndarray, path, lead_m: float, attach: n
 #: this fraction of a lead early (:func:`entry_leads`; 1.0: off).
 ENTRY_LEAD_SPAN_LEADS = 1.0
 ENTRY_LEAD_FRACTION = 0.7
+#: ... and on after it over this many leads: a tight turn passes its waypoint at the start of its
+#: first arc, and the arc's next waypoints, completed a whole lead early, had ArduPlane turning
+#: while still on the straight before it (SITL, CMAC-grid seq 10: planned 8 m, passed 16.4 m,
+#: the only waypoint of the flown missions beyond 15 m; the dense waypoint before the turn lay
+#: 95 m up the straight, so it was the only one shortened).
+ENTRY_LEAD_AFTER_LEADS = 0.5
 #: ... where the path's curvature at the waypoint's closest point exceeds this (a radius under 10 km).
 ENTRY_LEAD_MIN_K_1_M = 1e-4
 
