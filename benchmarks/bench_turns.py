@@ -11,7 +11,8 @@ fidelity of the planned mission to the drawn one (docs/fidelity.md): the excursi
 radii, the length ratio, the worst drawn waypoint's distance, the mean and worst share of the
 legs >= 200 m followed along their line. For the test-suite directory it then prints issue 12's
 count: the share of missions within x1.4 of the drawn length and two turn radii of the legs,
-and the medians.
+and the medians; and over every mission with long legs, how much of them is followed (the mean
+of the missions' means and of their worst legs, how many have no long leg under 40 %).
 """
 from __future__ import annotations
 
@@ -74,6 +75,7 @@ def main() -> None:
         print("| mission | " + " | ".join(f"--turns {t}" for t in TURNS) + " |")
         print("|---|" + "---|" * len(TURNS))
         suite = {t: [] for t in TURNS}
+        every = {t: [] for t in TURNS}
         for dname, d in dirs:
             if not d.is_dir():
                 print(f"| ({d} absent: skipped) |")
@@ -82,6 +84,9 @@ def main() -> None:
             for path in files:
                 row = [score(path, limits, t) for t in TURNS]
                 print(f"| {dname}/{path.name} | " + " | ".join(cell(v) for v in row) + " |")
+                for t, v in zip(TURNS, row):
+                    if not isinstance(v, str):
+                        every[t].append(v)
                 if dname == "ArduPilot test suite":
                     for t, v in zip(TURNS, row):
                         if not isinstance(v, str):
@@ -97,6 +102,16 @@ def main() -> None:
                   f"({100 * ok / len(rows):.0f} %; {ok_plan} within 2 planning radii of {PEAK_FACTOR:g} R); "
                   f"median x{statistics.median(r[1] for r in rows):.2f}, "
                   f"{statistics.median(r[0] for r in rows):.1f} turn radii")
+        for t in TURNS:
+            # the missions with long legs, every folder: how much of them is flown along the line
+            rows = [r for r in every[t] if r[3] == r[3]]
+            if not rows:
+                continue
+            fine = sum(1 for r in rows if r[4] >= 0.4)
+            print(f"long legs, --turns {t}, {len(rows)} missions with legs >= 200 m: followed "
+                  f"{100 * statistics.mean(r[3] for r in rows):.1f} % on average, each mission's worst "
+                  f"{100 * statistics.mean(r[4] for r in rows):.1f} % on average, {fine} with none under 40 %; "
+                  f"mean length x{statistics.mean(r[1] for r in rows):.3f}")
 
 
 if __name__ == "__main__":

@@ -398,3 +398,65 @@ def test_a_cluster_of_short_legs_passes_every_waypoint_within_the_pass_distance(
     res = uavspline.smooth_mission(uavspline.read_mission(f), Limits(airspeed_m_s=22.0).with_airframe(DEFAULT_AIRFRAME))
     worst = max(res.fidelity.waypoints, key=lambda w: w.distance_m)
     assert worst.distance_m <= turnplan.PASS_M + res.report["tolerance_m"], worst
+
+
+# ------------------------------------------------------------------ long legs inside grouped turns
+
+def _follow_cost(f, length_m):
+    """The search's cost with what it earns back for long legs flown along their line
+    (turnplan._FOLLOW_GAIN per planning radius followed), measured on a planned path."""
+    followed = sum(g.share * g.length_m for g in f.legs)
+    return _cost(f, length_m) - turnplan._FOLLOW_GAIN * followed / R_PLAN
+
+
+@SETTINGS
+@given(st.lists(st.tuples(st.sampled_from([0.7, 1.2, 5.0, 7.0]), st.floats(60.0, 175.0), st.sampled_from([-1.0, 1.0])),
+                min_size=3, max_size=5))
+def test_long_legs_inside_grouped_turns_never_cost_more_with_the_line_poses(legs):
+    # chains of short legs (shorter than a turn: grouped) and long ones (searched for a pose on
+    # their line): the paths without line poses are among the search's candidates, so by the
+    # cost it minimises the plan is never worse than without them
+    h = 0.0
+    P = [np.array([0.0, 0.0]), np.array([6.0 * R_PLAN, 0.0])]
+    for L, turn_deg, sign in legs:
+        h += sign * math.radians(turn_deg)
+        P.append(P[-1] + L * R_PLAN * np.array([math.cos(h), math.sin(h)]))
+    P = np.array(P)
+    path, C = planned(P)
+    check_bound(path)
+    f = fidelity(P, C, path.length_m)
+    assert f.worst_waypoint.distance_m <= turnplan.PASS_M + 1.0
+    min_m = turnplan._FOLLOW_MIN_M
+    turnplan._FOLLOW_MIN_M = math.inf
+    try:
+        path_old, C_old = planned(P)
+    finally:
+        turnplan._FOLLOW_MIN_M = min_m
+    old = fidelity(P, C_old, path_old.length_m)
+    assert _follow_cost(f, path.length_m) <= _follow_cost(old, path_old.length_m) + 0.6
+
+
+def test_circuit_sharps_leg_after_its_jump_source_is_flown_along_its_line(monkeypatch):
+    # circuit-sharp's 12 -> 14 (390 m): a grouped turn from its hairpin at 11-12 onto the
+    # approach; without a pose on its line the search flew 7 % of it along the line
+    from pathlib import Path
+
+    from uavspline import read_mission, smooth_mission
+    from uavspline.flight.airframe import DEFAULT_AIRFRAME
+    from uavspline.mission.fidelity import mission_fidelity
+    from uavspline.mission.limits import Limits
+
+    m = read_mission(Path(__file__).resolve().parents[1] / "missions" / "circuit-sharp.waypoints")
+    limits = Limits(airspeed_m_s=22.0, navl1_period_s=15.0).with_airframe(DEFAULT_AIRFRAME)
+
+    def shares():
+        f = mission_fidelity(m, smooth_mission(m, limits).mission)
+        return {(g.from_seq, g.to_seq): g.share for g in f.legs}, f
+
+    now, f_now = shares()
+    monkeypatch.setattr(turnplan, "_FOLLOW_MIN_M", math.inf)
+    before, f_before = shares()
+    assert before[(12, 14)] < 0.2
+    assert now[(12, 14)] >= 0.9
+    assert f_now.length_ratio <= f_before.length_ratio + 0.01
+    assert f_now.excursion_m <= f_before.excursion_m + 1.0

@@ -34,7 +34,9 @@ grouped (racetracks, U-turns, lane ends)
     two corners turning the same way by about 180 degrees in all) are always grouped this way,
     so every lane is flown from its first to its last waypoint and the turns lie outside the
     area. A grouped turn's waypoints not flown through are passed within the pass distance less
-    :data:`PASS_FLIGHT_MARGIN_M`, like a tight corner's.
+    :data:`PASS_FLIGHT_MARGIN_M`, like a tight corner's. A long leg inside a grouped turn may be
+    joined on its line part of the way along it and flown along it to its end, where the length
+    that costs buys back at least as much of the leg (:func:`_search_group`).
 run ends
     A run that must end along a direction other than its last leg's (the first waypoint after
     a takeoff, a DO_JUMP's target: entered along the leg that follows) makes the turn onto that
@@ -248,6 +250,35 @@ _GROUP_LEAVE_STEPS = (0.0, 0.25, 0.5)
 _GROUP_REJOIN_STEPS = (0.25, 0.5, 1.0)
 #: Cost per turn radius of a drawn leg not flown along its line (left early, rejoined late).
 _LEG_LOST_COST = 1.0
+#: Legs inside a grouped turn at least this long (m) are searched for a pose on their line
+#: (the fidelity measure's long legs, :data:`uavspline.mission.fidelity.MIN_LEG_M`) ...
+_FOLLOW_MIN_M = 200.0
+#: ... at these fractions of the way along them.
+_LINE_FRACTIONS = (0.1, 0.2, 0.35, 0.5, 0.65)
+#: A piece of path follows a leg within this distance of its line (m) and this angle (deg).
+_FOLLOW_WITHIN_M = 10.0
+_FOLLOW_ANGLE_DEG = 20.0
+_FOLLOW_COS = math.cos(math.radians(_FOLLOW_ANGLE_DEG))
+#: Cost earned back per turn radius of a long leg flown along its line inside a grouped turn
+#: (as :data:`_LEG_LOST_COST`: a radius of extra length for a radius of leg followed).
+_FOLLOW_GAIN = 1.0
+
+
+def _followed_m(pts, a, u, ell) -> float:
+    """Length of the drawn leg from ``a`` along ``u`` (``ell`` long) that the sampled path
+    ``pts`` flies along its line: pieces within :data:`_FOLLOW_WITHIN_M` of it, headed within
+    :data:`_FOLLOW_ANGLE_DEG` of it either way, between its ends (the fidelity measure's
+    conditions, :mod:`uavspline.mission.fidelity`), counted by their length along it."""
+    if len(pts) < 2:
+        return 0.0
+    mid = 0.5 * (pts[1:] + pts[:-1]) - a
+    seg = np.diff(pts, axis=0)
+    along_seg = seg @ u
+    sl = np.hypot(seg[:, 0], seg[:, 1])
+    along = mid @ u
+    lat = np.abs(mid[:, 0] * u[1] - mid[:, 1] * u[0])
+    ok = (lat <= _FOLLOW_WITHIN_M) & (np.abs(along_seg) >= _FOLLOW_COS * sl) & (along >= 0.0) & (along <= ell)
+    return float(np.sum(np.abs(along_seg[ok])))
 
 
 def _search_group(pose, P, i, j, u, d_j, leads, rejoins, room_in, R, pm, lane):
@@ -255,24 +286,28 @@ def _search_group(pose, P, i, j, u, d_j, leads, rejoins, room_in, R, pm, lane):
     when ``i == 0``) through the waypoints ``P[i+1:j]`` onto the line through ``P[j]`` along
     ``d_j``, as a shortest-path search over poses: the incoming leg left up to
     :data:`_GROUP_LEAVE_STEPS` before ``P[i]``, each waypoint inside the group passed at any of
-    :data:`_GROUP_HEADINGS` headings (and along its legs and their bisector), the last leg
-    joined a lead-in before ``P[j]`` (``leads``) or rejoined after it (``rejoins``), every two
-    consecutive poses joined by their shortest Dubins path. Cost: the length in turn radii, plus
-    :data:`_EXCURSION_COST` per turn radius an edge leaves the drawn legs next to its two
-    waypoints beyond two,
-    plus :data:`_LEG_LOST_COST` per turn radius of drawn leg not flown along its line, less
-    :data:`_LEAD_BONUS` per turn radius of lead-in. A first or last waypoint not flown through
-    must still be passed within its pass distance ``pm``.
+    :data:`_GROUP_HEADINGS` headings (and along its legs and their bisector), on each long leg
+    (:data:`_FOLLOW_MIN_M`) optionally a pose on its line along it (:data:`_LINE_FRACTIONS` of
+    the way), the last leg joined a lead-in before ``P[j]`` (``leads``) or rejoined after it
+    (``rejoins``), every two consecutive poses joined by their shortest Dubins path. Cost: the
+    length in turn radii, plus :data:`_EXCURSION_COST` per turn radius an edge leaves the drawn
+    legs next to its two waypoints beyond two, plus :data:`_LEG_LOST_COST` per turn radius of
+    drawn leg not flown along its line (the incoming leg left early, the last rejoined late, and
+    each long leg inside the group), less :data:`_LEAD_BONUS` per turn radius of lead-in. A first
+    or last waypoint not flown through must still be passed within its pass distance ``pm``.
 
     The old construction (through ``P[i]``, each inner waypoint along its outgoing leg, the
     lead-ins) is among the candidates, so the search never does worse by its own cost.
 
     Returns ``(x_s, edges, end_point, end_heading, x_e)``: the distance before ``P[i]`` the
-    turn starts, the Dubins segments of each edge, the end pose and where it joins the line
-    (negative: a lead-in before ``P[j]``; positive: rejoined after it).
+    turn starts, each edge as ``(segments, end point, end heading, node)`` (``node`` the
+    waypoint it ends at, None for a pose on a leg's line), the end pose and where it joins the
+    line (negative: a lead-in before ``P[j]``; positive: rejoined after it).
     """
     from uavspline.geometry.turns import dubins_points, dubins_shortest
 
+    n = len(P)
+    ell = np.hypot(*np.diff(P, axis=0).T)
     h_end = _heading(d_j)
     starts = []  # (x_s, point, heading)
     if i == 0:
@@ -283,14 +318,26 @@ def _search_group(pose, P, i, j, u, d_j, leads, rejoins, room_in, R, pm, lane):
             x = f * R
             if x <= room_in + 1e-9:
                 starts.append((x, P[i] - x * u[i - 1], h_in))
-    inner = []
-    for m in range(i + 1, j):
+    # long legs inside the group (not a survey lane end's connector), and the most an edge on
+    # one can earn back (the whole leg followed): the slack of the length bound below
+    earn = {leg: _FOLLOW_GAIN * ell[leg] / R for leg in range(max(i - 1, 0), min(j, n - 1))
+            if _FOLLOW_GAIN > 0 and ell[leg] >= _FOLLOW_MIN_M and not lane}
+    # stations between the start and the end: (leg, node, poses); a pose on a long leg's line
+    # may be skipped (node None), a waypoint may not
+    stations = []
+    for m in range(i + 1, j + 1):
+        leg = m - 1
+        if leg in earn:
+            h = round(_heading(u[leg]), 12)
+            stations.append((leg, None, [(P[leg] + f * ell[leg] * u[leg], h) for f in _LINE_FRACTIONS]))
+        if m == j:
+            break
         hs = {round(_heading(u[m]), 12), round(_heading(u[m - 1]), 12)}
-        b = u[m] + u[m - 1]
-        if float(np.hypot(*b)) > 1e-6:
-            hs.add(round(_heading(b), 12))
+        bis = u[m] + u[m - 1]
+        if float(np.hypot(*bis)) > 1e-6:
+            hs.add(round(_heading(bis), 12))
         hs.update(round(-math.pi + 2.0 * math.pi * k / _GROUP_HEADINGS, 12) for k in range(_GROUP_HEADINGS))
-        inner.append([(P[m], h) for h in sorted(hs)])
+        stations.append((leg, m, [(P[m], h) for h in sorted(hs)]))
     ends = [(-li, np.asarray(P[j], float) - li * np.asarray(d_j, float)) for li in leads]
     ends += [(x, np.asarray(P[j], float) + x * np.asarray(d_j, float)) for x in rejoins]
     step = 0.1 * R
@@ -301,43 +348,47 @@ def _search_group(pose, P, i, j, u, d_j, leads, rejoins, room_in, R, pm, lane):
         """The edge's points pass waypoint ``m`` further than ``limit``."""
         return float(np.min(np.hypot(*(pts - P[m]).T))) > limit
 
-    def edge(a_pt, a_h, b_pt, b_h, m_a, bound=np.inf):
-        """The Dubins edge from a pose at node ``m_a`` to one at node ``m_a + 1``; its
-        excursion measured from the drawn legs next to those two nodes (a whole long group's
-        polyline would make the search quadratic in its size). None when there is none, or
-        when its length alone costs ``bound`` or more (it cannot beat the best found)."""
+    def edge(a_pt, a_h, b_pt, b_h, leg, bound=np.inf):
+        """The Dubins edge between two poses on or about drawn leg ``leg``; its excursion
+        measured from the drawn legs next to it (a whole long group's polyline would make the
+        search quadratic in its size), less what it flies of that leg along its line. None when
+        there is none, or when its length alone costs ``bound`` or more (it cannot beat the
+        best found)."""
         try:
             _, segs = dubins_shortest((a_pt[0], a_pt[1], a_h), (b_pt[0], b_pt[1], b_h), R)
         except InputError:
             return None
         length = sum(L for _, L in segs)
-        if length / R >= bound:
+        if length / R >= bound + earn.get(leg, 0.0):
             return None
         pts = dubins_points((a_pt[0], a_pt[1], a_h), segs, R, step)
-        exc = float(_polyline_distance(pts, P[max(m_a - 1, 0):min(m_a + 3, len(P))]).max())
-        return length / R + _EXCURSION_COST * max(0.0, exc / R - 2.0), segs, pts
+        exc = float(_polyline_distance(pts, P[max(leg - 1, 0):min(leg + 3, n)]).max())
+        cost = length / R + _EXCURSION_COST * max(0.0, exc / R - 2.0)
+        if leg in earn:
+            cost -= _FOLLOW_GAIN * _followed_m(pts, P[leg], u[leg], ell[leg]) / R
+        return cost, segs, pts
 
-    # layer by layer: best cost to each pose, with the edges taken
+    # station by station: best cost to each pose, with the edges taken
     layer = []
     for x_s, pt, h in starts:
         layer.append((_LEG_LOST_COST * x_s / R - x_s / R, pt, h, x_s, []))
-    for m_a, poses in enumerate(inner, start=i):
+    for leg, node, poses in stations:
         nxt = []
         layer.sort(key=lambda state: state[0])  # cheapest first: the bound prunes the rest
         for pt, h in poses:
             best = None
             for cost, a_pt, a_h, x_s, edges in layer:
-                e = edge(a_pt, a_h, pt, h, m_a, np.inf if best is None else best[0] - cost)
+                e = edge(a_pt, a_h, pt, h, leg, np.inf if best is None else best[0] - cost)
                 if e is None:
                     continue
                 if not edges and x_s > 0 and misses(e[2], i, pass_i):
                     continue
                 c = cost + e[0]
                 if best is None or c < best[0]:
-                    best = (c, pt, h, x_s, edges + [e[1]])
+                    best = (c, pt, h, x_s, edges + [(e[1], pt, h, node)])
             if best is not None:
                 nxt.append(best)
-        layer = nxt
+        layer = nxt + layer if node is None else nxt  # a line pose may be skipped
     best = None
     layer.sort(key=lambda state: state[0])
     for x_e, q in ends:
@@ -353,7 +404,7 @@ def _search_group(pose, P, i, j, u, d_j, leads, rejoins, room_in, R, pm, lane):
                 continue
             c = cost + e[0] + extra
             if best is None or c < best[0] - 1e-9:
-                best = (c, x_s, edges + [e[1]], q, h_end, x_e)
+                best = (c, x_s, edges + [(e[1], q, h_end, None)], q, h_end, x_e)
     if best is None:
         return None
     return best[1:]
@@ -684,11 +735,14 @@ def plan_run(points, k_max_1_m: float, *, start_tangent=None, end_tangent=None, 
                         ranges[i] = (s0, None)
                     else:
                         node_s[i] = b.s
-                for m, segs in enumerate(edges):
+                for segs, pt, h_pt, node in edges[:-1]:
                     b.dubins(segs, R)
-                    if i + 1 + m < j:  # through the inner waypoint exactly
-                        b.p = P[i + 1 + m].copy()
-                        node_s[i + 1 + m] = b.s
+                    # exactly at the pose (the arcs' rounding): an inner waypoint, or a leg's line
+                    b.p = np.asarray(pt, float).copy()
+                    b.h = h_pt
+                    if node is not None:
+                        node_s[node] = b.s
+                b.dubins(edges[-1][0], R)
                 b.p = np.asarray(q, float).copy()
                 b.h = h_q
                 if x_e > 0:
