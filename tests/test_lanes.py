@@ -522,6 +522,20 @@ def test_cli_lane_order_report_and_bad_choice(tmp_path, capsys):
     assert not (tmp_path / "x.waypoints").exists()
 
 
+def test_the_alternate_order_names_its_stride_in_english(tmp_path, capsys):
+    # CMAC-grid's lanes, 100 m apart at the default airframe's 107 m radius: every third lane
+    # per pass (the line said "every 3th")
+    from uavspline.cli import main
+
+    src = real_mission("CMAC-grid.waypoints")
+    if not src.exists():
+        pytest.skip(f"{src} absent")
+    assert main(["smooth", str(src), "-o", str(tmp_path / "out.waypoints"), "--airspeed", "22",
+                 "--navl1-period", "15", "--lane-order", "alternate"]) == 0
+    text = capsys.readouterr().out
+    assert "flown alternate (every 3rd lane per pass)" in text
+
+
 def test_process_flies_the_lane_order_on_the_vehicle(tmp_path, capsys):
     """``process --lane-order`` against the MAVSDK vehicle: the reordered, smoothed mission is what
     the vehicle holds, and the summary says which order was flown."""

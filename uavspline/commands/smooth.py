@@ -77,6 +77,12 @@ def add_lane_order_argument(parser) -> None:
                              "least length at the turn radius. Camera items move with their lanes")
 
 
+def _ordinal(n: int) -> str:
+    """3 -> '3rd', 4 -> '4th', 11 -> '11th', 22 -> '22nd'."""
+    suffix = "th" if 10 <= n % 100 <= 20 else {1: "st", 2: "nd", 3: "rd"}.get(n % 10, "th")
+    return f"{n}{suffix}"
+
+
 def lane_order_lines(report: dict) -> list[str]:
     """The printed lines about the lane order (none when the lanes were left as drawn unasked)."""
     lo = report.get("lane_order") or {}
@@ -89,7 +95,7 @@ def lane_order_lines(report: dict) -> list[str]:
         lens = ", ".join(f"{k} {v:.0f} m" for k, v in s["length_m"].items() if v is not None)
         out.append(f"lanes: {s['lanes']} ({s['source']}, seqs {s['lane_seqs'][0][0]}-{s['lane_seqs'][-1][1]}, "
                    f"{s['spacing_m']:.0f} m apart = {s['spacing_turn_radii']:.2f} turn radii); flown {s['order']}"
-                   + (f" (every {s['alternate_stride']}th lane per pass)" if s["order"] == "alternate"
+                   + (f" (every {_ordinal(s['alternate_stride'])} lane per pass)" if s["order"] == "alternate"
                       and s.get("alternate_stride", 2) > 2 else "")
                    + f"; length at the {lo['turn_radius_m']:.0f} m turn radius: {lens}"
                    + (f" ({s['note']})" if s.get("note") else ""))
