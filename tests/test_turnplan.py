@@ -460,3 +460,24 @@ def test_circuit_sharps_leg_after_its_jump_source_is_flown_along_its_line(monkey
     assert now[(12, 14)] >= 0.9
     assert f_now.length_ratio <= f_before.length_ratio + 0.01
     assert f_now.excursion_m <= f_before.excursion_m + 1.0
+
+
+@SETTINGS
+@given(st.floats(60.0, 175.0), st.sampled_from([-1.0, 1.0]), st.floats(0.0, 0.7), st.floats(4.0, 9.0))
+def test_the_searchs_followed_length_is_the_fidelity_measures(turn_deg, sign, f_join, L_r):
+    # a turn from a leg's start onto its line part of the way along it: what the search counts
+    # as flown along the line (turnplan._followed_m, on the edge's samples 0.1 R apart) agrees
+    # with fidelity.leg_shares (5 m bins, the path split 2.5 m) within two bins and 5 %
+    from uavspline.geometry.turns import dubins_points, dubins_shortest
+    from uavspline.mission.fidelity import BIN_M, leg_shares
+
+    L = L_r * R_PLAN
+    a, u = np.array([0.0, 0.0]), np.array([1.0, 0.0])
+    h0 = sign * math.radians(turn_deg)
+    q = a + f_join * L * u
+    _, segs = dubins_shortest((a[0], a[1], h0), (q[0], q[1], 0.0), R_PLAN)
+    pts = np.vstack([dubins_points((a[0], a[1], h0), segs, R_PLAN, 0.1 * R_PLAN), a + L * u])
+    got = turnplan._followed_m(pts, a, u, L)
+    _, bins, followed = leg_shares(pts, np.array([a, a + L * u]))
+    want = float(followed[0]) * BIN_M
+    assert abs(got - want) <= 2 * BIN_M + 0.05 * L, (got, want, bins)
