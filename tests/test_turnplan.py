@@ -410,30 +410,70 @@ def _follow_cost(f, length_m):
 
 
 @SETTINGS
-@given(st.lists(st.tuples(st.sampled_from([0.7, 1.2, 5.0, 7.0]), st.floats(60.0, 175.0), st.sampled_from([-1.0, 1.0])),
-                min_size=3, max_size=5))
-def test_long_legs_inside_grouped_turns_never_cost_more_with_the_line_poses(legs):
+@given(st.lists(st.tuples(st.sampled_from([0.7, 1.2, 4.2, 5.0, 7.0]), st.floats(60.0, 175.0),
+                          st.sampled_from([-1.0, 1.0])), min_size=2, max_size=5),
+       st.one_of(st.none(), st.floats(-math.pi, math.pi)))
+def test_long_legs_inside_grouped_turns_never_cost_more_with_the_line_poses(legs, end_deg):
     # chains of short legs (shorter than a turn: grouped) and long ones (searched for a pose on
-    # their line): the paths without line poses are among the search's candidates, so by the
-    # cost it minimises the plan is never worse than without them
+    # their line), the run ending along its last leg or along another direction (a jump target
+    # or the first leg after a takeoff: the end turn groups the legs before it); the plan with
+    # the legs' poses is kept only where, measured as the fidelity measure measures it, it costs
+    # no more than the search without them
     h = 0.0
     P = [np.array([0.0, 0.0]), np.array([6.0 * R_PLAN, 0.0])]
     for L, turn_deg, sign in legs:
         h += sign * math.radians(turn_deg)
         P.append(P[-1] + L * R_PLAN * np.array([math.cos(h), math.sin(h)]))
     P = np.array(P)
-    path, C = planned(P)
+    kw = {} if end_deg is None else {"end_tangent": np.array([math.cos(end_deg), math.sin(end_deg)])}
+    path, C = planned(P, **kw)
     check_bound(path)
     f = fidelity(P, C, path.length_m)
     assert f.worst_waypoint.distance_m <= turnplan.PASS_M + 1.0
     min_m = turnplan._FOLLOW_MIN_M
     turnplan._FOLLOW_MIN_M = math.inf
     try:
-        path_old, C_old = planned(P)
+        path_old, C_old = planned(P, **kw)
     finally:
         turnplan._FOLLOW_MIN_M = min_m
     old = fidelity(P, C_old, path_old.length_m)
     assert _follow_cost(f, path.length_m) <= _follow_cost(old, path_old.length_m) + 0.6
+
+
+def test_a_loop_that_the_measure_would_not_count_is_not_flown(monkeypatch):
+    # a run ending along a jump target's direction: the search, summing each edge's pieces
+    # along the 305 m leg, credited itself three radii of leg for a loop (671 -> 797 m) that
+    # the measure counts as one and a half; counted bin by bin the plan without it is kept
+    P = np.array([[0.0, 0.0], [305.292, 0.0], [335.4461897437274, 27.34356802356419],
+                  [143.8611570192547, -41.35011450956779]])
+    end = np.array([-0.9800501276387035, -0.1987504649437606])
+    path, C = planned(P, end_tangent=end)
+    f = fidelity(P, C, path.length_m)
+    monkeypatch.setattr(turnplan, "_FOLLOW_MIN_M", math.inf)
+    path_old, C_old = planned(P, end_tangent=end)
+    old = fidelity(P, C_old, path_old.length_m)
+    assert path.length_m <= path_old.length_m + 1.0
+    assert _follow_cost(f, path.length_m) <= _follow_cost(old, path_old.length_m) + 0.6
+
+
+def test_a_grouped_waypoint_is_placed_where_its_own_edge_passes_it():
+    # group 2..4 ending along a jump target's direction: leg 3 (400 m), flown along its line,
+    # passes P[2] 2.7 m off after P[3]; P[2]'s closest point was looked for over the whole
+    # group, landed after P[3]'s, and the ordering dragged P[3]'s onto it (49.5 m from P[3])
+    R = 107.1
+    P = np.array([[0.0, 0.0], [600.0, 0.0], [425.12577010845484, -677.8045468421107],
+                  [448.4077804572652, -722.0532529714189], [243.48479705342783, -378.53240808297465]])
+    end = np.array([-0.06903537519949149, -0.9976142124945221])
+    plan = turnplan.plan_run(P, 1.0 / R, radius_m=R, end_tangent=end)
+    d = np.hypot(*(plan.at(plan.node_s_m) - P).T)
+    assert d.max() <= turnplan.PASS_M, d
+    # and the altitude drawn at P[3] is flown where the path passes P[3]
+    alt = np.array([100.0, 100.0, 100.0, 140.0, 140.0])
+    path = build_run_path(np.column_stack([P, alt]), PEAK_FACTOR / R, 0.01, turns="fidelity", end_tangent=end)
+    S = path.samples
+    k = int(np.argmin(np.hypot(S.east_m - P[3, 0], S.north_m - P[3, 1])))
+    assert abs(S.s_m[k] - path.s_vertex_m[3]) <= 20.0
+    assert abs(S.alt_m[k] - 140.0) <= 1.0
 
 
 def test_circuit_sharps_leg_after_its_jump_source_is_flown_along_its_line(monkeypatch):

@@ -278,10 +278,55 @@ def _followed_m(pts, a, u, ell) -> float:
     along = mid @ u
     lat = np.abs(mid[:, 0] * u[1] - mid[:, 1] * u[0])
     ok = (lat <= _FOLLOW_WITHIN_M) & (np.abs(along_seg) >= _FOLLOW_COS * sl) & (along >= 0.0) & (along <= ell)
-    return float(np.sum(np.abs(along_seg[ok])))
+    # at most the leg (pieces whose midpoints lie on it may reach past its ends)
+    return min(float(np.sum(np.abs(along_seg[ok]))), float(ell))
 
 
-def _search_group(pose, P, i, j, u, d_j, leads, rejoins, room_in, R, pm, lane):
+def _union_followed_m(pts, a, u, ell, bin_m: float = 5.0, step_m: float = 2.5) -> float:
+    """Length of the leg from ``a`` along ``u`` (``ell`` long) that the whole sampled path ``pts``
+    follows along its line, counted as the fidelity measure counts it: 5 m bins, each counted
+    once however many pieces of the path lie in it (:func:`_followed_m` sums each edge's own
+    pieces, which may overlap another part of the path)."""
+    if len(pts) < 2:
+        return 0.0
+    seg = np.diff(pts, axis=0)
+    sl = np.hypot(seg[:, 0], seg[:, 1])
+    k = np.maximum(1, np.ceil(sl / step_m)).astype(int)
+    idx = np.repeat(np.arange(len(seg)), k)
+    frac = (np.arange(idx.size) - np.repeat(np.cumsum(k) - k, k) + 0.5) / np.repeat(k, k)
+    mid = pts[idx] + frac[:, None] * seg[idx] - a
+    along = mid @ u
+    lat = np.abs(mid[:, 0] * u[1] - mid[:, 1] * u[0])
+    ok = (lat <= _FOLLOW_WITHIN_M) & (np.abs(seg[idx] @ u) >= _FOLLOW_COS * sl[idx]) & (along >= 0.0) & (along < ell)
+    n_bins = int(math.ceil(ell / bin_m - 1e-9))
+    got = np.unique(np.minimum((along[ok] / bin_m).astype(int), n_bins - 1)).size
+    return min(got * bin_m, float(ell))
+
+
+def _group_points(p0, h0, P, i, u, found, R, after_m, d_j):
+    """Samples of a grouped turn found by :func:`_search_group` and the straights on either
+    side: the incoming leg from the builder's pose ``(p0, h0)`` to where the turn leaves it,
+    every edge, and on along the line it joins (to ``P[j]`` and ``after_m`` beyond along
+    ``d_j``)."""
+    from uavspline.geometry.turns import dubins_points
+
+    x_s, edges, q, h_q, x_e, _ = found
+    p, h = np.asarray(p0, float), float(h0)
+    parts = [p[None, :]]
+    if i > 0:
+        p = P[i] - x_s * u[i - 1]
+        h = _heading(u[i - 1])
+        parts.append(p[None, :])
+    for segs, pt, h_pt, _node in edges:
+        parts.append(dubins_points((p[0], p[1], h), segs, R, 0.05 * R))
+        p, h = np.asarray(pt, float), float(h_pt)
+    d = np.asarray(d_j, float)
+    end = np.asarray(q, float) + max(-x_e, 0.0) * d + max(after_m - max(x_e, 0.0), 0.0) * d
+    parts.append(end[None, :])
+    return np.vstack(parts)
+
+
+def _search_group(pose, P, i, j, u, d_j, leads, rejoins, room_in, R, pm, lane, follow=True):
     """The grouped turn from ``pose`` (on the incoming leg before ``P[i]``, or the run start
     when ``i == 0``) through the waypoints ``P[i+1:j]`` onto the line through ``P[j]`` along
     ``d_j``, as a shortest-path search over poses: the incoming leg left up to
@@ -299,10 +344,14 @@ def _search_group(pose, P, i, j, u, d_j, leads, rejoins, room_in, R, pm, lane):
     The old construction (through ``P[i]``, each inner waypoint along its outgoing leg, the
     lead-ins) is among the candidates, so the search never does worse by its own cost.
 
-    Returns ``(x_s, edges, end_point, end_heading, x_e)``: the distance before ``P[i]`` the
-    turn starts, each edge as ``(segments, end point, end heading, node)`` (``node`` the
-    waypoint it ends at, None for a pose on a leg's line), the end pose and where it joins the
-    line (negative: a lead-in before ``P[j]``; positive: rejoined after it).
+    ``follow=False``: no poses on the legs' lines and nothing earned back (the search before
+    them, which :func:`plan_run` compares the result with).
+
+    Returns ``(x_s, edges, end_point, end_heading, x_e, base_cost)``: the distance before
+    ``P[i]`` the turn starts, each edge as ``(segments, end point, end heading, node)`` (``node``
+    the waypoint it ends at, None for a pose on a leg's line), the end pose, where it joins the
+    line (negative: a lead-in before ``P[j]``; positive: rejoined after it), and the cost without
+    what the edges earned back for the legs they follow.
     """
     from uavspline.geometry.turns import dubins_points, dubins_shortest
 
@@ -320,8 +369,8 @@ def _search_group(pose, P, i, j, u, d_j, leads, rejoins, room_in, R, pm, lane):
                 starts.append((x, P[i] - x * u[i - 1], h_in))
     # long legs inside the group (not a survey lane end's connector), and the most an edge on
     # one can earn back (the whole leg followed): the slack of the length bound below
-    earn = {leg: _FOLLOW_GAIN * ell[leg] / R for leg in range(max(i - 1, 0), min(j, n - 1))
-            if _FOLLOW_GAIN > 0 and ell[leg] >= _FOLLOW_MIN_M and not lane}
+    earn = {leg: _FOLLOW_GAIN * ell[leg] / R for leg in range(i, j)
+            if follow and _FOLLOW_GAIN > 0 and ell[leg] >= _FOLLOW_MIN_M and not lane}
     # stations between the start and the end: (leg, node, poses); a pose on a long leg's line
     # may be skipped (node None), a waypoint may not
     stations = []
@@ -364,20 +413,19 @@ def _search_group(pose, P, i, j, u, d_j, leads, rejoins, room_in, R, pm, lane):
         pts = dubins_points((a_pt[0], a_pt[1], a_h), segs, R, step)
         exc = float(_polyline_distance(pts, P[max(leg - 1, 0):min(leg + 3, n)]).max())
         cost = length / R + _EXCURSION_COST * max(0.0, exc / R - 2.0)
-        if leg in earn:
-            cost -= _FOLLOW_GAIN * _followed_m(pts, P[leg], u[leg], ell[leg]) / R
-        return cost, segs, pts
+        earned = _FOLLOW_GAIN * _followed_m(pts, P[leg], u[leg], ell[leg]) / R if leg in earn else 0.0
+        return cost - earned, segs, pts, earned
 
     # station by station: best cost to each pose, with the edges taken
-    layer = []
+    layer = []  # (cost, pose point, pose heading, x_s, edges, earned)
     for x_s, pt, h in starts:
-        layer.append((_LEG_LOST_COST * x_s / R - x_s / R, pt, h, x_s, []))
+        layer.append((_LEG_LOST_COST * x_s / R - x_s / R, pt, h, x_s, [], 0.0))
     for leg, node, poses in stations:
         nxt = []
         layer.sort(key=lambda state: state[0])  # cheapest first: the bound prunes the rest
         for pt, h in poses:
             best = None
-            for cost, a_pt, a_h, x_s, edges in layer:
+            for cost, a_pt, a_h, x_s, edges, earned in layer:
                 e = edge(a_pt, a_h, pt, h, leg, np.inf if best is None else best[0] - cost)
                 if e is None:
                     continue
@@ -385,7 +433,7 @@ def _search_group(pose, P, i, j, u, d_j, leads, rejoins, room_in, R, pm, lane):
                     continue
                 c = cost + e[0]
                 if best is None or c < best[0]:
-                    best = (c, pt, h, x_s, edges + [(e[1], pt, h, node)])
+                    best = (c, pt, h, x_s, edges + [(e[1], pt, h, node)], earned + e[3])
             if best is not None:
                 nxt.append(best)
         layer = nxt + layer if node is None else nxt  # a line pose may be skipped
@@ -393,7 +441,7 @@ def _search_group(pose, P, i, j, u, d_j, leads, rejoins, room_in, R, pm, lane):
     layer.sort(key=lambda state: state[0])
     for x_e, q in ends:
         extra = -x_e / R + _LEG_LOST_COST * max(x_e, 0.0) / R - _LEAD_BONUS * max(-x_e, 0.0) / R
-        for cost, a_pt, a_h, x_s, edges in layer:
+        for cost, a_pt, a_h, x_s, edges, earned in layer:
             e = edge(a_pt, a_h, q, h_end, j - 1, np.inf if best is None else best[0] - cost - extra + 1e-9)
             if e is None:
                 continue
@@ -404,7 +452,7 @@ def _search_group(pose, P, i, j, u, d_j, leads, rejoins, room_in, R, pm, lane):
                 continue
             c = cost + e[0] + extra
             if best is None or c < best[0] - 1e-9:
-                best = (c, x_s, edges + [(e[1], q, h_end, None)], q, h_end, x_e)
+                best = (c, x_s, edges + [(e[1], q, h_end, None)], q, h_end, x_e, c + earned + e[3])
     if best is None:
         return None
     return best[1:]
@@ -725,33 +773,60 @@ def plan_run(points, k_max_1_m: float, *, start_tangent=None, end_tangent=None, 
             rejoins = [f * R for f in _GROUP_REJOIN_STEPS if f * R <= after - 1e-6]
         if GROUP_SEARCH and j - i - 1 <= GROUP_SEARCH_MAX_INNER:
             room_in = float(np.dot(P[i] - b.p, u[i - 1])) if i > 0 else 0.0
-            found = _search_group((b.p.copy(), b.h), P, i, j, u, d_j, leads, rejoins, max(room_in, 0.0), R,
-                                  pm_flown, lane=i in lane_set or (i - 1) in lane_set)
+            args = ((b.p.copy(), b.h), P, i, j, u, d_j, leads, rejoins, max(room_in, 0.0), R, pm_flown)
+            lane_group = i in lane_set or (i - 1) in lane_set
+            found = _search_group(*args, lane=lane_group)
+            long_legs = [m for m in range(i, j) if ell[m] >= _FOLLOW_MIN_M] if not lane_group else []
+            if found is not None and long_legs and _FOLLOW_GAIN > 0:
+                # each edge earns its own pieces along a leg; the measure counts each 5 m of the
+                # leg once, whatever else of the path (the straights on either side included)
+                # runs there: the plan is kept only where, counted that way, it still costs no
+                # more than the search without the legs' poses
+                plain = _search_group(*args, lane=lane_group, follow=False)
+                if plain is not None:
+                    after = ell[j] - (need_in[j + 1] if j + 1 < n - 1 else end_straight) if j < n - 1 else 0.0
+
+                    def counted(cand):
+                        pts = _group_points(b.p, b.h, P, i, u, cand, R, after, d_j)
+                        return cand[5] - _FOLLOW_GAIN * sum(
+                            _union_followed_m(pts, P[m], u[m], ell[m]) for m in long_legs) / R
+
+                    if counted(plain) <= counted(found):
+                        found = plain
             if found is not None:
-                x_s, edges, q, h_q, x_e = found
+                x_s, edges, q, h_q, x_e, _ = found
                 if i > 0:
                     b.straight_to(P[i] - x_s * u[i - 1])
                     if x_s > 0:
                         ranges[i] = (s0, None)
                     else:
                         node_s[i] = b.s
+                s_first = None  # where the first edge ends
                 for segs, pt, h_pt, node in edges[:-1]:
                     b.dubins(segs, R)
                     # exactly at the pose (the arcs' rounding): an inner waypoint, or a leg's line
                     b.p = np.asarray(pt, float).copy()
                     b.h = h_pt
+                    if s_first is None:
+                        s_first = b.s
                     if node is not None:
                         node_s[node] = b.s
+                s_last = b.s  # where the last edge starts
                 b.dubins(edges[-1][0], R)
+                if s_first is None:
+                    s_first = b.s
                 b.p = np.asarray(q, float).copy()
                 b.h = h_q
+                # a first or last waypoint not flown through is passed by the first or last
+                # edge (the search checks it): its closest point is looked for there only, not
+                # on a later leg flown along its line that happens to pass it closer
                 if x_e > 0:
-                    ranges[j] = (s0, b.s)
+                    ranges[j] = (s_last, b.s)
                 else:
                     b.straight_to(P[j])
                     node_s[j] = b.s
                 if i in ranges and ranges[i][1] is None:
-                    ranges[i] = (s0, b.s)
+                    ranges[i] = (s0, s_first)
                 return j
         if i > 0:
             b.straight_to(P[i])
