@@ -50,3 +50,19 @@ def test_waypoints_carrying_do_items_keep_the_lead():
     out = pipeline.entry_leads(s, acc, path, LEAD, np.array([i, -1]))
     assert out[i] == LEAD
     assert out[i - 1] < LEAD
+
+
+def test_a_turns_exit_waypoints_keep_their_longer_lead_after_the_pass_point():
+    # exit_leads completes a turn's last waypoints further ahead so the roll-out starts in time;
+    # the span after a pass point leaves those alone (before it, the shorter lead still wins)
+    path = _path(120.0)
+    s = np.linspace(5.0, float(path.length_m) - 5.0, 200)
+    exit_acc = 1.06 * LEAD
+    acc = np.full(s.size, exit_acc)
+    out = pipeline.entry_leads(s, acc, path, LEAD, np.full(2, -1))
+    short = float(round(pipeline.ENTRY_LEAD_FRACTION * LEAD))
+    sv = np.asarray(path.s_vertex_m)[1:-1]
+    for i, si in enumerate(s):
+        before = any(sp - pipeline.ENTRY_LEAD_SPAN_LEADS * LEAD <= si <= sp for sp in sv)
+        assert out[i] == (short if before else exit_acc), (i, si)
+    assert any(sp < si <= sp + pipeline.ENTRY_LEAD_AFTER_LEADS * LEAD for si in s for sp in sv)

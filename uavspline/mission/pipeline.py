@@ -288,7 +288,8 @@ def entry_leads(s_m: np.ndarray, acc: np.ndarray, path, lead_m: float, attach: n
     it cuts inside and passes the waypoint 3-12 m further than planned (SITL). The dense
     waypoints from :data:`ENTRY_LEAD_SPAN_LEADS` leads before that point to
     :data:`ENTRY_LEAD_AFTER_LEADS` after it complete :data:`ENTRY_LEAD_FRACTION` of a lead early
-    instead. Waypoints that carry DO items keep the lead. Only where the path is curved at the
+    instead (after it, not a turn's exit waypoints that ``acc`` completes beyond the lead).
+    Waypoints that carry DO items keep the lead. Only where the path is curved at the
     waypoint's closest point.
     """
     out = np.array(acc, dtype=float, copy=True)
@@ -304,15 +305,24 @@ def entry_leads(s_m: np.ndarray, acc: np.ndarray, path, lead_m: float, attach: n
     keep = np.zeros(s_m.size, bool)
     a = np.asarray(attach, dtype=np.int64)
     keep[a[(a >= 0) & (a < s_m.size)]] = True
-    # every dense waypoint in [s_pass - span, s_pass] of some pass point: a difference array over
-    # the index ranges (s_m is increasing), not a scan per pass point (10,000 of them on a long run)
+    # every dense waypoint in [s_pass - span, s_pass + after] of some pass point: a difference
+    # array over the index ranges (s_m is increasing), not a scan per pass point (10,000 of them
+    # on a long run)
     sp = sv[curved]
-    lo = np.searchsorted(s_m, sp - ENTRY_LEAD_SPAN_LEADS * lead_m, side="left")
-    hi = np.searchsorted(s_m, sp + ENTRY_LEAD_AFTER_LEADS * lead_m, side="right")
-    marks = np.zeros(s_m.size + 1, dtype=np.int64)
-    np.add.at(marks, lo, 1)
-    np.add.at(marks, hi, -1)
-    pick = (np.cumsum(marks[:-1]) > 0) & ~keep
+
+    def within(lo_m, hi_m):
+        lo = np.searchsorted(s_m, sp + lo_m, side="left")
+        hi = np.searchsorted(s_m, sp + hi_m, side="right")
+        marks = np.zeros(s_m.size + 1, dtype=np.int64)
+        np.add.at(marks, lo, 1)
+        np.add.at(marks, hi, -1)
+        return np.cumsum(marks[:-1]) > 0
+
+    pick = within(-ENTRY_LEAD_SPAN_LEADS * lead_m, 0.0)
+    # after the pass point, not the turn's exit waypoints (exit_leads: completed further ahead
+    # so the roll-out starts in time)
+    pick |= within(0.0, ENTRY_LEAD_AFTER_LEADS * lead_m) & (out <= lead_m)
+    pick &= ~keep
     out[pick] = np.minimum(out[pick], short)
     return out
 
@@ -321,11 +331,13 @@ def entry_leads(s_m: np.ndarray, acc: np.ndarray, path, lead_m: float, attach: n
 #: this fraction of a lead early (:func:`entry_leads`; 1.0: off).
 ENTRY_LEAD_SPAN_LEADS = 1.0
 ENTRY_LEAD_FRACTION = 0.7
-#: ... and on after it over this many leads: a tight turn passes its waypoint at the start of its
-#: first arc, and the arc's next waypoints, completed a whole lead early, had ArduPlane turning
-#: while still on the straight before it (SITL, CMAC-grid seq 10: planned 8 m, passed 16.4 m,
-#: the only waypoint of the flown missions beyond 15 m; the dense waypoint before the turn lay
-#: 95 m up the straight, so it was the only one shortened).
+#: ... and on after it over this many leads (but not on a turn's exit waypoints): a tight turn
+#: passes its waypoint at the start of its first arc, and the arc's next waypoints, completed a
+#: whole lead early, had ArduPlane turning while still on the straight before it (SITL,
+#: CMAC-grid seq 10: planned 8 m, passed 16.4 m, the only waypoint of the flown missions beyond
+#: 15 m; the dense waypoint before the turn lay 95 m up the straight, so it was the only one
+#: shortened). Shortening the exit waypoints too started climb-steps' roll-outs late (roll 29.4
+#: -> 32.2 deg).
 ENTRY_LEAD_AFTER_LEADS = 0.5
 #: ... where the path's curvature at the waypoint's closest point exceeds this (a radius under 10 km).
 ENTRY_LEAD_MIN_K_1_M = 1e-4
