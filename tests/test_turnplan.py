@@ -521,3 +521,21 @@ def test_the_searchs_followed_length_is_the_fidelity_measures(turn_deg, sign, f_
     _, bins, followed = leg_shares(pts, np.array([a, a + L * u]))
     want = float(followed[0]) * BIN_M
     assert abs(got - want) <= 2 * BIN_M + 0.05 * L, (got, want, bins)
+
+
+@pytest.mark.parametrize("width_r, was_far", [(0.44, True), (0.8, True), (1.2, False)])
+def test_a_u_turn_rolls_out_close_to_its_second_corner(width_r, was_far, monkeypatch):
+    # ArduPlane overshoots a U-turn's roll-out by about 9 m (SITL, survey-short-lanes' lane
+    # starts: planned 5-6 m, flown 14-15 m), so the racetrack passes its second corner within
+    # the pass distance less RACETRACK_EXIT_MARGIN_M; its first keeps the corners' margin
+    L, W = 8.0 * R_PLAN, width_r * R_PLAN
+    P = np.array([[-L, 0.0], [0.0, 0.0], [0.0, W], [-L, W]])
+    path, C = planned(P)
+    check_bound(path)
+    miss = [float(np.min(np.hypot(*(C - P[k]).T))) for k in (1, 2)]
+    assert miss[1] <= turnplan.PASS_M - turnplan.RACETRACK_EXIT_MARGIN_M + 0.5, miss
+    assert miss[0] <= FLOWN_PASS_PLAN_M, miss
+    # without the exit's own bound the narrow ones rolled out as far as the first corner's margin
+    monkeypatch.setattr(turnplan, "_RACETRACK_EXIT_COST", 0.0)
+    _, C_old = planned(P)
+    assert (float(np.min(np.hypot(*(C_old - P[2]).T))) > miss[1] + 1.0) == was_far

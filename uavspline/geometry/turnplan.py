@@ -67,6 +67,15 @@ PASS_FLIGHT_MARGIN_M = 7.0
 #: ... or this much, where the turn planned with the full margin would take more than half of
 #: a leg next to it (the tighter plan would then crowd its neighbours into a grouped turn).
 PASS_FLIGHT_MARGIN_MIN_M = 3.5
+#: A circuit's U-turn (a racetrack) passes its second corner, where it rolls out onto the next
+#: leg, this much inside the pass distance (m): ArduPlane overshoots the roll-out. SITL,
+#: survey-short-lanes (lanes 48 m apart, every lane start such a corner): planned 5-6 m with the
+#: corners' margin, flown 14.0-15.0 m, 9 m further; its lane ends, where the turn starts, 3 m.
+RACETRACK_EXIT_MARGIN_M = 12.0
+#: ... a soft bound: a racetrack passing it further costs this per turn radius beyond (its key
+#: weighs the excursion 1 and the length 0.25 per radius), so a circuit whose closer roll-out
+#: would need a longer, different U-turn (flaps: x1.75 -> x1.98) keeps its own.
+_RACETRACK_EXIT_COST = 10.0
 #: The climb-out is an estimate (the takeoff altitude at the sustained climb angle,
 #: asin(climb rate / V)); ArduPlane climbs out at full throttle, steeper: in SITL it reached the
 #: takeoff altitude after 0.5-0.6 of that distance (21-23 deg, not 13.1). The first corner keeps
@@ -262,6 +271,9 @@ _FOLLOW_COS = math.cos(math.radians(_FOLLOW_ANGLE_DEG))
 #: Cost earned back per turn radius of a long leg flown along its line inside a grouped turn
 #: (as :data:`_LEG_LOST_COST`: a radius of extra length for a radius of leg followed).
 _FOLLOW_GAIN = 1.0
+#: ... and a plan with poses on the legs' lines is kept only where, counted bin by bin, it
+#: costs this much less (turn radii) than the search without them.
+_FOLLOW_CLEAR_GAIN = 0.5
 
 
 def _followed_m(pts, a, u, ell) -> float:
@@ -463,31 +475,36 @@ def _search_group(pose, P, i, j, u, d_j, leads, rejoins, room_in, R, pm, lane, f
 _RACETRACK_STEPS = tuple(0.125 * i for i in range(0, 17))
 
 
-def _racetrack(pose_p, A, B, u_in, u_out, R, pass_m, room_in, room_out, drawn):
+def _racetrack(pose_p, A, B, u_in, u_out, R, pass_m, room_in, room_out, drawn, pass_b_m=None):
     """A circuit's U-turn around its corners A, B: leave the incoming leg ``x_s`` before A,
-    the shortest Dubins path to the outgoing leg ``x_e`` after B (the same, or as close as the
-    legs allow), passing A and B within ``pass_m``. Of the candidates, the one that leaves the
-    ``drawn`` legs least (then the shortest); returns ``(x_s, segments, x_e)``, or None when no
+    the shortest Dubins path to the outgoing leg ``x_e`` after B (at most as far as ``x_s``, or
+    as close as the legs allow), passing A and B within ``pass_m``. Of the candidates, the one
+    that leaves the ``drawn`` legs least, then the shortest, then the one passing B within
+    ``pass_b_m`` (:data:`_RACETRACK_EXIT_COST`); returns ``(x_s, segments, x_e)``, or None when no
     candidate passes both corners close enough."""
     from uavspline.geometry.turns import dubins_points, dubins_shortest
 
+    pass_b = pass_m if pass_b_m is None else min(pass_b_m, pass_m)
     best = None
     h_in, h_out = _heading(u_in), _heading(u_out)
-    for x in _RACETRACK_STEPS:
+    # rejoining the outgoing leg no later than the incoming one is left: the exit corner passed
+    # closer (ArduPlane overshoots a U-turn's roll-out, see RACETRACK_EXIT_MARGIN_M)
+    steps = [(x, y) for k, x in enumerate(_RACETRACK_STEPS) for y in _RACETRACK_STEPS[:k + 1]]
+    for x, y in steps:
         x_s = min(x * R, room_in)
-        x_e = min(x * R, room_out)
+        x_e = min(y * R, room_out)
         if x_e < 0:
             continue
         p = A - x_s * u_in
         q = B + x_e * u_out
         _, segs = dubins_shortest((p[0], p[1], h_in), (q[0], q[1], h_out), R)
         pts = dubins_points((p[0], p[1], h_in), segs, R, 0.05 * R)
-        miss = max(float(np.min(np.hypot(*(pts - A).T))), float(np.min(np.hypot(*(pts - B).T))))
-        if miss > pass_m:
+        miss_b = float(np.min(np.hypot(*(pts - B).T)))
+        if float(np.min(np.hypot(*(pts - A).T))) > pass_m or miss_b > pass_m:
             continue
         exc = float(_polyline_distance(pts, drawn).max())
         length = sum(s for _, s in segs) - x_s - x_e
-        key = (max(exc, 0.0) / R + 0.25 * length / R)
+        key = max(exc, 0.0) / R + 0.25 * length / R + _RACETRACK_EXIT_COST * max(0.0, miss_b - pass_b) / R
         if best is None or key < best[0]:
             best = (key, (x_s, segs, x_e))
     return None if best is None else best[1]
@@ -751,7 +768,7 @@ def plan_run(points, k_max_1_m: float, *, start_tangent=None, end_tangent=None, 
             here = float(np.dot(b.p - P[i - 1], u[i - 1]))
             rt = _racetrack(b.p, P[i], P[j], u[i - 1], u[j], R, min(pm_flown[i], pm_flown[j]),
                             max(0.0, ell[i - 1] - here), ell[j] - (need_in[j + 1] if j + 1 < n - 1 else end_straight),
-                            P[i - 1:j + 2])
+                            P[i - 1:j + 2], pass_b_m=max(pm[j] - inside_m - RACETRACK_EXIT_MARGIN_M, 0.0))
             if rt is not None:
                 x_s, segs, x_e = rt
                 b.straight_to(P[i] - x_s * u[i - 1])
@@ -776,12 +793,16 @@ def plan_run(points, k_max_1_m: float, *, start_tangent=None, end_tangent=None, 
             args = ((b.p.copy(), b.h), P, i, j, u, d_j, leads, rejoins, max(room_in, 0.0), R, pm_flown)
             lane_group = i in lane_set or (i - 1) in lane_set
             found = _search_group(*args, lane=lane_group)
-            long_legs = [m for m in range(i, j) if ell[m] >= _FOLLOW_MIN_M] if not lane_group else []
-            if found is not None and long_legs and _FOLLOW_GAIN > 0:
+            if found is not None and not lane_group and _FOLLOW_GAIN > 0 \
+                    and any(ell[m] >= _FOLLOW_MIN_M for m in range(i, j)):
                 # each edge earns its own pieces along a leg; the measure counts each 5 m of the
                 # leg once, whatever else of the path (the straights on either side included)
                 # runs there: the plan is kept only where, counted that way, it still costs no
-                # more than the search without the legs' poses
+                # more than the search without the legs' poses, by a clear margin (the curve laid
+                # on the plan follows a leg a few bins more or less than the plan). Counted on the
+                # legs either side too: where the turn leaves the leg before it and rejoins the one
+                # after it
+                long_legs = [m for m in range(max(i - 1, 0), min(j + 1, n - 1)) if ell[m] >= _FOLLOW_MIN_M]
                 plain = _search_group(*args, lane=lane_group, follow=False)
                 if plain is not None:
                     after = ell[j] - (need_in[j + 1] if j + 1 < n - 1 else end_straight) if j < n - 1 else 0.0
@@ -791,7 +812,7 @@ def plan_run(points, k_max_1_m: float, *, start_tangent=None, end_tangent=None, 
                         return cand[5] - _FOLLOW_GAIN * sum(
                             _union_followed_m(pts, P[m], u[m], ell[m]) for m in long_legs) / R
 
-                    if counted(plain) <= counted(found):
+                    if counted(found) > counted(plain) - _FOLLOW_CLEAR_GAIN:
                         found = plain
             if found is not None:
                 x_s, edges, q, h_q, x_e, _ = found
