@@ -60,19 +60,19 @@ IDEAL_P95_MAX_M = 5.0
 
 #: Measured with the fidelity turns (the default), the guidance lead of one L1 distance, the
 #: tight and searched turns (grouped ones with the flight margin), forever DO_JUMP connectors:
-#: flown by the SITL-fitted model at p95 8.5-11.0 m from the mission held (against 10) and
-#: 7.9-11.7 m from the planned path (against 7; on a steady turn at the planning radius the
+#: flown by the SITL-fitted model at p95 8.5-10.9 m from the mission held (against 10) and
+#: 7.9-12.0 m from the planned path (against 7; on a steady turn at the planning radius the
 #: model's floor is 7.1 m, benchmarks/bench_tracking_floor.py), at up to 43 deg of roll (real
 #: ArduPlane: at most 39.6 deg on the same missions, docs/flight.md). Numbers: held-mission p95 / planned-path p95 /
 #: largest roll (and the share of time at the roll limit, where not 0).
 _FIDELITY = "fidelity turns: model p95 {} m from the mission held, {} m from the path, roll {} deg"
 NOT_YET = {
-    "circuit-sharp.waypoints": _FIDELITY.format(9.3, 9.1, 34),
-    "survey-short-lanes.waypoints": _FIDELITY.format(11.0, 11.7, 39),
-    "CMAC-grid.waypoints": _FIDELITY.format(10.7, 11.7, 43) + ", 0.02 % at the limit",
-    "Dalby-OBC2016.waypoints": _FIDELITY.format(10.1, 7.9, 39) + ", 0.06 % at the limit",
+    "circuit-sharp.waypoints": _FIDELITY.format(9.3, 9.3, 34),
+    "survey-short-lanes.waypoints": _FIDELITY.format(10.9, 12.0, 39),
+    "CMAC-grid.waypoints": _FIDELITY.format(10.8, 11.8, 43) + ", 0.02 % at the limit",
+    "Dalby-OBC2016.waypoints": _FIDELITY.format(10.0, 7.9, 39) + ", 0.07 % at the limit",
     "ap-terrain.waypoints": _FIDELITY.format(8.5, 9.1, 37),
-    "flaps.waypoints": _FIDELITY.format(10.5, 9.5, 37),
+    "flaps.waypoints": _FIDELITY.format(10.4, 8.9, 37),
 }
 
 
