@@ -16,6 +16,7 @@ of the missions' means and of their worst legs, how many have no long leg under 
 """
 from __future__ import annotations
 
+import math
 import os
 import statistics
 import sys
@@ -104,7 +105,7 @@ def main() -> None:
                   f"{statistics.median(r[0] for r in rows):.1f} turn radii")
         for t in TURNS:
             # the missions with long legs, every folder: how much of them is flown along the line
-            rows = [r for r in every[t] if r[3] == r[3]]
+            rows = [r for r in every[t] if not math.isnan(r[3])]
             if not rows:
                 continue
             fine = sum(1 for r in rows if r[4] >= 0.4)

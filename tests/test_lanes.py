@@ -527,9 +527,7 @@ def test_the_alternate_order_names_its_stride_in_english(tmp_path, capsys):
     # per pass (the line said "every 3th")
     from uavspline.cli import main
 
-    src = real_mission("CMAC-grid.waypoints")
-    if not src.exists():
-        pytest.skip(f"{src} absent")
+    src = real_mission("CMAC-grid.waypoints")  # the project ships it (sitl_logs/)
     assert main(["smooth", str(src), "-o", str(tmp_path / "out.waypoints"), "--airspeed", "22",
                  "--navl1-period", "15", "--lane-order", "alternate"]) == 0
     text = capsys.readouterr().out

@@ -276,29 +276,37 @@ _FOLLOW_GAIN = 1.0
 _FOLLOW_CLEAR_GAIN = 0.5
 
 
+def _on_line(mid, seg, a, u, ell):
+    """Which pieces (midpoints ``mid``, vectors ``seg``) follow the drawn leg from ``a`` along
+    ``u`` (``ell`` long): within :data:`_FOLLOW_WITHIN_M` of its line, headed within
+    :data:`_FOLLOW_ANGLE_DEG` of it either way, between its ends (the fidelity measure's
+    conditions, :mod:`uavspline.mission.fidelity`, which this layer may not import); and
+    each midpoint's distance along the leg."""
+    rel = mid - a
+    along = rel @ u
+    lat = np.abs(rel[:, 0] * u[1] - rel[:, 1] * u[0])
+    sl = np.hypot(seg[:, 0], seg[:, 1])
+    ok = (lat <= _FOLLOW_WITHIN_M) & (np.abs(seg @ u) >= _FOLLOW_COS * sl) & (along >= 0.0) & (along <= ell)
+    return ok, along
+
+
 def _followed_m(pts, a, u, ell) -> float:
     """Length of the drawn leg from ``a`` along ``u`` (``ell`` long) that the sampled path
-    ``pts`` flies along its line: pieces within :data:`_FOLLOW_WITHIN_M` of it, headed within
-    :data:`_FOLLOW_ANGLE_DEG` of it either way, between its ends (the fidelity measure's
-    conditions, :mod:`uavspline.mission.fidelity`), counted by their length along it."""
+    ``pts`` flies along its line (:func:`_on_line`), counted by its pieces' length along it:
+    the search's per-edge count."""
     if len(pts) < 2:
         return 0.0
-    mid = 0.5 * (pts[1:] + pts[:-1]) - a
     seg = np.diff(pts, axis=0)
-    along_seg = seg @ u
-    sl = np.hypot(seg[:, 0], seg[:, 1])
-    along = mid @ u
-    lat = np.abs(mid[:, 0] * u[1] - mid[:, 1] * u[0])
-    ok = (lat <= _FOLLOW_WITHIN_M) & (np.abs(along_seg) >= _FOLLOW_COS * sl) & (along >= 0.0) & (along <= ell)
+    ok, _ = _on_line(0.5 * (pts[1:] + pts[:-1]), seg, a, u, ell)
     # at most the leg (pieces whose midpoints lie on it may reach past its ends)
-    return min(float(np.sum(np.abs(along_seg[ok]))), float(ell))
+    return min(float(np.sum(np.abs(seg[ok] @ u))), float(ell))
 
 
 def _union_followed_m(pts, a, u, ell, bin_m: float = 5.0, step_m: float = 2.5) -> float:
-    """Length of the leg from ``a`` along ``u`` (``ell`` long) that the whole sampled path ``pts``
-    follows along its line, counted as the fidelity measure counts it: 5 m bins, each counted
-    once however many pieces of the path lie in it (:func:`_followed_m` sums each edge's own
-    pieces, which may overlap another part of the path)."""
+    """The same counted as the fidelity measure counts it: the path split into pieces of at
+    most ``step_m``, the leg into ``bin_m`` bins, each bin counted once however many pieces lie
+    in it (:func:`_followed_m` sums each edge's own pieces, which may lie over another part of
+    the path)."""
     if len(pts) < 2:
         return 0.0
     seg = np.diff(pts, axis=0)
@@ -306,13 +314,25 @@ def _union_followed_m(pts, a, u, ell, bin_m: float = 5.0, step_m: float = 2.5) -
     k = np.maximum(1, np.ceil(sl / step_m)).astype(int)
     idx = np.repeat(np.arange(len(seg)), k)
     frac = (np.arange(idx.size) - np.repeat(np.cumsum(k) - k, k) + 0.5) / np.repeat(k, k)
-    mid = pts[idx] + frac[:, None] * seg[idx] - a
-    along = mid @ u
-    lat = np.abs(mid[:, 0] * u[1] - mid[:, 1] * u[0])
-    ok = (lat <= _FOLLOW_WITHIN_M) & (np.abs(seg[idx] @ u) >= _FOLLOW_COS * sl[idx]) & (along >= 0.0) & (along < ell)
+    ok, along = _on_line(pts[idx] + frac[:, None] * seg[idx], seg[idx], a, u, ell)
     n_bins = int(math.ceil(ell / bin_m - 1e-9))
     got = np.unique(np.minimum((along[ok] / bin_m).astype(int), n_bins - 1)).size
     return min(got * bin_m, float(ell))
+
+
+def _keep_line_poses(found, plain, pose, P, i, u, ell, legs, R, after_m, d_j):
+    """``found`` (the search with the legs' poses) or ``plain`` (without them): each edge earns
+    its own pieces along a leg, while the measure counts each 5 m of a leg once whatever else of
+    the path runs there (the straights either side included); so the two are counted bin by bin
+    on ``legs`` (the long legs of the group and either side of it, where the turn leaves the leg
+    before it and rejoins the one after it), and ``found`` is kept only where it costs
+    :data:`_FOLLOW_CLEAR_GAIN` less (the curve laid on a plan follows a leg a few bins more or
+    less than the plan)."""
+    def counted(cand):
+        pts = _group_points(pose[0], pose[1], P, i, u, cand, R, after_m, d_j)
+        return cand[5] - _FOLLOW_GAIN * sum(_union_followed_m(pts, P[m], u[m], ell[m]) for m in legs) / R
+
+    return found if counted(found) <= counted(plain) - _FOLLOW_CLEAR_GAIN else plain
 
 
 def _group_points(p0, h0, P, i, u, found, R, after_m, d_j):
@@ -338,7 +358,7 @@ def _group_points(p0, h0, P, i, u, found, R, after_m, d_j):
     return np.vstack(parts)
 
 
-def _search_group(pose, P, i, j, u, d_j, leads, rejoins, room_in, R, pm, lane, follow=True):
+def _search_group(pose, P, ell, i, j, u, d_j, leads, rejoins, room_in, R, pm, lane, follow=True):
     """The grouped turn from ``pose`` (on the incoming leg before ``P[i]``, or the run start
     when ``i == 0``) through the waypoints ``P[i+1:j]`` onto the line through ``P[j]`` along
     ``d_j``, as a shortest-path search over poses: the incoming leg left up to
@@ -368,7 +388,6 @@ def _search_group(pose, P, i, j, u, d_j, leads, rejoins, room_in, R, pm, lane, f
     from uavspline.geometry.turns import dubins_points, dubins_shortest
 
     n = len(P)
-    ell = np.hypot(*np.diff(P, axis=0).T)
     h_end = _heading(d_j)
     starts = []  # (x_s, point, heading)
     if i == 0:
@@ -473,6 +492,9 @@ def _search_group(pose, P, i, j, u, d_j, leads, rejoins, room_in, R, pm, lane, f
 #: Distances before / after a circuit's U-turn corners where its racetrack may leave and
 #: rejoin the legs (turn radii).
 _RACETRACK_STEPS = tuple(0.125 * i for i in range(0, 17))
+#: ... the outgoing leg rejoined no later than the incoming one is left (x_e <= x_s): the exit
+#: corner may be passed closer (ArduPlane overshoots a U-turn's roll-out, RACETRACK_EXIT_MARGIN_M).
+_RACETRACK_PAIRS = tuple((x, y) for k, x in enumerate(_RACETRACK_STEPS) for y in _RACETRACK_STEPS[:k + 1])
 
 
 def _racetrack(pose_p, A, B, u_in, u_out, R, pass_m, room_in, room_out, drawn, pass_b_m=None):
@@ -487,10 +509,7 @@ def _racetrack(pose_p, A, B, u_in, u_out, R, pass_m, room_in, room_out, drawn, p
     pass_b = pass_m if pass_b_m is None else min(pass_b_m, pass_m)
     best = None
     h_in, h_out = _heading(u_in), _heading(u_out)
-    # rejoining the outgoing leg no later than the incoming one is left: the exit corner passed
-    # closer (ArduPlane overshoots a U-turn's roll-out, see RACETRACK_EXIT_MARGIN_M)
-    steps = [(x, y) for k, x in enumerate(_RACETRACK_STEPS) for y in _RACETRACK_STEPS[:k + 1]]
-    for x, y in steps:
+    for x, y in _RACETRACK_PAIRS:
         x_s = min(x * R, room_in)
         x_e = min(y * R, room_out)
         if x_e < 0:
@@ -783,37 +802,23 @@ def plan_run(points, k_max_1_m: float, *, start_tangent=None, end_tangent=None, 
         room = 0.5 * (ell[j] if j < n - 1 else ell[j - 1])
         leads = [f * lead for f in _LEAD_FRACTIONS if f * lead <= room] or [0.0]
         rejoins = []
+        # the straight along leg j after the group, up to the next turn
+        after = ell[j] - (need_in[j + 1] if j + 1 < n - 1 else end_straight) if j < n - 1 else 0.0
         if j == n - 1:  # the run's end: a straight along the end direction
             leads = [max(v, min(end_straight, room)) for v in leads]
         elif GROUP_SEARCH and (j - 1) not in lane_set:
-            after = ell[j] - (need_in[j + 1] if j + 1 < n - 1 else end_straight)
             rejoins = [f * R for f in _GROUP_REJOIN_STEPS if f * R <= after - 1e-6]
         if GROUP_SEARCH and j - i - 1 <= GROUP_SEARCH_MAX_INNER:
             room_in = float(np.dot(P[i] - b.p, u[i - 1])) if i > 0 else 0.0
-            args = ((b.p.copy(), b.h), P, i, j, u, d_j, leads, rejoins, max(room_in, 0.0), R, pm_flown)
+            args = ((b.p.copy(), b.h), P, ell, i, j, u, d_j, leads, rejoins, max(room_in, 0.0), R, pm_flown)
             lane_group = i in lane_set or (i - 1) in lane_set
             found = _search_group(*args, lane=lane_group)
             if found is not None and not lane_group and _FOLLOW_GAIN > 0 \
                     and any(ell[m] >= _FOLLOW_MIN_M for m in range(i, j)):
-                # each edge earns its own pieces along a leg; the measure counts each 5 m of the
-                # leg once, whatever else of the path (the straights on either side included)
-                # runs there: the plan is kept only where, counted that way, it still costs no
-                # more than the search without the legs' poses, by a clear margin (the curve laid
-                # on the plan follows a leg a few bins more or less than the plan). Counted on the
-                # legs either side too: where the turn leaves the leg before it and rejoins the one
-                # after it
-                long_legs = [m for m in range(max(i - 1, 0), min(j + 1, n - 1)) if ell[m] >= _FOLLOW_MIN_M]
                 plain = _search_group(*args, lane=lane_group, follow=False)
                 if plain is not None:
-                    after = ell[j] - (need_in[j + 1] if j + 1 < n - 1 else end_straight) if j < n - 1 else 0.0
-
-                    def counted(cand):
-                        pts = _group_points(b.p, b.h, P, i, u, cand, R, after, d_j)
-                        return cand[5] - _FOLLOW_GAIN * sum(
-                            _union_followed_m(pts, P[m], u[m], ell[m]) for m in long_legs) / R
-
-                    if counted(found) > counted(plain) - _FOLLOW_CLEAR_GAIN:
-                        found = plain
+                    legs = [m for m in range(max(i - 1, 0), min(j + 1, n - 1)) if ell[m] >= _FOLLOW_MIN_M]
+                    found = _keep_line_poses(found, plain, (b.p, b.h), P, i, u, ell, legs, R, after, d_j)
             if found is not None:
                 x_s, edges, q, h_q, x_e, _ = found
                 if i > 0:
