@@ -85,6 +85,22 @@ def test_round_trip_through_arduplane(sitl_session, n_items):
     assert_holds(held, m)
 
 
+def test_params_in_x_y_reach_arduplane_as_drawn(sitl_session):
+    # ArduPilot reads x / y of DO_DIGICAM_CONTROL / _CONFIGURE and NAV_SCRIPT_TIME as plain
+    # integers (uint8, int16): sent as degrees * 1e7, a shot command 1 was held as 128 and a
+    # script argument 13 as -23424, and the verification failed (rust-aerobatics)
+    from uavspline.mavlink.transfer import download_mission, upload_mission, verify_mission
+    from tests.test_transfer import _params_in_xy
+
+    # (not its MAV_FRAME_MISSION DO_CHANGE_SPEED: ArduPilot keeps no x / y for that command)
+    m = Mission.from_items([it for it in _params_in_xy().items if it.command != 178], has_home=True)
+    assert upload_mission(sitl_session.link, m).acked
+    verify_mission(sitl_session.link, m)
+    held = download_mission(sitl_session.link).mission
+    assert [(it.command, it.lat_deg, it.lon_deg) for it in held.items[2:5]] == \
+        [(203, 1.0, 2.0), (202, 3.0, 0.0), (42702, 13.0, 17.0)]
+
+
 def test_700_items_are_refused_at_once_and_the_vehicle_keeps_its_mission(sitl_session):
     # this ArduPlane SITL build stores 625 items (HAL storage): a 700-item upload gets NO_SPACE
     # on MISSION_COUNT, before anything is truncated

@@ -162,14 +162,14 @@ from uavspline.mavlink.transfer import _item_diffs, _rows_surely_equal  # noqa: 
 
 _values = st.one_of(st.floats(-1e6, 1e6), st.sampled_from([0.0, 0.5, 10.5, 255.0, 300.0, -5.0, float("nan")]))
 _items = st.builds(
-    MissionItem, seq=st.just(1), command=st.sampled_from([16, 16, 19, 21, 22, 177, 178]),
+    MissionItem, seq=st.just(1), command=st.sampled_from([16, 16, 19, 21, 22, 177, 178, 203, 42702]),
     frame=st.sampled_from([0, 1, 3, 5, 6, 10, 11, 2]), current=st.just(0),
     param1=_values, param2=_values, param3=_values, param4=_values,
     lat_deg=st.floats(-90, 90), lon_deg=st.floats(-180, 180), alt_m=_values,
     autocontinue=st.integers(0, 1))
 _tweaks = st.sampled_from([None, ("lat_deg", 1e-7), ("lat_deg", 1e-9), ("lon_deg", -1e-7), ("alt_m", 1e-3),
                            ("alt_m", 1e-9), ("param1", 1.0), ("param2", 0.25), ("param3", 0.6), ("param4", 1e-12),
-                           ("frame", 3), ("frame", 6), ("frame", 0), ("command", 1), ("autocontinue", 1),
+                           ("frame", 3), ("frame", 6), ("frame", 0), ("command", 1), ("autocontinue", 1), ("lat_deg", 1.0),
                            ("param2", float("nan"))])
 
 
@@ -198,6 +198,33 @@ def test_pre_check_never_hides_a_difference(e, tw):
             assert _item_diffs(0, e, a, ap) == [], (e, a, ap)
     if tw is None and all(math.isfinite(v) for v in (e.param1, e.param2, e.param3, e.param4, e.alt_m)):
         assert _rows_surely_equal([e], [a], False)[0]  # the fast path is taken, not bypassed
+
+
+def _params_in_xy() -> Mission:
+    """A camera shot (DO_DIGICAM_CONTROL x = 1, y = 2), a camera configuration, a script item
+    (NAV_SCRIPT_TIME arg3 13, arg4 17), an item in MAV_FRAME_MISSION: x / y that are no position."""
+    return Mission.from_items([
+        MissionItem(seq=0, command=16, frame=0, lat_deg=-35.363262, lon_deg=149.165237, alt_m=584.0),
+        MissionItem(seq=1, command=16, frame=3, lat_deg=-35.362, lon_deg=149.165, alt_m=80.0),
+        MissionItem(seq=2, command=203, frame=0, lat_deg=1.0, lon_deg=2.0),
+        MissionItem(seq=3, command=202, frame=0, param1=2.0, lat_deg=3.0),
+        MissionItem(seq=4, command=42702, frame=0, param1=72.0, param3=300.0, param4=1.0, lat_deg=13.0, lon_deg=17.0),
+        MissionItem(seq=5, command=178, frame=2, param2=20.0, lat_deg=5.0, lon_deg=-1.0),
+        MissionItem(seq=6, command=16, frame=3, lat_deg=-35.361, lon_deg=149.166, alt_m=90.0)], has_home=True)
+
+
+def test_x_y_that_are_no_position_go_as_the_plain_integer(link):
+    m = _params_in_xy()
+    wire = [item_to_wire(it) for it in m.items]
+    assert [(w["x"], w["y"]) for w in wire[2:6]] == [(1, 2), (3, 0), (13, 17), (5, -1)]
+    assert (wire[1]["x"], wire[1]["y"]) == (-353620000, 1491650000)  # a position: degrees * 1e7
+    assert upload_mission(link, m, CFG).acked
+    got = verify_mission(link, m, CFG).mission
+    assert [(it.lat_deg, it.lon_deg) for it in got.items[2:6]] == [(1.0, 2.0), (3.0, 0.0), (13.0, 17.0), (5.0, -1.0)]
+    # a shot command changed by one is a difference (it was lost below 1e-7 degrees before)
+    items = list(m.items)
+    items[2] = MissionItem(**{**items[2].__dict__, "lat_deg": 0.0})
+    assert compare_missions(Mission.from_items(items, has_home=True), got) == ["item 2: x sent 0, vehicle has 1"]
 
 
 def test_compare_reports_the_same_as_before_on_a_real_round_trip_shape():

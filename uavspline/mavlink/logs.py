@@ -29,7 +29,7 @@ from typing import Mapping
 import numpy as np
 
 from uavspline.errors import InputError
-from uavspline.mission.model import Mission, MissionItem
+from uavspline.mission.model import RAW_XY_COMMANDS, Mission, MissionItem
 
 #: System id of the ground side in the logs uavspline reads (QGC, MAVProxy and pymavlink default).
 GCS_SYSID = 255
@@ -672,7 +672,7 @@ def _build_transfers(dec: dict[int, _Decoded], clock: _Clock, is_vehicle):
                 continue
             st["t_last"] = t_s
             frame = int(r["frame"])
-            if key == "MISSION_ITEM_INT" and frame in _GLOBAL_FRAMES:
+            if key == "MISSION_ITEM_INT" and frame in _GLOBAL_FRAMES and int(r["command"]) not in RAW_XY_COMMANDS:
                 lat, lon = int(r["x"]) / 1e7, int(r["y"]) / 1e7
             else:
                 lat, lon = float(r["x"]), float(r["y"])

@@ -35,7 +35,7 @@ import time
 from collections import deque
 from dataclasses import dataclass
 
-from uavspline.mission.model import Mission
+from uavspline.mission.model import Mission, xy_scale
 from uavspline.mission.precision import ARDUPILOT_LOCATION_COMMANDS, ardupilot_alt_cm_stored
 
 GCS_SYSID = 255
@@ -366,8 +366,9 @@ class _FallbackVehicle:
                     "seq", "frame", "command", "current", "autocontinue", "param1", "param2",
                     "param3", "param4", "x", "y", "z")}
                 if t == "MISSION_ITEM":  # keep the INT form
-                    self.incoming[seq]["x"] = int(round(m.x * 1e7))
-                    self.incoming[seq]["y"] = int(round(m.y * 1e7))
+                    sc = xy_scale(m.frame, m.command)
+                    self.incoming[seq]["x"] = int(round(m.x * sc))
+                    self.incoming[seq]["y"] = int(round(m.y * sc))
             missing = [i for i, v in enumerate(self.incoming) if v is None]
             if missing:
                 p._emit("MISSION_REQUEST_INT", seq=missing[0], **gcs)

@@ -59,7 +59,7 @@ from typing import Callable
 import numpy as np
 
 from uavspline.errors import TransferError
-from uavspline.mission.model import FRAME_ALT_REFERENCE, LOCAL_FRAMES, Mission, MissionItem
+from uavspline.mission.model import FRAME_ALT_REFERENCE, LOCAL_FRAMES, RAW_XY_COMMANDS, Mission, MissionItem, xy_scale
 from uavspline.mission.precision import (
     ARDUPILOT_BYTE_FIELDS,
     ARDUPILOT_LOCATION_COMMANDS,
@@ -248,13 +248,9 @@ class DownloadResult:
 
 # --- conversions --------------------------------------------------------------------------
 
-def _scale(frame: int) -> float:
-    return 1e4 if int(frame) in LOCAL_FRAMES else 1e7
-
-
 def item_to_wire(it: MissionItem) -> dict:
-    """MissionItem → MISSION_ITEM_INT fields (x, y as int32)."""
-    s = _scale(it.frame)
+    """MissionItem → MISSION_ITEM_INT fields (x, y as int32: :func:`~uavspline.mission.model.xy_scale`)."""
+    s = xy_scale(it.frame, it.command)
     return dict(seq=int(it.seq), frame=int(it.frame), command=int(it.command),
                 current=int(it.current), autocontinue=int(it.autocontinue),
                 param1=float(it.param1), param2=float(it.param2), param3=float(it.param3),
@@ -268,7 +264,7 @@ _WIRE_ITEM_NAMES = ("seq", "frame", "command", "current", "autocontinue", "param
 
 def _wire_tuple(it: MissionItem, seq: int) -> tuple:
     """:func:`item_to_wire` as a tuple in :data:`_WIRE_ITEM_NAMES` order, seq replaced."""
-    s = 1e4 if int(it.frame) in LOCAL_FRAMES else 1e7
+    s = xy_scale(it.frame, it.command)
     return (seq, int(it.frame), int(it.command), int(it.current), int(it.autocontinue),
             float(it.param1), float(it.param2), float(it.param3), float(it.param4),
             int(round(it.lat_deg * s)), int(round(it.lon_deg * s)), float(it.alt_m))
@@ -290,14 +286,15 @@ def _direct_item_packer(spec, ts: int, tc: int, mission_type: int):
     if spec.wire_names != _ITEM_INT_WIRE_ORDER:
         return None
     struct_pack = spec.unpacker.pack
-    local = LOCAL_FRAMES
+    local, raw_xy = LOCAL_FRAMES, RAW_XY_COMMANDS
 
     def pack(it: MissionItem, seq: int) -> bytes:
-        frame = int(it.frame)
-        s = 1e4 if frame in local else 1e7
+        frame, command = int(it.frame), int(it.command)
+        # xy_scale, inline: this runs once per item on a loopback upload's critical path
+        s = 1.0 if command in raw_xy or frame == 2 else 1e4 if frame in local else 1e7
         raw = struct_pack(float(it.param1), float(it.param2), float(it.param3), float(it.param4),
                           int(round(it.lat_deg * s)), int(round(it.lon_deg * s)), float(it.alt_m),
-                          seq, int(it.command), ts, tc, frame, int(it.current), int(it.autocontinue),
+                          seq, command, ts, tc, frame, int(it.current), int(it.autocontinue),
                           mission_type)
         return raw.rstrip(b"\0") or raw[:1]
     return pack
@@ -314,7 +311,7 @@ _FAST_ITEM = (not hasattr(MissionItem, "__post_init__") and not hasattr(MissionI
 
 def item_from_msg(msg) -> MissionItem:
     """MISSION_ITEM_INT (or float MISSION_ITEM) → MissionItem."""
-    s = _scale(msg.frame)
+    s = xy_scale(msg.frame, msg.command)
     if msg.get_type() == "MISSION_ITEM_INT":
         lat, lon = msg.x / s, msg.y / s
     else:
@@ -335,11 +332,11 @@ def _item_maker(wire_names: tuple):
     i = {n: wire_names.index(n) for n in ("seq", "command", "frame", "current", "param1", "param2",
                                           "param3", "param4", "x", "y", "z", "autocontinue")}
     i_seq, i_cmd, i_frame, i_cur, i_p1, i_p2, i_p3, i_p4, i_x, i_y, i_z, i_ac = i.values()
-    local, fast, fields, new = LOCAL_FRAMES, _FAST_ITEM, _ITEM_FIELDS, object.__new__
+    local, raw_xy, fast, fields, new = LOCAL_FRAMES, RAW_XY_COMMANDS, _FAST_ITEM, _ITEM_FIELDS, object.__new__
 
     def make(v: tuple) -> MissionItem:
         frame = v[i_frame]
-        s = 1e4 if frame in local else 1e7
+        s = 1.0 if v[i_cmd] in raw_xy or frame == 2 else 1e4 if frame in local else 1e7  # xy_scale
         values = (v[i_seq], v[i_cmd], frame, v[i_cur], v[i_p1], v[i_p2], v[i_p3], v[i_p4],
                   v[i_x] / s, v[i_y] / s, v[i_z], v[i_ac])
         if not fast:
@@ -1438,6 +1435,8 @@ _ROW_DTYPE = np.dtype([("f", "<f8", (7,)), ("k", "<i8", (3,))])
 # a third of a 100-item verification on loopback.
 _LOCAL_LUT = np.zeros(256, dtype=bool)
 _LOCAL_LUT[sorted(LOCAL_FRAMES)] = True
+_RAW_XY_LUT = np.zeros(65536, dtype=bool)  # by command (uint16)
+_RAW_XY_LUT[sorted(RAW_XY_COMMANDS)] = True
 _LOCATION_LUT = np.zeros(max(ARDUPILOT_LOCATION_COMMANDS) + 1, dtype=bool)
 _LOCATION_LUT[sorted(ARDUPILOT_LOCATION_COMMANDS)] = True
 _REFS = sorted(set(FRAME_ALT_REFERENCE.values()))
@@ -1472,12 +1471,16 @@ def _rows_surely_equal(e_items, a_items, ardupilot: bool, raw: bytes | None = No
     in_range = (frame >= 0) & (frame < 256)
     idx = frame & 0xFF
     with np.errstate(invalid="ignore", over="ignore"):
-        scale = np.where(_LOCAL_LUT[idx] & in_range, 1e4, 1e7)
+        # xy_scale of each row (a command out of uint16's range: the detailed rules decide)
+        cmd = k[:, 0]
+        cmd_ok = (cmd >= 0) & (cmd < _RAW_XY_LUT.size)
+        raw_xy = _RAW_XY_LUT[np.where(cmd_ok, cmd, 0)] | (frame == 2)
+        scale = np.where(raw_xy, 1.0, np.where(_LOCAL_LUT[idx] & in_range, 1e4, 1e7))
         xy = np.rint(f[:, :2] * scale[:, None])  # round half even, as round()
         xy_e, xy_a = xy[:n], xy[n:]
         ok = np.isfinite(xy).all(axis=1)
         ok = ok[:n] & ok[n:] & (xy_e == xy_a).all(axis=1)
-        ok &= (k[:n, :2] == k[n:, :2]).all(axis=1)
+        ok &= (k[:n, :2] == k[n:, :2]).all(axis=1) & cmd_ok[:n] & cmd_ok[n:]
         g = _REF_LUT[idx]
         ge, ga = g[:n], g[n:]
         ok &= (frame[:n] == frame[n:]) | ((ge == ga) & (ge >= 0) & in_range[:n] & in_range[n:])

@@ -51,6 +51,23 @@ FRAME_ALT_REFERENCE = {0: "amsl", 5: "amsl", 3: "relative", 6: "relative", 10: "
 #: Frames whose x/y are local metres * 1e4 (MISSION_ITEM_INT); every other frame: degrees * 1e7.
 LOCAL_FRAMES = frozenset({1, 4, 7, 8, 9, 20, 21})
 
+#: Commands whose x / y (param5 / param6) are not a position: MISSION_ITEM_INT carries them as
+#: the plain integer, not as degrees * 1e7. ArduPilot's exceptions when it converts MISSION_ITEM
+#: (AP_Mission::convert_MISSION_ITEM_to_MISSION_ITEM_INT: DO_DIGICAM_CONFIGURE 202,
+#: DO_DIGICAM_CONTROL 203, DO_GIMBAL_MANAGER_PITCHYAW 1000, NAV_ATTITUDE_TIME 42703), and
+#: NAV_SCRIPT_TIME 42702, whose arg3 / arg4 it stores as int16 of x / y (a shot command 1 sent
+#: as 10000000 is held as 128, a script argument 13 as -23424; ArduPlane SITL, rust-aerobatics).
+RAW_XY_COMMANDS = frozenset({202, 203, 1000, 42702, 42703})
+
+
+def xy_scale(frame: int, command: int) -> float:
+    """What MISSION_ITEM_INT's x / y are the item's ``lat_deg`` / ``lon_deg`` times: 1 for a
+    command in :data:`RAW_XY_COMMANDS` or an item in MAV_FRAME_MISSION (2: its params are not
+    coordinates), 1e4 for a local frame (metres), else 1e7 (degrees)."""
+    if int(command) in RAW_XY_COMMANDS or int(frame) == FRAME_MISSION:
+        return 1.0
+    return 1e4 if int(frame) in LOCAL_FRAMES else 1e7
+
 
 def is_nav_command(command: int) -> bool:
     """True for MAV_CMD_NAV_* commands (those below MAV_CMD_NAV_LAST)."""

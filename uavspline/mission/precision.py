@@ -33,7 +33,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from uavspline.mission.model import LOCAL_FRAMES, Mission, MissionItem
+from uavspline.mission.model import Mission, MissionItem, xy_scale
 
 #: Commands ArduPilot stores with a Location (lat/lon int 1e-7 deg, alt int cm):
 #: ``AP_Mission::stored_in_location``.
@@ -112,7 +112,7 @@ def byte_field(v: float) -> float:
 
 def item_to_vehicle_precision(it: MissionItem, flavour: str = "generic") -> MissionItem:
     """One item as the vehicle will hold it (see :func:`mission_to_vehicle_precision`)."""
-    s = 1e4 if int(it.frame) in LOCAL_FRAMES else 1e7
+    s = xy_scale(it.frame, it.command)
     changes = {}
     for name in ("lat_deg", "lon_deg"):
         v = getattr(it, name)
