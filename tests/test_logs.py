@@ -376,6 +376,30 @@ def test_mavlink1_and_signed_frames(tmp_path):
         [-353600000, -353599000, -353598000]
 
 
+def test_log_missions_read_x_y_as_the_downloader_does(tmp_path):
+    # a camera shot (x = 1), a script item (x = 13), a local-frame item (metres * 1e4) and a
+    # position: the log reader and transfer.item_from_msg give the same items
+    from pymavlink.dialects.v20 import ardupilotmega as d
+
+    from uavspline.mavlink.transfer import item_from_msg
+
+    gcs = d.MAVLink(None, srcSystem=255, srcComponent=190)
+    veh = d.MAVLink(None, srcSystem=1, srcComponent=1)
+    rows = [(0, 16, -353600000, 1491600000), (0, 203, 1, 2), (0, 42702, 13, -17), (1, 16, 12345, -500),
+            (3, 16, -353610000, 1491610000)]
+    items = [d.MAVLink_mission_item_int_message(1, 0, s, f, c, 0, 1, 0, 0, 0, 0, x, y, 50.0, 0)
+             for s, (f, c, x, y) in enumerate(rows)]
+    out = bytearray()
+    for f in [d.MAVLink_mission_count_message(1, 0, len(items), 0)] + items:
+        out += struct.pack(">Q", 1_700_000_000_000_000) + f.pack(gcs)
+    out += struct.pack(">Q", 1_700_000_000_000_000) + d.MAVLink_mission_ack_message(255, 190, 0, 0).pack(veh)
+    path = tmp_path / "xy.tlog"
+    path.write_bytes(bytes(out))
+    got = read_tlog(path).accepted_mission()
+    assert [(i.lat_deg, i.lon_deg) for i in got.items[1:4]] == [(1.0, 2.0), (13.0, -17.0), (1.2345, -0.05)]
+    assert list(got.items) == [item_from_msg(m) for m in items]
+
+
 def test_dataflash_corrupt_quietly_reported(tmp_path, capfd):
     p = tmp_path / "tiny.bin"
     write_tiny_bin(p, n=300)

@@ -29,7 +29,7 @@ from typing import Mapping
 import numpy as np
 
 from uavspline.errors import InputError
-from uavspline.mission.model import RAW_XY_COMMANDS, Mission, MissionItem
+from uavspline.mission.model import Mission, MissionItem, xy_scale
 
 #: System id of the ground side in the logs uavspline reads (QGC, MAVProxy and pymavlink default).
 GCS_SYSID = 255
@@ -52,7 +52,6 @@ _ID = {
     "STATUSTEXT": 253,
 }
 _WANTED = frozenset(_ID.values())
-_GLOBAL_FRAMES = frozenset({0, 3, 5, 6, 10, 11})
 #: Positions within this many 1e-7 degrees (0.01 deg, about 1 km) of lat/lon 0/0 are pre-fix.
 _NULL_ISLAND_E7 = 100_000
 #: MAV_MISSION_INVALID_SEQUENCE: ArduPilot sends it for an out-of-order item and carries on.
@@ -672,8 +671,9 @@ def _build_transfers(dec: dict[int, _Decoded], clock: _Clock, is_vehicle):
                 continue
             st["t_last"] = t_s
             frame = int(r["frame"])
-            if key == "MISSION_ITEM_INT" and frame in _GLOBAL_FRAMES and int(r["command"]) not in RAW_XY_COMMANDS:
-                lat, lon = int(r["x"]) / 1e7, int(r["y"]) / 1e7
+            if key == "MISSION_ITEM_INT":  # as the downloader reads them (transfer.item_from_msg)
+                sc = xy_scale(frame, int(r["command"]))
+                lat, lon = int(r["x"]) / sc, int(r["y"]) / sc
             else:
                 lat, lon = float(r["x"]), float(r["y"])
             st["items"][seq] = MissionItem(
