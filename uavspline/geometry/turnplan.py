@@ -33,7 +33,8 @@ grouped (racetracks, U-turns, lane ends)
     from its first waypoint. Survey lanes (parallel long legs joined by a short connector, the
     two corners turning the same way by about 180 degrees in all) are always grouped this way,
     so every lane is flown from its first to its last waypoint and the turns lie outside the
-    area. A grouped turn's waypoints not flown through are passed within the pass distance less
+    area; a lane reached over a longer leg (a transfer between blocks of lanes) is entered along
+    its line too, the turn onto it made before its first waypoint (grouped: a whole lead-in). A grouped turn's waypoints not flown through are passed within the pass distance less
     :data:`PASS_FLIGHT_MARGIN_M`, like a tight corner's. A long leg inside a grouped turn may be
     joined on its line part of the way along it and flown along it to its end, where the length
     that costs buys back at least as much of the leg (:func:`_search_group`).
@@ -729,6 +730,8 @@ def plan_run(points, k_max_1_m: float, *, start_tangent=None, end_tangent=None, 
     # a turn that leaves a leg early, or rejoins one late, further from the waypoint than planned
     pm_flown = np.maximum(pm - inside_m - PASS_FLIGHT_MARGIN_M, 0.0)
     lane_set = set()
+    lane_starts = set()  # lanes' first waypoints not reached over a lane connector
+    lane_legs = set()
     if n >= 4:
         lanes = _lanes(P, tau, R)
         lane_set = set(lanes)
@@ -743,6 +746,20 @@ def plan_run(points, k_max_1_m: float, *, start_tangent=None, end_tangent=None, 
                 need_out[i + 1] = 0.0
             else:
                 lane_joins.append(i)
+        # a lane reached otherwise than over a lane connector (a transfer from the last lane
+        # of another block, the leg from the run start): entered along its line from its first
+        # waypoint all the same, the turn onto it made before it (a beyond turn flown
+        # backwards, or a grouped turn where the leg before cannot hold it). SITL, CMAC-grid:
+        # its lane 10-11, after a 400 m transfer, planned as a tight corner, was flown 45 %.
+        lane_legs = {m for i in lanes for m in (i - 1, i + 1)}
+        for k in sorted(lane_legs):
+            if (k - 1) in lane_set or (k - 1) in lane_legs or not (1 <= k <= n - 2) or kind[k] == 0 \
+                    or (k == 1 and (start_straight_m > 0 or start_turn)):
+                continue
+            kind[k] = BEFORE
+            need_in[k] = _beyond_geometry(u[k - 1], u[k], R)[2]
+            need_out[k] = 0.0
+            lane_starts.add(k)
         inner = np.arange(1, n - 2)
         join[inner] = need_out[inner] + need_in[inner + 1] > ell[inner] * (1.0 - 1e-9)
         join[lane_joins] = True
@@ -779,7 +796,7 @@ def plan_run(points, k_max_1_m: float, *, start_tangent=None, end_tangent=None, 
         while j < n - 1 and join[j]:
             j += 1
         s0 = b.s
-        if (j == i + 1 and 0 < i and j < n - 1 and i not in lane_set
+        if (j == i + 1 and 0 < i and j < n - 1 and i not in lane_set and j not in lane_starts
                 and abs(abs(tau[i] + tau[j]) - math.pi) <= math.radians(LANE_TURN_TOLERANCE_DEG)
                 and tau[i] * tau[j] > 0):
             # a U-turn of a circuit (not a survey lane): a racetrack around the two corners,
@@ -801,17 +818,21 @@ def plan_run(points, k_max_1_m: float, *, start_tangent=None, end_tangent=None, 
         d_j = u[j] if j < n - 1 else h1
         room = 0.5 * (ell[j] if j < n - 1 else ell[j - 1])
         leads = [f * lead for f in _LEAD_FRACTIONS if f * lead <= room] or [0.0]
+        if j in lane_starts:
+            # a lane start: the whole lead-in where the lane has room (ArduPlane overshoots the
+            # roll-out; SITL, CMAC-grid's lane 10-11 with the search's choice: 86 %)
+            leads = leads[:1]
         rejoins = []
         # the straight along leg j after the group, up to the next turn
         after = ell[j] - (need_in[j + 1] if j + 1 < n - 1 else end_straight) if j < n - 1 else 0.0
         if j == n - 1:  # the run's end: a straight along the end direction
             leads = [max(v, min(end_straight, room)) for v in leads]
-        elif GROUP_SEARCH and (j - 1) not in lane_set:
+        elif GROUP_SEARCH and (j - 1) not in lane_set and j not in lane_starts:
             rejoins = [f * R for f in _GROUP_REJOIN_STEPS if f * R <= after - 1e-6]
         if GROUP_SEARCH and j - i - 1 <= GROUP_SEARCH_MAX_INNER:
             room_in = float(np.dot(P[i] - b.p, u[i - 1])) if i > 0 else 0.0
             args = ((b.p.copy(), b.h), P, ell, i, j, u, d_j, leads, rejoins, max(room_in, 0.0), R, pm_flown)
-            lane_group = i in lane_set or (i - 1) in lane_set
+            lane_group = i in lane_set or (i - 1) in lane_set or j in lane_starts
             found = _search_group(*args, lane=lane_group)
             if found is not None and not lane_group and _FOLLOW_GAIN > 0 \
                     and any(ell[m] >= _FOLLOW_MIN_M for m in range(i, j)):
