@@ -69,7 +69,7 @@ _FIDELITY = "fidelity turns: model p95 {} m from the mission held, {} m from the
 NOT_YET = {
     "circuit-sharp.waypoints": _FIDELITY.format(9.3, 9.3, 34),
     "survey-short-lanes.waypoints": _FIDELITY.format(10.9, 12.0, 39),
-    "CMAC-grid.waypoints": _FIDELITY.format(10.8, 11.8, 43) + ", 0.02 % at the limit",
+    "CMAC-grid.waypoints": _FIDELITY.format(10.5, 11.3, 43) + ", 0.02 % at the limit",
     "Dalby-OBC2016.waypoints": _FIDELITY.format(10.0, 7.9, 39) + ", 0.07 % at the limit",
     "ap-terrain.waypoints": _FIDELITY.format(8.5, 9.1, 37),
     "flaps.waypoints": _FIDELITY.format(10.4, 8.9, 37),
