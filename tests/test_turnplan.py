@@ -291,6 +291,20 @@ def test_a_lane_after_a_transfer_too_short_for_both_turns_has_its_whole_lead_in(
     assert d.max() <= 1.0, d.round(1)
 
 
+@pytest.mark.parametrize("turn_deg", [80.0, 120.0])
+def test_the_first_turn_after_a_takeoff_is_planned_for_the_takeoffs_speed(turn_deg):
+    # the climb-out (estimated 9 R) ends just before the first corner: its turn at the radius
+    # of TAKEOFF_SPEED_RATIO times the speed; a first corner far beyond the climb-out keeps R
+    t = math.radians(turn_deg)
+    wide = R_PLAN * turnplan.TAKEOFF_SPEED_RATIO ** 2
+    for leg_r, climb_r, radius in ((8.0, 9.0, wide), (20.0, 3.0, R_PLAN)):
+        a = leg_r * R_TURN
+        P = [(0.0, 0.0), (a, 0.0), (a + 12 * R_TURN * math.cos(t), 12 * R_TURN * math.sin(t))]
+        path, _ = planned(P, start_straight_m=climb_r * R_TURN)
+        k = max_curvature_scipy(path.horizontal.spline)
+        assert 1.0 / radius * 0.97 <= k <= 1.0 / radius * 1.06, (leg_r, 1.0 / k, radius)
+
+
 def test_a_tight_out_and_back_is_flown_as_a_loop_through_both_waypoints():
     P = np.array([[0.0, 0.0], [0.0, 15.0], [0.0, 0.0]])
     path, C = planned(P)

@@ -84,6 +84,21 @@ _RACETRACK_EXIT_COST = 10.0
 #: the climb-out (the straight is cut to end there), instead of being flown through along the
 #: climb-out and turned in the first leg.
 CLIMB_OUT_SLACK = 0.4
+#: ArduPlane ends a takeoff fast (full throttle, then the level-off): SITL, plane model, cruise
+#: 22 m/s, turns flown at 23.8 m/s: 27.2-28.2 m/s at "Takeoff complete", 27.8-29.6 m/s 1-2 s
+#: later (x1.17-1.24), 26.9 m/s after 3 s, 23.7 m/s after 5 s. A sharp first corner (not a fillet) whose turn
+#: starts before the aircraft has had :data:`TAKEOFF_SETTLE_TURN_RADII` to slow down after the
+#: takeoff is planned at this speed over the turns' (the radius times its square). Planned at
+#: the cruise radius, CMAC-mission's 88 deg corner, its turn starting 8 m after the takeoff was
+#: complete, was flown at 48 deg of roll (ROLL_LIMIT_DEG 45); Circuit-ap-circuit's, 73 m after
+#: it, at 38.5 deg; gentle first corners (survey60, climb-steps: 37 deg fillets) at 30 deg.
+TAKEOFF_SPEED_RATIO = 1.25
+#: ... the share of the climb-out estimate (CLIMB_OUT_SLACK) after which ArduPlane reports the
+#: takeoff complete (SITL: 0.76 for a 100 m climb, 0.5-0.6 for 50 m) ...
+TAKEOFF_DONE_FRACTION = 0.8
+#: ... and the distance after it (turn radii: 2 s at 28 m/s for the 107 m radius) before which
+#: a turn still starts at the takeoff's speed.
+TAKEOFF_SETTLE_TURN_RADII = 0.5
 #: Straight flown along a leg before its first waypoint after a grouped turn or an approach
 #: (turn radii): guidance coming off an arc settles on the line over about this distance.
 LEAD_IN_TURN_RADII = 1.0
@@ -708,13 +723,22 @@ def plan_run(points, k_max_1_m: float, *, start_tangent=None, end_tangent=None, 
     if not np.all(ell > 0):
         raise InputError("plan_run: consecutive nodes must be distinct")
     tau, kind, need_in, need_out, beta_t = corner_kinds(P, R, pm, with_beta=True)
+    radius = np.full(n, R)  # each corner's turn radius
+    if start_straight_m > 0 and n >= 3 and kind[1] == TIGHT:
+        # the first corner after a takeoff, reached while the aircraft is still fast
+        R_to = R * TAKEOFF_SPEED_RATIO ** 2
+        _, k1, n_in1, n_out1, b1 = corner_kinds(P[:3], R_to, pm[:3], with_beta=True)
+        # (where its turn at the cruise radius would start: the wider one starts sooner still)
+        if ell[0] - need_in[1] < TAKEOFF_DONE_FRACTION * start_straight_m + TAKEOFF_SETTLE_TURN_RADII * R:
+            kind[1], need_in[1], need_out[1], beta_t[1] = k1[1], n_in1[1], n_out1[1], b1[1]
+            radius[1] = R_to
     if start_straight_m > 0 and n >= 3 and kind[1] in (FILLET, TIGHT) \
             and start_straight_m * (1.0 - CLIMB_OUT_SLACK) > ell[0] - need_in[1]:
         # the climb-out runs past where the first corner's fillet would start: that corner is
         # passed and turned beyond instead, the climb-out ending at its waypoint at the latest
         kind[1] = BEYOND
         need_in[1] = 0.0
-        _, beta1, need_out[1] = _beyond_geometry(u[0], u[1], R)
+        _, beta1, need_out[1] = _beyond_geometry(u[0], u[1], radius[1])
     if start_straight_m > 0 and n >= 3:
         start_straight_m = min(start_straight_m, ell[0] - need_in[1])
     h0 = u[0] if start_tangent is None else np.asarray(start_tangent, float) / float(np.hypot(*start_tangent))
@@ -912,27 +936,28 @@ def plan_run(points, k_max_1_m: float, *, start_tangent=None, end_tangent=None, 
         if kind[k] == FILLET:
             b.straight_to(P[k] - need_in[k] * u[i])
             s_a = b.s
-            b.arc(tau[k], R)
+            b.arc(tau[k], radius[k])
             node_s[k] = 0.5 * (s_a + b.s)
             # exact: the tangent point on the outgoing leg
             b.p = P[k] + need_in[k] * u[k]
             b.h = _heading(u[k])
         elif kind[k] == TIGHT:
             b.straight_to(P[k] - need_in[k] * u[i])
-            node_s[k] = b.s + R * math.atan2(need_in[k], R)
+            r_k = radius[k]
+            node_s[k] = b.s + r_k * math.atan2(need_in[k], r_k)
             sgn = 1.0 if tau[k] > 0 else -1.0
-            b.arc(sgn * (abs(tau[k]) + beta_t[k]), R)
-            b.arc(-sgn * beta_t[k], R)
+            b.arc(sgn * (abs(tau[k]) + beta_t[k]), r_k)
+            b.arc(-sgn * beta_t[k], r_k)
             # exactly on the outgoing leg (the arcs' rounding)
             b.p = P[k] + need_out[k] * u[k]
             b.h = _heading(u[k])
         elif kind[k] == BEFORE:
-            _before(b, P[k], u[i], u[k], R)
+            _before(b, P[k], u[i], u[k], radius[k])
             node_s[k] = b.s
         elif kind[k] == BEYOND:
             b.straight_to(P[k])
             node_s[k] = b.s
-            _beyond(b, P[k], u[i], u[k], R, P[k])
+            _beyond(b, P[k], u[i], u[k], radius[k], P[k])
         else:
             b.straight_to(P[k])
             node_s[k] = b.s
