@@ -305,6 +305,17 @@ def test_the_first_turn_after_a_takeoff_is_planned_for_the_takeoffs_speed(turn_d
         assert 1.0 / radius * 0.97 <= k <= 1.0 / radius * 1.06, (leg_r, 1.0 / k, radius)
 
 
+def test_a_first_turn_too_wide_for_its_legs_leaves_the_plan_as_the_cruise_radius_makes_it(monkeypatch):
+    # at the takeoff's radius the first corner needs more of the 148 m second leg than it has:
+    # the corners are grouped and the grouped turn flies at the cruise radius, so the plan is
+    # exactly the cruise radius's (it was grouped and longer: review, 1050 vs 1039 m)
+    P = np.array([[0.0, 0.0], [395.2, 0.0], [395.2, 148.2], [-32.6, 395.2]])
+    wide = turnplan.plan_run(P, K, start_straight_m=9 * R_TURN)
+    monkeypatch.setattr(turnplan, "TAKEOFF_SPEED_RATIO", 1.0)
+    cruise = turnplan.plan_run(P, K, start_straight_m=9 * R_TURN)
+    np.testing.assert_array_equal(wide.pieces, cruise.pieces)
+
+
 def test_a_tight_out_and_back_is_flown_as_a_loop_through_both_waypoints():
     P = np.array([[0.0, 0.0], [0.0, 15.0], [0.0, 0.0]])
     path, C = planned(P)

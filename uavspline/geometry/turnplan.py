@@ -687,7 +687,8 @@ def _plan_simple(P, u, tau, kind, need_in, need_out, R, beta_t=None) -> PlannedP
 
 
 def plan_run(points, k_max_1_m: float, *, start_tangent=None, end_tangent=None, pass_m=None,
-             start_straight_m: float = 0.0, radius_m: float | None = None) -> PlannedPath:
+             start_straight_m: float = 0.0, radius_m: float | None = None,
+             _takeoff_radius: bool = True) -> PlannedPath:
     """The fidelity plan of one run (module docstring).
 
     Parameters
@@ -714,6 +715,8 @@ def plan_run(points, k_max_1_m: float, *, start_tangent=None, end_tangent=None, 
     P = np.asarray(points, dtype=float)
     if P.ndim != 2 or P.shape[1] != 2 or len(P) < 2:
         raise InputError(f"points must have shape (n >= 2, 2), got {P.shape}")
+    again = dict(start_tangent=start_tangent, end_tangent=end_tangent, pass_m=pass_m,
+                 start_straight_m=start_straight_m, radius_m=radius_m, _takeoff_radius=False)
     n = len(P)
     R = float(radius_m) if radius_m is not None else planning_radius_m(k_max_1_m)
     lead = LEAD_IN_TURN_RADII * R
@@ -724,7 +727,7 @@ def plan_run(points, k_max_1_m: float, *, start_tangent=None, end_tangent=None, 
         raise InputError("plan_run: consecutive nodes must be distinct")
     tau, kind, need_in, need_out, beta_t = corner_kinds(P, R, pm, with_beta=True)
     radius = np.full(n, R)  # each corner's turn radius
-    if start_straight_m > 0 and n >= 3 and kind[1] == TIGHT:
+    if _takeoff_radius and start_straight_m > 0 and n >= 3 and kind[1] == TIGHT:
         # the first corner after a takeoff, reached while the aircraft is still fast
         R_to = R * TAKEOFF_SPEED_RATIO ** 2
         _, k1, n_in1, n_out1, b1 = corner_kinds(P[:3], R_to, pm[:3], with_beta=True)
@@ -802,6 +805,11 @@ def plan_run(points, k_max_1_m: float, *, start_tangent=None, end_tangent=None, 
                    or (start_turn and start_straight_m > 0)):
         join[0] = True
 
+    if radius[1] != R and (join[0] or join[1]):
+        # the wider first turn no longer fits its legs: a grouped turn takes the corner (at the
+        # cruise radius), so the plan is the one the cruise radius gives (its needs decide the
+        # groups, not the wider turn's)
+        return plan_run(P, k_max_1_m, **again)
     if _VECTORISED and not start_turn and not end_turn and start_straight_m <= 0 and not join.any():
         return _plan_simple(P, u, tau, kind, need_in, need_out, R, beta_t)
     b = PathBuilder(P[0], _heading(h0))
