@@ -244,13 +244,9 @@ def test_survey_lanes_are_flown_end_to_end_with_the_turns_outside(n_lanes, spaci
     assert np.all(np.min(np.abs(local[inside, 1][:, None] - S * np.arange(n_lanes)[None, :]), axis=1) <= 1.0)
 
 
-@SETTINGS
-@given(st.integers(3, 4), st.integers(3, 4), st.floats(1.2, 2.5), st.floats(4.5, 6.0), st.floats(0.0, 6.3))
-def test_a_lane_after_a_long_transfer_is_entered_along_its_line_too(n_a, n_b, spacing, length, rot):
-    # CMAC-grid's pattern: a block of lanes, then a transfer along the lanes' ends, longer than
-    # a connector, back past the first lane, and a second block from there the other way (three
-    # lanes at least: a geometric set needs them, turnplan._lanes)
-    S, L = spacing * R_TURN, length * R_TURN
+def _two_lane_blocks(n_a: int, n_b: int, S: float, L: float) -> np.ndarray:
+    """n_a lanes L long, S apart, across +y, then a transfer along the lanes' ends back past the
+    first lane, and n_b lanes from there across -y."""
     pts = []
     for i in range(n_a):
         ends = [(0.0, i * S), (L, i * S)]
@@ -259,8 +255,18 @@ def test_a_lane_after_a_long_transfer_is_entered_along_its_line_too(n_a, n_b, sp
     for k in range(n_b):
         ends = [(x_end, -(k + 1) * S), (L - x_end, -(k + 1) * S)]
         pts += ends if k % 2 == 0 else ends[::-1]
+    return np.array(pts)
+
+
+@SETTINGS
+@given(st.integers(3, 4), st.integers(3, 4), st.floats(1.2, 2.5), st.floats(4.5, 6.0), st.floats(0.0, 6.3))
+def test_a_lane_after_a_long_transfer_is_entered_along_its_line_too(n_a, n_b, spacing, length, rot):
+    # CMAC-grid's pattern: a block of lanes, then a transfer along the lanes' ends, longer than
+    # a connector, back past the first lane, and a second block from there the other way (three
+    # lanes at least: a geometric set needs them, turnplan._lanes)
+    S, L = spacing * R_TURN, length * R_TURN
     c, s = math.cos(rot), math.sin(rot)
-    P = np.array(pts) @ np.array([[c, s], [-s, c]])
+    P = _two_lane_blocks(n_a, n_b, S, L) @ np.array([[c, s], [-s, c]])
     path, C = planned(P)
     check_bound(path)
     f = fidelity(P, C, path.length_m)
@@ -273,15 +279,7 @@ def test_a_lane_after_a_transfer_too_short_for_both_turns_has_its_whole_lead_in(
     # the transfer (210 m) cannot hold the turn off the last lane and the one onto the next
     # (2.7 R each): one grouped turn, ending on the lane's line a whole lead-in before it
     S, L, n = 70.0, 4.5 * R_TURN, 3
-    pts = []
-    for i in range(n):
-        ends = [(0.0, i * S), (L, i * S)]
-        pts += ends if i % 2 == 0 else ends[::-1]
-    x_end = pts[-1][0]
-    for k in range(n):
-        ends = [(x_end, -(k + 1) * S), (L - x_end, -(k + 1) * S)]
-        pts += ends if k % 2 == 0 else ends[::-1]
-    P = np.array(pts)
+    P = _two_lane_blocks(n, n, S, L)
     path, C = planned(P)
     start, u = P[2 * n], (P[2 * n + 1] - P[2 * n]) / L
     behind = start[None, :] - np.linspace(0.0, turnplan.LEAD_IN_TURN_RADII * R_PLAN * 0.95, 20)[:, None] * u
