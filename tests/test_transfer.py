@@ -221,7 +221,7 @@ def test_x_y_that_are_no_position_go_as_the_plain_integer(link):
     assert upload_mission(link, m, CFG).acked
     got = verify_mission(link, m, CFG).mission
     assert [(it.lat_deg, it.lon_deg) for it in got.items[2:6]] == [(1.0, 2.0), (3.0, 0.0), (13.0, 17.0), (5.0, -1.0)]
-    # a shot command changed by one is a difference (it was lost below 1e-7 degrees before)
+    # a shot command changed by one is reported as the integer the vehicle holds
     items = list(m.items)
     items[2] = MissionItem(**{**items[2].__dict__, "lat_deg": 0.0})
     assert compare_missions(Mission.from_items(items, has_home=True), got) == ["item 2: x sent 0, vehicle has 1"]

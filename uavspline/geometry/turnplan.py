@@ -34,7 +34,8 @@ grouped (racetracks, U-turns, lane ends)
     two corners turning the same way by about 180 degrees in all) are always grouped this way,
     so every lane is flown from its first to its last waypoint and the turns lie outside the
     area; a lane reached over a longer leg (a transfer between blocks of lanes) is entered along
-    its line too, the turn onto it made before its first waypoint (grouped: a whole lead-in). A grouped turn's waypoints not flown through are passed within the pass distance less
+    its line too, the turn onto it made before its first waypoint (grouped: a whole lead-in).
+    A grouped turn's waypoints not flown through are passed within the pass distance less
     :data:`PASS_FLIGHT_MARGIN_M`, like a tight corner's. A long leg inside a grouped turn may be
     joined on its line part of the way along it and flown along it to its end, where the length
     that costs buys back at least as much of the leg (:func:`_search_group`).
@@ -86,8 +87,8 @@ _RACETRACK_EXIT_COST = 10.0
 CLIMB_OUT_SLACK = 0.4
 #: ArduPlane ends a takeoff fast (full throttle, then the level-off): SITL, plane model, cruise
 #: 22 m/s, turns flown at 23.8 m/s: 27.2-28.2 m/s at "Takeoff complete", 27.8-29.6 m/s 1-2 s
-#: later (x1.17-1.24), 26.9 m/s after 3 s, 23.7 m/s after 5 s. A sharp first corner (not a fillet) whose turn
-#: starts before the aircraft has had :data:`TAKEOFF_SETTLE_TURN_RADII` to slow down after the
+#: later (x1.17-1.24), 26.9 m/s after 3 s, 23.7 m/s after 5 s. A sharp first corner (not a
+#: fillet) whose turn starts before the aircraft has had :data:`TAKEOFF_SETTLE_TURN_RADII` to slow down after the
 #: takeoff is planned at this speed over the turns' (the radius times its square). Planned at
 #: the cruise radius, CMAC-mission's 88 deg corner, its turn starting 8 m after the takeoff was
 #: complete, was flown at 48 deg of roll (ROLL_LIMIT_DEG 45); Circuit-ap-circuit's, 73 m after
@@ -758,7 +759,6 @@ def plan_run(points, k_max_1_m: float, *, start_tangent=None, end_tangent=None, 
     pm_flown = np.maximum(pm - inside_m - PASS_FLIGHT_MARGIN_M, 0.0)
     lane_set = set()
     lane_starts = set()  # lanes' first waypoints not reached over a lane connector
-    lane_legs = set()
     if n >= 4:
         lanes = _lanes(P, tau, R)
         lane_set = set(lanes)

@@ -59,7 +59,8 @@ from typing import Callable
 import numpy as np
 
 from uavspline.errors import TransferError
-from uavspline.mission.model import FRAME_ALT_REFERENCE, LOCAL_FRAMES, RAW_XY_COMMANDS, Mission, MissionItem, xy_scale
+from uavspline.mission.model import (FRAME_ALT_REFERENCE, FRAME_MISSION, LOCAL_FRAMES, RAW_XY_COMMANDS, Mission,
+                                     MissionItem, xy_scale)
 from uavspline.mission.precision import (
     ARDUPILOT_BYTE_FIELDS,
     ARDUPILOT_LOCATION_COMMANDS,
@@ -291,7 +292,7 @@ def _direct_item_packer(spec, ts: int, tc: int, mission_type: int):
     def pack(it: MissionItem, seq: int) -> bytes:
         frame, command = int(it.frame), int(it.command)
         # xy_scale, inline: this runs once per item on a loopback upload's critical path
-        s = 1.0 if command in raw_xy or frame == 2 else 1e4 if frame in local else 1e7
+        s = 1.0 if command in raw_xy or frame == FRAME_MISSION else 1e4 if frame in local else 1e7
         raw = struct_pack(float(it.param1), float(it.param2), float(it.param3), float(it.param4),
                           int(round(it.lat_deg * s)), int(round(it.lon_deg * s)), float(it.alt_m),
                           seq, command, ts, tc, frame, int(it.current), int(it.autocontinue),
@@ -336,7 +337,7 @@ def _item_maker(wire_names: tuple):
 
     def make(v: tuple) -> MissionItem:
         frame = v[i_frame]
-        s = 1.0 if v[i_cmd] in raw_xy or frame == 2 else 1e4 if frame in local else 1e7  # xy_scale
+        s = 1.0 if v[i_cmd] in raw_xy or frame == FRAME_MISSION else 1e4 if frame in local else 1e7  # xy_scale
         values = (v[i_seq], v[i_cmd], frame, v[i_cur], v[i_p1], v[i_p2], v[i_p3], v[i_p4],
                   v[i_x] / s, v[i_y] / s, v[i_z], v[i_ac])
         if not fast:
@@ -1474,7 +1475,7 @@ def _rows_surely_equal(e_items, a_items, ardupilot: bool, raw: bytes | None = No
         # xy_scale of each row (a command out of uint16's range: the detailed rules decide)
         cmd = k[:, 0]
         cmd_ok = (cmd >= 0) & (cmd < _RAW_XY_LUT.size)
-        raw_xy = _RAW_XY_LUT[np.where(cmd_ok, cmd, 0)] | (frame == 2)
+        raw_xy = _RAW_XY_LUT[np.where(cmd_ok, cmd, 0)] | (frame == FRAME_MISSION)
         scale = np.where(raw_xy, 1.0, np.where(_LOCAL_LUT[idx] & in_range, 1e4, 1e7))
         xy = np.rint(f[:, :2] * scale[:, None])  # round half even, as round()
         xy_e, xy_a = xy[:n], xy[n:]
