@@ -357,6 +357,22 @@ def test_an_out_and_back_too_tight_to_smooth_is_kept_as_drawn():
         uavspline.smooth_mission(m, Limits(airspeed_m_s=22.0), max_items=0, strict=True, turns="outside")
 
 
+def test_a_zig_zag_back_onto_its_start_too_tight_to_smooth_is_kept_as_drawn():
+    # out 31 m and back, twice, ending where it starts: the segment method bounds every
+    # reversal down until the whole run is its one end point. That crashed (IndexError, a
+    # traceback) before; now the run is left as drawn with its warning (hypothesis found it,
+    # tests/test_excursion_limit.py)
+    from uavspline import Mission, MissionItem
+    lat = [-35.0, -35.000279, -35.0, -35.000279, -35.0]
+    items = [MissionItem(seq=0, command=NAV_WAYPOINT, frame=0, lat_deg=-35.0, lon_deg=149.0, alt_m=500.0)]
+    items += [MissionItem(seq=0, command=NAV_WAYPOINT, lat_deg=a, lon_deg=149.0, alt_m=100.0) for a in lat]
+    m = Mission.from_items(items)
+    for turns in ("inside", "outside"):
+        res = uavspline.smooth_mission(m, Limits(airspeed_m_s=22.0), max_items=0, turns=turns)
+        assert res.mission == m
+        assert any("left as drawn" in w for w in res.warnings)
+
+
 def _spline(run):
     H = run["horizontal"]
     return BSpline(np.array(H["knots"]), np.array(H["control_points"]), H["degree"])

@@ -221,6 +221,15 @@ def test_feasible_polyline_is_left_alone_and_tangent_to_its_legs():
     assert d1[1] == pytest.approx(0.0, abs=1e-12) and d1[0] > 0
 
 
+def test_a_polyline_bounded_down_to_its_one_end_point_is_that_point():
+    # ends where it starts, every reversal far tighter than the turn: the bound merges every
+    # vertex into the ends, which coincide (a zero-length curve, not an IndexError)
+    res = smooth_polyline([(0, 0), (0, -31), (0, 0), (0, -31), (0, 0)], 1 / 49.0)
+    assert res.polygon.shape == (2, 2) and np.all(res.polygon == 0.0)
+    assert np.all(res.spline(np.linspace(0.0, 1.0, 11)) == 0.0)
+    assert res.vertex_u[0] == 0.0 and res.vertex_u[-1] == 1.0 and np.all(np.diff(res.vertex_u) >= 0)
+
+
 def test_vertex_u_orders_and_maps_to_corners():
     p = np.array([[0, 0], [300, 0], [300, 300], [600, 300.0]])
     res = smooth_polyline(p, 1 / 40)

@@ -353,13 +353,20 @@ def smooth_polyline(points, k_max, method="auto"):
     origin_xy = 0.5 * (merged[0] + merged[-1])  # symmetric, so a reversed input rounds alike
     bounded = bound_polyline(merged - origin_xy, k_max, method=method)
     poly = bounded.points + origin_xy
+    b_origin = bounded.origin
+    if len(poly) < 2:
+        # a polyline that ends where it starts, every reversal far tighter than the turn, is
+        # bounded down to that one point: the curve is that point (its length 0, which a run's
+        # path reports as a collapsed run, kept as drawn)
+        poly = np.array([raw[0], raw[-1]], dtype=np.float64)
+        b_origin = np.array([0.0, len(merged) - 1.0])
     poly[0] = raw[0]
     poly[-1] = raw[-1]
     curve = midpoint_curve(poly)
     n_span = 2 * len(poly) - 2
     vertex_knot = np.arange(len(poly), dtype=np.float64) * 2.0 / n_span
     # Input vertex i -> merged vertex group[i] -> bounded vertex standing for it.
-    vertex_u = np.interp(group.astype(np.float64), bounded.origin, vertex_knot)
+    vertex_u = np.interp(group.astype(np.float64), b_origin, vertex_knot)
     vertex_u[0], vertex_u[-1] = 0.0, 1.0
     # Deviation (measured on first access) is against the merged polyline: the legs as the
     # user drew them.
@@ -376,5 +383,5 @@ def smooth_polyline(points, k_max, method="auto"):
         n_single=bounded.n_single,
         n_double=bounded.n_double,
         n_deleted=bounded.n_deleted,
-        _measure_args=(n_span, bounded.origin, merged),
+        _measure_args=(n_span, b_origin, merged),
     )
