@@ -102,8 +102,9 @@ def test_a_corner_keeps_to_its_legs(turn_deg, sign, a, b):
     check_bound(path)
     f = fidelity(P, C, path.length_m)
     assert f.worst_waypoint.distance_m <= turnplan.PASS_M
-    # a hairpin's loop reaches two planned turn radii from the incoming leg
-    assert f.excursion_m <= 2.0 * R_PLAN + 0.5
+    # a sharp corner's loop stays within the bulb's bound (a hairpin's loop beyond its waypoint
+    # reached two planned turn radii from the incoming leg)
+    assert f.excursion_m <= turnplan.BULB_EXCURSION_TURN_RADII * R_PLAN + 1.0
     assert f.length_ratio <= 1.4
     assert min(g.share for g in f.legs) >= 0.4
 
@@ -154,7 +155,7 @@ def test_param2_asks_for_a_closer_pass():
     assert np.min(np.hypot(*(C - P[1]).T)) <= 5.0
 
 
-@pytest.mark.parametrize("turn_deg", [90.0, 135.0, 179.0])
+@pytest.mark.parametrize("turn_deg", [90.0, 135.0])
 def test_a_sharp_corner_is_passed_close_and_turned_tight_rejoining_early(turn_deg):
     P = corner(turn_deg, 800.0, 800.0)
     path, C = planned(P)
@@ -176,6 +177,98 @@ def test_a_sharp_corner_is_passed_close_and_turned_tight_rejoining_early(turn_de
     assert late.any() and np.all(off[late & (along < 790.0)] < 0.5)
     # and it leaves the legs by at most a turn radius (a hairpin: two)
     assert off.max() <= 2.0 * R_PLAN
+
+
+@SETTINGS
+@given(st.floats(150.0, 179.9), st.sampled_from([-1.0, 1.0]), st.floats(8.0, 20.0), st.floats(8.0, 20.0))
+def test_a_corner_too_sharp_for_a_loop_close_to_its_legs_is_turned_about_its_waypoint(turn_deg, sign, a, b):
+    # the loop beyond a sharp corner's waypoint leaves its legs by 1.7 (150 deg) to 2 (a
+    # hairpin) turn radii; the bulb swings out first and turns about the waypoint
+    P = corner(sign * turn_deg, a * R_TURN, b * R_TURN)
+    path, C = planned(P)
+    check_bound(path)
+    f = fidelity(P, C, path.length_m)
+    cap = turnplan.BULB_EXCURSION_TURN_RADII * R_PLAN
+    assert f.excursion_m <= cap + 1.0  # the spline runs within a metre of the plan
+    assert f.worst_waypoint.distance_m <= FLOWN_PASS_PLAN_M
+    # every leg keeps at least half its length flown along its line
+    assert min(g.share for g in f.legs) >= turnplan._BULB_SHARE
+    # and the plan it replaces went further out: the loop beyond the waypoint
+    loop = turnplan._tight_points(P[1], np.array([1.0, 0.0]), (P[2] - P[1]) / (b * R_TURN),
+                                  math.radians(sign * turn_deg), *_tight_beta_x(turn_deg), R_PLAN)
+    assert float(turnplan._polyline_distance(loop, P).max()) > cap
+
+
+@SETTINGS
+@given(st.floats(0.0, 1.0), st.floats(0.0, 0.3))
+def test_no_corner_below_the_bulbs_turn_leaves_its_legs_by_more_than_the_bound(f, d_r):
+    # plan_run checks only corners turning at least _bulb_min_turn_rad for a bulb: a tight turn
+    # of less, passing its waypoint at any distance d, stays within the bound (dense sampling
+    # of its two arcs, flown with the PathBuilder)
+    cap = turnplan.BULB_EXCURSION_TURN_RADII
+    a = 0.5 + f * (turnplan._bulb_min_turn_rad(cap) - 0.5)
+    R = 100.0
+    d = d_r * R
+    x = math.sqrt(d * d + 2 * R * d)
+    cb = (x * math.sin(a) / R + 1 + math.cos(a)) / 2
+    if not -1.0 <= cb <= 1.0 or x > R * math.tan(a / 2):
+        return  # a fillet
+    beta = math.acos(cb)
+    b = PathBuilder(np.array([-x, 0.0]), 0.0)
+    b.arc(a + beta, R)
+    b.arc(-beta, R)
+    pts = b.build(np.zeros(2)).sample(0.5)
+    legs = np.array([[-20 * R, 0.0], [0.0, 0.0], [20 * R * math.cos(a), 20 * R * math.sin(a)]])
+    assert float(turnplan._polyline_distance(pts, legs).max()) <= cap * R
+
+
+def _tight_beta_x(turn_deg):
+    """A tight turn's return arc and where it starts (its closed form, module docstring)."""
+    d = turnplan.PASS_M - turnplan.PASS_FLIGHT_MARGIN_M
+    x = math.sqrt(d * d + 2 * R_PLAN * d)
+    a = math.radians(turn_deg)
+    return math.acos((x * math.sin(a) / R_PLAN + 1 + math.cos(a)) / 2), x
+
+
+#: The stand-in star (benchmarks/stand_in_missions.py): a takeoff, the climb-out to its top
+#: point, then round its five points (856 m legs); the first corner turns 162 degrees, the
+#: others 144.
+STAR = """QGC WPL 110
+0\t1\t0\t16\t0\t0\t0\t0\t-35.3632620\t149.1652370\t584.0\t1
+1\t0\t3\t22\t15\t0\t0\t0\t0\t0\t50\t1
+2\t0\t3\t16\t0\t0\t0\t0\t-35.3565247\t149.1652370\t100.0\t1
+3\t0\t3\t16\t0\t0\t0\t0\t-35.3638374\t149.1681506\t100.0\t1
+4\t0\t3\t16\t0\t0\t0\t0\t-35.3593179\t149.1605226\t100.0\t1
+5\t0\t3\t16\t0\t0\t0\t0\t-35.3593179\t149.1699514\t100.0\t1
+6\t0\t3\t16\t0\t0\t0\t0\t-35.3638374\t149.1623234\t100.0\t1
+7\t0\t3\t16\t0\t0\t0\t0\t-35.3565247\t149.1652370\t100.0\t1
+8\t0\t3\t20\t0\t0\t0\t0\t0\t0\t0\t1
+"""
+
+
+def test_a_stars_bulbs_share_its_legs_between_them(tmp_path, monkeypatch):
+    # every corner of the star is sharp enough for a bulb. The first, after the climb-out,
+    # cannot take much of the leg before it, so it takes 1.6 turn radii of the one after;
+    # chosen corner by corner without counting what the corner at a leg's other end takes, the
+    # next bulb takes 2.6 radii of that leg too: 44 % flown (31 % with an earlier tie-break)
+    from uavspline import Limits, read_mission, smooth_mission
+    from uavspline.flight.airframe import DEFAULT_AIRFRAME
+    from uavspline.mission.fidelity import mission_fidelity
+
+    path = tmp_path / "star.waypoints"
+    path.write_text(STAR)
+    limits = Limits(airspeed_m_s=22.0).with_airframe(DEFAULT_AIRFRAME)
+
+    def fly():
+        m = read_mission(str(path))
+        r = smooth_mission(m, limits, max_items=0)
+        return mission_fidelity(m, r.mission, r.frame), r.report["limits"]["turn_radius_m"]
+
+    f, R = fly()
+    assert f.excursion_m <= turnplan.BULB_EXCURSION_TURN_RADII * R + 5.0  # placement: a few metres
+    assert f.worst_leg.share >= turnplan._BULB_SHARE
+    monkeypatch.setattr(turnplan, "_BULB_SHARE_COST", 0.0)
+    assert fly()[0].worst_leg.share < turnplan._BULB_SHARE
 
 
 @SETTINGS
@@ -271,7 +364,8 @@ def test_a_lane_after_a_long_transfer_is_entered_along_its_line_too(n_a, n_b, sp
     check_bound(path)
     f = fidelity(P, C, path.length_m)
     assert f.worst_waypoint.distance_m <= FLOWN_PASS_PLAN_M  # the lane ends: corners, not lane joins
-    lanes = [g for g in f.legs if abs(g.length_m - L) < 1e-6 * L]
+    # (the transfer, leg 2 n_a - 1, is as long as a lane where it spans three spacings)
+    lanes = [g for g in f.legs if abs(g.length_m - L) < 1e-6 * L and g.from_seq != 2 * n_a - 1]
     assert len(lanes) == n_a + n_b and min(g.share for g in lanes) >= 0.9, [round(g.share, 2) for g in lanes]
 
 

@@ -25,6 +25,13 @@ beyond
     (``cos beta = cos^2(tau / 2)``); it rejoins the outgoing leg ``R (2 sin beta + sin tau)``
     after the waypoint, having left the drawn legs by at most R. (A hairpin: beta = 90 deg,
     a loop of one turn rejoining 2 R after the waypoint, at most 2 R out.)
+bulb
+    A tight corner whose loop would leave its legs by more than
+    :data:`BULB_EXCURSION_TURN_RADII` (from about 140 degrees) is turned about its waypoint
+    instead, as a procedure turn is: the incoming leg left up to 3 R before the waypoint, a
+    swing away from the turn, the turn flown through the waypoint, the outgoing leg rejoined up
+    to 3 R after it (:func:`_bulb`). It stays within 1.5 R of the legs (the loop beyond a
+    hairpin: 2 R) for 1-2 R more of them.
 grouped (racetracks, U-turns, lane ends)
     Corners whose turns do not fit on the leg between them (a circuit or lane spacing narrower
     than the turn) are one turn: flown through the first waypoint along its incoming leg, then
@@ -51,6 +58,7 @@ Pure numpy: arrays in, arrays out, no I/O.
 """
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -115,7 +123,23 @@ LANE_CONNECTOR_FRACTION = 0.75
 #: ... the two corners adding up to 180 degrees within this (degrees).
 LANE_TURN_TOLERANCE_DEG = 25.0
 
-FILLET, BEYOND, BEFORE, TIGHT = 1, 2, 3, 4
+FILLET, BEYOND, BEFORE, TIGHT, BULB = 1, 2, 3, 4, 5
+#: A tight corner whose turn would leave the drawn legs by more than this many turn radii (the
+#: loop beyond a sharp corner's waypoint: 1.7 R at 150 degrees, 2 R at a hairpin) is flown as a
+#: bulb instead (:func:`_bulb`). Issue 12 bounds the path at two of the airframe's real turn
+#: radii, 1.63 planning radii at the SITL plane's margin; ArduPlane flies a loop's far side
+#: some 10 m outside the plan. None: never.
+BULB_EXCURSION_TURN_RADII = 1.5
+#: Where a bulb may leave the incoming leg before its waypoint and rejoin the outgoing one
+#: after it (turn radii) ...
+_BULB_STEPS = tuple(0.25 * i for i in range(13))
+#: ... and the headings it may pass the waypoint at, besides along either leg.
+_BULB_HEADINGS = 24
+#: A bulb costs this per turn radius it leaves a leg with less than this share flown (with
+#: what the corners at the leg's other end take): a star's bulbs otherwise all took the same
+#: side of their corners, leaving one leg 27 % flown.
+_BULB_SHARE = 0.5
+_BULB_SHARE_COST = 2.0
 #: Grouped turns by the pose search of :func:`_search_group` (False: the construction of
 #: :func:`_group_turn`, through every waypoint along its outgoing leg) ...
 GROUP_SEARCH = True
@@ -236,6 +260,7 @@ _LEAD_FRACTIONS = (1.0, 0.5, 0.25, 0.0)
 #: drawn legs beyond two turn radii, less this per turn radius of lead-in.
 _EXCURSION_COST = 4.0
 _LEAD_BONUS = 0.5
+_EXCURSION_KNEE = 2.0
 
 
 def _group_turn(b: PathBuilder, end, d_end, leads, R, drawn):
@@ -258,7 +283,7 @@ def _group_turn(b: PathBuilder, end, d_end, leads, R, drawn):
                 continue  # cannot beat the best even without excursion
             pts = dubins_points((b.p[0], b.p[1], b.h), segs, R, 0.1 * R)
             exc = float(_polyline_distance(pts, drawn).max())
-            cost = length / R + _EXCURSION_COST * max(0.0, exc / R - 2.0) - _LEAD_BONUS * li / R
+            cost = length / R + _EXCURSION_COST * max(0.0, exc / R - _EXCURSION_KNEE) - _LEAD_BONUS * li / R
             if best is None or cost < best[0] - 1e-9:
                 best = (cost, q, segs)
     b.dubins(best[2], R)
@@ -460,7 +485,7 @@ def _search_group(pose, P, ell, i, j, u, d_j, leads, rejoins, room_in, R, pm, la
             return None
         pts = dubins_points((a_pt[0], a_pt[1], a_h), segs, R, step)
         exc = float(_polyline_distance(pts, P[max(leg - 1, 0):min(leg + 3, n)]).max())
-        cost = length / R + _EXCURSION_COST * max(0.0, exc / R - 2.0)
+        cost = length / R + _EXCURSION_COST * max(0.0, exc / R - _EXCURSION_KNEE)
         earned = _FOLLOW_GAIN * _followed_m(pts, P[leg], u[leg], ell[leg]) / R if leg in earn else 0.0
         return cost - earned, segs, pts, earned
 
@@ -613,6 +638,130 @@ def _before(b: PathBuilder, end, d_in, d_out, R):
     b.arc(sgn * (abs(tau) + beta), R)
     b.p = np.asarray(end, float).copy()
     b.h = _heading(d_out)
+
+
+def _tight_points(at, d_in, d_out, tau, beta, x, R):
+    """Samples of a tight turn at ``at``: from ``x`` before it along ``d_in``, an arc of
+    ``tau + beta`` towards the turn and one of ``beta`` back, onto the line along ``d_out``."""
+    from uavspline.geometry.turns import dubins_points
+
+    toward, back = ("L", "R") if tau > 0 else ("R", "L")
+    p = np.asarray(at, float) - x * np.asarray(d_in, float)
+    return dubins_points((p[0], p[1], _heading(d_in)), ((toward, (abs(tau) + beta) * R), (back, beta * R)),
+                         R, 0.1 * R)
+
+
+@functools.lru_cache(maxsize=8)
+def _bulb_min_turn_rad(cap_turn_radii: float) -> float:
+    """The smallest turn whose tight turn may leave its legs by more than ``cap_turn_radii``
+    (rad, 1 degree to spare): below it no corner is checked for a bulb (the check samples each
+    tight turn: a third of the 10,000-waypoint benchmark's time, for none of its corners). A
+    tight turn leaves its legs furthest when it passes through its waypoint (d = 0, a beyond
+    turn), and further the sharper the corner."""
+    R = 1.0
+    d_in = np.array([1.0, 0.0])
+    for deg in np.arange(0.5, 180.0, 0.5):
+        a = math.radians(deg)
+        d_out = np.array([math.cos(a), math.sin(a)])
+        beta = math.acos(min(1.0, math.cos(0.5 * a) ** 2))
+        loop = _tight_points(np.zeros(2), d_in, d_out, a, beta, 0.0, R)
+        legs = np.array([-20.0 * d_in, [0.0, 0.0], 20.0 * d_out])
+        if float(_polyline_distance(loop, legs).max()) > cap_turn_radii * R:
+            return math.radians(deg - 1.0)
+    return math.pi
+
+
+def _bulb(drawn, d_in, d_out, R, room_in, room_out, cap_m, taken_in_m=0.0, taken_out_m=0.0):
+    """A sharp corner's turn about its waypoint (a procedure turn's bulb) instead of a loop
+    beyond it: the incoming leg left ``x_s`` before the waypoint (``drawn[1]``), the waypoint
+    flown through at any of :data:`_BULB_HEADINGS` headings (SITL passed the star's bulbs
+    planned 6 m inside their waypoints at 10 m, planned through them at 7 m), the outgoing leg
+    rejoined ``x_e`` after it (:data:`_BULB_STEPS` turn radii, at
+    most ``room_in`` / ``room_out``), each part the shortest Dubins path. Of the candidates
+    that keep within ``cap_m`` of the ``drawn`` polyline (the corner's two legs), the one of
+    least cost: its length less what it flies of the legs along their lines (a turn radius of
+    leg lost costs a turn radius, as in :func:`_search_group`), plus
+    :data:`_BULB_SHARE_COST` per turn radius it leaves either leg with less than
+    :data:`_BULB_SHARE` of its length flown, counting what the neighbouring corners take of
+    it (``taken_in_m`` of the incoming leg, ``taken_out_m`` of the outgoing one). Of two as
+    cheap (a bulb and its mirror image), the one that flies more of the outgoing leg.
+
+    A loop beyond the waypoint turns ``tau + beta`` away from both legs (2 R out at a
+    hairpin); the bulb swings out first and turns about the waypoint, so it stays about half
+    as far out, for 1-2.5 R more of the legs.
+
+    Returns ``(x_s, segments in, heading at the waypoint, segments out, x_e, lost out)``
+    (``lost out``: how much of the outgoing leg it does not fly along its line, m) or None.
+    """
+    from uavspline.geometry.turns import dubins_points, dubins_shortest
+
+    W = np.asarray(drawn[1], float)
+    d_in = np.asarray(d_in, float)
+    d_out = np.asarray(d_out, float)
+    h_in, h_out = _heading(d_in), _heading(d_out)
+    # headings symmetric about the corner's bisector, so that a bulb and its mirror image are
+    # both candidates
+    h_mid = h_in + 0.5 * _turn(d_in, d_out)
+    heads = {round(math.remainder(h_mid + 2.0 * math.pi * k / _BULB_HEADINGS, 2.0 * math.pi), 12)
+             for k in range(_BULB_HEADINGS)}
+    heads.update((round(h_in, 12), round(h_out, 12)))
+    ell_in = float(np.hypot(*(drawn[1] - drawn[0])))
+    ell_out = float(np.hypot(*(drawn[2] - drawn[1])))
+    legs = ((drawn[0], d_in, ell_in), (drawn[1], d_out, ell_out))
+    step = 0.1 * R
+
+    def short_m(ell, taken, lost):
+        """How far the leg falls short of :data:`_BULB_SHARE` flown (m)."""
+        return max(0.0, _BULB_SHARE * ell - (ell - taken - lost))
+
+    def part(a, b, leg, x):
+        """(cost, segments, lost) of the shortest Dubins path between poses a, b within the
+        cap, leaving or rejoining ``leg`` ``x`` from the waypoint."""
+        if math.hypot(b[0] - a[0], b[1] - a[1]) < 1e-9 and abs(math.remainder(b[2] - a[2], 2.0 * math.pi)) < 1e-9:
+            segs, length, followed = (), 0.0, 0.0
+        else:
+            try:
+                _, segs = dubins_shortest(a, b, R)
+            except InputError:
+                return None
+            pts = dubins_points(a, segs, R, step)
+            if float(_polyline_distance(pts, drawn).max()) > cap_m:
+                return None
+            length = sum(L for _, L in segs)
+            followed = _followed_m(pts, *legs[leg])
+        lost = max(x - followed, 0.0)
+        short = short_m(ell_in, taken_in_m, lost) if leg == 0 else short_m(ell_out, taken_out_m, lost)
+        return (length - followed + _BULB_SHARE_COST * short) / R, segs, lost
+
+    best = None
+    for h in sorted(heads):
+        at = (W[0], W[1], h)
+        first = None
+        for f in _BULB_STEPS:
+            x = f * R
+            if x > room_in + 1e-9:
+                break
+            p = W - x * d_in
+            got = part((p[0], p[1], h_in), at, 0, x)
+            if got is not None and (first is None or got[0] < first[0]):
+                first = (got[0], x, got[1])
+        if first is None:
+            continue
+        last = None
+        for f in _BULB_STEPS:
+            x = f * R
+            if x > room_out + 1e-9:
+                break
+            q = W + x * d_out
+            got = part(at, (q[0], q[1], h_out), 1, x)
+            if got is not None and (last is None or (got[0], got[2]) < (last[0], last[3])):
+                last = (got[0], x, got[1], got[2])
+        if last is None:
+            continue
+        key = (round(first[0] + last[0], 3), last[3])
+        if best is None or key < best[0]:
+            best = (key, (first[1], first[2], h, last[2], last[1], last[3]))
+    return None if best is None else best[1]
 
 
 def _plan_simple(P, u, tau, kind, need_in, need_out, R, beta_t=None) -> PlannedPath:
@@ -810,7 +959,35 @@ def plan_run(points, k_max_1_m: float, *, start_tangent=None, end_tangent=None, 
         # cruise radius), so the plan is the one the cruise radius gives (its needs decide the
         # groups, not the wider turn's)
         return plan_run(P, k_max_1_m, **again)
-    if _VECTORISED and not start_turn and not end_turn and start_straight_m <= 0 and not join.any():
+    bulbs = {}  # vertex -> (segments in, heading at the waypoint, segments out)
+    lost_out = {}  # vertex -> how much of its outgoing leg its bulb does not fly along its line
+    if BULB_EXCURSION_TURN_RADII is not None:
+        sharp = np.abs(tau) >= _bulb_min_turn_rad(BULB_EXCURSION_TURN_RADII)
+        for k in np.flatnonzero((kind == TIGHT) & sharp):
+            if join[k - 1] or join[k]:
+                continue
+            r_k = radius[k]
+            cap = BULB_EXCURSION_TURN_RADII * r_k
+            drawn = P[k - 1:k + 2]
+            loop = _tight_points(P[k], u[k - 1], u[k], tau[k], beta_t[k], need_in[k], r_k)
+            if float(_polyline_distance(loop, drawn).max()) <= cap:
+                continue
+            if k == 1:
+                room_in = ell[0] - max(start_straight_m, start_need) - end_straight
+            else:
+                room_in = ell[k - 1] - need_out[k - 1]
+            room_out = ell[k] - (need_in[k + 1] if k + 1 < n - 1 else max(end_need, end_straight))
+            taken_in = lost_out.get(k - 1, need_out[k - 1] if k > 1 else 0.0)
+            taken_out = need_in[k + 1] if k + 1 < n - 1 else 0.0
+            found = _bulb(drawn, u[k - 1], u[k], r_k, room_in, room_out, cap, taken_in, taken_out)
+            if found is None:
+                continue
+            x_s, seg_in, h_w, seg_out, x_e, lost_out[k] = found
+            kind[k] = BULB
+            need_in[k], need_out[k] = x_s, x_e
+            bulbs[k] = (seg_in, h_w, seg_out)
+    if _VECTORISED and not start_turn and not end_turn and start_straight_m <= 0 and not join.any() \
+            and not bulbs:
         return _plan_simple(P, u, tau, kind, need_in, need_out, R, beta_t)
     b = PathBuilder(P[0], _heading(h0))
     node_s = np.zeros(n)
@@ -957,6 +1134,17 @@ def plan_run(points, k_max_1_m: float, *, start_tangent=None, end_tangent=None, 
             b.arc(sgn * (abs(tau[k]) + beta_t[k]), r_k)
             b.arc(-sgn * beta_t[k], r_k)
             # exactly on the outgoing leg (the arcs' rounding)
+            b.p = P[k] + need_out[k] * u[k]
+            b.h = _heading(u[k])
+        elif kind[k] == BULB:
+            seg_in, h_w, seg_out = bulbs[k]
+            b.straight_to(P[k] - need_in[k] * u[i])
+            b.dubins(seg_in, radius[k])
+            # exactly at the waypoint, then on the outgoing leg (the arcs' rounding)
+            b.p = P[k].copy()
+            b.h = h_w
+            node_s[k] = b.s
+            b.dubins(seg_out, radius[k])
             b.p = P[k] + need_out[k] * u[k]
             b.h = _heading(u[k])
         elif kind[k] == BEFORE:
