@@ -309,6 +309,20 @@ def entry_leads(s_m: np.ndarray, acc: np.ndarray, path, lead_m: float, attach: n
     # array over the index ranges (s_m is increasing), not a scan per pass point (10,000 of them
     # on a long run)
     sp = sv[curved]
+    if sp.size:
+        # a waypoint passed deep in a steady arc (a bulb's, turnplan) has no turn entry near
+        # it: there the shorter lead only lets the settled aircraft drift outside the arc, and
+        # the full lead after it pulls it back in
+        k = smp.k_h_1_m
+        sgn = np.sign(smp.k_h_1_m[j][curved])
+        lo = np.searchsorted(smp.s_m, sp - ENTRY_LEAD_STEADY_LEADS * lead_m, side="left")
+        hi = np.searchsorted(smp.s_m, sp + ENTRY_LEAD_AFTER_LEADS * lead_m, side="right")
+        off_pos = np.concatenate([[0], np.cumsum(~(k > ENTRY_LEAD_MIN_K_1_M))])
+        off_neg = np.concatenate([[0], np.cumsum(~(k < -ENTRY_LEAD_MIN_K_1_M))])
+        off = np.where(sgn > 0, off_pos[hi] - off_pos[lo], off_neg[hi] - off_neg[lo])
+        # (a window reaching past the run's ends is not a steady arc)
+        steady = (off == 0) & (lo > 0) & (hi < smp.s_m.size)
+        sp = sp[~steady]
 
     def within(lo_m, hi_m):
         lo = np.searchsorted(s_m, sp + lo_m, side="left")
@@ -341,6 +355,13 @@ ENTRY_LEAD_FRACTION = 0.7
 ENTRY_LEAD_AFTER_LEADS = 0.5
 #: ... where the path's curvature at the waypoint's closest point exceeds this (a radius under 10 km).
 ENTRY_LEAD_MIN_K_1_M = 1e-4
+#: ... and not where the path is one arc from this many leads before that point to
+#: :data:`ENTRY_LEAD_AFTER_LEADS` after it. SITL, through `process`: the stand-in star's 162 deg
+#: bulb passes its waypoint 3.7 leads into its arc, at 10.4 m and 40.6 deg of roll with the
+#: shorter lead, 7.0 m and 38.3 deg without; its 144 deg bulbs (1.8 leads in) 2.5-3.4 m with it,
+#: 6.6-7.1 m without; CMAC-circuit's seq 3 (1.0 lead in) 8.7 m with it, 11.5 m without, and
+#: CMAC-soar's seq 3 (2.2 leads in) 6.6 m against 9.7 m.
+ENTRY_LEAD_STEADY_LEADS = 3.0
 
 
 @dataclass(frozen=True)
