@@ -1,7 +1,8 @@
 """Every sample and real mission flown in real ArduPlane SITL, as drawn and after ``process``.
 
 Run from the repo root: ``python benchmarks/bench_sitl.py [--speedup N] [--time-limit S]
-[--binary PATH] [--json OUT] [MISSION ...]``. For each mission of ``missions/`` and
+[--binary PATH] [--json OUT] [--process-args "ARGS"] [MISSION ...]`` (``--process-args``: more
+arguments for ``process``, e.g. ``"--lane-order shortest"``). For each mission of ``missions/`` and
 ``../shared/missions-real/`` (an absent directory is skipped; the binary defaults to
 ``../shared/sitl/arduplane``) it runs ``uavspline.flight.sitlflights.fly_and_score``: two SITL instances
 booted at the mission's home (``plane.parm`` defaults, ROLL_LIMIT_DEG 45, RTL_AUTOLAND 1, no
@@ -41,7 +42,7 @@ sys.path.insert(0, str(ROOT))
 
 from uavspline.mission.formats import read_mission  # noqa: E402
 from uavspline.cli import build_parser  # noqa: E402
-from uavspline.flight.sitlflights import FlightOptions, fly_and_score, tlog_paths  # noqa: E402
+from uavspline.flight.sitlflights import FlightOptions, fly_and_score, split_process_args, tlog_paths  # noqa: E402
 from uavspline.mission.lanes import recognise_lanes  # noqa: E402
 
 DIRS = (ROOT / "missions", ROOT.parent / "shared" / "missions-real")
@@ -142,13 +143,15 @@ def main(argv=None) -> int:
                     help="flight time in AUTO after which a flight is stopped (default 900 s)")
     ap.add_argument("--json", metavar="OUT", help="also write every flight's scores here")
     ap.add_argument("--keep", metavar="DIR", help="keep the tlogs and smoothed missions in DIR")
+    ap.add_argument("--process-args", metavar="ARGS",
+                    help='more arguments for process, quoted (e.g. "--lane-order shortest")')
     args = ap.parse_args(argv)
     if not Path(args.binary).is_file():
         print(f"ArduPlane SITL not found at {args.binary}: nothing to fly", file=sys.stderr)
         return 2
     files = [Path(p) for p in args.missions] or [p for d in DIRS if d.is_dir() for p in sorted(d.glob("*.waypoints"))]
     options = FlightOptions(binary=args.binary, speedup=args.speedup, time_limit_s=args.time_limit, quiet=True,
-                            cli_parser=build_parser())
+                            cli_parser=build_parser(), process_args=split_process_args(args.process_args))
     print(f"ArduPlane SITL {args.binary}, speedup {args.speedup:g}, time limit {args.time_limit:g} s of "
           f"flight, ROLL_LIMIT_DEG 45, no wind; drawn and smoothed flights in parallel")
     print(HEADER)
