@@ -337,6 +337,38 @@ def test_survey_lanes_are_flown_end_to_end_with_the_turns_outside(n_lanes, spaci
     assert np.all(np.min(np.abs(local[inside, 1][:, None] - S * np.arange(n_lanes)[None, :]), axis=1) <= 1.0)
 
 
+@SETTINGS
+@given(st.integers(4, 8), st.floats(0.4, 1.0), st.floats(4.5, 8.0), st.floats(0.0, 6.3))
+def test_lanes_flown_interleaved_are_lanes_too(n_lanes, spacing, length, rot):
+    # a survey flown in a racetrack order (what --lane-order shortest gives lanes closer than a
+    # turn: 0, h, 1, h + 1, ...): consecutive U-turns point opposite ways like a circuit's, but
+    # onto new lines. Taken for a circuit, survey60's lanes were joined late: 79-81 % planned
+    # (the connectors, up to h spacings, at most 0.7 of the lanes: turnplan.LANE_CONNECTOR_FRACTION)
+    h = (n_lanes + 1) // 2
+    S, L = min(spacing, 0.7 * length / h) * R_TURN, length * R_TURN
+    order = [k for pair in zip(range(h), range(h, n_lanes)) for k in pair] + ([h - 1] if n_lanes % 2 else [])
+    pts = []
+    for m, k in enumerate(order):
+        ends = [(0.0, k * S), (L, k * S)]
+        pts += ends if m % 2 == 0 else ends[::-1]
+    c, s = math.cos(rot), math.sin(rot)
+    P = np.array(pts) @ np.array([[c, s], [-s, c]])
+    path, C = planned(P)
+    check_bound(path)
+    f = fidelity(P, C, path.length_m)
+    lanes = [g for g in f.legs if abs(g.length_m - L) < 1e-6 * L]
+    assert len(lanes) == n_lanes and min(g.share for g in lanes) >= 0.9, [round(g.share, 2) for g in lanes]
+
+
+def test_a_circuit_is_not_taken_for_lanes():
+    # out along one line and back along the other, twice round: its U-turns point opposite ways
+    # back onto the lines already flown (racetracks, not lane ends)
+    L, W = 8.0 * R_TURN, 0.8 * R_TURN
+    P = np.array([(0.0, 0.0), (L, 0.0), (L, W), (0.0, W), (0.0, 0.0), (L, 0.0), (L, W), (0.0, W)])
+    tau = turnplan.corner_kinds(P, R_PLAN, np.full(len(P), turnplan.PASS_M))[0]
+    assert turnplan._lanes(P, tau, R_PLAN) == []
+
+
 def _two_lane_blocks(n_a: int, n_b: int, S: float, L: float) -> np.ndarray:
     """n_a lanes L long, S apart, across +y, then a transfer along the lanes' ends back past the
     first lane, and n_b lanes from there across -y."""

@@ -120,8 +120,12 @@ _STRAIGHT_RAD = 1e-6
 LANE_MIN_TURN_RADII = 4.0
 #: ... joined to the next lane by a connector at most this fraction of the shorter lane ...
 LANE_CONNECTOR_FRACTION = 0.75
-#: ... the two corners adding up to 180 degrees within this (degrees).
+#: ... the two corners adding up to 180 degrees within this (degrees). Two such U-turns pointing
+#: opposite ways are a circuit's where the lane after the second lies within this fraction of the
+#: shorter connector of the line of the lane before the first (it retraces it), else lanes flown
+#: in another order than across the area (``--lane-order``).
 LANE_TURN_TOLERANCE_DEG = 25.0
+_LANE_RETRACE_FRACTION = 0.1
 
 FILLET, BEYOND, BEFORE, TIGHT, BULB = 1, 2, 3, 4, 5
 #: A tight corner whose turn would leave the drawn legs by more than this many turn radii (the
@@ -247,7 +251,22 @@ def _lanes(P, tau, R):
     # survey lanes progress across the area: consecutive connectors point the same way; a
     # circuit's U-turns (out along one line, back along the other) point opposite ways
     conn = {i: P[i + 1] - P[i] for i in out}
-    return [i for i in out if any(j in conn and float(np.dot(conn[i], conn[j])) > 0 for j in (i - 2, i + 2))]
+
+    def across(i, j):
+        """Connectors i and j = i +- 2 make a survey's pattern: pointing the same way, or
+        opposite ways onto a third line (lanes flown interleaved, ``--lane-order``), not back
+        onto the line of the lane before i (a circuit retraces its two lines)."""
+        if j not in conn:
+            return False
+        if float(np.dot(conn[i], conn[j])) > 0:
+            return True
+        a, b = (i - 1, j + 1) if j > i else (i + 1, j - 1)  # the outer lanes of the two U-turns
+        d = P[a + 1] - P[a]
+        off = P[b] - P[a]
+        lateral = abs(float(d[0] * off[1] - d[1] * off[0])) / float(np.hypot(*d))
+        return lateral > _LANE_RETRACE_FRACTION * min(float(np.hypot(*conn[i])), float(np.hypot(*conn[j])))
+
+    return [i for i in out if across(i, i - 2) or across(i, i + 2)]
 
 
 def _heading(v) -> float:
