@@ -221,22 +221,28 @@ def test_the_turn_after_a_takeoff_is_smoothed_from_where_the_aircraft_took_off()
 REVERSAL = [(0, 1500), (600, 0), (2000, -800), (3000, 0)]
 
 
-@pytest.mark.xfail(strict=True, reason="bulb turns (turnplan._bulb): the ideal model flies the reversal's "
-                                      "bulb at p95 6.2 m from the mission held (limit 5 m; the loop beyond "
-                                      "waypoint 2 it replaced: 3.6 m); real ArduPlane flies it at p95 8.7 m "
-                                      "against 9.2 m for the loop (test_a_climb_out_reversal_is_flown_"
-                                      "about_its_waypoint_in_arduplane)")
 def test_a_first_waypoint_that_reverses_the_climb_out_gets_a_bulb_not_a_corner():
-    # a 158 degree turn after the climb-out, flown as a bulb about waypoint 2
+    # a 158 degree turn after the climb-out, flown as a bulb about waypoint 2, within the bound
     res, sp = _after_takeoff(REVERSAL)
     d = sp(0.0, 1)
-    assert np.dot(d / np.hypot(*d), [0.0, 1.0]) > 1 - 1e-9  # leaves waypoint 2 northwards
+    assert np.dot(d / np.hypot(*d), [0.0, 1.0]) > 1 - 1e-9  # leaves the run's start northwards
     u = np.linspace(0.0, 1.0, 40001)
     d1, d2 = sp(u, 1), sp(u, 2)
     k = np.abs(d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]) / np.hypot(d1[:, 0], d1[:, 1]) ** 3
     assert k.max() <= res.report["limits"]["k_h_1_m"] * (1 + 1e-6)
     s = score_flight(fly(res.mission, IDEAL_MODEL))
-    assert s.distance_p95_m <= IDEAL_P95_MAX_M and s.roll_saturation == 0.0, s.to_dict()
+    assert s.roll_saturation == 0.0, s.to_dict()
+
+
+@pytest.mark.xfail(strict=True, reason="bulb turns (turnplan._bulb): the ideal model flies the reversal's "
+                                      "bulb at p95 6.2 m from the mission held (limit 5 m; the loop beyond "
+                                      "waypoint 2 it replaced: 3.6 m); real ArduPlane flies it at p95 8.7 m "
+                                      "against 9.2 m for the loop (test_a_climb_out_reversal_is_flown_"
+                                      "about_its_waypoint_in_arduplane)")
+def test_a_first_waypoint_that_reverses_the_climb_out_is_tracked_closely_by_the_ideal_model():
+    res, _ = _after_takeoff(REVERSAL)
+    s = score_flight(fly(res.mission, IDEAL_MODEL))
+    assert s.distance_p95_m <= IDEAL_P95_MAX_M, s.to_dict()
 
 
 @pytest.mark.sitl

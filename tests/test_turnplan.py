@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from oracle import curvature_scipy, max_curvature_scipy
@@ -155,8 +155,10 @@ def test_param2_asks_for_a_closer_pass():
     assert np.min(np.hypot(*(C - P[1]).T)) <= 5.0
 
 
-@pytest.mark.parametrize("turn_deg", [90.0, 135.0])
-def test_a_sharp_corner_is_passed_close_and_turned_tight_rejoining_early(turn_deg):
+@pytest.mark.parametrize("turn_deg", [90.0, 135.0, 179.0])
+def test_a_sharp_corner_is_passed_close_and_turned_tight_rejoining_early(turn_deg, monkeypatch):
+    # (a hairpin is a bulb by default: the tight loop is what BULB_EXCURSION_TURN_RADII None keeps)
+    monkeypatch.setattr(turnplan, "BULB_EXCURSION_TURN_RADII", None)
     P = corner(turn_deg, 800.0, 800.0)
     path, C = planned(P)
     check_bound(path)
@@ -190,7 +192,8 @@ def test_a_corner_too_sharp_for_a_loop_close_to_its_legs_is_turned_about_its_way
     f = fidelity(P, C, path.length_m)
     cap = turnplan.BULB_EXCURSION_TURN_RADII * R_PLAN
     assert f.excursion_m <= cap + 1.0  # the spline runs within a metre of the plan
-    assert f.worst_waypoint.distance_m <= FLOWN_PASS_PLAN_M
+    # through its waypoint (a tight turn passes it the flight margin inside the pass distance)
+    assert f.worst_waypoint.distance_m <= 1.5
     # every leg keeps at least half its length flown along its line
     assert min(g.share for g in f.legs) >= turnplan._BULB_SHARE
     # and the plan it replaces went further out: the loop beyond the waypoint
@@ -250,7 +253,7 @@ def test_a_stars_bulbs_share_its_legs_between_them(tmp_path, monkeypatch):
     # every corner of the star is sharp enough for a bulb. The first, after the climb-out,
     # cannot take much of the leg before it, so it takes 1.6 turn radii of the one after;
     # chosen corner by corner without counting what the corner at a leg's other end takes, the
-    # next bulb takes 2.6 radii of that leg too: 44 % flown (31 % with an earlier tie-break)
+    # next bulb takes 2.6 radii of that leg too: 43 % flown (31 % with an earlier tie-break)
     from uavspline import Limits, read_mission, smooth_mission
     from uavspline.flight.airframe import DEFAULT_AIRFRAME
     from uavspline.mission.fidelity import mission_fidelity
@@ -339,6 +342,7 @@ def test_survey_lanes_are_flown_end_to_end_with_the_turns_outside(n_lanes, spaci
 
 @SETTINGS
 @given(st.integers(4, 8), st.floats(0.4, 1.0), st.floats(4.5, 8.0), st.floats(0.0, 6.3))
+@example(n_lanes=24, spacing=0.3, length=6.0, rot=0.4)  # a jump of 12 lanes, 15 m apart (review)
 def test_lanes_flown_interleaved_are_lanes_too(n_lanes, spacing, length, rot):
     # a survey flown in a racetrack order (what --lane-order shortest gives lanes closer than a
     # turn: 0, h, 1, h + 1, ...): consecutive U-turns point opposite ways like a circuit's, but

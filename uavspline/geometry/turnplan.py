@@ -27,11 +27,12 @@ beyond
     a loop of one turn rejoining 2 R after the waypoint, at most 2 R out.)
 bulb
     A tight corner whose loop would leave its legs by more than
-    :data:`BULB_EXCURSION_TURN_RADII` (from about 140 degrees) is turned about its waypoint
-    instead, as a procedure turn is: the incoming leg left up to 3 R before the waypoint, a
-    swing away from the turn, the turn flown through the waypoint, the outgoing leg rejoined up
-    to 3 R after it (:func:`_bulb`). It stays within 1.5 R of the legs (the loop beyond a
-    hairpin: 2 R) for 1-2 R more of them.
+    :data:`BULB_EXCURSION_TURN_RADII` (from about 140-145 degrees at the 15 m pass distance)
+    is turned about its waypoint instead, as a procedure turn is, where its legs have room: the
+    incoming leg left up to 3 R before the waypoint, a swing away from the turn, the turn flown
+    through the waypoint, the outgoing leg rejoined up to 3 R after it (:func:`_bulb`). It stays
+    within 1.5 R of the legs (the loop beyond a hairpin: 2 R) for 0.3-2 R more of them. Where
+    the legs have no room (short legs, a neighbouring group), the loop stays.
 grouped (racetracks, U-turns, lane ends)
     Corners whose turns do not fit on the leg between them (a circuit or lane spacing narrower
     than the turn) are one turn: flown through the first waypoint along its incoming leg, then
@@ -60,6 +61,7 @@ from __future__ import annotations
 
 import functools
 import math
+from typing import NamedTuple
 
 import numpy as np
 
@@ -120,12 +122,14 @@ _STRAIGHT_RAD = 1e-6
 LANE_MIN_TURN_RADII = 4.0
 #: ... joined to the next lane by a connector at most this fraction of the shorter lane ...
 LANE_CONNECTOR_FRACTION = 0.75
-#: ... the two corners adding up to 180 degrees within this (degrees). Two such U-turns pointing
-#: opposite ways are a circuit's where the lane after the second lies within this fraction of the
-#: shorter connector of the line of the lane before the first (it retraces it), else lanes flown
-#: in another order than across the area (``--lane-order``).
+#: ... the two corners adding up to 180 degrees within this (degrees).
 LANE_TURN_TOLERANCE_DEG = 25.0
+#: Two such U-turns pointing opposite ways are a circuit's where the lane after the second lies
+#: within this fraction of the shorter connector, and at most this far (m), of the line of the
+#: lane before the first (it retraces that line), else lanes flown in another order than across
+#: the area (``--lane-order``: 16 m lanes interleaved 14 apart have connectors of 220 m).
 _LANE_RETRACE_FRACTION = 0.1
+_LANE_RETRACE_MAX_M = 0.5 * PASS_M
 
 FILLET, BEYOND, BEFORE, TIGHT, BULB = 1, 2, 3, 4, 5
 #: A tight corner whose turn would leave the drawn legs by more than this many turn radii (the
@@ -264,7 +268,8 @@ def _lanes(P, tau, R):
         d = P[a + 1] - P[a]
         off = P[b] - P[a]
         lateral = abs(float(d[0] * off[1] - d[1] * off[0])) / float(np.hypot(*d))
-        return lateral > _LANE_RETRACE_FRACTION * min(float(np.hypot(*conn[i])), float(np.hypot(*conn[j])))
+        shorter = min(float(np.hypot(*conn[i])), float(np.hypot(*conn[j])))
+        return lateral > min(_LANE_RETRACE_FRACTION * shorter, _LANE_RETRACE_MAX_M)
 
     return [i for i in out if across(i, i - 2) or across(i, i + 2)]
 
@@ -279,6 +284,8 @@ _LEAD_FRACTIONS = (1.0, 0.5, 0.25, 0.0)
 #: drawn legs beyond two turn radii, less this per turn radius of lead-in.
 _EXCURSION_COST = 4.0
 _LEAD_BONUS = 0.5
+#: ... the turn radii from the legs beyond which the excursion costs (lowering it changes no
+#: plan: the shortest Dubins paths offer no candidate closer; bulbs do that for single corners).
 _EXCURSION_KNEE = 2.0
 
 
@@ -690,52 +697,101 @@ def _bulb_min_turn_rad(cap_turn_radii: float) -> float:
     return math.pi
 
 
-def _bulb(drawn, d_in, d_out, R, room_in, room_out, cap_m, taken_in_m=0.0, taken_out_m=0.0):
+class _Bulb(NamedTuple):
+    """A bulb found by :func:`_bulb`."""
+
+    x_in_m: float  #: where it leaves the incoming leg, before the waypoint
+    segments_in: tuple  #: Dubins segments from there to the waypoint
+    heading_rad: float  #: its heading through the waypoint
+    segments_out: tuple  #: Dubins segments from the waypoint onto the outgoing leg
+    x_out_m: float  #: where it rejoins the outgoing leg, after the waypoint
+    lost_out_m: float  #: how much of the outgoing leg it does not fly along its line
+
+
+def _bulb(drawn, R, room_in_m, room_out_m, cap_m, taken_in_m=0.0, taken_out_m=0.0):
     """A sharp corner's turn about its waypoint (a procedure turn's bulb) instead of a loop
-    beyond it: the incoming leg left ``x_s`` before the waypoint (``drawn[1]``), the waypoint
-    flown through at any of :data:`_BULB_HEADINGS` headings (SITL passed the star's bulbs
-    planned 6 m inside their waypoints at 10 m, planned through them at 7 m), the outgoing leg
-    rejoined ``x_e`` after it (:data:`_BULB_STEPS` turn radii, at
-    most ``room_in`` / ``room_out``), each part the shortest Dubins path. Of the candidates
-    that keep within ``cap_m`` of the ``drawn`` polyline (the corner's two legs), the one of
-    least cost: its length less what it flies of the legs along their lines (a turn radius of
-    leg lost costs a turn radius, as in :func:`_search_group`), plus
-    :data:`_BULB_SHARE_COST` per turn radius it leaves either leg with less than
-    :data:`_BULB_SHARE` of its length flown, counting what the neighbouring corners take of
-    it (``taken_in_m`` of the incoming leg, ``taken_out_m`` of the outgoing one). Of two as
-    cheap (a bulb and its mirror image), the one that flies more of the outgoing leg.
+    beyond it.
 
-    A loop beyond the waypoint turns ``tau + beta`` away from both legs (2 R out at a
-    hairpin); the bulb swings out first and turns about the waypoint, so it stays about half
-    as far out, for 1-2.5 R more of the legs.
+    Parameters
+    ----------
+    drawn : ndarray (3, 2)
+        The corner's legs: the point before, the waypoint, the point after (m).
+    R : float
+        Turn radius (m).
+    room_in_m, room_out_m : float
+        The most of the incoming / outgoing leg it may take (m).
+    cap_m : float
+        The farthest it may leave the two legs (m).
+    taken_in_m, taken_out_m : float
+        What the corners at the legs' other ends take of them (m).
 
-    Returns ``(x_s, segments in, heading at the waypoint, segments out, x_e, lost out)``
-    (``lost out``: how much of the outgoing leg it does not fly along its line, m) or None.
+    Returns
+    -------
+    _Bulb or None
+        None where no candidate keeps within ``cap_m`` in the room.
+
+    Notes
+    -----
+    Candidates: the incoming leg left ``x_in`` before the waypoint, the waypoint flown through
+    at one of :data:`_BULB_HEADINGS` headings symmetric about the corner's bisector (and along
+    either leg), the outgoing leg rejoined ``x_out`` after it (:data:`_BULB_STEPS` turn radii),
+    each part the shortest Dubins path. Through the waypoint: planned 6 m inside it (a tight
+    turn's pass), SITL passed the stand-in star's bulbs at 10 m; through it, at 7 m. Of the
+    candidates within ``cap_m`` of the legs, the one of least cost: its length less what it
+    flies of the legs along their lines (a turn radius of leg lost costs a turn radius, as in
+    :func:`_search_group`), plus :data:`_BULB_SHARE_COST` per turn radius it leaves either leg
+    with less than :data:`_BULB_SHARE` of its length flown, with what the neighbouring corners
+    take; of two as cheap (a bulb and its mirror image), the one that flies more of the
+    outgoing leg. The two parts are independent given the heading, so each is the cheapest of
+    its own; a part whose length less the most it could fly along its leg cannot beat the best
+    found is not sampled. The result depends on the corner only through its turn, the legs'
+    lengths, the rooms and what the neighbours take, so it is cached on those (a zig-zag's
+    corners are searched once).
     """
-    from uavspline.geometry.turns import dubins_points, dubins_shortest
-
-    W = np.asarray(drawn[1], float)
-    d_in = np.asarray(d_in, float)
-    d_out = np.asarray(d_out, float)
-    h_in, h_out = _heading(d_in), _heading(d_out)
-    # headings symmetric about the corner's bisector, so that a bulb and its mirror image are
-    # both candidates
-    h_mid = h_in + 0.5 * _turn(d_in, d_out)
-    heads = {round(math.remainder(h_mid + 2.0 * math.pi * k / _BULB_HEADINGS, 2.0 * math.pi), 12)
-             for k in range(_BULB_HEADINGS)}
-    heads.update((round(h_in, 12), round(h_out, 12)))
+    d_in = (drawn[1] - drawn[0]) / float(np.hypot(*(drawn[1] - drawn[0])))
+    d_out = (drawn[2] - drawn[1]) / float(np.hypot(*(drawn[2] - drawn[1])))
+    tau = _turn(d_in, d_out)
     ell_in = float(np.hypot(*(drawn[1] - drawn[0])))
     ell_out = float(np.hypot(*(drawn[2] - drawn[1])))
-    legs = ((drawn[0], d_in, ell_in), (drawn[1], d_out, ell_out))
+    # the corner's own frame: the waypoint at the origin, the incoming leg along +x; beyond
+    # what a bulb can reach (3 R of room, 1.5 R out), longer legs and rooms search alike
+    far = 8.0 * R
+    key = (round(tau, 9), round(R, 6), round(min(room_in_m, far), 3), round(min(room_out_m, far), 3),
+           round(min(ell_in, far), 3), round(min(ell_out, far), 3), round(cap_m, 6),
+           round(min(taken_in_m, ell_in), 3), round(min(taken_out_m, ell_out), 3))
+    # (the search's constants in the key too: a test that sets one must not get a stale bulb)
+    local = _bulb_local(*key, _BULB_SHARE, _BULB_SHARE_COST, _BULB_HEADINGS, _BULB_STEPS)
+    if local is None:
+        return None
+    # back from the corner's frame: headings turn with the incoming leg
+    rot = _heading(d_in)
+    return local._replace(heading_rad=math.remainder(local.heading_rad + rot, 2.0 * math.pi))
+
+
+@functools.lru_cache(maxsize=256)
+def _bulb_local(tau, R, room_in_m, room_out_m, ell_in, ell_out, cap_m, taken_in_m, taken_out_m,
+                share, share_cost, n_headings, steps):
+    """:func:`_bulb` in the corner's frame (the waypoint at the origin, the incoming leg along
+    +x), on its cache key."""
+    from uavspline.geometry.turns import dubins_points, dubins_shortest
+
+    W = np.zeros(2)
+    d_in = np.array([1.0, 0.0])
+    d_out = np.array([math.cos(tau), math.sin(tau)])
+    drawn = np.array([-ell_in * d_in, W, ell_out * d_out])
+    h_in, h_out = 0.0, tau
+    h_mid = 0.5 * tau
+    # one copy of each heading (pi and -pi alike): rounded after wrapping into [-pi, pi)
+    heads = {round((h + math.pi) % (2.0 * math.pi) - math.pi, 12)
+             for h in [h_mid + 2.0 * math.pi * k / n_headings for k in range(n_headings)] + [h_in, h_out]}
+    legs = ((drawn[0], d_in, ell_in, taken_in_m), (W, d_out, ell_out, taken_out_m))
     step = 0.1 * R
 
-    def short_m(ell, taken, lost):
-        """How far the leg falls short of :data:`_BULB_SHARE` flown (m)."""
-        return max(0.0, _BULB_SHARE * ell - (ell - taken - lost))
-
-    def part(a, b, leg, x):
-        """(cost, segments, lost) of the shortest Dubins path between poses a, b within the
-        cap, leaving or rejoining ``leg`` ``x`` from the waypoint."""
+    def part(a, b, leg, x, bound):
+        """(cost in turn radii, segments, lost m) of the shortest Dubins path between poses a
+        and b within the cap, leaving or rejoining ``leg`` ``x`` from the waypoint; None where
+        there is none, or where it cannot cost less than ``bound``."""
+        origin, u, ell, taken = legs[leg]
         if math.hypot(b[0] - a[0], b[1] - a[1]) < 1e-9 and abs(math.remainder(b[2] - a[2], 2.0 * math.pi)) < 1e-9:
             segs, length, followed = (), 0.0, 0.0
         else:
@@ -743,44 +799,87 @@ def _bulb(drawn, d_in, d_out, R, room_in, room_out, cap_m, taken_in_m=0.0, taken
                 _, segs = dubins_shortest(a, b, R)
             except InputError:
                 return None
+            length = sum(L for _, L in segs)
+            if (length - x) / R >= bound:  # it flies at most x of the leg
+                return None
             pts = dubins_points(a, segs, R, step)
             if float(_polyline_distance(pts, drawn).max()) > cap_m:
                 return None
-            length = sum(L for _, L in segs)
-            followed = _followed_m(pts, *legs[leg])
+            followed = _followed_m(pts, origin, u, ell)
         lost = max(x - followed, 0.0)
-        short = short_m(ell_in, taken_in_m, lost) if leg == 0 else short_m(ell_out, taken_out_m, lost)
-        return (length - followed + _BULB_SHARE_COST * short) / R, segs, lost
+        short = max(0.0, share * ell - (ell - taken - lost))
+        return (length - followed + share_cost * short) / R, segs, lost
+
+    def cheapest(leg, h, room_m):
+        """The cheapest part of ``leg`` (0: in, 1: out) through the waypoint at heading h:
+        (cost, x, segments, lost) or None."""
+        best = None
+        for f in steps:
+            x = f * R
+            if x > room_m + 1e-9:
+                break
+            if leg == 0:
+                got = part((-x, 0.0, h_in), (0.0, 0.0, h), 0, x, np.inf if best is None else best[0])
+            else:
+                q = x * d_out
+                got = part((0.0, 0.0, h), (q[0], q[1], h_out), 1, x, np.inf if best is None else best[0])
+            if got is not None and (best is None or (got[0], got[2]) < (best[0], best[3])):
+                best = (got[0], x, got[1], got[2])
+        return best
 
     best = None
     for h in sorted(heads):
-        at = (W[0], W[1], h)
-        first = None
-        for f in _BULB_STEPS:
-            x = f * R
-            if x > room_in + 1e-9:
-                break
-            p = W - x * d_in
-            got = part((p[0], p[1], h_in), at, 0, x)
-            if got is not None and (first is None or got[0] < first[0]):
-                first = (got[0], x, got[1])
+        first = cheapest(0, h, room_in_m)
         if first is None:
             continue
-        last = None
-        for f in _BULB_STEPS:
-            x = f * R
-            if x > room_out + 1e-9:
-                break
-            q = W + x * d_out
-            got = part(at, (q[0], q[1], h_out), 1, x)
-            if got is not None and (last is None or (got[0], got[2]) < (last[0], last[3])):
-                last = (got[0], x, got[1], got[2])
+        last = cheapest(1, h, room_out_m)
         if last is None:
             continue
         key = (round(first[0] + last[0], 3), last[3])
         if best is None or key < best[0]:
-            best = (key, (first[1], first[2], h, last[2], last[1], last[3]))
+            best = (key, _Bulb(first[1], first[2], h, last[2], last[1], last[3]))
     return None if best is None else best[1]
+
+
+def _plan_bulbs(P, u, ell, tau, kind, need_in, need_out, beta_t, radius, join, R, room_first_m, room_last_m):
+    """Which tight corners of a run become bulbs (:func:`_bulb`): those whose loop would leave
+    their legs by more than :data:`BULB_EXCURSION_TURN_RADII` cruise radii and whose legs have
+    room for a bulb that keeps within that, not in a group. Greedy from the first corner: each
+    knows what its predecessor's bulb takes of the leg between them, and what the next corner's
+    plan so far takes. Updates ``kind``, ``need_in``, ``need_out``; returns vertex ->
+    (segments in, heading at the waypoint, segments out).
+
+    ``room_first_m``, ``room_last_m``: the room of the run's first leg before the first corner
+    (after a climb-out or start turn) and of its last leg after the last corner.
+    """
+    n = len(P)
+    bulbs = {}
+    lost_out = {}  # vertex -> how much of its outgoing leg its bulb does not fly along its line
+    if BULB_EXCURSION_TURN_RADII is None:
+        return bulbs
+    # the bound in cruise radii: a first turn widened for the takeoff's speed keeps it too
+    cap_m = BULB_EXCURSION_TURN_RADII * R
+    sharp = np.abs(tau) >= _bulb_min_turn_rad(BULB_EXCURSION_TURN_RADII)
+    for k in np.flatnonzero((kind == TIGHT) & sharp):
+        if join[k - 1] or join[k]:
+            continue
+        r_k = radius[k]
+        drawn = P[k - 1:k + 2]
+        loop = _tight_points(P[k], u[k - 1], u[k], tau[k], beta_t[k], need_in[k], r_k)
+        if float(_polyline_distance(loop, drawn).max()) <= cap_m:
+            continue
+        room_in = room_first_m if k == 1 else ell[k - 1] - need_out[k - 1]
+        room_out = room_last_m if k == n - 2 else ell[k] - need_in[k + 1]
+        taken_in = lost_out.get(k - 1, need_out[k - 1] if k > 1 else ell[0] - room_first_m)
+        taken_out = need_in[k + 1] if k + 1 < n - 1 else ell[-1] - room_last_m
+        found = _bulb(drawn, r_k, room_in, room_out, cap_m, taken_in, taken_out)
+        if found is None:
+            continue
+        kind[k] = BULB
+        need_in[k], need_out[k] = found.x_in_m, found.x_out_m
+        lost_out[k] = found.lost_out_m
+        bulbs[k] = (found.segments_in, found.heading_rad, found.segments_out)
+    return bulbs
 
 
 def _plan_simple(P, u, tau, kind, need_in, need_out, R, beta_t=None) -> PlannedPath:
@@ -978,33 +1077,11 @@ def plan_run(points, k_max_1_m: float, *, start_tangent=None, end_tangent=None, 
         # cruise radius), so the plan is the one the cruise radius gives (its needs decide the
         # groups, not the wider turn's)
         return plan_run(P, k_max_1_m, **again)
-    bulbs = {}  # vertex -> (segments in, heading at the waypoint, segments out)
-    lost_out = {}  # vertex -> how much of its outgoing leg its bulb does not fly along its line
-    if BULB_EXCURSION_TURN_RADII is not None:
-        sharp = np.abs(tau) >= _bulb_min_turn_rad(BULB_EXCURSION_TURN_RADII)
-        for k in np.flatnonzero((kind == TIGHT) & sharp):
-            if join[k - 1] or join[k]:
-                continue
-            r_k = radius[k]
-            cap = BULB_EXCURSION_TURN_RADII * r_k
-            drawn = P[k - 1:k + 2]
-            loop = _tight_points(P[k], u[k - 1], u[k], tau[k], beta_t[k], need_in[k], r_k)
-            if float(_polyline_distance(loop, drawn).max()) <= cap:
-                continue
-            if k == 1:
-                room_in = ell[0] - max(start_straight_m, start_need) - end_straight
-            else:
-                room_in = ell[k - 1] - need_out[k - 1]
-            room_out = ell[k] - (need_in[k + 1] if k + 1 < n - 1 else max(end_need, end_straight))
-            taken_in = lost_out.get(k - 1, need_out[k - 1] if k > 1 else 0.0)
-            taken_out = need_in[k + 1] if k + 1 < n - 1 else 0.0
-            found = _bulb(drawn, u[k - 1], u[k], r_k, room_in, room_out, cap, taken_in, taken_out)
-            if found is None:
-                continue
-            x_s, seg_in, h_w, seg_out, x_e, lost_out[k] = found
-            kind[k] = BULB
-            need_in[k], need_out[k] = x_s, x_e
-            bulbs[k] = (seg_in, h_w, seg_out)
+    # a sharp corner whose loop would leave its legs too far: a bulb where its legs have room
+    # (a run's first leg keeps its climb-out or start turn, its last leg its end straight)
+    bulbs = _plan_bulbs(P, u, ell, tau, kind, need_in, need_out, beta_t, radius, join, R,
+                        ell[0] - max(start_straight_m, start_need, end_straight),
+                        ell[-1] - max(end_need, end_straight))
     if _VECTORISED and not start_turn and not end_turn and start_straight_m <= 0 and not join.any() \
             and not bulbs:
         return _plan_simple(P, u, tau, kind, need_in, need_out, R, beta_t)

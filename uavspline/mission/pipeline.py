@@ -290,7 +290,9 @@ def entry_leads(s_m: np.ndarray, acc: np.ndarray, path, lead_m: float, attach: n
     :data:`ENTRY_LEAD_AFTER_LEADS` after it complete :data:`ENTRY_LEAD_FRACTION` of a lead early
     instead (after it, not a turn's exit waypoints that ``acc`` completes beyond the lead).
     Waypoints that carry DO items keep the lead. Only where the path is curved at the
-    waypoint's closest point.
+    waypoint's closest point, and not where it has curved the same way (a radius under 10 km)
+    from :data:`ENTRY_LEAD_STEADY_LEADS` leads before that point to
+    :data:`ENTRY_LEAD_AFTER_LEADS` after it: no turn starts near it.
     """
     out = np.array(acc, dtype=float, copy=True)
     if not s_m.size:
@@ -313,12 +315,13 @@ def entry_leads(s_m: np.ndarray, acc: np.ndarray, path, lead_m: float, attach: n
         # a waypoint passed deep in a steady arc (a bulb's, turnplan) has no turn entry near
         # it: there the shorter lead only lets the settled aircraft drift outside the arc, and
         # the full lead after it pulls it back in
-        k = smp.k_h_1_m
-        sgn = np.sign(smp.k_h_1_m[j][curved])
+        k_h = smp.k_h_1_m
+        sgn = np.sign(k_h[j][curved])
         lo = np.searchsorted(smp.s_m, sp - ENTRY_LEAD_STEADY_LEADS * lead_m, side="left")
         hi = np.searchsorted(smp.s_m, sp + ENTRY_LEAD_AFTER_LEADS * lead_m, side="right")
-        off_pos = np.concatenate([[0], np.cumsum(~(k > ENTRY_LEAD_MIN_K_1_M))])
-        off_neg = np.concatenate([[0], np.cumsum(~(k < -ENTRY_LEAD_MIN_K_1_M))])
+        # samples not curved left (right) up to each index: none in [lo, hi) = one arc
+        off_pos = np.concatenate([[0], np.cumsum(~(k_h > ENTRY_LEAD_MIN_K_1_M))])
+        off_neg = np.concatenate([[0], np.cumsum(~(k_h < -ENTRY_LEAD_MIN_K_1_M))])
         off = np.where(sgn > 0, off_pos[hi] - off_pos[lo], off_neg[hi] - off_neg[lo])
         # (a window reaching past the run's ends is not a steady arc)
         steady = (off == 0) & (lo > 0) & (hi < smp.s_m.size)
