@@ -235,7 +235,7 @@ def test_a_first_waypoint_that_reverses_the_climb_out_gets_a_bulb_not_a_corner()
 
 
 @pytest.mark.xfail(strict=True, reason="bulb turns (turnplan._bulb): the ideal model flies the reversal's "
-                                      "bulb at p95 6.2 m from the mission held (limit 5 m; the loop beyond "
+                                      "bulb at p95 6.1 m from the mission held (limit 5 m; the loop beyond "
                                       "waypoint 2 it replaced: 3.6 m); real ArduPlane flies it at p95 8.7 m "
                                       "against 9.2 m for the loop (test_a_climb_out_reversal_is_flown_"
                                       "about_its_waypoint_in_arduplane)")

@@ -870,7 +870,10 @@ def _plan_bulbs(P, u, ell, tau, kind, need_in, need_out, beta_t, radius, join, R
             continue
         room_in = room_first_m if k == 1 else ell[k - 1] - need_out[k - 1]
         room_out = room_last_m if k == n - 2 else ell[k] - need_in[k + 1]
-        taken_in = lost_out.get(k - 1, need_out[k - 1] if k > 1 else ell[0] - room_first_m)
+        # (of the run's first leg, not what its climb-out or start turn takes: counted, the
+        # stand-in star's first bulb turned 1 R later, at the end of its climb, and ArduPlane
+        # rolled to 41.6 deg, 38.5 deg without)
+        taken_in = lost_out.get(k - 1, need_out[k - 1] if k > 1 else 0.0)
         taken_out = need_in[k + 1] if k + 1 < n - 1 else ell[-1] - room_last_m
         found = _bulb(drawn, r_k, room_in, room_out, cap_m, taken_in, taken_out)
         if found is None:
