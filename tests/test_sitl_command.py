@@ -133,7 +133,10 @@ def test_ctrl_c_during_a_compare_ends_both_flights_and_leaves_no_sitl(short_file
     env = {**os.environ, "PYTHONPATH": str(REPO)}
     proc = subprocess.Popen([sys.executable, "-m", "uavspline", "sitl", str(short_file), "--binary", str(binary),
                              "--speedup", "5", "--compare", "--no-verify", "-q"], cwd=REPO, env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            # Ctrl-C's default in the child: a test run started in the background
+                            # without job control inherits SIGINT ignored, and Python keeps it so
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         deadline = time.monotonic() + 60
         sitls: list[int] = []

@@ -237,6 +237,13 @@ def test_stop_terminates_the_process_and_removes_its_directory():
     assert not _alive(pid) and not workdir.exists()
 
 
+def _default_sigint():
+    """In the child before it runs: Ctrl-C's default. A test run started in the background by a
+    shell without job control inherits SIGINT ignored, and Python then keeps it ignored, so the
+    owner never saw the Ctrl-C this test sends (it failed so, not the product)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 @pytest.mark.sitl
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_ctrl_c_or_sigterm_to_the_owner_stops_sitl(sig):
@@ -249,7 +256,7 @@ def test_ctrl_c_or_sigterm_to_the_owner_stops_sitl(sig):
                 print(sitl.pid, sitl.workdir, flush=True)
                 time.sleep(60)
         """)], cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-        env={**os.environ, "PYTHONPATH": str(REPO)})
+        env={**os.environ, "PYTHONPATH": str(REPO)}, preexec_fn=_default_sigint)
     try:
         line = owner.stdout.readline().split()
         assert line, owner.stderr.read()
