@@ -50,6 +50,15 @@ def corner(turn_deg, a_m, b_m):
     return np.array([[-a_m, 0.0], [0.0, 0.0], [b_m * math.cos(t), b_m * math.sin(t)]])
 
 
+def planned_corner(turn_deg, a_r, b_r):
+    """A corner of legs a_r, b_r turn radii planned: its points, path, samples and fidelity
+    (the curvature bound checked on the way)."""
+    P = corner(turn_deg, a_r * R_TURN, b_r * R_TURN)
+    path, C = planned(P)
+    check_bound(path)
+    return P, path, C, fidelity(P, C, path.length_m)
+
+
 # ------------------------------------------------------------------ the spline on a plan
 
 @SETTINGS
@@ -97,10 +106,7 @@ def test_a_turn_is_flown_at_the_planned_radius_not_twice_it():
 @SETTINGS
 @given(st.floats(3.0, 178.0), st.sampled_from([-1.0, 1.0]), st.floats(8.0, 20.0), st.floats(8.0, 20.0))
 def test_a_corner_keeps_to_its_legs(turn_deg, sign, a, b):
-    P = corner(sign * turn_deg, a * R_TURN, b * R_TURN)
-    path, C = planned(P)
-    check_bound(path)
-    f = fidelity(P, C, path.length_m)
+    P, path, C, f = planned_corner(sign * turn_deg, a, b)
     assert f.worst_waypoint.distance_m <= turnplan.PASS_M
     # a sharp corner's loop stays within the bulb's bound (a hairpin's loop beyond its waypoint
     # reached two planned turn radii from the incoming leg)
@@ -186,10 +192,7 @@ def test_a_sharp_corner_is_passed_close_and_turned_tight_rejoining_early(turn_de
 def test_a_corner_too_sharp_for_a_loop_close_to_its_legs_is_turned_about_its_waypoint(turn_deg, sign, a, b):
     # the loop beyond a sharp corner's waypoint leaves its legs by 1.7 (150 deg) to 2 (a
     # hairpin) turn radii; the bulb swings out first and turns about the waypoint
-    P = corner(sign * turn_deg, a * R_TURN, b * R_TURN)
-    path, C = planned(P)
-    check_bound(path)
-    f = fidelity(P, C, path.length_m)
+    P, path, C, f = planned_corner(sign * turn_deg, a, b)
     cap = turnplan.BULB_EXCURSION_TURN_RADII * R_PLAN
     assert f.excursion_m <= cap + 1.0  # the spline runs within a metre of the plan
     # through its waypoint (a tight turn passes it the flight margin inside the pass distance)
@@ -316,20 +319,27 @@ def test_a_narrow_circuit_is_flown_as_a_racetrack_close_to_its_legs(width, lengt
     assert min(g.share for g in f.legs) >= 0.4
 
 
+def planned_lanes(order, S, L, rot):
+    """Lanes L long across +y, S apart, flown in ``order`` (lane indices) up and down, turned
+    by ``rot`` (rad) and planned: points, path, samples, fidelity (bound checked)."""
+    pts = []
+    for m, k in enumerate(order):
+        ends = [(0.0, k * S), (L, k * S)]
+        pts += ends if m % 2 == 0 else ends[::-1]
+    c, s = math.cos(rot), math.sin(rot)
+    P = np.array(pts) @ np.array([[c, s], [-s, c]])
+    path, C = planned(P)
+    check_bound(path)
+    return P, path, C, fidelity(P, C, path.length_m)
+
+
 @SETTINGS
 @given(st.integers(3, 6), st.floats(0.8, 4.0), st.floats(6.0, 12.0), st.floats(0.0, 6.3))
 def test_survey_lanes_are_flown_end_to_end_with_the_turns_outside(n_lanes, spacing, length, rot):
     # lanes: the connectors at most 0.7 of the lanes (turnplan.LANE_CONNECTOR_FRACTION)
     S, L = min(spacing, 0.7 * length) * R_TURN, length * R_TURN
-    pts = []
-    for i in range(n_lanes):
-        ends = [(0.0, i * S), (L, i * S)]
-        pts += ends if i % 2 == 0 else ends[::-1]
+    P, path, C, f = planned_lanes(range(n_lanes), S, L, rot)
     c, s = math.cos(rot), math.sin(rot)
-    P = np.array(pts) @ np.array([[c, s], [-s, c]])
-    path, C = planned(P)
-    check_bound(path)
-    f = fidelity(P, C, path.length_m)
     assert f.worst_waypoint.distance_m <= 2.0
     lanes = [g for g in f.legs if g.length_m >= 0.99 * L]
     assert len(lanes) == n_lanes and min(g.share for g in lanes) >= 0.9
@@ -351,15 +361,7 @@ def test_lanes_flown_interleaved_are_lanes_too(n_lanes, spacing, length, rot):
     h = (n_lanes + 1) // 2
     S, L = min(spacing, 0.7 * length / h) * R_TURN, length * R_TURN
     order = [k for pair in zip(range(h), range(h, n_lanes)) for k in pair] + ([h - 1] if n_lanes % 2 else [])
-    pts = []
-    for m, k in enumerate(order):
-        ends = [(0.0, k * S), (L, k * S)]
-        pts += ends if m % 2 == 0 else ends[::-1]
-    c, s = math.cos(rot), math.sin(rot)
-    P = np.array(pts) @ np.array([[c, s], [-s, c]])
-    path, C = planned(P)
-    check_bound(path)
-    f = fidelity(P, C, path.length_m)
+    P, path, C, f = planned_lanes(order, S, L, rot)
     lanes = [g for g in f.legs if abs(g.length_m - L) < 1e-6 * L]
     assert len(lanes) == n_lanes and min(g.share for g in lanes) >= 0.9, [round(g.share, 2) for g in lanes]
 
