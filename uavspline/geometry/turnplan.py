@@ -748,11 +748,10 @@ def _bulb(drawn, R, room_in_m, room_out_m, cap_m, taken_in_m=0.0, taken_out_m=0.
     lengths, the rooms and what the neighbours take, so it is cached on those (a zig-zag's
     corners are searched once).
     """
-    d_in = (drawn[1] - drawn[0]) / float(np.hypot(*(drawn[1] - drawn[0])))
-    d_out = (drawn[2] - drawn[1]) / float(np.hypot(*(drawn[2] - drawn[1])))
-    tau = _turn(d_in, d_out)
     ell_in = float(np.hypot(*(drawn[1] - drawn[0])))
     ell_out = float(np.hypot(*(drawn[2] - drawn[1])))
+    d_in = (drawn[1] - drawn[0]) / ell_in
+    tau = _turn(d_in, (drawn[2] - drawn[1]) / ell_out)
     # the corner's own frame: the waypoint at the origin, the incoming leg along +x; beyond
     # what a bulb can reach (3 R of room, 1.5 R out), longer legs and rooms search alike
     far = 8.0 * R
@@ -868,13 +867,14 @@ def _plan_bulbs(P, u, ell, tau, kind, need_in, need_out, beta_t, radius, join, R
         loop = _tight_points(P[k], u[k - 1], u[k], tau[k], beta_t[k], need_in[k], r_k)
         if float(_polyline_distance(loop, drawn).max()) <= cap_m:
             continue
-        room_in = room_first_m if k == 1 else ell[k - 1] - need_out[k - 1]
-        room_out = room_last_m if k == n - 2 else ell[k] - need_in[k + 1]
+        first, last = k == 1, k == n - 2
+        room_in = room_first_m if first else ell[k - 1] - need_out[k - 1]
+        room_out = room_last_m if last else ell[k] - need_in[k + 1]
         # (of the run's first leg, not what its climb-out or start turn takes: counted, the
         # stand-in star's first bulb turned 1 R later, at the end of its climb, and ArduPlane
         # rolled to 41.6 deg, 38.5 deg without)
-        taken_in = lost_out.get(k - 1, need_out[k - 1] if k > 1 else 0.0)
-        taken_out = need_in[k + 1] if k + 1 < n - 1 else ell[-1] - room_last_m
+        taken_in = lost_out.get(k - 1, 0.0 if first else need_out[k - 1])
+        taken_out = ell[-1] - room_last_m if last else need_in[k + 1]
         found = _bulb(drawn, r_k, room_in, room_out, cap_m, taken_in, taken_out)
         if found is None:
             continue
